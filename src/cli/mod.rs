@@ -1,0 +1,39 @@
+//! Subcommands. Each parses its flags into the library's option structs and calls it.
+
+pub mod demo;
+pub mod inspect;
+
+use shapeshift::mesh::import::ImportOptions;
+
+/// Import flags shared by every command that reads poses.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ImportArgs {
+    /// Index of the reference pose (default: the first).
+    #[arg(long, default_value_t = 0)]
+    pub reference: usize,
+    /// glTF: the mesh to read, by name or index.
+    #[arg(long)]
+    pub mesh: Option<String>,
+    /// One glTF with morph targets: the targets (0-based) to use after the base.
+    #[arg(long, value_delimiter = ',')]
+    pub targets: Option<Vec<usize>>,
+    /// One skinned glTF: sample poses at these animation times (seconds).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub anim_times: Option<Vec<f64>>,
+    /// With --anim-times: the animation by name or index (default: the first).
+    #[arg(long)]
+    pub animation: Option<String>,
+}
+
+impl ImportArgs {
+    pub fn options(&self) -> ImportOptions {
+        ImportOptions {
+            mesh: self.mesh.clone(),
+            targets: self.targets.clone(),
+            anim_times: self.anim_times.clone(),
+            animation: self.animation.clone(),
+            reference: self.reference,
+            ..ImportOptions::default()
+        }
+    }
+}

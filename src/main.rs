@@ -1,0 +1,61 @@
+//! The `shapeshift` command line: a thin layer over the library.
+
+mod cli;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "shapeshift", version, about = "Articulated shape interpolation (Chu & Lee, TVCG 2009)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print a JSON summary of the inputs: poses, vertices before/after welding,
+    /// triangles, connected pieces, boundary and non-manifold edges, bbox.
+    Inspect {
+        /// Pose files (.obj/.gltf/.glb), or one glTF with morph targets or a skin.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+    },
+    /// Build the embedded synthetic character, write its poses, known parts, a
+    /// ground-truth in-between animation and its rig as glb, read them back and
+    /// print the summary.
+    Demo {
+        /// Where the glb files go.
+        #[arg(long, default_value = "shapeshift-demo")]
+        out_dir: PathBuf,
+        /// chain, star or biped.
+        #[arg(long, default_value = "biped")]
+        character: String,
+        /// Grid cells along the longest side (more → more triangles).
+        #[arg(long, default_value_t = 56)]
+        resolution: usize,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect { inputs, import } => cli::inspect::run(&inputs, &import),
+        Command::Demo {
+            out_dir,
+            character,
+            resolution,
+        } => cli::demo::run(&out_dir, &character, resolution),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("shapeshift: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

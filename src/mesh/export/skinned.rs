@@ -1,0 +1,149 @@
+//! A skinned glb with a joint-rotation animation. shapeshift itself interpolates
+//! poses, not rigs; this writer exists so synthetic characters can be handed to any
+//! glTF tool (and to our own skinned importer) as a real rig.
+
+use serde_json::{json, Map, Value};
+
+use super::glb_writer::{GlbBuilder, ARRAY_BUFFER};
+use super::normals::vertex_normals;
+use crate::math::{Point, Rotation, Vector};
+
+/// One joint of the rig. At rest every joint is unrotated, so its rest world matrix
+/// is a translation to `rest_center`.
+#[derive(Clone, Debug)]
+pub struct RigJoint {
+    pub name: String,
+    pub parent: Option<usize>,
+    pub rest_center: Point,
+}
+
+/// A key of the animation: the time, each joint's local rotation, and the root's
+/// translation away from its rest centre.
+#[derive(Clone, Debug)]
+pub struct RigKey {
+    pub time: f64,
+    pub local_rotations: Vec<Rotation>,
+    pub root_offset: Vector,
+}
+
+/// A rigged mesh: rest positions, triangles, up to four (joint, weight) influences
+/// per vertex (weights summing to 1), joints (parents before children) and keys.
+pub struct Rig<'a> {
+    pub rest: &'a [Point],
+    pub triangles: &'a [[u32; 3]],
+    pub influences: &'a [Vec<(u32, f64)>],
+    pub joints: &'a [RigJoint],
+    pub keys: &'a [RigKey],
+}
+
+/// Writes the rig as a glb: node 0 the skinned mesh, nodes 1.. the joints, one
+/// animation "pose" with LINEAR rotation channels per joint and translation of roots.
+pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
+    let mut b = GlbBuilder::default();
+    let pos: Vec<f32> = rig.rest.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
+    let nrm: Vec<f32> = vertex_normals(rig.rest, rig.triangles)
+        .iter()
+        .flat_map(|n| [n.x as f32, n.y as f32, n.z as f32])
+        .collect();
+    let mut joints = Vec::with_capacity(rig.rest.len() * 4);
+    let mut weights = Vec::with_capacity(rig.rest.len() * 4);
+    for inf in rig.influences {
+        let mut top: Vec<(u32, f64)> = inf.clone();
+        top.sort_by(|a, b| b.1.total_cmp(&a.1));
+        top.truncate(4);
+        let sum: f64 = top.iter().map(|x| x.1).sum();
+        let mut w = [0f32; 4];
+        let mut j = [0u16; 4];
+        for (k, &(joint, weight)) in top.iter().enumerate() {
+            j[k] = joint as u16;
+            w[k] = (weight / sum) as f32;
+        }
+        // Put the f32 rounding on the largest weight so the sum is 1 as the validator checks.
+        let rest: f32 = w[1..].iter().sum();
+        w[0] = 1.0 - rest;
+        joints.extend_from_slice(&j);
+        weights.extend_from_slice(&w);
+    }
+    let a_pos = b.f32s(&pos, "VEC3", Some(ARRAY_BUFFER), true);
+    let a_nrm = b.f32s(&nrm, "VEC3", Some(ARRAY_BUFFER), false);
+    let a_j = b.u16x4(&joints);
+    let a_w = b.f32s(&weights, "VEC4", Some(ARRAY_BUFFER), false);
+    let idx = b.indices(&rig.triangles.iter().flatten().copied().collect::<Vec<_>>());
+
+    let ibm: Vec<f32> = rig
+        .joints
+        .iter()
+        .flat_map(|j| {
+            let m = crate::math::Matrix4::new_translation(&-j.rest_center.coords);
+            m.as_slice().iter().map(|&x| x as f32).collect::<Vec<_>>() // column-major
+        })
+        .collect();
+    let a_ibm = b.f32s(&ibm, "MAT4", None, false);
+
+    let node_of = |j: usize| j + 1;
+    let mut nodes = vec![json!({"name": "mesh", "mesh": 0, "skin": 0})];
+    for (j, joint) in rig.joints.iter().enumerate() {
+        let local = match joint.parent {
+            Some(p) => joint.rest_center - rig.joints[p].rest_center,
+            None => joint.rest_center.coords,
+        };
+        let children: Vec<usize> = (0..rig.joints.len())
+            .filter(|&c| rig.joints[c].parent == Some(j))
+            .map(node_of)
+            .collect();
+        let mut n = json!({"name": joint.name, "translation": [local.x as f32, local.y as f32, local.z as f32]});
+        if !children.is_empty() {
+            n["children"] = json!(children);
+        }
+        nodes.push(n);
+    }
+    let roots: Vec<usize> = (0..rig.joints.len()).filter(|&j| rig.joints[j].parent.is_none()).collect();
+
+    let times: Vec<f32> = rig.keys.iter().map(|k| k.time as f32).collect();
+    let input = b.f32s(&times, "SCALAR", None, true);
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    for j in 0..rig.joints.len() {
+        let q: Vec<f32> = rig
+            .keys
+            .iter()
+            .flat_map(|k| {
+                let q = k.local_rotations[j].quaternion();
+                [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
+            })
+            .collect();
+        let out = b.f32s(&q, "VEC4", None, false);
+        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
+        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(j), "path": "rotation"}}));
+    }
+    for &r in &roots {
+        let t: Vec<f32> = rig
+            .keys
+            .iter()
+            .flat_map(|k| {
+                let p = rig.joints[r].rest_center + k.root_offset;
+                [p.x as f32, p.y as f32, p.z as f32]
+            })
+            .collect();
+        let out = b.f32s(&t, "VEC3", None, false);
+        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
+        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(r), "path": "translation"}}));
+    }
+
+    let mut scene_nodes = vec![0];
+    scene_nodes.extend(roots.iter().map(|&r| node_of(r)));
+    let mut root = Map::new();
+    root.insert("scene".into(), json!(0));
+    root.insert("scenes".into(), json!([{"nodes": scene_nodes}]));
+    root.insert("nodes".into(), Value::Array(nodes));
+    root.insert(
+        "meshes".into(),
+        json!([{"name": "character", "primitives": [{"attributes": {"POSITION": a_pos, "NORMAL": a_nrm, "JOINTS_0": a_j, "WEIGHTS_0": a_w}, "indices": idx, "mode": 4}]}]),
+    );
+    root.insert(
+        "skins".into(),
+        json!([{"joints": (0..rig.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": node_of(roots[0])}]),
+    );
+    root.insert("animations".into(), json!([{"name": "pose", "samplers": samplers, "channels": channels}]));
+    b.finish(root)
+}

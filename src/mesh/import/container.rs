@@ -1,0 +1,202 @@
+//! The glTF container: glb chunks or JSON text, and buffer data (BIN chunk, data URIs,
+//! side-by-side files). Every length is checked against the bytes actually present
+//! before anything is allocated from it.
+
+use base64::Engine;
+
+use super::ImportError;
+
+const GLB_MAGIC: &[u8; 4] = b"glTF";
+const CHUNK_JSON: u32 = 0x4E4F_534A;
+const CHUNK_BIN: u32 = 0x004E_4942;
+
+/// A parsed glTF document with its buffers loaded.
+pub(crate) struct GltfData {
+    pub doc: gltf::Document,
+    pub buffers: Vec<Vec<u8>>,
+}
+
+/// Finds a buffer referenced by URI (a side-by-side `.bin`, or an upload part).
+pub trait BufferResolver {
+    fn resolve(&self, uri: &str) -> Option<Vec<u8>>;
+}
+
+/// No external buffers (a glb, or a `.gltf` with data URIs only).
+pub struct NoExternalBuffers;
+impl BufferResolver for NoExternalBuffers {
+    fn resolve(&self, _uri: &str) -> Option<Vec<u8>> {
+        None
+    }
+}
+
+/// Splits a glb into its JSON chunk and optional BIN chunk.
+fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u8]>), ImportError> {
+    let err = |what: String| ImportError::Glb {
+        file: file.to_string(),
+        what,
+    };
+    if bytes.len() < 12 {
+        return Err(err(format!("{} bytes is shorter than the 12-byte header", bytes.len())));
+    }
+    if &bytes[0..4] != GLB_MAGIC {
+        return Err(err(format!("wrong magic {:?}, expected \"glTF\"", &bytes[0..4])));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let version = u32_at(4);
+    if version != 2 {
+        return Err(err(format!("container version {version}, only 2 is supported")));
+    }
+    let length = u32_at(8) as usize;
+    if length > bytes.len() {
+        return Err(err(format!(
+            "header says the file has {length} bytes but it has {} (truncated?)",
+            bytes.len()
+        )));
+    }
+    let bytes = &bytes[..length];
+    let mut offset = 12;
+    let mut json = None;
+    let mut bin = None;
+    let mut chunk = 0;
+    while offset < bytes.len() {
+        if bytes.len() - offset < 8 {
+            return Err(err(format!("chunk {chunk} header at byte {offset} is truncated")));
+        }
+        let chunk_len = u32_at(offset) as usize;
+        let chunk_type = u32_at(offset + 4);
+        let start = offset + 8;
+        if chunk_len > bytes.len() - start {
+            return Err(err(format!(
+                "chunk {chunk} claims {chunk_len} bytes but only {} remain",
+                bytes.len() - start
+            )));
+        }
+        let data = &bytes[start..start + chunk_len];
+        match (chunk, chunk_type) {
+            (0, CHUNK_JSON) => json = Some(data),
+            (0, t) => return Err(err(format!("first chunk has type {t:#010x}, expected JSON"))),
+            (_, CHUNK_BIN) if bin.is_none() => bin = Some(data),
+            _ => {} // unknown chunks are skipped, as the spec asks
+        }
+        offset = start + chunk_len;
+        chunk += 1;
+    }
+    let json = json.ok_or_else(|| err("no JSON chunk".into()))?;
+    Ok((json, bin))
+}
+
+/// Parses glb or glTF-JSON bytes and loads every buffer.
+pub(crate) fn load_gltf(
+    file: &str,
+    bytes: &[u8],
+    resolver: &dyn BufferResolver,
+) -> Result<GltfData, ImportError> {
+    let (json, bin) = if bytes.starts_with(GLB_MAGIC) {
+        split_glb(file, bytes)?
+    } else {
+        (bytes, None)
+    };
+    let gltf = gltf::Gltf::from_slice(json).map_err(|source| ImportError::GltfJson {
+        file: file.to_string(),
+        source,
+    })?;
+    let doc = gltf.document;
+    let mut buffers = Vec::new();
+    for buffer in doc.buffers() {
+        let berr = |what: String| ImportError::Buffer {
+            file: file.to_string(),
+            buffer: buffer.index(),
+            what,
+        };
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => bin
+                .ok_or_else(|| berr("refers to the BIN chunk but the file has none".into()))?
+                .to_vec(),
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let (_, payload) = rest
+                        .split_once(";base64,")
+                        .ok_or_else(|| berr("data URI is not base64".into()))?;
+                    base64::engine::general_purpose::STANDARD
+                        .decode(payload)
+                        .map_err(|e| berr(format!("data URI does not decode: {e}")))?
+                } else {
+                    let decoded = percent_decode(uri);
+                    resolver.resolve(&decoded).ok_or_else(|| {
+                        berr(format!("external buffer '{uri}' was not found"))
+                    })?
+                }
+            }
+        };
+        if data.len() < buffer.length() {
+            return Err(berr(format!(
+                "byteLength is {} but only {} bytes are present",
+                buffer.length(),
+                data.len()
+            )));
+        }
+        buffers.push(data);
+    }
+    Ok(GltfData { doc, buffers })
+}
+
+/// URIs in glTF are percent-encoded (`my%20mesh.bin`).
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            let hex = |c: u8| (c as char).to_digit(16);
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn glb(json: &[u8], declared_json_len: u32, total: Option<u32>) -> Vec<u8> {
+        let mut v = Vec::new();
+        v.extend_from_slice(b"glTF");
+        v.extend_from_slice(&2u32.to_le_bytes());
+        let len = total.unwrap_or(12 + 8 + json.len() as u32);
+        v.extend_from_slice(&len.to_le_bytes());
+        v.extend_from_slice(&declared_json_len.to_le_bytes());
+        v.extend_from_slice(&CHUNK_JSON.to_le_bytes());
+        v.extend_from_slice(json);
+        v
+    }
+
+    #[test]
+    fn container_lies_are_caught_with_a_reason() {
+        let json = br#"{"asset":{"version":"2.0"}}   "#;
+        assert!(split_glb("a.glb", &glb(json, json.len() as u32, None)).is_ok());
+        let e = split_glb("a.glb", &glb(json, 5000, None)).unwrap_err().to_string();
+        assert!(e.contains("a.glb") && e.contains("claims 5000 bytes"), "{e}");
+        let e = split_glb("a.glb", &glb(json, json.len() as u32, Some(2_000_000_000)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("header says the file has 2000000000 bytes"), "{e}");
+        let e = split_glb("a.glb", b"glTF\x02\x00").unwrap_err().to_string();
+        assert!(e.contains("shorter than the 12-byte header"), "{e}");
+        let e = split_glb("a.glb", b"GLTF\x02\x00\x00\x00\x0c\x00\x00\x00").unwrap_err().to_string();
+        assert!(e.contains("wrong magic"), "{e}");
+    }
+
+    #[test]
+    fn percent_decoding_of_uris() {
+        assert_eq!(percent_decode("my%20mesh.bin"), "my mesh.bin");
+        assert_eq!(percent_decode("a%2"), "a%2");
+        assert_eq!(percent_decode("plain.bin"), "plain.bin");
+        assert_eq!(percent_decode("%é"), "%é");
+    }
+}

@@ -1,0 +1,282 @@
+//! Reading poses: several OBJ/glTF files (one pose each), one glTF with morph
+//! targets (base + each target), or one skinned glTF sampled at animation times.
+//! glTF types stay inside this module.
+
+mod accessor;
+mod container;
+mod error;
+mod gltf_mesh;
+mod obj;
+mod scene;
+mod skin;
+
+use std::path::{Path, PathBuf};
+
+pub use container::{BufferResolver, NoExternalBuffers};
+pub use error::ImportError;
+pub use obj::parse_obj;
+
+use super::{NamedMesh, PoseSet, TriMesh, WeldParams};
+use crate::math::{Matrix4, Point};
+
+/// Options of an import (the CLI flags and the service's fields deserialize into it).
+#[derive(Clone, Debug, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default)]
+pub struct ImportOptions {
+    /// glTF: the mesh to read, by name or index; default the only/first mesh.
+    pub mesh: Option<String>,
+    /// One glTF with morph targets: which targets (0-based) become poses after the
+    /// base; default all.
+    pub targets: Option<Vec<usize>>,
+    /// One skinned glTF: sample poses at these animation times (seconds; clamped to
+    /// the animation's range).
+    pub anim_times: Option<Vec<f64>>,
+    /// With `anim_times`: the animation, by name or index; default the first.
+    pub animation: Option<String>,
+    /// Index of the reference pose R; default 0 (the first pose).
+    pub reference: usize,
+    #[serde(skip)]
+    pub weld: WeldParams,
+}
+
+/// One input: a name for messages (the file name) and its bytes.
+#[derive(Clone, Debug)]
+pub struct Input {
+    pub name: String,
+    pub bytes: Vec<u8>,
+}
+
+/// The format of an input, from its extension or, failing that, its content.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Obj,
+    Gltf,
+    Glb,
+}
+
+impl Format {
+    pub fn detect(name: &str, bytes: &[u8]) -> Option<Format> {
+        let lower = name.to_ascii_lowercase();
+        if lower.ends_with(".obj") {
+            return Some(Format::Obj);
+        }
+        if lower.ends_with(".glb") || bytes.starts_with(b"glTF") {
+            return Some(Format::Glb);
+        }
+        if lower.ends_with(".gltf") {
+            return Some(Format::Gltf);
+        }
+        let first = bytes.iter().find(|b| !b.is_ascii_whitespace());
+        match first {
+            Some(b'{') => Some(Format::Gltf),
+            Some(b'v' | b'#' | b'o' | b'g' | b'f' | b'm' | b's' | b'u') => Some(Format::Obj),
+            _ => None,
+        }
+    }
+}
+
+/// Resolves external glTF buffers next to the file that refers to them.
+pub struct FileResolver {
+    dir: PathBuf,
+}
+
+impl BufferResolver for FileResolver {
+    fn resolve(&self, uri: &str) -> Option<Vec<u8>> {
+        std::fs::read(self.dir.join(uri)).ok()
+    }
+}
+
+/// Reads files into a [`PoseSet`].
+pub fn import_files<P: AsRef<Path>>(paths: &[P], opts: &ImportOptions) -> Result<PoseSet, ImportError> {
+    let mut inputs = Vec::with_capacity(paths.len());
+    let mut resolvers = Vec::with_capacity(paths.len());
+    for p in paths {
+        let p = p.as_ref();
+        let bytes = std::fs::read(p).map_err(|source| ImportError::Io {
+            file: p.to_path_buf(),
+            source,
+        })?;
+        inputs.push(Input {
+            name: p.display().to_string(),
+            bytes,
+        });
+        resolvers.push(FileResolver {
+            dir: p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        });
+    }
+    let refs: Vec<&dyn BufferResolver> = resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
+    import_inputs(&inputs, &refs, opts)
+}
+
+/// Reads in-memory inputs into a [`PoseSet`]; `resolvers[i]` finds the external
+/// buffers of `inputs[i]` (a missing entry means none).
+pub fn import_inputs(
+    inputs: &[Input],
+    resolvers: &[&dyn BufferResolver],
+    opts: &ImportOptions,
+) -> Result<PoseSet, ImportError> {
+    let meshes = read_poses(inputs, resolvers, opts)?;
+    check_compatible(&meshes)?;
+    let named = meshes.into_iter().map(|(_, m)| m).collect();
+    Ok(PoseSet::with_params(named, opts.reference, &opts.weld)?)
+}
+
+/// The poses of every input, each with the name of the file it came from.
+pub fn read_poses(
+    inputs: &[Input],
+    resolvers: &[&dyn BufferResolver],
+    opts: &ImportOptions,
+) -> Result<Vec<(String, NamedMesh)>, ImportError> {
+    if inputs.is_empty() {
+        return Err(ImportError::NoInputs);
+    }
+    let single = inputs.len() == 1;
+    if !single && (opts.targets.is_some() || opts.anim_times.is_some()) {
+        return Err(ImportError::Options {
+            file: inputs[0].name.clone(),
+            what: "--targets and --anim-times apply to a single glTF input, but several files were given".into(),
+        });
+    }
+    let mut out = Vec::new();
+    for (i, input) in inputs.iter().enumerate() {
+        let resolver: &dyn BufferResolver = resolvers.get(i).copied().unwrap_or(&NoExternalBuffers);
+        let poses = read_input(input, resolver, opts, single)?;
+        out.extend(poses.into_iter().map(|m| (input.name.clone(), m)));
+    }
+    Ok(out)
+}
+
+/// Reads one input: one pose, or (alone) all its morph targets / animation samples.
+fn read_input(
+    input: &Input,
+    resolver: &dyn BufferResolver,
+    opts: &ImportOptions,
+    single: bool,
+) -> Result<Vec<NamedMesh>, ImportError> {
+    let file = input.name.as_str();
+    let format = Format::detect(file, &input.bytes).ok_or_else(|| ImportError::UnknownFormat { file: file.to_string() })?;
+    if format == Format::Obj {
+        if opts.targets.is_some() || opts.anim_times.is_some() {
+            return Err(ImportError::Options {
+                file: file.to_string(),
+                what: "--targets and --anim-times need a glTF input".into(),
+            });
+        }
+        return Ok(vec![NamedMesh {
+            name: file.to_string(),
+            mesh: parse_obj(file, &input.bytes)?,
+        }]);
+    }
+    let data = container::load_gltf(file, &input.bytes, resolver)?;
+    let doc = &data.doc;
+    let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
+    let instance = doc.nodes().find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
+
+    if let Some(times) = opts.anim_times.as_ref().filter(|_| single) {
+        let node = doc
+            .nodes()
+            .find(|n| n.skin().is_some() && n.mesh().is_some_and(|m| m.index() == mesh.index()))
+            .ok_or_else(|| ImportError::content(file, format!("--anim-times needs a skinned mesh, but no node skins mesh '{}'", mesh.name().unwrap_or("#0"))))?;
+        let skin = node.skin().ok_or_else(|| ImportError::content(file, "no skin"))?;
+        let raw = gltf_mesh::read_mesh(file, &data, &mesh, true)?;
+        if times.is_empty() || times.iter().any(|t| !t.is_finite()) {
+            return Err(ImportError::Options {
+                file: file.to_string(),
+                what: "--anim-times must list finite times".into(),
+            });
+        }
+        let poses = skin::sample_skinned(file, &data, &raw, &skin, opts.animation.as_deref(), times)?;
+        return Ok(poses
+            .into_iter()
+            .zip(times)
+            .map(|(positions, t)| NamedMesh {
+                name: format!("{file}@t={t}"),
+                mesh: TriMesh {
+                    positions,
+                    triangles: raw.triangles.clone(),
+                },
+            })
+            .collect());
+    }
+
+    let raw = gltf_mesh::read_mesh(file, &data, &mesh, false)?;
+    let world = match instance {
+        Some(node) => {
+            let locals: Vec<Matrix4> = doc.nodes().map(|n| scene::Local::of(&n).matrix()).collect();
+            scene::world_matrices(doc, &locals)[node.index()]
+        }
+        None => Matrix4::identity(),
+    };
+    let place = |p: &Point| world.transform_point(p);
+    let base = NamedMesh {
+        name: if single && !raw.targets.is_empty() {
+            format!("{file}#base")
+        } else {
+            file.to_string()
+        },
+        mesh: TriMesh {
+            positions: raw.positions.iter().map(place).collect(),
+            triangles: raw.triangles.clone(),
+        },
+    };
+    if !single || raw.targets.is_empty() {
+        if opts.targets.is_some() && raw.targets.is_empty() {
+            return Err(ImportError::Options {
+                file: file.to_string(),
+                what: format!("--targets given but mesh '{}' has no morph targets", raw.name),
+            });
+        }
+        return Ok(vec![base]);
+    }
+    let chosen: Vec<usize> = match &opts.targets {
+        Some(t) => t.clone(),
+        None => (0..raw.targets.len()).collect(),
+    };
+    let mut poses = vec![base];
+    for k in chosen {
+        let d = raw.targets.get(k).ok_or_else(|| ImportError::Options {
+            file: file.to_string(),
+            what: format!("morph target {k} does not exist: mesh '{}' has {}", raw.name, raw.targets.len()),
+        })?;
+        let label = raw.target_names.get(k).filter(|n| !n.is_empty()).map_or(String::new(), |n| format!(" ({n})"));
+        poses.push(NamedMesh {
+            name: format!("{file}#target {k}{label}"),
+            mesh: TriMesh {
+                positions: raw.positions.iter().zip(d).map(|(p, d)| place(&(p + d))).collect(),
+                triangles: raw.triangles.clone(),
+            },
+        });
+    }
+    Ok(poses)
+}
+
+/// Poses from different files must agree; the message names the file that differs.
+fn check_compatible(meshes: &[(String, NamedMesh)]) -> Result<(), ImportError> {
+    let Some((first_file, first)) = meshes.first() else {
+        return Ok(());
+    };
+    for (file, m) in &meshes[1..] {
+        if m.mesh.positions.len() != first.mesh.positions.len() {
+            return Err(ImportError::VertexCountMismatch {
+                file: file.clone(),
+                first: first_file.clone(),
+                found: m.mesh.positions.len(),
+                expected: first.mesh.positions.len(),
+            });
+        }
+        if m.mesh.triangles != first.mesh.triangles {
+            let t = (0..m.mesh.triangles.len().max(first.mesh.triangles.len()))
+                .find(|&t| m.mesh.triangles.get(t) != first.mesh.triangles.get(t))
+                .unwrap_or(0);
+            return Err(ImportError::ConnectivityMismatch {
+                file: file.clone(),
+                first: first_file.clone(),
+                triangle: t,
+                found: m.mesh.triangles.get(t).copied(),
+                expected: first.mesh.triangles.get(t).copied(),
+            });
+        }
+    }
+    Ok(())
+}

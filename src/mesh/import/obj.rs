@@ -1,0 +1,150 @@
+//! Wavefront OBJ reader: `v`, `f` (with `a`, `a/b`, `a//c`, `a/b/c`, negative
+//! indices, polygons fan-triangulated); `vn`, `vt`, groups, materials and other
+//! statements are read past. One file is one pose.
+
+use super::ImportError;
+use crate::math::Point;
+use crate::mesh::TriMesh;
+
+/// Parses OBJ text. `file` names the input in errors.
+pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
+    let text = String::from_utf8_lossy(bytes);
+    let err = |line: usize, what: String| ImportError::Obj {
+        file: file.to_string(),
+        line,
+        what,
+    };
+    let mut positions: Vec<Point> = Vec::new();
+    let mut triangles: Vec<[u32; 3]> = Vec::new();
+    // (line, triangle) of the first face whose positive index runs past the vertices
+    // read so far: it is checked once all vertices are known.
+    let mut max_index: Option<(usize, usize, u64)> = None;
+    let mut corners: Vec<u32> = Vec::with_capacity(8);
+
+    for (n, raw) in text.lines().enumerate() {
+        let line_no = n + 1;
+        let line = raw.split('#').next().unwrap_or("").trim();
+        let mut tokens = line.split_ascii_whitespace();
+        match tokens.next() {
+            Some("v") => {
+                let mut xyz = [0.0f64; 3];
+                for (k, c) in xyz.iter_mut().enumerate() {
+                    let tok = tokens.next().ok_or_else(|| {
+                        err(line_no, format!("vertex {} has {} coordinates, needs 3", positions.len(), k))
+                    })?;
+                    *c = tok.parse::<f64>().map_err(|_| {
+                        err(line_no, format!("vertex {}: '{tok}' is not a number", positions.len()))
+                    })?;
+                    if !c.is_finite() {
+                        return Err(ImportError::NonFinite {
+                            file: file.to_string(),
+                            pose: format!("line {line_no}"),
+                            vertex: positions.len(),
+                            value: *c,
+                        });
+                    }
+                }
+                if positions.len() >= u32::MAX as usize {
+                    return Err(err(line_no, "more than 2^32-1 vertices".into()));
+                }
+                positions.push(Point::new(xyz[0], xyz[1], xyz[2]));
+            }
+            Some("f") => {
+                corners.clear();
+                for tok in tokens {
+                    let first = tok.split('/').next().unwrap_or("");
+                    let i: i64 = first.parse().map_err(|_| {
+                        err(line_no, format!("face corner '{tok}' has no vertex index"))
+                    })?;
+                    let count = positions.len() as i64;
+                    let index = if i > 0 {
+                        i - 1
+                    } else if i < 0 {
+                        if -i > count {
+                            return Err(err(
+                                line_no,
+                                format!("relative vertex index {i} reaches before the first vertex ({count} read so far)"),
+                            ));
+                        }
+                        count + i
+                    } else {
+                        return Err(err(line_no, "vertex index 0 (OBJ indices start at 1)".into()));
+                    };
+                    if index >= u32::MAX as i64 {
+                        return Err(err(line_no, format!("vertex index {i} is too large")));
+                    }
+                    if index >= count && max_index.is_none_or(|(_, _, m)| (index as u64) > m) {
+                        max_index = Some((line_no, triangles.len(), index as u64));
+                    }
+                    corners.push(index as u32);
+                }
+                if corners.len() < 3 {
+                    return Err(err(line_no, format!("face has {} corners, needs at least 3", corners.len())));
+                }
+                for k in 1..corners.len() - 1 {
+                    triangles.push([corners[0], corners[k], corners[k + 1]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    if let Some((line, triangle, index)) = max_index {
+        if index as usize >= positions.len() {
+            return Err(ImportError::Obj {
+                file: file.to_string(),
+                line,
+                what: format!(
+                    "face (triangle {triangle}) refers to vertex {} but the file has {} vertices",
+                    index + 1,
+                    positions.len()
+                ),
+            });
+        }
+    }
+    if triangles.is_empty() {
+        return Err(ImportError::content(file, "no faces: the OBJ holds no triangles"));
+    }
+    Ok(TriMesh {
+        positions,
+        triangles,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_all_face_forms_negative_indices_polygons_and_crlf() {
+        let src = "# a quad and a triangle\r\nv 0 0 0\r\nv 1 0 0\r\nv 1 1 0\r\nv 0 1 0\r\n\r\nvn 0 0 1\nvt 0 0\n\
+                   f 1/1/1 2/1/1 3/1/1 4/1/1\nf -4//1 -3//1 -1//1\nf 1/1 2/1 4/1\ng x\nusemtl m\n";
+        let m = parse_obj("t.obj", src.as_bytes()).unwrap();
+        assert_eq!(m.positions.len(), 4);
+        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 3], [0, 1, 3]]);
+    }
+
+    #[test]
+    fn missing_vertex_names_file_line_and_vertex() {
+        let e = parse_obj("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("bad.obj") && msg.contains("line 5") && msg.contains("vertex 9"), "{msg}");
+    }
+
+    #[test]
+    fn non_finite_and_malformed_coordinates_are_refused() {
+        let e = parse_obj("n.obj", b"v 0 nan 0\n").unwrap_err();
+        assert!(matches!(e, ImportError::NonFinite { vertex: 0, .. }), "{e}");
+        let e = parse_obj("n.obj", b"v 0 1e999 0\n").unwrap_err();
+        assert!(matches!(e, ImportError::NonFinite { .. }), "{e}");
+        let e = parse_obj("n.obj", b"v 0 x 0\n").unwrap_err();
+        assert!(e.to_string().contains("'x' is not a number"), "{e}");
+        let e = parse_obj("n.obj", b"v 0 0\n").unwrap_err();
+        assert!(e.to_string().contains("needs 3"), "{e}");
+        let e = parse_obj("n.obj", b"v 0 0 0\nf 1 0 1\n").unwrap_err();
+        assert!(e.to_string().contains("index 0"), "{e}");
+        let e = parse_obj("n.obj", b"v 0 0 0\nf 1 1\n").unwrap_err();
+        assert!(e.to_string().contains("at least 3"), "{e}");
+        let e = parse_obj("n.obj", b"# nothing\n").unwrap_err();
+        assert!(e.to_string().contains("no triangles"), "{e}");
+    }
+}

@@ -1,0 +1,18 @@
+//! Meshes: the pose set, its welded topology, and reading/writing files.
+//!
+//! `import` and `export` are the only modules of the library that touch files or
+//! glTF types.
+
+pub mod export;
+pub mod import;
+mod pose_set;
+mod topology;
+mod trimesh;
+mod weld;
+mod stats;
+
+pub use pose_set::{NamedMesh, PoseSet, PoseSetError, UploadLayout};
+pub use stats::PoseSetStats;
+pub use topology::Topology;
+pub use trimesh::TriMesh;
+pub use weld::{weld, WeldMap, WeldParams};
