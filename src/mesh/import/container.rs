@@ -85,19 +85,24 @@ fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u
     Ok((json, bin))
 }
 
-/// Parses glb or glTF-JSON bytes and loads every buffer.
+/// Parses glb (`is_glb`, or the glb magic) or glTF-JSON bytes and loads every buffer.
 pub(crate) fn load_gltf(
     file: &str,
     bytes: &[u8],
+    is_glb: bool,
     resolver: &dyn BufferResolver,
 ) -> Result<GltfData, ImportError> {
-    let (json, bin) = if bytes.starts_with(GLB_MAGIC) {
+    let (json, bin) = if is_glb || bytes.starts_with(GLB_MAGIC) {
         split_glb(file, bytes)?
     } else {
         (bytes, None)
     };
     let gltf = gltf::Gltf::from_slice(json).map_err(|source| ImportError::GltfJson {
         file: file.to_string(),
+        prefix: match source {
+            gltf::Error::Validation(_) => "",
+            _ => "invalid glTF JSON: ",
+        },
         source,
     })?;
     let doc = gltf.document;

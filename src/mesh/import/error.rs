@@ -25,9 +25,11 @@ pub enum ImportError {
     },
     #[error("{file}: not a valid glb container: {what}")]
     Glb { file: String, what: String },
-    #[error("{file}: invalid glTF: {source}")]
+    /// `prefix` is empty when the glTF crate's message already says "invalid glTF".
+    #[error("{file}: {prefix}{source}")]
     GltfJson {
         file: String,
+        prefix: &'static str,
         #[source]
         source: gltf::Error,
     },

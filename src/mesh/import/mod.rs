@@ -168,7 +168,7 @@ fn read_input(
             mesh: parse_obj(file, &input.bytes)?,
         }]);
     }
-    let data = container::load_gltf(file, &input.bytes, resolver)?;
+    let data = container::load_gltf(file, &input.bytes, format == Format::Glb, resolver)?;
     let doc = &data.doc;
     let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
     let instance = doc.nodes().find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
