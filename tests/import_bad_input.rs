@@ -172,3 +172,17 @@ fn bad_options_are_refused() {
     let opts = ImportOptions { reference: 3, ..Default::default() };
     assert_mentions(&import_one("q.glb", glb(&j, &b), &opts).unwrap_err().to_string(), &["reference pose 3"]);
 }
+
+/// Found by tests/fuzz_import.rs: gltf-json's own validation would panic on these.
+#[test]
+fn references_the_gltf_crate_does_not_check_are_refused() {
+    let (mut j, b) = quad();
+    j["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(9);
+    assert_mentions(&err_of("pos.glb", glb(&j, &b)), &["pos.glb", "POSITION refers to accessor 9"]);
+    let (mut j, b) = quad();
+    j["accessors"].as_array_mut().unwrap().push(json!({"bufferView": 0, "componentType": 5126, "count": 1, "type": "SCALAR"}));
+    j["animations"] = json!([{"samplers": [{"input": 2, "output": 2}], "channels": [{"sampler": 0, "target": {"node": 7, "path": "rotation"}}]}]);
+    assert_mentions(&err_of("node.glb", glb(&j, &b)), &["node.glb", "animations[0].channels[0] targets node 7"]);
+    j["animations"][0]["channels"][0]["target"] = json!({"node": 0, "path": "wobble"});
+    assert_mentions(&err_of("path.glb", glb(&j, &b)), &["path.glb", "target.path"]);
+}

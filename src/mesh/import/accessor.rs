@@ -138,11 +138,17 @@ pub(crate) fn read_f64(
             out
         }
         None => {
-            // No view: all zeros (then sparse values). The count is bounded by the
-            // sparse data actually present, so a lying count cannot allocate gigabytes.
-            let sparse_count = acc.sparse().map_or(0, |s| s.count());
-            if acc.sparse().is_none() || count > 64 * (sparse_count + 1) * 1024 {
-                return Err(aerr(format!("{what}: {count} elements with no buffer view")));
+            // No view: all zeros, then the sparse values. Nothing in the file bounds
+            // such a count, so it is capped by the file's own size (16 elements per
+            // byte of buffer data): a lying count cannot allocate gigabytes.
+            let total: usize = data.buffers.iter().map(Vec::len).sum();
+            if acc.sparse().is_none() {
+                return Err(aerr(format!("{what}: {count} elements with neither a buffer view nor sparse data")));
+            }
+            if count > 16 * total + 1024 {
+                return Err(aerr(format!(
+                    "{what}: {count} elements with no buffer view is implausible for {total} bytes of buffer data"
+                )));
             }
             vec![0.0; count * n]
         }

@@ -97,15 +97,18 @@ pub(crate) fn load_gltf(
     } else {
         (bytes, None)
     };
-    let gltf = gltf::Gltf::from_slice(json).map_err(|source| ImportError::GltfJson {
+    let json_err = |source: gltf::Error| ImportError::GltfJson {
         file: file.to_string(),
         prefix: match source {
             gltf::Error::Validation(_) => "",
             _ => "invalid glTF JSON: ",
         },
         source,
-    })?;
-    let doc = gltf.document;
+    };
+    let root: gltf::json::Root =
+        gltf::json::deserialize::from_slice(json).map_err(|e| json_err(gltf::Error::Deserialize(e)))?;
+    check_unvalidated_fields(file, &root)?;
+    let doc = gltf::Document::from_json(root).map_err(json_err)?;
     let mut buffers = Vec::new();
     for buffer in doc.buffers() {
         let berr = |what: String| ImportError::Buffer {
@@ -143,6 +146,44 @@ pub(crate) fn load_gltf(
         buffers.push(data);
     }
     Ok(GltfData { doc, buffers })
+}
+
+/// Checks what gltf-json 1.4's validation gets wrong: it indexes
+/// `accessors[POSITION]` before checking the index, and never checks animation channel
+/// targets (node index, path), which the `gltf` accessors later unwrap. Both would
+/// panic on a hostile file.
+fn check_unvalidated_fields(file: &str, root: &gltf::json::Root) -> Result<(), ImportError> {
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            if ch.target.node.value() >= root.nodes.len() {
+                return Err(ImportError::content(
+                    file,
+                    format!("animations[{a}].channels[{c}] targets node {} but there are {}", ch.target.node.value(), root.nodes.len()),
+                ));
+            }
+            if let gltf::json::validation::Checked::Invalid = ch.target.path {
+                return Err(ImportError::content(file, format!("animations[{a}].channels[{c}].target.path is not a glTF property")));
+            }
+        }
+    }
+    let position = gltf::json::validation::Checked::Valid(gltf::json::mesh::Semantic::Positions);
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(i) = prim.attributes.get(&position) {
+                if i.value() >= root.accessors.len() {
+                    return Err(ImportError::content(
+                        file,
+                        format!(
+                            "meshes[{m}].primitives[{p}].attributes.POSITION refers to accessor {} but there are {}",
+                            i.value(),
+                            root.accessors.len()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// URIs in glTF are percent-encoded (`my%20mesh.bin`).
