@@ -8,7 +8,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "shapeshift", version, about = "Articulated shape interpolation (Chu & Lee, TVCG 2009)")]
+#[command(
+    name = "shapeshift",
+    version,
+    about = "Articulated shape interpolation (Chu & Lee, TVCG 2009)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -8,21 +8,37 @@ use std::process::Command;
 use serde_json::Value;
 
 fn shapeshift(args: &[&str]) -> (bool, Value, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_shapeshift")).args(args).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_shapeshift"))
+        .args(args)
+        .output()
+        .unwrap();
     let json = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
-    (out.status.success(), json, String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.success(),
+        json,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
 fn demo_writes_files_that_inspect_reads() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
-    let (ok, json, err) = shapeshift(&["demo", "--out-dir", out, "--character", "star", "--resolution", "28"]);
+    let (ok, json, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        out,
+        "--character",
+        "star",
+        "--resolution",
+        "28",
+    ]);
     assert!(ok, "{err}");
     assert_eq!(json["pose_set"]["poses"], 3);
     assert_eq!(json["pose_set"]["boundary_edges"], 0);
     let rig = dir.path().join("rig.glb");
-    let (ok, json, err) = shapeshift(&["inspect", rig.to_str().unwrap(), "--anim-times", "0,0.5,2"]);
+    let (ok, json, err) =
+        shapeshift(&["inspect", rig.to_str().unwrap(), "--anim-times", "0,0.5,2"]);
     assert!(ok, "{err}");
     assert_eq!(json["pose_set"]["poses"], 3);
     assert_eq!(json["inputs"][0]["format"], "glb");
@@ -30,23 +46,45 @@ fn demo_writes_files_that_inspect_reads() {
     let (ok, json, _) = shapeshift(&["inspect", anim.to_str().unwrap(), "--targets", "0,3"]);
     assert!(ok);
     assert_eq!(json["pose_set"]["poses"], 3);
-    let files: Vec<_> = ["pose-0.glb", "pose-1.glb", "pose-2.glb", "parts.glb", "ground-truth.glb", "rig.glb"]
-        .iter()
-        .map(|f| dir.path().join(f))
-        .collect();
+    let files: Vec<_> = [
+        "pose-0.glb",
+        "pose-1.glb",
+        "pose-2.glb",
+        "parts.glb",
+        "ground-truth.glb",
+        "rig.glb",
+    ]
+    .iter()
+    .map(|f| dir.path().join(f))
+    .collect();
     common::validate_glb("demo_writes_files", &files);
 }
 
 #[test]
 fn inspect_prints_counts_for_the_real_data() {
-    let Some(dir) = common::data_dir("inspect_real_data") else { return };
+    let Some(dir) = common::data_dir("inspect_real_data") else {
+        return;
+    };
     let horse = dir.join("three-horse/Horse.glb");
     let (ok, json, err) = shapeshift(&["inspect", horse.to_str().unwrap()]);
     assert!(ok, "{err}");
     let p = &json["pose_set"];
-    assert_eq!((p["poses"].as_u64(), p["vertices_uploaded"].as_u64(), p["vertices_welded"].as_u64()), (Some(16), Some(796), Some(494)));
-    assert_eq!((p["pieces_before_weld"].as_u64(), p["pieces"].as_u64()), (Some(38), Some(1)));
-    let cats: Vec<String> = common::cat_files(&dir).iter().map(|p| p.display().to_string()).collect();
+    assert_eq!(
+        (
+            p["poses"].as_u64(),
+            p["vertices_uploaded"].as_u64(),
+            p["vertices_welded"].as_u64()
+        ),
+        (Some(16), Some(796), Some(494))
+    );
+    assert_eq!(
+        (p["pieces_before_weld"].as_u64(), p["pieces"].as_u64()),
+        (Some(38), Some(1))
+    );
+    let cats: Vec<String> = common::cat_files(&dir)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
     let mut args = vec!["inspect"];
     args.extend(cats.iter().map(String::as_str));
     let (ok, json, err) = shapeshift(&args);
@@ -67,5 +105,9 @@ fn errors_exit_non_zero_with_the_reason_on_stderr() {
     assert!(err.contains("bad.obj") && err.contains("line 2"), "{err}");
     let (ok, _, err) = shapeshift(&["inspect", "/no/such/file.glb"]);
     assert!(!ok);
-    assert_eq!(err.matches("No such file").count(), 1, "the reason once: {err}");
+    assert_eq!(
+        err.matches("No such file").count(),
+        1,
+        "the reason once: {err}"
+    );
 }

@@ -11,7 +11,14 @@ use shapeshift::mesh::import::ImportOptions;
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
 fn rig_glb() -> Vec<u8> {
-    let c = Character::new(CharacterKind::Chain { parts: 3 }, &CharacterParams { resolution: 8, relax: 1, ..Default::default() });
+    let c = Character::new(
+        CharacterKind::Chain { parts: 3 },
+        &CharacterParams {
+            resolution: 8,
+            relax: 1,
+            ..Default::default()
+        },
+    );
     let keys = [JointPose::rest(3), c.random_pose(1, &PoseRange::default())];
     c.skinned_glb(&keys, &[0.0, 1.0])
 }
@@ -19,8 +26,14 @@ fn rig_glb() -> Vec<u8> {
 fn opts_all() -> Vec<ImportOptions> {
     vec![
         ImportOptions::default(),
-        ImportOptions { anim_times: Some(vec![0.0, 0.5, 9.0]), ..Default::default() },
-        ImportOptions { targets: Some(vec![0]), ..Default::default() },
+        ImportOptions {
+            anim_times: Some(vec![0.0, 0.5, 9.0]),
+            ..Default::default()
+        },
+        ImportOptions {
+            targets: Some(vec![0]),
+            ..Default::default()
+        },
     ]
 }
 
@@ -54,12 +67,29 @@ fn at<'a>(v: &'a mut Value, path: &[Value]) -> &'a mut Value {
     })
 }
 
-const HOSTILE: [f64; 12] = [0.0, 1.0, -1.0, 2.0, 3.0, 4.0, 255.0, 65535.0, 2147483648.0, 4294967295.0, 1e300, 0.5];
+const HOSTILE: [f64; 12] = [
+    0.0,
+    1.0,
+    -1.0,
+    2.0,
+    3.0,
+    4.0,
+    255.0,
+    65535.0,
+    2147483648.0,
+    4294967295.0,
+    1e300,
+    0.5,
+];
 
 fn split_json(bytes: &[u8]) -> (Value, Vec<u8>) {
     let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
     let json: Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
-    let bin = if bytes.len() > 28 + json_len { bytes[28 + json_len..].to_vec() } else { Vec::new() };
+    let bin = if bytes.len() > 28 + json_len {
+        bytes[28 + json_len..].to_vec()
+    } else {
+        Vec::new()
+    };
     (json, bin)
 }
 

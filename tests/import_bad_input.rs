@@ -41,7 +41,12 @@ fn truncated_glb_is_refused() {
 
 #[test]
 fn garbage_and_wrong_magic_are_refused() {
-    let msg = err_of("noise.glb", (0..997u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect());
+    let msg = err_of(
+        "noise.glb",
+        (0..997u32)
+            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+            .collect(),
+    );
     assert_mentions(&msg, &["noise.glb"]);
     let (j, b) = quad();
     let mut bytes = glb(&j, &b);
@@ -68,28 +73,43 @@ fn two_gigabyte_counts_are_refused_without_allocating() {
     // An accessor claiming 2^31 elements.
     let (mut j, b) = quad();
     j["accessors"][0]["count"] = json!(2_147_483_648u64);
-    assert_mentions(&err_of("count.glb", glb(&j, &b)), &["count.glb", "accessor 0", "2147483648 elements"]);
+    assert_mentions(
+        &err_of("count.glb", glb(&j, &b)),
+        &["count.glb", "accessor 0", "2147483648 elements"],
+    );
     // A buffer claiming 2 GB.
     let (mut j, b) = quad();
     j["buffers"][0]["byteLength"] = json!(2_000_000_000u64);
-    assert_mentions(&err_of("buf.glb", glb(&j, &b)), &["buf.glb", "buffer 0", "2000000000"]);
+    assert_mentions(
+        &err_of("buf.glb", glb(&j, &b)),
+        &["buf.glb", "buffer 0", "2000000000"],
+    );
 }
 
 #[test]
 fn accessor_out_of_buffer_bounds_is_refused() {
     let (mut j, b) = quad();
     j["accessors"][0]["byteOffset"] = json!(40);
-    assert_mentions(&err_of("oob.glb", glb(&j, &b)), &["oob.glb", "accessor 0", "POSITION"]);
+    assert_mentions(
+        &err_of("oob.glb", glb(&j, &b)),
+        &["oob.glb", "accessor 0", "POSITION"],
+    );
     let (mut j, b) = quad();
     j["bufferViews"][1]["byteLength"] = json!(400);
-    assert_mentions(&err_of("view.glb", glb(&j, &b)), &["view.glb", "buffer view 1"]);
+    assert_mentions(
+        &err_of("view.glb", glb(&j, &b)),
+        &["view.glb", "buffer view 1"],
+    );
 }
 
 #[test]
 fn index_past_the_vertices_is_refused() {
     let (j, mut b) = quad();
     b[48 + 10..48 + 12].copy_from_slice(&7u16.to_le_bytes());
-    assert_mentions(&err_of("idx.glb", glb(&j, &b)), &["idx.glb", "triangle 1", "vertex 7", "4 vertices"]);
+    assert_mentions(
+        &err_of("idx.glb", glb(&j, &b)),
+        &["idx.glb", "triangle 1", "vertex 7", "4 vertices"],
+    );
 }
 
 #[test]
@@ -97,27 +117,51 @@ fn non_finite_positions_are_refused() {
     let (j, mut b) = quad();
     b[16..20].copy_from_slice(&f32::NAN.to_le_bytes());
     let e = import_one("nan.glb", glb(&j, &b), &ImportOptions::default()).unwrap_err();
-    assert!(matches!(&e, ImportError::NonFinite { vertex: 1, .. }), "{e}");
+    assert!(
+        matches!(&e, ImportError::NonFinite { vertex: 1, .. }),
+        "{e}"
+    );
     assert_mentions(&e.to_string(), &["nan.glb", "vertex 1"]);
     let (j, mut b) = quad();
     b[0..4].copy_from_slice(&f32::INFINITY.to_le_bytes());
-    assert_mentions(&err_of("inf.glb", glb(&j, &b)), &["inf.glb", "vertex 0", "inf"]);
-    assert_mentions(&err_of("inf.obj", b"v 0 0 inf\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec()), &["inf.obj", "vertex 0"]);
+    assert_mentions(
+        &err_of("inf.glb", glb(&j, &b)),
+        &["inf.glb", "vertex 0", "inf"],
+    );
+    assert_mentions(
+        &err_of(
+            "inf.obj",
+            b"v 0 0 inf\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+        ),
+        &["inf.obj", "vertex 0"],
+    );
 }
 
 #[test]
 fn missing_position_and_empty_meshes_are_refused() {
     let (mut j, b) = quad();
     j["meshes"][0]["primitives"][0]["attributes"] = json!({"NORMAL": 0});
-    assert_mentions(&err_of("nopos.glb", glb(&j, &b)), &["nopos.glb", "POSITION"]);
+    assert_mentions(
+        &err_of("nopos.glb", glb(&j, &b)),
+        &["nopos.glb", "POSITION"],
+    );
     let (mut j, b) = quad();
     j["accessors"][1]["count"] = json!(0);
-    assert_mentions(&err_of("empty.glb", glb(&j, &b)), &["empty.glb", "no triangles"]);
+    assert_mentions(
+        &err_of("empty.glb", glb(&j, &b)),
+        &["empty.glb", "no triangles"],
+    );
     let (mut j, b) = quad();
     j["meshes"] = json!([]);
     j["nodes"] = json!([{}]);
-    assert_mentions(&err_of("nomesh.glb", glb(&j, &b)), &["nomesh.glb", "no mesh"]);
-    assert_mentions(&err_of("empty.obj", b"# nothing here\n".to_vec()), &["empty.obj", "no triangles"]);
+    assert_mentions(
+        &err_of("nomesh.glb", glb(&j, &b)),
+        &["nomesh.glb", "no mesh"],
+    );
+    assert_mentions(
+        &err_of("empty.obj", b"# nothing here\n".to_vec()),
+        &["empty.obj", "no triangles"],
+    );
     let e = import_inputs(&[], &[], &ImportOptions::default()).unwrap_err();
     assert!(matches!(e, ImportError::NoInputs));
 }
@@ -126,7 +170,10 @@ fn missing_position_and_empty_meshes_are_refused() {
 fn non_triangle_modes_are_refused() {
     let (mut j, b) = quad();
     j["meshes"][0]["primitives"][0]["mode"] = json!(1);
-    assert_mentions(&err_of("lines.glb", glb(&j, &b)), &["lines.glb", "primitive 0", "LINES"]);
+    assert_mentions(
+        &err_of("lines.glb", glb(&j, &b)),
+        &["lines.glb", "primitive 0", "LINES"],
+    );
 }
 
 #[test]
@@ -138,15 +185,22 @@ fn poses_that_disagree_are_refused_naming_the_file() {
     std::fs::write(&a, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n").unwrap();
     std::fs::write(&b, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     std::fs::write(&c, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 3 4\n").unwrap();
-    let e = import_files(&[&a, &b], &ImportOptions::default()).unwrap_err().to_string();
+    let e = import_files(&[&a, &b], &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
     assert_mentions(&e, &["b.obj", "3 vertices", "a.obj", "4"]);
-    let e = import_files(&[&a, &c], &ImportOptions::default()).unwrap_err().to_string();
+    let e = import_files(&[&a, &c], &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
     assert_mentions(&e, &["c.obj", "triangle 1", "a.obj"]);
 }
 
 #[test]
 fn obj_face_with_missing_vertex_is_refused() {
-    let msg = err_of("missing.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n".to_vec());
+    let msg = err_of(
+        "missing.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n".to_vec(),
+    );
     assert_mentions(&msg, &["missing.obj", "line 4", "vertex 4", "3 vertices"]);
     let msg = err_of("rel.obj", b"v 0 0 0\nf -1 -2 -3\n".to_vec());
     assert_mentions(&msg, &["rel.obj", "line 2", "-2"]);
@@ -154,7 +208,9 @@ fn obj_face_with_missing_vertex_is_refused() {
 
 #[test]
 fn unreadable_and_unknown_files_are_refused() {
-    let e = import_files(&["/nonexistent/x.obj"], &ImportOptions::default()).unwrap_err().to_string();
+    let e = import_files(&["/nonexistent/x.obj"], &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
     assert_mentions(&e, &["/nonexistent/x.obj", "cannot read"]);
     let msg = err_of("blob.bin", vec![0xff, 0x00, 0x13]);
     assert_mentions(&msg, &["blob.bin", "unknown format"]);
@@ -163,14 +219,46 @@ fn unreadable_and_unknown_files_are_refused() {
 #[test]
 fn bad_options_are_refused() {
     let (j, b) = quad();
-    let opts = ImportOptions { targets: Some(vec![0]), ..Default::default() };
-    assert_mentions(&import_one("q.glb", glb(&j, &b), &opts).unwrap_err().to_string(), &["q.glb", "no morph targets"]);
-    let opts = ImportOptions { anim_times: Some(vec![0.0]), ..Default::default() };
-    assert_mentions(&import_one("q.glb", glb(&j, &b), &opts).unwrap_err().to_string(), &["q.glb", "skinned"]);
-    let opts = ImportOptions { mesh: Some("horse".into()), ..Default::default() };
-    assert_mentions(&import_one("q.glb", glb(&j, &b), &opts).unwrap_err().to_string(), &["q.glb", "horse", "quad"]);
-    let opts = ImportOptions { reference: 3, ..Default::default() };
-    assert_mentions(&import_one("q.glb", glb(&j, &b), &opts).unwrap_err().to_string(), &["reference pose 3"]);
+    let opts = ImportOptions {
+        targets: Some(vec![0]),
+        ..Default::default()
+    };
+    assert_mentions(
+        &import_one("q.glb", glb(&j, &b), &opts)
+            .unwrap_err()
+            .to_string(),
+        &["q.glb", "no morph targets"],
+    );
+    let opts = ImportOptions {
+        anim_times: Some(vec![0.0]),
+        ..Default::default()
+    };
+    assert_mentions(
+        &import_one("q.glb", glb(&j, &b), &opts)
+            .unwrap_err()
+            .to_string(),
+        &["q.glb", "skinned"],
+    );
+    let opts = ImportOptions {
+        mesh: Some("horse".into()),
+        ..Default::default()
+    };
+    assert_mentions(
+        &import_one("q.glb", glb(&j, &b), &opts)
+            .unwrap_err()
+            .to_string(),
+        &["q.glb", "horse", "quad"],
+    );
+    let opts = ImportOptions {
+        reference: 3,
+        ..Default::default()
+    };
+    assert_mentions(
+        &import_one("q.glb", glb(&j, &b), &opts)
+            .unwrap_err()
+            .to_string(),
+        &["reference pose 3"],
+    );
 }
 
 /// Found by tests/fuzz_import.rs: gltf-json's own validation would panic on these.
@@ -178,11 +266,23 @@ fn bad_options_are_refused() {
 fn references_the_gltf_crate_does_not_check_are_refused() {
     let (mut j, b) = quad();
     j["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(9);
-    assert_mentions(&err_of("pos.glb", glb(&j, &b)), &["pos.glb", "POSITION refers to accessor 9"]);
+    assert_mentions(
+        &err_of("pos.glb", glb(&j, &b)),
+        &["pos.glb", "POSITION refers to accessor 9"],
+    );
     let (mut j, b) = quad();
-    j["accessors"].as_array_mut().unwrap().push(json!({"bufferView": 0, "componentType": 5126, "count": 1, "type": "SCALAR"}));
+    j["accessors"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({"bufferView": 0, "componentType": 5126, "count": 1, "type": "SCALAR"}));
     j["animations"] = json!([{"samplers": [{"input": 2, "output": 2}], "channels": [{"sampler": 0, "target": {"node": 7, "path": "rotation"}}]}]);
-    assert_mentions(&err_of("node.glb", glb(&j, &b)), &["node.glb", "animations[0].channels[0] targets node 7"]);
+    assert_mentions(
+        &err_of("node.glb", glb(&j, &b)),
+        &["node.glb", "animations[0].channels[0] targets node 7"],
+    );
     j["animations"][0]["channels"][0]["target"] = json!({"node": 0, "path": "wobble"});
-    assert_mentions(&err_of("path.glb", glb(&j, &b)), &["path.glb", "target.path"]);
+    assert_mentions(
+        &err_of("path.glb", glb(&j, &b)),
+        &["path.glb", "target.path"],
+    );
 }

@@ -22,10 +22,21 @@ fn several_obj_files_make_one_pose_each() {
     let mut files = Vec::new();
     for k in 0..3 {
         let p = dir.path().join(format!("p{k}.obj"));
-        std::fs::write(&p, format!("v 0 0 {k}\nv 1 0 {k}\nv 0 1 {k}\nvt 0 0\nf 1/1 2/1 3/1\n")).unwrap();
+        std::fs::write(
+            &p,
+            format!("v 0 0 {k}\nv 1 0 {k}\nv 0 1 {k}\nvt 0 0\nf 1/1 2/1 3/1\n"),
+        )
+        .unwrap();
         files.push(p);
     }
-    let set = import_files(&files, &ImportOptions { reference: 1, ..Default::default() }).unwrap();
+    let set = import_files(
+        &files,
+        &ImportOptions {
+            reference: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(set.pose_count(), 3);
     assert_eq!(set.reference(), 1);
     assert!(close(&set.pose(2)[0], [0.0, 0.0, 2.0]));
@@ -39,7 +50,12 @@ fn gltf_with_data_uri_and_with_side_by_side_bin() {
         "data:application/octet-stream;base64,{}",
         base64::engine::general_purpose::STANDARD.encode(&b)
     ));
-    let set = import_one("embedded.gltf", serde_json::to_vec(&j).unwrap(), &ImportOptions::default()).unwrap();
+    let set = import_one(
+        "embedded.gltf",
+        serde_json::to_vec(&j).unwrap(),
+        &ImportOptions::default(),
+    )
+    .unwrap();
     assert_eq!(set.topology().triangles().len(), 2);
 
     let dir = tempfile::tempdir().unwrap();
@@ -52,24 +68,38 @@ fn gltf_with_data_uri_and_with_side_by_side_bin() {
     assert!(close(&set.pose(0)[2], [1.0, 1.0, 0.0]));
 
     std::fs::remove_file(dir.path().join("quad data.bin")).unwrap();
-    let e = import_files(&[&path], &ImportOptions::default()).unwrap_err().to_string();
-    assert!(e.contains("quad.gltf") && e.contains("buffer 0") && e.contains("quad%20data.bin"), "{e}");
+    let e = import_files(&[&path], &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("quad.gltf") && e.contains("buffer 0") && e.contains("quad%20data.bin"),
+        "{e}"
+    );
 }
 
 /// Two meshes; "pair" has two primitives sharing the quad's data, the second one
 /// offset through a second POSITION accessor.
 fn two_meshes() -> (serde_json::Value, Vec<u8>) {
     let (mut j, mut b) = quad();
-    let shifted: Vec<f32> = [0.0f32, 0.0, 5.0, 1.0, 0.0, 5.0, 1.0, 1.0, 5.0, 0.0, 1.0, 5.0].to_vec();
+    let shifted: Vec<f32> = [
+        0.0f32, 0.0, 5.0, 1.0, 0.0, 5.0, 1.0, 1.0, 5.0, 0.0, 1.0, 5.0,
+    ]
+    .to_vec();
     let off = b.len();
     b.extend(f32_bytes(&shifted));
-    j["bufferViews"].as_array_mut().unwrap().push(json!({"buffer": 0, "byteOffset": off, "byteLength": 48}));
+    j["bufferViews"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({"buffer": 0, "byteOffset": off, "byteLength": 48}));
     j["accessors"].as_array_mut().unwrap().push(json!({"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0.0, 0.0, 5.0], "max": [1.0, 1.0, 5.0]}));
     j["buffers"][0]["byteLength"] = json!(b.len());
-    j["meshes"].as_array_mut().unwrap().push(json!({"name": "pair", "primitives": [
-        {"attributes": {"POSITION": 0}, "indices": 1},
-        {"attributes": {"POSITION": 2}, "indices": 1}
-    ]}));
+    j["meshes"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({"name": "pair", "primitives": [
+            {"attributes": {"POSITION": 0}, "indices": 1},
+            {"attributes": {"POSITION": 2}, "indices": 1}
+        ]}));
     // node 0: quad; node 1 (translated parent) → node 2 (scaled child) holds "pair".
     j["nodes"] = json!([
         {"mesh": 0},
@@ -83,7 +113,15 @@ fn two_meshes() -> (serde_json::Value, Vec<u8>) {
 #[test]
 fn mesh_by_name_merges_primitives_in_world_space() {
     let (j, b) = two_meshes();
-    let set = import_one("two.glb", glb(&j, &b), &ImportOptions { mesh: Some("pair".into()), ..Default::default() }).unwrap();
+    let set = import_one(
+        "two.glb",
+        glb(&j, &b),
+        &ImportOptions {
+            mesh: Some("pair".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(set.layout().vertex_count, 8);
     assert_eq!(set.topology().triangles().len(), 4);
     assert_eq!(set.topology().piece_count(), 2);
@@ -91,7 +129,15 @@ fn mesh_by_name_merges_primitives_in_world_space() {
     assert!(close(&set.pose(0)[2], [12.0, 2.0, 0.0]));
     assert!(close(&set.pose(0)[6], [12.0, 2.0, 10.0]));
     // by index, and the default (first) mesh
-    let set = import_one("two.glb", glb(&j, &b), &ImportOptions { mesh: Some("1".into()), ..Default::default() }).unwrap();
+    let set = import_one(
+        "two.glb",
+        glb(&j, &b),
+        &ImportOptions {
+            mesh: Some("1".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(set.layout().vertex_count, 8);
     let set = import_one("two.glb", glb(&j, &b), &ImportOptions::default()).unwrap();
     assert_eq!(set.layout().vertex_count, 4);
@@ -103,7 +149,11 @@ fn matrix_nodes_are_applied() {
     // column-major: translation (0, 0, 3) and a 90° turn about z.
     j["nodes"] = json!([{"mesh": 0, "matrix": [0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 1.0]}]);
     let set = import_one("m.glb", glb(&j, &b), &ImportOptions::default()).unwrap();
-    assert!(close(&set.pose(0)[1], [0.0, 1.0, 3.0]), "{:?}", set.pose(0)[1]);
+    assert!(
+        close(&set.pose(0)[1], [0.0, 1.0, 3.0]),
+        "{:?}",
+        set.pose(0)[1]
+    );
 }
 
 #[test]
@@ -160,14 +210,36 @@ fn morph_targets_are_poses_after_the_base() {
     let set = import_one("morph.glb", glb(&j, &b), &ImportOptions::default()).unwrap();
     assert_eq!(set.pose_count(), 3);
     assert!(close(&set.pose(1)[0], [0.0, 0.0, 1.0]));
-    assert!(close(&set.pose(2)[2], [1.5, 1.0, 0.0]), "sparse displacement");
+    assert!(
+        close(&set.pose(2)[2], [1.5, 1.0, 0.0]),
+        "sparse displacement"
+    );
     assert!(close(&set.pose(2)[1], [1.0, 0.0, 0.0]));
     assert_eq!(set.names()[1], "morph.glb#target 0 (up)");
-    let set = import_one("morph.glb", glb(&j, &b), &ImportOptions { targets: Some(vec![1]), ..Default::default() }).unwrap();
+    let set = import_one(
+        "morph.glb",
+        glb(&j, &b),
+        &ImportOptions {
+            targets: Some(vec![1]),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(set.pose_count(), 2);
     assert_eq!(set.names()[1], "morph.glb#target 1 (stretch)");
-    let e = import_one("morph.glb", glb(&j, &b), &ImportOptions { targets: Some(vec![5]), ..Default::default() }).unwrap_err();
-    assert!(e.to_string().contains("morph target 5 does not exist"), "{e}");
+    let e = import_one(
+        "morph.glb",
+        glb(&j, &b),
+        &ImportOptions {
+            targets: Some(vec![5]),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("morph target 5 does not exist"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -187,16 +259,27 @@ fn skinned_mesh_under_matrix_parent_with_step_and_cubic_channels() {
     b.extend(f32_bytes(&[0.0, 1.0, 0.0, 0.0, 1.0, 2.0]));
     let cubic_off = b.len();
     // joint 0 translation CUBICSPLINE, zero tangents: (0,0,0) → (4,0,0)
-    b.extend(f32_bytes(&[0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 4., 0., 0., 0., 0., 0.]));
+    b.extend(f32_bytes(&[
+        0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 4., 0., 0., 0., 0., 0.,
+    ]));
     let ibm_off = b.len();
     let mut ibm = vec![];
     for t in [[0.0f32, 0.0, -1.0], [0.0, -1.0, -1.0]] {
-        ibm.extend([1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., t[0], t[1], t[2], 1.]);
+        ibm.extend([
+            1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., t[0], t[1], t[2], 1.,
+        ]);
     }
     b.extend(f32_bytes(&ibm));
     j["buffers"][0]["byteLength"] = json!(b.len());
     let views = j["bufferViews"].as_array_mut().unwrap();
-    for (off, len) in [(joints_off, 32), (weights_off, 64), (times_off, 8), (step_off, 24), (cubic_off, 72), (ibm_off, 128)] {
+    for (off, len) in [
+        (joints_off, 32),
+        (weights_off, 64),
+        (times_off, 8),
+        (step_off, 24),
+        (cubic_off, 72),
+        (ibm_off, 128),
+    ] {
         views.push(json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
     }
     let acc = j["accessors"].as_array_mut().unwrap();
@@ -206,7 +289,8 @@ fn skinned_mesh_under_matrix_parent_with_step_and_cubic_channels() {
     acc.push(json!({"bufferView": 5, "componentType": 5126, "count": 2, "type": "VEC3"})); // 5
     acc.push(json!({"bufferView": 6, "componentType": 5126, "count": 6, "type": "VEC3"})); // 6
     acc.push(json!({"bufferView": 7, "componentType": 5126, "count": 2, "type": "MAT4"})); // 7
-    j["meshes"][0]["primitives"][0]["attributes"] = json!({"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3});
+    j["meshes"][0]["primitives"][0]["attributes"] =
+        json!({"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3});
     j["nodes"] = json!([
         {"mesh": 0, "skin": 0, "translation": [100.0, 0.0, 0.0]},
         {"translation": [0.0, 0.0, 0.0], "children": [2]},
@@ -222,18 +306,45 @@ fn skinned_mesh_under_matrix_parent_with_step_and_cubic_channels() {
         {"sampler": 0, "target": {"node": 2, "path": "translation"}},
         {"sampler": 1, "target": {"node": 1, "path": "translation"}}
     ]}]);
-    let opts = ImportOptions { anim_times: Some(vec![0.0, 0.5, 1.0, 7.0]), ..Default::default() };
+    let opts = ImportOptions {
+        anim_times: Some(vec![0.0, 0.5, 1.0, 7.0]),
+        ..Default::default()
+    };
     let set = import_one("skin.glb", glb(&j, &b), &opts).unwrap();
     assert_eq!(set.pose_count(), 4);
     // At rest (t=0) the bind pose is reproduced: the mesh node's translation is ignored.
-    assert!(close(&set.pose(0)[1], [1.0, 0.0, 0.0]), "{:?}", set.pose(0)[1]);
-    assert!(close(&set.pose(0)[2], [1.0, 1.0, 0.0]), "{:?}", set.pose(0)[2]);
+    assert!(
+        close(&set.pose(0)[1], [1.0, 0.0, 0.0]),
+        "{:?}",
+        set.pose(0)[1]
+    );
+    assert!(
+        close(&set.pose(0)[2], [1.0, 1.0, 0.0]),
+        "{:?}",
+        set.pose(0)[2]
+    );
     // t=0.5: joint 0 at x = 4·smoothstep(0.5) = 2; joint 1 still at its first STEP key.
-    assert!(close(&set.pose(1)[1], [3.0, 0.0, 0.0]), "{:?}", set.pose(1)[1]);
-    assert!(close(&set.pose(1)[2], [3.0, 1.0, 0.0]), "{:?}", set.pose(1)[2]);
+    assert!(
+        close(&set.pose(1)[1], [3.0, 0.0, 0.0]),
+        "{:?}",
+        set.pose(1)[1]
+    );
+    assert!(
+        close(&set.pose(1)[2], [3.0, 1.0, 0.0]),
+        "{:?}",
+        set.pose(1)[2]
+    );
     // t=1 and clamped t=7: joint 1 has stepped to (0,1,2).
     for p in [2, 3] {
-        assert!(close(&set.pose(p)[2], [5.0, 1.0, 2.0]), "{:?}", set.pose(p)[2]);
-        assert!(close(&set.pose(p)[0], [4.0, 0.0, 0.0]), "{:?}", set.pose(p)[0]);
+        assert!(
+            close(&set.pose(p)[2], [5.0, 1.0, 2.0]),
+            "{:?}",
+            set.pose(p)[2]
+        );
+        assert!(
+            close(&set.pose(p)[0], [4.0, 0.0, 0.0]),
+            "{:?}",
+            set.pose(p)[0]
+        );
     }
 }

@@ -15,7 +15,10 @@ fn kinds() -> Vec<(CharacterKind, usize)> {
 }
 
 fn params() -> CharacterParams {
-    CharacterParams { resolution: 40, ..Default::default() }
+    CharacterParams {
+        resolution: 40,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -25,9 +28,20 @@ fn characters_are_welded_watertight_single_pieces_with_every_part_labelled() {
         assert_eq!(c.part_count(), parts, "{kind:?}");
         let set = c.pose_set(&[JointPose::rest(parts)]).unwrap();
         let s = PoseSetStats::of(&set);
-        assert_eq!((s.boundary_edges, s.non_manifold_edges), (0, 0), "{kind:?} must be closed and manifold");
-        assert_eq!((s.pieces, s.pieces_before_weld), (1, 1), "{kind:?} is one welded piece");
-        assert_eq!(s.vertices_welded, s.vertices_uploaded, "{kind:?} has no split vertices");
+        assert_eq!(
+            (s.boundary_edges, s.non_manifold_edges),
+            (0, 0),
+            "{kind:?} must be closed and manifold"
+        );
+        assert_eq!(
+            (s.pieces, s.pieces_before_weld),
+            (1, 1),
+            "{kind:?} is one welded piece"
+        );
+        assert_eq!(
+            s.vertices_welded, s.vertices_uploaded,
+            "{kind:?} has no split vertices"
+        );
         assert_eq!(s.collapsed_triangles, 0);
         assert!(s.triangles > 1500, "{kind:?}: {} triangles", s.triangles);
         assert_eq!(c.labels.len(), c.triangles.len());
@@ -35,7 +49,10 @@ fn characters_are_welded_watertight_single_pieces_with_every_part_labelled() {
         for &l in &c.labels {
             per_part[l as usize] += 1;
         }
-        assert!(per_part.iter().all(|&n| n >= 50), "{kind:?}: every part has triangles: {per_part:?}");
+        assert!(
+            per_part.iter().all(|&n| n >= 50),
+            "{kind:?}: every part has triangles: {per_part:?}"
+        );
         // Closed surface, outward normals: positive enclosed volume.
         let vol: f64 = c
             .triangles
@@ -63,7 +80,10 @@ fn skin_weights_are_normalized_rigid_inside_parts_and_blended_near_joints() {
             }
         }
         let share = blended as f64 / c.influences.len() as f64;
-        assert!(share > 0.05 && share < 0.6, "{kind:?}: {share:.2} of vertices blended");
+        assert!(
+            share > 0.05 && share < 0.6,
+            "{kind:?}: {share:.2} of vertices blended"
+        );
     }
 }
 
@@ -72,19 +92,34 @@ fn posing_moves_part_interiors_rigidly_and_bends_joints_smoothly() {
     let c = Character::new(CharacterKind::Chain { parts: 3 }, &params());
     // Bend the joint between the root (middle segment) and its child 90°.
     let mut pose = JointPose::rest(3);
-    let child = (0..3).find(|&p| c.skeleton.parts[p].parent == Some(0)).unwrap();
+    let child = (0..3)
+        .find(|&p| c.skeleton.parts[p].parent == Some(0))
+        .unwrap();
     pose.local[child] = Rotation::from_axis_angle(&Vector::z_axis(), std::f64::consts::FRAC_PI_2);
     let posed = c.pose(&pose);
-    let rest_err = c.pose(&JointPose::rest(3)).iter().zip(&c.rest).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
-    assert!(rest_err < 1e-12, "rest pose reproduces the rest surface: {rest_err}");
+    let rest_err = c
+        .pose(&JointPose::rest(3))
+        .iter()
+        .zip(&c.rest)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        rest_err < 1e-12,
+        "rest pose reproduces the rest surface: {rest_err}"
+    );
     // Unblended vertices keep their pairwise distances within their part.
-    let rigid: Vec<usize> = (0..c.rest.len()).filter(|&v| c.influences[v].len() == 1 && c.influences[v][0].0 == child as u32).collect();
+    let rigid: Vec<usize> = (0..c.rest.len())
+        .filter(|&v| c.influences[v].len() == 1 && c.influences[v][0].0 == child as u32)
+        .collect();
     assert!(rigid.len() > 100);
     for w in rigid.windows(2).step_by(7) {
         let (a, b) = (w[0], w[1]);
         let d0 = (c.rest[a] - c.rest[b]).norm();
         let d1 = (posed[a] - posed[b]).norm();
-        assert!((d0 - d1).abs() < 1e-9, "rigid part interior must not stretch");
+        assert!(
+            (d0 - d1).abs() < 1e-9,
+            "rigid part interior must not stretch"
+        );
     }
     // Near the joint, edges do stretch/shrink: the character is not piecewise rigid.
     let mut max_strain: f64 = 0.0;
@@ -96,17 +131,28 @@ fn posing_moves_part_interiors_rigidly_and_bends_joints_smoothly() {
             max_strain = max_strain.max((l1 - l0).abs() / l0);
         }
     }
-    assert!(max_strain > 0.05, "joint blending deforms edges: max strain {max_strain}");
+    assert!(
+        max_strain > 0.05,
+        "joint blending deforms edges: max strain {max_strain}"
+    );
 }
 
 #[test]
 fn interpolated_poses_are_ground_truth_in_betweens() {
     let c = Character::new(CharacterKind::Star { arms: 3 }, &params());
-    let range = PoseRange { max_bend: 150f64.to_radians(), ..Default::default() };
+    let range = PoseRange {
+        max_bend: 150f64.to_radians(),
+        ..Default::default()
+    };
     let (a, b) = (c.random_pose(11, &range), c.random_pose(12, &range));
     assert_eq!(c.random_pose(11, &range), a, "seeded: same seed, same pose");
     assert_ne!(a, b);
-    let close = |x: &[Point], y: &[Point]| x.iter().zip(y).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
+    let close = |x: &[Point], y: &[Point]| {
+        x.iter()
+            .zip(y)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max)
+    };
     assert!(close(&c.pose(&JointPose::interpolate(&a, &b, 0.0)), &c.pose(&a)) < 1e-12);
     assert!(close(&c.pose(&JointPose::interpolate(&a, &b, 1.0)), &c.pose(&b)) < 1e-9);
     // Halfway, every local rotation is halfway along the arc between the keys.
@@ -114,10 +160,15 @@ fn interpolated_poses_are_ground_truth_in_betweens() {
     for p in 0..c.part_count() {
         let whole = a.local[p].angle_to(&b.local[p]);
         let half = a.local[p].angle_to(&mid.local[p]);
-        assert!((half - whole / 2.0).abs() < 1e-9, "part {p}: {half} vs {whole}/2");
+        assert!(
+            (half - whole / 2.0).abs() < 1e-9,
+            "part {p}: {half} vs {whole}/2"
+        );
     }
     // A bent limb keeps its length at the in-between (it swings, it does not shrink).
-    let lower = (0..c.part_count()).find(|&p| c.skeleton.parts[p].name.ends_with(".lower")).unwrap();
+    let lower = (0..c.part_count())
+        .find(|&p| c.skeleton.parts[p].name.ends_with(".lower"))
+        .unwrap();
     let part = &c.skeleton.parts[lower];
     let ends = |pose: &JointPose| {
         let t = &c.part_transforms(pose)[lower];

@@ -16,26 +16,49 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
         "biped" => CharacterKind::Biped,
         other => bail!("unknown character '{other}': expected chain, star or biped"),
     };
-    std::fs::create_dir_all(out_dir).with_context(|| format!("{}: cannot create", out_dir.display()))?;
-    let c = Character::new(kind, &CharacterParams { resolution, ..CharacterParams::default() });
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("{}: cannot create", out_dir.display()))?;
+    let c = Character::new(
+        kind,
+        &CharacterParams {
+            resolution,
+            ..CharacterParams::default()
+        },
+    );
     let range = PoseRange::default();
-    let keys = [JointPose::rest(c.part_count()), c.random_pose(1, &range), c.random_pose(2, &range)];
+    let keys = [
+        JointPose::rest(c.part_count()),
+        c.random_pose(1, &range),
+        c.random_pose(2, &range),
+    ];
     let set = c.pose_set(&keys)?;
     let layout = set.layout();
 
     let mut pose_files = Vec::new();
     for (i, _) in keys.iter().enumerate() {
         let path = out_dir.join(format!("pose-{i}.glb"));
-        write_atomic(&path, &glb_frame(layout, &set.uploaded_positions(set.pose(i))))?;
+        write_atomic(
+            &path,
+            &glb_frame(layout, &set.uploaded_positions(set.pose(i))),
+        )?;
         pose_files.push(path);
     }
     let labels: Vec<Option<u32>> = c.labels.iter().map(|&l| Some(l)).collect();
-    write_atomic(&out_dir.join("parts.glb"), &glb_labels(layout, &c.rest, &labels))?;
+    write_atomic(
+        &out_dir.join("parts.glb"),
+        &glb_labels(layout, &c.rest, &labels),
+    )?;
     let truth: Vec<_> = (0..=24)
         .map(|k| c.pose(&JointPose::interpolate(&keys[1], &keys[2], k as f64 / 24.0)))
         .collect();
-    write_atomic(&out_dir.join("ground-truth.glb"), &glb_animation(layout, &truth, 24.0))?;
-    write_atomic(&out_dir.join("rig.glb"), &c.skinned_glb(&keys, &[0.0, 1.0, 2.0]))?;
+    write_atomic(
+        &out_dir.join("ground-truth.glb"),
+        &glb_animation(layout, &truth, 24.0),
+    )?;
+    write_atomic(
+        &out_dir.join("rig.glb"),
+        &c.skinned_glb(&keys, &[0.0, 1.0, 2.0]),
+    )?;
 
     // Read the written poses back through the importer, as a user's files would be.
     let back = import_files(&pose_files, &ImportOptions::default())?;

@@ -14,9 +14,14 @@ pub fn run(inputs: &[PathBuf], args: &ImportArgs) -> Result<()> {
     let mut per_input = Vec::new();
     for path in inputs {
         // Alone, a file yields all its poses (morph targets, animation samples).
-        let alone = ImportOptions { reference: 0, ..opts.clone() };
+        let alone = ImportOptions {
+            reference: 0,
+            ..opts.clone()
+        };
         let set = import_files(std::slice::from_ref(path), &alone)?;
-        let bytes_head = std::fs::read(path).map(|b| b.into_iter().take(16).collect::<Vec<_>>()).unwrap_or_default();
+        let bytes_head = std::fs::read(path)
+            .map(|b| b.into_iter().take(16).collect::<Vec<_>>())
+            .unwrap_or_default();
         let mut v = serde_json::to_value(PoseSetStats::of(&set))?;
         v["file"] = json!(path.display().to_string());
         v["format"] = json!(Format::detect(&path.display().to_string(), &bytes_head));

@@ -6,10 +6,10 @@
 pub mod export;
 pub mod import;
 mod pose_set;
+mod stats;
 mod topology;
 mod trimesh;
 mod weld;
-mod stats;
 
 pub use pose_set::{NamedMesh, PoseSet, PoseSetError, UploadLayout};
 pub use stats::PoseSetStats;

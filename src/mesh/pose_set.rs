@@ -178,7 +178,10 @@ impl PoseSet {
     }
     /// Uploaded triangles that welding collapsed (two corners became one vertex).
     pub fn collapsed_triangle_count(&self) -> usize {
-        self.welded_triangle_of_uploaded.iter().filter(|t| t.is_none()).count()
+        self.welded_triangle_of_uploaded
+            .iter()
+            .filter(|t| t.is_none())
+            .count()
     }
     /// Writes welded positions back in the uploaded vertex order and count.
     pub fn uploaded_positions(&self, welded: &[Point]) -> Vec<Point> {
@@ -200,7 +203,10 @@ impl PoseSet {
     pub fn identical_poses(&self) -> Vec<Vec<usize>> {
         let mut groups: Vec<Vec<usize>> = Vec::new();
         for p in 0..self.poses.len() {
-            match groups.iter_mut().find(|g| self.poses[g[0]] == self.poses[p]) {
+            match groups
+                .iter_mut()
+                .find(|g| self.poses[g[0]] == self.poses[p])
+            {
                 Some(g) => g.push(p),
                 None => groups.push(vec![p]),
             }

@@ -115,10 +115,14 @@ impl Topology {
         })
     }
     pub fn boundary_edge_count(&self) -> usize {
-        (0..self.edges.len()).filter(|&e| self.edge_triangles(e).len() == 1).count()
+        (0..self.edges.len())
+            .filter(|&e| self.edge_triangles(e).len() == 1)
+            .count()
     }
     pub fn non_manifold_edge_count(&self) -> usize {
-        (0..self.edges.len()).filter(|&e| self.edge_triangles(e).len() > 2).count()
+        (0..self.edges.len())
+            .filter(|&e| self.edge_triangles(e).len() > 2)
+            .count()
     }
     /// Number of connected pieces (triangles joined through shared vertices).
     pub fn piece_count(&self) -> usize {

@@ -19,7 +19,9 @@ pub struct WeldParams {
 
 impl Default for WeldParams {
     fn default() -> Self {
-        WeldParams { relative_tolerance: 1e-7 }
+        WeldParams {
+            relative_tolerance: 1e-7,
+        }
     }
 }
 
@@ -45,7 +47,13 @@ impl WeldMap {
 /// Deterministic: welded vertices are numbered in order of first appearance and each
 /// uploaded vertex joins the lowest-numbered match.
 pub fn weld(poses: &[Vec<Point>], params: &WeldParams) -> WeldMap {
-    let n = poses.first().map_or(0, Vec::len);
+    let Some(first) = poses.first() else {
+        return WeldMap {
+            welded_of_uploaded: Vec::new(),
+            representative: Vec::new(),
+        };
+    };
+    let n = first.len();
     let tol: Vec<f64> = poses
         .iter()
         .map(|p| Aabb::of(p).map_or(0.0, |b| b.diagonal()) * params.relative_tolerance)
@@ -68,8 +76,8 @@ pub fn weld(poses: &[Vec<Point>], params: &WeldParams) -> WeldMap {
     let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::with_capacity(n);
     let mut welded_of_uploaded = Vec::with_capacity(n);
     let mut representative: Vec<u32> = Vec::new();
-    for v in 0..n {
-        let k = key(&poses[0][v]);
+    for (v, p) in first.iter().enumerate() {
+        let k = key(p);
         let mut found: Option<u32> = None;
         for dx in -1..=1 {
             for dy in -1..=1 {
@@ -78,7 +86,8 @@ pub fn weld(poses: &[Vec<Point>], params: &WeldParams) -> WeldMap {
                         continue;
                     };
                     for &w in cands {
-                        if found.is_none_or(|f| w < f) && same(v, representative[w as usize] as usize)
+                        if found.is_none_or(|f| w < f)
+                            && same(v, representative[w as usize] as usize)
                         {
                             found = Some(w);
                         }
@@ -113,9 +122,21 @@ mod tests {
 
     #[test]
     fn welds_only_vertices_that_coincide_in_every_pose() {
-        let a = vec![p(0., 0., 0.), p(1., 0., 0.), p(0., 0., 0.), p(1., 0., 0.), p(0., 1., 0.)];
+        let a = vec![
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(0., 1., 0.),
+        ];
         // In pose b, vertex 3 leaves vertex 1: they stay apart; 0 and 2 still coincide.
-        let b = vec![p(0., 0., 1.), p(1., 0., 1.), p(0., 0., 1.), p(1., 5., 1.), p(0., 1., 1.)];
+        let b = vec![
+            p(0., 0., 1.),
+            p(1., 0., 1.),
+            p(0., 0., 1.),
+            p(1., 5., 1.),
+            p(0., 1., 1.),
+        ];
         let m = weld(&[a, b], &WeldParams::default());
         assert_eq!(m.welded_of_uploaded, vec![0, 1, 0, 2, 3]);
         assert_eq!(m.representative, vec![0, 1, 3, 4]);
@@ -125,7 +146,12 @@ mod tests {
     fn welds_within_relative_tolerance_but_not_beyond() {
         let near = 1e-9; // diagonal ~1.41, tolerance ~1.4e-7
         let far = 1e-5;
-        let a = vec![p(0., 0., 0.), p(1., 1., 0.), p(near, 0., 0.), p(far, 0., 0.)];
+        let a = vec![
+            p(0., 0., 0.),
+            p(1., 1., 0.),
+            p(near, 0., 0.),
+            p(far, 0., 0.),
+        ];
         let m = weld(&[a], &WeldParams::default());
         assert_eq!(m.welded_of_uploaded, vec![0, 1, 0, 2]);
     }

@@ -55,7 +55,10 @@ impl JointPose {
                 .local
                 .iter()
                 .zip(&b.local)
-                .map(|(qa, qb)| qa.try_slerp(qb, t, 1e-12).unwrap_or(if t < 0.5 { *qa } else { *qb }))
+                .map(|(qa, qb)| {
+                    qa.try_slerp(qb, t, 1e-12)
+                        .unwrap_or(if t < 0.5 { *qa } else { *qb })
+                })
                 .collect(),
             root_offset: a.root_offset.lerp(&b.root_offset, t),
         }
@@ -101,10 +104,16 @@ impl Character {
     pub fn new(kind: CharacterKind, params: &CharacterParams) -> Character {
         let skeleton = Skeleton::new(kind);
         let (lo, hi) = skeleton.parts.iter().fold(
-            (Vector::repeat(f64::INFINITY), Vector::repeat(f64::NEG_INFINITY)),
+            (
+                Vector::repeat(f64::INFINITY),
+                Vector::repeat(f64::NEG_INFINITY),
+            ),
             |(lo, hi), p| {
                 let r = Vector::repeat(p.radius);
-                (lo.inf(&(p.a.coords - r)).inf(&(p.b.coords - r)), hi.sup(&(p.a.coords + r)).sup(&(p.b.coords + r)))
+                (
+                    lo.inf(&(p.a.coords - r)).inf(&(p.b.coords - r)),
+                    hi.sup(&(p.a.coords + r)).sup(&(p.b.coords + r)),
+                )
             },
         );
         let cell = (hi - lo).max() / params.resolution.max(4) as f64;
@@ -112,11 +121,15 @@ impl Character {
         let labels = triangles
             .iter()
             .map(|t| {
-                let c = Point::from(t.iter().map(|&v| rest[v as usize].coords).sum::<Vector>() / 3.0);
+                let c =
+                    Point::from(t.iter().map(|&v| rest[v as usize].coords).sum::<Vector>() / 3.0);
                 nearest_part(&skeleton, &c)
             })
             .collect();
-        let influences = rest.iter().map(|p| skin_weights(&skeleton, p, params.blend)).collect();
+        let influences = rest
+            .iter()
+            .map(|p| skin_weights(&skeleton, p, params.blend))
+            .collect();
         Character {
             kind,
             skeleton,
@@ -137,7 +150,9 @@ impl Character {
         let mut world: Vec<Matrix4> = Vec::with_capacity(parts.len());
         for (i, part) in parts.iter().enumerate() {
             let c = part.joint.coords;
-            let about_joint = Matrix4::new_translation(&c) * pose.local[i].to_homogeneous() * Matrix4::new_translation(&-c);
+            let about_joint = Matrix4::new_translation(&c)
+                * pose.local[i].to_homogeneous()
+                * Matrix4::new_translation(&-c);
             world.push(match part.parent {
                 Some(p) => world[p] * about_joint,
                 None => Matrix4::new_translation(&pose.root_offset) * about_joint,
@@ -174,13 +189,23 @@ impl Character {
             .map(|part| {
                 if part.parent.is_none() {
                     let axis = random_unit(&mut rng);
-                    Rotation::from_axis_angle(&nalgebra::Unit::new_normalize(axis), rng.range(-1.0, 1.0) * range.max_root_turn)
+                    Rotation::from_axis_angle(
+                        &nalgebra::Unit::new_normalize(axis),
+                        rng.range(-1.0, 1.0) * range.max_root_turn,
+                    )
                 } else {
                     let along = part.axis();
                     let r = random_unit(&mut rng);
                     let across = r - along * r.dot(&along);
-                    let axis = if across.norm() > 1e-6 { across } else { along.cross(&Vector::y()) + Vector::z() * 1e-3 };
-                    Rotation::from_axis_angle(&nalgebra::Unit::new_normalize(axis), rng.range(0.3, 1.0) * range.max_bend)
+                    let axis = if across.norm() > 1e-6 {
+                        across
+                    } else {
+                        along.cross(&Vector::y()) + Vector::z() * 1e-3
+                    };
+                    Rotation::from_axis_angle(
+                        &nalgebra::Unit::new_normalize(axis),
+                        rng.range(0.3, 1.0) * range.max_bend,
+                    )
                 }
             })
             .collect();
@@ -235,16 +260,24 @@ impl Character {
     }
 
     fn bbox_lo(&self) -> Vector {
-        self.rest.iter().fold(Vector::repeat(f64::INFINITY), |a, p| a.inf(&p.coords))
+        self.rest
+            .iter()
+            .fold(Vector::repeat(f64::INFINITY), |a, p| a.inf(&p.coords))
     }
     fn bbox_hi(&self) -> Vector {
-        self.rest.iter().fold(Vector::repeat(f64::NEG_INFINITY), |a, p| a.sup(&p.coords))
+        self.rest
+            .iter()
+            .fold(Vector::repeat(f64::NEG_INFINITY), |a, p| a.sup(&p.coords))
     }
 }
 
 fn random_unit(rng: &mut SplitMix64) -> Vector {
     loop {
-        let v = Vector::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+        let v = Vector::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        );
         let n = v.norm();
         if n > 1e-3 && n <= 1.0 {
             return v / n;
@@ -273,8 +306,14 @@ fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
         .iter()
         .enumerate()
         .filter_map(|(i, &di)| {
-            let x = if width > 0.0 { 1.0 - (di - d[m]) / width } else if i == m { 1.0 } else { 0.0 };
-            (x > 0.0).then(|| (i as u32, x * x * (3.0 - 2.0 * x)))
+            let x = if width > 0.0 {
+                1.0 - (di - d[m]) / width
+            } else if i == m {
+                1.0
+            } else {
+                0.0
+            };
+            (x > 0.0).then_some((i as u32, x * x * (3.0 - 2.0 * x)))
         })
         .collect();
     w.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));

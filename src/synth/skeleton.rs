@@ -56,7 +56,14 @@ pub struct Skeleton {
     pub blend: f64,
 }
 
-fn part(name: &str, parent: Option<usize>, joint: [f64; 3], a: [f64; 3], b: [f64; 3], radius: f64) -> Part {
+fn part(
+    name: &str,
+    parent: Option<usize>,
+    joint: [f64; 3],
+    a: [f64; 3],
+    b: [f64; 3],
+    radius: f64,
+) -> Part {
     Part {
         name: name.to_string(),
         parent,
@@ -111,7 +118,14 @@ fn chain(n: usize) -> Skeleton {
 }
 
 fn star(arms: usize) -> Skeleton {
-    let mut parts = vec![part("body", None, [0.0, 0.0, 0.0], [0.0, -0.25, 0.0], [0.0, 0.25, 0.0], 0.45)];
+    let mut parts = vec![part(
+        "body",
+        None,
+        [0.0, 0.0, 0.0],
+        [0.0, -0.25, 0.0],
+        [0.0, 0.25, 0.0],
+        0.45,
+    )];
     for k in 0..arms {
         let phi = std::f64::consts::TAU * k as f64 / arms as f64;
         // Slightly alternating elevation so the arms are not coplanar.
@@ -119,28 +133,101 @@ fn star(arms: usize) -> Skeleton {
         let d = Vector::new(phi.cos() * elev.cos(), elev.sin(), phi.sin() * elev.cos());
         let at = |s: f64| [d.x * s, d.y * s, d.z * s];
         let upper = parts.len();
-        parts.push(part(&format!("arm{k}.upper"), Some(0), at(0.4), at(0.4), at(1.35), 0.17));
-        parts.push(part(&format!("arm{k}.lower"), Some(upper), at(1.35), at(1.35), at(2.25), 0.14));
+        parts.push(part(
+            &format!("arm{k}.upper"),
+            Some(0),
+            at(0.4),
+            at(0.4),
+            at(1.35),
+            0.17,
+        ));
+        parts.push(part(
+            &format!("arm{k}.lower"),
+            Some(upper),
+            at(1.35),
+            at(1.35),
+            at(2.25),
+            0.14,
+        ));
     }
     Skeleton { parts, blend: 0.08 }
 }
 
 fn biped() -> Skeleton {
     let mut p = vec![
-        part("pelvis", None, [0.0, 1.1, 0.0], [0.0, 1.0, 0.0], [0.0, 1.2, 0.0], 0.17),
-        part("chest", Some(0), [0.0, 1.22, 0.0], [0.0, 1.3, 0.0], [0.0, 1.55, 0.0], 0.19),
-        part("head", Some(1), [0.0, 1.72, 0.0], [0.0, 1.82, 0.0], [0.0, 1.92, 0.0], 0.12),
+        part(
+            "pelvis",
+            None,
+            [0.0, 1.1, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 1.2, 0.0],
+            0.17,
+        ),
+        part(
+            "chest",
+            Some(0),
+            [0.0, 1.22, 0.0],
+            [0.0, 1.3, 0.0],
+            [0.0, 1.55, 0.0],
+            0.19,
+        ),
+        part(
+            "head",
+            Some(1),
+            [0.0, 1.72, 0.0],
+            [0.0, 1.82, 0.0],
+            [0.0, 1.92, 0.0],
+            0.12,
+        ),
     ];
     for (side, s) in [("L", 1.0), ("R", -1.0)] {
         let upper = p.len();
-        p.push(part(&format!("upperarm.{side}"), Some(1), [0.22 * s, 1.5, 0.0], [0.2 * s, 1.5, 0.0], [0.54 * s, 1.5, 0.0], 0.065));
-        p.push(part(&format!("forearm.{side}"), Some(upper), [0.55 * s, 1.5, 0.0], [0.57 * s, 1.5, 0.0], [0.84 * s, 1.5, 0.0], 0.055));
+        p.push(part(
+            &format!("upperarm.{side}"),
+            Some(1),
+            [0.22 * s, 1.5, 0.0],
+            [0.2 * s, 1.5, 0.0],
+            [0.54 * s, 1.5, 0.0],
+            0.065,
+        ));
+        p.push(part(
+            &format!("forearm.{side}"),
+            Some(upper),
+            [0.55 * s, 1.5, 0.0],
+            [0.57 * s, 1.5, 0.0],
+            [0.84 * s, 1.5, 0.0],
+            0.055,
+        ));
     }
     for (side, s) in [("L", 1.0), ("R", -1.0)] {
         let thigh = p.len();
-        p.push(part(&format!("thigh.{side}"), Some(0), [0.13 * s, 0.98, 0.0], [0.13 * s, 0.93, 0.0], [0.13 * s, 0.56, 0.0], 0.085));
-        p.push(part(&format!("shin.{side}"), Some(thigh), [0.13 * s, 0.53, 0.0], [0.13 * s, 0.5, 0.0], [0.13 * s, 0.14, 0.0], 0.07));
-        p.push(part(&format!("foot.{side}"), Some(thigh + 1), [0.13 * s, 0.08, 0.0], [0.13 * s, 0.05, 0.04], [0.13 * s, 0.05, 0.2], 0.05));
+        p.push(part(
+            &format!("thigh.{side}"),
+            Some(0),
+            [0.13 * s, 0.98, 0.0],
+            [0.13 * s, 0.93, 0.0],
+            [0.13 * s, 0.56, 0.0],
+            0.085,
+        ));
+        p.push(part(
+            &format!("shin.{side}"),
+            Some(thigh),
+            [0.13 * s, 0.53, 0.0],
+            [0.13 * s, 0.5, 0.0],
+            [0.13 * s, 0.14, 0.0],
+            0.07,
+        ));
+        p.push(part(
+            &format!("foot.{side}"),
+            Some(thigh + 1),
+            [0.13 * s, 0.08, 0.0],
+            [0.13 * s, 0.05, 0.04],
+            [0.13 * s, 0.05, 0.2],
+            0.05,
+        ));
     }
-    Skeleton { parts: p, blend: 0.04 }
+    Skeleton {
+        parts: p,
+        blend: 0.04,
+    }
 }

@@ -21,12 +21,22 @@ pub(crate) fn field(sk: &Skeleton, p: &Point) -> f64 {
     sk.parts
         .iter()
         .map(|part| part.distance(p))
-        .fold(f64::INFINITY, |acc, d| if acc.is_infinite() { d } else { smin(acc, d, sk.blend) })
+        .fold(f64::INFINITY, |acc, d| {
+            if acc.is_infinite() {
+                d
+            } else {
+                smin(acc, d, sk.blend)
+            }
+        })
 }
 
 fn gradient(sk: &Skeleton, p: &Point, eps: f64) -> Vector {
     let d = |v: Vector| field(sk, &(p + v)) - field(sk, &(p - v));
-    Vector::new(d(Vector::x() * eps), d(Vector::y() * eps), d(Vector::z() * eps)) / (2.0 * eps)
+    Vector::new(
+        d(Vector::x() * eps),
+        d(Vector::y() * eps),
+        d(Vector::z() * eps),
+    ) / (2.0 * eps)
 }
 
 /// The six Kuhn tetrahedra of a cube (corner bits: x = 1, y = 2, z = 4); they share
@@ -53,9 +63,12 @@ pub(crate) fn polygonize(sk: &Skeleton, cell: f64, relax: usize) -> (Vec<Point>,
     }
     let pad = 2.0 * cell + sk.blend;
     let origin = lo - Vector::repeat(pad);
-    let dims: [usize; 3] = std::array::from_fn(|k| (((hi[k] - lo[k] + 2.0 * pad) / cell).ceil() as usize).max(1) + 1);
+    let dims: [usize; 3] =
+        std::array::from_fn(|k| (((hi[k] - lo[k] + 2.0 * pad) / cell).ceil() as usize).max(1) + 1);
     let node = |i: usize, j: usize, k: usize| i + dims[0] * (j + dims[1] * k);
-    let at = |i: usize, j: usize, k: usize| Point::from(origin + Vector::new(i as f64, j as f64, k as f64) * cell);
+    let at = |i: usize, j: usize, k: usize| {
+        Point::from(origin + Vector::new(i as f64, j as f64, k as f64) * cell)
+    };
 
     // Values at grid nodes, kept away from zero so no surface vertex sits on a node
     // (which would make slivers and zero-length edges).
@@ -95,7 +108,8 @@ pub(crate) fn polygonize(sk: &Skeleton, cell: f64, relax: usize) -> (Vec<Point>,
                     if inside.is_empty() || outside.is_empty() {
                         continue;
                     }
-                    let dir = outside.iter().map(|&c| p[c].coords).sum::<Vector>() / outside.len() as f64
+                    let dir = outside.iter().map(|&c| p[c].coords).sum::<Vector>()
+                        / outside.len() as f64
                         - inside.iter().map(|&c| p[c].coords).sum::<Vector>() / inside.len() as f64;
                     let mut edge_vertex = |a: usize, b: usize| -> u32 {
                         let key = (v[a].min(v[b]), v[a].max(v[b]));
@@ -111,7 +125,12 @@ pub(crate) fn polygonize(sk: &Skeleton, cell: f64, relax: usize) -> (Vec<Point>,
                         (3, 1) => inside.iter().map(|&i| edge_vertex(i, outside[0])).collect(),
                         _ => {
                             let (i0, i1, o0, o1) = (inside[0], inside[1], outside[0], outside[1]);
-                            vec![edge_vertex(i0, o0), edge_vertex(i0, o1), edge_vertex(i1, o1), edge_vertex(i1, o0)]
+                            vec![
+                                edge_vertex(i0, o0),
+                                edge_vertex(i0, o1),
+                                edge_vertex(i1, o1),
+                                edge_vertex(i1, o0),
+                            ]
                         }
                     };
                     for w in 1..polygon.len() - 1 {
@@ -132,7 +151,13 @@ pub(crate) fn polygonize(sk: &Skeleton, cell: f64, relax: usize) -> (Vec<Point>,
 
 /// Moves each vertex halfway to its neighbours' mean, then back onto the zero set by
 /// a Newton step along the field gradient: evens out marching-tetrahedra slivers.
-fn relax_on_surface(sk: &Skeleton, positions: &mut [Point], triangles: &[[u32; 3]], rounds: usize, cell: f64) {
+fn relax_on_surface(
+    sk: &Skeleton,
+    positions: &mut [Point],
+    triangles: &[[u32; 3]],
+    rounds: usize,
+    cell: f64,
+) {
     let mut neighbors: Vec<Vec<u32>> = vec![Vec::new(); positions.len()];
     for t in triangles {
         for c in 0..3 {

@@ -46,7 +46,9 @@ pub fn u16_bytes(v: &[u16]) -> Vec<u8> {
 /// A unit quad (4 vertices, 2 triangles) as glTF JSON + bin. Accessor 0 = POSITION
 /// (48 bytes at 0), accessor 1 = u16 indices (12 bytes at 48).
 pub fn quad() -> (Value, Vec<u8>) {
-    let pos = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+    let pos = [
+        0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0,
+    ];
     let idx = [0u16, 1, 2, 0, 2, 3];
     let mut bin = f32_bytes(&pos);
     bin.extend(u16_bytes(&idx));
@@ -69,10 +71,17 @@ pub fn quad() -> (Value, Vec<u8>) {
 }
 
 pub fn input(name: &str, bytes: Vec<u8>) -> Input {
-    Input { name: name.to_string(), bytes }
+    Input {
+        name: name.to_string(),
+        bytes,
+    }
 }
 
-pub fn import_one(name: &str, bytes: Vec<u8>, opts: &ImportOptions) -> Result<PoseSet, ImportError> {
+pub fn import_one(
+    name: &str,
+    bytes: Vec<u8>,
+    opts: &ImportOptions,
+) -> Result<PoseSet, ImportError> {
     import_inputs(&[input(name, bytes)], &[], opts)
 }
 
@@ -85,7 +94,10 @@ pub fn data_dir(test: &str) -> Option<PathBuf> {
     if dir.join("cat-poses").is_dir() || dir.join("three-horse").is_dir() {
         Some(dir)
     } else {
-        eprintln!("NOTICE: {test} skipped: real meshes not found at {} (set SHAPESHIFT_DATA)", dir.display());
+        eprintln!(
+            "NOTICE: {test} skipped: real meshes not found at {} (set SHAPESHIFT_DATA)",
+            dir.display()
+        );
         None
     }
 }
@@ -99,24 +111,42 @@ pub fn cat_files(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// Runs the Khronos glTF validator on `files`. `None` (with a notice) when node or
-/// the validator package is missing; `Some(report lines)` otherwise, panicking when a
+/// the validator package is missing (a failure instead when
+/// `SHAPESHIFT_REQUIRE_VALIDATOR` is set, as in CI); `Some(report lines)` otherwise, panicking when a
 /// file has errors.
 pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validator");
+    let required = std::env::var_os("SHAPESHIFT_REQUIRE_VALIDATOR").is_some();
     if !dir.join("node_modules/gltf-validator").is_dir() {
-        eprintln!("NOTICE: {test}: glTF validator not installed (cd tests/validator && npm ci); skipped");
+        assert!(!required, "SHAPESHIFT_REQUIRE_VALIDATOR is set but the validator is not installed");
+        eprintln!(
+            "NOTICE: {test}: glTF validator not installed (cd tests/validator && npm ci); skipped"
+        );
         return None;
     }
-    let out = match Command::new("node").arg(dir.join("validate.mjs")).args(files).output() {
+    let out = match Command::new("node")
+        .arg(dir.join("validate.mjs"))
+        .args(files)
+        .output()
+    {
         Ok(o) => o,
         Err(e) => {
+            assert!(!required, "SHAPESHIFT_REQUIRE_VALIDATOR is set but node cannot run: {e}");
             eprintln!("NOTICE: {test}: node not runnable ({e}); validator skipped");
             return None;
         }
     };
     let text = String::from_utf8_lossy(&out.stdout);
-    let reports: Vec<Value> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
-    assert_eq!(reports.len(), files.len(), "validator output: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let reports: Vec<Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(
+        reports.len(),
+        files.len(),
+        "validator output: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for r in &reports {
         assert_eq!(r["errors"], 0, "validator errors: {r}");
     }

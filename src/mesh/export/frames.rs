@@ -64,7 +64,8 @@ pub fn glb_animation(layout: &UploadLayout, frames: &[Vec<Point>], fps: f64) -> 
     if t > 0 {
         prim["targets"] = Value::Array(targets);
         mesh["weights"] = json!(vec![0.0; t]);
-        mesh["extras"] = json!({"targetNames": (1..=t).map(|k| format!("frame {k}")).collect::<Vec<_>>()});
+        mesh["extras"] =
+            json!({"targetNames": (1..=t).map(|k| format!("frame {k}")).collect::<Vec<_>>()});
         // Key k shows frame k: weights are one-hot (all zero at frame 0).
         let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 / fps) as f32).collect();
         let mut weights = vec![0f32; frames.len() * t];
@@ -113,8 +114,16 @@ pub fn glb_labels(layout: &UploadLayout, positions: &[Point], labels: &[Option<u
     for (t, tri) in layout.triangles.iter().enumerate() {
         let [a, b, c] = tri.map(|v| positions[v as usize]);
         let n = (b - a).cross(&(c - a));
-        let n = if n.norm() > 0.0 { n.normalize() } else { Vector::z() };
-        let color = labels.get(t).copied().flatten().map_or([0.5, 0.5, 0.5], label_color);
+        let n = if n.norm() > 0.0 {
+            n.normalize()
+        } else {
+            Vector::z()
+        };
+        let color = labels
+            .get(t)
+            .copied()
+            .flatten()
+            .map_or([0.5, 0.5, 0.5], label_color);
         for p in [a, b, c] {
             corners.push(p);
             normals.push(n);

@@ -92,7 +92,8 @@ impl GlbBuilder {
         root.insert("buffers".into(), json!([{"byteLength": self.bin.len()}]));
         root.insert("bufferViews".into(), Value::Array(self.views));
         root.insert("accessors".into(), Value::Array(self.accessors));
-        let mut text = serde_json::to_vec(&Value::Object(root)).expect("JSON of plain values serializes");
+        let mut text =
+            serde_json::to_vec(&Value::Object(root)).expect("JSON of plain values serializes");
         while text.len() % 4 != 0 {
             text.push(b' ');
         }

@@ -16,7 +16,11 @@ pub fn vertex_normals(positions: &[Point], triangles: &[[u32; 3]]) -> Vec<Vector
     }
     for v in &mut n {
         let len = v.norm();
-        *v = if len > 0.0 && len.is_finite() { *v / len } else { Vector::z() };
+        *v = if len > 0.0 && len.is_finite() {
+            *v / len
+        } else {
+            Vector::z()
+        };
     }
     n
 }

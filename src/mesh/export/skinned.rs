@@ -40,7 +40,11 @@ pub struct Rig<'a> {
 /// animation "pose" with LINEAR rotation channels per joint and translation of roots.
 pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     let mut b = GlbBuilder::default();
-    let pos: Vec<f32> = rig.rest.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
+    let pos: Vec<f32> = rig
+        .rest
+        .iter()
+        .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
     let nrm: Vec<f32> = vertex_normals(rig.rest, rig.triangles)
         .iter()
         .flat_map(|n| [n.x as f32, n.y as f32, n.z as f32])
@@ -97,7 +101,9 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         }
         nodes.push(n);
     }
-    let roots: Vec<usize> = (0..rig.joints.len()).filter(|&j| rig.joints[j].parent.is_none()).collect();
+    let roots: Vec<usize> = (0..rig.joints.len())
+        .filter(|&j| rig.joints[j].parent.is_none())
+        .collect();
 
     let times: Vec<f32> = rig.keys.iter().map(|k| k.time as f32).collect();
     let input = b.f32s(&times, "SCALAR", None, true);
@@ -144,6 +150,9 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         "skins".into(),
         json!([{"joints": (0..rig.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": node_of(roots[0])}]),
     );
-    root.insert("animations".into(), json!([{"name": "pose", "samplers": samplers, "channels": channels}]));
+    root.insert(
+        "animations".into(),
+        json!([{"name": "pose", "samplers": samplers, "channels": channels}]),
+    );
     b.finish(root)
 }

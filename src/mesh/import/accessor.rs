@@ -34,36 +34,65 @@ fn read_component(b: &[u8], t: DataType, normalized: bool) -> f64 {
         DataType::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
         DataType::U16 => {
             let v = u16::from_le_bytes([b[0], b[1]]) as f64;
-            if normalized { v / 65535.0 } else { v }
+            if normalized {
+                v / 65535.0
+            } else {
+                v
+            }
         }
         DataType::I16 => {
             let v = i16::from_le_bytes([b[0], b[1]]) as f64;
-            if normalized { (v / 32767.0).max(-1.0) } else { v }
+            if normalized {
+                (v / 32767.0).max(-1.0)
+            } else {
+                v
+            }
         }
         DataType::U8 => {
             let v = b[0] as f64;
-            if normalized { v / 255.0 } else { v }
+            if normalized {
+                v / 255.0
+            } else {
+                v
+            }
         }
         DataType::I8 => {
             let v = b[0] as i8 as f64;
-            if normalized { (v / 127.0).max(-1.0) } else { v }
+            if normalized {
+                (v / 127.0).max(-1.0)
+            } else {
+                v
+            }
         }
     }
 }
 
-/// The bytes of `count` elements of `elem` bytes at `offset` in `view` with `stride`,
-/// checked against the view and the buffer.
+/// Where an accessor's elements lie inside its buffer view.
+struct Span {
+    /// Byte offset of the first element inside the view.
+    offset: usize,
+    count: usize,
+    /// Bytes per element.
+    elem: usize,
+    /// Bytes from one element to the next.
+    stride: usize,
+}
+
+/// The bytes of `span` in `view`, checked against the view and the buffer.
 fn strided<'d>(
     file: &str,
     accessor: usize,
     data: &'d GltfData,
     view: &gltf::buffer::View,
-    offset: usize,
-    count: usize,
-    elem: usize,
-    stride: usize,
+    span: Span,
     what: &str,
 ) -> Result<&'d [u8], ImportError> {
+    let Span {
+        offset,
+        count,
+        elem,
+        stride,
+    } = span;
     let aerr = |w: String| ImportError::Accessor {
         file: file.to_string(),
         accessor,
@@ -86,7 +115,9 @@ fn strided<'d>(
         return Ok(&view_bytes[..0]);
     }
     if stride < elem {
-        return Err(aerr(format!("{what}: byteStride {stride} is smaller than the element size {elem}")));
+        return Err(aerr(format!(
+            "{what}: byteStride {stride} is smaller than the element size {elem}"
+        )));
     }
     // u128: a lying count cannot overflow the check.
     let need = offset as u128 + stride as u128 * (count as u128 - 1) + elem as u128;
@@ -115,24 +146,39 @@ pub(crate) fn read_f64(
         what: w,
     };
     if !expect.contains(&acc.dimensions()) {
-        return Err(aerr(format!("{what}: type {:?}, expected one of {expect:?}", acc.dimensions())));
+        return Err(aerr(format!(
+            "{what}: type {:?}, expected one of {expect:?}",
+            acc.dimensions()
+        )));
     }
     let n = dims(acc.dimensions());
     let csize = component_size(acc.data_type());
     if matches!(acc.dimensions(), Dimensions::Mat2 | Dimensions::Mat3) && csize < 4 {
-        return Err(aerr(format!("{what}: column-padded small-integer matrices are not supported")));
+        return Err(aerr(format!(
+            "{what}: column-padded small-integer matrices are not supported"
+        )));
     }
     let elem = n * csize;
     let count = acc.count();
     let mut out = match acc.view() {
         Some(view) => {
             let stride = view.stride().unwrap_or(elem);
-            let bytes = strided(file, acc.index(), data, &view, acc.offset(), count, elem, stride, what)?;
+            let span = Span {
+                offset: acc.offset(),
+                count,
+                elem,
+                stride,
+            };
+            let bytes = strided(file, acc.index(), data, &view, span, what)?;
             let mut out = Vec::with_capacity(count * n);
             for i in 0..count {
                 let e = &bytes[i * stride..i * stride + elem];
                 for c in 0..n {
-                    out.push(read_component(&e[c * csize..], acc.data_type(), acc.normalized()));
+                    out.push(read_component(
+                        &e[c * csize..],
+                        acc.data_type(),
+                        acc.normalized(),
+                    ));
                 }
             }
             out
@@ -143,7 +189,9 @@ pub(crate) fn read_f64(
             // byte of buffer data): a lying count cannot allocate gigabytes.
             let total: usize = data.buffers.iter().map(Vec::len).sum();
             if acc.sparse().is_none() {
-                return Err(aerr(format!("{what}: {count} elements with neither a buffer view nor sparse data")));
+                return Err(aerr(format!(
+                    "{what}: {count} elements with neither a buffer view nor sparse data"
+                )));
             }
             if count > 16 * total + 1024 {
                 return Err(aerr(format!(
@@ -161,16 +209,48 @@ pub(crate) fn read_f64(
             gltf::accessor::sparse::IndexType::U16 => (DataType::U16, 2),
             gltf::accessor::sparse::IndexType::U32 => (DataType::U32, 4),
         };
-        let ibytes = strided(file, acc.index(), data, &idx.view(), idx.offset(), sc, isize, isize, "sparse indices")?;
+        let ispan = Span {
+            offset: idx.offset(),
+            count: sc,
+            elem: isize,
+            stride: isize,
+        };
+        let ibytes = strided(
+            file,
+            acc.index(),
+            data,
+            &idx.view(),
+            ispan,
+            "sparse indices",
+        )?;
         let vals = sparse.values();
-        let vbytes = strided(file, acc.index(), data, &vals.view(), vals.offset(), sc, elem, elem, "sparse values")?;
+        let vspan = Span {
+            offset: vals.offset(),
+            count: sc,
+            elem,
+            stride: elem,
+        };
+        let vbytes = strided(
+            file,
+            acc.index(),
+            data,
+            &vals.view(),
+            vspan,
+            "sparse values",
+        )?;
         for k in 0..sc {
             let i = read_component(&ibytes[k * isize..], itype, false) as usize;
             if i >= count {
-                return Err(aerr(format!("sparse index {i} is beyond the accessor's {count} elements")));
+                return Err(aerr(format!(
+                    "sparse index {i} is beyond the accessor's {count} elements"
+                )));
             }
             for c in 0..n {
-                out[i * n + c] = read_component(&vbytes[k * elem + c * csize..], acc.data_type(), acc.normalized());
+                out[i * n + c] = read_component(
+                    &vbytes[k * elem + c * csize..],
+                    acc.data_type(),
+                    acc.normalized(),
+                );
             }
         }
     }
@@ -178,12 +258,23 @@ pub(crate) fn read_f64(
 }
 
 /// Reads an index accessor (unsigned SCALAR).
-pub(crate) fn read_indices(file: &str, data: &GltfData, acc: &gltf::Accessor) -> Result<Vec<u32>, ImportError> {
-    if !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32) || acc.normalized() {
+pub(crate) fn read_indices(
+    file: &str,
+    data: &GltfData,
+    acc: &gltf::Accessor,
+) -> Result<Vec<u32>, ImportError> {
+    if !matches!(
+        acc.data_type(),
+        DataType::U8 | DataType::U16 | DataType::U32
+    ) || acc.normalized()
+    {
         return Err(ImportError::Accessor {
             file: file.to_string(),
             accessor: acc.index(),
-            what: format!("indices must be unsigned integers, found {:?}", acc.data_type()),
+            what: format!(
+                "indices must be unsigned integers, found {:?}",
+                acc.data_type()
+            ),
         });
     }
     Ok(read_f64(file, data, acc, &[Dimensions::Scalar], "indices")?

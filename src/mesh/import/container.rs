@@ -36,15 +36,24 @@ fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u
         what,
     };
     if bytes.len() < 12 {
-        return Err(err(format!("{} bytes is shorter than the 12-byte header", bytes.len())));
+        return Err(err(format!(
+            "{} bytes is shorter than the 12-byte header",
+            bytes.len()
+        )));
     }
     if &bytes[0..4] != GLB_MAGIC {
-        return Err(err(format!("wrong magic {:?}, expected \"glTF\"", &bytes[0..4])));
+        return Err(err(format!(
+            "wrong magic {:?}, expected \"glTF\"",
+            &bytes[0..4]
+        )));
     }
-    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let u32_at =
+        |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
     let version = u32_at(4);
     if version != 2 {
-        return Err(err(format!("container version {version}, only 2 is supported")));
+        return Err(err(format!(
+            "container version {version}, only 2 is supported"
+        )));
     }
     let length = u32_at(8) as usize;
     if length > bytes.len() {
@@ -60,7 +69,9 @@ fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u
     let mut chunk = 0;
     while offset < bytes.len() {
         if bytes.len() - offset < 8 {
-            return Err(err(format!("chunk {chunk} header at byte {offset} is truncated")));
+            return Err(err(format!(
+                "chunk {chunk} header at byte {offset} is truncated"
+            )));
         }
         let chunk_len = u32_at(offset) as usize;
         let chunk_type = u32_at(offset + 4);
@@ -74,7 +85,11 @@ fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u
         let data = &bytes[start..start + chunk_len];
         match (chunk, chunk_type) {
             (0, CHUNK_JSON) => json = Some(data),
-            (0, t) => return Err(err(format!("first chunk has type {t:#010x}, expected JSON"))),
+            (0, t) => {
+                return Err(err(format!(
+                    "first chunk has type {t:#010x}, expected JSON"
+                )))
+            }
             (_, CHUNK_BIN) if bin.is_none() => bin = Some(data),
             _ => {} // unknown chunks are skipped, as the spec asks
         }
@@ -105,8 +120,8 @@ pub(crate) fn load_gltf(
         },
         source,
     };
-    let root: gltf::json::Root =
-        gltf::json::deserialize::from_slice(json).map_err(|e| json_err(gltf::Error::Deserialize(e)))?;
+    let root: gltf::json::Root = gltf::json::deserialize::from_slice(json)
+        .map_err(|e| json_err(gltf::Error::Deserialize(e)))?;
     check_unvalidated_fields(file, &root)?;
     let doc = gltf::Document::from_json(root).map_err(json_err)?;
     let mut buffers = Vec::new();
@@ -130,9 +145,9 @@ pub(crate) fn load_gltf(
                         .map_err(|e| berr(format!("data URI does not decode: {e}")))?
                 } else {
                     let decoded = percent_decode(uri);
-                    resolver.resolve(&decoded).ok_or_else(|| {
-                        berr(format!("external buffer '{uri}' was not found"))
-                    })?
+                    resolver
+                        .resolve(&decoded)
+                        .ok_or_else(|| berr(format!("external buffer '{uri}' was not found")))?
                 }
             }
         };
@@ -158,11 +173,18 @@ fn check_unvalidated_fields(file: &str, root: &gltf::json::Root) -> Result<(), I
             if ch.target.node.value() >= root.nodes.len() {
                 return Err(ImportError::content(
                     file,
-                    format!("animations[{a}].channels[{c}] targets node {} but there are {}", ch.target.node.value(), root.nodes.len()),
+                    format!(
+                        "animations[{a}].channels[{c}] targets node {} but there are {}",
+                        ch.target.node.value(),
+                        root.nodes.len()
+                    ),
                 ));
             }
             if let gltf::json::validation::Checked::Invalid = ch.target.path {
-                return Err(ImportError::content(file, format!("animations[{a}].channels[{c}].target.path is not a glTF property")));
+                return Err(ImportError::content(
+                    file,
+                    format!("animations[{a}].channels[{c}].target.path is not a glTF property"),
+                ));
             }
         }
     }
@@ -226,15 +248,25 @@ mod tests {
     fn container_lies_are_caught_with_a_reason() {
         let json = br#"{"asset":{"version":"2.0"}}   "#;
         assert!(split_glb("a.glb", &glb(json, json.len() as u32, None)).is_ok());
-        let e = split_glb("a.glb", &glb(json, 5000, None)).unwrap_err().to_string();
-        assert!(e.contains("a.glb") && e.contains("claims 5000 bytes"), "{e}");
+        let e = split_glb("a.glb", &glb(json, 5000, None))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("a.glb") && e.contains("claims 5000 bytes"),
+            "{e}"
+        );
         let e = split_glb("a.glb", &glb(json, json.len() as u32, Some(2_000_000_000)))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("header says the file has 2000000000 bytes"), "{e}");
+        assert!(
+            e.contains("header says the file has 2000000000 bytes"),
+            "{e}"
+        );
         let e = split_glb("a.glb", b"glTF\x02\x00").unwrap_err().to_string();
         assert!(e.contains("shorter than the 12-byte header"), "{e}");
-        let e = split_glb("a.glb", b"GLTF\x02\x00\x00\x00\x0c\x00\x00\x00").unwrap_err().to_string();
+        let e = split_glb("a.glb", b"GLTF\x02\x00\x00\x00\x0c\x00\x00\x00")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("wrong magic"), "{e}");
     }
 

@@ -58,7 +58,9 @@ pub enum ImportError {
         vertex: usize,
         value: f64,
     },
-    #[error("{file}: triangle {triangle} refers to vertex {index} but the mesh has {count} vertices")]
+    #[error(
+        "{file}: triangle {triangle} refers to vertex {index} but the mesh has {count} vertices"
+    )]
     IndexOutOfRange {
         file: String,
         triangle: usize,

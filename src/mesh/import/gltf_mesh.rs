@@ -69,7 +69,9 @@ pub(crate) fn read_mesh(
     mesh: &gltf::Mesh,
     with_influences: bool,
 ) -> Result<RawMesh, ImportError> {
-    let mesh_name = mesh.name().map_or(format!("#{}", mesh.index()), str::to_string);
+    let mesh_name = mesh
+        .name()
+        .map_or(format!("#{}", mesh.index()), str::to_string);
     let mut out = RawMesh {
         name: mesh_name.clone(),
         positions: Vec::new(),
@@ -82,20 +84,29 @@ pub(crate) fn read_mesh(
     for prim in mesh.primitives() {
         let pname = format!("mesh '{mesh_name}' primitive {}", prim.index());
         let mode = prim.mode();
-        if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
             return Err(ImportError::content(
                 file,
-                format!("{pname} has mode {}; only triangles, strips and fans are supported", mode_name(mode)),
+                format!(
+                    "{pname} has mode {}; only triangles, strips and fans are supported",
+                    mode_name(mode)
+                ),
             ));
         }
-        let pos_acc = prim
-            .get(&Semantic::Positions)
-            .ok_or_else(|| ImportError::content(file, format!("{pname} has no POSITION attribute")))?;
+        let pos_acc = prim.get(&Semantic::Positions).ok_or_else(|| {
+            ImportError::content(file, format!("{pname} has no POSITION attribute"))
+        })?;
         let pos = read_f64(file, data, &pos_acc, &[Dimensions::Vec3], "POSITION")?;
         let count = pos_acc.count();
         let base = out.positions.len();
         if base + count > u32::MAX as usize {
-            return Err(ImportError::content(file, format!("{pname}: more than 2^32-1 vertices")));
+            return Err(ImportError::content(
+                file,
+                format!("{pname}: more than 2^32-1 vertices"),
+            ));
         }
         for (v, p) in pos.chunks_exact(3).enumerate() {
             if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
@@ -113,7 +124,11 @@ pub(crate) fn read_mesh(
             Some(acc) => read_indices(file, data, &acc)?,
             None => (0..count as u32).collect(),
         };
-        if let Some((k, &i)) = indices.iter().enumerate().find(|(_, &i)| i as usize >= count) {
+        if let Some((k, &i)) = indices
+            .iter()
+            .enumerate()
+            .find(|(_, &i)| i as usize >= count)
+        {
             return Err(ImportError::IndexOutOfRange {
                 file: file.to_string(),
                 triangle: out.triangles.len() + k / 3,
@@ -130,15 +145,21 @@ pub(crate) fn read_mesh(
                         format!("{pname}: {} indices is not a multiple of 3", indices.len()),
                     ));
                 }
-                out.triangles
-                    .extend(indices.chunks_exact(3).map(|t| [t[0] + b, t[1] + b, t[2] + b]));
+                out.triangles.extend(
+                    indices
+                        .chunks_exact(3)
+                        .map(|t| [t[0] + b, t[1] + b, t[2] + b]),
+                );
             }
             Mode::TriangleStrip => {
                 // Spec: triangle i is (p_i, p_{i+1+i%2}, p_{i+2-i%2}), keeping the winding.
                 for i in 0..indices.len().saturating_sub(2) {
                     let o = i % 2;
-                    out.triangles
-                        .push([indices[i] + b, indices[i + 1 + o] + b, indices[i + 2 - o] + b]);
+                    out.triangles.push([
+                        indices[i] + b,
+                        indices[i + 1 + o] + b,
+                        indices[i + 2 - o] + b,
+                    ]);
                 }
             }
             _ => {
@@ -158,7 +179,10 @@ pub(crate) fn read_mesh(
             Some(n) if n != targets.len() => {
                 return Err(ImportError::content(
                     file,
-                    format!("{pname} has {} morph targets but primitive 0 has {n}", targets.len()),
+                    format!(
+                        "{pname} has {} morph targets but primitive 0 has {n}",
+                        targets.len()
+                    ),
                 ))
             }
             _ => {}
@@ -173,7 +197,13 @@ pub(crate) fn read_mesh(
                             what: format!("morph target {k} POSITION has {} elements but the primitive has {count} vertices", acc.count()),
                         });
                     }
-                    let d = read_f64(file, data, &acc, &[Dimensions::Vec3], "morph target POSITION")?;
+                    let d = read_f64(
+                        file,
+                        data,
+                        &acc,
+                        &[Dimensions::Vec3],
+                        "morph target POSITION",
+                    )?;
                     for (v, p) in d.chunks_exact(3).enumerate() {
                         if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
                             return Err(ImportError::NonFinite {
@@ -195,7 +225,10 @@ pub(crate) fn read_mesh(
         }
     }
     if out.triangles.is_empty() {
-        return Err(ImportError::content(file, format!("mesh '{mesh_name}' has no triangles")));
+        return Err(ImportError::content(
+            file,
+            format!("mesh '{mesh_name}' has no triangles"),
+        ));
     }
     Ok(out)
 }
@@ -212,7 +245,10 @@ fn read_influences(
     out.extend(std::iter::repeat_n(Vec::new(), count));
     let mut any = false;
     for set in 0..2 {
-        let (Some(j), Some(w)) = (prim.get(&Semantic::Joints(set)), prim.get(&Semantic::Weights(set))) else {
+        let (Some(j), Some(w)) = (
+            prim.get(&Semantic::Joints(set)),
+            prim.get(&Semantic::Weights(set)),
+        ) else {
             continue;
         };
         any = true;
@@ -221,7 +257,10 @@ fn read_influences(
                 return Err(ImportError::Accessor {
                     file: file.to_string(),
                     accessor: acc.index(),
-                    what: format!("{pname}: skin attribute set {set} has {} elements for {count} vertices", acc.count()),
+                    what: format!(
+                        "{pname}: skin attribute set {set} has {} elements for {count} vertices",
+                        acc.count()
+                    ),
                 });
             }
         }
@@ -244,7 +283,10 @@ fn read_influences(
         }
     }
     if !any {
-        return Err(ImportError::content(file, format!("{pname} has no JOINTS_0/WEIGHTS_0: it is not skinned")));
+        return Err(ImportError::content(
+            file,
+            format!("{pname} has no JOINTS_0/WEIGHTS_0: it is not skinned"),
+        ));
     }
     Ok(())
 }

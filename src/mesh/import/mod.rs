@@ -88,7 +88,10 @@ impl BufferResolver for FileResolver {
 }
 
 /// Reads files into a [`PoseSet`].
-pub fn import_files<P: AsRef<Path>>(paths: &[P], opts: &ImportOptions) -> Result<PoseSet, ImportError> {
+pub fn import_files<P: AsRef<Path>>(
+    paths: &[P],
+    opts: &ImportOptions,
+) -> Result<PoseSet, ImportError> {
     let mut inputs = Vec::with_capacity(paths.len());
     let mut resolvers = Vec::with_capacity(paths.len());
     for p in paths {
@@ -105,7 +108,8 @@ pub fn import_files<P: AsRef<Path>>(paths: &[P], opts: &ImportOptions) -> Result
             dir: p.parent().map(Path::to_path_buf).unwrap_or_default(),
         });
     }
-    let refs: Vec<&dyn BufferResolver> = resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
+    let refs: Vec<&dyn BufferResolver> =
+        resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
     import_inputs(&inputs, &refs, opts)
 }
 
@@ -155,7 +159,9 @@ fn read_input(
     single: bool,
 ) -> Result<Vec<NamedMesh>, ImportError> {
     let file = input.name.as_str();
-    let format = Format::detect(file, &input.bytes).ok_or_else(|| ImportError::UnknownFormat { file: file.to_string() })?;
+    let format = Format::detect(file, &input.bytes).ok_or_else(|| ImportError::UnknownFormat {
+        file: file.to_string(),
+    })?;
     if format == Format::Obj {
         if opts.targets.is_some() || opts.anim_times.is_some() {
             return Err(ImportError::Options {
@@ -171,14 +177,26 @@ fn read_input(
     let data = container::load_gltf(file, &input.bytes, format == Format::Glb, resolver)?;
     let doc = &data.doc;
     let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
-    let instance = doc.nodes().find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
+    let instance = doc
+        .nodes()
+        .find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
 
     if let Some(times) = opts.anim_times.as_ref().filter(|_| single) {
         let node = doc
             .nodes()
             .find(|n| n.skin().is_some() && n.mesh().is_some_and(|m| m.index() == mesh.index()))
-            .ok_or_else(|| ImportError::content(file, format!("--anim-times needs a skinned mesh, but no node skins mesh '{}'", mesh.name().unwrap_or("#0"))))?;
-        let skin = node.skin().ok_or_else(|| ImportError::content(file, "no skin"))?;
+            .ok_or_else(|| {
+                ImportError::content(
+                    file,
+                    format!(
+                        "--anim-times needs a skinned mesh, but no node skins mesh '{}'",
+                        mesh.name().unwrap_or("#0")
+                    ),
+                )
+            })?;
+        let skin = node
+            .skin()
+            .ok_or_else(|| ImportError::content(file, "no skin"))?;
         let raw = gltf_mesh::read_mesh(file, &data, &mesh, true)?;
         if times.is_empty() || times.iter().any(|t| !t.is_finite()) {
             return Err(ImportError::Options {
@@ -186,7 +204,8 @@ fn read_input(
                 what: "--anim-times must list finite times".into(),
             });
         }
-        let poses = skin::sample_skinned(file, &data, &raw, &skin, opts.animation.as_deref(), times)?;
+        let poses =
+            skin::sample_skinned(file, &data, &raw, &skin, opts.animation.as_deref(), times)?;
         return Ok(poses
             .into_iter()
             .zip(times)
@@ -224,7 +243,10 @@ fn read_input(
         if opts.targets.is_some() && raw.targets.is_empty() {
             return Err(ImportError::Options {
                 file: file.to_string(),
-                what: format!("--targets given but mesh '{}' has no morph targets", raw.name),
+                what: format!(
+                    "--targets given but mesh '{}' has no morph targets",
+                    raw.name
+                ),
             });
         }
         return Ok(vec![base]);
@@ -237,13 +259,26 @@ fn read_input(
     for k in chosen {
         let d = raw.targets.get(k).ok_or_else(|| ImportError::Options {
             file: file.to_string(),
-            what: format!("morph target {k} does not exist: mesh '{}' has {}", raw.name, raw.targets.len()),
+            what: format!(
+                "morph target {k} does not exist: mesh '{}' has {}",
+                raw.name,
+                raw.targets.len()
+            ),
         })?;
-        let label = raw.target_names.get(k).filter(|n| !n.is_empty()).map_or(String::new(), |n| format!(" ({n})"));
+        let label = raw
+            .target_names
+            .get(k)
+            .filter(|n| !n.is_empty())
+            .map_or(String::new(), |n| format!(" ({n})"));
         poses.push(NamedMesh {
             name: format!("{file}#target {k}{label}"),
             mesh: TriMesh {
-                positions: raw.positions.iter().zip(d).map(|(p, d)| place(&(p + d))).collect(),
+                positions: raw
+                    .positions
+                    .iter()
+                    .zip(d)
+                    .map(|(p, d)| place(&(p + d)))
+                    .collect(),
                 triangles: raw.triangles.clone(),
             },
         });

@@ -30,10 +30,16 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
                 let mut xyz = [0.0f64; 3];
                 for (k, c) in xyz.iter_mut().enumerate() {
                     let tok = tokens.next().ok_or_else(|| {
-                        err(line_no, format!("vertex {} has {} coordinates, needs 3", positions.len(), k))
+                        err(
+                            line_no,
+                            format!("vertex {} has {} coordinates, needs 3", positions.len(), k),
+                        )
                     })?;
                     *c = tok.parse::<f64>().map_err(|_| {
-                        err(line_no, format!("vertex {}: '{tok}' is not a number", positions.len()))
+                        err(
+                            line_no,
+                            format!("vertex {}: '{tok}' is not a number", positions.len()),
+                        )
                     })?;
                     if !c.is_finite() {
                         return Err(ImportError::NonFinite {
@@ -68,7 +74,10 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
                         }
                         count + i
                     } else {
-                        return Err(err(line_no, "vertex index 0 (OBJ indices start at 1)".into()));
+                        return Err(err(
+                            line_no,
+                            "vertex index 0 (OBJ indices start at 1)".into(),
+                        ));
                     };
                     if index >= u32::MAX as i64 {
                         return Err(err(line_no, format!("vertex index {i} is too large")));
@@ -79,7 +88,10 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
                     corners.push(index as u32);
                 }
                 if corners.len() < 3 {
-                    return Err(err(line_no, format!("face has {} corners, needs at least 3", corners.len())));
+                    return Err(err(
+                        line_no,
+                        format!("face has {} corners, needs at least 3", corners.len()),
+                    ));
                 }
                 for k in 1..corners.len() - 1 {
                     triangles.push([corners[0], corners[k], corners[k + 1]]);
@@ -102,7 +114,10 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
         }
     }
     if triangles.is_empty() {
-        return Err(ImportError::content(file, "no faces: the OBJ holds no triangles"));
+        return Err(ImportError::content(
+            file,
+            "no faces: the OBJ holds no triangles",
+        ));
     }
     Ok(TriMesh {
         positions,
@@ -120,14 +135,20 @@ mod tests {
                    f 1/1/1 2/1/1 3/1/1 4/1/1\nf -4//1 -3//1 -1//1\nf 1/1 2/1 4/1\ng x\nusemtl m\n";
         let m = parse_obj("t.obj", src.as_bytes()).unwrap();
         assert_eq!(m.positions.len(), 4);
-        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 3], [0, 1, 3]]);
+        assert_eq!(
+            m.triangles,
+            vec![[0, 1, 2], [0, 2, 3], [0, 1, 3], [0, 1, 3]]
+        );
     }
 
     #[test]
     fn missing_vertex_names_file_line_and_vertex() {
         let e = parse_obj("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n").unwrap_err();
         let msg = e.to_string();
-        assert!(msg.contains("bad.obj") && msg.contains("line 5") && msg.contains("vertex 9"), "{msg}");
+        assert!(
+            msg.contains("bad.obj") && msg.contains("line 5") && msg.contains("vertex 9"),
+            "{msg}"
+        );
     }
 
     #[test]

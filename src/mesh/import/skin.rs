@@ -29,7 +29,11 @@ impl Track {
     fn sample(&self, t: f64) -> Vec<f64> {
         let n = self.times.len();
         let w = self.width;
-        let stride = if self.interpolation == Interpolation::CubicSpline { 3 } else { 1 };
+        let stride = if self.interpolation == Interpolation::CubicSpline {
+            3
+        } else {
+            1
+        };
         let value = |k: usize, part: usize| -> &[f64] {
             let base = (k * stride + part) * w;
             &self.values[base..base + w]
@@ -51,7 +55,9 @@ impl Track {
             Interpolation::Linear if rotation => {
                 let (a, b) = (quat(value(k, 0)), quat(value(k + 1, 0)));
                 // slerp along the shorter arc; try_slerp fails only for opposite quaternions
-                let q = a.try_slerp(&b, s, 1e-12).unwrap_or(if s < 0.5 { a } else { b });
+                let q = a
+                    .try_slerp(&b, s, 1e-12)
+                    .unwrap_or(if s < 0.5 { a } else { b });
                 let q = q.quaternion();
                 vec![q.i, q.j, q.k, q.w]
             }
@@ -60,7 +66,12 @@ impl Track {
                 .collect(),
             Interpolation::CubicSpline => {
                 let (s2, s3) = (s * s, s * s * s);
-                let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
+                let (h00, h10, h01, h11) = (
+                    2.0 * s3 - 3.0 * s2 + 1.0,
+                    s3 - 2.0 * s2 + s,
+                    -2.0 * s3 + 3.0 * s2,
+                    s3 - s2,
+                );
                 let (v0, b0, v1, a1) = (value(k, 1), value(k, 2), value(k + 1, 1), value(k + 1, 0));
                 let mut r: Vec<f64> = (0..w)
                     .map(|c| h00 * v0[c] + h10 * dt * b0[c] + h01 * v1[c] + h11 * dt * a1[c])
@@ -87,7 +98,11 @@ fn quat(v: &[f64]) -> Rotation {
     }
 }
 
-fn read_tracks(file: &str, data: &GltfData, anim: &gltf::Animation) -> Result<Vec<Track>, ImportError> {
+fn read_tracks(
+    file: &str,
+    data: &GltfData,
+    anim: &gltf::Animation,
+) -> Result<Vec<Track>, ImportError> {
     let mut tracks = Vec::new();
     for ch in anim.channels() {
         let property = ch.target().property();
@@ -99,7 +114,10 @@ fn read_tracks(file: &str, data: &GltfData, anim: &gltf::Animation) -> Result<Ve
         let sampler = ch.sampler();
         let input = sampler.input();
         let times = read_f64(file, data, &input, &[Dimensions::Scalar], "animation input")?;
-        if times.is_empty() || times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] < w[0]) {
+        if times.is_empty()
+            || times.iter().any(|t| !t.is_finite())
+            || times.windows(2).any(|w| w[1] < w[0])
+        {
             return Err(ImportError::Accessor {
                 file: file.to_string(),
                 accessor: input.index(),
@@ -107,10 +125,18 @@ fn read_tracks(file: &str, data: &GltfData, anim: &gltf::Animation) -> Result<Ve
             });
         }
         let output = sampler.output();
-        let dims = if width == 3 { Dimensions::Vec3 } else { Dimensions::Vec4 };
+        let dims = if width == 3 {
+            Dimensions::Vec3
+        } else {
+            Dimensions::Vec4
+        };
         let values = read_f64(file, data, &output, &[dims], "animation output")?;
         let interpolation = sampler.interpolation();
-        let per_key = if interpolation == Interpolation::CubicSpline { 3 } else { 1 };
+        let per_key = if interpolation == Interpolation::CubicSpline {
+            3
+        } else {
+            1
+        };
         if output.count() != times.len() * per_key || values.iter().any(|v| !v.is_finite()) {
             return Err(ImportError::Accessor {
                 file: file.to_string(),
@@ -142,14 +168,20 @@ fn choose_animation<'a>(
     wanted: Option<&str>,
 ) -> Result<gltf::Animation<'a>, ImportError> {
     match wanted {
-        None => doc
-            .animations()
-            .next()
-            .ok_or_else(|| ImportError::content(file, "--anim-times needs an animation but the file has none")),
+        None => doc.animations().next().ok_or_else(|| {
+            ImportError::content(
+                file,
+                "--anim-times needs an animation but the file has none",
+            )
+        }),
         Some(w) => doc
             .animations()
             .find(|a| a.name() == Some(w))
-            .or_else(|| w.parse::<usize>().ok().and_then(|i| doc.animations().nth(i)))
+            .or_else(|| {
+                w.parse::<usize>()
+                    .ok()
+                    .and_then(|i| doc.animations().nth(i))
+            })
             .ok_or_else(|| ImportError::Options {
                 file: file.to_string(),
                 what: format!("no animation named '{w}'"),
@@ -187,10 +219,14 @@ pub(crate) fn sample_skinned(
                 return Err(ImportError::Accessor {
                     file: file.to_string(),
                     accessor: acc.index(),
-                    what: format!("{} inverse bind matrices for {} joints", acc.count(), joints.len()),
+                    what: format!(
+                        "{} inverse bind matrices for {} joints",
+                        acc.count(),
+                        joints.len()
+                    ),
                 });
             }
-            m.chunks_exact(16).map(|c| Matrix4::from_column_slice(c)).collect()
+            m.chunks_exact(16).map(Matrix4::from_column_slice).collect()
         }
         None => vec![Matrix4::identity(); joints.len()],
     };
@@ -198,17 +234,27 @@ pub(crate) fn sample_skinned(
         if let Some(&(j, _)) = inf.iter().find(|(j, _)| *j as usize >= joints.len()) {
             return Err(ImportError::content(
                 file,
-                format!("vertex {v} is bound to joint {j} but skin {} has {} joints", skin.index(), joints.len()),
+                format!(
+                    "vertex {v} is bound to joint {j} but skin {} has {} joints",
+                    skin.index(),
+                    joints.len()
+                ),
             ));
         }
     }
 
-    let (start, end) = tracks.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
-        (a.min(t.times[0]), b.max(*t.times.last().unwrap_or(&0.0)))
-    });
+    let (start, end) = tracks
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+            (a.min(t.times[0]), b.max(*t.times.last().unwrap_or(&0.0)))
+        });
     let mut poses = Vec::with_capacity(times.len());
     for &t in times {
-        let t = if start.is_finite() { t.clamp(start, end) } else { t };
+        let t = if start.is_finite() {
+            t.clamp(start, end)
+        } else {
+            t
+        };
         let mut locals = rest.clone();
         for tr in &tracks {
             let v = tr.sample(t);
@@ -218,7 +264,11 @@ pub(crate) fn sample_skinned(
         }
         let mats: Vec<Matrix4> = locals.iter().map(Local::matrix).collect();
         let world = world_matrices(doc, &mats);
-        let joint_mats: Vec<Matrix4> = joints.iter().zip(&ibm).map(|(&j, b)| world[j] * b).collect();
+        let joint_mats: Vec<Matrix4> = joints
+            .iter()
+            .zip(&ibm)
+            .map(|(&j, b)| world[j] * b)
+            .collect();
         let pose = mesh
             .positions
             .iter()
@@ -250,17 +300,50 @@ fn apply(trs: &mut Trs, property: Property, v: &[f64]) {
 mod tests {
     use super::*;
 
-    fn track(interp: Interpolation, property: Property, times: Vec<f64>, values: Vec<f64>, width: usize) -> Track {
-        Track { node: 0, property, interpolation: interp, times, values, width }
+    fn track(
+        interp: Interpolation,
+        property: Property,
+        times: Vec<f64>,
+        values: Vec<f64>,
+        width: usize,
+    ) -> Track {
+        Track {
+            node: 0,
+            property,
+            interpolation: interp,
+            times,
+            values,
+            width,
+        }
     }
 
     #[test]
     fn linear_step_and_clamping() {
-        let t = track(Interpolation::Linear, Property::Translation, vec![1.0, 3.0], vec![0., 0., 0., 2., 4., 6.], 3);
+        let t = track(
+            Interpolation::Linear,
+            Property::Translation,
+            vec![1.0, 3.0],
+            vec![0., 0., 0., 2., 4., 6.],
+            3,
+        );
         assert_eq!(t.sample(2.0), vec![1.0, 2.0, 3.0]);
-        assert_eq!(t.sample(0.0), vec![0.0, 0.0, 0.0], "clamped before the first key");
-        assert_eq!(t.sample(9.0), vec![2.0, 4.0, 6.0], "clamped after the last key");
-        let s = track(Interpolation::Step, Property::Translation, vec![1.0, 3.0], vec![0., 0., 0., 2., 4., 6.], 3);
+        assert_eq!(
+            t.sample(0.0),
+            vec![0.0, 0.0, 0.0],
+            "clamped before the first key"
+        );
+        assert_eq!(
+            t.sample(9.0),
+            vec![2.0, 4.0, 6.0],
+            "clamped after the last key"
+        );
+        let s = track(
+            Interpolation::Step,
+            Property::Translation,
+            vec![1.0, 3.0],
+            vec![0., 0., 0., 2., 4., 6.],
+            3,
+        );
         assert_eq!(s.sample(2.9), vec![0.0, 0.0, 0.0]);
     }
 
@@ -268,21 +351,41 @@ mod tests {
     fn rotation_is_slerped_not_lerped() {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         // identity → 90° about z; halfway must be 45° about z.
-        let t = track(Interpolation::Linear, Property::Rotation, vec![0.0, 1.0], vec![0., 0., 0., 1., 0., 0., h, h], 4);
+        let t = track(
+            Interpolation::Linear,
+            Property::Rotation,
+            vec![0.0, 1.0],
+            vec![0., 0., 0., 1., 0., 0., h, h],
+            4,
+        );
         let q = quat(&t.sample(0.5));
         assert!((q.angle() - std::f64::consts::FRAC_PI_4).abs() < 1e-9);
         let q = quat(&t.sample(0.25));
-        assert!((q.angle() - std::f64::consts::FRAC_PI_8).abs() < 1e-9, "slerp is uniform in angle");
+        assert!(
+            (q.angle() - std::f64::consts::FRAC_PI_8).abs() < 1e-9,
+            "slerp is uniform in angle"
+        );
     }
 
     #[test]
     fn cubic_spline_hits_keys_and_uses_tangents() {
         // in-tangent, value, out-tangent per key; zero tangents → smoothstep between values.
-        let vals = vec![0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 1., 1., 1., 0., 0., 0.];
-        let t = track(Interpolation::CubicSpline, Property::Translation, vec![0.0, 1.0], vals, 3);
+        let vals = vec![
+            0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 1., 1., 1., 0., 0., 0.,
+        ];
+        let t = track(
+            Interpolation::CubicSpline,
+            Property::Translation,
+            vec![0.0, 1.0],
+            vals,
+            3,
+        );
         assert_eq!(t.sample(0.0), vec![0.0; 3]);
         assert_eq!(t.sample(1.0), vec![1.0; 3]);
         let mid = t.sample(0.25)[0];
-        assert!((mid - (3.0 * 0.0625 - 2.0 * 0.015625)).abs() < 1e-12, "{mid}");
+        assert!(
+            (mid - (3.0 * 0.0625 - 2.0 * 0.015625)).abs() < 1e-12,
+            "{mid}"
+        );
     }
 }
