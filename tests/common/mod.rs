@@ -118,7 +118,10 @@ pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validator");
     let required = std::env::var_os("SHAPESHIFT_REQUIRE_VALIDATOR").is_some();
     if !dir.join("node_modules/gltf-validator").is_dir() {
-        assert!(!required, "SHAPESHIFT_REQUIRE_VALIDATOR is set but the validator is not installed");
+        assert!(
+            !required,
+            "SHAPESHIFT_REQUIRE_VALIDATOR is set but the validator is not installed"
+        );
         eprintln!(
             "NOTICE: {test}: glTF validator not installed (cd tests/validator && npm ci); skipped"
         );
@@ -131,7 +134,10 @@ pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
     {
         Ok(o) => o,
         Err(e) => {
-            assert!(!required, "SHAPESHIFT_REQUIRE_VALIDATOR is set but node cannot run: {e}");
+            assert!(
+                !required,
+                "SHAPESHIFT_REQUIRE_VALIDATOR is set but node cannot run: {e}"
+            );
             eprintln!("NOTICE: {test}: node not runnable ({e}); validator skipped");
             return None;
         }
