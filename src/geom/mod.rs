@@ -1,0 +1,10 @@
+//! Geometry kernels: deformation gradients, polar decomposition, rigid fits.
+//! Pure functions on `math` types; no mesh knowledge beyond triangles of points.
+
+mod gradient;
+mod polar;
+mod rigid_fit;
+
+pub use gradient::{deformation_gradient, triangle_frame};
+pub use polar::{polar, Polar};
+pub use rigid_fit::{rigid_fit, RigidTransform};

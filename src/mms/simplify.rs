@@ -1,0 +1,559 @@
+//! Multi-pose QEM simplification (paper §4.2, DESIGN "QEM hierarchy").
+//!
+//! All poses are simplified together: one edge-collapse sequence, the error of a
+//! collapse is the sum of the poses' quadric errors, and each pose places the new
+//! vertex by its own quadric. A collapse is refused when it would flip (or flatten) a
+//! triangle in any pose, or break manifoldness (link condition). Every collapse is
+//! recorded so it can be undone as a [`VertexSplit`].
+//!
+//! Triangles keep their original ids at every level: a level is the set of original
+//! triangles still alive, with their corners remapped to surviving vertices.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use rayon::prelude::*;
+
+use crate::math::{Matrix3, Point, Vector};
+use crate::mesh::Topology;
+
+/// One mesh of the hierarchy: the alive triangles (original ids) with their current
+/// corners (original vertex ids), and per pose the positions of every vertex id
+/// (meaningful for the vertices the triangles use).
+#[derive(Clone, Debug)]
+pub struct Level {
+    pub triangles: Vec<u32>,
+    pub corners: Vec<[u32; 3]>,
+    pub positions: Vec<Vec<Point>>,
+}
+
+/// The inverse of one edge collapse: vertex `removed` comes back from `kept`, and the
+/// triangles it removed are restored. Each restored triangle lay between two
+/// triangles (across its edges other than `kept`–`removed`), which become its
+/// neighbours again; `None` where there was none (a boundary).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexSplit {
+    pub kept: u32,
+    pub removed: u32,
+    pub restored: Vec<(u32, [Option<u32>; 2])>,
+}
+
+/// The simplification hierarchy: `levels[0]` is the coarsest, the last is the input
+/// mesh. Going from level i to i+1 undoes `splits[i]` in order (the collapses in
+/// reverse).
+#[derive(Clone, Debug)]
+pub struct MeshHierarchy {
+    pub levels: Vec<Level>,
+    pub splits: Vec<Vec<VertexSplit>>,
+}
+
+/// Symmetric 4×4 quadric, upper triangle: a² ab ac ad b² bc bd c² cd d².
+#[derive(Clone, Copy, Debug, Default)]
+struct Quadric([f64; 10]);
+
+impl Quadric {
+    fn plane(n: &Vector, d: f64, w: f64) -> Quadric {
+        let (a, b, c) = (n.x, n.y, n.z);
+        Quadric([
+            a * a * w,
+            a * b * w,
+            a * c * w,
+            a * d * w,
+            b * b * w,
+            b * c * w,
+            b * d * w,
+            c * c * w,
+            c * d * w,
+            d * d * w,
+        ])
+    }
+    fn add(&mut self, o: &Quadric) {
+        for k in 0..10 {
+            self.0[k] += o.0[k];
+        }
+    }
+    fn sum(a: &Quadric, b: &Quadric) -> Quadric {
+        let mut q = *a;
+        q.add(b);
+        q
+    }
+    fn error(&self, p: &Point) -> f64 {
+        let q = &self.0;
+        let (x, y, z) = (p.x, p.y, p.z);
+        q[0] * x * x
+            + 2.0 * q[1] * x * y
+            + 2.0 * q[2] * x * z
+            + 2.0 * q[3] * x
+            + q[4] * y * y
+            + 2.0 * q[5] * y * z
+            + 2.0 * q[6] * y
+            + q[7] * z * z
+            + 2.0 * q[8] * z
+            + q[9]
+    }
+    /// The minimizer, or the best of `a`, `b` and their midpoint when the quadric is
+    /// (nearly) singular.
+    fn optimum(&self, a: &Point, b: &Point) -> Point {
+        let q = &self.0;
+        let m = Matrix3::new(q[0], q[1], q[2], q[1], q[4], q[5], q[2], q[5], q[7]);
+        let det = m.determinant();
+        let scale = (q[0] + q[4] + q[7]).powi(3);
+        if det.abs() > 1e-10 * scale.max(1e-300) {
+            if let Some(inv) = m.try_inverse() {
+                let x = -(inv * Vector::new(q[3], q[6], q[8]));
+                if x.iter().all(|c| c.is_finite()) {
+                    return Point::from(x);
+                }
+            }
+        }
+        let mid = Point::from((a.coords + b.coords) * 0.5);
+        [*a, *b, mid]
+            .into_iter()
+            .min_by(|p, r| self.error(p).total_cmp(&self.error(r)))
+            .unwrap_or(mid)
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    cost: f64,
+    u: u32,
+    v: u32,
+    stamp_u: u32,
+    stamp_v: u32,
+}
+impl PartialEq for Candidate {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Candidate {
+    // Reversed: BinaryHeap is a max-heap and we want the cheapest; ties broken by ids
+    // so the sequence is deterministic.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.cost
+            .total_cmp(&self.cost)
+            .then(o.u.cmp(&self.u))
+            .then(o.v.cmp(&self.v))
+    }
+}
+
+struct State<'a> {
+    poses: usize,
+    verts: usize,
+    corners: Vec<[u32; 3]>,
+    alive: Vec<bool>,
+    alive_count: usize,
+    vert_tris: Vec<Vec<u32>>,
+    /// positions[p][v]
+    positions: Vec<Vec<Point>>,
+    /// quadrics[p * verts + v]
+    quadrics: Vec<Quadric>,
+    stamp: Vec<u32>,
+    vert_alive: Vec<bool>,
+    /// Smallest allowed cos between a triangle's normal before and after a collapse.
+    min_normal_cos: f64,
+    _topo: &'a Topology,
+}
+
+/// Triangle counts of the levels (coarsest first), paper §6: level i has
+/// `coarsest + (n_f − coarsest)/(l − 1)·(i − 1)` triangles; a mesh with at most
+/// `coarsest` triangles has one level.
+pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<usize> {
+    if triangles <= coarsest || levels <= 1 {
+        return vec![triangles];
+    }
+    (1..=levels)
+        .map(|i| coarsest + (triangles - coarsest) * (i - 1) / (levels - 1))
+        .collect()
+}
+
+/// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
+/// input count). Stops early, with a coarser level holding more triangles than asked,
+/// if no valid collapse is left.
+pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> MeshHierarchy {
+    let nv = topo.vertex_count();
+    let np = poses.len();
+    let tris = topo.triangles();
+    let mut quadrics = vec![Quadric::default(); np * nv];
+    // Per pose in parallel: area-weighted plane quadrics plus boundary-preserving planes.
+    quadrics.par_chunks_mut(nv).enumerate().for_each(|(p, qs)| {
+        let x = &poses[p];
+        for t in tris {
+            let [a, b, c] = t.map(|v| x[v as usize]);
+            let n = (b - a).cross(&(c - a));
+            let len = n.norm();
+            if len <= 0.0 {
+                continue;
+            }
+            let unit = n / len;
+            let q = Quadric::plane(&unit, -unit.dot(&a.coords), len * 0.5);
+            for &v in t {
+                qs[v as usize].add(&q);
+            }
+        }
+        for e in 0..topo.edges().len() {
+            let et = topo.edge_triangles(e);
+            if et.len() != 1 {
+                continue;
+            }
+            let [a, b] = topo.edges()[e];
+            let t = tris[et[0] as usize];
+            let [p0, p1, p2] = t.map(|v| x[v as usize]);
+            let n = (p1 - p0).cross(&(p2 - p0));
+            let edge = x[b as usize] - x[a as usize];
+            let side = edge.cross(&n);
+            let len = side.norm();
+            if len > 0.0 {
+                let unit = side / len;
+                let w = 100.0 * edge.norm_squared();
+                let q = Quadric::plane(&unit, -unit.dot(&x[a as usize].coords), w);
+                qs[a as usize].add(&q);
+                qs[b as usize].add(&q);
+            }
+        }
+    });
+    let mut vert_tris = vec![Vec::new(); nv];
+    for (t, c) in tris.iter().enumerate() {
+        for &v in c {
+            vert_tris[v as usize].push(t as u32);
+        }
+    }
+    let mut st = State {
+        poses: np,
+        verts: nv,
+        corners: tris.to_vec(),
+        alive: vec![true; tris.len()],
+        alive_count: tris.len(),
+        vert_tris,
+        positions: poses.to_vec(),
+        quadrics,
+        stamp: vec![0; nv],
+        vert_alive: vec![true; nv],
+        min_normal_cos: 0.05,
+        _topo: topo,
+    };
+
+    let initial: Vec<Candidate> = topo
+        .edges()
+        .par_iter()
+        .map(|&[u, v]| Candidate {
+            cost: st.cost(u, v),
+            u,
+            v,
+            stamp_u: 0,
+            stamp_v: 0,
+        })
+        .collect();
+    let mut heap = BinaryHeap::from(initial);
+
+    let mut levels_rev: Vec<Level> = Vec::with_capacity(targets.len());
+    let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
+    let mut pending: Vec<VertexSplit> = Vec::new();
+    levels_rev.push(st.snapshot());
+    for &target in targets.iter().rev().skip(1) {
+        while st.alive_count > target {
+            let Some(c) = heap.pop() else { break };
+            if !st.vert_alive[c.u as usize]
+                || !st.vert_alive[c.v as usize]
+                || st.stamp[c.u as usize] != c.stamp_u
+                || st.stamp[c.v as usize] != c.stamp_v
+            {
+                continue;
+            }
+            if let Some(split) = st.try_collapse(c.u, c.v) {
+                pending.push(split);
+                let u = c.u;
+                for w in st.neighbors(u) {
+                    heap.push(Candidate {
+                        cost: st.cost(u, w),
+                        u: u.min(w),
+                        v: u.max(w),
+                        stamp_u: st.stamp[u.min(w) as usize],
+                        stamp_v: st.stamp[u.max(w) as usize],
+                    });
+                }
+            }
+        }
+        // Undoing goes in reverse collapse order.
+        pending.reverse();
+        splits_rev.push(std::mem::take(&mut pending));
+        levels_rev.push(st.snapshot());
+        if heap.is_empty() {
+            // Nothing left to collapse: the remaining levels are all this one.
+            for _ in levels_rev.len()..targets.len() {
+                splits_rev.push(Vec::new());
+                levels_rev.push(st.snapshot());
+            }
+            break;
+        }
+    }
+    levels_rev.reverse();
+    splits_rev.reverse();
+    MeshHierarchy {
+        levels: levels_rev,
+        splits: splits_rev,
+    }
+}
+
+impl State<'_> {
+    fn snapshot(&self) -> Level {
+        let triangles: Vec<u32> = (0..self.corners.len() as u32)
+            .filter(|&t| self.alive[t as usize])
+            .collect();
+        let corners = triangles
+            .iter()
+            .map(|&t| self.corners[t as usize])
+            .collect();
+        Level {
+            triangles,
+            corners,
+            positions: self.positions.clone(),
+        }
+    }
+
+    fn cost(&self, u: u32, v: u32) -> f64 {
+        let mut total = 0.0;
+        for p in 0..self.poses {
+            let q = Quadric::sum(
+                &self.quadrics[p * self.verts + u as usize],
+                &self.quadrics[p * self.verts + v as usize],
+            );
+            let x = q.optimum(
+                &self.positions[p][u as usize],
+                &self.positions[p][v as usize],
+            );
+            total += q.error(&x).max(0.0);
+        }
+        total
+    }
+
+    fn neighbors(&self, u: u32) -> Vec<u32> {
+        let mut n: Vec<u32> = self.vert_tris[u as usize]
+            .iter()
+            .flat_map(|&t| self.corners[t as usize])
+            .filter(|&w| w != u)
+            .collect();
+        n.sort_unstable();
+        n.dedup();
+        n
+    }
+
+    /// Collapses v into u when valid; returns the split that undoes it.
+    fn try_collapse(&mut self, u: u32, v: u32) -> Option<VertexSplit> {
+        let (ui, vi) = (u as usize, v as usize);
+        let shared: Vec<u32> = self.vert_tris[ui]
+            .iter()
+            .copied()
+            .filter(|&t| self.corners[t as usize].contains(&v))
+            .collect();
+        if shared.is_empty() || shared.len() > 2 {
+            return None; // not an edge any more, or a non-manifold edge
+        }
+        let opposite: Vec<u32> = shared
+            .iter()
+            .map(|&t| {
+                self.corners[t as usize]
+                    .into_iter()
+                    .find(|&w| w != u && w != v)
+                    .unwrap_or(u)
+            })
+            .collect();
+        // Link condition: the common neighbours of u and v are exactly the opposite corners.
+        let nu = self.neighbors(u);
+        let nv = self.neighbors(v);
+        let common = nu.iter().filter(|w| nv.binary_search(w).is_ok()).count();
+        if common != opposite.len() {
+            return None;
+        }
+        // A closed piece of four vertices (tetrahedron) must not collapse further.
+        if nu.len() + nv.len() <= 6 {
+            return None;
+        }
+        // New positions per pose and the flip check on every triangle that moves.
+        let mut new_pos = Vec::with_capacity(self.poses);
+        for p in 0..self.poses {
+            let q = Quadric::sum(
+                &self.quadrics[p * self.verts + ui],
+                &self.quadrics[p * self.verts + vi],
+            );
+            new_pos.push(q.optimum(&self.positions[p][ui], &self.positions[p][vi]));
+        }
+        for &w in [u, v].iter() {
+            for &t in &self.vert_tris[w as usize] {
+                if shared.contains(&t) {
+                    continue;
+                }
+                let c = self.corners[t as usize];
+                for (p, np) in new_pos.iter().enumerate() {
+                    let x = &self.positions[p];
+                    let before = c.map(|k| x[k as usize]);
+                    let after = c.map(|k| if k == u || k == v { *np } else { x[k as usize] });
+                    let n0 = (before[1] - before[0]).cross(&(before[2] - before[0]));
+                    let n1 = (after[1] - after[0]).cross(&(after[2] - after[0]));
+                    let (l0, l1) = (n0.norm(), n1.norm());
+                    if l1 <= 1e-14 * (after[1] - after[0]).norm_squared().max(1e-300)
+                        || n0.dot(&n1) < self.min_normal_cos * l0 * l1
+                    {
+                        return None;
+                    }
+                }
+            }
+        }
+        // No duplicate triangle may appear (two triangles on the same three vertices).
+        for &t in &self.vert_tris[vi] {
+            if shared.contains(&t) {
+                continue;
+            }
+            let mut c = self.corners[t as usize].map(|k| if k == v { u } else { k });
+            c.sort_unstable();
+            for &s in &self.vert_tris[ui] {
+                if shared.contains(&s) {
+                    continue;
+                }
+                let mut d = self.corners[s as usize];
+                d.sort_unstable();
+                if c == d {
+                    return None;
+                }
+            }
+        }
+
+        // Neighbours of each removed triangle across its two other edges.
+        let restored = shared
+            .iter()
+            .zip(&opposite)
+            .map(|(&t, &a)| {
+                let across = |x: u32| -> Option<u32> {
+                    self.vert_tris[x as usize].iter().copied().find(|&s| {
+                        s != t
+                            && self.corners[s as usize].contains(&a)
+                            && self.corners[s as usize].contains(&x)
+                    })
+                };
+                (t, [across(u), across(v)])
+            })
+            .collect();
+
+        for &t in &shared {
+            self.alive[t as usize] = false;
+            self.alive_count -= 1;
+        }
+        let moved: Vec<u32> = self.vert_tris[vi]
+            .iter()
+            .copied()
+            .filter(|t| !shared.contains(t))
+            .collect();
+        for &t in &moved {
+            for k in self.corners[t as usize].iter_mut() {
+                if *k == v {
+                    *k = u;
+                }
+            }
+        }
+        for &a in &opposite {
+            self.vert_tris[a as usize].retain(|t| !shared.contains(t));
+        }
+        self.vert_tris[ui].retain(|t| !shared.contains(t));
+        self.vert_tris[ui].extend(moved);
+        self.vert_tris[vi].clear();
+        self.vert_alive[vi] = false;
+        for (p, np) in new_pos.into_iter().enumerate() {
+            self.positions[p][ui] = np;
+            let qv = self.quadrics[p * self.verts + vi];
+            self.quadrics[p * self.verts + ui].add(&qv);
+        }
+        self.stamp[ui] += 1;
+        Some(VertexSplit {
+            kept: u,
+            removed: v,
+            restored,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
+
+    #[test]
+    fn level_schedule_follows_the_paper() {
+        assert_eq!(
+            level_targets(14410, 5, 3000),
+            vec![3000, 5852, 8705, 11557, 14410]
+        );
+        assert_eq!(level_targets(2000, 5, 3000), vec![2000]);
+    }
+
+    #[test]
+    fn hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() {
+        let c = Character::new(
+            CharacterKind::Star { arms: 3 },
+            &CharacterParams {
+                resolution: 36,
+                ..Default::default()
+            },
+        );
+        let poses: Vec<Vec<Point>> = (0..3)
+            .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
+            .collect();
+        let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        let targets = level_targets(c.triangles.len(), 4, 800);
+        let h = simplify(&topo, &poses, &targets);
+        assert_eq!(h.levels.len(), 4);
+        assert_eq!(h.splits.len(), 3);
+        assert_eq!(h.levels[3].triangles.len(), c.triangles.len());
+        for (l, level) in h.levels.iter().enumerate() {
+            assert!(
+                level.triangles.len() <= targets[l] + 1,
+                "level {l}: {} > {}",
+                level.triangles.len(),
+                targets[l]
+            );
+            let t = Topology::new(c.rest.len(), level.corners.clone());
+            assert_eq!(
+                (
+                    t.boundary_edge_count(),
+                    t.non_manifold_edge_count(),
+                    t.piece_count()
+                ),
+                (0, 0, 1),
+                "level {l} stays closed"
+            );
+            // No triangle flipped in any pose relative to the input's orientation of the surface.
+            for p in 0..3 {
+                let x = &level.positions[p];
+                let vol: f64 = level
+                    .corners
+                    .iter()
+                    .map(|tr| {
+                        let [a, b, d] = tr.map(|v| x[v as usize].coords);
+                        a.dot(&b.cross(&d))
+                    })
+                    .sum();
+                assert!(vol > 0.0);
+            }
+        }
+        // Undoing level i's splits brings back exactly level i+1's triangles.
+        for l in 0..3 {
+            let mut alive: std::collections::BTreeSet<u32> =
+                h.levels[l].triangles.iter().copied().collect();
+            for s in &h.splits[l] {
+                for (t, _) in &s.restored {
+                    assert!(alive.insert(*t));
+                }
+            }
+            assert_eq!(
+                alive.into_iter().collect::<Vec<_>>(),
+                h.levels[l + 1].triangles
+            );
+        }
+    }
+}
