@@ -25,6 +25,7 @@
 //! Conventions: column vectors, radians, rotations as unit quaternions mapping the
 //! reference pose to a pose, `f64` geometry (files hold `f32`).
 
+pub mod eval;
 pub mod geom;
 pub mod math;
 pub mod mesh;

@@ -1,5 +1,37 @@
 //! Pose configuration extraction by multiresolution mean shift (paper §4).
+//!
+//! ```text
+//! simplify        multi-pose QEM hierarchy, collapses recorded as vertex splits
+//! rotation_sequence  per-triangle deformation gradients → rotation sequences
+//! meanshift       flat-kernel L1 mean shift, significant modes
+//! multiresolution the MMS loop: virtual flexible triangles, conditions #1–#3, splits
+//! baseline        plain MS (`--method ms`)
+//! erode           flexible triangle erosion by edge rigidity (eq. 3)
+//! hierarchy       component graph, MST, roots, joint centres
+//! config          PoseConfiguration (config.json)
+//! ```
 
+mod baseline;
+mod clusters;
+mod config;
+mod erode;
+mod extract;
+mod hierarchy;
+mod meanshift;
+mod multiresolution;
+mod params;
+mod rotation_sequence;
 mod simplify;
+mod stats;
 
+pub use config::{PoseConfiguration, TransformRecord};
+pub use erode::{edge_rigidity, erode, Erosion};
+pub use extract::{extract, ExtractError};
+pub use hierarchy::{build_hierarchy, Hierarchy};
+pub use meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
+pub use params::{ExtractParams, Method};
+pub use rotation_sequence::{
+    similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
+};
 pub use simplify::{level_targets, simplify, Level, MeshHierarchy, VertexSplit};
+pub use stats::LevelStats;

@@ -67,6 +67,22 @@ impl Quadric {
             d * d * w,
         ])
     }
+    /// w‖x − p‖².
+    fn point(p: &Point, w: f64) -> Quadric {
+        let (x, y, z) = (p.x, p.y, p.z);
+        Quadric([
+            w,
+            0.0,
+            0.0,
+            -w * x,
+            w,
+            0.0,
+            -w * y,
+            w,
+            -w * z,
+            w * (x * x + y * y + z * z),
+        ])
+    }
     fn add(&mut self, o: &Quadric) {
         for k in 0..10 {
             self.0[k] += o.0[k];
@@ -91,28 +107,45 @@ impl Quadric {
             + 2.0 * q[8] * z
             + q[9]
     }
-    /// The minimizer, or the best of `a`, `b` and their midpoint when the quadric is
-    /// (nearly) singular.
+    /// The minimizer of Q(x) + μ‖x − m‖², m the edge midpoint, μ = 10⁻³·tr(A)/3.
+    ///
+    /// The small pull toward the midpoint keeps the solve well conditioned where the
+    /// quadric is nearly singular (along a tube, on a flat patch). Without it the
+    /// optimum there is fixed by rounding noise, differently in every pose, and a rigid
+    /// part stops moving rigidly at coarse levels. Both terms are invariant under a
+    /// rigid motion of the pose, so a rigid part's new vertices move with it exactly.
     fn optimum(&self, a: &Point, b: &Point) -> Point {
         let q = &self.0;
-        let m = Matrix3::new(q[0], q[1], q[2], q[1], q[4], q[5], q[2], q[5], q[7]);
-        let det = m.determinant();
-        let scale = (q[0] + q[4] + q[7]).powi(3);
-        if det.abs() > 1e-10 * scale.max(1e-300) {
-            if let Some(inv) = m.try_inverse() {
-                let x = -(inv * Vector::new(q[3], q[6], q[8]));
+        let mid = Point::from((a.coords + b.coords) * 0.5);
+        let mu = 1e-3 * (q[0] + q[4] + q[7]) / 3.0;
+        let m = Matrix3::new(
+            q[0] + mu,
+            q[1],
+            q[2],
+            q[1],
+            q[4] + mu,
+            q[5],
+            q[2],
+            q[5],
+            q[7] + mu,
+        );
+        let rhs = -Vector::new(q[3], q[6], q[8]) + mid.coords * mu;
+        match m.try_inverse() {
+            Some(inv) if mu > 0.0 => {
+                let x = inv * rhs;
                 if x.iter().all(|c| c.is_finite()) {
-                    return Point::from(x);
+                    Point::from(x)
+                } else {
+                    mid
                 }
             }
+            _ => mid,
         }
-        let mid = Point::from((a.coords + b.coords) * 0.5);
-        [*a, *b, mid]
-            .into_iter()
-            .min_by(|p, r| self.error(p).total_cmp(&self.error(r)))
-            .unwrap_or(mid)
     }
 }
+
+/// Weight of the per-vertex point quadric relative to the plane quadrics (per unit area).
+const POINT_WEIGHT: f64 = 0.05;
 
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
@@ -196,6 +229,13 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
             let q = Quadric::plane(&unit, -unit.dot(&a.coords), len * 0.5);
             for &v in t {
                 qs[v as usize].add(&q);
+                // A point quadric at the vertex: where the planes leave a direction free
+                // (along a tube, across a flat patch) moving far still costs, so QEM
+                // does not make slivers spanning a whole part and its joints.
+                qs[v as usize].add(&Quadric::point(
+                    &x[v as usize],
+                    POINT_WEIGHT * len * 0.5 / 3.0,
+                ));
             }
         }
         for e in 0..topo.edges().len() {

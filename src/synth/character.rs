@@ -16,7 +16,8 @@ pub struct CharacterParams {
     pub resolution: usize,
     /// Width of the skin-weight blend near a joint, as a multiple of the part radius:
     /// a vertex whose distance to another part is within this of its nearest part's
-    /// is blended between them (0 gives exactly piecewise-rigid parts).
+    /// is blended between them (0 gives exactly piecewise-rigid parts). See
+    /// `skin_weights` for the profile.
     pub blend: f64,
     /// Rounds of tangential relaxation after polygonization.
     pub relax: usize,
@@ -26,7 +27,7 @@ impl Default for CharacterParams {
     fn default() -> Self {
         CharacterParams {
             resolution: 56,
-            blend: 0.6,
+            blend: 0.4,
             relax: 4,
         }
     }
@@ -297,23 +298,26 @@ fn nearest_part(sk: &Skeleton, p: &Point) -> u32 {
 }
 
 /// Skin weights of a rest position: parts whose capsule distance is within
-/// `blend × radius` of the nearest one share the vertex, smoothly; at most four.
+/// `blend × radius` (W) of the nearest one share the vertex, with raw weights
+/// exp(−Δ/τ) − exp(−W/τ), Δ the distance beyond the nearest, τ = W/3; at most four,
+/// normalized. Between two parts this is a logistic blend in d_a − d_b: strictly
+/// monotone through the joint, so the joint band has no plateau of half rotation
+/// (which a smoothstep blend would make, a fake part in the middle of every joint).
 fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
     let d: Vec<f64> = sk.parts.iter().map(|part| part.distance(p)).collect();
     let m = nearest_part(sk, p) as usize;
     let width = blend * sk.parts[m].radius;
+    if width <= 0.0 {
+        return vec![(m as u32, 1.0)];
+    }
+    let tau = width / 3.0;
+    let floor = (-width / tau).exp();
     let mut w: Vec<(u32, f64)> = d
         .iter()
         .enumerate()
         .filter_map(|(i, &di)| {
-            let x = if width > 0.0 {
-                1.0 - (di - d[m]) / width
-            } else if i == m {
-                1.0
-            } else {
-                0.0
-            };
-            (x > 0.0).then_some((i as u32, x * x * (3.0 - 2.0 * x)))
+            let g = (-(di - d[m]) / tau).exp() - floor;
+            (g > 0.0).then_some((i as u32, g))
         })
         .collect();
     w.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));

@@ -1,0 +1,5 @@
+//! Quality measures.
+
+mod ari;
+
+pub use ari::adjusted_rand_index;

@@ -1,0 +1,200 @@
+//! [`extract`]: poses in, pose configuration out (paper §4 end to end).
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::baseline::plain_mean_shift;
+use super::config::{PoseConfiguration, TransformRecord};
+use super::erode::erode;
+use super::hierarchy::build_hierarchy;
+use super::multiresolution::multiresolution;
+use super::params::{ExtractParams, Method};
+use super::rotation_sequence::triangle_deformation;
+use super::simplify::{level_targets, simplify};
+use crate::geom::rigid_fit;
+use crate::mesh::PoseSet;
+
+/// Why extraction refused to run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExtractError {
+    #[error("extraction needs at least 2 poses, got {0}")]
+    TooFewPoses(usize),
+    #[error("invalid parameter {name} = {value}: {why}")]
+    Params {
+        name: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+}
+
+fn check(params: &ExtractParams) -> Result<(), ExtractError> {
+    let bad = |name, value, why| Err(ExtractError::Params { name, value, why });
+    if !(params.epsilon.is_finite() && params.epsilon > 0.0) {
+        return bad("epsilon", params.epsilon, "must be a positive number");
+    }
+    if params.levels == 0 || params.levels > 64 {
+        return bad("levels", params.levels as f64, "must be between 1 and 64");
+    }
+    if params.coarsest < 4 {
+        return bad(
+            "coarsest",
+            params.coarsest as f64,
+            "must be at least 4 triangles",
+        );
+    }
+    if !(params.min_part_fraction.is_finite() && (0.0..1.0).contains(&params.min_part_fraction)) {
+        return bad(
+            "min_part_fraction",
+            params.min_part_fraction,
+            "must be in [0, 1)",
+        );
+    }
+    if !(params.min_part_triangles.is_finite() && params.min_part_triangles >= 1.0) {
+        return bad(
+            "min_part_triangles",
+            params.min_part_triangles,
+            "must be at least 1",
+        );
+    }
+    if params.max_iterations == 0 || params.ms_rounds == 0 {
+        return bad("max_iterations/ms_rounds", 0.0, "must be at least 1");
+    }
+    Ok(())
+}
+
+/// Extracts the pose configuration of `set` relative to its reference pose.
+/// `progress(stage, fraction)` is called as work proceeds (fraction in [0, 1]).
+pub fn extract(
+    set: &PoseSet,
+    params: &ExtractParams,
+    progress: &(dyn Fn(&str, f64) + Sync),
+) -> Result<PoseConfiguration, ExtractError> {
+    check(params)?;
+    if set.pose_count() < 2 {
+        return Err(ExtractError::TooFewPoses(set.pose_count()));
+    }
+    let start = Instant::now();
+    let mut timings = BTreeMap::new();
+    let mut lap = |name: &str, t: Instant| {
+        timings.insert(name.to_string(), t.elapsed().as_secs_f64() * 1e3);
+    };
+    let topo = set.topology();
+    let reference = set.reference();
+    let poses = set.pose_count();
+
+    let (labels, levels, deform) = match params.method {
+        Method::Mms => {
+            let t = Instant::now();
+            progress("simplify", 0.0);
+            let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
+            let hier = simplify(topo, set.poses(), &targets);
+            lap("simplify", t);
+            let t = Instant::now();
+            let out = multiresolution(&hier, topo.vertex_count(), reference, params, progress);
+            lap("clustering", t);
+            out
+        }
+        Method::Ms => {
+            let t = Instant::now();
+            progress("rotation sequences", 0.0);
+            let deform = triangle_deformation(topo.triangles(), set.poses(), reference);
+            lap("rotation_sequences", t);
+            let t = Instant::now();
+            progress("mean shift", 0.1);
+            let (labels, stats) = plain_mean_shift(topo, &deform, params, poses);
+            lap("clustering", t);
+            (labels, stats, deform)
+        }
+    };
+    let rigid_clusters = {
+        let mut l: Vec<u32> = labels.iter().flatten().copied().collect();
+        l.sort_unstable();
+        l.dedup();
+        l.len()
+    };
+
+    let t = Instant::now();
+    progress("erosion", 0.85);
+    let mut erosion = erode(topo, &labels, &deform.gradients, poses);
+    if std::env::var_os("SHAPESHIFT_NO_EROSION").is_some() {
+        erosion.labels = labels
+            .iter()
+            .map(|l| l.unwrap_or(rigid_clusters as u32))
+            .collect();
+    }
+    // Canonical numbering: components in order of their first triangle.
+    let mut renumber: Vec<Option<u32>> = vec![None; erosion.labels.len() + 1];
+    let mut components = 0u32;
+    let labels: Vec<u32> = erosion
+        .labels
+        .iter()
+        .map(|&l| {
+            *renumber[l as usize].get_or_insert_with(|| {
+                components += 1;
+                components - 1
+            })
+        })
+        .collect();
+    let components = components as usize;
+    lap("erosion", t);
+
+    let t = Instant::now();
+    progress("hierarchy", 0.9);
+    let hierarchy = build_hierarchy(topo, set.pose(reference), &labels, components);
+    lap("hierarchy", t);
+
+    let t = Instant::now();
+    progress("rigid fits", 0.95);
+    let mut verts_of: Vec<Vec<u32>> = vec![Vec::new(); components];
+    for (t, c) in topo.triangles().iter().enumerate() {
+        verts_of[labels[t] as usize].extend_from_slice(c);
+    }
+    for v in &mut verts_of {
+        v.sort_unstable();
+        v.dedup();
+    }
+    let x_ref = set.pose(reference);
+    let transforms: Vec<Vec<TransformRecord>> = set
+        .poses()
+        .par_iter()
+        .map(|pose| {
+            verts_of
+                .iter()
+                .map(|vs| {
+                    TransformRecord::from(&rigid_fit(
+                        vs.iter()
+                            .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
+                    ))
+                })
+                .collect()
+        })
+        .collect();
+    lap("rigid_fits", t);
+    timings.insert("total".to_string(), start.elapsed().as_secs_f64() * 1e3);
+    progress("done", 1.0);
+
+    Ok(PoseConfiguration {
+        method: params.method,
+        triangles: topo.triangles().len(),
+        vertices: topo.vertex_count(),
+        poses,
+        reference,
+        components,
+        labels,
+        parents: hierarchy.parents,
+        roots: hierarchy.roots,
+        joint_centres: hierarchy
+            .joint_centres
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect(),
+        transforms,
+        rigid_clusters,
+        flexible_clusters: erosion.flexible_clusters,
+        levels,
+        params: *params,
+        timings_ms: timings,
+    })
+}

@@ -1,0 +1,344 @@
+//! The MMS loop (paper §4.2): mean shift per level on flexible triangles and virtual
+//! flexible triangles, clustering conditions #1–#3, then vertex splits to the next
+//! level with the assignment rules of Fig. 8 and eq. (2).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::clusters::{connected_subsets, grow_and_merge};
+use super::meanshift::{mean_shift, MeanShiftParams};
+use super::params::ExtractParams;
+use super::rotation_sequence::{
+    similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
+};
+use super::simplify::{Level, MeshHierarchy};
+use super::stats::LevelStats;
+use crate::geom::rigid_fit;
+use crate::mesh::Topology;
+
+/// One level prepared for clustering: its topology (local triangle indices) and the
+/// maps between local indices and original triangle ids.
+pub(crate) struct LevelMesh<'a> {
+    pub level: &'a Level,
+    pub topo: Topology,
+    /// local index → original triangle id is `level.triangles[local]`.
+    pub local_of: Vec<u32>,
+}
+
+impl<'a> LevelMesh<'a> {
+    pub fn new(level: &'a Level, vertex_count: usize, triangle_count: usize) -> Self {
+        let mut local_of = vec![u32::MAX; triangle_count];
+        for (k, &t) in level.triangles.iter().enumerate() {
+            local_of[t as usize] = k as u32;
+        }
+        LevelMesh {
+            level,
+            topo: Topology::new(vertex_count, level.corners.clone()),
+            local_of,
+        }
+    }
+}
+
+/// The rotation sequence of a rigid cluster (`members` local to `level`): the rotations of its least-squares rigid
+/// fit (eq. 1) from the reference pose to every pose.
+pub(crate) fn cluster_sequence(
+    level: &Level,
+    members: &[u32],
+    reference: usize,
+    out: &mut RotationSequences,
+) {
+    let mut verts: Vec<u32> = members
+        .iter()
+        .flat_map(|&t| level.corners[t as usize])
+        .collect();
+    verts.sort_unstable();
+    verts.dedup();
+    let x_ref = &level.positions[reference];
+    let rotations = level.positions.iter().map(|pose| {
+        let fit = rigid_fit(
+            verts
+                .iter()
+                .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
+        );
+        fit.rotation.to_rotation_matrix().into_inner()
+    });
+    out.push_rotations(rotations);
+}
+
+fn area_of(members: &[u32], deform: &TriangleDeformation) -> f64 {
+    members.iter().map(|&t| deform.areas[t as usize]).sum()
+}
+
+/// Step 1 at one level: mean shift on the flexible triangles plus one virtual
+/// flexible triangle per rigid cluster, then conditions #1–#3. `clusters` are in
+/// local indices; returns the new clusters (local) and fills `stats`.
+pub(crate) fn cluster_level(
+    mesh: &LevelMesh,
+    deform: &TriangleDeformation,
+    clusters: &[Vec<u32>],
+    reference: usize,
+    params: &ExtractParams,
+    stats: &mut LevelStats,
+) -> Vec<Vec<u32>> {
+    let nt = mesh.level.triangles.len();
+    let n_poses = mesh.level.positions.len();
+    let mut in_cluster = vec![false; nt];
+    for c in clusters {
+        for &t in c {
+            in_cluster[t as usize] = true;
+        }
+    }
+    let flexible: Vec<u32> = (0..nt as u32)
+        .filter(|&t| !in_cluster[t as usize])
+        .collect();
+
+    // Points: flexible triangles, then the virtual flexible triangles.
+    let dim = 9 * n_poses;
+    let mut points = RotationSequences {
+        dim,
+        data: Vec::with_capacity((flexible.len() + clusters.len()) * dim),
+    };
+    let mut weights = Vec::with_capacity(flexible.len() + clusters.len());
+    let mut counts = Vec::with_capacity(flexible.len() + clusters.len());
+    for &t in &flexible {
+        points
+            .data
+            .extend_from_slice(deform.sequences.get(t as usize));
+        weights.push(deform.areas[t as usize]);
+        counts.push(1.0);
+    }
+    let virtual_seqs: Vec<Vec<f32>> = clusters
+        .par_iter()
+        .map(|c| {
+            let mut s = RotationSequences {
+                dim,
+                data: Vec::with_capacity(dim),
+            };
+            cluster_sequence(mesh.level, c, reference, &mut s);
+            s.data
+        })
+        .collect();
+    for (c, s) in clusters.iter().zip(&virtual_seqs) {
+        points.data.extend_from_slice(s);
+        weights.push(area_of(c, deform));
+        counts.push(c.len() as f64);
+    }
+    let ms = mean_shift(
+        &points,
+        &weights,
+        &counts,
+        &MeanShiftParams {
+            bandwidth: params.bandwidth(n_poses),
+            min_mode_count: params.min_mode_count(nt),
+            core_radius: params.core_radius,
+            max_iterations: params.max_iterations,
+        },
+    );
+    stats.ms_points = points.len();
+    stats.modes = ms.all_modes;
+    stats.significant_modes = ms.modes.len();
+
+    let mut real: Vec<Vec<u32>> = vec![Vec::new(); ms.modes.len()];
+    let mut virt: Vec<Vec<usize>> = vec![Vec::new(); ms.modes.len()];
+    let mut restored: Vec<usize> = Vec::new();
+    for (i, a) in ms.assignment.iter().enumerate() {
+        match (a, i < flexible.len()) {
+            (Some(m), true) => real[*m as usize].push(flexible[i]),
+            (Some(m), false) => virt[*m as usize].push(i - flexible.len()),
+            (None, true) => {}
+            // Condition #3: a virtual triangle left flexible keeps its cluster as it was.
+            (None, false) => restored.push(i - flexible.len()),
+        }
+    }
+
+    let mut out: Vec<Vec<u32>> = Vec::new();
+    let mut mark = vec![0u32; nt];
+    let mut owner = vec![u32::MAX; nt];
+    for m in 0..ms.modes.len() {
+        if virt[m].is_empty() {
+            // Condition #1: keep the connected sub-cluster of largest area.
+            if real[m].is_empty() {
+                continue;
+            }
+            let subs = connected_subsets(&mesh.topo, &real[m], &mut mark, 2 * m as u32 + 1);
+            if let Some(best) = subs
+                .into_iter()
+                .max_by(|a, b| area_of(a, deform).total_cmp(&area_of(b, deform)))
+            {
+                out.push(best);
+            }
+        } else {
+            // Condition #2: the clusters of this mode grow over its connected triangles
+            // and merge where they meet; unreached triangles stay flexible.
+            let seeds: Vec<Vec<u32>> = virt[m].iter().map(|&c| clusters[c].clone()).collect();
+            let (grown, _) = grow_and_merge(&mesh.topo, &seeds, &real[m], &mut owner);
+            out.extend(grown);
+        }
+    }
+    if std::env::var_os("SHAPESHIFT_DEBUG_MMS").is_some() {
+        let h = params.bandwidth(n_poses) as f32;
+        let sizes: Vec<(usize, usize, usize, f32)> = (0..ms.modes.len())
+            .map(|m| {
+                let mut d: Vec<f32> = real[m]
+                    .iter()
+                    .map(|&t| {
+                        deform
+                            .sequences
+                            .get(t as usize)
+                            .iter()
+                            .zip(&ms.modes[m])
+                            .map(|(a, b)| (a - b).abs())
+                            .sum::<f32>()
+                            / h
+                    })
+                    .collect();
+                d.sort_by(f32::total_cmp);
+                (
+                    real[m].len(),
+                    virt[m].len(),
+                    virt[m].iter().map(|&c| clusters[c].len()).sum(),
+                    d.get(d.len() / 2).copied().unwrap_or(0.0),
+                )
+            })
+            .collect();
+        eprintln!(
+            "level {} modes (real, virt, virt tris): {:?} restored {}",
+            stats.level,
+            sizes,
+            restored.len()
+        );
+    }
+    out.extend(restored.into_iter().map(|c| clusters[c].clone()));
+    stats.rigid_clusters = out.len();
+    stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();
+    out
+}
+
+/// Step 2: undo the collapses between `coarse` and the next level, assigning every
+/// restored triangle by the rules of Fig. 8 (eq. 2 between two clusters). `labels`
+/// is per original triangle id; `cluster_seqs[c]` is cluster c's rotation sequence;
+/// `fine_deform` the deformation of the next level (local indices `fine_local`).
+pub(crate) fn split_to_next_level(
+    splits: &[super::simplify::VertexSplit],
+    labels: &mut [Option<u32>],
+    cluster_seqs: &RotationSequences,
+    fine_deform: &TriangleDeformation,
+    fine_local: &[u32],
+) {
+    for s in splits {
+        for &(t, [a, b]) in &s.restored {
+            let la = a.and_then(|a| labels[a as usize]);
+            let lb = b.and_then(|b| labels[b as usize]);
+            labels[t as usize] = match (la, lb) {
+                (Some(x), Some(y)) if x == y => Some(x),
+                (Some(x), Some(y)) => {
+                    let seq = fine_deform.sequences.get(fine_local[t as usize] as usize);
+                    let dx = similarity_distance(seq, cluster_seqs.get(x as usize));
+                    let dy = similarity_distance(seq, cluster_seqs.get(y as usize));
+                    Some(if dy < dx { y } else { x })
+                }
+                _ => None,
+            };
+        }
+    }
+}
+
+/// Runs the whole MMS loop over the hierarchy; returns the label of every triangle of
+/// the input mesh (`None` = flexible), per-level statistics with timings, and the
+/// input mesh's triangle deformation (for erosion).
+pub(crate) fn multiresolution(
+    hier: &MeshHierarchy,
+    vertex_count: usize,
+    reference: usize,
+    params: &ExtractParams,
+    progress: &(dyn Fn(&str, f64) + Sync),
+) -> (Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation) {
+    let n_levels = hier.levels.len();
+    let full = &hier.levels[n_levels - 1];
+    let nt_full = full.triangles.len();
+    let mut labels: Vec<Option<u32>> = vec![None; nt_full];
+    let mut stats = Vec::with_capacity(n_levels);
+    let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
+    let mut deform = triangle_deformation(&mesh.level.corners, &mesh.level.positions, reference);
+    let mut clusters_local: Vec<Vec<u32>> = Vec::new();
+    for i in 0..n_levels {
+        progress("mean shift", i as f64 / n_levels as f64);
+        let t0 = Instant::now();
+        let mut st = LevelStats {
+            level: i + 1,
+            triangles: mesh.level.triangles.len(),
+            ..Default::default()
+        };
+        let mut clusters =
+            cluster_level(&mesh, &deform, &clusters_local, reference, params, &mut st);
+        st.mean_shift_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        if i + 1 == n_levels {
+            // Keep each cluster edge-connected at the end: its largest piece stays.
+            let mut mark = vec![0u32; mesh.level.triangles.len()];
+            clusters = clusters
+                .iter()
+                .enumerate()
+                .filter_map(|(k, c)| {
+                    connected_subsets(&mesh.topo, c, &mut mark, 2 * k as u32 + 1)
+                        .into_iter()
+                        .max_by(|a, b| area_of(a, &deform).total_cmp(&area_of(b, &deform)))
+                })
+                .collect();
+            for (k, c) in clusters.iter().enumerate() {
+                for &t in c {
+                    labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
+                }
+            }
+            st.rigid_clusters = clusters.len();
+            stats.push(st);
+            break;
+        }
+        // Labels by original id, cluster sequences at this level, then the splits.
+        labels.iter_mut().for_each(|l| *l = None);
+        for (k, c) in clusters.iter().enumerate() {
+            for &t in c {
+                labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
+            }
+        }
+        let dim = deform.sequences.dim;
+        let seqs: Vec<Vec<f32>> = clusters
+            .par_iter()
+            .map(|c| {
+                let mut s = RotationSequences {
+                    dim,
+                    data: Vec::with_capacity(dim),
+                };
+                cluster_sequence(mesh.level, c, reference, &mut s);
+                s.data
+            })
+            .collect();
+        let cluster_seqs = RotationSequences {
+            dim,
+            data: seqs.concat(),
+        };
+        let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
+        let next_deform =
+            triangle_deformation(&next.level.corners, &next.level.positions, reference);
+        split_to_next_level(
+            &hier.splits[i],
+            &mut labels,
+            &cluster_seqs,
+            &next_deform,
+            &next.local_of,
+        );
+        let mut regrouped: Vec<Vec<u32>> = vec![Vec::new(); clusters.len()];
+        for (local, &t) in next.level.triangles.iter().enumerate() {
+            if let Some(c) = labels[t as usize] {
+                regrouped[c as usize].push(local as u32);
+            }
+        }
+        clusters_local = regrouped.into_iter().filter(|c| !c.is_empty()).collect();
+        st.split_ms = t1.elapsed().as_secs_f64() * 1e3;
+        stats.push(st);
+        mesh = next;
+        deform = next_deform;
+    }
+    (labels, stats, deform)
+}

@@ -1,0 +1,66 @@
+//! Knobs of the extraction (the CLI flags and HTTP options deserialize into these).
+
+/// Which clustering extracts the near-rigid components.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Multiresolution mean shift (paper §4.2).
+    #[default]
+    Mms,
+    /// Plain mean shift repeated on flexible triangles (the paper's Table 3 baseline).
+    Ms,
+}
+
+/// Parameters of [`extract`](super::extract). Defaults are the paper's §6 settings.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ExtractParams {
+    pub method: Method,
+    /// Levels l of the QEM hierarchy.
+    pub levels: usize,
+    /// Triangles of the coarsest level.
+    pub coarsest: usize,
+    /// ε of the mean-shift radius h = 9nε/4 (L1, n poses).
+    pub epsilon: f64,
+    /// A mode is significant when its basin holds at least this fraction of the
+    /// level's triangles …
+    pub min_part_fraction: f64,
+    /// … and at least this many triangles.
+    pub min_part_triangles: f64,
+    /// Radius (× h) of a basin's core; see [`MeanShiftParams::core_radius`].
+    ///
+    /// [`MeanShiftParams::core_radius`]: super::MeanShiftParams::core_radius
+    pub core_radius: f64,
+    /// Rounds of mean shift on the flexible triangles for `Method::Ms`.
+    pub ms_rounds: usize,
+    /// Iteration cap of one mean-shift seed.
+    pub max_iterations: usize,
+}
+
+impl Default for ExtractParams {
+    fn default() -> Self {
+        ExtractParams {
+            method: Method::Mms,
+            levels: 5,
+            coarsest: 3000,
+            epsilon: 0.05,
+            min_part_fraction: 0.005,
+            min_part_triangles: 8.0,
+            core_radius: 0.5,
+            ms_rounds: 5,
+            max_iterations: 100,
+        }
+    }
+}
+
+impl ExtractParams {
+    /// The mean-shift radius h = 9nε/4 for `poses` poses.
+    pub fn bandwidth(&self, poses: usize) -> f64 {
+        9.0 * poses as f64 * self.epsilon / 4.0
+    }
+
+    /// Smallest basin (in triangles) of a significant mode at a level of `triangles`.
+    pub fn min_mode_count(&self, triangles: usize) -> f64 {
+        (self.min_part_fraction * triangles as f64).max(self.min_part_triangles)
+    }
+}
