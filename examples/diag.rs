@@ -7,7 +7,7 @@ fn main() {
     let blend: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0.6);
     let frac: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.005);
     let kind = match args.get(4).map(String::as_str) {
-        Some("star") => CharacterKind::Star { arms: 4 },
+        Some("star") => CharacterKind::Star { arms: 4 }, Some("star9") => CharacterKind::Star { arms: 9 },
         Some("biped") => CharacterKind::Biped,
         Some("chain8") => CharacterKind::Chain { parts: 8 },
         _ => CharacterKind::Chain { parts: 3 },

@@ -7,12 +7,13 @@ use rayon::prelude::*;
 
 use super::baseline::plain_mean_shift;
 use super::config::{PoseConfiguration, TransformRecord};
-use super::erode::erode;
+use super::erode::{erode, erode_by};
 use super::hierarchy::build_hierarchy;
 use super::multiresolution::multiresolution;
-use super::params::{ExtractParams, Method};
-use super::rotation_sequence::triangle_deformation;
-use super::simplify::{level_targets, simplify};
+use super::multiresolution::cluster_sequence;
+use super::params::{ErosionPriority, ExtractParams, Method};
+use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
+use super::simplify::{level_targets, simplify, Level};
 use crate::geom::rigid_fit;
 use crate::mesh::PoseSet;
 
@@ -117,13 +118,13 @@ pub fn extract(
 
     let t = Instant::now();
     progress("erosion", 0.85);
-    let mut erosion = erode(topo, &labels, &deform.gradients, poses);
-    if std::env::var_os("SHAPESHIFT_NO_EROSION").is_some() {
-        erosion.labels = labels
-            .iter()
-            .map(|l| l.unwrap_or(rigid_clusters as u32))
-            .collect();
-    }
+    let erosion = match params.erosion {
+        ErosionPriority::EdgeRigidity => erode(topo, &labels, &deform.gradients, poses),
+        ErosionPriority::ClusterSimilarity => {
+            let seqs = cluster_sequences(set, &labels, rigid_clusters, deform.sequences.dim);
+            erode_by(topo, &labels, |_, l, f| similarity_distance(deform.sequences.get(f), seqs.get(l as usize)) as f64)
+        }
+    };
     // Canonical numbering: components in order of their first triangle.
     let mut renumber: Vec<Option<u32>> = vec![None; erosion.labels.len() + 1];
     let mut components = 0u32;
@@ -197,4 +198,21 @@ pub fn extract(
         params: *params,
         timings_ms: timings,
     })
+}
+
+/// Rotation sequence (eq. 1 fit) of each rigid cluster `0..count` of the input mesh.
+fn cluster_sequences(set: &PoseSet, labels: &[Option<u32>], count: usize, dim: usize) -> RotationSequences {
+    let topo = set.topology();
+    let full = Level { triangles: Vec::new(), corners: topo.triangles().to_vec(), positions: set.poses().to_vec() };
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); count];
+    for (t, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            members[*l as usize].push(t as u32);
+        }
+    }
+    let mut seqs = RotationSequences { dim, data: Vec::with_capacity(count * dim) };
+    for m in &members {
+        cluster_sequence(&full, m, set.reference(), &mut seqs);
+    }
+    seqs
 }

@@ -314,7 +314,9 @@ pub fn mean_shift(
         }
     }
     let mut significant: Vec<usize> = (0..mode_points.len())
-        .filter(|&m| core[m] >= params.min_mode_count)
+        // Significant: enough triangles in the core, and most of the basin there (a spike,
+        // not a smear).
+        .filter(|&m| core[m] >= params.min_mode_count && core[m] >= 0.5 * mode_count[m])
         .collect();
     significant.sort_by(|&a, &b| mode_count[b].total_cmp(&mode_count[a]).then(a.cmp(&b)));
     let modes: Vec<Vec<f32>> = significant

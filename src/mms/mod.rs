@@ -25,11 +25,11 @@ mod simplify;
 mod stats;
 
 pub use config::{PoseConfiguration, TransformRecord};
-pub use erode::{edge_rigidity, erode, Erosion};
+pub use erode::{edge_rigidity, erode, erode_by, Erosion};
 pub use extract::{extract, ExtractError};
 pub use hierarchy::{build_hierarchy, Hierarchy};
 pub use meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
-pub use params::{ExtractParams, Method};
+pub use params::{ErosionPriority, ExtractParams, Method};
 pub use rotation_sequence::{
     similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
 };

@@ -27,7 +27,7 @@ impl Default for CharacterParams {
     fn default() -> Self {
         CharacterParams {
             resolution: 56,
-            blend: 0.4,
+            blend: 0.3,
             relax: 4,
         }
     }
@@ -95,7 +95,8 @@ pub struct Character {
     /// Rest-pose positions (welded, watertight).
     pub rest: Vec<Point>,
     pub triangles: Vec<[u32; 3]>,
-    /// Known part of each triangle (the part whose capsule is nearest its centroid).
+    /// Known part of each triangle: the part with the largest skin weight over its
+    /// corners (the part that dominates its motion).
     pub labels: Vec<u32>,
     /// Per vertex, up to four (part, weight) influences summing to 1.
     pub influences: Vec<Vec<(u32, f64)>>,
@@ -119,17 +120,20 @@ impl Character {
         );
         let cell = (hi - lo).max() / params.resolution.max(4) as f64;
         let (rest, triangles) = polygonize(&skeleton, cell, params.relax);
+        let influences: Vec<Vec<(u32, f64)>> = rest.iter().map(|p| skin_weights(&skeleton, p, params.blend)).collect();
+        // The known part of a triangle is the one that dominates its motion: the largest
+        // summed skin weight of its corners (ties to the lower part index).
         let labels = triangles
             .iter()
             .map(|t| {
-                let c =
-                    Point::from(t.iter().map(|&v| rest[v as usize].coords).sum::<Vector>() / 3.0);
-                nearest_part(&skeleton, &c)
+                let mut w = vec![0.0; skeleton.parts.len()];
+                for &v in t {
+                    for &(j, x) in &influences[v as usize] {
+                        w[j as usize] += x;
+                    }
+                }
+                (0..w.len()).fold(0, |best, j| if w[j] > w[best] { j } else { best }) as u32
             })
-            .collect();
-        let influences = rest
-            .iter()
-            .map(|p| skin_weights(&skeleton, p, params.blend))
             .collect();
         Character {
             kind,
@@ -297,32 +301,54 @@ fn nearest_part(sk: &Skeleton, p: &Point) -> u32 {
     best.0
 }
 
-/// Skin weights of a rest position: parts whose capsule distance is within
-/// `blend × radius` (W) of the nearest one share the vertex, with raw weights
-/// exp(−Δ/τ) − exp(−W/τ), Δ the distance beyond the nearest, τ = W/3; at most four,
-/// normalized. Between two parts this is a logistic blend in d_a − d_b: strictly
-/// monotone through the joint, so the joint band has no plateau of half rotation
-/// (which a smoothstep blend would make, a fake part in the middle of every joint).
+/// Skin weights of a rest position, blended across the joint plane.
+///
+/// With m the nearest part, the joint nearest to `p` among m's own joint and its
+/// children's (child c, parent q, centre J, child axis a) blends c and q by the signed
+/// axial coordinate s = (p − J)·a (a from J toward the child's middle): the child's weight rises from 0 at s = −W to 1 at
+/// s = W along a logistic curve, W = `blend` × c's radius. Away from the joint (|p − J|
+/// beyond 1.5 r_c + W, fading over another W) the vertex stays rigid on m.
+///
+/// The blend variable is linear through the joint on purpose: a capsule-distance blend
+/// grows quadratically there (√(s² + r²) − r), so its weights have zero slope at the
+/// joint, and the half-way rotation becomes a plateau — a fake part in every joint.
 fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
-    let d: Vec<f64> = sk.parts.iter().map(|part| part.distance(p)).collect();
     let m = nearest_part(sk, p) as usize;
-    let width = blend * sk.parts[m].radius;
+    let parts = &sk.parts;
+    // Joints touching m: (child, parent).
+    let mut joints: Vec<(usize, usize)> = Vec::new();
+    if let Some(q) = parts[m].parent {
+        joints.push((m, q));
+    }
+    joints.extend(sk.children(m).map(|c| (c, m)));
+    let nearest = joints
+        .into_iter()
+        .map(|(c, q)| (c, q, (p - parts[c].joint).norm()))
+        .min_by(|a, b| a.2.total_cmp(&b.2));
+    let Some((c, q, dist)) = nearest else {
+        return vec![(m as u32, 1.0)];
+    };
+    let width = blend * parts[c].radius;
     if width <= 0.0 {
         return vec![(m as u32, 1.0)];
     }
+    let near = 1.5 * parts[c].radius + width;
+    let reach = ((near + width - dist) / width).clamp(0.0, 1.0);
+    if reach <= 0.0 {
+        return vec![(m as u32, 1.0)];
+    }
+    // From the joint into the child (a chain segment left of the root has its joint at
+    // its far end).
+    let into_child = Point::from((parts[c].a.coords + parts[c].b.coords) * 0.5) - parts[c].joint;
+    let axis = if into_child.norm() > 0.0 { into_child.normalize() } else { parts[c].axis() };
+    let s = (p - parts[c].joint).dot(&axis);
     let tau = width / 3.0;
-    let floor = (-width / tau).exp();
-    let mut w: Vec<(u32, f64)> = d
-        .iter()
-        .enumerate()
-        .filter_map(|(i, &di)| {
-            let g = (-(di - d[m]) / tau).exp() - floor;
-            (g > 0.0).then_some((i as u32, g))
-        })
-        .collect();
-    w.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    w.truncate(4);
-    let sum: f64 = w.iter().map(|x| x.1).sum();
-    w.iter_mut().for_each(|x| x.1 /= sum);
-    w
+    let logistic = |x: f64| 1.0 / (1.0 + (-x / tau).exp());
+    let (lo, hi) = (logistic(-width), logistic(width));
+    let t = ((logistic(s.clamp(-width, width)) - lo) / (hi - lo)).clamp(0.0, 1.0);
+    let rigid = if m == c { 1.0 } else { 0.0 };
+    let w = rigid + (t - rigid) * reach;
+    let mut out: Vec<(u32, f64)> = [(c as u32, w), (q as u32, 1.0 - w)].into_iter().filter(|x| x.1 > 0.0).collect();
+    out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    out
 }
