@@ -29,6 +29,22 @@ enum Command {
         #[command(flatten)]
         import: cli::ImportArgs,
     },
+    /// Extract the pose configuration (near-rigid components, hierarchy, per-pose
+    /// transforms) and write it as config.json.
+    Extract {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractArgs,
+        /// Where config.json goes.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the components in colour as a glb.
+        #[arg(long)]
+        colors: Option<PathBuf>,
+    },
     /// Build the embedded synthetic character, write its poses, known parts, a
     /// ground-truth in-between animation and its rig as glb, read them back and
     /// print the summary.
@@ -49,6 +65,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect { inputs, import } => cli::inspect::run(&inputs, &import),
+        Command::Extract {
+            inputs,
+            import,
+            extract,
+            out,
+            colors,
+        } => cli::extract::run(&inputs, &import, &extract, &out, colors.as_deref()),
         Command::Demo {
             out_dir,
             character,

@@ -1,6 +1,7 @@
 //! Subcommands. Each parses its flags into the library's option structs and calls it.
 
 pub mod demo;
+pub mod extract;
 pub mod inspect;
 
 use shapeshift::mesh::import::ImportOptions;

@@ -28,12 +28,23 @@ pub struct Erosion {
 /// Erodes the flexible triangles (`None`) into neighbouring rigid clusters, most rigid
 /// edge first (eq. 3); a flexible cluster with no rigid neighbour becomes a component of its
 /// own. `labels` are rigid clusters `0..k`.
-pub fn erode(topo: &Topology, labels: &[Option<u32>], gradients: &[Matrix3], poses: usize) -> Erosion {
-    erode_by(topo, labels, |t, _l, f| edge_rigidity(gradients, poses, t, f))
+pub fn erode(
+    topo: &Topology,
+    labels: &[Option<u32>],
+    gradients: &[Matrix3],
+    poses: usize,
+) -> Erosion {
+    erode_by(topo, labels, |t, _l, f| {
+        edge_rigidity(gradients, poses, t, f)
+    })
 }
 
 /// Erosion with priority `cost(assigned triangle, its label, flexible neighbour)`.
-pub fn erode_by(topo: &Topology, labels: &[Option<u32>], cost: impl Fn(usize, u32, usize) -> f64) -> Erosion {
+pub fn erode_by(
+    topo: &Topology,
+    labels: &[Option<u32>],
+    cost: impl Fn(usize, u32, usize) -> f64,
+) -> Erosion {
     let nt = labels.len();
     let mut out: Vec<Option<u32>> = labels.to_vec();
     let mut next_label = labels.iter().flatten().map(|&l| l + 1).max().unwrap_or(0);
@@ -66,11 +77,7 @@ pub fn erode_by(topo: &Topology, labels: &[Option<u32>], cost: impl Fn(usize, u3
         if let Some(l) = out[t] {
             for nb in topo.triangle_neighbors(t) {
                 if out[nb as usize].is_none() {
-                    heap.push(Reverse((
-                        key(cost(t, l, nb as usize)),
-                        nb,
-                        l,
-                    )));
+                    heap.push(Reverse((key(cost(t, l, nb as usize)), nb, l)));
                 }
             }
         }
@@ -82,11 +89,7 @@ pub fn erode_by(topo: &Topology, labels: &[Option<u32>], cost: impl Fn(usize, u3
         out[f as usize] = Some(l);
         for nb in topo.triangle_neighbors(f as usize) {
             if out[nb as usize].is_none() {
-                heap.push(Reverse((
-                    key(cost(f as usize, l, nb as usize)),
-                    nb,
-                    l,
-                )));
+                heap.push(Reverse((key(cost(f as usize, l, nb as usize)), nb, l)));
             }
         }
     }

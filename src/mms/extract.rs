@@ -9,8 +9,8 @@ use super::baseline::plain_mean_shift;
 use super::config::{PoseConfiguration, TransformRecord};
 use super::erode::{erode, erode_by};
 use super::hierarchy::build_hierarchy;
-use super::multiresolution::multiresolution;
 use super::multiresolution::cluster_sequence;
+use super::multiresolution::multiresolution;
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
 use super::simplify::{level_targets, simplify, Level};
@@ -122,7 +122,9 @@ pub fn extract(
         ErosionPriority::EdgeRigidity => erode(topo, &labels, &deform.gradients, poses),
         ErosionPriority::ClusterSimilarity => {
             let seqs = cluster_sequences(set, &labels, rigid_clusters, deform.sequences.dim);
-            erode_by(topo, &labels, |_, l, f| similarity_distance(deform.sequences.get(f), seqs.get(l as usize)) as f64)
+            erode_by(topo, &labels, |_, l, f| {
+                similarity_distance(deform.sequences.get(f), seqs.get(l as usize)) as f64
+            })
         }
     };
     // Canonical numbering: components in order of their first triangle.
@@ -201,16 +203,28 @@ pub fn extract(
 }
 
 /// Rotation sequence (eq. 1 fit) of each rigid cluster `0..count` of the input mesh.
-fn cluster_sequences(set: &PoseSet, labels: &[Option<u32>], count: usize, dim: usize) -> RotationSequences {
+fn cluster_sequences(
+    set: &PoseSet,
+    labels: &[Option<u32>],
+    count: usize,
+    dim: usize,
+) -> RotationSequences {
     let topo = set.topology();
-    let full = Level { triangles: Vec::new(), corners: topo.triangles().to_vec(), positions: set.poses().to_vec() };
+    let full = Level {
+        triangles: Vec::new(),
+        corners: topo.triangles().to_vec(),
+        positions: set.poses().to_vec(),
+    };
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); count];
     for (t, l) in labels.iter().enumerate() {
         if let Some(l) = l {
             members[*l as usize].push(t as u32);
         }
     }
-    let mut seqs = RotationSequences { dim, data: Vec::with_capacity(count * dim) };
+    let mut seqs = RotationSequences {
+        dim,
+        data: Vec::with_capacity(count * dim),
+    };
     for m in &members {
         cluster_sequence(&full, m, set.reference(), &mut seqs);
     }

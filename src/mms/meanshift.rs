@@ -45,18 +45,22 @@ pub struct MeanShiftResult {
 
 const SEED_BATCH: usize = 32;
 
-fn claim_fraction() -> f32 {
-    std::env::var("SHAPESHIFT_CLAIM")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.5)
-}
+/// A converged seed claims the unclaimed points within this × h of its mode, and
+/// converged points this close are one mode.
+const CLAIM: f32 = 0.5;
 const GRID_DIMS: usize = 3;
+
+/// Principal directions used to prune range queries.
+const PRUNE_DIMS: usize = 16;
 
 struct Index {
     dim: usize,
     mean: Vec<f32>,
-    axes: [Vec<f32>; GRID_DIMS],
+    /// Sign vectors (±1) of the principal directions, `k × dim` (k ≤ PRUNE_DIMS); the
+    /// first GRID_DIMS span the grid.
+    axes: Vec<Vec<f32>>,
+    /// Projections of every point on `axes`, `n × k`.
+    proj: Vec<f32>,
     cell: f32,
     cells: HashMap<[i32; GRID_DIMS], Vec<u32>>,
 }
@@ -72,8 +76,9 @@ impl Index {
             }
         }
         mean.iter_mut().for_each(|m| *m /= n.max(1) as f32);
-        // Principal directions by power iteration on a deterministic subsample.
-        let step = (n / 2000).max(1);
+        // Principal directions by power iteration with deflation on a deterministic
+        // subsample.
+        let step = (n / 1500).max(1);
         let sample: Vec<Vec<f32>> = (0..n)
             .step_by(step)
             .map(|i| {
@@ -85,61 +90,99 @@ impl Index {
                     .collect()
             })
             .collect();
-        let mut axes: [Vec<f32>; GRID_DIMS] = std::array::from_fn(|_| Vec::new());
-        for k in 0..GRID_DIMS {
+        let k_dims = PRUNE_DIMS.min(dim).max(GRID_DIMS.min(dim));
+        let mut axes: Vec<Vec<f32>> = Vec::with_capacity(k_dims);
+        for k in 0..k_dims {
             let mut v: Vec<f32> = (0..dim)
                 .map(|j| (((j * 7 + k * 13) % 11) as f32 - 5.0) + 0.5)
                 .collect();
-            for _ in 0..30 {
+            for _ in 0..25 {
                 let mut w = vec![0f32; dim];
-                for s in &sample {
-                    let d: f32 = s.iter().zip(&v).map(|(a, b)| a * b).sum();
-                    for (wj, sj) in w.iter_mut().zip(s) {
+                for smp in &sample {
+                    let d: f32 = smp.iter().zip(&v).map(|(a, b)| a * b).sum();
+                    for (wj, sj) in w.iter_mut().zip(smp) {
                         *wj += d * sj;
                     }
                 }
-                for prev in &axes[..k] {
-                    let d: f32 = w.iter().zip(prev).map(|(a, b)| a * b).sum();
-                    for (wj, pj) in w.iter_mut().zip(prev) {
-                        *wj -= d * pj;
-                    }
-                }
+                orthogonalize(&mut w, &axes);
                 let norm = w.iter().map(|x| x * x).sum::<f32>().sqrt();
                 if norm <= 1e-20 {
                     break;
                 }
                 v = w.into_iter().map(|x| x / norm).collect();
             }
-            let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-20);
-            axes[k] = v.into_iter().map(|x| x / norm).collect();
+            orthogonalize(&mut v, &axes);
+            let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if norm <= 1e-6 {
+                break; // the data spans fewer directions
+            }
+            axes.push(v.into_iter().map(|x| x / norm).collect());
+        }
+        // Project on the sign vectors of the principal directions: for s ∈ {±1}^d,
+        // |⟨Δ, s⟩| ≤ ‖Δ‖₁, nearly tight for Δ along the direction, so both the grid
+        // (cells of h) and the pruning below are exact for L1 balls and far tighter
+        // than unit-vector projections in many dimensions.
+        let unit_axes = axes.clone();
+        let mut axes: Vec<Vec<f32>> = unit_axes
+            .iter()
+            .map(|a| {
+                a.iter()
+                    .map(|&x| if x < 0.0 { -1.0 } else { 1.0 })
+                    .collect()
+            })
+            .collect();
+        while axes.len() < GRID_DIMS {
+            axes.push(vec![0.0; dim]); // degenerate data: extra grid axes are constant
+        }
+        let k = axes.len();
+        let mut proj = Vec::with_capacity(n * k);
+        for i in 0..n {
+            let p = points.get(i);
+            for a in &axes {
+                proj.push(
+                    p.iter()
+                        .zip(&mean)
+                        .zip(a)
+                        .map(|((x, m), d)| (x - m) * d)
+                        .sum(),
+                );
+            }
         }
         let mut index = Index {
             dim,
             mean,
             axes,
+            proj,
             cell,
             cells: HashMap::new(),
         };
         for i in 0..n {
-            let key = index.key(points.get(i));
+            let key = index.key_of(&index.proj[i * k..i * k + GRID_DIMS]);
             index.cells.entry(key).or_default().push(i as u32);
         }
         index
     }
 
-    fn key(&self, y: &[f32]) -> [i32; GRID_DIMS] {
-        std::array::from_fn(|k| {
-            let p: f32 = y
-                .iter()
-                .zip(&self.mean)
-                .zip(&self.axes[k])
-                .map(|((a, m), d)| (a - m) * d)
-                .sum();
-            (p / self.cell).floor() as i32
-        })
+    fn project(&self, y: &[f32]) -> Vec<f32> {
+        self.axes
+            .iter()
+            .map(|a| {
+                y.iter()
+                    .zip(&self.mean)
+                    .zip(a)
+                    .map(|((x, m), d)| (x - m) * d)
+                    .sum()
+            })
+            .collect()
+    }
+
+    fn key_of(&self, p: &[f32]) -> [i32; GRID_DIMS] {
+        std::array::from_fn(|k| (p[k] / self.cell).floor() as i32)
     }
 
     /// Calls `f(i, distance)` for every point within L1 `radius` (≤ cell) of `y`.
+    /// Candidates come from the grid cells around `y`; any projection differing by more
+    /// than `radius` (a lower bound of the L1 distance) discards them before the full L1.
     fn for_each_within(
         &self,
         points: &RotationSequences,
@@ -148,19 +191,35 @@ impl Index {
         mut f: impl FnMut(u32, f32),
     ) {
         debug_assert!(radius <= self.cell * 1.0001 && y.len() == self.dim);
-        let k = self.key(y);
+        let py = self.project(y);
+        let k = self.axes.len();
+        let key = self.key_of(&py[..GRID_DIMS]);
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    if let Some(c) = self.cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        for &i in c {
-                            if let Some(d) = l1_within(points.get(i as usize), y, radius) {
-                                f(i, d);
-                            }
+                    let Some(c) = self.cells.get(&[key[0] + dx, key[1] + dy, key[2] + dz]) else {
+                        continue;
+                    };
+                    for &i in c {
+                        let pi = &self.proj[i as usize * k..(i as usize + 1) * k];
+                        if pi.iter().zip(&py).any(|(a, b)| (a - b).abs() > radius) {
+                            continue;
+                        }
+                        if let Some(d) = l1_within(points.get(i as usize), y, radius) {
+                            f(i, d);
                         }
                     }
                 }
             }
+        }
+    }
+}
+
+fn orthogonalize(w: &mut [f32], axes: &[Vec<f32>]) {
+    for prev in axes {
+        let d: f32 = w.iter().zip(prev).map(|(a, b)| a * b).sum();
+        for (wj, pj) in w.iter_mut().zip(prev) {
+            *wj -= d * pj;
         }
     }
 }
@@ -262,7 +321,7 @@ pub fn mean_shift(
         for (&s, y) in batch.iter().zip(results) {
             let id = converged.len() as u32;
             shifted[s as usize] = Some(id);
-            index.for_each_within(points, &y, h * claim_fraction(), |i, _| {
+            index.for_each_within(points, &y, h * CLAIM, |i, _| {
                 if shifted[i as usize].is_none() {
                     shifted[i as usize] = Some(id);
                 }
@@ -283,19 +342,23 @@ pub fn mean_shift(
     by_size.sort_by(|&a, &b| basin[b].total_cmp(&basin[a]).then(a.cmp(&b)));
     let mut mode_of: Vec<Option<usize>> = vec![None; converged.len()];
     let mut mode_points: Vec<usize> = Vec::new();
+    let conv = RotationSequences {
+        dim: points.dim,
+        data: converged.concat(),
+    };
+    let conv_index = Index::new(&conv, h);
     for &c in &by_size {
         if mode_of[c].is_some() {
             continue;
         }
         let m = mode_points.len();
         mode_points.push(c);
-        for &o in &by_size {
-            if mode_of[o].is_none()
-                && l1_within(&converged[o], &converged[c], h * claim_fraction()).is_some()
-            {
-                mode_of[o] = Some(m);
+        mode_of[c] = Some(m);
+        conv_index.for_each_within(&conv, &converged[c], h * CLAIM, |o, _| {
+            if mode_of[o as usize].is_none() {
+                mode_of[o as usize] = Some(m);
             }
-        }
+        });
     }
     let mut mode_count = vec![0f64; mode_points.len()];
     for (c, m) in mode_of.iter().enumerate() {

@@ -176,39 +176,6 @@ pub(crate) fn cluster_level(
             out.extend(grown);
         }
     }
-    if std::env::var_os("SHAPESHIFT_DEBUG_MMS").is_some() {
-        let h = params.bandwidth(n_poses) as f32;
-        let sizes: Vec<(usize, usize, usize, f32)> = (0..ms.modes.len())
-            .map(|m| {
-                let mut d: Vec<f32> = real[m]
-                    .iter()
-                    .map(|&t| {
-                        deform
-                            .sequences
-                            .get(t as usize)
-                            .iter()
-                            .zip(&ms.modes[m])
-                            .map(|(a, b)| (a - b).abs())
-                            .sum::<f32>()
-                            / h
-                    })
-                    .collect();
-                d.sort_by(f32::total_cmp);
-                (
-                    real[m].len(),
-                    virt[m].len(),
-                    virt[m].iter().map(|&c| clusters[c].len()).sum(),
-                    d.get(d.len() / 2).copied().unwrap_or(0.0),
-                )
-            })
-            .collect();
-        eprintln!(
-            "level {} modes (real, virt, virt tris): {:?} restored {}",
-            stats.level,
-            sizes,
-            restored.len()
-        );
-    }
     out.extend(restored.into_iter().map(|c| clusters[c].clone()));
     stats.rigid_clusters = out.len();
     stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();

@@ -62,7 +62,7 @@ impl Default for ExtractParams {
             epsilon: 0.05,
             min_part_fraction: 0.005,
             min_part_triangles: 8.0,
-            core_radius: 0.5,
+            core_radius: 1.0,
             erosion: ErosionPriority::ClusterSimilarity,
             ms_rounds: 5,
             max_iterations: 100,

@@ -120,7 +120,10 @@ impl Character {
         );
         let cell = (hi - lo).max() / params.resolution.max(4) as f64;
         let (rest, triangles) = polygonize(&skeleton, cell, params.relax);
-        let influences: Vec<Vec<(u32, f64)>> = rest.iter().map(|p| skin_weights(&skeleton, p, params.blend)).collect();
+        let influences: Vec<Vec<(u32, f64)>> = rest
+            .iter()
+            .map(|p| skin_weights(&skeleton, p, params.blend))
+            .collect();
         // The known part of a triangle is the one that dominates its motion: the largest
         // summed skin weight of its corners (ties to the lower part index).
         let labels = triangles
@@ -340,7 +343,11 @@ fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
     // From the joint into the child (a chain segment left of the root has its joint at
     // its far end).
     let into_child = Point::from((parts[c].a.coords + parts[c].b.coords) * 0.5) - parts[c].joint;
-    let axis = if into_child.norm() > 0.0 { into_child.normalize() } else { parts[c].axis() };
+    let axis = if into_child.norm() > 0.0 {
+        into_child.normalize()
+    } else {
+        parts[c].axis()
+    };
     let s = (p - parts[c].joint).dot(&axis);
     let tau = width / 3.0;
     let logistic = |x: f64| 1.0 / (1.0 + (-x / tau).exp());
@@ -348,7 +355,10 @@ fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
     let t = ((logistic(s.clamp(-width, width)) - lo) / (hi - lo)).clamp(0.0, 1.0);
     let rigid = if m == c { 1.0 } else { 0.0 };
     let w = rigid + (t - rigid) * reach;
-    let mut out: Vec<(u32, f64)> = [(c as u32, w), (q as u32, 1.0 - w)].into_iter().filter(|x| x.1 > 0.0).collect();
+    let mut out: Vec<(u32, f64)> = [(c as u32, w), (q as u32, 1.0 - w)]
+        .into_iter()
+        .filter(|x| x.1 > 0.0)
+        .collect();
     out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     out
 }
