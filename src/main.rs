@@ -45,6 +45,19 @@ enum Command {
         #[arg(long)]
         colors: Option<PathBuf>,
     },
+    /// Benchmark extraction: the paper's Table 3 (MS against MMS) and the time of every
+    /// stage, for the datasets present (build with --release).
+    Bench {
+        /// The data folder (default $SHAPESHIFT_DATA or ../shared/data).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Runs per measurement; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Also write the results as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Build the embedded synthetic character, write its poses, known parts, a
     /// ground-truth in-between animation and its rig as glb, read them back and
     /// print the summary.
@@ -72,6 +85,9 @@ fn main() -> ExitCode {
             out,
             colors,
         } => cli::extract::run(&inputs, &import, &extract, &out, colors.as_deref()),
+        Command::Bench { data, repeat, json } => {
+            cli::bench::run(data.as_deref(), repeat, json.as_deref())
+        }
         Command::Demo {
             out_dir,
             character,

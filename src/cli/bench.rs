@@ -1,0 +1,126 @@
+//! `shapeshift bench`: the paper's Table 3 (MS against MMS: time and cluster counts)
+//! with the time of every extraction stage, for the datasets present. Run it from a
+//! release build; it is a benchmark, not a test.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use serde_json::{json, Value};
+use shapeshift::mesh::import::{import_files, ImportOptions};
+use shapeshift::mesh::PoseSet;
+use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
+use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+
+/// The datasets: the cat with 10 and with 2 poses and the horse when the data folder
+/// has them, and always the embedded synthetic biped (8 poses).
+fn datasets(data: &Path) -> Result<Vec<(String, PoseSet)>> {
+    let mut out = Vec::new();
+    let cat = data.join("cat-poses");
+    if cat.is_dir() {
+        let mut files = vec![cat.join("cat-reference.obj")];
+        files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
+        out.push((
+            "cat (10 poses)".to_string(),
+            import_files(&files, &ImportOptions::default())?,
+        ));
+        out.push((
+            "cat (2 poses)".to_string(),
+            import_files(&files[..2], &ImportOptions::default())?,
+        ));
+    }
+    let horse = data.join("three-horse/Horse.glb");
+    if horse.is_file() {
+        out.push((
+            "horse (16 poses)".to_string(),
+            import_files(&[horse], &ImportOptions::default())?,
+        ));
+    }
+    let c = Character::new(CharacterKind::Biped, &CharacterParams::default());
+    let mut keys = vec![JointPose::rest(c.part_count())];
+    keys.extend((1..8u64).map(|s| c.random_pose(s * 7 + 1, &PoseRange::default())));
+    out.push(("synthetic biped (8 poses)".to_string(), c.pose_set(&keys)?));
+    Ok(out)
+}
+
+/// The run with the median total time of `repeat`.
+fn median_run(set: &PoseSet, method: Method, repeat: usize) -> Result<PoseConfiguration> {
+    let mut runs = Vec::with_capacity(repeat);
+    for _ in 0..repeat.max(1) {
+        runs.push(extract(
+            set,
+            &ExtractParams {
+                method,
+                ..ExtractParams::default()
+            },
+            &|_, _| {},
+        )?);
+    }
+    runs.sort_by(|a, b| a.timings_ms["total"].total_cmp(&b.timings_ms["total"]));
+    let mid = runs.len() / 2;
+    Ok(runs.swap_remove(mid))
+}
+
+pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Result<()> {
+    let default_dir = PathBuf::from("../shared/data");
+    let dir = data
+        .map(Path::to_path_buf)
+        .or_else(|| std::env::var_os("SHAPESHIFT_DATA").map(PathBuf::from))
+        .unwrap_or(default_dir);
+    let mut rows: Vec<Value> = Vec::new();
+    println!(
+        "## Table 3: MS against MMS ({} threads, median of {repeat})\n",
+        rayon::current_num_threads()
+    );
+    println!("| dataset | #Tri | #Input | MS s | MMS s | speed-up | MS rigid | MMS rigid | MS flexible | MMS flexible | MS components | MMS components |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut stage_lines = Vec::new();
+    for (name, set) in datasets(&dir)? {
+        let ms = median_run(&set, Method::Ms, repeat)?;
+        let mms = median_run(&set, Method::Mms, repeat)?;
+        let (t_ms, t_mms) = (ms.timings_ms["total"] / 1e3, mms.timings_ms["total"] / 1e3);
+        println!(
+            "| {name} | {} | {} | {t_ms:.3} | {t_mms:.3} | {:.2}× | {} | {} | {} | {} | {} | {} |",
+            set.topology().triangles().len(),
+            set.pose_count(),
+            t_ms / t_mms,
+            ms.rigid_clusters,
+            mms.rigid_clusters,
+            ms.flexible_clusters,
+            mms.flexible_clusters,
+            ms.components,
+            mms.components
+        );
+        let stages = |c: &PoseConfiguration| {
+            c.timings_ms
+                .iter()
+                .map(|(k, v)| format!("{k} {v:.1}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        stage_lines.push(format!("- {name}, MMS: {}", stages(&mms)));
+        stage_lines.push(format!("- {name}, MS: {}", stages(&ms)));
+        for l in &mms.levels {
+            stage_lines.push(format!(
+                "  - MMS level {}: {} triangles, {} mean-shift points, {} significant modes of {}, {} rigid clusters, mean shift {:.1} ms, splits {:.1} ms",
+                l.level, l.triangles, l.ms_points, l.significant_modes, l.modes, l.rigid_clusters, l.mean_shift_ms, l.split_ms
+            ));
+        }
+        rows.push(json!({
+            "dataset": name,
+            "triangles": set.topology().triangles().len(),
+            "poses": set.pose_count(),
+            "ms": {"seconds": t_ms, "rigid_clusters": ms.rigid_clusters, "flexible_clusters": ms.flexible_clusters, "components": ms.components, "timings_ms": ms.timings_ms},
+            "mms": {"seconds": t_mms, "rigid_clusters": mms.rigid_clusters, "flexible_clusters": mms.flexible_clusters, "components": mms.components, "timings_ms": mms.timings_ms, "levels": mms.levels},
+            "speedup": t_ms / t_mms,
+        }));
+    }
+    println!("\n## Time per stage (ms)\n");
+    println!("{}", stage_lines.join("\n"));
+    if let Some(path) = json_out {
+        shapeshift::mesh::export::write_atomic(
+            path,
+            &serde_json::to_vec_pretty(&json!({"table3": rows}))?,
+        )?;
+    }
+    Ok(())
+}
