@@ -66,6 +66,7 @@ struct Index {
 }
 
 impl Index {
+    /// Indexes `points` along the sign vectors of their principal directions.
     fn new(points: &RotationSequences, cell: f32) -> Index {
         let dim = points.dim;
         let n = points.len();
@@ -76,54 +77,61 @@ impl Index {
             }
         }
         mean.iter_mut().for_each(|m| *m /= n.max(1) as f32);
-        // Principal directions by power iteration with deflation on a deterministic
-        // subsample.
-        let step = (n / 1500).max(1);
-        let sample: Vec<Vec<f32>> = (0..n)
-            .step_by(step)
-            .map(|i| {
-                points
-                    .get(i)
-                    .iter()
-                    .zip(&mean)
-                    .map(|(x, m)| x - m)
-                    .collect()
-            })
-            .collect();
-        let k_dims = PRUNE_DIMS.min(dim).max(GRID_DIMS.min(dim));
-        let mut axes: Vec<Vec<f32>> = Vec::with_capacity(k_dims);
-        for k in 0..k_dims {
-            let mut v: Vec<f32> = (0..dim)
-                .map(|j| (((j * 7 + k * 13) % 11) as f32 - 5.0) + 0.5)
-                .collect();
-            for _ in 0..25 {
-                let mut w = vec![0f32; dim];
-                for smp in &sample {
-                    let d: f32 = smp.iter().zip(&v).map(|(a, b)| a * b).sum();
-                    for (wj, sj) in w.iter_mut().zip(smp) {
-                        *wj += d * sj;
-                    }
+        // Covariance of a deterministic subsample, then power iteration with deflation
+        // on it (dim² per step instead of a pass over the samples).
+        let step = (n / 2000).max(1);
+        let mut cov = vec![0f64; dim * dim];
+        let mut centred = vec![0f64; dim];
+        for i in (0..n).step_by(step) {
+            for (c, (x, m)) in centred.iter_mut().zip(points.get(i).iter().zip(&mean)) {
+                *c = (x - m) as f64;
+            }
+            for r in 0..dim {
+                let cr = centred[r];
+                if cr == 0.0 {
+                    continue;
                 }
-                orthogonalize(&mut w, &axes);
-                let norm = w.iter().map(|x| x * x).sum::<f32>().sqrt();
+                let row = &mut cov[r * dim..(r + 1) * dim];
+                for (o, &cc) in row.iter_mut().zip(&centred) {
+                    *o += cr * cc;
+                }
+            }
+        }
+        let k_dims = PRUNE_DIMS.min(dim).max(GRID_DIMS.min(dim));
+        let mut unit: Vec<Vec<f64>> = Vec::with_capacity(k_dims);
+        for k in 0..k_dims {
+            let mut v: Vec<f64> = (0..dim)
+                .map(|j| (((j * 7 + k * 13) % 11) as f64 - 5.0) + 0.5)
+                .collect();
+            for _ in 0..40 {
+                let mut w: Vec<f64> = (0..dim)
+                    .map(|r| {
+                        cov[r * dim..(r + 1) * dim]
+                            .iter()
+                            .zip(&v)
+                            .map(|(a, b)| a * b)
+                            .sum()
+                    })
+                    .collect();
+                orthogonalize(&mut w, &unit);
+                let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
                 if norm <= 1e-20 {
                     break;
                 }
                 v = w.into_iter().map(|x| x / norm).collect();
             }
-            orthogonalize(&mut v, &axes);
-            let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            orthogonalize(&mut v, &unit);
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
             if norm <= 1e-6 {
                 break; // the data spans fewer directions
             }
-            axes.push(v.into_iter().map(|x| x / norm).collect());
+            unit.push(v.into_iter().map(|x| x / norm).collect());
         }
         // Project on the sign vectors of the principal directions: for s ∈ {±1}^d,
         // |⟨Δ, s⟩| ≤ ‖Δ‖₁, nearly tight for Δ along the direction, so both the grid
-        // (cells of h) and the pruning below are exact for L1 balls and far tighter
-        // than unit-vector projections in many dimensions.
-        let unit_axes = axes.clone();
-        let mut axes: Vec<Vec<f32>> = unit_axes
+        // (cells of h) and the pruning are exact for L1 balls and far tighter than
+        // unit-vector projections in many dimensions.
+        let mut axes: Vec<Vec<f32>> = unit
             .iter()
             .map(|a| {
                 a.iter()
@@ -134,22 +142,35 @@ impl Index {
         while axes.len() < GRID_DIMS {
             axes.push(vec![0.0; dim]); // degenerate data: extra grid axes are constant
         }
+        Index::with_axes(points, cell, mean, axes)
+    }
+
+    /// Indexes `points` along given axes (another index's, for points of the same space).
+    fn with_axes(
+        points: &RotationSequences,
+        cell: f32,
+        mean: Vec<f32>,
+        axes: Vec<Vec<f32>>,
+    ) -> Index {
+        let n = points.len();
         let k = axes.len();
-        let mut proj = Vec::with_capacity(n * k);
-        for i in 0..n {
-            let p = points.get(i);
-            for a in &axes {
-                proj.push(
-                    p.iter()
-                        .zip(&mean)
-                        .zip(a)
-                        .map(|((x, m), d)| (x - m) * d)
-                        .sum(),
-                );
-            }
-        }
+        let proj: Vec<f32> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                let p = points.get(i);
+                axes.iter()
+                    .map(|a| {
+                        p.iter()
+                            .zip(&mean)
+                            .zip(a)
+                            .map(|((x, m), d)| (x - m) * d)
+                            .sum::<f32>()
+                    })
+                    .collect::<Vec<f32>>()
+            })
+            .collect();
         let mut index = Index {
-            dim,
+            dim: points.dim,
             mean,
             axes,
             proj,
@@ -215,9 +236,9 @@ impl Index {
     }
 }
 
-fn orthogonalize(w: &mut [f32], axes: &[Vec<f32>]) {
+fn orthogonalize(w: &mut [f64], axes: &[Vec<f64>]) {
     for prev in axes {
-        let d: f32 = w.iter().zip(prev).map(|(a, b)| a * b).sum();
+        let d: f64 = w.iter().zip(prev).map(|(a, b)| a * b).sum();
         for (wj, pj) in w.iter_mut().zip(prev) {
             *wj -= d * pj;
         }
@@ -346,7 +367,7 @@ pub fn mean_shift(
         dim: points.dim,
         data: converged.concat(),
     };
-    let conv_index = Index::new(&conv, h);
+    let conv_index = Index::with_axes(&conv, h, index.mean.clone(), index.axes.clone());
     for &c in &by_size {
         if mode_of[c].is_some() {
             continue;
