@@ -9,6 +9,9 @@
 //!
 //! ```text
 //! mesh   PoseSet: poses in, welded topology, glb/OBJ out        (DESIGN "Welding")
+//! geom   polar decomposition, deformation gradients, rigid fits
+//! mms    PoseConfiguration by multiresolution mean shift        (paper §4)
+//! eval   quality measures
 //! synth  synthetic articulated characters with known parts (test fixtures, demo)
 //! ```
 //!
@@ -20,6 +23,17 @@
 //! | reference pose R | [`mesh::PoseSet::reference`] | §4 |
 //! | uploaded layout (vertex order/count as given) | [`mesh::UploadLayout`] | — |
 //! | welding of split vertices | [`mesh::weld`] | — (DESIGN) |
+//! | deformation gradient G | [`geom::deformation_gradient`] | §4.2 |
+//! | rotation sequence (9n numbers) | [`mms::RotationSequences`] | §4.1 |
+//! | least-squares rigid transform | [`geom::rigid_fit`] | eq. (1) |
+//! | mesh hierarchy (multi-pose QEM) | [`mms::MeshHierarchy`] | §4.2 |
+//! | vertex split | [`mms::VertexSplit`] | §4.2 step 2 |
+//! | mean shift, significant modes | [`mms::mean_shift`] | §4.1 |
+//! | similarity distance | [`mms::similarity_distance`] | eq. (2) |
+//! | edge rigidity | [`mms::edge_rigidity`] | eq. (3) |
+//! | flexible triangle erosion | [`mms::erode`] | §4.3 |
+//! | hierarchy of components | [`mms::Hierarchy`] | §4.3 |
+//! | pose configuration | [`mms::PoseConfiguration`] | §4 |
 //! | near-rigid part of a synthetic character | [`synth::Part`] | — |
 //!
 //! Conventions: column vectors, radians, rotations as unit quaternions mapping the

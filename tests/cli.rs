@@ -111,3 +111,76 @@ fn errors_exit_non_zero_with_the_reason_on_stderr() {
         "the reason once: {err}"
     );
 }
+
+#[test]
+fn extract_writes_config_json_and_a_valid_colored_glb() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        out,
+        "--character",
+        "chain",
+        "--resolution",
+        "32",
+    ]);
+    assert!(ok, "{err}");
+    let poses: Vec<String> = (0..3)
+        .map(|i| {
+            dir.path()
+                .join(format!("pose-{i}.glb"))
+                .display()
+                .to_string()
+        })
+        .collect();
+    let config = dir.path().join("config.json");
+    let colors = dir.path().join("parts.glb");
+    let mut args = vec!["extract"];
+    args.extend(poses.iter().map(String::as_str));
+    let (c, p) = (config.display().to_string(), colors.display().to_string());
+    args.extend(["--out", c.as_str(), "--colors", p.as_str()]);
+    let (ok, _, err) = shapeshift(&args);
+    assert!(ok, "{err}");
+    assert!(err.contains("components"), "summary on stderr: {err}");
+    let cfg: Value = serde_json::from_slice(&std::fs::read(&config).unwrap()).unwrap();
+    let triangles = cfg["triangles"].as_u64().unwrap() as usize;
+    assert_eq!(cfg["labels"].as_array().unwrap().len(), triangles);
+    assert!(
+        cfg["parents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p.is_null())
+            .count()
+            >= 1
+    );
+    assert_eq!(cfg["roots"].as_array().unwrap().len(), 1);
+    assert!(cfg["timings_ms"]["total"].as_f64().unwrap() > 0.0);
+    assert!(
+        cfg["components"].as_u64().unwrap() >= 2,
+        "a bent chain has several components"
+    );
+    common::validate_glb("extract_colored_glb", &[colors]);
+    // Bad method → error naming it.
+    let (ok, _, err) = shapeshift(&[
+        "extract",
+        poses[0].as_str(),
+        poses[1].as_str(),
+        "--method",
+        "kmeans",
+        "--out",
+        c.as_str(),
+    ]);
+    assert!(!ok && err.contains("kmeans"), "{err}");
+    // One pose → clear error, no config written.
+    let lone = dir.path().join("lone.json");
+    let (ok, _, err) = shapeshift(&[
+        "extract",
+        poses[0].as_str(),
+        "--out",
+        lone.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("at least 2 poses"), "{err}");
+    assert!(!lone.exists());
+}

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use shapeshift::mesh::export::{glb_labels, write_atomic};
 use shapeshift::mesh::import::import_files;
 use shapeshift::mesh::PoseSet;
-use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
+use shapeshift::mms::{extract, ErosionPriority, ExtractParams, Method, PoseConfiguration};
 
 use super::ImportArgs;
 
@@ -27,6 +27,10 @@ pub struct ExtractArgs {
     /// ε of the mean-shift radius h = 9nε/4.
     #[arg(long, default_value_t = ExtractParams::default().epsilon)]
     pub epsilon: f64,
+    /// Erosion order: similarity (to the cluster's rotations, default) or rigidity
+    /// (the paper's eq. 3 edge rigidity).
+    #[arg(long, default_value = "similarity", value_parser = parse_erosion)]
+    pub erosion: ErosionPriority,
     /// Core radius (× h) of a significant mode's basin.
     #[arg(long, default_value_t = ExtractParams::default().core_radius)]
     pub core_radius: f64,
@@ -40,6 +44,16 @@ fn parse_method(s: &str) -> Result<Method, String> {
     }
 }
 
+fn parse_erosion(s: &str) -> Result<ErosionPriority, String> {
+    match s {
+        "similarity" => Ok(ErosionPriority::ClusterSimilarity),
+        "rigidity" => Ok(ErosionPriority::EdgeRigidity),
+        _ => Err(format!(
+            "unknown erosion order '{s}': expected similarity or rigidity"
+        )),
+    }
+}
+
 impl ExtractArgs {
     pub fn params(&self) -> ExtractParams {
         ExtractParams {
@@ -48,6 +62,7 @@ impl ExtractArgs {
             coarsest: self.coarsest,
             epsilon: self.epsilon,
             core_radius: self.core_radius,
+            erosion: self.erosion,
             ..ExtractParams::default()
         }
     }

@@ -25,7 +25,8 @@ pub fn polar(g: &Matrix3) -> Polar {
             let next = (r * zeta + inv_t / zeta) * 0.5;
             let delta = (next - r).norm();
             r = next;
-            if delta < 1e-13 {
+            // Quadratic convergence: one step past 1e-9 leaves rounding error only.
+            if delta < 1e-9 {
                 let stretch = r.transpose() * g;
                 return Polar {
                     rotation: r,

@@ -97,7 +97,7 @@ impl Index {
                 }
             }
         }
-        let k_dims = PRUNE_DIMS.min(dim).max(GRID_DIMS.min(dim));
+        let k_dims = PRUNE_DIMS.min(dim);
         let mut unit: Vec<Vec<f64>> = Vec::with_capacity(k_dims);
         for k in 0..k_dims {
             let mut v: Vec<f64> = (0..dim)
@@ -139,7 +139,7 @@ impl Index {
                     .collect()
             })
             .collect();
-        while axes.len() < GRID_DIMS {
+        while axes.len() < GRID_DIMS.max(1) {
             axes.push(vec![0.0; dim]); // degenerate data: extra grid axes are constant
         }
         Index::with_axes(points, cell, mean, axes)
@@ -184,17 +184,18 @@ impl Index {
         index
     }
 
-    fn project(&self, y: &[f32]) -> Vec<f32> {
-        self.axes
-            .iter()
-            .map(|a| {
-                y.iter()
-                    .zip(&self.mean)
-                    .zip(a)
-                    .map(|((x, m), d)| (x - m) * d)
-                    .sum()
-            })
-            .collect()
+    /// Projections of `y` on the axes, on the stack (no allocation per query).
+    fn project(&self, y: &[f32]) -> [f32; PRUNE_DIMS] {
+        let mut out = [0f32; PRUNE_DIMS];
+        for (o, a) in out.iter_mut().zip(&self.axes) {
+            *o = y
+                .iter()
+                .zip(&self.mean)
+                .zip(a)
+                .map(|((x, m), d)| (x - m) * d)
+                .sum();
+        }
+        out
     }
 
     fn key_of(&self, p: &[f32]) -> [i32; GRID_DIMS] {
@@ -223,7 +224,7 @@ impl Index {
                     };
                     for &i in c {
                         let pi = &self.proj[i as usize * k..(i as usize + 1) * k];
-                        if pi.iter().zip(&py).any(|(a, b)| (a - b).abs() > radius) {
+                        if pi.iter().zip(&py[..k]).any(|(a, b)| (a - b).abs() > radius) {
                             continue;
                         }
                         if let Some(d) = l1_within(points.get(i as usize), y, radius) {
