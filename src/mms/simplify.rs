@@ -14,7 +14,7 @@ use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
-use crate::math::{Matrix3, Point, Vector};
+use crate::math::{Point, Vector};
 use crate::mesh::Topology;
 
 /// One mesh of the hierarchy: the alive triangles (original ids) with their current
@@ -118,28 +118,32 @@ impl Quadric {
         let q = &self.0;
         let mid = Point::from((a.coords + b.coords) * 0.5);
         let mu = 1e-3 * (q[0] + q[4] + q[7]) / 3.0;
-        let m = Matrix3::new(
-            q[0] + mu,
-            q[1],
-            q[2],
-            q[1],
-            q[4] + mu,
-            q[5],
-            q[2],
-            q[5],
-            q[7] + mu,
+        if !(mu > 0.0) {
+            return mid;
+        }
+        // Symmetric 3×3 solve by cofactors (the hot path of the simplification).
+        let (sa, sb, sc, sd, se, sf) = (q[0] + mu, q[1], q[2], q[4] + mu, q[5], q[7] + mu);
+        let r = [mu * mid.x - q[3], mu * mid.y - q[6], mu * mid.z - q[8]];
+        let c00 = sd * sf - se * se;
+        let c01 = sc * se - sb * sf;
+        let c02 = sb * se - sc * sd;
+        let c11 = sa * sf - sc * sc;
+        let c12 = sb * sc - sa * se;
+        let c22 = sa * sd - sb * sb;
+        let det = sa * c00 + sb * c01 + sc * c02;
+        if !(det.abs() > 0.0) {
+            return mid;
+        }
+        let inv = 1.0 / det;
+        let x = Point::new(
+            (c00 * r[0] + c01 * r[1] + c02 * r[2]) * inv,
+            (c01 * r[0] + c11 * r[1] + c12 * r[2]) * inv,
+            (c02 * r[0] + c12 * r[1] + c22 * r[2]) * inv,
         );
-        let rhs = -Vector::new(q[3], q[6], q[8]) + mid.coords * mu;
-        match m.try_inverse() {
-            Some(inv) if mu > 0.0 => {
-                let x = inv * rhs;
-                if x.iter().all(|c| c.is_finite()) {
-                    Point::from(x)
-                } else {
-                    mid
-                }
-            }
-            _ => mid,
+        if x.coords.iter().all(|c| c.is_finite()) {
+            x
+        } else {
+            mid
         }
     }
 }
@@ -184,9 +188,10 @@ struct State<'a> {
     alive: Vec<bool>,
     alive_count: usize,
     vert_tris: Vec<Vec<u32>>,
-    /// positions[p][v]
-    positions: Vec<Vec<Point>>,
-    /// quadrics[p * verts + v]
+    /// Vertex-major positions, vpos[v * poses + p]: a collapse reads all poses of two
+    /// vertices, so they sit together in memory.
+    vpos: Vec<Point>,
+    /// Vertex-major quadrics, quadrics[v * poses + p].
     quadrics: Vec<Quadric>,
     stamp: Vec<u32>,
     vert_alive: Vec<bool>,
@@ -214,51 +219,54 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
     let nv = topo.vertex_count();
     let np = poses.len();
     let tris = topo.triangles();
-    let mut quadrics = vec![Quadric::default(); np * nv];
+    let mut pose_major = vec![Quadric::default(); np * nv];
     // Per pose in parallel: area-weighted plane quadrics plus boundary-preserving planes.
-    quadrics.par_chunks_mut(nv).enumerate().for_each(|(p, qs)| {
-        let x = &poses[p];
-        for t in tris {
-            let [a, b, c] = t.map(|v| x[v as usize]);
-            let n = (b - a).cross(&(c - a));
-            let len = n.norm();
-            if len <= 0.0 {
-                continue;
+    pose_major
+        .par_chunks_mut(nv)
+        .enumerate()
+        .for_each(|(p, qs)| {
+            let x = &poses[p];
+            for t in tris {
+                let [a, b, c] = t.map(|v| x[v as usize]);
+                let n = (b - a).cross(&(c - a));
+                let len = n.norm();
+                if len <= 0.0 {
+                    continue;
+                }
+                let unit = n / len;
+                let q = Quadric::plane(&unit, -unit.dot(&a.coords), len * 0.5);
+                for &v in t {
+                    qs[v as usize].add(&q);
+                    // A point quadric at the vertex: where the planes leave a direction free
+                    // (along a tube, across a flat patch) moving far still costs, so QEM
+                    // does not make slivers spanning a whole part and its joints.
+                    qs[v as usize].add(&Quadric::point(
+                        &x[v as usize],
+                        POINT_WEIGHT * len * 0.5 / 3.0,
+                    ));
+                }
             }
-            let unit = n / len;
-            let q = Quadric::plane(&unit, -unit.dot(&a.coords), len * 0.5);
-            for &v in t {
-                qs[v as usize].add(&q);
-                // A point quadric at the vertex: where the planes leave a direction free
-                // (along a tube, across a flat patch) moving far still costs, so QEM
-                // does not make slivers spanning a whole part and its joints.
-                qs[v as usize].add(&Quadric::point(
-                    &x[v as usize],
-                    POINT_WEIGHT * len * 0.5 / 3.0,
-                ));
+            for e in 0..topo.edges().len() {
+                let et = topo.edge_triangles(e);
+                if et.len() != 1 {
+                    continue;
+                }
+                let [a, b] = topo.edges()[e];
+                let t = tris[et[0] as usize];
+                let [p0, p1, p2] = t.map(|v| x[v as usize]);
+                let n = (p1 - p0).cross(&(p2 - p0));
+                let edge = x[b as usize] - x[a as usize];
+                let side = edge.cross(&n);
+                let len = side.norm();
+                if len > 0.0 {
+                    let unit = side / len;
+                    let w = 100.0 * edge.norm_squared();
+                    let q = Quadric::plane(&unit, -unit.dot(&x[a as usize].coords), w);
+                    qs[a as usize].add(&q);
+                    qs[b as usize].add(&q);
+                }
             }
-        }
-        for e in 0..topo.edges().len() {
-            let et = topo.edge_triangles(e);
-            if et.len() != 1 {
-                continue;
-            }
-            let [a, b] = topo.edges()[e];
-            let t = tris[et[0] as usize];
-            let [p0, p1, p2] = t.map(|v| x[v as usize]);
-            let n = (p1 - p0).cross(&(p2 - p0));
-            let edge = x[b as usize] - x[a as usize];
-            let side = edge.cross(&n);
-            let len = side.norm();
-            if len > 0.0 {
-                let unit = side / len;
-                let w = 100.0 * edge.norm_squared();
-                let q = Quadric::plane(&unit, -unit.dot(&x[a as usize].coords), w);
-                qs[a as usize].add(&q);
-                qs[b as usize].add(&q);
-            }
-        }
-    });
+        });
     let mut vert_tris = vec![Vec::new(); nv];
     for (t, c) in tris.iter().enumerate() {
         for &v in c {
@@ -272,8 +280,10 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
         alive: vec![true; tris.len()],
         alive_count: tris.len(),
         vert_tris,
-        positions: poses.to_vec(),
-        quadrics,
+        vpos: (0..nv * np).map(|i| poses[i % np][i / np]).collect(),
+        quadrics: (0..nv * np)
+            .map(|i| pose_major[(i % np) * nv + i / np])
+            .collect(),
         stamp: vec![0; nv],
         vert_alive: vec![true; nv],
         min_normal_cos: 0.05,
@@ -354,7 +364,13 @@ impl State<'_> {
         Level {
             triangles,
             corners,
-            positions: self.positions.clone(),
+            positions: (0..self.poses)
+                .map(|p| {
+                    (0..self.verts)
+                        .map(|v| self.vpos[v * self.poses + p])
+                        .collect()
+                })
+                .collect(),
         }
     }
 
@@ -362,12 +378,12 @@ impl State<'_> {
         let mut total = 0.0;
         for p in 0..self.poses {
             let q = Quadric::sum(
-                &self.quadrics[p * self.verts + u as usize],
-                &self.quadrics[p * self.verts + v as usize],
+                &self.quadrics[u as usize * self.poses + p],
+                &self.quadrics[v as usize * self.poses + p],
             );
             let x = q.optimum(
-                &self.positions[p][u as usize],
-                &self.positions[p][v as usize],
+                &self.vpos[u as usize * self.poses + p],
+                &self.vpos[v as usize * self.poses + p],
             );
             total += q.error(&x).max(0.0);
         }
@@ -420,10 +436,13 @@ impl State<'_> {
         let mut new_pos = Vec::with_capacity(self.poses);
         for p in 0..self.poses {
             let q = Quadric::sum(
-                &self.quadrics[p * self.verts + ui],
-                &self.quadrics[p * self.verts + vi],
+                &self.quadrics[ui * self.poses + p],
+                &self.quadrics[vi * self.poses + p],
             );
-            new_pos.push(q.optimum(&self.positions[p][ui], &self.positions[p][vi]));
+            new_pos.push(q.optimum(
+                &self.vpos[ui * self.poses + p],
+                &self.vpos[vi * self.poses + p],
+            ));
         }
         for &w in [u, v].iter() {
             for &t in &self.vert_tris[w as usize] {
@@ -432,9 +451,14 @@ impl State<'_> {
                 }
                 let c = self.corners[t as usize];
                 for (p, np) in new_pos.iter().enumerate() {
-                    let x = &self.positions[p];
-                    let before = c.map(|k| x[k as usize]);
-                    let after = c.map(|k| if k == u || k == v { *np } else { x[k as usize] });
+                    let before = c.map(|k| self.vpos[k as usize * self.poses + p]);
+                    let after = c.map(|k| {
+                        if k == u || k == v {
+                            *np
+                        } else {
+                            self.vpos[k as usize * self.poses + p]
+                        }
+                    });
                     let n0 = (before[1] - before[0]).cross(&(before[2] - before[0]));
                     let n1 = (after[1] - after[0]).cross(&(after[2] - after[0]));
                     let (l0, l1) = (n0.norm(), n1.norm());
@@ -505,9 +529,9 @@ impl State<'_> {
         self.vert_tris[vi].clear();
         self.vert_alive[vi] = false;
         for (p, np) in new_pos.into_iter().enumerate() {
-            self.positions[p][ui] = np;
-            let qv = self.quadrics[p * self.verts + vi];
-            self.quadrics[p * self.verts + ui].add(&qv);
+            self.vpos[ui * self.poses + p] = np;
+            let qv = self.quadrics[vi * self.poses + p];
+            self.quadrics[ui * self.poses + p].add(&qv);
         }
         self.stamp[ui] += 1;
         Some(VertexSplit {
