@@ -118,7 +118,7 @@ impl Quadric {
         let q = &self.0;
         let mid = Point::from((a.coords + b.coords) * 0.5);
         let mu = 1e-3 * (q[0] + q[4] + q[7]) / 3.0;
-        if !(mu > 0.0) {
+        if mu.is_nan() || mu <= 0.0 {
             return mid;
         }
         // Symmetric 3×3 solve by cofactors (the hot path of the simplification).
@@ -131,7 +131,7 @@ impl Quadric {
         let c12 = sb * sc - sa * se;
         let c22 = sa * sd - sb * sb;
         let det = sa * c00 + sb * c01 + sc * c02;
-        if !(det.abs() > 0.0) {
+        if det.is_nan() || det == 0.0 {
             return mid;
         }
         let inv = 1.0 / det;
