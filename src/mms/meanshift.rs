@@ -278,9 +278,10 @@ fn shift(
         for (yj, a) in y.iter_mut().zip(&acc) {
             *yj = (a / wsum) as f32;
         }
-        // A flat kernel has converged once its window stops changing.
+        // A flat kernel has converged once its window stops changing (a window of one
+        // point is its own mean at once).
         members.sort_unstable();
-        if members == prev {
+        if members == prev || (members.len() == 1 && prev.is_empty() && y == start) {
             break;
         }
         std::mem::swap(&mut members, &mut prev);
@@ -327,27 +328,32 @@ pub fn mean_shift(
             }
             cursor += 1;
         }
-        let results: Vec<Vec<f32>> = batch
+        // Shift and gather each seed's claim candidates in parallel; apply the claims in
+        // seed order so the outcome does not depend on the thread count.
+        let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
             .map(|&s| {
-                shift(
+                let y = shift(
                     &index,
                     points,
                     weights,
                     points.get(s as usize),
                     h,
                     params.max_iterations,
-                )
+                );
+                let mut near = Vec::new();
+                index.for_each_within(points, &y, h * CLAIM, |i, _| near.push(i));
+                (y, near)
             })
             .collect();
-        for (&s, y) in batch.iter().zip(results) {
+        for (&s, (y, near)) in batch.iter().zip(results) {
             let id = converged.len() as u32;
             shifted[s as usize] = Some(id);
-            index.for_each_within(points, &y, h * CLAIM, |i, _| {
+            for i in near {
                 if shifted[i as usize].is_none() {
                     shifted[i as usize] = Some(id);
                 }
-            });
+            }
             converged.push(y);
         }
     }
