@@ -9,7 +9,7 @@ use super::baseline::plain_mean_shift;
 use super::config::{PoseConfiguration, TransformRecord};
 use super::erode::{erode, erode_by};
 use super::hierarchy::build_hierarchy;
-use super::multiresolution::cluster_sequence;
+use super::multiresolution::cluster_sequences;
 use super::multiresolution::multiresolution;
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
@@ -121,7 +121,7 @@ pub fn extract(
     let erosion = match params.erosion {
         ErosionPriority::EdgeRigidity => erode(topo, &labels, &deform.gradients, poses),
         ErosionPriority::ClusterSimilarity => {
-            let seqs = cluster_sequences(set, &labels, rigid_clusters, deform.sequences.dim);
+            let seqs = cluster_sequences_of(set, &labels, rigid_clusters);
             erode_by(topo, &labels, |_, l, f| {
                 similarity_distance(deform.sequences.get(f), seqs.get(l as usize)) as f64
             })
@@ -203,12 +203,7 @@ pub fn extract(
 }
 
 /// Rotation sequence (eq. 1 fit) of each rigid cluster `0..count` of the input mesh.
-fn cluster_sequences(
-    set: &PoseSet,
-    labels: &[Option<u32>],
-    count: usize,
-    dim: usize,
-) -> RotationSequences {
+fn cluster_sequences_of(set: &PoseSet, labels: &[Option<u32>], count: usize) -> RotationSequences {
     let topo = set.topology();
     let full = Level {
         triangles: Vec::new(),
@@ -221,12 +216,5 @@ fn cluster_sequences(
             members[*l as usize].push(t as u32);
         }
     }
-    let mut seqs = RotationSequences {
-        dim,
-        data: Vec::with_capacity(count * dim),
-    };
-    for m in &members {
-        cluster_sequence(&full, m, set.reference(), &mut seqs);
-    }
-    seqs
+    cluster_sequences(&full, &members, set.reference())
 }

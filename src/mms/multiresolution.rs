@@ -66,6 +66,30 @@ pub(crate) fn cluster_sequence(
     out.push_rotations(rotations);
 }
 
+/// Rotation sequences of `clusters` (members local to `level`), computed in parallel.
+pub(crate) fn cluster_sequences(
+    level: &Level,
+    clusters: &[Vec<u32>],
+    reference: usize,
+) -> RotationSequences {
+    let dim = 9 * level.positions.len();
+    let seqs: Vec<Vec<f32>> = clusters
+        .par_iter()
+        .map(|c| {
+            let mut s = RotationSequences {
+                dim,
+                data: Vec::with_capacity(dim),
+            };
+            cluster_sequence(level, c, reference, &mut s);
+            s.data
+        })
+        .collect();
+    RotationSequences {
+        dim,
+        data: seqs.concat(),
+    }
+}
+
 fn area_of(members: &[u32], deform: &TriangleDeformation) -> f64 {
     members.iter().map(|&t| deform.areas[t as usize]).sum()
 }
@@ -108,19 +132,9 @@ pub(crate) fn cluster_level(
         weights.push(deform.areas[t as usize]);
         counts.push(1.0);
     }
-    let virtual_seqs: Vec<Vec<f32>> = clusters
-        .par_iter()
-        .map(|c| {
-            let mut s = RotationSequences {
-                dim,
-                data: Vec::with_capacity(dim),
-            };
-            cluster_sequence(mesh.level, c, reference, &mut s);
-            s.data
-        })
-        .collect();
-    for (c, s) in clusters.iter().zip(&virtual_seqs) {
-        points.data.extend_from_slice(s);
+    let virtual_seqs = cluster_sequences(mesh.level, clusters, reference);
+    for (k, c) in clusters.iter().enumerate() {
+        points.data.extend_from_slice(virtual_seqs.get(k));
         weights.push(area_of(c, deform));
         counts.push(c.len() as f64);
     }
@@ -269,22 +283,7 @@ pub(crate) fn multiresolution(
                 labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
             }
         }
-        let dim = deform.sequences.dim;
-        let seqs: Vec<Vec<f32>> = clusters
-            .par_iter()
-            .map(|c| {
-                let mut s = RotationSequences {
-                    dim,
-                    data: Vec::with_capacity(dim),
-                };
-                cluster_sequence(mesh.level, c, reference, &mut s);
-                s.data
-            })
-            .collect();
-        let cluster_seqs = RotationSequences {
-            dim,
-            data: seqs.concat(),
-        };
+        let cluster_seqs = cluster_sequences(mesh.level, &clusters, reference);
         let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
         let next_deform =
             triangle_deformation(&next.level.corners, &next.level.positions, reference);
