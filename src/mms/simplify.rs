@@ -310,24 +310,23 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
     for &target in targets.iter().rev().skip(1) {
         while st.alive_count > target {
             let Some(c) = heap.pop() else { break };
-            if !st.vert_alive[c.u as usize]
-                || !st.vert_alive[c.v as usize]
-                || st.stamp[c.u as usize] != c.stamp_u
-                || st.stamp[c.v as usize] != c.stamp_v
-            {
+            if !st.vert_alive[c.u as usize] || !st.vert_alive[c.v as usize] {
                 continue;
             }
+            if st.stamp[c.u as usize] != c.stamp_u || st.stamp[c.v as usize] != c.stamp_v {
+                // Summed quadrics only grow, so a stale cost is a lower bound of the
+                // current one: re-cost the edge only now that it reached the top.
+                heap.push(st.candidate(c.u, c.v));
+                continue;
+            }
+            let before = st.neighbors(c.u);
             if let Some(split) = st.try_collapse(c.u, c.v) {
                 pending.push(split);
-                let u = c.u;
-                for w in st.neighbors(u) {
-                    heap.push(Candidate {
-                        cost: st.cost(u, w),
-                        u: u.min(w),
-                        v: u.max(w),
-                        stamp_u: st.stamp[u.min(w) as usize],
-                        stamp_v: st.stamp[u.max(w) as usize],
-                    });
+                // Edges u–w that were v–w are new; u's old edges wait, stale, in the heap.
+                for w in st.neighbors(c.u) {
+                    if before.binary_search(&w).is_err() {
+                        heap.push(st.candidate(c.u, w));
+                    }
                 }
             }
         }
@@ -371,6 +370,17 @@ impl State<'_> {
                         .collect()
                 })
                 .collect(),
+        }
+    }
+
+    fn candidate(&self, a: u32, b: u32) -> Candidate {
+        let (u, v) = (a.min(b), a.max(b));
+        Candidate {
+            cost: self.cost(u, v),
+            u,
+            v,
+            stamp_u: self.stamp[u as usize],
+            stamp_v: self.stamp[v as usize],
         }
     }
 
