@@ -321,3 +321,93 @@ fn real_animals_split_into_parts_and_mms_finds_fewer_components_than_ms() {
         );
     }
 }
+
+fn set_of(poses: Vec<Vec<[f64; 3]>>, triangles: Vec<[u32; 3]>, reference: usize) -> PoseSet {
+    let meshes = poses
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| NamedMesh {
+            name: format!("pose {i}"),
+            mesh: TriMesh {
+                positions: p.into_iter().map(shapeshift::math::Point::from).collect(),
+                triangles: triangles.clone(),
+            },
+        })
+        .collect();
+    PoseSet::new(meshes, reference).unwrap()
+}
+
+#[test]
+fn awkward_meshes_extract_without_panicking() {
+    // A tetrahedron (fewer triangles than any level), two poses.
+    let tet = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let moved: Vec<[f64; 3]> = tet.iter().map(|p| [p[0] + 1.0, p[1], p[2] * 2.0]).collect();
+    let tris = vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
+    let set = set_of(vec![tet.clone(), moved.clone()], tris.clone(), 1);
+    for method in [Method::Mms, Method::Ms] {
+        let cfg = run(&set, method);
+        assert_well_formed(&set, &cfg);
+    }
+    // An open strip with a non-manifold fin and a degenerate (zero-area) triangle.
+    let strip = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.5, 0.5, 1.0],
+        [0.5, 0.5, 0.0],
+    ];
+    let bent: Vec<[f64; 3]> = strip
+        .iter()
+        .map(|p| [p[0], p[1] * 0.9, p[2] + p[0] * 0.3])
+        .collect();
+    let tris = vec![[0, 1, 2], [1, 3, 2], [1, 2, 4], [0, 5, 3]];
+    let set = set_of(vec![strip.clone(), bent.clone(), strip], tris, 0);
+    for method in [Method::Mms, Method::Ms] {
+        let cfg = run(&set, method);
+        assert_well_formed(&set, &cfg);
+    }
+}
+
+#[test]
+fn repeated_poses_and_a_non_first_reference_are_handled() {
+    let c = Character::new(
+        CharacterKind::Star { arms: 3 },
+        &CharacterParams {
+            resolution: 40,
+            ..Default::default()
+        },
+    );
+    let mut keys = posed(&c, 4, 9);
+    keys.insert(1, keys[0].clone()); // the same pose twice, as Horse.glb has
+    let mut set = c.pose_set(&keys).unwrap();
+    assert_eq!(set.identical_poses(), vec![vec![0, 1]]);
+    let base = run(&set, Method::Mms);
+    assert_well_formed(&set, &base);
+    // Reference = pose 3.
+    let meshes: Vec<NamedMesh> = (0..set.pose_count())
+        .map(|p| NamedMesh {
+            name: format!("{p}"),
+            mesh: TriMesh {
+                positions: set.pose(p).to_vec(),
+                triangles: set.topology().triangles().to_vec(),
+            },
+        })
+        .collect();
+    set = PoseSet::new(meshes, 3).unwrap();
+    let cfg = run(&set, Method::Mms);
+    assert_well_formed(&set, &cfg);
+    assert_eq!(cfg.reference, 3);
+    let ari = adjusted_rand_index(&cfg.labels, &c.labels);
+    assert!(ari >= 0.85, "reference 3: ARI {ari:.3}");
+    // Transforms are reference → pose: identity for the reference itself.
+    for comp in 0..cfg.components {
+        let t = cfg.transform(3, comp);
+        assert!(t.rotation.angle() < 1e-9 && t.translation.norm() < 1e-9);
+    }
+}

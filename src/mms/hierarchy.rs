@@ -66,9 +66,35 @@ pub fn build_hierarchy(
     }
     let centroid = |(s, w): &(Vector, f64)| Point::from(if *w > 0.0 { s / *w } else { *s });
 
-    // Kruskal: heaviest (longest) shared boundaries first = smallest inverse length.
+    // Components that meet only at vertices (a bow-tie) are in one piece too: link them
+    // after every edge link, through the mean of the vertices they share.
+    let mut vertex_links: BTreeMap<(u32, u32), (Vector, f64)> = BTreeMap::new();
+    let mut vertex_labels: Vec<Vec<u32>> = vec![Vec::new(); topo.vertex_count()];
+    for (t, c) in tris.iter().enumerate() {
+        for &v in c {
+            if !vertex_labels[v as usize].contains(&labels[t]) {
+                vertex_labels[v as usize].push(labels[t]);
+            }
+        }
+    }
+    for (v, ls) in vertex_labels.iter().enumerate() {
+        for i in 0..ls.len() {
+            for j in i + 1..ls.len() {
+                let key = (ls[i].min(ls[j]), ls[i].max(ls[j]));
+                if !adjacency.contains_key(&key) {
+                    let e = vertex_links.entry(key).or_insert((Vector::zeros(), 0.0));
+                    e.0 += reference[v].coords;
+                    e.1 += 1.0;
+                }
+            }
+        }
+    }
+
+    // Kruskal: heaviest (longest) shared boundaries first = smallest inverse length;
+    // vertex-only links last.
     let mut pairs: Vec<((u32, u32), f64)> = adjacency.iter().map(|(k, v)| (*k, *v)).collect();
     pairs.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    pairs.extend(vertex_links.keys().map(|k| (*k, 0.0)));
     let mut uf: Vec<usize> = (0..components).collect();
     fn find(p: &mut [usize], mut x: usize) -> usize {
         while p[x] != x {
@@ -123,8 +149,9 @@ pub fn build_hierarchy(
             Some(p) => {
                 let key = ((c as u32).min(p), (c as u32).max(p));
                 let len = adjacency.get(&key).copied().unwrap_or(0.0);
-                match boundary_mid.get(&key) {
-                    Some(m) if len > 0.0 => Point::from(m / len),
+                match (boundary_mid.get(&key), vertex_links.get(&key)) {
+                    (Some(m), _) if len > 0.0 => Point::from(m / len),
+                    (_, Some((sum, n))) if *n > 0.0 => Point::from(sum / *n),
                     _ => centroid(&comp_c[c]),
                 }
             }
