@@ -79,7 +79,7 @@ impl Index {
         mean.iter_mut().for_each(|m| *m /= n.max(1) as f32);
         // Covariance of a deterministic subsample, then power iteration with deflation
         // on it (dim² per step instead of a pass over the samples).
-        let step = (n / 2000).max(1);
+        let step = (n / 600).max(1);
         let mut cov = vec![0f64; dim * dim];
         let mut centred = vec![0f64; dim];
         for i in (0..n).step_by(step) {
@@ -103,7 +103,7 @@ impl Index {
             let mut v: Vec<f64> = (0..dim)
                 .map(|j| (((j * 7 + k * 13) % 11) as f64 - 5.0) + 0.5)
                 .collect();
-            for _ in 0..40 {
+            for _ in 0..25 {
                 let mut w: Vec<f64> = (0..dim)
                     .map(|r| {
                         cov[r * dim..(r + 1) * dim]

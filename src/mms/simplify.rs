@@ -319,14 +319,11 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
                 heap.push(st.candidate(c.u, c.v));
                 continue;
             }
-            let before = st.neighbors(c.u);
-            if let Some(split) = st.try_collapse(c.u, c.v) {
+            if let Some((split, inherited)) = st.try_collapse(c.u, c.v) {
                 pending.push(split);
                 // Edges u–w that were v–w are new; u's old edges wait, stale, in the heap.
-                for w in st.neighbors(c.u) {
-                    if before.binary_search(&w).is_err() {
-                        heap.push(st.candidate(c.u, w));
-                    }
+                for w in inherited {
+                    heap.push(st.candidate(c.u, w));
                 }
             }
         }
@@ -411,8 +408,9 @@ impl State<'_> {
         n
     }
 
-    /// Collapses v into u when valid; returns the split that undoes it.
-    fn try_collapse(&mut self, u: u32, v: u32) -> Option<VertexSplit> {
+    /// Collapses v into u when valid; returns the split that undoes it and the
+    /// neighbours u inherits from v (its new edges).
+    fn try_collapse(&mut self, u: u32, v: u32) -> Option<(VertexSplit, Vec<u32>)> {
         let (ui, vi) = (u as usize, v as usize);
         let shared: Vec<u32> = self.vert_tris[ui]
             .iter()
@@ -544,11 +542,18 @@ impl State<'_> {
             self.quadrics[ui * self.poses + p].add(&qv);
         }
         self.stamp[ui] += 1;
-        Some(VertexSplit {
-            kept: u,
-            removed: v,
-            restored,
-        })
+        let inherited = nv
+            .into_iter()
+            .filter(|&w| w != u && nu.binary_search(&w).is_err())
+            .collect();
+        Some((
+            VertexSplit {
+                kept: u,
+                removed: v,
+                restored,
+            },
+            inherited,
+        ))
     }
 }
 
