@@ -41,6 +41,7 @@
 
 pub mod eval;
 pub mod geom;
+pub mod interp;
 pub mod math;
 pub mod mesh;
 pub mod mms;

@@ -1,0 +1,345 @@
+//! The Poisson system of the reference pose (paper §5.4): least-squares vertex
+//! positions whose per-triangle gradients best match target gradients, with one
+//! pinned vertex per connected piece. Factored once (sparse Cholesky, faer); every
+//! frame is one back-substitution with three right-hand sides.
+//!
+//! Energy Σ_t A_t ‖Σ_k x_k ∇φ_kᵀ − T_t‖²_F over reference triangles t (area A_t, hat
+//! function gradients ∇φ_k). Normal equations: K x = b with
+//! K_ik = Σ_t A_t ∇φ_i·∇φ_k (the cotangent Laplacian) and b_i = Σ_t A_t T_t ∇φ_i.
+//! A target T only acts through the triangle's plane, so a deformation gradient with
+//! any normal column gives the same frame; exact gradients reproduce a pose exactly.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Conj, Mat, Par, Side};
+
+use crate::math::{Matrix3, Point, Vector};
+use crate::mesh::Topology;
+
+/// Why the system could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoissonError {
+    #[error("the mesh has no triangle with non-zero area in the reference pose")]
+    NoArea,
+    #[error("sparse Cholesky failed: {0}")]
+    Factorization(String),
+}
+
+/// Hat-function gradients and area of one reference triangle.
+#[derive(Clone, Copy, Debug)]
+struct TriangleGeometry {
+    corners: [u32; 3],
+    area: f64,
+    grad: [Vector; 3],
+}
+
+/// The factored system of a reference pose; `Send + Sync`, shared by all frames.
+pub struct PoissonSystem {
+    vertex_count: usize,
+    triangles: Vec<Option<TriangleGeometry>>,
+    /// Row of each free vertex in the reduced system, `None` if pinned or unused.
+    row: Vec<Option<u32>>,
+    /// One pinned vertex per connected piece (of the non-degenerate triangles).
+    pins: Vec<u32>,
+    /// Vertices no non-degenerate triangle uses: their position comes from the caller.
+    floating: Vec<u32>,
+    /// K restricted to (free row, index into `pins`): b −= K_ip · x_p.
+    coupling: Vec<(u32, u32, f64)>,
+    free_count: usize,
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+    solve_scratch: faer::dyn_stack::StackReq,
+}
+
+/// Per-thread workspace of [`PoissonSystem::solve`]: no allocation per frame.
+pub struct PoissonScratch {
+    rhs: Mat<f64>,
+    stack: MemBuffer,
+}
+
+impl PoissonSystem {
+    /// Builds and factors the system of `topo` in the `reference` positions. Each
+    /// connected piece gets one pinned vertex: the first of `preferred` in the piece,
+    /// else its lowest vertex.
+    pub fn new(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+    ) -> Result<PoissonSystem, PoissonError> {
+        let nv = topo.vertex_count();
+        let triangles: Vec<Option<TriangleGeometry>> = topo
+            .triangles()
+            .iter()
+            .map(|&c| {
+                let [a, b, d] = c.map(|v| reference[v as usize]);
+                let n = (b - a).cross(&(d - a));
+                let twice = n.norm();
+                // Zero-area triangles (welding makes some) carry no gradient.
+                if twice <= 1e-300 || !twice.is_finite() {
+                    return None;
+                }
+                let unit = n / twice;
+                let edge = |p: &Point, q: &Point| unit.cross(&(q - p)) / twice;
+                Some(TriangleGeometry {
+                    corners: c,
+                    area: 0.5 * twice,
+                    grad: [edge(&b, &d), edge(&d, &a), edge(&a, &b)],
+                })
+            })
+            .collect();
+        if triangles.iter().all(Option::is_none) {
+            return Err(PoissonError::NoArea);
+        }
+        // Pieces of the non-degenerate triangles (union–find).
+        let mut parent: Vec<u32> = (0..nv as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        let mut used = vec![false; nv];
+        for t in triangles.iter().flatten() {
+            for &v in &t.corners {
+                used[v as usize] = true;
+            }
+            let r0 = find(&mut parent, t.corners[0]);
+            for &v in &t.corners[1..] {
+                let r = find(&mut parent, v);
+                if r != r0 {
+                    let (lo, hi) = (r.min(r0), r.max(r0));
+                    parent[hi as usize] = lo;
+                }
+            }
+        }
+        let mut pin_of_root: std::collections::BTreeMap<u32, u32> =
+            std::collections::BTreeMap::new();
+        for &v in preferred {
+            if (v as usize) < nv && used[v as usize] {
+                let r = find(&mut parent, v);
+                pin_of_root.entry(r).or_insert(v);
+            }
+        }
+        for v in 0..nv as u32 {
+            if used[v as usize] {
+                let r = find(&mut parent, v);
+                pin_of_root.entry(r).or_insert(v);
+            }
+        }
+        let pins: Vec<u32> = pin_of_root.values().copied().collect();
+        let floating: Vec<u32> = (0..nv as u32).filter(|&v| !used[v as usize]).collect();
+        let mut is_pin = vec![false; nv];
+        let mut pin_slot = vec![0u32; nv];
+        for (k, &p) in pins.iter().enumerate() {
+            is_pin[p as usize] = true;
+            pin_slot[p as usize] = k as u32;
+        }
+        let mut row = vec![None; nv];
+        let mut n_free = 0u32;
+        for v in 0..nv {
+            if used[v] && !is_pin[v] {
+                row[v] = Some(n_free);
+                n_free += 1;
+            }
+        }
+        // Assemble K over free vertices (lower triangle) and the pinned coupling.
+        let mut triplets: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(triangles.len() * 6);
+        let mut coupling = Vec::new();
+        for t in triangles.iter().flatten() {
+            for i in 0..3 {
+                for k in 0..3 {
+                    let w = t.area * t.grad[i].dot(&t.grad[k]);
+                    let (vi, vk) = (t.corners[i] as usize, t.corners[k] as usize);
+                    match (row[vi], row[vk]) {
+                        (Some(ri), Some(rk)) if ri >= rk => {
+                            triplets.push(Triplet::new(ri as usize, rk as usize, w))
+                        }
+                        (Some(ri), None) if is_pin[vk] => coupling.push((ri, pin_slot[vk], w)),
+                        _ => {}
+                    }
+                }
+            }
+        }
+        let n = n_free as usize;
+        let (symbolic, values) = if n == 0 {
+            let empty = SparseColMat::<usize, f64>::try_new_from_triplets(0, 0, &[])
+                .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            let sym = factorize_symbolic_cholesky(
+                empty.symbolic(),
+                Side::Lower,
+                Default::default(),
+                Default::default(),
+            )
+            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            (sym, Vec::new())
+        } else {
+            // Duplicate triplets are summed.
+            let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
+                .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            let sym = factorize_symbolic_cholesky(
+                k.symbolic(),
+                Side::Lower,
+                Default::default(),
+                Default::default(),
+            )
+            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            let mut values = vec![0.0; sym.len_val()];
+            let mut buf = MemBuffer::new(
+                sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            );
+            sym.factorize_numeric_llt(
+                &mut values,
+                k.as_ref(),
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut buf),
+                Default::default(),
+            )
+            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            (sym, values)
+        };
+        let solve_scratch = symbolic.solve_in_place_scratch::<f64>(3, Par::Seq);
+        Ok(PoissonSystem {
+            vertex_count: nv,
+            triangles,
+            row,
+            pins,
+            floating,
+            coupling,
+            free_count: n,
+            symbolic,
+            values,
+            solve_scratch,
+        })
+    }
+
+    /// The pinned vertex of each connected piece.
+    pub fn pins(&self) -> &[u32] {
+        &self.pins
+    }
+
+    /// Vertices no non-degenerate triangle uses (their position is the caller's).
+    pub fn floating(&self) -> &[u32] {
+        &self.floating
+    }
+
+    /// A workspace for [`solve`](Self::solve) (one per thread).
+    pub fn scratch(&self) -> PoissonScratch {
+        PoissonScratch {
+            rhs: Mat::zeros(self.free_count, 3),
+            stack: MemBuffer::new(self.solve_scratch),
+        }
+    }
+
+    /// Solves for the positions whose gradients best match `targets` (one per welded
+    /// triangle; degenerate triangles are ignored), with `pinned[k]` the position of
+    /// `pins()[k]` and `floating(v)` the position of each floating vertex.
+    pub fn solve(
+        &self,
+        targets: &[Matrix3],
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
+        let rhs = &mut scratch.rhs;
+        rhs.fill(0.0);
+        for (t, geo) in self.triangles.iter().enumerate() {
+            let Some(g) = geo else { continue };
+            let target = &targets[t];
+            for k in 0..3 {
+                if let Some(r) = self.row[g.corners[k] as usize] {
+                    let b = target * g.grad[k] * g.area;
+                    let r = r as usize;
+                    rhs[(r, 0)] += b.x;
+                    rhs[(r, 1)] += b.y;
+                    rhs[(r, 2)] += b.z;
+                }
+            }
+        }
+        for &(r, k, w) in &self.coupling {
+            let x = pinned[k as usize];
+            let r = r as usize;
+            rhs[(r, 0)] -= w * x.x;
+            rhs[(r, 1)] -= w * x.y;
+            rhs[(r, 2)] -= w * x.z;
+        }
+        if rhs.nrows() > 0 {
+            LltRef::<'_, usize, f64>::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+                Conj::No,
+                rhs.as_mut(),
+                Par::Seq,
+                MemStack::new(&mut scratch.stack),
+            );
+        }
+        out.clear();
+        out.resize(self.vertex_count, Point::origin());
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let r = *r as usize;
+                out[v] = Point::new(rhs[(r, 0)], rhs[(r, 1)], rhs[(r, 2)]);
+            }
+        }
+        for (k, &p) in self.pins.iter().enumerate() {
+            out[p as usize] = pinned[k];
+        }
+        for &v in &self.floating {
+            out[v as usize] = floating(v);
+        }
+    }
+}
+
+/// The exact gradient of `pose` on each triangle relative to `reference` (in-plane
+/// part; the normal column maps N to n), as [`crate::geom::deformation_gradient`].
+pub fn pose_gradients(topo: &Topology, reference: &[Point], pose: &[Point]) -> Vec<Matrix3> {
+    topo.triangles()
+        .iter()
+        .map(|&c| {
+            let [a, b, d] = c.map(|v| reference[v as usize]);
+            match crate::geom::triangle_frame(&a, &b, &d).try_inverse() {
+                Some(inv) => {
+                    let [pa, pb, pd] = c.map(|v| pose[v as usize]);
+                    crate::geom::deformation_gradient(&inv, &pa, &pb, &pd)
+                }
+                None => Matrix3::identity(),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
+
+    #[test]
+    fn exact_gradients_reproduce_every_pose_with_one_factorization() {
+        let c = Character::new(
+            CharacterKind::Star { arms: 3 },
+            &CharacterParams {
+                resolution: 30,
+                ..Default::default()
+            },
+        );
+        let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        let sys = PoissonSystem::new(&topo, &c.rest, &[]).unwrap();
+        assert_eq!(sys.pins().len(), 1);
+        let mut scratch = sys.scratch();
+        let mut out = Vec::new();
+        for seed in 0..3 {
+            let pose = c.pose(&c.random_pose(seed, &PoseRange::default()));
+            let g = pose_gradients(&topo, &c.rest, &pose);
+            let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+            sys.solve(&g, &pinned, |v| pose[v as usize], &mut scratch, &mut out);
+            let err = out
+                .iter()
+                .zip(&pose)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-9, "pose {seed}: max error {err}");
+        }
+    }
+}
