@@ -1,0 +1,368 @@
+//! [`Interpolator`]: everything a session precomputes (per-pose local pose
+//! transformations, per-triangle detail, the factored Poisson system) so that a frame
+//! between any two poses is one gradient interpolation and one back-substitution.
+
+use rayon::prelude::*;
+
+use super::poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
+use crate::geom::{polar, RigidTransform};
+use crate::math::{Matrix3, Point, Rotation, Vector};
+use crate::mesh::PoseSet;
+use crate::mms::PoseConfiguration;
+
+/// How in-betweens are made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InterpMethod {
+    /// The paper: hierarchical pose transformation + local detail + Poisson (§5).
+    #[default]
+    Mms,
+    /// Vertex lerp (the shrinking baseline of Fig. 1).
+    Linear,
+    /// Xu et al. 2005: per-triangle slerp/lerp of the polar factors, same Poisson solve,
+    /// no components.
+    Gradient,
+}
+
+/// Why an interpolator could not be built or a frame asked for is invalid.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InterpError {
+    #[error(transparent)]
+    Poisson(#[from] PoissonError),
+    #[error("the pose configuration is for {found} triangles and {poses} poses, the pose set has {expected} triangles and {set_poses} poses")]
+    ConfigMismatch {
+        found: usize,
+        poses: usize,
+        expected: usize,
+        set_poses: usize,
+    },
+    #[error("pose {pose} does not exist: there are {count}")]
+    NoSuchPose { pose: usize, count: usize },
+    #[error("δ = {0} is not a finite number")]
+    BadDelta(f64),
+}
+
+/// A rigid motion about a joint centre: x ↦ q(x − J) + J + t.
+#[derive(Clone, Copy, Debug)]
+struct JointMotion {
+    rotation: Rotation,
+    residual: Vector,
+}
+
+/// Precomputed state of one pose set (reference pose R) and its pose configuration.
+pub struct Interpolator {
+    poses: Vec<Vec<Point>>,
+    labels: Vec<u32>,
+    /// Components parents-first.
+    order: Vec<usize>,
+    parents: Vec<Option<u32>>,
+    joints: Vec<Point>,
+    /// local[pose][component]: motion relative to the parent after the parent's.
+    local: Vec<Vec<JointMotion>>,
+    /// detail[pose][triangle]: (Q, S) with G = R_component · Q · S (§5.2).
+    detail: Vec<Vec<(Rotation, Matrix3)>>,
+    /// polar_factors[pose][triangle]: (R, S) with G = R · S (the gradient baseline).
+    polar_factors: Vec<Vec<(Rotation, Matrix3)>>,
+    /// Root component of each pin's piece and the pin's residual from its rigid fit
+    /// per pose (DESIGN "Positional constraints").
+    pin_root: Vec<usize>,
+    pin_residual: Vec<Vec<Vector>>,
+    system: PoissonSystem,
+    reference: Vec<Point>,
+}
+
+fn quat(m: &Matrix3) -> Rotation {
+    Rotation::from_matrix(m)
+}
+
+/// Slerp along the shorter arc (q and −q are one rotation).
+fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
+    let b = if a.coords.dot(&b.coords) < 0.0 {
+        Rotation::new_unchecked(-b.into_inner())
+    } else {
+        *b
+    };
+    a.try_slerp(&b, t, 1e-12)
+        .unwrap_or(if t < 0.5 { *a } else { b })
+}
+
+impl Interpolator {
+    /// Precomputes everything for `set` with its pose configuration `config`.
+    pub fn new(set: &PoseSet, config: &PoseConfiguration) -> Result<Interpolator, InterpError> {
+        let topo = set.topology();
+        let nt = topo.triangles().len();
+        if config.labels.len() != nt || config.transforms.len() != set.pose_count() {
+            return Err(InterpError::ConfigMismatch {
+                found: config.labels.len(),
+                poses: config.transforms.len(),
+                expected: nt,
+                set_poses: set.pose_count(),
+            });
+        }
+        let reference = set.pose(set.reference()).to_vec();
+        let k = config.components;
+        // Parents-first order.
+        let mut order = Vec::with_capacity(k);
+        let mut placed = vec![false; k];
+        while order.len() < k {
+            let before = order.len();
+            for c in 0..k {
+                if !placed[c] && config.parents[c].is_none_or(|p| placed[p as usize]) {
+                    placed[c] = true;
+                    order.push(c);
+                }
+            }
+            if order.len() == before {
+                // A cycle (a hand-edited config): treat the rest as roots.
+                for (c, done) in placed.iter_mut().enumerate() {
+                    if !*done {
+                        *done = true;
+                        order.push(c);
+                    }
+                }
+            }
+        }
+        let joints: Vec<Point> = (0..k).map(|c| config.joint_centre(c)).collect();
+        let global: Vec<Vec<RigidTransform>> = (0..set.pose_count())
+            .map(|p| (0..k).map(|c| config.transform(p, c)).collect())
+            .collect();
+        let local: Vec<Vec<JointMotion>> = global
+            .iter()
+            .map(|g| {
+                (0..k)
+                    .map(|c| {
+                        let (r, t) = match config.parents[c] {
+                            Some(p) => {
+                                let rp_inv = g[p as usize].rotation.inverse();
+                                (
+                                    rp_inv * g[c].rotation,
+                                    rp_inv * (g[c].translation - g[p as usize].translation),
+                                )
+                            }
+                            None => (g[c].rotation, g[c].translation),
+                        };
+                        let j = joints[c];
+                        JointMotion {
+                            rotation: r,
+                            residual: (r * j + t) - j,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let gradients: Vec<Vec<Matrix3>> = set
+            .poses()
+            .par_iter()
+            .map(|p| pose_gradients(topo, &reference, p))
+            .collect();
+        let labels = config.labels.clone();
+        let detail: Vec<Vec<(Rotation, Matrix3)>> = gradients
+            .par_iter()
+            .zip(&global)
+            .map(|(g, gl)| {
+                g.iter()
+                    .enumerate()
+                    .map(|(t, gt)| {
+                        let rc = gl[labels[t] as usize]
+                            .rotation
+                            .to_rotation_matrix()
+                            .into_inner();
+                        let p = polar(&(rc.transpose() * gt));
+                        let mut q = quat(&p.rotation);
+                        // The hemisphere nearest identity: detail rotations are small.
+                        if q.w < 0.0 {
+                            q = Rotation::new_unchecked(-q.into_inner());
+                        }
+                        (q, p.stretch)
+                    })
+                    .collect()
+            })
+            .collect();
+        let polar_factors = gradients
+            .par_iter()
+            .map(|g| {
+                g.iter()
+                    .map(|gt| {
+                        let p = polar(gt);
+                        (quat(&p.rotation), p.stretch)
+                    })
+                    .collect()
+            })
+            .collect();
+        // Pins: per root, its vertex nearest its joint centre (its centroid).
+        let mut preferred = Vec::new();
+        for &r in &config.roots {
+            let r = r as usize;
+            let best = topo
+                .triangles()
+                .iter()
+                .enumerate()
+                .filter(|(t, _)| labels[*t] as usize == r)
+                .flat_map(|(_, c)| c.iter().copied())
+                .min_by(|&a, &b| {
+                    (reference[a as usize] - joints[r])
+                        .norm()
+                        .total_cmp(&(reference[b as usize] - joints[r]).norm())
+                });
+            if let Some(v) = best {
+                preferred.push(v);
+            }
+        }
+        let system = PoissonSystem::new(topo, &reference, &preferred)?;
+        let tri_of_vertex = {
+            let mut m = vec![u32::MAX; topo.vertex_count()];
+            for (t, c) in topo.triangles().iter().enumerate() {
+                for &v in c {
+                    if m[v as usize] == u32::MAX {
+                        m[v as usize] = t as u32;
+                    }
+                }
+            }
+            m
+        };
+        let pin_root: Vec<usize> = system
+            .pins()
+            .iter()
+            .map(|&v| {
+                let mut c = labels[tri_of_vertex[v as usize] as usize] as usize;
+                while let Some(p) = config.parents[c] {
+                    c = p as usize;
+                }
+                c
+            })
+            .collect();
+        let pin_residual = global
+            .iter()
+            .zip(set.poses())
+            .map(|(g, pose)| {
+                system
+                    .pins()
+                    .iter()
+                    .zip(&pin_root)
+                    .map(|(&v, &r)| pose[v as usize] - g[r].apply(&reference[v as usize]))
+                    .collect()
+            })
+            .collect();
+        Ok(Interpolator {
+            poses: set.poses().to_vec(),
+            labels,
+            order,
+            parents: config.parents.clone(),
+            joints,
+            local,
+            detail,
+            polar_factors,
+            pin_root,
+            pin_residual,
+            system,
+            reference,
+        })
+    }
+
+    pub fn pose_count(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// A workspace for frames (one per thread).
+    pub fn scratch(&self) -> PoissonScratch {
+        self.system.scratch()
+    }
+
+    /// The global rigid motion of every component at δ between poses `i` and `j`.
+    fn component_motions(&self, i: usize, j: usize, delta: f64) -> Vec<RigidTransform> {
+        let mut out = vec![RigidTransform::identity(); self.joints.len()];
+        for &c in &self.order {
+            let (a, b) = (&self.local[i][c], &self.local[j][c]);
+            let q = slerp(&a.rotation, &b.rotation, delta);
+            let t = a.residual.lerp(&b.residual, delta);
+            let jc = self.joints[c].coords;
+            // x ↦ q(x − J) + J + t
+            let local = RigidTransform {
+                rotation: q,
+                translation: jc - q * jc + t,
+            };
+            out[c] = match self.parents[c] {
+                Some(p) => {
+                    let m = out[p as usize];
+                    RigidTransform {
+                        rotation: m.rotation * local.rotation,
+                        translation: m.rotation * local.translation + m.translation,
+                    }
+                }
+                None => local,
+            };
+        }
+        out
+    }
+
+    /// The frame at `delta` (0 → pose `from`, 1 → pose `to`), welded positions.
+    pub fn frame(
+        &self,
+        from: usize,
+        to: usize,
+        delta: f64,
+        method: InterpMethod,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        for p in [from, to] {
+            if p >= self.poses.len() {
+                return Err(InterpError::NoSuchPose {
+                    pose: p,
+                    count: self.poses.len(),
+                });
+            }
+        }
+        if !delta.is_finite() {
+            return Err(InterpError::BadDelta(delta));
+        }
+        let (a, b) = (&self.poses[from], &self.poses[to]);
+        let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
+        match method {
+            InterpMethod::Linear => {
+                out.clear();
+                out.extend((0..a.len() as u32).map(lerp));
+            }
+            InterpMethod::Gradient => {
+                let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
+                let targets: Vec<Matrix3> = fa
+                    .iter()
+                    .zip(fb)
+                    .map(|((ra, sa), (rb, sb))| {
+                        slerp(ra, rb, delta).to_rotation_matrix().into_inner()
+                            * (sa + (sb - sa) * delta)
+                    })
+                    .collect();
+                let pinned: Vec<Point> = self.system.pins().iter().map(|&v| lerp(v)).collect();
+                self.system.solve(&targets, &pinned, lerp, scratch, out);
+            }
+            InterpMethod::Mms => {
+                let motions = self.component_motions(from, to, delta);
+                let (da, db) = (&self.detail[from], &self.detail[to]);
+                let targets: Vec<Matrix3> = da
+                    .iter()
+                    .zip(db)
+                    .zip(&self.labels)
+                    .map(|(((qa, sa), (qb, sb)), &l)| {
+                        (motions[l as usize].rotation * slerp(qa, qb, delta))
+                            .to_rotation_matrix()
+                            .into_inner()
+                            * (sa + (sb - sa) * delta)
+                    })
+                    .collect();
+                let pinned: Vec<Point> = self
+                    .system
+                    .pins()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &v)| {
+                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                            + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
+                    })
+                    .collect();
+                self.system.solve(&targets, &pinned, lerp, scratch, out);
+            }
+        }
+        Ok(())
+    }
+}
