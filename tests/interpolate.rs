@@ -128,7 +128,7 @@ fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
             "{name}: MMS {mms:.4} vs gradient {grad:.4}"
         );
         // DESIGN's bar is < 1 %; this character's own ground truth measures 2.2 % (LBS
-        // near 150° bends), and MMS is at 3.5 % today — open, see the closing note.
+        // near 150° bends) and MMS 2.2–2.3 % — open, see docs/decisions.md.
         assert!(
             mms_d < grad_d && mms_d < lin_d,
             "{name}: MMS edge distortion {mms_d:.4} not below the baselines"

@@ -71,8 +71,10 @@ pub struct Interpolator {
     reference: Vec<Point>,
 }
 
+/// The quaternion of a rotation matrix (`m` is already orthonormal: it comes from a
+/// polar decomposition, so no iterative re-orthogonalization).
 fn quat(m: &Matrix3) -> Rotation {
-    Rotation::from_matrix(m)
+    Rotation::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*m))
 }
 
 /// Slerp along the shorter arc (q and −q are one rotation).
@@ -208,7 +210,8 @@ impl Interpolator {
                 preferred.push(v);
             }
         }
-        let system = PoissonSystem::new(topo, &reference, &preferred)?;
+        let weights = stiffness(&max_stretch(&detail));
+        let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
         let tri_of_vertex = {
             let mut m = vec![u32::MAX; topo.vertex_count()];
             for (t, c) in topo.triangles().iter().enumerate() {
@@ -365,4 +368,31 @@ impl Interpolator {
         }
         Ok(())
     }
+}
+
+/// Largest ‖S − I‖_F of every triangle over the poses (the detail and the polar
+/// factors share the stretch S: the polar decomposition is unique).
+fn max_stretch(detail: &[Vec<(Rotation, Matrix3)>]) -> Vec<f64> {
+    let nt = detail.first().map_or(0, Vec::len);
+    (0..nt)
+        .map(|t| {
+            detail
+                .iter()
+                .map(|d| (d[t].1 - Matrix3::identity()).norm())
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// Poisson weight of a triangle from its largest stretch over the poses (‖S − I‖_F):
+/// STIFF for a triangle that never stretches, falling to 1 over ~STRETCH_SCALE. The
+/// least-squares mismatch of interpolated gradients then stays in the joints that
+/// deform instead of bending the rigid parts (measured in docs/decisions.md).
+fn stiffness(max_stretch: &[f64]) -> Vec<f64> {
+    const STIFF: f64 = 100.0;
+    const STRETCH_SCALE: f64 = 0.02;
+    max_stretch
+        .iter()
+        .map(|&s| 1.0 + (STIFF - 1.0) * (-s / STRETCH_SCALE).exp())
+        .collect()
 }

@@ -67,6 +67,17 @@ impl PoissonSystem {
         reference: &[Point],
         preferred: &[u32],
     ) -> Result<PoissonSystem, PoissonError> {
+        Self::weighted(topo, reference, preferred, None)
+    }
+
+    /// As [`new`](Self::new), with a weight per triangle multiplying its area in the
+    /// energy (a stiffer triangle keeps its target gradient more closely).
+    pub fn weighted(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+        weights: Option<&[f64]>,
+    ) -> Result<PoissonSystem, PoissonError> {
         let nv = topo.vertex_count();
         let triangles: Vec<Option<TriangleGeometry>> = topo
             .triangles()
@@ -88,6 +99,18 @@ impl PoissonSystem {
                 })
             })
             .collect();
+        let mut triangles = triangles;
+        if let Some(w) = weights {
+            for (t, geo) in triangles.iter_mut().enumerate() {
+                if let Some(g) = geo {
+                    g.area *= w
+                        .get(t)
+                        .copied()
+                        .filter(|x| x.is_finite() && *x > 0.0)
+                        .unwrap_or(1.0);
+                }
+            }
+        }
         if triangles.iter().all(Option::is_none) {
             return Err(PoissonError::NoArea);
         }
