@@ -13,7 +13,7 @@ use super::multiresolution::cluster_sequences;
 use super::multiresolution::multiresolution;
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
-use super::simplify::{level_targets, simplify, Level};
+use super::simplify::{level_targets, simplify};
 use crate::geom::rigid_fit;
 use crate::mesh::PoseSet;
 
@@ -205,16 +205,11 @@ pub fn extract(
 /// Rotation sequence (eq. 1 fit) of each rigid cluster `0..count` of the input mesh.
 fn cluster_sequences_of(set: &PoseSet, labels: &[Option<u32>], count: usize) -> RotationSequences {
     let topo = set.topology();
-    let full = Level {
-        triangles: Vec::new(),
-        corners: topo.triangles().to_vec(),
-        positions: set.poses().to_vec(),
-    };
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); count];
     for (t, l) in labels.iter().enumerate() {
         if let Some(l) = l {
             members[*l as usize].push(t as u32);
         }
     }
-    cluster_sequences(&full, &members, set.reference())
+    cluster_sequences(topo.triangles(), set.poses(), &members, set.reference())
 }

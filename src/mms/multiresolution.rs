@@ -15,6 +15,7 @@ use super::rotation_sequence::{
 use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
 use crate::geom::rigid_fit;
+use crate::math::Point;
 use crate::mesh::Topology;
 
 /// One level prepared for clustering: its topology (local triangle indices) and the
@@ -40,22 +41,20 @@ impl<'a> LevelMesh<'a> {
     }
 }
 
-/// The rotation sequence of a rigid cluster (`members` local to `level`): the rotations of its least-squares rigid
-/// fit (eq. 1) from the reference pose to every pose.
+/// The rotation sequence of a rigid cluster (`members` index `corners`): the rotations
+/// of its least-squares rigid fit (eq. 1) from the reference pose to every pose.
 pub(crate) fn cluster_sequence(
-    level: &Level,
+    corners: &[[u32; 3]],
+    positions: &[Vec<Point>],
     members: &[u32],
     reference: usize,
     out: &mut RotationSequences,
 ) {
-    let mut verts: Vec<u32> = members
-        .iter()
-        .flat_map(|&t| level.corners[t as usize])
-        .collect();
+    let mut verts: Vec<u32> = members.iter().flat_map(|&t| corners[t as usize]).collect();
     verts.sort_unstable();
     verts.dedup();
-    let x_ref = &level.positions[reference];
-    let rotations = level.positions.iter().map(|pose| {
+    let x_ref = &positions[reference];
+    let rotations = positions.iter().map(|pose| {
         let fit = rigid_fit(
             verts
                 .iter()
@@ -66,13 +65,14 @@ pub(crate) fn cluster_sequence(
     out.push_rotations(rotations);
 }
 
-/// Rotation sequences of `clusters` (members local to `level`), computed in parallel.
+/// Rotation sequences of `clusters` (members index `corners`), computed in parallel.
 pub(crate) fn cluster_sequences(
-    level: &Level,
+    corners: &[[u32; 3]],
+    positions: &[Vec<Point>],
     clusters: &[Vec<u32>],
     reference: usize,
 ) -> RotationSequences {
-    let dim = 9 * level.positions.len();
+    let dim = 9 * positions.len();
     let seqs: Vec<Vec<f32>> = clusters
         .par_iter()
         .map(|c| {
@@ -80,7 +80,7 @@ pub(crate) fn cluster_sequences(
                 dim,
                 data: Vec::with_capacity(dim),
             };
-            cluster_sequence(level, c, reference, &mut s);
+            cluster_sequence(corners, positions, c, reference, &mut s);
             s.data
         })
         .collect();
@@ -132,7 +132,12 @@ pub(crate) fn cluster_level(
         weights.push(deform.areas[t as usize]);
         counts.push(1.0);
     }
-    let virtual_seqs = cluster_sequences(mesh.level, clusters, reference);
+    let virtual_seqs = cluster_sequences(
+        &mesh.level.corners,
+        &mesh.level.positions,
+        clusters,
+        reference,
+    );
     for (k, c) in clusters.iter().enumerate() {
         points.data.extend_from_slice(virtual_seqs.get(k));
         weights.push(area_of(c, deform));
@@ -283,7 +288,12 @@ pub(crate) fn multiresolution(
                 labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
             }
         }
-        let cluster_seqs = cluster_sequences(mesh.level, &clusters, reference);
+        let cluster_seqs = cluster_sequences(
+            &mesh.level.corners,
+            &mesh.level.positions,
+            &clusters,
+            reference,
+        );
         let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
         let next_deform =
             triangle_deformation(&next.level.corners, &next.level.positions, reference);

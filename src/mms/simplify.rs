@@ -181,7 +181,7 @@ impl Ord for Candidate {
     }
 }
 
-struct State<'a> {
+struct State {
     poses: usize,
     verts: usize,
     corners: Vec<[u32; 3]>,
@@ -197,7 +197,6 @@ struct State<'a> {
     vert_alive: Vec<bool>,
     /// Smallest allowed cos between a triangle's normal before and after a collapse.
     min_normal_cos: f64,
-    _topo: &'a Topology,
 }
 
 /// Triangle counts of the levels (coarsest first), paper §6: level i has
@@ -287,7 +286,6 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
         stamp: vec![0; nv],
         vert_alive: vec![true; nv],
         min_normal_cos: 0.05,
-        _topo: topo,
     };
 
     let initial: Vec<Candidate> = topo
@@ -348,7 +346,7 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
     }
 }
 
-impl State<'_> {
+impl State {
     fn snapshot(&self) -> Level {
         let triangles: Vec<u32> = (0..self.corners.len() as u32)
             .filter(|&t| self.alive[t as usize])
