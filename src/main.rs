@@ -45,6 +45,18 @@ enum Command {
         #[arg(long)]
         colors: Option<PathBuf>,
     },
+    /// In-betweens of two poses (any pair; all relative to the reference pose) as a glb
+    /// animation or one file per frame.
+    Interpolate {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractTuning,
+        #[command(flatten)]
+        args: cli::interpolate::InterpolateArgs,
+    },
     /// Benchmark extraction: the paper's Table 3 (MS against MMS) and the time of every
     /// stage, for the datasets present (build with --release).
     Bench {
@@ -85,6 +97,12 @@ fn main() -> ExitCode {
             out,
             colors,
         } => cli::extract::run(&inputs, &import, &extract, &out, colors.as_deref()),
+        Command::Interpolate {
+            inputs,
+            import,
+            extract,
+            args,
+        } => cli::interpolate::run(&inputs, &import, &extract, &args),
         Command::Bench { data, repeat, json } => {
             cli::bench::run(data.as_deref(), repeat, json.as_deref())
         }

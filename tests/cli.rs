@@ -184,3 +184,107 @@ fn extract_writes_config_json_and_a_valid_colored_glb() {
     assert!(!ok && err.contains("at least 2 poses"), "{err}");
     assert!(!lone.exists());
 }
+
+#[test]
+fn interpolate_writes_a_valid_animation_and_frames_that_start_and_end_on_the_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).display().to_string();
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        &d(""),
+        "--character",
+        "chain",
+        "--resolution",
+        "32",
+    ]);
+    assert!(ok, "{err}");
+    let poses = [d("pose-0.glb"), d("pose-1.glb"), d("pose-2.glb")];
+    let with = |extra: &[&str]| {
+        let mut a = vec![
+            "interpolate",
+            poses[0].as_str(),
+            poses[1].as_str(),
+            poses[2].as_str(),
+        ];
+        a.extend_from_slice(extra);
+        shapeshift(&a)
+    };
+    // One glb animation: base + one morph target per later frame.
+    let anim = d("anim.glb");
+    let (ok, _, err) = with(&["--from", "1", "--to", "2", "--frames", "5", "--out", &anim]);
+    assert!(ok, "{err}");
+    let (ok, json, err) = shapeshift(&["inspect", &anim]);
+    assert!(ok, "{err}");
+    assert_eq!(json["pose_set"]["poses"], 5);
+    common::validate_glb("interpolate_glb", &[std::path::PathBuf::from(&anim)]);
+    // OBJ frames with a saved configuration and each method: δ = 0 and 1 are the inputs.
+    let config = d("config.json");
+    let (ok, _, err) = shapeshift(&[
+        "extract",
+        poses[0].as_str(),
+        poses[1].as_str(),
+        poses[2].as_str(),
+        "--out",
+        config.as_str(),
+    ]);
+    assert!(ok, "{err}");
+    for method in ["mms", "linear", "gradient"] {
+        let out = d(&format!("frames-{method}"));
+        let (ok, _, err) = with(&[
+            "--from",
+            "2",
+            "--to",
+            "1",
+            "--deltas",
+            "0,0.5,1",
+            "--method",
+            method,
+            "--config",
+            &config,
+            "--out-dir",
+            &out,
+        ]);
+        assert!(ok, "{method}: {err}");
+        let first = shapeshift::mesh::import::import_files(
+            &[format!("{out}/frame-0000.obj"), poses[2].clone()],
+            &Default::default(),
+        )
+        .unwrap();
+        let last = shapeshift::mesh::import::import_files(
+            &[format!("{out}/frame-0002.obj"), poses[1].clone()],
+            &Default::default(),
+        )
+        .unwrap();
+        for set in [first, last] {
+            let e = shapeshift::eval::boundary_error(set.pose(0), set.pose(1));
+            assert!(
+                e < 1e-5,
+                "{method}: frame differs from its input by {e:e} of the diagonal (f32 files)"
+            );
+        }
+    }
+    // Errors: a pose that does not exist, a config for other inputs, a bad method.
+    let (ok, _, err) = with(&["--from", "0", "--to", "7", "--frames", "3", "--out", &anim]);
+    assert!(!ok && err.contains("pose 7"), "{err}");
+    let (ok, _, err) = shapeshift(&[
+        "interpolate",
+        poses[0].as_str(),
+        poses[1].as_str(),
+        "--from",
+        "0",
+        "--to",
+        "1",
+        "--frames",
+        "3",
+        "--config",
+        &config,
+        "--out",
+        &anim,
+    ]);
+    assert!(!ok && err.contains("3 poses"), "{err}");
+    let (ok, _, err) = with(&[
+        "--from", "0", "--to", "1", "--frames", "3", "--method", "cubic", "--out", &anim,
+    ]);
+    assert!(!ok && err.contains("cubic"), "{err}");
+}

@@ -18,6 +18,13 @@ pub struct ExtractArgs {
     /// mms (multiresolution mean shift) or ms (plain mean shift, the baseline).
     #[arg(long, default_value = "mms", value_parser = parse_method)]
     pub method: Method,
+    #[command(flatten)]
+    pub tuning: ExtractTuning,
+}
+
+/// The extraction knobs besides the method (shared with `interpolate`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct ExtractTuning {
     /// Levels of the QEM hierarchy.
     #[arg(long, default_value_t = ExtractParams::default().levels)]
     pub levels: usize,
@@ -34,6 +41,20 @@ pub struct ExtractArgs {
     /// Core radius (× h) of a significant mode's basin.
     #[arg(long, default_value_t = ExtractParams::default().core_radius)]
     pub core_radius: f64,
+}
+
+impl ExtractTuning {
+    pub fn params(&self, method: Method) -> ExtractParams {
+        ExtractParams {
+            method,
+            levels: self.levels,
+            coarsest: self.coarsest,
+            epsilon: self.epsilon,
+            core_radius: self.core_radius,
+            erosion: self.erosion,
+            ..ExtractParams::default()
+        }
+    }
 }
 
 fn parse_method(s: &str) -> Result<Method, String> {
@@ -56,15 +77,7 @@ fn parse_erosion(s: &str) -> Result<ErosionPriority, String> {
 
 impl ExtractArgs {
     pub fn params(&self) -> ExtractParams {
-        ExtractParams {
-            method: self.method,
-            levels: self.levels,
-            coarsest: self.coarsest,
-            epsilon: self.epsilon,
-            core_radius: self.core_radius,
-            erosion: self.erosion,
-            ..ExtractParams::default()
-        }
+        self.tuning.params(self.method)
     }
 }
 

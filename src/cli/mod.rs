@@ -4,6 +4,7 @@ pub mod bench;
 pub mod demo;
 pub mod extract;
 pub mod inspect;
+pub mod interpolate;
 
 use shapeshift::mesh::import::ImportOptions;
 

@@ -36,6 +36,8 @@ pub enum InterpError {
         expected: usize,
         set_poses: usize,
     },
+    #[error("invalid pose configuration: {0}")]
+    InvalidConfig(String),
     #[error("pose {pose} does not exist: there are {count}")]
     NoSuchPose { pose: usize, count: usize },
     #[error("δ = {0} is not a finite number")]
@@ -101,6 +103,7 @@ impl Interpolator {
                 set_poses: set.pose_count(),
             });
         }
+        check_config(config)?;
         let reference = set.pose(set.reference()).to_vec();
         let k = config.components;
         // Parents-first order.
@@ -395,4 +398,52 @@ fn stiffness(max_stretch: &[f64]) -> Vec<f64> {
         .iter()
         .map(|&s| 1.0 + (STIFF - 1.0) * (-s / STRETCH_SCALE).exp())
         .collect()
+}
+
+/// A configuration read from a file must be internally consistent before use.
+fn check_config(c: &PoseConfiguration) -> Result<(), InterpError> {
+    let bad = |what: String| Err(InterpError::InvalidConfig(what));
+    let k = c.components;
+    if let Some((t, l)) = c.labels.iter().enumerate().find(|(_, &l)| l as usize >= k) {
+        return bad(format!(
+            "triangle {t} has component {l} but there are {k} components"
+        ));
+    }
+    if c.parents.len() != k || c.joint_centres.len() != k {
+        return bad(format!(
+            "{} parents and {} joint centres for {k} components",
+            c.parents.len(),
+            c.joint_centres.len()
+        ));
+    }
+    if let Some((i, p)) = c.parents.iter().enumerate().find_map(|(i, p)| {
+        p.filter(|&p| p as usize >= k || p as usize == i)
+            .map(|p| (i, p))
+    }) {
+        return bad(format!(
+            "component {i} has parent {p}, which is not another component"
+        ));
+    }
+    if let Some((p, row)) = c
+        .transforms
+        .iter()
+        .enumerate()
+        .find(|(_, row)| row.len() != k)
+    {
+        return bad(format!(
+            "pose {p} has {} transforms for {k} components",
+            row.len()
+        ));
+    }
+    let finite = c.joint_centres.iter().flatten().all(|x| x.is_finite())
+        && c.transforms.iter().flatten().all(|t| {
+            t.rotation
+                .iter()
+                .chain(&t.translation)
+                .all(|x| x.is_finite())
+        });
+    if !finite {
+        return bad("non-finite joint centre or transform".to_string());
+    }
+    Ok(())
 }
