@@ -136,3 +136,108 @@ fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
     }
     eprintln!("{}", report.join("\n"));
 }
+
+fn star_session() -> (shapeshift::mesh::PoseSet, Interpolator) {
+    let c = Character::new(
+        CharacterKind::Star { arms: 4 },
+        &CharacterParams {
+            resolution: 40,
+            ..Default::default()
+        },
+    );
+    let mut keys = vec![JointPose::rest(c.part_count())];
+    keys.extend((1..5u64).map(|s| c.random_pose(s * 3 + 1, &PoseRange::default())));
+    let set = c.pose_set(&keys).unwrap();
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    let interp = Interpolator::new(&set, &cfg).unwrap();
+    (set, interp)
+}
+
+#[test]
+fn blending_one_pose_reproduces_it_and_two_weights_equal_the_pairwise_in_between() {
+    let (set, interp) = star_session();
+    let mut scratch = interp.scratch();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let diag = shapeshift::math::Aabb::of(set.pose(0)).unwrap().diagonal();
+    for method in METHODS {
+        for p in [0, 3] {
+            let mut w = vec![0.0; set.pose_count()];
+            w[p] = 2.5; // normalized to 1
+            interp.blend(&w, method, &mut scratch, &mut a).unwrap();
+            let e = boundary_error(&a, set.pose(p));
+            assert!(
+                e <= 1e-6,
+                "{method:?}: one-hot blend of pose {p} is off by {e:e}"
+            );
+        }
+        for (i, j, delta) in [(1, 2, 0.3), (4, 2, 0.5), (2, 3, 0.8)] {
+            let mut w = vec![0.0; set.pose_count()];
+            w[i] = 1.0 - delta;
+            w[j] = delta;
+            interp.blend(&w, method, &mut scratch, &mut a).unwrap();
+            interp
+                .frame(i, j, delta, method, &mut scratch, &mut b)
+                .unwrap();
+            let e = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).norm())
+                .fold(0.0, f64::max)
+                / diag;
+            assert!(
+                e <= 1e-3,
+                "{method:?} {i}→{j} at {delta}: blend differs from the in-between by {e:e}"
+            );
+        }
+    }
+    // A three-way blend is a valid shape (finite, about the size of the inputs).
+    interp
+        .blend(
+            &[0.0, 0.2, 0.3, 0.5, 0.0],
+            InterpMethod::Mms,
+            &mut scratch,
+            &mut a,
+        )
+        .unwrap();
+    let size = shapeshift::math::Aabb::of(&a).unwrap().diagonal();
+    assert!(
+        a.iter().all(|p| p.coords.iter().all(|x| x.is_finite()))
+            && size > 0.5 * diag
+            && size < 2.0 * diag
+    );
+    assert!(interp
+        .blend(
+            &[1.0, -1.0, 0.0, 0.0, 0.0],
+            InterpMethod::Mms,
+            &mut scratch,
+            &mut a
+        )
+        .is_err());
+    assert!(interp
+        .blend(&[1.0], InterpMethod::Mms, &mut scratch, &mut a)
+        .is_err());
+}
+
+#[test]
+fn keyframe_sequences_pass_through_every_key() {
+    let (set, interp) = star_session();
+    let mut scratch = interp.scratch();
+    let mut out = Vec::new();
+    let keys = [1, 3, 0, 4];
+    for (k, &key) in keys.iter().enumerate() {
+        let delta = k as f64 / (keys.len() - 1) as f64;
+        for method in METHODS {
+            interp
+                .keyframe(&keys, delta, method, &mut scratch, &mut out)
+                .unwrap();
+            let e = boundary_error(&out, set.pose(key));
+            assert!(
+                e <= 1e-6,
+                "{method:?}: key {k} (pose {key}) at δ = {delta} is off by {e:e}"
+            );
+        }
+    }
+    assert!(interp
+        .keyframe(&[2], 0.5, InterpMethod::Mms, &mut scratch, &mut out)
+        .is_err());
+}

@@ -42,6 +42,10 @@ pub enum InterpError {
     NoSuchPose { pose: usize, count: usize },
     #[error("δ = {0} is not a finite number")]
     BadDelta(f64),
+    #[error("blend weights: {0}")]
+    BadWeights(String),
+    #[error("keyframes: {0}")]
+    BadKeys(String),
 }
 
 /// A rigid motion about a joint centre: x ↦ q(x − J) + J + t.
@@ -77,6 +81,19 @@ pub struct Interpolator {
 /// polar decomposition, so no iterative re-orthogonalization).
 fn quat(m: &Matrix3) -> Rotation {
     Rotation::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*m))
+}
+
+/// Σ wᵢ qᵢ through the exponential map around `base`: base·exp(Σ wᵢ log(base⁻¹ qᵢ)).
+/// With two rotations and weights (1 − t, t) around either of them this is their slerp.
+fn blend_rotations<'a>(
+    base: &Rotation,
+    items: impl Iterator<Item = (&'a Rotation, f64)>,
+) -> Rotation {
+    let mut v = Vector::zeros();
+    for (q, w) in items {
+        v += (base.inverse() * q).scaled_axis() * w;
+    }
+    base * Rotation::from_scaled_axis(v)
 }
 
 /// Slerp along the shorter arc (q and −q are one rotation).
@@ -299,6 +316,151 @@ impl Interpolator {
             };
         }
         out
+    }
+
+    /// The frame of keyframe sequence `keys` at `delta` ∈ [0, 1]: the keys are equally
+    /// spaced, each segment is the pairwise in-between of its two keys (all relative to
+    /// the reference pose, so one factorization serves every segment; paper §6).
+    pub fn keyframe(
+        &self,
+        keys: &[usize],
+        delta: f64,
+        method: InterpMethod,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        if keys.len() < 2 {
+            return Err(InterpError::BadKeys(format!(
+                "need at least 2 keys, got {}",
+                keys.len()
+            )));
+        }
+        if !delta.is_finite() {
+            return Err(InterpError::BadDelta(delta));
+        }
+        let segments = (keys.len() - 1) as f64;
+        let x = delta.clamp(0.0, 1.0) * segments;
+        let s = (x.floor() as usize).min(keys.len() - 2);
+        self.frame(keys[s], keys[s + 1], x - s as f64, method, scratch, out)
+    }
+
+    /// Multi-target blending (paper §6): one weight per pose, normalized to sum 1.
+    /// Rotations (component motions, per-triangle details or polar rotations) blend
+    /// through the exponential map around the heaviest pose's; residual translations,
+    /// stretches and pin residuals blend linearly.
+    pub fn blend(
+        &self,
+        weights: &[f64],
+        method: InterpMethod,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        let n = self.poses.len();
+        if weights.len() != n {
+            return Err(InterpError::BadWeights(format!(
+                "{} weights for {n} poses",
+                weights.len()
+            )));
+        }
+        if weights.iter().any(|w| !w.is_finite()) {
+            return Err(InterpError::BadWeights("weights must be finite".into()));
+        }
+        let sum: f64 = weights.iter().sum();
+        if sum.abs() < 1e-12 {
+            return Err(InterpError::BadWeights("weights sum to zero".into()));
+        }
+        let w: Vec<(usize, f64)> = weights
+            .iter()
+            .enumerate()
+            .filter(|(_, &x)| x != 0.0)
+            .map(|(p, &x)| (p, x / sum))
+            .collect();
+        let base = w
+            .iter()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()).then(b.0.cmp(&a.0)))
+            .map_or(0, |x| x.0);
+        let mix_point = |v: u32| {
+            Point::from(
+                w.iter()
+                    .map(|&(p, x)| self.poses[p][v as usize].coords * x)
+                    .sum::<Vector>(),
+            )
+        };
+        let mix_stretch =
+            |f: &dyn Fn(usize) -> Matrix3| w.iter().map(|&(p, x)| f(p) * x).sum::<Matrix3>();
+        match method {
+            InterpMethod::Linear => {
+                out.clear();
+                out.extend((0..self.poses[0].len() as u32).map(mix_point));
+            }
+            InterpMethod::Gradient => {
+                let targets: Vec<Matrix3> = (0..self.polar_factors[0].len())
+                    .map(|t| {
+                        let r = blend_rotations(
+                            &self.polar_factors[base][t].0,
+                            w.iter().map(|&(p, x)| (&self.polar_factors[p][t].0, x)),
+                        );
+                        r.to_rotation_matrix().into_inner()
+                            * mix_stretch(&|p| self.polar_factors[p][t].1)
+                    })
+                    .collect();
+                let pinned: Vec<Point> = self.system.pins().iter().map(|&v| mix_point(v)).collect();
+                self.system
+                    .solve(&targets, &pinned, mix_point, scratch, out);
+            }
+            InterpMethod::Mms => {
+                let mut motions = vec![RigidTransform::identity(); self.joints.len()];
+                for &c in &self.order {
+                    let q = blend_rotations(
+                        &self.local[base][c].rotation,
+                        w.iter().map(|&(p, x)| (&self.local[p][c].rotation, x)),
+                    );
+                    let t: Vector = w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum();
+                    let jc = self.joints[c].coords;
+                    let local = RigidTransform {
+                        rotation: q,
+                        translation: jc - q * jc + t,
+                    };
+                    motions[c] = match self.parents[c] {
+                        Some(p) => {
+                            let m = motions[p as usize];
+                            RigidTransform {
+                                rotation: m.rotation * local.rotation,
+                                translation: m.rotation * local.translation + m.translation,
+                            }
+                        }
+                        None => local,
+                    };
+                }
+                let targets: Vec<Matrix3> = (0..self.labels.len())
+                    .map(|t| {
+                        let q = blend_rotations(
+                            &self.detail[base][t].0,
+                            w.iter().map(|&(p, x)| (&self.detail[p][t].0, x)),
+                        );
+                        (motions[self.labels[t] as usize].rotation * q)
+                            .to_rotation_matrix()
+                            .into_inner()
+                            * mix_stretch(&|p| self.detail[p][t].1)
+                    })
+                    .collect();
+                let pinned: Vec<Point> = self
+                    .system
+                    .pins()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &v)| {
+                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                            + w.iter()
+                                .map(|&(p, x)| self.pin_residual[p][k] * x)
+                                .sum::<Vector>()
+                    })
+                    .collect();
+                self.system
+                    .solve(&targets, &pinned, mix_point, scratch, out);
+            }
+        }
+        Ok(())
     }
 
     /// The frame at `delta` (0 → pose `from`, 1 → pose `to`), welded positions.
