@@ -57,6 +57,18 @@ enum Command {
         #[command(flatten)]
         args: cli::interpolate::InterpolateArgs,
     },
+    /// Quality measures (in-between error against true frames, edge-length and area
+    /// distortion, boundary error) for each method, as JSON.
+    Eval {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractTuning,
+        #[command(flatten)]
+        args: cli::eval::EvalArgs,
+    },
     /// Benchmark extraction: the paper's Table 3 (MS against MMS) and the time of every
     /// stage, for the datasets present (build with --release).
     Bench {
@@ -103,6 +115,12 @@ fn main() -> ExitCode {
             extract,
             args,
         } => cli::interpolate::run(&inputs, &import, &extract, &args),
+        Command::Eval {
+            inputs,
+            import,
+            extract,
+            args,
+        } => cli::eval::run(&inputs, &import, &extract, &args),
         Command::Bench { data, repeat, json } => {
             cli::bench::run(data.as_deref(), repeat, json.as_deref())
         }

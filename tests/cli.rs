@@ -288,3 +288,44 @@ fn interpolate_writes_a_valid_animation_and_frames_that_start_and_end_on_the_inp
     ]);
     assert!(!ok && err.contains("cubic"), "{err}");
 }
+
+#[test]
+fn eval_reports_every_measure_for_every_method() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).display().to_string();
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        &d(""),
+        "--character",
+        "star",
+        "--resolution",
+        "32",
+    ]);
+    assert!(ok, "{err}");
+    // ground-truth.glb holds 25 true in-betweens of poses 1 → 2: frames 0..=24.
+    let truth = d("ground-truth.glb");
+    let (ok, json, err) = shapeshift(&[
+        "eval", &truth, "--from", "0", "--to", "24", "--truth", "6,12,18",
+    ]);
+    assert!(ok, "{err}");
+    for m in ["mms", "linear", "gradient"] {
+        let r = &json["methods"][m];
+        assert!(r["boundary_error"].as_f64().unwrap() <= 1e-6, "{m}: {r}");
+        assert_eq!(r["inbetween_error"]["frames"].as_array().unwrap().len(), 3);
+        assert!(r["inbetween_error"]["mean"].as_f64().unwrap().is_finite());
+        assert!(r["distortion"]["0.5"]["edge_length"].as_f64().unwrap() >= 0.0);
+    }
+    let mms = json["methods"]["mms"]["inbetween_error"]["mean"]
+        .as_f64()
+        .unwrap();
+    let lin = json["methods"]["linear"]["inbetween_error"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        mms < lin,
+        "MMS {mms} should beat linear {lin} on true in-betweens of bent limbs"
+    );
+    let (ok, _, err) = shapeshift(&["eval", &truth, "--from", "0", "--to", "24", "--truth", "99"]);
+    assert!(!ok && err.contains("pose 99"), "{err}");
+}
