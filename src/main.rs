@@ -57,6 +57,28 @@ enum Command {
         #[command(flatten)]
         args: cli::interpolate::InterpolateArgs,
     },
+    /// A keyframe animation through the given key poses, as a glb.
+    Animate {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractTuning,
+        #[command(flatten)]
+        args: cli::animate::AnimateArgs,
+    },
+    /// A weighted blend of all poses (multi-target blending), as a glb.
+    Blend {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractTuning,
+        #[command(flatten)]
+        args: cli::animate::BlendArgs,
+    },
     /// Quality measures (in-between error against true frames, edge-length and area
     /// distortion, boundary error) for each method, as JSON.
     Eval {
@@ -115,6 +137,18 @@ fn main() -> ExitCode {
             extract,
             args,
         } => cli::interpolate::run(&inputs, &import, &extract, &args),
+        Command::Animate {
+            inputs,
+            import,
+            extract,
+            args,
+        } => cli::animate::animate(&inputs, &import, &extract, &args),
+        Command::Blend {
+            inputs,
+            import,
+            extract,
+            args,
+        } => cli::animate::blend(&inputs, &import, &extract, &args),
         Command::Eval {
             inputs,
             import,

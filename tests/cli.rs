@@ -329,3 +329,52 @@ fn eval_reports_every_measure_for_every_method() {
     let (ok, _, err) = shapeshift(&["eval", &truth, "--from", "0", "--to", "24", "--truth", "99"]);
     assert!(!ok && err.contains("pose 99"), "{err}");
 }
+
+#[test]
+fn animate_and_blend_write_valid_glb() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).display().to_string();
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        &d(""),
+        "--character",
+        "chain",
+        "--resolution",
+        "32",
+    ]);
+    assert!(ok, "{err}");
+    let poses = [d("pose-0.glb"), d("pose-1.glb"), d("pose-2.glb")];
+    let run = |cmd: &str, extra: &[&str]| {
+        let mut a = vec![cmd, poses[0].as_str(), poses[1].as_str(), poses[2].as_str()];
+        a.extend_from_slice(extra);
+        shapeshift(&a)
+    };
+    let (anim, blend) = (d("keys.glb"), d("blend.glb"));
+    let (ok, _, err) = run(
+        "animate",
+        &["--keys", "1,0,2", "--frames", "9", "--out", &anim],
+    );
+    assert!(ok, "{err}");
+    let (ok, json, err) = shapeshift(&["inspect", &anim]);
+    assert!(ok, "{err}");
+    assert_eq!(json["pose_set"]["poses"], 9);
+    // The middle frame of keys 1,0,2 is key 0.
+    let frames = shapeshift::mesh::import::import_files(&[&anim], &Default::default()).unwrap();
+    let key0 = shapeshift::mesh::import::import_files(&[&poses[0]], &Default::default()).unwrap();
+    let e = shapeshift::eval::boundary_error(frames.pose(4), key0.pose(0));
+    assert!(e < 1e-5, "middle frame is off key 0 by {e:e}");
+    let (ok, _, err) = run("blend", &["--weights", "0.2,0.3,0.5", "--out", &blend]);
+    assert!(ok, "{err}");
+    common::validate_glb(
+        "animate_and_blend",
+        &[anim.clone().into(), blend.clone().into()],
+    );
+    let (ok, _, err) = run("blend", &["--weights", "1,2", "--out", &blend]);
+    assert!(!ok && err.contains("2 weights for 3 poses"), "{err}");
+    let (ok, _, err) = run(
+        "animate",
+        &["--keys", "0,5", "--frames", "9", "--out", &anim],
+    );
+    assert!(!ok && err.contains("key pose 5"), "{err}");
+}

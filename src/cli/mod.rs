@@ -1,5 +1,6 @@
 //! Subcommands. Each parses its flags into the library's option structs and calls it.
 
+pub mod animate;
 pub mod bench;
 pub mod demo;
 pub mod eval;

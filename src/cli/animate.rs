@@ -1,0 +1,101 @@
+//! `shapeshift animate` (keyframes → glb) and `shapeshift blend` (weights → glb).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use shapeshift::interp::{InterpMethod, Interpolator};
+use shapeshift::mesh::export::{glb_animation, glb_frame, write_atomic};
+use shapeshift::mesh::import::import_files;
+
+use super::extract::ExtractTuning;
+use super::interpolate::configuration;
+use super::ImportArgs;
+
+/// Flags of `animate`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct AnimateArgs {
+    /// Key poses in order, e.g. 0,3,5.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub keys: Vec<usize>,
+    /// Frames over the whole sequence (the first is key 0, the last the last key).
+    #[arg(long)]
+    pub frames: usize,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long, default_value_t = 24.0)]
+    pub fps: f64,
+}
+
+/// Flags of `blend`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct BlendArgs {
+    /// One weight per pose (normalized to sum 1), e.g. 0.2,0.3,0.5.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        required = true
+    )]
+    pub weights: Vec<f64>,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+pub fn animate(
+    inputs: &[PathBuf],
+    import: &ImportArgs,
+    extract: &ExtractTuning,
+    args: &AnimateArgs,
+) -> Result<()> {
+    if args.frames < 2 {
+        bail!("--frames must be at least 2");
+    }
+    let set = import_files(inputs, &import.options())?;
+    if let Some(&k) = args.keys.iter().find(|&&k| k >= set.pose_count()) {
+        bail!(
+            "key pose {k} does not exist: the inputs have {} poses",
+            set.pose_count()
+        );
+    }
+    let cfg = configuration(&set, args.config.as_deref(), extract)?;
+    let interp = Interpolator::new(&set, &cfg)?;
+    let mut scratch = interp.scratch();
+    let mut welded = Vec::new();
+    let mut frames = Vec::with_capacity(args.frames);
+    for f in 0..args.frames {
+        interp.keyframe(
+            &args.keys,
+            f as f64 / (args.frames - 1) as f64,
+            InterpMethod::Mms,
+            &mut scratch,
+            &mut welded,
+        )?;
+        frames.push(set.uploaded_positions(&welded));
+    }
+    write_atomic(&args.out, &glb_animation(set.layout(), &frames, args.fps))?;
+    eprintln!("{} frames over keys {:?}", frames.len(), args.keys);
+    Ok(())
+}
+
+pub fn blend(
+    inputs: &[PathBuf],
+    import: &ImportArgs,
+    extract: &ExtractTuning,
+    args: &BlendArgs,
+) -> Result<()> {
+    let set = import_files(inputs, &import.options())?;
+    let cfg = configuration(&set, args.config.as_deref(), extract)?;
+    let interp = Interpolator::new(&set, &cfg)?;
+    let mut scratch = interp.scratch();
+    let mut welded = Vec::new();
+    interp.blend(&args.weights, InterpMethod::Mms, &mut scratch, &mut welded)?;
+    write_atomic(
+        &args.out,
+        &glb_frame(set.layout(), &set.uploaded_positions(&welded)),
+    )?;
+    Ok(())
+}
