@@ -55,6 +55,14 @@ struct JointMotion {
     residual: Vector,
 }
 
+/// Per-thread workspace of frames: the Poisson scratch and the target gradients, so a
+/// frame allocates nothing.
+pub struct FrameScratch {
+    poisson: PoissonScratch,
+    targets: Vec<Matrix3>,
+    pinned: Vec<Point>,
+}
+
 /// Precomputed state of one pose set (reference pose R) and its pose configuration.
 pub struct Interpolator {
     poses: Vec<Vec<Point>>,
@@ -96,15 +104,23 @@ fn blend_rotations<'a>(
     base * Rotation::from_scaled_axis(v)
 }
 
-/// Slerp along the shorter arc (q and −q are one rotation).
+/// Slerp along the shorter arc (q and −q are one rotation). Nearly equal quaternions
+/// (cos > 0.9995, under ~3.6° apart) take the normalized lerp: exact at t = 0 and 1, off
+/// by under 3e-6 rad between, and without the acos/sin that dominated frame time.
 fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
-    let b = if a.coords.dot(&b.coords) < 0.0 {
-        Rotation::new_unchecked(-b.into_inner())
-    } else {
-        *b
-    };
-    a.try_slerp(&b, t, 1e-12)
-        .unwrap_or(if t < 0.5 { *a } else { b })
+    let (qa, mut qb) = (a.into_inner(), b.into_inner());
+    let mut d = qa.coords.dot(&qb.coords);
+    if d < 0.0 {
+        qb = -qb;
+        d = -d;
+    }
+    if d > 0.9995 {
+        return Rotation::new_normalize(qa * (1.0 - t) + qb * t);
+    }
+    let theta = d.min(1.0).acos();
+    let sin = theta.sin();
+    let (wa, wb) = (((1.0 - t) * theta).sin() / sin, (t * theta).sin() / sin);
+    Rotation::new_normalize(qa * wa + qb * wb)
 }
 
 impl Interpolator {
@@ -287,8 +303,12 @@ impl Interpolator {
     }
 
     /// A workspace for frames (one per thread).
-    pub fn scratch(&self) -> PoissonScratch {
-        self.system.scratch()
+    pub fn scratch(&self) -> FrameScratch {
+        FrameScratch {
+            poisson: self.system.scratch(),
+            targets: Vec::with_capacity(self.labels.len()),
+            pinned: Vec::new(),
+        }
     }
 
     /// The global rigid motion of every component at δ between poses `i` and `j`.
@@ -326,7 +346,7 @@ impl Interpolator {
         keys: &[usize],
         delta: f64,
         method: InterpMethod,
-        scratch: &mut PoissonScratch,
+        scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
         if keys.len() < 2 {
@@ -352,7 +372,7 @@ impl Interpolator {
         &self,
         weights: &[f64],
         method: InterpMethod,
-        scratch: &mut PoissonScratch,
+        scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
         let n = self.poses.len();
@@ -369,6 +389,11 @@ impl Interpolator {
         if sum.abs() < 1e-12 {
             return Err(InterpError::BadWeights("weights sum to zero".into()));
         }
+        let FrameScratch {
+            poisson,
+            targets,
+            pinned,
+        } = scratch;
         let w: Vec<(usize, f64)> = weights
             .iter()
             .enumerate()
@@ -394,19 +419,18 @@ impl Interpolator {
                 out.extend((0..self.poses[0].len() as u32).map(mix_point));
             }
             InterpMethod::Gradient => {
-                let targets: Vec<Matrix3> = (0..self.polar_factors[0].len())
-                    .map(|t| {
-                        let r = blend_rotations(
-                            &self.polar_factors[base][t].0,
-                            w.iter().map(|&(p, x)| (&self.polar_factors[p][t].0, x)),
-                        );
-                        r.to_rotation_matrix().into_inner()
-                            * mix_stretch(&|p| self.polar_factors[p][t].1)
-                    })
-                    .collect();
-                let pinned: Vec<Point> = self.system.pins().iter().map(|&v| mix_point(v)).collect();
-                self.system
-                    .solve(&targets, &pinned, mix_point, scratch, out);
+                targets.clear();
+                targets.extend((0..self.polar_factors[0].len()).map(|t| {
+                    let r = blend_rotations(
+                        &self.polar_factors[base][t].0,
+                        w.iter().map(|&(p, x)| (&self.polar_factors[p][t].0, x)),
+                    );
+                    r.to_rotation_matrix().into_inner()
+                        * mix_stretch(&|p| self.polar_factors[p][t].1)
+                }));
+                pinned.clear();
+                pinned.extend(self.system.pins().iter().map(|&v| mix_point(v)));
+                self.system.solve(targets, pinned, mix_point, poisson, out);
             }
             InterpMethod::Mms => {
                 let mut motions = vec![RigidTransform::identity(); self.joints.len()];
@@ -432,32 +456,25 @@ impl Interpolator {
                         None => local,
                     };
                 }
-                let targets: Vec<Matrix3> = (0..self.labels.len())
-                    .map(|t| {
-                        let q = blend_rotations(
-                            &self.detail[base][t].0,
-                            w.iter().map(|&(p, x)| (&self.detail[p][t].0, x)),
-                        );
-                        (motions[self.labels[t] as usize].rotation * q)
-                            .to_rotation_matrix()
-                            .into_inner()
-                            * mix_stretch(&|p| self.detail[p][t].1)
-                    })
-                    .collect();
-                let pinned: Vec<Point> = self
-                    .system
-                    .pins()
-                    .iter()
-                    .enumerate()
-                    .map(|(k, &v)| {
-                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
-                            + w.iter()
-                                .map(|&(p, x)| self.pin_residual[p][k] * x)
-                                .sum::<Vector>()
-                    })
-                    .collect();
-                self.system
-                    .solve(&targets, &pinned, mix_point, scratch, out);
+                targets.clear();
+                targets.extend((0..self.labels.len()).map(|t| {
+                    let q = blend_rotations(
+                        &self.detail[base][t].0,
+                        w.iter().map(|&(p, x)| (&self.detail[p][t].0, x)),
+                    );
+                    (motions[self.labels[t] as usize].rotation * q)
+                        .to_rotation_matrix()
+                        .into_inner()
+                        * mix_stretch(&|p| self.detail[p][t].1)
+                }));
+                pinned.clear();
+                pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
+                    motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                        + w.iter()
+                            .map(|&(p, x)| self.pin_residual[p][k] * x)
+                            .sum::<Vector>()
+                }));
+                self.system.solve(targets, pinned, mix_point, poisson, out);
             }
         }
         Ok(())
@@ -470,7 +487,7 @@ impl Interpolator {
         to: usize,
         delta: f64,
         method: InterpMethod,
-        scratch: &mut PoissonScratch,
+        scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
         for p in [from, to] {
@@ -484,6 +501,11 @@ impl Interpolator {
         if !delta.is_finite() {
             return Err(InterpError::BadDelta(delta));
         }
+        let FrameScratch {
+            poisson,
+            targets,
+            pinned,
+        } = scratch;
         let (a, b) = (&self.poses[from], &self.poses[to]);
         let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
         match method {
@@ -493,42 +515,33 @@ impl Interpolator {
             }
             InterpMethod::Gradient => {
                 let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
-                let targets: Vec<Matrix3> = fa
-                    .iter()
-                    .zip(fb)
-                    .map(|((ra, sa), (rb, sb))| {
-                        slerp(ra, rb, delta).to_rotation_matrix().into_inner()
-                            * (sa + (sb - sa) * delta)
-                    })
-                    .collect();
-                let pinned: Vec<Point> = self.system.pins().iter().map(|&v| lerp(v)).collect();
-                self.system.solve(&targets, &pinned, lerp, scratch, out);
+                targets.clear();
+                targets.extend(fa.iter().zip(fb).map(|((ra, sa), (rb, sb))| {
+                    slerp(ra, rb, delta).to_rotation_matrix().into_inner()
+                        * (sa + (sb - sa) * delta)
+                }));
+                pinned.clear();
+                pinned.extend(self.system.pins().iter().map(|&v| lerp(v)));
+                self.system.solve(targets, pinned, lerp, poisson, out);
             }
             InterpMethod::Mms => {
                 let motions = self.component_motions(from, to, delta);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let targets: Vec<Matrix3> = da
-                    .iter()
-                    .zip(db)
-                    .zip(&self.labels)
-                    .map(|(((qa, sa), (qb, sb)), &l)| {
+                targets.clear();
+                targets.extend(da.iter().zip(db).zip(&self.labels).map(
+                    |(((qa, sa), (qb, sb)), &l)| {
                         (motions[l as usize].rotation * slerp(qa, qb, delta))
                             .to_rotation_matrix()
                             .into_inner()
                             * (sa + (sb - sa) * delta)
-                    })
-                    .collect();
-                let pinned: Vec<Point> = self
-                    .system
-                    .pins()
-                    .iter()
-                    .enumerate()
-                    .map(|(k, &v)| {
-                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
-                            + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
-                    })
-                    .collect();
-                self.system.solve(&targets, &pinned, lerp, scratch, out);
+                    },
+                ));
+                pinned.clear();
+                pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
+                    motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                        + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
+                }));
+                self.system.solve(targets, pinned, lerp, poisson, out);
             }
         }
         Ok(())

@@ -4,5 +4,5 @@
 mod interpolator;
 mod poisson;
 
-pub use interpolator::{InterpError, InterpMethod, Interpolator};
+pub use interpolator::{FrameScratch, InterpError, InterpMethod, Interpolator};
 pub use poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
