@@ -1,11 +1,12 @@
-//! `shapeshift bench`: the paper's Table 3 (MS against MMS: time and cluster counts)
-//! with the time of every extraction stage, for the datasets present. Run it from a
+//! `shapeshift bench`: the paper's Table 1 (extraction and interpolation timing) and
+//! Table 3 (MS against MMS: time and cluster counts) with the time of every extraction stage, for the datasets present. Run it from a
 //! release build; it is a benchmark, not a test.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use serde_json::{json, Value};
+use shapeshift::interp::{InterpMethod, Interpolator, PoissonSystem};
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
@@ -74,6 +75,7 @@ pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Resul
     println!("| dataset | #Tri | #Input | MS s | MMS s | speed-up | MS rigid | MMS rigid | MS flexible | MMS flexible | MS components | MMS components |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stage_lines = Vec::new();
+    let mut table1 = Vec::new();
     for (name, set) in datasets(&dir)? {
         let ms = median_run(&set, Method::Ms, repeat)?;
         let mms = median_run(&set, Method::Mms, repeat)?;
@@ -105,6 +107,7 @@ pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Resul
                 l.level, l.triangles, l.ms_points, l.significant_modes, l.modes, l.rigid_clusters, l.mean_shift_ms, l.split_ms
             ));
         }
+        table1.push(table1_row(&name, &set, &mms)?);
         rows.push(json!({
             "dataset": name,
             "triangles": set.topology().triangles().len(),
@@ -113,6 +116,25 @@ pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Resul
             "mms": {"seconds": t_mms, "rigid_clusters": mms.rigid_clusters, "flexible_clusters": mms.flexible_clusters, "components": mms.components, "timings_ms": mms.timings_ms, "levels": mms.levels},
             "speedup": t_ms / t_mms,
         }));
+    }
+    println!(
+        "\n## Table 1: timing of extraction and interpolation (seconds; Solve per frame in ms)\n"
+    );
+    println!("| dataset | #Tri | #Input | NRC | Extract | Interpolate | Factor | Solve/frame ms | Total |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in &table1 {
+        println!(
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} |",
+            r["dataset"].as_str().unwrap_or(""),
+            r["triangles"],
+            r["poses"],
+            r["components"],
+            r["extract_s"].as_f64().unwrap_or(0.0),
+            r["interpolate_s"].as_f64().unwrap_or(0.0),
+            r["factor_s"].as_f64().unwrap_or(0.0),
+            r["solve_ms_per_frame"].as_f64().unwrap_or(0.0),
+            r["total_s"].as_f64().unwrap_or(0.0)
+        );
     }
     println!("\n## Time per stage (ms)\n");
     println!("{}", stage_lines.join("\n"));
@@ -123,4 +145,47 @@ pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Resul
         )?;
     }
     Ok(())
+}
+
+/// Table 1 columns for one dataset: Extract (MMS), Interpolate (per-pose pose and detail
+/// transformations = the interpolator's precompute minus the factorization), Factor
+/// (Poisson system of the reference pose), Solve (mean MMS frame between poses 1 and
+/// the last, 50 frames), Total = Extract + Interpolate + Factor (as the paper).
+fn table1_row(name: &str, set: &PoseSet, mms: &PoseConfiguration) -> Result<Value> {
+    use std::time::Instant;
+    let t = Instant::now();
+    let interp = Interpolator::new(set, mms)?;
+    let precompute = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let _factored = PoissonSystem::new(set.topology(), set.pose(set.reference()), &[])?;
+    let factor = t.elapsed().as_secs_f64();
+    let mut scratch = interp.scratch();
+    let mut out = Vec::new();
+    let (from, to) = (1.min(set.pose_count() - 1), set.pose_count() - 1);
+    let frames = 50;
+    let t = Instant::now();
+    for f in 0..frames {
+        interp.frame(
+            from,
+            to,
+            f as f64 / (frames - 1) as f64,
+            InterpMethod::Mms,
+            &mut scratch,
+            &mut out,
+        )?;
+    }
+    let solve_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
+    let extract = mms.timings_ms["total"] / 1e3;
+    let interpolate = (precompute - factor).max(0.0);
+    Ok(json!({
+        "dataset": name,
+        "triangles": set.topology().triangles().len(),
+        "poses": set.pose_count(),
+        "components": mms.components,
+        "extract_s": extract,
+        "interpolate_s": interpolate,
+        "factor_s": factor,
+        "solve_ms_per_frame": solve_ms,
+        "total_s": extract + interpolate + factor,
+    }))
 }
