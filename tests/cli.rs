@@ -7,6 +7,20 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// Writes the demo files of `character` (resolution 32) into `dir`.
+fn demo(dir: &std::path::Path, character: &str) {
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--character",
+        character,
+        "--resolution",
+        "32",
+    ]);
+    assert!(ok, "{err}");
+}
+
 fn shapeshift(args: &[&str]) -> (bool, Value, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_shapeshift"))
         .args(args)
@@ -189,16 +203,7 @@ fn extract_writes_config_json_and_a_valid_colored_glb() {
 fn interpolate_writes_a_valid_animation_and_frames_that_start_and_end_on_the_inputs() {
     let dir = tempfile::tempdir().unwrap();
     let d = |n: &str| dir.path().join(n).display().to_string();
-    let (ok, _, err) = shapeshift(&[
-        "demo",
-        "--out-dir",
-        &d(""),
-        "--character",
-        "chain",
-        "--resolution",
-        "32",
-    ]);
-    assert!(ok, "{err}");
+    demo(dir.path(), "chain");
     let poses = [d("pose-0.glb"), d("pose-1.glb"), d("pose-2.glb")];
     let with = |extra: &[&str]| {
         let mut a = vec![
@@ -293,16 +298,7 @@ fn interpolate_writes_a_valid_animation_and_frames_that_start_and_end_on_the_inp
 fn eval_reports_every_measure_for_every_method() {
     let dir = tempfile::tempdir().unwrap();
     let d = |n: &str| dir.path().join(n).display().to_string();
-    let (ok, _, err) = shapeshift(&[
-        "demo",
-        "--out-dir",
-        &d(""),
-        "--character",
-        "star",
-        "--resolution",
-        "32",
-    ]);
-    assert!(ok, "{err}");
+    demo(dir.path(), "star");
     // ground-truth.glb holds 25 true in-betweens of poses 1 → 2: frames 0..=24.
     let truth = d("ground-truth.glb");
     let (ok, json, err) = shapeshift(&[
@@ -334,16 +330,7 @@ fn eval_reports_every_measure_for_every_method() {
 fn animate_and_blend_write_valid_glb() {
     let dir = tempfile::tempdir().unwrap();
     let d = |n: &str| dir.path().join(n).display().to_string();
-    let (ok, _, err) = shapeshift(&[
-        "demo",
-        "--out-dir",
-        &d(""),
-        "--character",
-        "chain",
-        "--resolution",
-        "32",
-    ]);
-    assert!(ok, "{err}");
+    demo(dir.path(), "chain");
     let poses = [d("pose-0.glb"), d("pose-1.glb"), d("pose-2.glb")];
     let run = |cmd: &str, extra: &[&str]| {
         let mut a = vec![cmd, poses[0].as_str(), poses[1].as_str(), poses[2].as_str()];

@@ -15,18 +15,7 @@ const METHODS: [InterpMethod; 3] = [
 
 #[test]
 fn frames_at_0_and_1_equal_the_inputs_for_every_method_and_pair() {
-    let c = Character::new(
-        CharacterKind::Star { arms: 4 },
-        &CharacterParams {
-            resolution: 40,
-            ..Default::default()
-        },
-    );
-    let mut keys = vec![JointPose::rest(c.part_count())];
-    keys.extend((1..5u64).map(|s| c.random_pose(s * 3, &PoseRange::default())));
-    let set = c.pose_set(&keys).unwrap();
-    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
-    let interp = Interpolator::new(&set, &cfg).unwrap();
+    let (set, interp) = star_session(0);
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
     for method in METHODS {
@@ -137,7 +126,9 @@ fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
     eprintln!("{}", report.join("\n"));
 }
 
-fn star_session() -> (shapeshift::mesh::PoseSet, Interpolator) {
+/// A 4-arm star in the rest pose and four random poses (seeds 3s + `offset`), extracted
+/// and prepared.
+fn star_session(offset: u64) -> (shapeshift::mesh::PoseSet, Interpolator) {
     let c = Character::new(
         CharacterKind::Star { arms: 4 },
         &CharacterParams {
@@ -146,7 +137,7 @@ fn star_session() -> (shapeshift::mesh::PoseSet, Interpolator) {
         },
     );
     let mut keys = vec![JointPose::rest(c.part_count())];
-    keys.extend((1..5u64).map(|s| c.random_pose(s * 3 + 1, &PoseRange::default())));
+    keys.extend((1..5u64).map(|s| c.random_pose(s * 3 + offset, &PoseRange::default())));
     let set = c.pose_set(&keys).unwrap();
     let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
     let interp = Interpolator::new(&set, &cfg).unwrap();
@@ -155,7 +146,7 @@ fn star_session() -> (shapeshift::mesh::PoseSet, Interpolator) {
 
 #[test]
 fn blending_one_pose_reproduces_it_and_two_weights_equal_the_pairwise_in_between() {
-    let (set, interp) = star_session();
+    let (set, interp) = star_session(1);
     let mut scratch = interp.scratch();
     let (mut a, mut b) = (Vec::new(), Vec::new());
     let diag = shapeshift::math::Aabb::of(set.pose(0)).unwrap().diagonal();
@@ -220,7 +211,7 @@ fn blending_one_pose_reproduces_it_and_two_weights_equal_the_pairwise_in_between
 
 #[test]
 fn keyframe_sequences_pass_through_every_key() {
-    let (set, interp) = star_session();
+    let (set, interp) = star_session(1);
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
     let keys = [1, 3, 0, 4];

@@ -73,8 +73,9 @@ pub struct Interpolator {
     joints: Vec<Point>,
     /// local[pose][component]: motion relative to the parent after the parent's.
     local: Vec<Vec<JointMotion>>,
-    /// detail[pose][triangle]: (Q, S) with G = R_component · Q · S (§5.2).
-    detail: Vec<Vec<(Rotation, Matrix3)>>,
+    /// detail[pose][triangle]: Q with G = R_component · Q · S (§5.2); S is the stretch
+    /// of `polar_factors`.
+    detail: Vec<Vec<Rotation>>,
     /// polar_factors[pose][triangle]: (R, S) with G = R · S (the gradient baseline).
     polar_factors: Vec<Vec<(Rotation, Matrix3)>>,
     /// Root component of each pin's piece and the pin's residual from its rigid fit
@@ -194,35 +195,33 @@ impl Interpolator {
             .map(|p| pose_gradients(topo, &reference, p))
             .collect();
         let labels = config.labels.clone();
-        let detail: Vec<Vec<(Rotation, Matrix3)>> = gradients
-            .par_iter()
-            .zip(&global)
-            .map(|(g, gl)| {
-                g.iter()
-                    .enumerate()
-                    .map(|(t, gt)| {
-                        let rc = gl[labels[t] as usize]
-                            .rotation
-                            .to_rotation_matrix()
-                            .into_inner();
-                        let p = polar(&(rc.transpose() * gt));
-                        let mut q = quat(&p.rotation);
-                        // The hemisphere nearest identity: detail rotations are small.
-                        if q.w < 0.0 {
-                            q = Rotation::new_unchecked(-q.into_inner());
-                        }
-                        (q, p.stretch)
-                    })
-                    .collect()
-            })
-            .collect();
-        let polar_factors = gradients
+        // One polar decomposition per triangle and pose, G = R·S, serves both methods:
+        // the §5.2 detail relative to the component is polar(R_cᵀ·G) = (R_cᵀ·R)·S.
+        let polar_factors: Vec<Vec<(Rotation, Matrix3)>> = gradients
             .par_iter()
             .map(|g| {
                 g.iter()
                     .map(|gt| {
                         let p = polar(gt);
                         (quat(&p.rotation), p.stretch)
+                    })
+                    .collect()
+            })
+            .collect();
+        let detail: Vec<Vec<Rotation>> = polar_factors
+            .par_iter()
+            .zip(&global)
+            .map(|(f, gl)| {
+                f.iter()
+                    .zip(&labels)
+                    .map(|((r, _), &l)| {
+                        let q = gl[l as usize].rotation.inverse() * r;
+                        // The hemisphere nearest identity: detail rotations are small.
+                        if q.w < 0.0 {
+                            Rotation::new_unchecked(-q.into_inner())
+                        } else {
+                            q
+                        }
                     })
                     .collect()
             })
@@ -246,7 +245,7 @@ impl Interpolator {
                 preferred.push(v);
             }
         }
-        let weights = stiffness(&max_stretch(&detail));
+        let weights = stiffness(&max_stretch(&polar_factors));
         let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
         let tri_of_vertex = {
             let mut m = vec![u32::MAX; topo.vertex_count()];
@@ -313,14 +312,23 @@ impl Interpolator {
 
     /// The global rigid motion of every component at δ between poses `i` and `j`.
     fn component_motions(&self, i: usize, j: usize, delta: f64) -> Vec<RigidTransform> {
+        self.compose(|c| {
+            let (a, b) = (&self.local[i][c], &self.local[j][c]);
+            (
+                slerp(&a.rotation, &b.rotation, delta),
+                a.residual.lerp(&b.residual, delta),
+            )
+        })
+    }
+
+    /// Composes per-component local motions (rotation q about the joint centre J and
+    /// residual t: x ↦ q(x − J) + J + t) down the tree into global motions.
+    fn compose(&self, local: impl Fn(usize) -> (Rotation, Vector)) -> Vec<RigidTransform> {
         let mut out = vec![RigidTransform::identity(); self.joints.len()];
         for &c in &self.order {
-            let (a, b) = (&self.local[i][c], &self.local[j][c]);
-            let q = slerp(&a.rotation, &b.rotation, delta);
-            let t = a.residual.lerp(&b.residual, delta);
+            let (q, t) = local(c);
             let jc = self.joints[c].coords;
-            // x ↦ q(x − J) + J + t
-            let local = RigidTransform {
+            let l = RigidTransform {
                 rotation: q,
                 translation: jc - q * jc + t,
             };
@@ -328,11 +336,11 @@ impl Interpolator {
                 Some(p) => {
                     let m = out[p as usize];
                     RigidTransform {
-                        rotation: m.rotation * local.rotation,
-                        translation: m.rotation * local.translation + m.translation,
+                        rotation: m.rotation * l.rotation,
+                        translation: m.rotation * l.translation + m.translation,
                     }
                 }
-                None => local,
+                None => l,
             };
         }
         out
@@ -433,39 +441,26 @@ impl Interpolator {
                 self.system.solve(targets, pinned, mix_point, poisson, out);
             }
             InterpMethod::Mms => {
-                let mut motions = vec![RigidTransform::identity(); self.joints.len()];
-                for &c in &self.order {
+                let motions = self.compose(|c| {
                     let q = blend_rotations(
                         &self.local[base][c].rotation,
                         w.iter().map(|&(p, x)| (&self.local[p][c].rotation, x)),
                     );
-                    let t: Vector = w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum();
-                    let jc = self.joints[c].coords;
-                    let local = RigidTransform {
-                        rotation: q,
-                        translation: jc - q * jc + t,
-                    };
-                    motions[c] = match self.parents[c] {
-                        Some(p) => {
-                            let m = motions[p as usize];
-                            RigidTransform {
-                                rotation: m.rotation * local.rotation,
-                                translation: m.rotation * local.translation + m.translation,
-                            }
-                        }
-                        None => local,
-                    };
-                }
+                    (
+                        q,
+                        w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum(),
+                    )
+                });
                 targets.clear();
                 targets.extend((0..self.labels.len()).map(|t| {
                     let q = blend_rotations(
-                        &self.detail[base][t].0,
-                        w.iter().map(|&(p, x)| (&self.detail[p][t].0, x)),
+                        &self.detail[base][t],
+                        w.iter().map(|&(p, x)| (&self.detail[p][t], x)),
                     );
                     (motions[self.labels[t] as usize].rotation * q)
                         .to_rotation_matrix()
                         .into_inner()
-                        * mix_stretch(&|p| self.detail[p][t].1)
+                        * mix_stretch(&|p| self.polar_factors[p][t].1)
                 }));
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
@@ -527,15 +522,15 @@ impl Interpolator {
             InterpMethod::Mms => {
                 let motions = self.component_motions(from, to, delta);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
+                let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
                 targets.clear();
-                targets.extend(da.iter().zip(db).zip(&self.labels).map(
-                    |(((qa, sa), (qb, sb)), &l)| {
-                        (motions[l as usize].rotation * slerp(qa, qb, delta))
-                            .to_rotation_matrix()
-                            .into_inner()
-                            * (sa + (sb - sa) * delta)
-                    },
-                ));
+                targets.extend((0..self.labels.len()).map(|t| {
+                    let (sa, sb) = (&fa[t].1, &fb[t].1);
+                    (motions[self.labels[t] as usize].rotation * slerp(&da[t], &db[t], delta))
+                        .to_rotation_matrix()
+                        .into_inner()
+                        * (sa + (sb - sa) * delta)
+                }));
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
                     motions[self.pin_root[k]].apply(&self.reference[v as usize])
@@ -548,13 +543,12 @@ impl Interpolator {
     }
 }
 
-/// Largest ‖S − I‖_F of every triangle over the poses (the detail and the polar
-/// factors share the stretch S: the polar decomposition is unique).
-fn max_stretch(detail: &[Vec<(Rotation, Matrix3)>]) -> Vec<f64> {
-    let nt = detail.first().map_or(0, Vec::len);
+/// Largest ‖S − I‖_F of every triangle over the poses.
+fn max_stretch(factors: &[Vec<(Rotation, Matrix3)>]) -> Vec<f64> {
+    let nt = factors.first().map_or(0, Vec::len);
     (0..nt)
         .map(|t| {
-            detail
+            factors
                 .iter()
                 .map(|d| (d[t].1 - Matrix3::identity()).norm())
                 .fold(0.0, f64::max)

@@ -90,6 +90,17 @@ pub(crate) fn cluster_sequences(
     }
 }
 
+/// Labels by original triangle id from `clusters` (local to `level`); every other
+/// triangle becomes flexible, so no label survives from an earlier level.
+fn write_labels(labels: &mut [Option<u32>], level: &Level, clusters: &[Vec<u32>]) {
+    labels.iter_mut().for_each(|l| *l = None);
+    for (k, c) in clusters.iter().enumerate() {
+        for &t in c {
+            labels[level.triangles[t as usize] as usize] = Some(k as u32);
+        }
+    }
+}
+
 fn area_of(members: &[u32], deform: &TriangleDeformation) -> f64 {
     members.iter().map(|&t| deform.areas[t as usize]).sum()
 }
@@ -272,22 +283,13 @@ pub(crate) fn multiresolution(
                         .max_by(|a, b| area_of(a, &deform).total_cmp(&area_of(b, &deform)))
                 })
                 .collect();
-            for (k, c) in clusters.iter().enumerate() {
-                for &t in c {
-                    labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
-                }
-            }
+            write_labels(&mut labels, mesh.level, &clusters);
             st.rigid_clusters = clusters.len();
             stats.push(st);
             break;
         }
         // Labels by original id, cluster sequences at this level, then the splits.
-        labels.iter_mut().for_each(|l| *l = None);
-        for (k, c) in clusters.iter().enumerate() {
-            for &t in c {
-                labels[mesh.level.triangles[t as usize] as usize] = Some(k as u32);
-            }
-        }
+        write_labels(&mut labels, mesh.level, &clusters);
         let cluster_seqs = cluster_sequences(
             &mesh.level.corners,
             &mesh.level.positions,
