@@ -43,6 +43,7 @@ fn cat_in_betweens_keep_edge_lengths_and_beat_gradient_where_the_body_turns() {
         eprintln!("pose {k}: body turns {:.0}°, edge distortion at ½: MMS {:.4} gradient {:.4} linear {:.4}", turn.to_degrees(), d[0], d[1], d[2]);
     }
     let mean = rows.iter().map(|r| r.1[0]).sum::<f64>() / rows.len() as f64;
+    eprintln!("mean MMS edge distortion over the poses {mean:.4}");
     assert!(mean <= 0.01, "mean MMS edge distortion {mean:.4} > 1 %");
     for (k, d, _) in &rows {
         assert!(
