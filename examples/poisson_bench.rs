@@ -29,7 +29,7 @@ fn main() {
         .map(|_| {
             let t = std::time::Instant::now();
             sys.solve(
-                &g,
+                |t| g[t],
                 &pinned,
                 |v| set.pose(1)[v as usize],
                 &mut scratch,

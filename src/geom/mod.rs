@@ -1,10 +1,12 @@
-//! Geometry kernels: deformation gradients, polar decomposition, rigid fits.
+//! Geometry kernels: deformation gradients, polar decomposition, rigid fits, slerp.
 //! Pure functions on `math` types; no mesh knowledge beyond triangles of points.
 
 mod gradient;
 mod polar;
 mod rigid_fit;
+mod slerp;
 
 pub use gradient::{deformation_gradient, triangle_frame};
 pub use polar::{polar, Polar};
 pub use rigid_fit::{rigid_fit, RigidTransform};
+pub use slerp::slerp;

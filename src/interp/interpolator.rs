@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 
 use super::poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
-use crate::geom::{polar, RigidTransform};
+use crate::geom::{polar, slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
@@ -55,11 +55,10 @@ struct JointMotion {
     residual: Vector,
 }
 
-/// Per-thread workspace of frames: the Poisson scratch and the target gradients, so a
-/// frame allocates nothing.
+/// Per-thread workspace of frames: the Poisson scratch and the pinned positions, so a
+/// frame allocates (almost) nothing.
 pub struct FrameScratch {
     poisson: PoissonScratch,
-    targets: Vec<Matrix3>,
     pinned: Vec<Point>,
 }
 
@@ -103,25 +102,6 @@ fn blend_rotations<'a>(
         v += (base.inverse() * q).scaled_axis() * w;
     }
     base * Rotation::from_scaled_axis(v)
-}
-
-/// Slerp along the shorter arc (q and −q are one rotation). Nearly equal quaternions
-/// (cos > 0.9995, under ~3.6° apart) take the normalized lerp: exact at t = 0 and 1, off
-/// by under 3e-6 rad between, and without the acos/sin that dominated frame time.
-fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
-    let (qa, mut qb) = (a.into_inner(), b.into_inner());
-    let mut d = qa.coords.dot(&qb.coords);
-    if d < 0.0 {
-        qb = -qb;
-        d = -d;
-    }
-    if d > 0.9995 {
-        return Rotation::new_normalize(qa * (1.0 - t) + qb * t);
-    }
-    let theta = d.min(1.0).acos();
-    let sin = theta.sin();
-    let (wa, wb) = (((1.0 - t) * theta).sin() / sin, (t * theta).sin() / sin);
-    Rotation::new_normalize(qa * wa + qb * wb)
 }
 
 impl Interpolator {
@@ -305,7 +285,6 @@ impl Interpolator {
     pub fn scratch(&self) -> FrameScratch {
         FrameScratch {
             poisson: self.system.scratch(),
-            targets: Vec::with_capacity(self.labels.len()),
             pinned: Vec::new(),
         }
     }
@@ -397,11 +376,7 @@ impl Interpolator {
         if sum.abs() < 1e-12 {
             return Err(InterpError::BadWeights("weights sum to zero".into()));
         }
-        let FrameScratch {
-            poisson,
-            targets,
-            pinned,
-        } = scratch;
+        let FrameScratch { poisson, pinned } = scratch;
         let w: Vec<(usize, f64)> = weights
             .iter()
             .enumerate()
@@ -427,18 +402,17 @@ impl Interpolator {
                 out.extend((0..self.poses[0].len() as u32).map(mix_point));
             }
             InterpMethod::Gradient => {
-                targets.clear();
-                targets.extend((0..self.polar_factors[0].len()).map(|t| {
+                let target = |t: usize| {
                     let r = blend_rotations(
                         &self.polar_factors[base][t].0,
                         w.iter().map(|&(p, x)| (&self.polar_factors[p][t].0, x)),
                     );
                     r.to_rotation_matrix().into_inner()
                         * mix_stretch(&|p| self.polar_factors[p][t].1)
-                }));
+                };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| mix_point(v)));
-                self.system.solve(targets, pinned, mix_point, poisson, out);
+                self.system.solve(target, pinned, mix_point, poisson, out);
             }
             InterpMethod::Mms => {
                 let motions = self.compose(|c| {
@@ -451,8 +425,7 @@ impl Interpolator {
                         w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum(),
                     )
                 });
-                targets.clear();
-                targets.extend((0..self.labels.len()).map(|t| {
+                let target = |t: usize| {
                     let q = blend_rotations(
                         &self.detail[base][t],
                         w.iter().map(|&(p, x)| (&self.detail[p][t], x)),
@@ -461,7 +434,7 @@ impl Interpolator {
                         .to_rotation_matrix()
                         .into_inner()
                         * mix_stretch(&|p| self.polar_factors[p][t].1)
-                }));
+                };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
                     motions[self.pin_root[k]].apply(&self.reference[v as usize])
@@ -469,7 +442,7 @@ impl Interpolator {
                             .map(|&(p, x)| self.pin_residual[p][k] * x)
                             .sum::<Vector>()
                 }));
-                self.system.solve(targets, pinned, mix_point, poisson, out);
+                self.system.solve(target, pinned, mix_point, poisson, out);
             }
         }
         Ok(())
@@ -496,11 +469,7 @@ impl Interpolator {
         if !delta.is_finite() {
             return Err(InterpError::BadDelta(delta));
         }
-        let FrameScratch {
-            poisson,
-            targets,
-            pinned,
-        } = scratch;
+        let FrameScratch { poisson, pinned } = scratch;
         let (a, b) = (&self.poses[from], &self.poses[to]);
         let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
         match method {
@@ -510,33 +479,32 @@ impl Interpolator {
             }
             InterpMethod::Gradient => {
                 let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
-                targets.clear();
-                targets.extend(fa.iter().zip(fb).map(|((ra, sa), (rb, sb))| {
+                let target = |t: usize| {
+                    let ((ra, sa), (rb, sb)) = (&fa[t], &fb[t]);
                     slerp(ra, rb, delta).to_rotation_matrix().into_inner()
                         * (sa + (sb - sa) * delta)
-                }));
+                };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| lerp(v)));
-                self.system.solve(targets, pinned, lerp, poisson, out);
+                self.system.solve(target, pinned, lerp, poisson, out);
             }
             InterpMethod::Mms => {
                 let motions = self.component_motions(from, to, delta);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
                 let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
-                targets.clear();
-                targets.extend((0..self.labels.len()).map(|t| {
+                let target = |t: usize| {
                     let (sa, sb) = (&fa[t].1, &fb[t].1);
                     (motions[self.labels[t] as usize].rotation * slerp(&da[t], &db[t], delta))
                         .to_rotation_matrix()
                         .into_inner()
                         * (sa + (sb - sa) * delta)
-                }));
+                };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
                     motions[self.pin_root[k]].apply(&self.reference[v as usize])
                         + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
                 }));
-                self.system.solve(targets, pinned, lerp, poisson, out);
+                self.system.solve(target, pinned, lerp, poisson, out);
             }
         }
         Ok(())

@@ -257,12 +257,12 @@ impl PoissonSystem {
         }
     }
 
-    /// Solves for the positions whose gradients best match `targets` (one per welded
-    /// triangle; degenerate triangles are ignored), with `pinned[k]` the position of
+    /// Solves for the positions whose gradients best match `target(t)` for each welded
+    /// triangle t (degenerate triangles are not asked), with `pinned[k]` the position of
     /// `pins()[k]` and `floating(v)` the position of each floating vertex.
     pub fn solve(
         &self,
-        targets: &[Matrix3],
+        target: impl Fn(usize) -> Matrix3,
         pinned: &[Point],
         floating: impl Fn(u32) -> Point,
         scratch: &mut PoissonScratch,
@@ -272,10 +272,11 @@ impl PoissonSystem {
         rhs.fill(0.0);
         for (t, geo) in self.triangles.iter().enumerate() {
             let Some(g) = geo else { continue };
-            let target = &targets[t];
+            // Built here, not in a buffer: one pass over the triangles.
+            let target = target(t) * g.area;
             for k in 0..3 {
                 if let Some(r) = self.row[g.corners[k] as usize] {
-                    let b = target * g.grad[k] * g.area;
+                    let b = target * g.grad[k];
                     let r = r as usize;
                     rhs[(r, 0)] += b.x;
                     rhs[(r, 1)] += b.y;
@@ -356,7 +357,13 @@ mod tests {
             let pose = c.pose(&c.random_pose(seed, &PoseRange::default()));
             let g = pose_gradients(&topo, &c.rest, &pose);
             let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
-            sys.solve(&g, &pinned, |v| pose[v as usize], &mut scratch, &mut out);
+            sys.solve(
+                |t| g[t],
+                &pinned,
+                |v| pose[v as usize],
+                &mut scratch,
+                &mut out,
+            );
             let err = out
                 .iter()
                 .zip(&pose)
