@@ -45,4 +45,5 @@ pub mod interp;
 pub mod math;
 pub mod mesh;
 pub mod mms;
+pub mod service;
 pub mod synth;

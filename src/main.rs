@@ -104,6 +104,11 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Run the HTTP service (api/openapi.yaml): sessions, cache, streamed frames.
+    Serve {
+        #[command(flatten)]
+        args: cli::serve::ServeArgs,
+    },
     /// Build the embedded synthetic character, write its poses, known parts, a
     /// ground-truth in-between animation and its rig as glb, read them back and
     /// print the summary.
@@ -158,6 +163,7 @@ fn main() -> ExitCode {
         Command::Bench { data, repeat, json } => {
             cli::bench::run(data.as_deref(), repeat, json.as_deref())
         }
+        Command::Serve { args } => cli::serve::run(&args),
         Command::Demo {
             out_dir,
             character,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use anyhow::{Context, Result};
-use shapeshift::mesh::export::{glb_labels, write_atomic};
+use shapeshift::mesh::export::write_atomic;
 use shapeshift::mesh::import::import_files;
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ErosionPriority, ExtractParams, Method, PoseConfiguration};
@@ -109,20 +109,6 @@ pub fn run_extraction(set: &PoseSet, params: &ExtractParams) -> Result<PoseConfi
     Ok(cfg)
 }
 
-/// The component colouring of the reference pose, in the uploaded layout.
-pub fn colors_glb(set: &PoseSet, cfg: &PoseConfiguration) -> Vec<u8> {
-    let labels: Vec<Option<u32>> = set
-        .welded_triangle_of_uploaded()
-        .iter()
-        .map(|t| t.map(|t| cfg.labels[t as usize]))
-        .collect();
-    glb_labels(
-        set.layout(),
-        &set.uploaded_positions(set.pose(set.reference())),
-        &labels,
-    )
-}
-
 pub fn run(
     inputs: &[PathBuf],
     import: &ImportArgs,
@@ -135,7 +121,7 @@ pub fn run(
     let json = serde_json::to_vec_pretty(&cfg).context("serializing the pose configuration")?;
     write_atomic(out, &json)?;
     if let Some(path) = colors {
-        write_atomic(path, &colors_glb(&set, &cfg))?;
+        write_atomic(path, &cfg.colors_glb(&set))?;
     }
     eprintln!(
         "{} components ({} rigid clusters, {} flexible clusters before erosion) in {:.0} ms",

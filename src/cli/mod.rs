@@ -7,6 +7,7 @@ pub mod eval;
 pub mod extract;
 pub mod inspect;
 pub mod interpolate;
+pub mod serve;
 
 use shapeshift::mesh::import::ImportOptions;
 

@@ -281,6 +281,30 @@ impl Interpolator {
         self.poses.len()
     }
 
+    /// Bytes held on the heap (poses, detail, polar factors, the factored system), for
+    /// cache accounting.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        fn nested<T>(v: &[Vec<T>]) -> usize {
+            v.iter()
+                .map(|x| x.capacity() * size_of::<T>())
+                .sum::<usize>()
+                + std::mem::size_of_val(v)
+        }
+        nested(&self.poses)
+            + nested(&self.local)
+            + nested(&self.detail)
+            + nested(&self.polar_factors)
+            + nested(&self.pin_residual)
+            + self.labels.capacity() * 4
+            + self.order.capacity() * size_of::<usize>()
+            + self.parents.capacity() * size_of::<Option<u32>>()
+            + self.joints.capacity() * size_of::<Point>()
+            + self.pin_root.capacity() * size_of::<usize>()
+            + self.reference.capacity() * size_of::<Point>()
+            + self.system.heap_bytes()
+    }
+
     /// A workspace for frames (one per thread).
     pub fn scratch(&self) -> FrameScratch {
         FrameScratch {

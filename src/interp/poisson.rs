@@ -249,6 +249,20 @@ impl PoissonSystem {
         &self.floating
     }
 
+    /// Bytes this system holds on the heap (geometry, numbering, the factor), for
+    /// cache accounting.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.triangles.capacity() * size_of::<Option<TriangleGeometry>>()
+            + self.row.capacity() * size_of::<Option<u32>>()
+            + (self.pins.capacity() + self.floating.capacity()) * 4
+            + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
+            + self.values.capacity() * 8
+            // The symbolic factor: column pointers and row indices of L, permutation.
+            + self.values.len() * size_of::<usize>()
+            + 4 * self.free_count * size_of::<usize>()
+    }
+
     /// A workspace for [`solve`](Self::solve) (one per thread).
     pub fn scratch(&self) -> PoissonScratch {
         PoissonScratch {

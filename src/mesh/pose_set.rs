@@ -82,6 +82,18 @@ pub struct PoseSet {
 }
 
 impl PoseSet {
+    /// Bytes held on the heap (poses, layouts, weld map, topology), for cache accounting.
+    pub fn heap_bytes(&self) -> usize {
+        self.poses
+            .iter()
+            .map(|p| p.capacity() * std::mem::size_of::<Point>())
+            .sum::<usize>()
+            + self.layout.triangles.capacity() * 12
+            + self.welded_triangle_of_uploaded.capacity() * 8
+            + (self.weld.welded_of_uploaded.capacity() + self.weld.representative.capacity()) * 4
+            + self.topology.heap_bytes()
+    }
+
     /// Validates the poses (same vertex count and index buffer, finite positions,
     /// indices in range), welds them and builds the welded topology.
     pub fn new(meshes: Vec<NamedMesh>, reference: usize) -> Result<PoseSet, PoseSetError> {

@@ -27,6 +27,17 @@ pub struct Topology {
 }
 
 impl Topology {
+    /// Bytes held on the heap (for cache accounting).
+    pub fn heap_bytes(&self) -> usize {
+        (self.triangles.capacity() + self.triangle_edges.capacity()) * 12
+            + self.edges.capacity() * 8
+            + (self.edge_tri_start.capacity()
+                + self.edge_tris.capacity()
+                + self.vertex_piece.capacity()
+                + self.triangle_piece.capacity())
+                * 4
+    }
+
     /// Builds the topology. Every index must be `< vertex_count` and no triangle may
     /// repeat a vertex (the caller validates and drops such triangles first).
     pub fn new(vertex_count: usize, triangles: Vec<[u32; 3]>) -> Topology {

@@ -75,6 +75,20 @@ pub struct PoseConfiguration {
 }
 
 impl PoseConfiguration {
+    /// The component colouring of the reference pose of `set`, in the uploaded layout.
+    pub fn colors_glb(&self, set: &crate::mesh::PoseSet) -> Vec<u8> {
+        let labels: Vec<Option<u32>> = set
+            .welded_triangle_of_uploaded()
+            .iter()
+            .map(|t| t.map(|t| self.labels[t as usize]))
+            .collect();
+        crate::mesh::export::glb_labels(
+            set.layout(),
+            &set.uploaded_positions(set.pose(set.reference())),
+            &labels,
+        )
+    }
+
     pub fn joint_centre(&self, c: usize) -> Point {
         Point::from(self.joint_centres[c])
     }

@@ -1,0 +1,283 @@
+openapi: 3.1.0
+info:
+  title: shapeshift
+  version: 0.1.0
+  summary: Articulated shape interpolation by multiresolution mean shift clustering.
+  description: |
+    Upload several poses of one mesh (same connectivity) or one glTF with morph targets
+    or a skinned animation; the service finds the near-rigid components and their
+    hierarchy (extraction, asynchronous) and then answers frame queries: in-betweens of
+    any two poses, blends of several, keyframe animations.
+
+    Errors are always JSON `{"error": {"code", "message"}}`. With a token configured
+    (`--token` / `SHAPESHIFT_TOKEN`) every route but `/healthz` and `/readyz` needs
+    `Authorization: Bearer <token>`.
+
+    Frame formats (`format`):
+    - `f32`: per frame, little-endian `[u32 index][f32 δ][u32 vertex count][count×3 f32]`,
+      vertices in the uploaded order. δ is 0 for blends.
+    - `ndjson`: one JSON object per line, `{"index", "delta", "positions": [x0, y0, z0, x1, …]}`.
+    - `glb`: one self-contained glb per frame, back to back (each glb header carries its
+      length).
+    Frames are streamed (chunked) as they are solved.
+servers:
+  - url: http://127.0.0.1:8080
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+  parameters:
+    id:
+      name: id
+      in: path
+      required: true
+      description: Session id, 32 lowercase hexadecimal digits (else 400).
+      schema: {type: string, pattern: '^[0-9a-f]{32}$'}
+  schemas:
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: object
+          required: [code, message]
+          properties:
+            code: {type: string, examples: [not_found, bad_input, not_ready, queue_full]}
+            message: {type: string}
+    Session:
+      type: object
+      required: [id, status, progress, stats]
+      properties:
+        id: {type: string}
+        status: {type: string, enum: [queued, extracting, ready, failed]}
+        error: {type: [string, 'null'], description: Why a failed session failed.}
+        progress:
+          type: object
+          properties:
+            stage: {type: string}
+            fraction: {type: number, minimum: 0, maximum: 1}
+        stats:
+          type: object
+          properties:
+            poses: {type: integer}
+            vertices: {type: integer, description: Welded vertices.}
+            triangles: {type: integer, description: Welded triangles.}
+            uploaded_vertices: {type: integer, description: Vertices of every frame.}
+            components: {type: [integer, 'null']}
+        timings_ms: {type: object, additionalProperties: {type: number}}
+        inputs: {type: array, items: {type: string}, description: The uploaded file names.}
+        options: {type: object}
+        created_ms: {type: integer, description: Unix time, milliseconds.}
+        last_used_ms: {type: integer}
+        expires_ms: {type: integer, description: When the session expires unless used again.}
+        requeued: {type: integer, description: Extractions restarted after a server restart.}
+        cached: {type: boolean, description: Whether the prepared session is in memory.}
+        memory_bytes: {type: [integer, 'null'], description: Bytes the prepared session holds.}
+    Components:
+      type: object
+      properties:
+        components: {type: integer}
+        triangles: {type: integer}
+        labels: {type: array, items: {type: integer}, description: Component of each welded triangle.}
+        parents: {type: array, items: {type: [integer, 'null']}}
+        roots: {type: array, items: {type: integer}}
+        joint_centres: {type: array, items: {type: array, items: {type: number}}}
+        timings_ms: {type: object}
+  responses:
+    Error:
+      description: An error.
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+security:
+  - bearer: []
+  - {}
+paths:
+  /healthz:
+    get:
+      summary: Liveness.
+      security: []
+      responses:
+        '200': {description: Alive., content: {application/json: {schema: {type: object}}}}
+  /readyz:
+    get:
+      summary: Readiness (the store accepts writes, not shutting down).
+      security: []
+      responses:
+        '200': {description: Ready., content: {application/json: {schema: {type: object}}}}
+        '503': {$ref: '#/components/responses/Error'}
+  /metrics:
+    get:
+      summary: Prometheus text metrics.
+      responses:
+        '200': {description: Metrics., content: {text/plain: {schema: {type: string}}}}
+  /v1/openapi.yaml:
+    get:
+      summary: This document.
+      responses:
+        '200': {description: OpenAPI 3.1., content: {application/yaml: {schema: {type: string}}}}
+  /v1/sessions:
+    get:
+      summary: All sessions.
+      responses:
+        '200':
+          description: Sessions, oldest first.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  sessions: {type: array, items: {$ref: '#/components/schemas/Session'}}
+    post:
+      summary: Create a session; extraction runs in the background.
+      description: |
+        Either multipart/form-data with `pose` parts (one file each, in order: .obj,
+        .gltf, .glb), `buffer` parts for the external buffers of a .gltf (file name =
+        the URI the glTF uses) and option fields; or one glTF/glb body
+        (`model/gltf-binary`, `model/gltf+json`) with the options as query parameters.
+        The inputs are imported before the answer, so bad input is a 4xx at once.
+      parameters:
+        - {name: reference, in: query, schema: {type: integer, default: 0}}
+        - {name: mesh, in: query, description: glTF mesh by name or index., schema: {type: string}}
+        - {name: targets, in: query, description: Morph targets to use (comma separated)., schema: {type: string}}
+        - {name: anim_times, in: query, description: Skinned glTF, sample times in seconds (comma separated)., schema: {type: string}}
+        - {name: animation, in: query, schema: {type: string}}
+        - {name: method, in: query, schema: {type: string, enum: [mms, ms], default: mms}}
+        - {name: levels, in: query, schema: {type: integer, default: 5}}
+        - {name: coarsest, in: query, schema: {type: integer, default: 3000}}
+        - {name: epsilon, in: query, schema: {type: number, default: 0.05}}
+        - {name: core_radius, in: query, schema: {type: number, default: 1.0}}
+        - {name: erosion, in: query, schema: {type: string, enum: [similarity, rigidity]}}
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              properties:
+                pose: {type: array, items: {type: string, format: binary}}
+                buffer: {type: array, items: {type: string, format: binary}}
+          model/gltf-binary:
+            schema: {type: string, format: binary}
+          model/gltf+json:
+            schema: {type: string}
+      responses:
+        '202':
+          description: Accepted; poll the session until `ready`.
+          headers:
+            Location: {schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Session'}
+        '400': {$ref: '#/components/responses/Error'}
+        '401': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
+        '415': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: Status, progress, stats and timings of a session.
+      responses:
+        '200': {description: The session., content: {application/json: {schema: {$ref: '#/components/schemas/Session'}}}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+    delete:
+      summary: Remove a session from memory and disk.
+      responses:
+        '204': {description: Removed.}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/components:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: The near-rigid components and their hierarchy.
+      parameters:
+        - {name: format, in: query, schema: {type: string, enum: [json, glb], default: json}}
+      responses:
+        '200':
+          description: Labels and hierarchy, or the reference pose coloured by component.
+          content:
+            application/json: {schema: {$ref: '#/components/schemas/Components'}}
+            model/gltf-binary: {schema: {type: string, format: binary}}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/frames:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: In-betweens of two poses, streamed as they are solved.
+      parameters:
+        - {name: from, in: query, required: true, schema: {type: integer}}
+        - {name: to, in: query, required: true, schema: {type: integer}}
+        - {name: deltas, in: query, description: δ values (comma separated); or count., schema: {type: string}}
+        - {name: count, in: query, description: N frames at δ = k/(N−1)., schema: {type: integer, minimum: 1}}
+        - {name: method, in: query, schema: {type: string, enum: [mms, linear, gradient], default: mms}}
+        - {name: format, in: query, schema: {type: string, enum: [f32, ndjson, glb], default: f32}}
+      responses:
+        '200':
+          description: The frames (see the formats above).
+          headers:
+            X-Frame-Count: {schema: {type: integer}}
+            X-Vertex-Count: {schema: {type: integer}}
+          content:
+            application/octet-stream: {schema: {type: string, format: binary}}
+            application/x-ndjson: {schema: {type: string}}
+            model/gltf-binary: {schema: {type: string, format: binary}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/blend:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    post:
+      summary: Blends of the poses with weights (one vector or a list), streamed.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [weights]
+              additionalProperties: false
+              properties:
+                weights:
+                  oneOf:
+                    - {type: array, items: {type: number}}
+                    - {type: array, items: {type: array, items: {type: number}}}
+                method: {type: string, enum: [mms, linear, gradient]}
+                format: {type: string, enum: [f32, ndjson, glb]}
+      responses:
+        '200':
+          description: The blended frames, in the order of the weight vectors.
+          content:
+            application/octet-stream: {schema: {type: string, format: binary}}
+            application/x-ndjson: {schema: {type: string}}
+            model/gltf-binary: {schema: {type: string, format: binary}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/animation:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    post:
+      summary: A keyframe animation as one glb (morph targets + a weights animation).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [keys, frames]
+              additionalProperties: false
+              properties:
+                keys: {type: array, items: {type: integer}, minItems: 2}
+                frames: {type: integer, minimum: 2, maximum: 2000}
+                method: {type: string, enum: [mms, linear, gradient]}
+                fps: {type: number, default: 24}
+      responses:
+        '200': {description: The animation., content: {model/gltf-binary: {schema: {type: string, format: binary}}}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}

@@ -1,0 +1,100 @@
+//! `shapeshift serve`: flags → [`ServeConfig`], logging, the runtime, the demo session.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Result};
+use shapeshift::service::{serve, ServeConfig};
+
+/// Flags of `serve`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0 picks a free port; the bound address is printed).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// The disk store: every session's inputs, options and pose configuration.
+    #[arg(long, default_value = "./shapeshift-data")]
+    pub data_dir: PathBuf,
+    /// Memory for prepared sessions (LRU by bytes held), MiB.
+    #[arg(long, default_value_t = 1024)]
+    pub cache_mb: usize,
+    /// Sessions unused this long are removed: 90s, 30m, 24h, 7d (or seconds).
+    #[arg(long, default_value = "24h", value_parser = parse_duration)]
+    pub session_ttl: Duration,
+    /// Largest request body, MiB.
+    #[arg(long, default_value_t = 256)]
+    pub max_upload_mb: usize,
+    /// Allowed CORS origin (repeat, or comma separated; '*' for any).
+    #[arg(long, value_delimiter = ',')]
+    pub cors_origin: Vec<String>,
+    /// Bearer token required on every route but /healthz and /readyz.
+    #[arg(long, env = "SHAPESHIFT_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Extractions running at once (each uses both cores in parts).
+    #[arg(long, default_value_t = 1)]
+    pub extract_workers: usize,
+    /// Sessions queued or extracting before uploads are answered 429.
+    #[arg(long, default_value_t = 16)]
+    pub queue: usize,
+    /// Time limit to a response's head (streams then go on), e.g. 60s.
+    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    pub request_timeout: Duration,
+    /// Do not create the demo session (the synthetic biped) in an empty store.
+    #[arg(long)]
+    pub no_demo: bool,
+}
+
+/// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
+pub fn parse_duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let (num, unit) = match s.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => (&s[..i], &s[i..]),
+        None => (s, "s"),
+    };
+    let n: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}': expected a number with s, m, h, d or ms"))?;
+    let secs = match unit {
+        "ms" => n / 1e3,
+        "s" => n,
+        "m" => n * 60.0,
+        "h" => n * 3600.0,
+        "d" => n * 86400.0,
+        _ => return Err(format!("'{s}': unknown unit '{unit}' (ms, s, m, h, d)")),
+    };
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("'{s}': must be positive"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+pub fn run(args: &ServeArgs) -> Result<()> {
+    if args.cache_mb == 0 && args.max_upload_mb == 0 {
+        bail!("--cache-mb and --max-upload-mb must be positive");
+    }
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+    let config = ServeConfig {
+        addr: args.addr,
+        data_dir: args.data_dir.clone(),
+        cache_mb: args.cache_mb,
+        session_ttl: args.session_ttl,
+        max_upload_mb: args.max_upload_mb,
+        cors_origins: args.cors_origin.clone(),
+        token: args.token.clone().filter(|t| !t.is_empty()),
+        extract_workers: args.extract_workers.max(1),
+        queue: args.queue.max(1),
+        request_timeout: args.request_timeout,
+        demo: !args.no_demo,
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(serve(config))
+}

@@ -1,0 +1,231 @@
+//! Frame responses: requests checked up front (so errors are 4xx before the first
+//! byte), then frames solved on the blocking pool and streamed as they are done.
+
+use std::fmt::Write as _;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::Arc;
+use std::time::Instant;
+
+use axum::body::Body;
+use axum::http::{header, HeaderValue, Response};
+use bytes::Bytes;
+use tokio_stream::wrappers::ReceiverStream;
+
+use super::error::ApiError;
+use super::metrics::Metrics;
+use super::sessions::Prepared;
+use crate::interp::InterpMethod;
+use crate::math::Point;
+use crate::mesh::export::glb_frame;
+
+/// Most frames one request may ask for.
+pub const MAX_FRAMES: usize = 100_000;
+
+/// The wire format of streamed frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// Per frame, little-endian: u32 index, f32 δ, u32 vertex count, count × 3 f32.
+    F32,
+    /// One JSON object per line: {"index", "delta", "positions": [x0, y0, z0, x1, …]}.
+    Ndjson,
+    /// One self-contained glb per frame, back to back (each glb header carries its
+    /// length, so a reader splits them).
+    Glb,
+}
+
+impl FrameFormat {
+    pub fn parse(s: Option<&str>) -> Result<FrameFormat, ApiError> {
+        match s.unwrap_or("f32") {
+            "f32" => Ok(FrameFormat::F32),
+            "ndjson" => Ok(FrameFormat::Ndjson),
+            "glb" => Ok(FrameFormat::Glb),
+            other => Err(ApiError::bad_request(format!(
+                "format '{other}': expected f32, ndjson or glb"
+            ))),
+        }
+    }
+
+    fn content_type(self) -> &'static str {
+        match self {
+            FrameFormat::F32 => "application/octet-stream",
+            FrameFormat::Ndjson => "application/x-ndjson",
+            FrameFormat::Glb => "model/gltf-binary",
+        }
+    }
+}
+
+pub fn parse_method(s: Option<&str>) -> Result<InterpMethod, ApiError> {
+    match s.unwrap_or("mms") {
+        "mms" => Ok(InterpMethod::Mms),
+        "linear" => Ok(InterpMethod::Linear),
+        "gradient" => Ok(InterpMethod::Gradient),
+        other => Err(ApiError::bad_request(format!(
+            "method '{other}': expected mms, linear or gradient"
+        ))),
+    }
+}
+
+/// What to solve, one entry per frame.
+#[derive(Clone, Debug)]
+pub enum FramePlan {
+    Pair {
+        from: usize,
+        to: usize,
+        deltas: Vec<f64>,
+    },
+    Blend {
+        weights: Vec<Vec<f64>>,
+    },
+}
+
+impl FramePlan {
+    pub fn len(&self) -> usize {
+        match self {
+            FramePlan::Pair { deltas, .. } => deltas.len(),
+            FramePlan::Blend { weights } => weights.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Checks the plan against a session of `poses` poses.
+    pub fn check(&self, poses: usize) -> Result<(), ApiError> {
+        if self.is_empty() {
+            return Err(ApiError::bad_request("no frames asked for"));
+        }
+        if self.len() > MAX_FRAMES {
+            return Err(ApiError::bad_request(format!(
+                "{} frames asked for; at most {MAX_FRAMES} per request",
+                self.len()
+            )));
+        }
+        match self {
+            FramePlan::Pair { from, to, deltas } => {
+                for (name, p) in [("from", from), ("to", to)] {
+                    if *p >= poses {
+                        return Err(ApiError::bad_request(format!(
+                            "{name} = {p}: the session has poses 0..{}",
+                            poses.saturating_sub(1)
+                        )));
+                    }
+                }
+                if let Some(d) = deltas.iter().find(|d| !d.is_finite()) {
+                    return Err(ApiError::bad_request(format!("δ = {d} is not finite")));
+                }
+            }
+            FramePlan::Blend { weights } => {
+                for (k, w) in weights.iter().enumerate() {
+                    if w.len() != poses {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k} has {} weights; the session has {poses} poses",
+                            w.len()
+                        )));
+                    }
+                    if w.iter().any(|x| !x.is_finite()) {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k} has a weight that is not finite"
+                        )));
+                    }
+                    if w.iter().sum::<f64>().abs() < 1e-12 {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k} sums to zero"
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Appends frame `index` in `format` to `buf`.
+pub fn encode(
+    format: FrameFormat,
+    prep: &Prepared,
+    index: usize,
+    delta: f64,
+    positions: &[Point],
+    buf: &mut Vec<u8>,
+) {
+    match format {
+        FrameFormat::F32 => {
+            buf.reserve(12 + positions.len() * 12);
+            buf.extend_from_slice(&(index as u32).to_le_bytes());
+            buf.extend_from_slice(&(delta as f32).to_le_bytes());
+            buf.extend_from_slice(&(positions.len() as u32).to_le_bytes());
+            for p in positions {
+                for c in [p.x, p.y, p.z] {
+                    buf.extend_from_slice(&(c as f32).to_le_bytes());
+                }
+            }
+        }
+        FrameFormat::Ndjson => {
+            let mut s = String::with_capacity(40 + positions.len() * 30);
+            let _ = write!(s, "{{\"index\":{index},\"delta\":{delta},\"positions\":[");
+            for (k, p) in positions.iter().enumerate() {
+                let sep = if k == 0 { "" } else { "," };
+                let _ = write!(s, "{sep}{},{},{}", p.x as f32, p.y as f32, p.z as f32);
+            }
+            s.push_str("]}\n");
+            buf.extend_from_slice(s.as_bytes());
+        }
+        FrameFormat::Glb => buf.extend_from_slice(&glb_frame(prep.set.layout(), positions)),
+    }
+}
+
+/// Streams the frames of `plan` (checked) as they are solved.
+pub fn stream(
+    prep: Arc<Prepared>,
+    metrics: Arc<Metrics>,
+    plan: FramePlan,
+    method: InterpMethod,
+    format: FrameFormat,
+) -> Response<Body> {
+    let count = plan.len();
+    let vertices = prep.set.layout().vertex_count;
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(8);
+    tokio::task::spawn_blocking(move || {
+        prep.with_scratch(|scratch| {
+            let mut welded = Vec::new();
+            for k in 0..count {
+                let t = Instant::now();
+                let (delta, solved) = match &plan {
+                    FramePlan::Pair { from, to, deltas } => (
+                        deltas[k],
+                        prep.interp
+                            .frame(*from, *to, deltas[k], method, scratch, &mut welded),
+                    ),
+                    FramePlan::Blend { weights } => (
+                        0.0,
+                        prep.interp.blend(&weights[k], method, scratch, &mut welded),
+                    ),
+                };
+                if let Err(e) = solved {
+                    // Checked up front; a failure here is a bug: end the stream broken.
+                    tracing::error!(error = %e, "frame failed after the checks");
+                    let _ = tx.blocking_send(Err(std::io::Error::other(e.to_string())));
+                    return;
+                }
+                metrics.solve_seconds(t.elapsed().as_secs_f64());
+                let uploaded = prep.set.uploaded_positions(&welded);
+                let mut buf = Vec::new();
+                encode(format, &prep, k, delta, &uploaded, &mut buf);
+                if tx.blocking_send(Ok(Bytes::from(buf))).is_err() {
+                    return; // the client went away
+                }
+                metrics.frames_served.fetch_add(1, Relaxed);
+            }
+        })
+    });
+    let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));
+    let h = r.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.content_type()),
+    );
+    h.insert("x-frame-count", HeaderValue::from(count));
+    h.insert("x-vertex-count", HeaderValue::from(vertices));
+    r
+}

@@ -1,0 +1,492 @@
+//! The HTTP handlers: thin layers over the library calls, through [`Sessions`].
+
+use std::collections::HashMap;
+use std::sync::atomic::Ordering::Relaxed;
+
+use axum::body::{Body, Bytes};
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, Response, StatusCode};
+use axum::response::IntoResponse;
+use axum::Json;
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use super::error::ApiError;
+use super::frames::{self, FrameFormat, FramePlan};
+use super::id::Id;
+use super::sessions::{accept, check_buffer_name, Upload};
+use super::AppState;
+use crate::mesh::export::glb_animation;
+use crate::mesh::import::ImportOptions;
+use crate::mms::{ErosionPriority, ExtractParams, Method};
+
+pub async fn healthz() -> Json<Value> {
+    Json(json!({"status": "ok"}))
+}
+
+pub async fn readyz(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {
+    if st.draining.load(Relaxed) {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "draining",
+            "shutting down",
+        ));
+    }
+    let store = st.sessions.store().clone();
+    let ok = tokio::task::spawn_blocking(move || store.writable())
+        .await
+        .unwrap_or(false);
+    if !ok {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "store_unwritable",
+            "the data directory does not accept writes",
+        ));
+    }
+    Ok(Json(json!({"status": "ready"})))
+}
+
+pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
+    let body = st.metrics.render(
+        &st.sessions.counts(),
+        st.sessions.cache_bytes(),
+        st.sessions.cached_count(),
+    );
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body)
+}
+
+pub async fn openapi() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/yaml")], super::OPENAPI)
+}
+
+fn parse_id(s: &str) -> Result<Id, ApiError> {
+    Id::parse(s).map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_id", e.to_string()))
+}
+
+// ---------------------------------------------------------------- session options
+
+fn list<T: std::str::FromStr>(name: &str, v: &str) -> Result<Vec<T>, ApiError> {
+    v.split(',')
+        .map(|x| {
+            x.trim()
+                .parse()
+                .map_err(|_| ApiError::bad_request(format!("{name}: '{x}' is not a valid number")))
+        })
+        .collect()
+}
+
+fn number<T: std::str::FromStr>(name: &str, v: &str) -> Result<T, ApiError> {
+    v.trim()
+        .parse()
+        .map_err(|_| ApiError::bad_request(format!("{name}: '{v}' is not a valid number")))
+}
+
+/// Session options (query or form fields), named as the CLI flags with `_`.
+fn session_options(
+    fields: &HashMap<String, String>,
+) -> Result<(ImportOptions, ExtractParams), ApiError> {
+    let mut import = ImportOptions::default();
+    let mut extract = ExtractParams::default();
+    for (k, v) in fields {
+        match k.as_str() {
+            "reference" => import.reference = number(k, v)?,
+            "mesh" => import.mesh = Some(v.clone()),
+            "targets" => import.targets = Some(list(k, v)?),
+            "anim_times" => import.anim_times = Some(list(k, v)?),
+            "animation" => import.animation = Some(v.clone()),
+            "method" => {
+                extract.method = match v.as_str() {
+                    "mms" => Method::Mms,
+                    "ms" => Method::Ms,
+                    _ => return Err(ApiError::bad_request(format!("method '{v}': expected mms or ms"))),
+                }
+            }
+            "levels" => extract.levels = number(k, v)?,
+            "coarsest" => extract.coarsest = number(k, v)?,
+            "epsilon" => extract.epsilon = number(k, v)?,
+            "core_radius" => extract.core_radius = number(k, v)?,
+            "erosion" => {
+                extract.erosion = match v.as_str() {
+                    "similarity" => ErosionPriority::ClusterSimilarity,
+                    "rigidity" => ErosionPriority::EdgeRigidity,
+                    _ => {
+                        return Err(ApiError::bad_request(format!(
+                            "erosion '{v}': expected similarity or rigidity"
+                        )))
+                    }
+                }
+            }
+            other => {
+                return Err(ApiError::bad_request(format!(
+                    "unknown option '{other}' (options: reference, mesh, targets, anim_times, animation, method, levels, coarsest, epsilon, core_radius, erosion)"
+                )))
+            }
+        }
+    }
+    // The same limits extraction checks, answered before the upload is stored.
+    if !(1..=12).contains(&extract.levels) {
+        return Err(ApiError::bad_request(format!(
+            "levels = {}: expected 1 to 12",
+            extract.levels
+        )));
+    }
+    if !(extract.epsilon.is_finite() && extract.epsilon > 0.0) {
+        return Err(ApiError::bad_request(format!(
+            "epsilon = {}: expected a positive number",
+            extract.epsilon
+        )));
+    }
+    if !(extract.core_radius.is_finite() && extract.core_radius > 0.0) {
+        return Err(ApiError::bad_request(format!(
+            "core_radius = {}: expected a positive number",
+            extract.core_radius
+        )));
+    }
+    Ok((import, extract))
+}
+
+// ---------------------------------------------------------------- uploads
+
+fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
+    let status = e.status();
+    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
+        "payload_too_large"
+    } else {
+        "bad_multipart"
+    };
+    ApiError::new(status, code, format!("multipart body: {}", e.body_text()))
+}
+
+/// `POST /v1/sessions`: multipart `pose` parts (+ `buffer` parts, + option fields),
+/// or one glTF/glb body. Imported now (bad input is answered at once), extracted later.
+pub async fn create_session(
+    State(st): State<AppState>,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    req: Request,
+) -> Result<Response<Body>, ApiError> {
+    let mut fields = query;
+    let mut poses: Vec<Upload> = Vec::new();
+    let mut buffers: HashMap<String, Vec<u8>> = HashMap::new();
+    let ctype = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ctype.starts_with("multipart/form-data") {
+        let mut mp = Multipart::from_request(req, &st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
+        while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
+            let name = field.name().unwrap_or("").to_string();
+            let file = field.file_name().map(str::to_string);
+            match name.as_str() {
+                "pose" => {
+                    let n = file.unwrap_or_else(|| format!("pose {}", poses.len()));
+                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                    poses.push(Upload { name: n, bytes });
+                }
+                "buffer" => {
+                    let n = file.ok_or_else(|| {
+                        ApiError::bad_request(
+                            "a buffer part needs a file name: the URI the glTF uses",
+                        )
+                    })?;
+                    check_buffer_name(&n)?;
+                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                    buffers.insert(n, bytes);
+                }
+                _ if file.is_none() => {
+                    let text = field.text().await.map_err(multipart_error)?;
+                    fields.insert(name, text);
+                }
+                other => {
+                    return Err(ApiError::bad_request(format!(
+                        "unexpected file part '{other}': expected 'pose' or 'buffer'"
+                    )))
+                }
+            }
+        }
+    } else if ctype.starts_with("model/gltf-binary")
+        || ctype.starts_with("model/gltf+json")
+        || ctype.starts_with("application/octet-stream")
+        || ctype.starts_with("application/json")
+    {
+        let body = Bytes::from_request(req, &st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
+        let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
+            "upload.glb"
+        } else {
+            "upload.gltf"
+        };
+        poses.push(Upload {
+            name: name.into(),
+            bytes: body.to_vec(),
+        });
+    } else {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+            format!(
+                "content type '{ctype}': send multipart/form-data with 'pose' parts, or one model/gltf-binary body"
+            ),
+        ));
+    }
+    if poses.is_empty() {
+        return Err(ApiError::bad_request(
+            "no poses: send 'pose' parts (one file each, in order) or one glTF/glb body",
+        ));
+    }
+    let (import, extract) = session_options(&fields)?;
+    // Import on the blocking pool: parsing and welding are CPU work.
+    let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
+        .await
+        .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
+    let s = st.sessions.create(new)?;
+    let mut r = (StatusCode::ACCEPTED, Json(st.sessions.view(&s))).into_response();
+    r.headers_mut().insert(
+        header::LOCATION,
+        HeaderValue::from_str(&format!("/v1/sessions/{}", s.id)).expect("ascii"),
+    );
+    Ok(r)
+}
+
+// ---------------------------------------------------------------- session routes
+
+pub async fn list_sessions(State(st): State<AppState>) -> Json<Value> {
+    let all: Vec<Value> = st
+        .sessions
+        .list()
+        .iter()
+        .map(|s| st.sessions.view(s))
+        .collect();
+    Json(json!({"sessions": all}))
+}
+
+pub async fn get_session(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let s = st.sessions.get(parse_id(&id)?)?;
+    Ok(Json(st.sessions.view(&s)))
+}
+
+pub async fn delete_session(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    let id = parse_id(&id)?;
+    let sessions = st.sessions.clone();
+    tokio::task::spawn_blocking(move || sessions.delete(id))
+        .await
+        .map_err(|e| ApiError::internal(format!("delete task: {e}")))??;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+#[derive(Deserialize)]
+pub struct ComponentsQuery {
+    format: Option<String>,
+}
+
+pub async fn components(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<ComponentsQuery>,
+) -> Result<Response<Body>, ApiError> {
+    let s = st.sessions.get(parse_id(&id)?)?;
+    let p = st.sessions.prepared(&s).await?;
+    match q.format.as_deref().unwrap_or("json") {
+        "json" => {
+            let c = &p.config;
+            Ok(Json(json!({
+                "components": c.components,
+                "triangles": c.triangles,
+                "labels": c.labels,
+                "parents": c.parents,
+                "roots": c.roots,
+                "joint_centres": c.joint_centres,
+                "timings_ms": c.timings_ms,
+            }))
+            .into_response())
+        }
+        "glb" => {
+            let bytes = tokio::task::spawn_blocking(move || p.config.colors_glb(&p.set))
+                .await
+                .map_err(|e| ApiError::internal(format!("export task: {e}")))?;
+            Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], bytes).into_response())
+        }
+        other => Err(ApiError::bad_request(format!(
+            "format '{other}': expected json or glb"
+        ))),
+    }
+}
+
+#[derive(Deserialize)]
+pub struct FramesQuery {
+    from: Option<String>,
+    to: Option<String>,
+    deltas: Option<String>,
+    count: Option<String>,
+    method: Option<String>,
+    format: Option<String>,
+}
+
+/// `GET /v1/sessions/{id}/frames?from=&to=&deltas=|count=&method=&format=`.
+pub async fn frames(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<FramesQuery>,
+) -> Result<Response<Body>, ApiError> {
+    let id = parse_id(&id)?;
+    let method = frames::parse_method(q.method.as_deref())?;
+    let format = FrameFormat::parse(q.format.as_deref())?;
+    let need = |name: &str, v: &Option<String>| {
+        v.as_deref()
+            .ok_or_else(|| ApiError::bad_request(format!("'{name}' is required")))
+            .and_then(|v| number::<usize>(name, v))
+    };
+    let (from, to) = (need("from", &q.from)?, need("to", &q.to)?);
+    let deltas = match (&q.deltas, &q.count) {
+        (Some(d), None) => list::<f64>("deltas", d)?,
+        (None, Some(c)) => {
+            let n: usize = number("count", c)?;
+            if n == 0 || n > frames::MAX_FRAMES {
+                return Err(ApiError::bad_request(format!(
+                    "count = {n}: expected 1 to {}",
+                    frames::MAX_FRAMES
+                )));
+            }
+            if n == 1 {
+                vec![0.0]
+            } else {
+                (0..n).map(|k| k as f64 / (n - 1) as f64).collect()
+            }
+        }
+        _ => {
+            return Err(ApiError::bad_request(
+                "give exactly one of 'deltas' (comma separated) or 'count'",
+            ))
+        }
+    };
+    let s = st.sessions.get(id)?;
+    let p = st.sessions.prepared(&s).await?;
+    let plan = FramePlan::Pair { from, to, deltas };
+    plan.check(p.interp.pose_count())?;
+    Ok(frames::stream(p, st.metrics.clone(), plan, method, format))
+}
+
+/// One weight vector or a list of them.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub enum Weights {
+    One(Vec<f64>),
+    Many(Vec<Vec<f64>>),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlendBody {
+    weights: Weights,
+    method: Option<String>,
+    format: Option<String>,
+}
+
+fn json_body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    serde_json::from_slice(bytes).map_err(|e| ApiError::unprocessable(format!("request body: {e}")))
+}
+
+pub async fn blend(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Response<Body>, ApiError> {
+    let id = parse_id(&id)?;
+    let b: BlendBody = json_body(&body)?;
+    let method = frames::parse_method(b.method.as_deref())?;
+    let format = FrameFormat::parse(b.format.as_deref())?;
+    let weights = match b.weights {
+        Weights::One(w) => vec![w],
+        Weights::Many(w) => w,
+    };
+    let s = st.sessions.get(id)?;
+    let p = st.sessions.prepared(&s).await?;
+    let plan = FramePlan::Blend { weights };
+    plan.check(p.interp.pose_count())?;
+    Ok(frames::stream(p, st.metrics.clone(), plan, method, format))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnimationBody {
+    keys: Vec<usize>,
+    frames: usize,
+    method: Option<String>,
+    fps: Option<f64>,
+}
+
+/// Most frames of one animation glb (it is built whole: a glb is one file).
+const MAX_ANIMATION_FRAMES: usize = 2000;
+
+/// `POST /v1/sessions/{id}/animation`: keyframes → one glb with a morph animation.
+pub async fn animation(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Response<Body>, ApiError> {
+    let id = parse_id(&id)?;
+    let b: AnimationBody = json_body(&body)?;
+    let method = frames::parse_method(b.method.as_deref())?;
+    let fps = b.fps.unwrap_or(24.0);
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(ApiError::bad_request(format!(
+            "fps = {fps}: expected a positive number"
+        )));
+    }
+    if b.frames < 2 || b.frames > MAX_ANIMATION_FRAMES {
+        return Err(ApiError::bad_request(format!(
+            "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
+            b.frames
+        )));
+    }
+    if b.keys.len() < 2 {
+        return Err(ApiError::bad_request("keys: give at least 2 poses"));
+    }
+    let s = st.sessions.get(id)?;
+    let p = st.sessions.prepared(&s).await?;
+    let n = p.interp.pose_count();
+    if let Some(k) = b.keys.iter().find(|&&k| k >= n) {
+        return Err(ApiError::bad_request(format!(
+            "key {k}: the session has poses 0..{}",
+            n - 1
+        )));
+    }
+    let metrics = st.metrics.clone();
+    let glb = tokio::task::spawn_blocking(move || {
+        p.with_scratch(|scratch| {
+            let mut welded = Vec::new();
+            let mut frames = Vec::with_capacity(b.frames);
+            for k in 0..b.frames {
+                let d = k as f64 / (b.frames - 1) as f64;
+                p.interp
+                    .keyframe(&b.keys, d, method, scratch, &mut welded)
+                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                frames.push(p.set.uploaded_positions(&welded));
+            }
+            metrics.frames_served.fetch_add(b.frames as u64, Relaxed);
+            Ok::<_, ApiError>(glb_animation(p.set.layout(), &frames, fps))
+        })
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("animation task: {e}")))??;
+    Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
+}
+
+/// Answers unknown paths.
+pub async fn fallback(req: Request) -> ApiError {
+    ApiError::new(
+        StatusCode::NOT_FOUND,
+        "no_such_route",
+        format!("no route {} {}", req.method(), req.uri().path()),
+    )
+}

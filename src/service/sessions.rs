@@ -1,0 +1,666 @@
+//! Sessions: the in-memory index over the store, the bounded extraction queue, and the
+//! LRU cache of prepared sessions (pose set + pose configuration + factorization +
+//! per-triangle detail), bounded by the bytes they actually hold.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use axum::http::StatusCode;
+use dashmap::DashMap;
+use serde_json::{json, Value};
+use tokio::sync::Semaphore;
+
+use super::error::ApiError;
+use super::id::Id;
+use super::metrics::Metrics;
+use super::store::{SessionMeta, SessionStats, Status, Store, StoredInput};
+use crate::interp::{FrameScratch, Interpolator};
+use crate::mesh::import::{
+    import_files, import_inputs, BufferResolver, Format, ImportOptions, Input,
+};
+use crate::mesh::PoseSet;
+use crate::mms::{extract, ExtractParams, PoseConfiguration};
+use std::collections::HashMap;
+
+pub fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// Everything a frame query needs, built once per session (or per cache miss).
+pub struct Prepared {
+    pub set: PoseSet,
+    pub config: PoseConfiguration,
+    pub interp: Interpolator,
+    /// Heap bytes held (pose set + interpolator), the unit of the cache bound.
+    pub bytes: usize,
+    scratch: Mutex<Vec<FrameScratch>>,
+}
+
+impl Prepared {
+    pub fn build(set: PoseSet, config: PoseConfiguration) -> Result<Prepared, String> {
+        let interp = Interpolator::new(&set, &config).map_err(|e| e.to_string())?;
+        let bytes = set.heap_bytes()
+            + interp.heap_bytes()
+            + config.labels.capacity() * 4
+            + config.transforms.iter().map(Vec::len).sum::<usize>() * 96;
+        Ok(Prepared {
+            set,
+            config,
+            interp,
+            bytes,
+            scratch: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Runs `f` with a frame workspace from the pool (made on first use per thread).
+    pub fn with_scratch<R>(&self, f: impl FnOnce(&mut FrameScratch) -> R) -> R {
+        let taken = self.scratch.lock().map(|mut v| v.pop()).unwrap_or(None);
+        let mut s = taken.unwrap_or_else(|| self.interp.scratch());
+        let r = f(&mut s);
+        if let Ok(mut v) = self.scratch.lock() {
+            if v.len() < 64 {
+                v.push(s);
+            }
+        }
+        r
+    }
+}
+
+/// One session in memory.
+pub struct Session {
+    pub id: Id,
+    meta: Mutex<SessionMeta>,
+    progress: Mutex<(String, f64)>,
+    last_used_ms: AtomicU64,
+    persisted_used_ms: AtomicU64,
+    prepared: Mutex<Option<Arc<Prepared>>>,
+    rebuild: tokio::sync::Mutex<()>,
+    deleted: AtomicBool,
+}
+
+impl Session {
+    fn new(id: Id, meta: SessionMeta) -> Session {
+        let used = meta.last_used_ms;
+        Session {
+            id,
+            meta: Mutex::new(meta),
+            progress: Mutex::new((String::new(), 0.0)),
+            last_used_ms: AtomicU64::new(used),
+            persisted_used_ms: AtomicU64::new(used),
+            prepared: Mutex::new(None),
+            rebuild: tokio::sync::Mutex::new(()),
+            deleted: AtomicBool::new(false),
+        }
+    }
+
+    pub fn meta(&self) -> SessionMeta {
+        self.meta.lock().expect("meta lock").clone()
+    }
+
+    pub fn status(&self) -> Status {
+        self.meta.lock().expect("meta lock").status
+    }
+
+    fn touch(&self) {
+        self.last_used_ms.fetch_max(now_ms(), Relaxed);
+    }
+
+    fn cached(&self) -> Option<Arc<Prepared>> {
+        self.prepared.lock().expect("cache slot").clone()
+    }
+}
+
+/// Limits of the session manager.
+#[derive(Clone, Debug)]
+pub struct SessionLimits {
+    pub cache_bytes: usize,
+    pub ttl: Duration,
+    /// Extractions running at once.
+    pub extract_workers: usize,
+    /// Sessions waiting for or in extraction before uploads get 429.
+    pub queue: usize,
+}
+
+/// A new session's accepted inputs, already imported (so bad input is answered at once).
+pub struct NewSession {
+    pub files: Vec<(String, Vec<u8>)>,
+    pub meta: SessionMeta,
+    pub set: PoseSet,
+}
+
+/// An uploaded file: the client's name and its bytes.
+pub struct Upload {
+    pub name: String,
+    pub bytes: Vec<u8>,
+}
+
+/// External glTF buffers brought as parts, by URI.
+struct MemoryBuffers(HashMap<String, Vec<u8>>);
+
+impl BufferResolver for MemoryBuffers {
+    fn resolve(&self, uri: &str) -> Option<Vec<u8>> {
+        self.0.get(uri).cloned()
+    }
+}
+
+/// A buffer's URI must be a plain file name: it becomes a file in the store.
+pub fn check_buffer_name(name: &str) -> Result<(), ApiError> {
+    let ok = !name.is_empty()
+        && name.len() <= 128
+        && !name.starts_with('.')
+        && !name.starts_with("pose-")
+        && name
+            .bytes()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, b'.' | b'_' | b'-'));
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::bad_request(format!(
+            "buffer part '{}': its file name must be the plain name the glTF refers to (letters, digits, '.', '_', '-')",
+            name.chars().take(60).collect::<String>()
+        )))
+    }
+}
+
+/// Imports the uploads (errors name the client's file) and lays out the stored files.
+pub fn accept(
+    poses: Vec<Upload>,
+    buffers: HashMap<String, Vec<u8>>,
+    import: ImportOptions,
+    extract: ExtractParams,
+) -> Result<NewSession, ApiError> {
+    let mut files = Vec::new();
+    let mut stored = Vec::new();
+    for (k, u) in poses.iter().enumerate() {
+        let format = Format::detect(&u.name, &u.bytes).ok_or_else(|| {
+            ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported_format",
+                format!("{}: not an OBJ, glTF or glb file", u.name),
+            )
+        })?;
+        let ext = match format {
+            Format::Obj => "obj",
+            Format::Gltf => "gltf",
+            Format::Glb => "glb",
+        };
+        let file = format!("pose-{k:03}.{ext}");
+        stored.push(StoredInput {
+            file: file.clone(),
+            name: u.name.clone(),
+        });
+        files.push((file, u.bytes.clone()));
+    }
+    let inputs: Vec<Input> = poses
+        .into_iter()
+        .map(|u| Input {
+            name: u.name,
+            bytes: u.bytes,
+        })
+        .collect();
+    let resolver = MemoryBuffers(buffers);
+    let resolvers: Vec<&dyn BufferResolver> = inputs.iter().map(|_| &resolver as _).collect();
+    let t = Instant::now();
+    let set = import_inputs(&inputs, &resolvers, &import)
+        .map_err(|e| ApiError::unprocessable(e.to_string()))?;
+    let import_ms = t.elapsed().as_secs_f64() * 1e3;
+    if set.pose_count() < 2 {
+        let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
+        return Err(ApiError::unprocessable(format!(
+            "{}: {} pose: interpolation needs at least 2 (several files, or one glTF with morph targets or a skinned animation)",
+            names.join(", "),
+            set.pose_count()
+        )));
+    }
+    let mut names: Vec<String> = resolver.0.keys().cloned().collect();
+    names.sort();
+    for n in &names {
+        files.push((n.clone(), resolver.0[n].clone()));
+    }
+    let now = now_ms();
+    let meta = SessionMeta {
+        status: Status::Queued,
+        error: None,
+        created_ms: now,
+        last_used_ms: now,
+        inputs: stored,
+        buffers: names,
+        import,
+        extract,
+        stats: SessionStats {
+            poses: set.pose_count(),
+            vertices: set.topology().vertex_count(),
+            triangles: set.topology().triangles().len(),
+            uploaded_vertices: set.layout().vertex_count,
+            components: None,
+        },
+        timings_ms: [("import".to_string(), import_ms)].into(),
+        requeued: 0,
+    };
+    Ok(NewSession { files, meta, set })
+}
+
+/// The demo session: the synthetic biped in its rest pose and two random poses, as
+/// OBJ uploads (it goes through the same path as a client's upload).
+pub fn demo_session() -> Result<NewSession, ApiError> {
+    use crate::mesh::export::obj_frame;
+    use crate::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+    let c = Character::new(CharacterKind::Biped, &CharacterParams::default());
+    let range = PoseRange::default();
+    let keys = [
+        JointPose::rest(c.part_count()),
+        c.random_pose(1, &range),
+        c.random_pose(2, &range),
+    ];
+    let set = c
+        .pose_set(&keys)
+        .map_err(|e| ApiError::internal(format!("demo character: {e}")))?;
+    let uploads = (0..keys.len())
+        .map(|i| Upload {
+            name: format!("biped-pose-{i}.obj"),
+            bytes: obj_frame(set.layout(), &set.uploaded_positions(set.pose(i))),
+        })
+        .collect();
+    accept(
+        uploads,
+        HashMap::new(),
+        ImportOptions::default(),
+        ExtractParams::default(),
+    )
+}
+
+pub struct Sessions {
+    store: Store,
+    map: DashMap<Id, Arc<Session>>,
+    limits: SessionLimits,
+    cache_bytes: AtomicUsize,
+    slots: Arc<Semaphore>,
+    pending: AtomicUsize,
+    metrics: Arc<Metrics>,
+}
+
+impl Sessions {
+    /// Loads every stored session; the ones that were queued or extracting when the
+    /// process stopped are queued again (their inputs are whole: they were accepted).
+    pub fn load(
+        store: Store,
+        limits: SessionLimits,
+        metrics: Arc<Metrics>,
+    ) -> Result<Arc<Sessions>, super::store::StoreError> {
+        let sessions = Arc::new(Sessions {
+            store,
+            map: DashMap::new(),
+            slots: Arc::new(Semaphore::new(limits.extract_workers.max(1))),
+            limits,
+            cache_bytes: AtomicUsize::new(0),
+            pending: AtomicUsize::new(0),
+            metrics,
+        });
+        let mut requeue = Vec::new();
+        for (id, meta) in sessions.store.list()? {
+            let mut meta = match meta {
+                Ok(m) => m,
+                Err(e) => {
+                    tracing::warn!(session = %id, error = %e, "stored session skipped");
+                    continue;
+                }
+            };
+            match meta.status {
+                Status::Queued | Status::Extracting => {
+                    meta.status = Status::Queued;
+                    meta.requeued += 1;
+                    let _ = sessions.store.write_meta(id, &meta);
+                    requeue.push(id);
+                }
+                Status::Ready => {
+                    if let Err(e) = sessions.store.read_config(id) {
+                        meta.status = Status::Failed;
+                        meta.error = Some(format!("pose configuration lost: {e}"));
+                        let _ = sessions.store.write_meta(id, &meta);
+                    }
+                }
+                Status::Failed => {}
+            }
+            sessions.map.insert(id, Arc::new(Session::new(id, meta)));
+        }
+        Ok(sessions)
+    }
+
+    /// Starts the extractions that a restart re-queued (needs the tokio runtime).
+    pub fn resume(self: &Arc<Self>) {
+        let queued: Vec<Arc<Session>> = self
+            .map
+            .iter()
+            .filter(|e| e.value().status() == Status::Queued)
+            .map(|e| e.value().clone())
+            .collect();
+        for s in queued {
+            tracing::info!(session = %s.id, "re-queued after restart");
+            self.pending.fetch_add(1, Relaxed);
+            self.spawn_extraction(s, None);
+        }
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Accepts a new session: stored whole, then queued for extraction.
+    pub fn create(self: &Arc<Self>, new: NewSession) -> Result<Arc<Session>, ApiError> {
+        let queued = self.pending.fetch_add(1, Relaxed);
+        if queued >= self.limits.queue {
+            self.pending.fetch_sub(1, Relaxed);
+            let mut e = ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "queue_full",
+                format!(
+                    "{queued} sessions are waiting for extraction (limit {}); retry later",
+                    self.limits.queue
+                ),
+            );
+            e.retry_after = Some(5);
+            return Err(e);
+        }
+        let id = Id::random();
+        let files: Vec<(String, &[u8])> = new
+            .files
+            .iter()
+            .map(|(n, b)| (n.clone(), b.as_slice()))
+            .collect();
+        if let Err(e) = self.store.create(id, &files, &new.meta) {
+            self.pending.fetch_sub(1, Relaxed);
+            return Err(ApiError::internal(format!("cannot store the session: {e}")));
+        }
+        let s = Arc::new(Session::new(id, new.meta));
+        self.map.insert(id, s.clone());
+        tracing::info!(session = %id, poses = new.set.pose_count(), "session accepted");
+        self.spawn_extraction(s.clone(), Some(new.set));
+        Ok(s)
+    }
+
+    fn spawn_extraction(self: &Arc<Self>, s: Arc<Session>, set: Option<PoseSet>) {
+        let this = self.clone();
+        tokio::spawn(async move {
+            let permit = this.slots.clone().acquire_owned().await;
+            let worker = this.clone();
+            let result = tokio::task::spawn_blocking(move || worker.extract_now(&s, set)).await;
+            drop(permit);
+            this.pending.fetch_sub(1, Relaxed);
+            if let Err(e) = result {
+                tracing::error!(error = %e, "extraction task panicked");
+            }
+        });
+    }
+
+    fn update_meta(&self, s: &Session, f: impl FnOnce(&mut SessionMeta)) {
+        let meta = {
+            let mut m = s.meta.lock().expect("meta lock");
+            f(&mut m);
+            m.clone()
+        };
+        if !s.deleted.load(Relaxed) {
+            if let Err(e) = self.store.write_meta(s.id, &meta) {
+                tracing::error!(session = %s.id, error = %e, "cannot persist session meta");
+            }
+        }
+    }
+
+    /// Imports (if not given), extracts, stores the configuration, prepares and caches.
+    fn extract_now(&self, s: &Arc<Session>, set: Option<PoseSet>) {
+        if s.deleted.load(Relaxed) {
+            return;
+        }
+        let span = tracing::info_span!("extract", session = %s.id);
+        let _enter = span.enter();
+        let fail = |why: String| {
+            tracing::warn!(error = %why, "session failed");
+            self.update_meta(s, |m| {
+                m.status = Status::Failed;
+                m.error = Some(why);
+            });
+        };
+        self.update_meta(s, |m| m.status = Status::Extracting);
+        let meta = s.meta();
+        let t = Instant::now();
+        let (set, reimport_ms) = match set {
+            Some(set) => (set, None),
+            None => match import_files(&self.store.input_paths(s.id, &meta), &meta.import) {
+                Ok(set) => (set, Some(t.elapsed().as_secs_f64() * 1e3)),
+                Err(e) => return fail(format!("re-reading the stored inputs: {e}")),
+            },
+        };
+        let t = Instant::now();
+        let progress = |stage: &str, f: f64| {
+            if let Ok(mut p) = s.progress.lock() {
+                *p = (stage.to_string(), f);
+            }
+        };
+        let config = match extract(&set, &meta.extract, &progress) {
+            Ok(c) => c,
+            Err(e) => return fail(format!("extraction: {e}")),
+        };
+        let extract_s = t.elapsed().as_secs_f64();
+        self.metrics.extraction_seconds(extract_s);
+        tracing::info!(
+            ms = extract_s * 1e3,
+            components = config.components,
+            "extracted"
+        );
+        if s.deleted.load(Relaxed) {
+            return;
+        }
+        let bytes = serde_json::to_vec(&config).expect("a configuration serializes");
+        if let Err(e) = self.store.write_config(s.id, &bytes) {
+            return fail(format!("cannot store the pose configuration: {e}"));
+        }
+        let components = config.components;
+        let t = Instant::now();
+        let prepared = match Prepared::build(set, config) {
+            Ok(p) => p,
+            Err(e) => return fail(format!("preparing the interpolation: {e}")),
+        };
+        let prepare_ms = t.elapsed().as_secs_f64() * 1e3;
+        tracing::info!(ms = prepare_ms, bytes = prepared.bytes, "prepared");
+        self.update_meta(s, |m| {
+            m.status = Status::Ready;
+            m.error = None;
+            m.stats.components = Some(components);
+            if let Some(ms) = reimport_ms {
+                m.timings_ms.insert("import".into(), ms);
+            }
+            m.timings_ms.insert("extract".into(), extract_s * 1e3);
+            m.timings_ms.insert("prepare".into(), prepare_ms);
+        });
+        if let Ok(mut p) = s.progress.lock() {
+            *p = ("done".into(), 1.0);
+        }
+        self.insert_cache(s, Arc::new(prepared));
+    }
+
+    pub fn get(&self, id: Id) -> Result<Arc<Session>, ApiError> {
+        self.map
+            .get(&id)
+            .map(|e| e.value().clone())
+            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))
+    }
+
+    pub fn list(&self) -> Vec<Arc<Session>> {
+        let mut v: Vec<_> = self.map.iter().map(|e| e.value().clone()).collect();
+        v.sort_by_key(|s| s.meta.lock().map(|m| m.created_ms).unwrap_or(0));
+        v
+    }
+
+    /// The prepared session, from the cache or rebuilt from the store (inputs and the
+    /// stored pose configuration: extraction is not run again). 409 unless ready.
+    pub async fn prepared(self: &Arc<Self>, s: &Arc<Session>) -> Result<Arc<Prepared>, ApiError> {
+        s.touch();
+        match s.status() {
+            Status::Ready => {}
+            st => {
+                return Err(ApiError::new(
+                    StatusCode::CONFLICT,
+                    "not_ready",
+                    format!("session {} is {st:?}, not ready", s.id).to_lowercase(),
+                ))
+            }
+        }
+        if let Some(p) = s.cached() {
+            return Ok(p);
+        }
+        let _guard = s.rebuild.lock().await;
+        if let Some(p) = s.cached() {
+            return Ok(p);
+        }
+        let this = self.clone();
+        let session = s.clone();
+        let built = tokio::task::spawn_blocking(move || {
+            let t = Instant::now();
+            let meta = session.meta();
+            let set = import_files(&this.store.input_paths(session.id, &meta), &meta.import)
+                .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
+            let bytes = this
+                .store
+                .read_config(session.id)
+                .map_err(|e| e.to_string())?;
+            let config: PoseConfiguration = serde_json::from_slice(&bytes)
+                .map_err(|e| format!("stored pose configuration: {e}"))?;
+            let p = Prepared::build(set, config)?;
+            tracing::info!(session = %session.id, ms = t.elapsed().as_secs_f64() * 1e3, "rebuilt from the store");
+            Ok::<_, String>(p)
+        })
+        .await
+        .map_err(|e| ApiError::internal(format!("rebuild task: {e}")))?
+        .map_err(|e| ApiError::internal(format!("session {}: {e}", s.id)))?;
+        self.metrics.cache_rebuilds.fetch_add(1, Relaxed);
+        let p = Arc::new(built);
+        self.insert_cache(s, p.clone());
+        Ok(p)
+    }
+
+    /// Caches `p` for `s`, then evicts least recently used others while over budget
+    /// (the newest entry stays even if it alone exceeds the budget).
+    fn insert_cache(&self, s: &Arc<Session>, p: Arc<Prepared>) {
+        if s.deleted.load(Relaxed) {
+            return;
+        }
+        let added = p.bytes;
+        let old = s.prepared.lock().expect("cache slot").replace(p);
+        self.cache_bytes.fetch_add(added, Relaxed);
+        if let Some(o) = old {
+            self.cache_bytes.fetch_sub(o.bytes, Relaxed);
+        }
+        while self.cache_bytes.load(Relaxed) > self.limits.cache_bytes {
+            let victim = self
+                .map
+                .iter()
+                .filter(|e| e.key() != &s.id && e.value().cached().is_some())
+                .min_by_key(|e| e.value().last_used_ms.load(Relaxed))
+                .map(|e| e.value().clone());
+            let Some(v) = victim else { break };
+            self.evict(&v);
+        }
+    }
+
+    fn evict(&self, s: &Session) {
+        if let Some(o) = s.prepared.lock().expect("cache slot").take() {
+            self.cache_bytes.fetch_sub(o.bytes, Relaxed);
+            self.metrics.cache_evictions.fetch_add(1, Relaxed);
+            tracing::info!(session = %s.id, bytes = o.bytes, "evicted from the cache");
+        }
+    }
+
+    /// Removes a session from memory and disk.
+    pub fn delete(&self, id: Id) -> Result<(), ApiError> {
+        let (_, s) = self
+            .map
+            .remove(&id)
+            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))?;
+        s.deleted.store(true, Relaxed);
+        self.evict(&s);
+        self.store
+            .delete(id)
+            .map_err(|e| ApiError::internal(format!("cannot remove session {id}: {e}")))?;
+        tracing::info!(session = %id, "deleted");
+        Ok(())
+    }
+
+    /// Expires sessions unused for the TTL and persists recent use (at most once a
+    /// minute per session, so queries do not write to disk).
+    pub fn sweep(&self) {
+        let now = now_ms();
+        let ttl = self.limits.ttl.as_millis() as u64;
+        let all: Vec<Arc<Session>> = self.map.iter().map(|e| e.value().clone()).collect();
+        for s in all {
+            let used = s.last_used_ms.load(Relaxed);
+            let busy = matches!(s.status(), Status::Queued | Status::Extracting);
+            if !busy && now.saturating_sub(used) > ttl {
+                tracing::info!(session = %s.id, "expired");
+                let _ = self.delete(s.id);
+                continue;
+            }
+            if used > s.persisted_used_ms.load(Relaxed) + 60_000 {
+                s.persisted_used_ms.store(used, Relaxed);
+                self.update_meta(&s, |m| m.last_used_ms = used);
+            }
+        }
+    }
+
+    /// Sessions by state, for /metrics.
+    pub fn counts(&self) -> Vec<(&'static str, usize)> {
+        let mut c = [0usize; 4];
+        for e in self.map.iter() {
+            c[e.value().status() as usize] += 1;
+        }
+        vec![
+            ("queued", c[0]),
+            ("extracting", c[1]),
+            ("ready", c[2]),
+            ("failed", c[3]),
+        ]
+    }
+
+    pub fn cache_bytes(&self) -> usize {
+        self.cache_bytes.load(Relaxed)
+    }
+
+    pub fn cached_count(&self) -> usize {
+        self.map
+            .iter()
+            .filter(|e| e.value().cached().is_some())
+            .count()
+    }
+
+    /// The JSON of `GET /v1/sessions/{id}`.
+    pub fn view(&self, s: &Session) -> Value {
+        let m = s.meta();
+        let (stage, fraction) = s.progress.lock().map(|p| p.clone()).unwrap_or_default();
+        let used = s.last_used_ms.load(Relaxed);
+        let cached = s.cached();
+        let progress = match m.status {
+            Status::Ready => json!({"stage": "done", "fraction": 1.0}),
+            Status::Queued => json!({"stage": "queued", "fraction": 0.0}),
+            _ => json!({"stage": stage, "fraction": fraction}),
+        };
+        let timings: BTreeMap<String, f64> = m.timings_ms.clone();
+        json!({
+            "id": s.id.to_string(),
+            "status": m.status,
+            "error": m.error,
+            "progress": progress,
+            "stats": m.stats,
+            "timings_ms": timings,
+            "inputs": m.inputs.iter().map(|i| &i.name).collect::<Vec<_>>(),
+            "options": {"import": m.import, "extract": m.extract},
+            "created_ms": m.created_ms,
+            "last_used_ms": used,
+            "expires_ms": used + self.limits.ttl.as_millis() as u64,
+            "requeued": m.requeued,
+            "cached": cached.is_some(),
+            "memory_bytes": cached.map(|p| p.bytes),
+        })
+    }
+}

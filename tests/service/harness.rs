@@ -1,0 +1,272 @@
+//! A `shapeshift serve` process on 127.0.0.1 (port 0) for the service tests, a
+//! blocking reqwest client, and the synthetic character's poses as uploads.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use reqwest::blocking::{multipart, Client, Response};
+use serde_json::Value;
+use shapeshift::mesh::export::obj_frame;
+use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+
+pub struct Server {
+    child: Child,
+    pub base: String,
+    pub dir: PathBuf,
+    pub log: PathBuf,
+}
+
+impl Server {
+    /// Starts a server on `dir` with extra flags, and waits for its "listening" line.
+    pub fn start(dir: &Path, args: &[&str]) -> Server {
+        Self::start_env(dir, args, &[])
+    }
+
+    pub fn start_env(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Server {
+        std::fs::create_dir_all(dir).unwrap();
+        let log = dir.with_extension(format!("log{}", std::process::id()));
+        let err = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .unwrap();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_shapeshift"));
+        cmd.args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--data-dir"])
+            .arg(dir)
+            .args(args)
+            .env_remove("SHAPESHIFT_TOKEN")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::from(err));
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd.spawn().expect("start shapeshift serve");
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut lines = BufReader::new(stdout).lines();
+            if let Some(Ok(l)) = lines.next() {
+                let _ = tx.send(l);
+            }
+            for _ in lines {}
+        });
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .unwrap_or_else(|_| panic!("server did not start; log: {}", read(&log)));
+        let base = line
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        Server {
+            child,
+            base,
+            dir: dir.to_path_buf(),
+            log,
+        }
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    /// SIGKILL: no shutdown code runs.
+    pub fn kill9(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits for the process to exit by itself.
+    pub fn wait_exit(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let t = Instant::now();
+        while t.elapsed() < limit {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    pub fn log_text(&self) -> String {
+        read(&self.log)
+    }
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn client() -> Client {
+    Client::builder()
+        .timeout(Duration::from_secs(300))
+        .build()
+        .unwrap()
+}
+
+/// Body of a response as JSON (panics with the text otherwise).
+pub fn json(r: Response) -> Value {
+    let status = r.status();
+    let text = r.text().unwrap();
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{status}: not JSON ({e}): {text}"))
+}
+
+/// Asserts `r` is a JSON error with `status`; returns (code, message).
+pub fn error(r: Response, status: u16) -> (String, String) {
+    let got = r.status().as_u16();
+    let ctype = r
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string())
+        .unwrap_or_default();
+    let v = json(r);
+    assert_eq!(got, status, "expected {status}, got {got}: {v}");
+    assert!(
+        ctype.starts_with("application/json"),
+        "content type {ctype}"
+    );
+    let code = v["error"]["code"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no code: {v}"));
+    let msg = v["error"]["message"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no message: {v}"));
+    (code.to_string(), msg.to_string())
+}
+
+/// The synthetic biped (rest + `n − 1` random poses) as OBJ uploads.
+pub fn biped_objs(n: usize, resolution: usize) -> Vec<(String, Vec<u8>)> {
+    let c = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution,
+            ..CharacterParams::default()
+        },
+    );
+    let mut keys = vec![JointPose::rest(c.part_count())];
+    keys.extend((1..n as u64).map(|s| c.random_pose(s, &PoseRange::default())));
+    let set = c.pose_set(&keys).unwrap();
+    (0..n)
+        .map(|i| {
+            (
+                format!("biped-{i}.obj"),
+                obj_frame(set.layout(), &set.uploaded_positions(set.pose(i))),
+            )
+        })
+        .collect()
+}
+
+/// A multipart form of `pose` parts (and option fields).
+pub fn form(files: &[(String, Vec<u8>)], fields: &[(&str, &str)]) -> multipart::Form {
+    let mut f = multipart::Form::new();
+    for (name, bytes) in files {
+        f = f.part(
+            "pose",
+            multipart::Part::bytes(bytes.clone()).file_name(name.clone()),
+        );
+    }
+    for (k, v) in fields {
+        f = f.text(k.to_string(), v.to_string());
+    }
+    f
+}
+
+/// Uploads `files`; returns the new session id (asserting 202).
+pub fn upload(c: &Client, s: &Server, files: &[(String, Vec<u8>)]) -> String {
+    let r = c
+        .post(s.url("/v1/sessions"))
+        .multipart(form(files, &[]))
+        .send()
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 202, "{}", r.text().unwrap());
+    assert!(r.headers().get("location").is_some());
+    json(r)["id"].as_str().unwrap().to_string()
+}
+
+/// Polls the session until ready (panics when it fails or takes over `limit`).
+pub fn wait_ready(c: &Client, s: &Server, id: &str, limit: Duration) -> Value {
+    let t = Instant::now();
+    loop {
+        let v = json(c.get(s.url(&format!("/v1/sessions/{id}"))).send().unwrap());
+        match v["status"].as_str().unwrap() {
+            "ready" => return v,
+            "failed" => panic!("session failed: {v}"),
+            _ => {}
+        }
+        assert!(
+            t.elapsed() < limit,
+            "not ready after {limit:?}: {v}; log {}",
+            s.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Frames of the `f32` format: (index, δ, positions).
+pub fn parse_f32(bytes: &[u8]) -> Vec<(u32, f32, Vec<[f32; 3]>)> {
+    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+    let f32_at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+    let mut out = Vec::new();
+    let mut o = 0;
+    while o < bytes.len() {
+        let (i, d, n) = (u32_at(o), f32_at(o + 4), u32_at(o + 8) as usize);
+        o += 12;
+        let p = (0..n)
+            .map(|v| {
+                [
+                    f32_at(o + 12 * v),
+                    f32_at(o + 12 * v + 4),
+                    f32_at(o + 12 * v + 8),
+                ]
+            })
+            .collect();
+        o += 12 * n;
+        out.push((i, d, p));
+    }
+    assert_eq!(o, bytes.len(), "trailing bytes");
+    out
+}
+
+/// The `v` lines of an OBJ file.
+pub fn obj_positions(text: &str) -> Vec<[f32; 3]> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| {
+            let v: Vec<f32> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect()
+}
+
+pub fn max_diff(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f32::max))
+        .fold(0.0, f32::max)
+}
+
+pub fn diagonal(p: &[[f32; 3]]) -> f32 {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for v in p {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt()
+}
