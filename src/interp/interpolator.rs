@@ -48,6 +48,36 @@ pub enum InterpError {
     BadKeys(String),
 }
 
+/// A symmetric 3×3 matrix by its six entries (xx, yy, zz, xy, xz, yz).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Sym3([f64; 6]);
+
+impl Sym3 {
+    /// The symmetric part of `m` (a polar stretch is symmetric up to rounding).
+    fn of(m: &Matrix3) -> Sym3 {
+        let h = |i: usize, k: usize| 0.5 * (m[(i, k)] + m[(k, i)]);
+        Sym3([m[(0, 0)], m[(1, 1)], m[(2, 2)], h(0, 1), h(0, 2), h(1, 2)])
+    }
+    fn matrix(&self) -> Matrix3 {
+        let [xx, yy, zz, xy, xz, yz] = self.0;
+        Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+    }
+    fn lerp(&self, b: &Sym3, t: f64) -> Sym3 {
+        let mut out = self.0;
+        for (o, y) in out.iter_mut().zip(&b.0) {
+            *o += (y - *o) * t;
+        }
+        Sym3(out)
+    }
+}
+
+/// A triangle's factors in one pose: a rotation and the symmetric stretch (80 bytes).
+#[derive(Clone, Copy, Debug)]
+struct Factors {
+    rotation: Rotation,
+    stretch: Sym3,
+}
+
 /// A rigid motion about a joint centre: x ↦ q(x − J) + J + t.
 #[derive(Clone, Copy, Debug)]
 struct JointMotion {
@@ -55,8 +85,8 @@ struct JointMotion {
     residual: Vector,
 }
 
-/// Per-thread workspace of frames: the Poisson scratch and the pinned positions, so a
-/// frame allocates (almost) nothing.
+/// Per-thread workspace of frames: the Poisson scratch, the target gradients and the
+/// pinned positions, so a frame allocates (almost) nothing.
 pub struct FrameScratch {
     poisson: PoissonScratch,
     pinned: Vec<Point>,
@@ -72,11 +102,11 @@ pub struct Interpolator {
     joints: Vec<Point>,
     /// local[pose][component]: motion relative to the parent after the parent's.
     local: Vec<Vec<JointMotion>>,
-    /// detail[pose][triangle]: Q with G = R_component · Q · S (§5.2); S is the stretch
-    /// of `polar_factors`.
-    detail: Vec<Vec<Rotation>>,
-    /// polar_factors[pose][triangle]: (R, S) with G = R · S (the gradient baseline).
-    polar_factors: Vec<Vec<(Rotation, Matrix3)>>,
+    /// detail[pose][triangle]: Q and S with G = R_component · Q · S (§5.2), packed in
+    /// one record: a frame streams through two of these arrays.
+    detail: Vec<Vec<Factors>>,
+    /// polar[pose][triangle]: R with G = R · S (the gradient baseline; S as in `detail`).
+    polar: Vec<Vec<Rotation>>,
     /// Root component of each pin's piece and the pin's residual from its rigid fit
     /// per pose (DESIGN "Positional constraints").
     pin_root: Vec<usize>,
@@ -177,30 +207,34 @@ impl Interpolator {
         let labels = config.labels.clone();
         // One polar decomposition per triangle and pose, G = R·S, serves both methods:
         // the §5.2 detail relative to the component is polar(R_cᵀ·G) = (R_cᵀ·R)·S.
-        let polar_factors: Vec<Vec<(Rotation, Matrix3)>> = gradients
+        let polar_factors: Vec<Vec<(Rotation, Sym3)>> = gradients
             .par_iter()
             .map(|g| {
                 g.iter()
                     .map(|gt| {
                         let p = polar(gt);
-                        (quat(&p.rotation), p.stretch)
+                        (quat(&p.rotation), Sym3::of(&p.stretch))
                     })
                     .collect()
             })
             .collect();
-        let detail: Vec<Vec<Rotation>> = polar_factors
+        let detail: Vec<Vec<Factors>> = polar_factors
             .par_iter()
             .zip(&global)
             .map(|(f, gl)| {
                 f.iter()
                     .zip(&labels)
-                    .map(|((r, _), &l)| {
+                    .map(|((r, stretch), &l)| {
                         let q = gl[l as usize].rotation.inverse() * r;
                         // The hemisphere nearest identity: detail rotations are small.
-                        if q.w < 0.0 {
+                        let rotation = if q.w < 0.0 {
                             Rotation::new_unchecked(-q.into_inner())
                         } else {
                             q
+                        };
+                        Factors {
+                            rotation,
+                            stretch: *stretch,
                         }
                     })
                     .collect()
@@ -225,7 +259,11 @@ impl Interpolator {
                 preferred.push(v);
             }
         }
-        let weights = stiffness(&max_stretch(&polar_factors));
+        let weights = stiffness(&max_stretch(&detail));
+        let polar: Vec<Vec<Rotation>> = polar_factors
+            .into_iter()
+            .map(|f| f.into_iter().map(|(r, _)| r).collect())
+            .collect();
         let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
         let tri_of_vertex = {
             let mut m = vec![u32::MAX; topo.vertex_count()];
@@ -269,7 +307,7 @@ impl Interpolator {
             joints,
             local,
             detail,
-            polar_factors,
+            polar,
             pin_root,
             pin_residual,
             system,
@@ -294,7 +332,7 @@ impl Interpolator {
         nested(&self.poses)
             + nested(&self.local)
             + nested(&self.detail)
-            + nested(&self.polar_factors)
+            + nested(&self.polar)
             + nested(&self.pin_residual)
             + self.labels.capacity() * 4
             + self.order.capacity() * size_of::<usize>()
@@ -418,8 +456,11 @@ impl Interpolator {
                     .sum::<Vector>(),
             )
         };
-        let mix_stretch =
-            |f: &dyn Fn(usize) -> Matrix3| w.iter().map(|&(p, x)| f(p) * x).sum::<Matrix3>();
+        let mix_stretch = |t: usize| {
+            w.iter()
+                .map(|&(p, x)| self.detail[p][t].stretch.matrix() * x)
+                .sum::<Matrix3>()
+        };
         match method {
             InterpMethod::Linear => {
                 out.clear();
@@ -428,11 +469,10 @@ impl Interpolator {
             InterpMethod::Gradient => {
                 let target = |t: usize| {
                     let r = blend_rotations(
-                        &self.polar_factors[base][t].0,
-                        w.iter().map(|&(p, x)| (&self.polar_factors[p][t].0, x)),
+                        &self.polar[base][t],
+                        w.iter().map(|&(p, x)| (&self.polar[p][t], x)),
                     );
-                    r.to_rotation_matrix().into_inner()
-                        * mix_stretch(&|p| self.polar_factors[p][t].1)
+                    r.to_rotation_matrix().into_inner() * mix_stretch(t)
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| mix_point(v)));
@@ -451,13 +491,13 @@ impl Interpolator {
                 });
                 let target = |t: usize| {
                     let q = blend_rotations(
-                        &self.detail[base][t],
-                        w.iter().map(|&(p, x)| (&self.detail[p][t], x)),
+                        &self.detail[base][t].rotation,
+                        w.iter().map(|&(p, x)| (&self.detail[p][t].rotation, x)),
                     );
                     (motions[self.labels[t] as usize].rotation * q)
                         .to_rotation_matrix()
                         .into_inner()
-                        * mix_stretch(&|p| self.polar_factors[p][t].1)
+                        * mix_stretch(t)
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
@@ -502,11 +542,13 @@ impl Interpolator {
                 out.extend((0..a.len() as u32).map(lerp));
             }
             InterpMethod::Gradient => {
-                let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
+                let (ra, rb) = (&self.polar[from], &self.polar[to]);
+                let (da, db) = (&self.detail[from], &self.detail[to]);
                 let target = |t: usize| {
-                    let ((ra, sa), (rb, sb)) = (&fa[t], &fb[t]);
-                    slerp(ra, rb, delta).to_rotation_matrix().into_inner()
-                        * (sa + (sb - sa) * delta)
+                    slerp(&ra[t], &rb[t], delta)
+                        .to_rotation_matrix()
+                        .into_inner()
+                        * da[t].stretch.lerp(&db[t].stretch, delta).matrix()
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| lerp(v)));
@@ -515,13 +557,13 @@ impl Interpolator {
             InterpMethod::Mms => {
                 let motions = self.component_motions(from, to, delta);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let (fa, fb) = (&self.polar_factors[from], &self.polar_factors[to]);
                 let target = |t: usize| {
-                    let (sa, sb) = (&fa[t].1, &fb[t].1);
-                    (motions[self.labels[t] as usize].rotation * slerp(&da[t], &db[t], delta))
-                        .to_rotation_matrix()
-                        .into_inner()
-                        * (sa + (sb - sa) * delta)
+                    let (a, b) = (&da[t], &db[t]);
+                    (motions[self.labels[t] as usize].rotation
+                        * slerp(&a.rotation, &b.rotation, delta))
+                    .to_rotation_matrix()
+                    .into_inner()
+                        * a.stretch.lerp(&b.stretch, delta).matrix()
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
@@ -536,13 +578,13 @@ impl Interpolator {
 }
 
 /// Largest ‖S − I‖_F of every triangle over the poses.
-fn max_stretch(factors: &[Vec<(Rotation, Matrix3)>]) -> Vec<f64> {
+fn max_stretch(factors: &[Vec<Factors>]) -> Vec<f64> {
     let nt = factors.first().map_or(0, Vec::len);
     (0..nt)
         .map(|t| {
             factors
                 .iter()
-                .map(|d| (d[t].1 - Matrix3::identity()).norm())
+                .map(|d| (d[t].stretch.matrix() - Matrix3::identity()).norm())
                 .fold(0.0, f64::max)
         })
         .collect()

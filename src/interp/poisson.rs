@@ -9,8 +9,12 @@
 //! A target T only acts through the triangle's plane, so a deformation gradient with
 //! any normal column gives the same frame; exact gradients reproduce a pose exactly.
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymbolicCholeskyRaw,
+};
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Conj, Mat, Par, Side};
 
@@ -47,14 +51,36 @@ pub struct PoissonSystem {
     /// K restricted to (free row, index into `pins`): b −= K_ip · x_p.
     coupling: Vec<(u32, u32, f64)>,
     free_count: usize,
-    symbolic: SymbolicCholesky<usize>,
-    values: Vec<f64>,
-    solve_scratch: faer::dyn_stack::StackReq,
+    factor: Factor,
+}
+
+/// The Cholesky factor of the reduced system.
+enum Factor {
+    /// A simplicial factor (the usual case at these sizes), solved by our own 3-column
+    /// substitution: rows renumbered to the factor's order (no permutation copies),
+    /// the three columns interleaved (one cache line per row update), 32-bit indices,
+    /// reciprocal diagonal. Measured faster than faer's generic solve on the cat.
+    Simplicial {
+        /// Column pointers and row indices of the strictly lower part of L.
+        col_ptr: Vec<u32>,
+        row_idx: Vec<u32>,
+        values: Vec<f64>,
+        diag_inv: Vec<f64>,
+    },
+    /// A supernodal factor (large meshes): faer's solve.
+    Faer {
+        symbolic: Box<SymbolicCholesky<usize>>,
+        values: Vec<f64>,
+        solve_scratch: faer::dyn_stack::StackReq,
+    },
 }
 
 /// Per-thread workspace of [`PoissonSystem::solve`]: no allocation per frame.
 pub struct PoissonScratch {
-    rhs: Mat<f64>,
+    /// Right-hand side, then solution, per reduced row (x, y, z).
+    x: Vec<[f64; 3]>,
+    /// faer's layout and workspace (supernodal factors only).
+    mat: Mat<f64>,
     stack: MemBuffer,
 }
 
@@ -78,6 +104,28 @@ impl PoissonSystem {
         preferred: &[u32],
         weights: Option<&[f64]>,
     ) -> Result<PoissonSystem, PoissonError> {
+        Self::build(
+            topo,
+            reference,
+            preferred,
+            weights,
+            SupernodalThreshold::AUTO,
+        )
+    }
+
+    /// [`weighted`](Self::weighted) with faer's choice of simplicial or supernodal
+    /// factorization overridden (tests of both solve paths).
+    fn build(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+        weights: Option<&[f64]>,
+        supernodal: SupernodalThreshold,
+    ) -> Result<PoissonSystem, PoissonError> {
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: supernodal,
+            ..Default::default()
+        };
         let nv = topo.vertex_count();
         let triangles: Vec<Option<TriangleGeometry>> = topo
             .triangles()
@@ -201,13 +249,9 @@ impl PoissonSystem {
             // Duplicate triplets are summed.
             let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
                 .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
-            let sym = factorize_symbolic_cholesky(
-                k.symbolic(),
-                Side::Lower,
-                Default::default(),
-                Default::default(),
-            )
-            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            let sym =
+                factorize_symbolic_cholesky(k.symbolic(), Side::Lower, Default::default(), params)
+                    .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
             let mut values = vec![0.0; sym.len_val()];
             let mut buf = MemBuffer::new(
                 sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
@@ -224,7 +268,49 @@ impl PoissonSystem {
             .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
             (sym, values)
         };
-        let solve_scratch = symbolic.solve_in_place_scratch::<f64>(3, Par::Seq);
+        let factor = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(sim) if n > 0 && n < u32::MAX as usize => {
+                // Renumber rows to the factor's order: faer solves P K Pᵀ with
+                // (P b)_i = b_fwd(i), so original row r sits at inv(r).
+                if let Some(perm) = symbolic.perm() {
+                    let inv = perm.arrays().1;
+                    for r in row.iter_mut().flatten() {
+                        *r = inv[*r as usize] as u32;
+                    }
+                    for c in &mut coupling {
+                        c.0 = inv[c.0 as usize] as u32;
+                    }
+                }
+                let (cp, ri) = (sim.col_ptr(), sim.row_idx());
+                let mut col_ptr = Vec::with_capacity(n + 1);
+                let mut row_idx = Vec::with_capacity(ri.len().saturating_sub(n));
+                let mut off = Vec::with_capacity(ri.len().saturating_sub(n));
+                let mut diag_inv = Vec::with_capacity(n);
+                col_ptr.push(0u32);
+                for j in 0..n {
+                    // Each column starts with its diagonal.
+                    let (a, b) = (cp[j], cp[j + 1]);
+                    debug_assert_eq!(ri[a], j);
+                    diag_inv.push(1.0 / values[a]);
+                    for k in a + 1..b {
+                        row_idx.push(ri[k] as u32);
+                        off.push(values[k]);
+                    }
+                    col_ptr.push(row_idx.len() as u32);
+                }
+                Factor::Simplicial {
+                    col_ptr,
+                    row_idx,
+                    values: off,
+                    diag_inv,
+                }
+            }
+            _ => Factor::Faer {
+                solve_scratch: symbolic.solve_in_place_scratch::<f64>(3, Par::Seq),
+                symbolic: Box::new(symbolic),
+                values,
+            },
+        };
         Ok(PoissonSystem {
             vertex_count: nv,
             triangles,
@@ -233,9 +319,7 @@ impl PoissonSystem {
             floating,
             coupling,
             free_count: n,
-            symbolic,
-            values,
-            solve_scratch,
+            factor,
         })
     }
 
@@ -257,17 +341,37 @@ impl PoissonSystem {
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
-            + self.values.capacity() * 8
-            // The symbolic factor: column pointers and row indices of L, permutation.
-            + self.values.len() * size_of::<usize>()
-            + 4 * self.free_count * size_of::<usize>()
+            + match &self.factor {
+                Factor::Simplicial {
+                    col_ptr,
+                    row_idx,
+                    values,
+                    diag_inv,
+                } => {
+                    (col_ptr.capacity() + row_idx.capacity()) * 4
+                        + (values.capacity() + diag_inv.capacity()) * 8
+                }
+                // Values, their row indices, column pointers and permutations.
+                Factor::Faer { values, .. } => {
+                    values.capacity() * (8 + size_of::<usize>())
+                        + 4 * self.free_count * size_of::<usize>()
+                }
+            }
     }
 
     /// A workspace for [`solve`](Self::solve) (one per thread).
     pub fn scratch(&self) -> PoissonScratch {
+        let (mat, stack) = match &self.factor {
+            Factor::Faer { solve_scratch, .. } => (
+                Mat::zeros(self.free_count, 3),
+                MemBuffer::new(*solve_scratch),
+            ),
+            Factor::Simplicial { .. } => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
+        };
         PoissonScratch {
-            rhs: Mat::zeros(self.free_count, 3),
-            stack: MemBuffer::new(self.solve_scratch),
+            x: vec![[0.0; 3]; self.free_count],
+            mat,
+            stack,
         }
     }
 
@@ -282,43 +386,77 @@ impl PoissonSystem {
         scratch: &mut PoissonScratch,
         out: &mut Vec<Point>,
     ) {
-        let rhs = &mut scratch.rhs;
-        rhs.fill(0.0);
-        for (t, geo) in self.triangles.iter().enumerate() {
-            let Some(g) = geo else { continue };
-            // Built here, not in a buffer: one pass over the triangles.
-            let target = target(t) * g.area;
-            for k in 0..3 {
-                if let Some(r) = self.row[g.corners[k] as usize] {
-                    let b = target * g.grad[k];
-                    let r = r as usize;
-                    rhs[(r, 0)] += b.x;
-                    rhs[(r, 1)] += b.y;
-                    rhs[(r, 2)] += b.z;
+        let x = &mut scratch.x;
+        x.fill([0.0; 3]);
+        // Targets are built a block at a time into a small buffer that stays in L1,
+        // then scattered: one pass over the triangle data, and two tight loops rather
+        // than one that runs out of registers.
+        const BLOCK: usize = 64;
+        let mut buf = [Matrix3::zeros(); BLOCK];
+        for start in (0..self.triangles.len()).step_by(BLOCK) {
+            let block = &self.triangles[start..(start + BLOCK).min(self.triangles.len())];
+            for (j, geo) in block.iter().enumerate() {
+                if geo.is_some() {
+                    buf[j] = target(start + j);
+                }
+            }
+            for (j, geo) in block.iter().enumerate() {
+                let Some(g) = geo else { continue };
+                let m = buf[j] * g.area;
+                for k in 0..3 {
+                    if let Some(r) = self.row[g.corners[k] as usize] {
+                        let b = m * g.grad[k];
+                        let xr = &mut x[r as usize];
+                        xr[0] += b.x;
+                        xr[1] += b.y;
+                        xr[2] += b.z;
+                    }
                 }
             }
         }
         for &(r, k, w) in &self.coupling {
-            let x = pinned[k as usize];
-            let r = r as usize;
-            rhs[(r, 0)] -= w * x.x;
-            rhs[(r, 1)] -= w * x.y;
-            rhs[(r, 2)] -= w * x.z;
+            let p = pinned[k as usize];
+            let xr = &mut x[r as usize];
+            xr[0] -= w * p.x;
+            xr[1] -= w * p.y;
+            xr[2] -= w * p.z;
         }
-        if rhs.nrows() > 0 {
-            LltRef::<'_, usize, f64>::new(&self.symbolic, &self.values).solve_in_place_with_conj(
-                Conj::No,
-                rhs.as_mut(),
-                Par::Seq,
-                MemStack::new(&mut scratch.stack),
-            );
+        match &self.factor {
+            Factor::Simplicial {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } => substitute(col_ptr, row_idx, values, diag_inv, x),
+            Factor::Faer {
+                symbolic, values, ..
+            } if !x.is_empty() => {
+                let mat = &mut scratch.mat;
+                for (r, v) in x.iter().enumerate() {
+                    for c in 0..3 {
+                        mat[(r, c)] = v[c];
+                    }
+                }
+                LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    mat.as_mut(),
+                    Par::Seq,
+                    MemStack::new(&mut scratch.stack),
+                );
+                for (r, v) in x.iter_mut().enumerate() {
+                    for c in 0..3 {
+                        v[c] = mat[(r, c)];
+                    }
+                }
+            }
+            Factor::Faer { .. } => {}
         }
         out.clear();
         out.resize(self.vertex_count, Point::origin());
         for (v, r) in self.row.iter().enumerate() {
             if let Some(r) = r {
-                let r = *r as usize;
-                out[v] = Point::new(rhs[(r, 0)], rhs[(r, 1)], rhs[(r, 2)]);
+                let [a, b, c] = x[*r as usize];
+                out[v] = Point::new(a, b, c);
             }
         }
         for (k, &p) in self.pins.iter().enumerate() {
@@ -327,6 +465,44 @@ impl PoissonSystem {
         for &v in &self.floating {
             out[v as usize] = floating(v);
         }
+    }
+}
+
+/// Solves L Lᵀ x = b in place for three interleaved columns (L: reciprocal diagonal
+/// and strictly lower part by columns).
+fn substitute(
+    col_ptr: &[u32],
+    row_idx: &[u32],
+    values: &[f64],
+    diag_inv: &[f64],
+    x: &mut [[f64; 3]],
+) {
+    let n = diag_inv.len();
+    // L y = b, column by column.
+    for j in 0..n {
+        let d = diag_inv[j];
+        let y = [x[j][0] * d, x[j][1] * d, x[j][2] * d];
+        x[j] = y;
+        let (a, b) = (col_ptr[j] as usize, col_ptr[j + 1] as usize);
+        for (&i, &l) in row_idx[a..b].iter().zip(&values[a..b]) {
+            let xi = &mut x[i as usize];
+            xi[0] -= l * y[0];
+            xi[1] -= l * y[1];
+            xi[2] -= l * y[2];
+        }
+    }
+    // Lᵀ x = y, backwards: x_j = (y_j − Σ_i L_ij x_i) / L_jj.
+    for j in (0..n).rev() {
+        let (a, b) = (col_ptr[j] as usize, col_ptr[j + 1] as usize);
+        let mut s = x[j];
+        for (&i, &l) in row_idx[a..b].iter().zip(&values[a..b]) {
+            let xi = x[i as usize];
+            s[0] -= l * xi[0];
+            s[1] -= l * xi[1];
+            s[2] -= l * xi[2];
+        }
+        let d = diag_inv[j];
+        x[j] = [s[0] * d, s[1] * d, s[2] * d];
     }
 }
 
@@ -385,5 +561,64 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(err < 1e-9, "pose {seed}: max error {err}");
         }
+    }
+
+    #[test]
+    fn our_simplicial_solve_matches_faers_supernodal_one() {
+        let c = Character::new(
+            CharacterKind::Biped,
+            &CharacterParams {
+                resolution: 28,
+                ..Default::default()
+            },
+        );
+        let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        let ours = PoissonSystem::build(
+            &topo,
+            &c.rest,
+            &[],
+            None,
+            SupernodalThreshold::FORCE_SIMPLICIAL,
+        )
+        .unwrap();
+        let faers = PoissonSystem::build(
+            &topo,
+            &c.rest,
+            &[],
+            None,
+            SupernodalThreshold::FORCE_SUPERNODAL,
+        )
+        .unwrap();
+        assert!(matches!(ours.factor, Factor::Simplicial { .. }));
+        assert!(matches!(faers.factor, Factor::Faer { .. }));
+        let pose = c.pose(&c.random_pose(7, &PoseRange::default()));
+        // Gradients of a pose, perturbed so the solution is a least-squares compromise.
+        let g: Vec<Matrix3> = pose_gradients(&topo, &c.rest, &pose)
+            .iter()
+            .enumerate()
+            .map(|(t, m)| m * (1.0 + 0.1 * ((t as f64) * 0.7).sin()))
+            .collect();
+        let pinned: Vec<Point> = ours.pins().iter().map(|&p| pose[p as usize]).collect();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        ours.solve(
+            |t| g[t],
+            &pinned,
+            |v| pose[v as usize],
+            &mut ours.scratch(),
+            &mut a,
+        );
+        faers.solve(
+            |t| g[t],
+            &pinned,
+            |v| pose[v as usize],
+            &mut faers.scratch(),
+            &mut b,
+        );
+        let diff = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max);
+        assert!(diff < 1e-10, "solutions differ by {diff}");
     }
 }

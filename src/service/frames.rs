@@ -140,39 +140,100 @@ impl FramePlan {
     }
 }
 
-/// Appends frame `index` in `format` to `buf`.
+/// Appends frame `index` in `format` to `buf`, from welded positions (written in the
+/// uploaded vertex order).
 pub fn encode(
     format: FrameFormat,
     prep: &Prepared,
     index: usize,
     delta: f64,
-    positions: &[Point],
+    welded: &[Point],
     buf: &mut Vec<u8>,
 ) {
+    let order = &prep.set.weld_map().welded_of_uploaded;
     match format {
         FrameFormat::F32 => {
-            buf.reserve(12 + positions.len() * 12);
+            buf.reserve(12 + order.len() * 12);
             buf.extend_from_slice(&(index as u32).to_le_bytes());
             buf.extend_from_slice(&(delta as f32).to_le_bytes());
-            buf.extend_from_slice(&(positions.len() as u32).to_le_bytes());
-            for p in positions {
+            buf.extend_from_slice(&(order.len() as u32).to_le_bytes());
+            for &w in order {
+                let p = &welded[w as usize];
                 for c in [p.x, p.y, p.z] {
                     buf.extend_from_slice(&(c as f32).to_le_bytes());
                 }
             }
         }
         FrameFormat::Ndjson => {
-            let mut s = String::with_capacity(40 + positions.len() * 30);
+            let mut s = String::with_capacity(40 + order.len() * 30);
             let _ = write!(s, "{{\"index\":{index},\"delta\":{delta},\"positions\":[");
-            for (k, p) in positions.iter().enumerate() {
+            for (k, &w) in order.iter().enumerate() {
+                let p = &welded[w as usize];
                 let sep = if k == 0 { "" } else { "," };
                 let _ = write!(s, "{sep}{},{},{}", p.x as f32, p.y as f32, p.z as f32);
             }
             s.push_str("]}\n");
             buf.extend_from_slice(s.as_bytes());
         }
-        FrameFormat::Glb => buf.extend_from_slice(&glb_frame(prep.set.layout(), positions)),
+        FrameFormat::Glb => buf.extend_from_slice(&glb_frame(
+            prep.set.layout(),
+            &prep.set.uploaded_positions(welded),
+        )),
     }
+}
+
+/// Solves and encodes frame `k` of `plan` on the solver pool.
+async fn solve_frame(
+    prep: Arc<Prepared>,
+    plan: Arc<FramePlan>,
+    k: usize,
+    method: InterpMethod,
+    format: FrameFormat,
+    metrics: Arc<Metrics>,
+) -> Result<Vec<u8>, String> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    solvers().spawn(move || {
+        let r = prep.with_scratch(|scratch| {
+            let t = Instant::now();
+            let mut welded = std::mem::take(&mut scratch.1);
+            let (delta, solved) = match &*plan {
+                FramePlan::Pair { from, to, deltas } => (
+                    deltas[k],
+                    prep.interp
+                        .frame(*from, *to, deltas[k], method, &mut scratch.0, &mut welded),
+                ),
+                FramePlan::Blend { weights } => (
+                    0.0,
+                    prep.interp
+                        .blend(&weights[k], method, &mut scratch.0, &mut welded),
+                ),
+            };
+            let r = solved.map_err(|e| e.to_string()).map(|()| {
+                metrics.solve_seconds(t.elapsed().as_secs_f64());
+                let mut buf = Vec::new();
+                encode(format, &prep, k, delta, &welded, &mut buf);
+                buf
+            });
+            scratch.1 = welded;
+            r
+        });
+        let _ = tx.send(r);
+    });
+    rx.await
+        .map_err(|_| "the solver dropped the frame".to_string())?
+}
+
+/// The pool that solves frames: one thread per core.
+pub fn solvers() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        let n = std::thread::available_parallelism().map_or(2, |n| n.get());
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .thread_name(|i| format!("solver-{i}"))
+            .build()
+            .expect("the solver thread pool")
+    })
 }
 
 /// Streams the frames of `plan` (checked) as they are solved.
@@ -185,39 +246,37 @@ pub fn stream(
 ) -> Response<Body> {
     let count = plan.len();
     let vertices = prep.set.layout().vertex_count;
-    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(8);
-    tokio::task::spawn_blocking(move || {
-        prep.with_scratch(|scratch| {
-            let mut welded = Vec::new();
-            for k in 0..count {
-                let t = Instant::now();
-                let (delta, solved) = match &plan {
-                    FramePlan::Pair { from, to, deltas } => (
-                        deltas[k],
-                        prep.interp
-                            .frame(*from, *to, deltas[k], method, scratch, &mut welded),
-                    ),
-                    FramePlan::Blend { weights } => (
-                        0.0,
-                        prep.interp.blend(&weights[k], method, scratch, &mut welded),
-                    ),
-                };
-                if let Err(e) = solved {
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
+    let plan = Arc::new(plan);
+    let solving = prep.clone();
+    tokio::spawn(async move {
+        // One solver job per frame, one frame in flight per request: frames of all
+        // requests queue FIFO for the cores (a long stream does not starve single
+        // frames), no thread blocks, and a slow client only slows its own stream.
+        for k in 0..count {
+            let frame = solve_frame(
+                solving.clone(),
+                plan.clone(),
+                k,
+                method,
+                format,
+                metrics.clone(),
+            )
+            .await;
+            let buf = match frame {
+                Ok(b) => b,
+                Err(e) => {
                     // Checked up front; a failure here is a bug: end the stream broken.
                     tracing::error!(error = %e, "frame failed after the checks");
-                    let _ = tx.blocking_send(Err(std::io::Error::other(e.to_string())));
+                    let _ = tx.send(Err(std::io::Error::other(e))).await;
                     return;
                 }
-                metrics.solve_seconds(t.elapsed().as_secs_f64());
-                let uploaded = prep.set.uploaded_positions(&welded);
-                let mut buf = Vec::new();
-                encode(format, &prep, k, delta, &uploaded, &mut buf);
-                if tx.blocking_send(Ok(Bytes::from(buf))).is_err() {
-                    return; // the client went away
-                }
-                metrics.frames_served.fetch_add(1, Relaxed);
+            };
+            if tx.send(Ok(Bytes::from(buf))).await.is_err() {
+                return; // the client went away
             }
-        })
+            metrics.frames_served.fetch_add(1, Relaxed);
+        }
     });
     let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));
     let h = r.headers_mut();

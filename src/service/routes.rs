@@ -463,15 +463,14 @@ pub async fn animation(
     }
     let metrics = st.metrics.clone();
     let glb = tokio::task::spawn_blocking(move || {
-        p.with_scratch(|scratch| {
-            let mut welded = Vec::new();
+        p.with_scratch(|(scratch, welded)| {
             let mut frames = Vec::with_capacity(b.frames);
             for k in 0..b.frames {
                 let d = k as f64 / (b.frames - 1) as f64;
                 p.interp
-                    .keyframe(&b.keys, d, method, scratch, &mut welded)
+                    .keyframe(&b.keys, d, method, scratch, welded)
                     .map_err(|e| ApiError::bad_request(e.to_string()))?;
-                frames.push(p.set.uploaded_positions(&welded));
+                frames.push(p.set.uploaded_positions(welded));
             }
             metrics.frames_served.fetch_add(b.frames as u64, Relaxed);
             Ok::<_, ApiError>(glb_animation(p.set.layout(), &frames, fps))

@@ -37,7 +37,8 @@ pub struct Prepared {
     pub interp: Interpolator,
     /// Heap bytes held (pose set + interpolator), the unit of the cache bound.
     pub bytes: usize,
-    scratch: Mutex<Vec<FrameScratch>>,
+    /// Frame workspaces and welded-position buffers, reused across requests.
+    scratch: Mutex<Vec<(FrameScratch, Vec<crate::math::Point>)>>,
 }
 
 impl Prepared {
@@ -56,10 +57,13 @@ impl Prepared {
         })
     }
 
-    /// Runs `f` with a frame workspace from the pool (made on first use per thread).
-    pub fn with_scratch<R>(&self, f: impl FnOnce(&mut FrameScratch) -> R) -> R {
+    /// Runs `f` with a frame workspace and a position buffer from the pool.
+    pub fn with_scratch<R>(
+        &self,
+        f: impl FnOnce(&mut (FrameScratch, Vec<crate::math::Point>)) -> R,
+    ) -> R {
         let taken = self.scratch.lock().map(|mut v| v.pop()).unwrap_or(None);
-        let mut s = taken.unwrap_or_else(|| self.interp.scratch());
+        let mut s = taken.unwrap_or_else(|| (self.interp.scratch(), Vec::new()));
         let r = f(&mut s);
         if let Ok(mut v) = self.scratch.lock() {
             if v.len() < 64 {
