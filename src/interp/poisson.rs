@@ -41,7 +41,8 @@ struct TriangleGeometry {
 /// The factored system of a reference pose; `Send + Sync`, shared by all frames.
 pub struct PoissonSystem {
     vertex_count: usize,
-    triangles: Vec<Option<TriangleGeometry>>,
+    /// The right-hand side's terms, one per non-degenerate triangle.
+    terms: Vec<RhsTerm>,
     /// Row of each free vertex in the reduced system, `None` if pinned or unused.
     row: Vec<Option<u32>>,
     /// One pinned vertex per connected piece (of the non-degenerate triangles).
@@ -52,6 +53,17 @@ pub struct PoissonSystem {
     coupling: Vec<(u32, u32, f64)>,
     free_count: usize,
     factor: Factor,
+}
+
+/// One triangle's part of the right-hand side: b_r += T · (A ∇φ_k) for each corner k
+/// with a reduced row r (64 bytes: a frame streams through these).
+#[derive(Clone, Copy, Debug)]
+struct RhsTerm {
+    triangle: u32,
+    /// Reduced row of each corner, `u32::MAX` for pinned corners.
+    rows: [u32; 3],
+    /// A ∇φ₀ and A ∇φ₁ (weighted area); A ∇φ₂ = −(A ∇φ₀ + A ∇φ₁).
+    grad: [[f64; 3]; 2],
 }
 
 /// The Cholesky factor of the reduced system.
@@ -311,9 +323,25 @@ impl PoissonSystem {
                 values,
             },
         };
+        let terms = triangles
+            .iter()
+            .enumerate()
+            .filter_map(|(t, g)| {
+                let g = g.as_ref()?;
+                let ag = |k: usize| {
+                    let v = g.grad[k] * g.area;
+                    [v.x, v.y, v.z]
+                };
+                Some(RhsTerm {
+                    triangle: t as u32,
+                    rows: g.corners.map(|v| row[v as usize].unwrap_or(u32::MAX)),
+                    grad: [ag(0), ag(1)],
+                })
+            })
+            .collect();
         Ok(PoissonSystem {
             vertex_count: nv,
-            triangles,
+            terms,
             row,
             pins,
             floating,
@@ -337,7 +365,7 @@ impl PoissonSystem {
     /// cache accounting.
     pub fn heap_bytes(&self) -> usize {
         use std::mem::size_of;
-        self.triangles.capacity() * size_of::<Option<TriangleGeometry>>()
+        self.terms.capacity() * size_of::<RhsTerm>()
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
@@ -393,20 +421,18 @@ impl PoissonSystem {
         // than one that runs out of registers.
         const BLOCK: usize = 64;
         let mut buf = [Matrix3::zeros(); BLOCK];
-        for start in (0..self.triangles.len()).step_by(BLOCK) {
-            let block = &self.triangles[start..(start + BLOCK).min(self.triangles.len())];
-            for (j, geo) in block.iter().enumerate() {
-                if geo.is_some() {
-                    buf[j] = target(start + j);
-                }
+        for block in self.terms.chunks(BLOCK) {
+            for (j, term) in block.iter().enumerate() {
+                buf[j] = target(term.triangle as usize);
             }
-            for (j, geo) in block.iter().enumerate() {
-                let Some(g) = geo else { continue };
-                let m = buf[j] * g.area;
-                for k in 0..3 {
-                    if let Some(r) = self.row[g.corners[k] as usize] {
-                        let b = m * g.grad[k];
-                        let xr = &mut x[r as usize];
+            for (j, term) in block.iter().enumerate() {
+                let m = &buf[j];
+                let [g0, g1] = term.grad;
+                let g2 = [-(g0[0] + g1[0]), -(g0[1] + g1[1]), -(g0[2] + g1[2])];
+                for (r, g) in term.rows.iter().zip([g0, g1, g2]) {
+                    if *r != u32::MAX {
+                        let b = m * Vector::new(g[0], g[1], g[2]);
+                        let xr = &mut x[*r as usize];
                         xr[0] += b.x;
                         xr[1] += b.y;
                         xr[2] += b.z;
