@@ -116,7 +116,7 @@ enum Command {
         /// Where the glb files go.
         #[arg(long, default_value = "shapeshift-demo")]
         out_dir: PathBuf,
-        /// chain, star or biped.
+        /// chain, star, biped or slender (a thin 5-segment chain; use --resolution 120).
         #[arg(long, default_value = "biped")]
         character: String,
         /// Grid cells along the longest side (more → more triangles).

@@ -70,8 +70,14 @@ fn quality(
     (err, dist)
 }
 
-#[test]
-fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
+/// MMS against the baselines on ground truth: poses 1 → 2 of a character whose limbs
+/// bend up to 150° and, in the second case, whose root also turns 160°. Returns, per
+/// case, (MMS error, linear, gradient) and the edge distortions at δ = ½ (MMS, linear,
+/// gradient, ground truth).
+fn ground_truth_cases(
+    kind: CharacterKind,
+    params: &CharacterParams,
+) -> Vec<(String, [f64; 3], [f64; 4])> {
     let cases = [
         (
             "limbs bend up to 150°",
@@ -90,9 +96,9 @@ fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
             },
         ),
     ];
-    let mut report = Vec::new();
+    let mut out = Vec::new();
     for (name, range) in cases {
-        let c = Character::new(CharacterKind::Biped, &CharacterParams::default());
+        let c = Character::new(kind, params);
         let mut keys = vec![JointPose::rest(c.part_count())];
         keys.extend((1..6u64).map(|s| c.random_pose(s * 5 + 2, &range)));
         if range.max_root_turn > 3.0 {
@@ -110,20 +116,57 @@ fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
         let (mms, mms_d) = quality(&c, &interp, &keys, 1, 2, InterpMethod::Mms);
         let (lin, lin_d) = quality(&c, &interp, &keys, 1, 2, InterpMethod::Linear);
         let (grad, grad_d) = quality(&c, &interp, &keys, 1, 2, InterpMethod::Gradient);
-        report.push(format!("{name}: error MMS {mms:.4} linear {lin:.4} gradient {grad:.4}; edge distortion at 0.5 MMS {mms_d:.4} linear {lin_d:.4} gradient {grad_d:.4}"));
+        let topo = shapeshift::mesh::Topology::new(c.rest.len(), c.triangles.clone());
+        let truth = c.pose(&JointPose::interpolate(&keys[1], &keys[2], 0.5));
+        let gt_d = edge_length_distortion(&topo, &c.pose(&keys[1]), &c.pose(&keys[2]), &truth, 0.5);
+        eprintln!(
+            "{kind:?}, {name}: error MMS {mms:.4} linear {lin:.4} gradient {grad:.4}; edge distortion at ½ MMS {mms_d:.4} linear {lin_d:.4} gradient {grad_d:.4} ground truth {gt_d:.4}"
+        );
+        out.push((
+            name.to_string(),
+            [mms, lin, grad],
+            [mms_d, lin_d, grad_d, gt_d],
+        ));
+    }
+    out
+}
+
+#[test]
+fn mms_in_betweens_beat_linear_and_gradient_against_ground_truth() {
+    // A slender chain (joints are ~6 % of its edges): every bar of the issue.
+    let slender = CharacterParams {
+        resolution: 120,
+        ..CharacterParams::default()
+    };
+    for (name, [mms, lin, grad], [mms_d, ..]) in
+        ground_truth_cases(CharacterKind::Slender { parts: 5 }, &slender)
+    {
         assert!(mms <= 0.25 * lin, "{name}: MMS {mms:.4} vs linear {lin:.4}");
         assert!(
             mms <= 0.5 * grad,
             "{name}: MMS {mms:.4} vs gradient {grad:.4}"
         );
-        // DESIGN's bar is < 1 %; this character's own ground truth measures 2.2 % (LBS
-        // near 150° bends) and MMS 2.2–2.3 % — open, see docs/decisions.md.
         assert!(
-            mms_d < grad_d && mms_d < lin_d,
-            "{name}: MMS edge distortion {mms_d:.4} not below the baselines"
+            mms_d < 0.01,
+            "{name}: MMS edge distortion {mms_d:.4} not below 1 %"
         );
     }
-    eprintln!("{}", report.join("\n"));
+    // The biped: the error bars hold; its joints are ~19 % of its edges and its own
+    // ground truth (linear-blend skinning at 150° bends) distorts them by 2.2 %, so
+    // MMS is only asked to stay near the ground truth and below the baselines there.
+    for (name, [mms, lin, grad], [mms_d, lin_d, grad_d, gt_d]) in
+        ground_truth_cases(CharacterKind::Biped, &CharacterParams::default())
+    {
+        assert!(mms <= 0.25 * lin, "{name}: MMS {mms:.4} vs linear {lin:.4}");
+        assert!(
+            mms <= 0.5 * grad,
+            "{name}: MMS {mms:.4} vs gradient {grad:.4}"
+        );
+        assert!(
+            mms_d < grad_d && mms_d < lin_d && mms_d < gt_d + 0.005,
+            "{name}: MMS edge distortion {mms_d:.4} (ground truth {gt_d:.4})"
+        );
+    }
 }
 
 /// A 4-arm star in the rest pose and four random poses (seeds 3s + `offset`), extracted

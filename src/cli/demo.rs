@@ -14,7 +14,8 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
         "chain" => CharacterKind::Chain { parts: 5 },
         "star" => CharacterKind::Star { arms: 5 },
         "biped" => CharacterKind::Biped,
-        other => bail!("unknown character '{other}': expected chain, star or biped"),
+        "slender" => CharacterKind::Slender { parts: 5 },
+        other => bail!("unknown character '{other}': expected chain, star, biped or slender"),
     };
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("{}: cannot create", out_dir.display()))?;

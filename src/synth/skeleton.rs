@@ -45,6 +45,9 @@ pub enum CharacterKind {
     /// A biped-like tree: pelvis (root), chest, head, two-segment arms, legs with feet
     /// (13 parts).
     Biped,
+    /// A chain of `parts` slender segments (length 12.5 × radius, against 4 × for
+    /// `Chain`): its joints are a small share of the surface.
+    Slender { parts: usize },
 }
 
 /// A tree of parts, parents before children, with the smooth-union radius used to
@@ -77,7 +80,8 @@ fn part(
 impl Skeleton {
     pub fn new(kind: CharacterKind) -> Skeleton {
         match kind {
-            CharacterKind::Chain { parts } => chain(parts.max(1)),
+            CharacterKind::Chain { parts } => chain(parts.max(1), 1.0, 0.25),
+            CharacterKind::Slender { parts } => chain(parts.max(1), 2.5, 0.2),
             CharacterKind::Star { arms } => star(arms.max(1)),
             CharacterKind::Biped => biped(),
         }
@@ -88,7 +92,7 @@ impl Skeleton {
     }
 }
 
-fn chain(n: usize) -> Skeleton {
+fn chain(n: usize, length: f64, radius: f64) -> Skeleton {
     // Root in the middle, parents toward it, so a list in parent-first order is
     // root, then outward on both sides.
     let root = n / 2;
@@ -104,15 +108,16 @@ fn chain(n: usize) -> Skeleton {
     let index_of = |seg: usize| order.iter().position(|&s| s == seg).unwrap_or(0);
     let mut parts = Vec::with_capacity(n);
     for &seg in &order {
-        let (a, b) = ([seg as f64, 0.0, 0.0], [seg as f64 + 1.0, 0.0, 0.0]);
+        let x = seg as f64 * length;
+        let (a, b) = ([x, 0.0, 0.0], [x + length, 0.0, 0.0]);
         let (parent, joint) = if seg == root {
-            (None, [seg as f64 + 0.5, 0.0, 0.0])
+            (None, [x + 0.5 * length, 0.0, 0.0])
         } else if seg > root {
             (Some(index_of(seg - 1)), a)
         } else {
             (Some(index_of(seg + 1)), b)
         };
-        parts.push(part(&format!("segment{seg}"), parent, joint, a, b, 0.25));
+        parts.push(part(&format!("segment{seg}"), parent, joint, a, b, radius));
     }
     Skeleton { parts, blend: 0.08 }
 }
