@@ -13,6 +13,7 @@ const TERMS: usize = 10;
 /// sin((1−t)θ)/sin θ and sin(tθ)/sin θ come from their series in (cos θ − 1), evaluated
 /// by Horner's rule (Eberly, "A fast and accurate algorithm for computing SLERP", 2011):
 /// only multiplications and additions. Farther apart, acos and sin.
+#[inline]
 pub fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
     let (qa, mut qb) = (a.into_inner(), b.into_inner());
     let mut x = qa.coords.dot(&qb.coords);
@@ -38,12 +39,14 @@ pub fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
 /// sin(sθ)/sin θ = s·(1 + b₁(1 + b₂(1 + …))) with bᵢ = (x − 1)(s²/(i(2i+1)) − i/(2i+1)).
 /// Term i shrinks like ((1 − x)/2)ⁱ, so nearly equal rotations (most triangles' detail)
 /// need only a few terms: the chain of dependent multiply-adds is the cost.
+#[inline]
 fn weights_series(x: f64, t: f64) -> (f64, f64) {
     let xm1 = x - 1.0;
+    // Truncation after n terms is about ((1 − x)/2)ⁿ⁺¹: under 1e-10 with these.
     let terms = if xm1 > -1e-3 {
-        4
+        3
     } else if xm1 > -0.05 {
-        7
+        6
     } else {
         TERMS
     };

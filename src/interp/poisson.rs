@@ -15,7 +15,7 @@ use faer::sparse::linalg::cholesky::{
     SymbolicCholeskyRaw,
 };
 use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, Mat, Par, Side};
 
 use crate::math::{Matrix3, Point, Vector};
@@ -228,7 +228,7 @@ impl PoissonSystem {
             }
         }
         // Assemble K over free vertices (lower triangle) and the pinned coupling.
-        let mut triplets: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(triangles.len() * 6);
+        let mut triplets: Vec<(u32, u32, f64)> = Vec::with_capacity(triangles.len() * 6);
         let mut coupling = Vec::new();
         for t in triangles.iter().flatten() {
             for i in 0..3 {
@@ -236,9 +236,7 @@ impl PoissonSystem {
                     let w = t.area * t.grad[i].dot(&t.grad[k]);
                     let (vi, vk) = (t.corners[i] as usize, t.corners[k] as usize);
                     match (row[vi], row[vk]) {
-                        (Some(ri), Some(rk)) if ri >= rk => {
-                            triplets.push(Triplet::new(ri as usize, rk as usize, w))
-                        }
+                        (Some(ri), Some(rk)) if ri >= rk => triplets.push((ri, rk, w)),
                         (Some(ri), None) if is_pin[vk] => coupling.push((ri, pin_slot[vk], w)),
                         _ => {}
                     }
@@ -258,9 +256,7 @@ impl PoissonSystem {
             .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
             (sym, Vec::new())
         } else {
-            // Duplicate triplets are summed.
-            let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
-                .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
+            let k = lower_csc(n, &triplets);
             let sym =
                 factorize_symbolic_cholesky(k.symbolic(), Side::Lower, Default::default(), params)
                     .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
@@ -492,6 +488,47 @@ impl PoissonSystem {
             out[v as usize] = floating(v);
         }
     }
+}
+
+/// The lower triangle of K in compressed columns from (row, column, value) entries,
+/// duplicates summed: a counting sort by column, then each short column sorted and
+/// merged (faster than faer's general triplet constructor, which sorts globally).
+fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> {
+    let mut start = vec![0usize; n + 1];
+    for &(_, c, _) in entries {
+        start[c as usize + 1] += 1;
+    }
+    for j in 0..n {
+        start[j + 1] += start[j];
+    }
+    let mut fill = start.clone();
+    let mut by_col = vec![(0u32, 0.0f64); entries.len()];
+    for &(r, c, w) in entries {
+        let slot = &mut fill[c as usize];
+        by_col[*slot] = (r, w);
+        *slot += 1;
+    }
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::with_capacity(entries.len() / 2);
+    let mut values = Vec::with_capacity(entries.len() / 2);
+    col_ptr.push(0usize);
+    for j in 0..n {
+        let col = &mut by_col[start[j]..start[j + 1]];
+        col.sort_unstable_by_key(|e| e.0);
+        for &(r, w) in col.iter() {
+            if row_idx.len() > col_ptr[j] && *row_idx.last().unwrap() == r as usize {
+                *values.last_mut().unwrap() += w;
+            } else {
+                row_idx.push(r as usize);
+                values.push(w);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    SparseColMat::new(
+        SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+        values,
+    )
 }
 
 /// Solves L Lᵀ x = b in place for three interleaved columns (L: reciprocal diagonal
