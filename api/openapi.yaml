@@ -84,6 +84,27 @@ components:
         roots: {type: array, items: {type: integer}}
         joint_centres: {type: array, items: {type: array, items: {type: number}}}
         timings_ms: {type: object}
+    Job:
+      type: object
+      required: [id, session, status, progress]
+      properties:
+        id: {type: string}
+        session: {type: string}
+        status: {type: string, enum: [queued, running, done, failed]}
+        error: {type: [string, 'null']}
+        progress:
+          type: object
+          properties:
+            frames_done: {type: integer}
+            frames_total: {type: integer}
+            fraction: {type: number}
+        requests: {type: integer}
+        outputs: {type: array, items: {type: string}}
+        attempts: {type: integer, description: Runs started (more than 1 after a restart).}
+        created_ms: {type: integer}
+        started_ms: {type: [integer, 'null']}
+        finished_ms: {type: [integer, 'null']}
+        result: {type: [string, 'null'], description: The result's path once done.}
   responses:
     Error:
       description: An error.
@@ -281,3 +302,90 @@ paths:
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+  /v1/jobs:
+    get:
+      summary: All jobs, oldest first.
+      responses:
+        '200': {description: Jobs., content: {application/json: {schema: {type: object}}}}
+    post:
+      summary: Submit a render-farm job over a session (runs from a persistent queue).
+      description: |
+        Requests run in order; each writes one output: `frames` and `blend` in their
+        `format` (f32, ndjson or glb, as the streaming routes), `animation` a glb. A job
+        accepted survives restarts and completes once (a lease in the store; outputs
+        already written are kept). The result is a tar: `manifest.json` and one file per
+        request (`000-frames.f32`, `001-animation.glb`, …).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [session, requests]
+              additionalProperties: false
+              properties:
+                session: {type: string, pattern: '^[0-9a-f]{32}$'}
+                requests:
+                  type: array
+                  minItems: 1
+                  items:
+                    oneOf:
+                      - type: object
+                        required: [type, from, to]
+                        properties:
+                          type: {const: frames}
+                          from: {type: integer}
+                          to: {type: integer}
+                          count: {type: integer, minimum: 1}
+                          deltas: {type: array, items: {type: number}}
+                          method: {type: string, enum: [mms, linear, gradient]}
+                          format: {type: string, enum: [f32, ndjson, glb]}
+                      - type: object
+                        required: [type, weights]
+                        properties:
+                          type: {const: blend}
+                          weights: {type: array, items: {type: array, items: {type: number}}}
+                          method: {type: string, enum: [mms, linear, gradient]}
+                          format: {type: string, enum: [f32, ndjson, glb]}
+                      - type: object
+                        required: [type, keys, frames]
+                        properties:
+                          type: {const: animation}
+                          keys: {type: array, items: {type: integer}, minItems: 2}
+                          frames: {type: integer, minimum: 2, maximum: 2000}
+                          method: {type: string, enum: [mms, linear, gradient]}
+                          fps: {type: number}
+      responses:
+        '202':
+          description: Accepted.
+          headers:
+            Location: {schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
+  /v1/jobs/{id}:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: Status and progress of a job.
+      responses:
+        '200': {description: The job., content: {application/json: {schema: {$ref: '#/components/schemas/Job'}}}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+    delete:
+      summary: Cancel a job (if unfinished) and remove it and its outputs.
+      responses:
+        '204': {description: Cancelled and removed.}
+        '404': {$ref: '#/components/responses/Error'}
+  /v1/jobs/{id}/result:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: The job's outputs as one tar (manifest.json + one file per request).
+      responses:
+        '200': {description: The tar., content: {application/x-tar: {schema: {type: string, format: binary}}}}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}

@@ -43,6 +43,12 @@ pub struct ServeArgs {
     /// Do not create the demo session (the synthetic biped) in an empty store.
     #[arg(long)]
     pub no_demo: bool,
+    /// Jobs queued or running before submissions are answered 429.
+    #[arg(long, default_value_t = 64)]
+    pub job_queue: usize,
+    /// A job lease's life without renewal: a job whose runner died is taken over after it.
+    #[arg(long, default_value = "30s", value_parser = parse_duration)]
+    pub job_lease: Duration,
 }
 
 /// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
@@ -92,6 +98,8 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         queue: args.queue.max(1),
         request_timeout: args.request_timeout,
         demo: !args.no_demo,
+        job_queue: args.job_queue.max(1),
+        job_lease: args.job_lease,
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

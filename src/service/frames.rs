@@ -1,5 +1,5 @@
 //! Frame responses: requests checked up front (so errors are 4xx before the first
-//! byte), then frames solved on the blocking pool and streamed as they are done.
+//! byte), then each frame solved as a job on the solver pool and streamed when done.
 
 use std::fmt::Write as _;
 use std::sync::atomic::Ordering::Relaxed;
@@ -42,6 +42,15 @@ impl FrameFormat {
             other => Err(ApiError::bad_request(format!(
                 "format '{other}': expected f32, ndjson or glb"
             ))),
+        }
+    }
+
+    /// File extension of an output in this format.
+    pub fn ext(self) -> &'static str {
+        match self {
+            FrameFormat::F32 => "f32",
+            FrameFormat::Ndjson => "ndjson",
+            FrameFormat::Glb => "glb",
         }
     }
 
@@ -140,6 +149,77 @@ impl FramePlan {
     }
 }
 
+/// A keyframe animation: keys (poses), frame count, method, frames per second.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnimationPlan {
+    pub keys: Vec<usize>,
+    pub frames: usize,
+    pub method: Option<String>,
+    pub fps: Option<f64>,
+}
+
+/// Most frames of one animation glb (it is built whole: a glb is one file).
+pub const MAX_ANIMATION_FRAMES: usize = 2000;
+
+impl AnimationPlan {
+    /// Checks what needs no session; returns the method.
+    pub fn check(&self) -> Result<InterpMethod, ApiError> {
+        let method = parse_method(self.method.as_deref())?;
+        let fps = self.fps.unwrap_or(24.0);
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(ApiError::bad_request(format!(
+                "fps = {fps}: expected a positive number"
+            )));
+        }
+        if self.frames < 2 || self.frames > MAX_ANIMATION_FRAMES {
+            return Err(ApiError::bad_request(format!(
+                "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
+                self.frames
+            )));
+        }
+        if self.keys.len() < 2 {
+            return Err(ApiError::bad_request("keys: give at least 2 poses"));
+        }
+        Ok(method)
+    }
+
+    pub fn check_poses(&self, poses: usize) -> Result<(), ApiError> {
+        match self.keys.iter().find(|&&k| k >= poses) {
+            Some(k) => Err(ApiError::bad_request(format!(
+                "key {k}: the session has poses 0..{}",
+                poses.saturating_sub(1)
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// The animation glb (blocking work).
+    pub fn render(
+        &self,
+        p: &Prepared,
+        method: InterpMethod,
+        metrics: &Metrics,
+    ) -> Result<Vec<u8>, ApiError> {
+        p.with_scratch(|(scratch, welded)| {
+            let mut frames = Vec::with_capacity(self.frames);
+            for k in 0..self.frames {
+                let d = k as f64 / (self.frames - 1) as f64;
+                p.interp
+                    .keyframe(&self.keys, d, method, scratch, welded)
+                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                frames.push(p.set.uploaded_positions(welded));
+            }
+            metrics.frames_served.fetch_add(self.frames as u64, Relaxed);
+            Ok(crate::mesh::export::glb_animation(
+                p.set.layout(),
+                &frames,
+                self.fps.unwrap_or(24.0),
+            ))
+        })
+    }
+}
+
 /// Appends frame `index` in `format` to `buf`, from welded positions (written in the
 /// uploaded vertex order).
 pub fn encode(
@@ -183,7 +263,7 @@ pub fn encode(
 }
 
 /// Solves and encodes frame `k` of `plan` on the solver pool.
-async fn solve_frame(
+pub(crate) async fn solve_frame(
     prep: Arc<Prepared>,
     plan: Arc<FramePlan>,
     k: usize,

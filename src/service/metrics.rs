@@ -82,6 +82,9 @@ pub fn route_label(path: &str) -> String {
         "/v1/sessions/{id}/frames",
         "/v1/sessions/{id}/blend",
         "/v1/sessions/{id}/animation",
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/jobs/{id}/result",
     ];
     let shaped: Vec<&str> = path
         .split('/')
@@ -126,6 +129,7 @@ impl Metrics {
     pub fn render(
         &self,
         sessions_by_state: &[(&str, usize)],
+        jobs_by_state: &[(&str, usize)],
         cache_bytes: usize,
         cached: usize,
     ) -> String {
@@ -160,6 +164,10 @@ impl Metrics {
         );
         for (state, n) in sessions_by_state {
             let _ = writeln!(out, "shapeshift_sessions{{state=\"{state}\"}} {n}");
+        }
+        out.push_str("# HELP shapeshift_jobs Jobs by state.\n# TYPE shapeshift_jobs gauge\n");
+        for (state, n) in jobs_by_state {
+            let _ = writeln!(out, "shapeshift_jobs{{state=\"{state}\"}} {n}");
         }
         let _ = writeln!(out, "# HELP shapeshift_cache_bytes Bytes held by prepared sessions in memory.\n# TYPE shapeshift_cache_bytes gauge\nshapeshift_cache_bytes {cache_bytes}");
         let _ = writeln!(out, "# HELP shapeshift_cache_sessions Prepared sessions in memory.\n# TYPE shapeshift_cache_sessions gauge\nshapeshift_cache_sessions {cached}");

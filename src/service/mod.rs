@@ -6,6 +6,7 @@
 mod error;
 mod frames;
 mod id;
+mod jobs;
 mod metrics;
 mod routes;
 mod sessions;
@@ -54,6 +55,10 @@ pub struct ServeConfig {
     pub request_timeout: Duration,
     /// Create the demo session (the synthetic biped) when the store is empty.
     pub demo: bool,
+    /// Jobs queued or running before submissions get 429.
+    pub job_queue: usize,
+    /// A job lease's life without renewal (a dead runner's job is taken over after it).
+    pub job_lease: Duration,
 }
 
 impl Default for ServeConfig {
@@ -70,6 +75,8 @@ impl Default for ServeConfig {
             queue: 16,
             request_timeout: Duration::from_secs(60),
             demo: false,
+            job_queue: 64,
+            job_lease: Duration::from_secs(30),
         }
     }
 }
@@ -78,6 +85,7 @@ impl Default for ServeConfig {
 #[derive(Clone)]
 pub struct AppState {
     pub sessions: Arc<Sessions>,
+    pub jobs: Arc<jobs::Jobs>,
     pub metrics: Arc<Metrics>,
     pub token: Option<Arc<str>>,
     pub draining: Arc<AtomicBool>,
@@ -100,6 +108,11 @@ fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
         (Method::GET, "/v1/sessions/{id}/frames", get(frames)),
         (Method::POST, "/v1/sessions/{id}/blend", post(blend)),
         (Method::POST, "/v1/sessions/{id}/animation", post(animation)),
+        (Method::GET, "/v1/jobs", get(list_jobs)),
+        (Method::POST, "/v1/jobs", post(create_job)),
+        (Method::GET, "/v1/jobs/{id}", get(get_job)),
+        (Method::DELETE, "/v1/jobs/{id}", delete(delete_job)),
+        (Method::GET, "/v1/jobs/{id}/result", get(job_result)),
     ]
 }
 
@@ -274,8 +287,21 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     } else {
         None
     };
+    let jobs = {
+        let (root, sessions, metrics) =
+            (config.data_dir.clone(), sessions.clone(), metrics.clone());
+        let limits = jobs::JobLimits {
+            queue: config.job_queue,
+            lease: config.job_lease,
+        };
+        tokio::task::spawn_blocking(move || jobs::Jobs::load(&root, limits, sessions, metrics))
+            .await?
+            .map_err(|e| anyhow::anyhow!("job store: {e}"))?
+    };
+    jobs.start();
     let state = AppState {
         sessions: sessions.clone(),
+        jobs,
         metrics,
         token: config.token.as_deref().map(Arc::from),
         draining: Arc::new(AtomicBool::new(false)),

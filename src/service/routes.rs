@@ -12,11 +12,10 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use super::error::ApiError;
-use super::frames::{self, FrameFormat, FramePlan};
+use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use super::id::Id;
 use super::sessions::{accept, check_buffer_name, Upload};
 use super::AppState;
-use crate::mesh::export::glb_animation;
 use crate::mesh::import::ImportOptions;
 use crate::mms::{ErosionPriority, ExtractParams, Method};
 
@@ -49,6 +48,7 @@ pub async fn readyz(State(st): State<AppState>) -> Result<Json<Value>, ApiError>
 pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
     let body = st.metrics.render(
         &st.sessions.counts(),
+        &st.jobs.counts(),
         st.sessions.cache_bytes(),
         st.sessions.cached_count(),
     );
@@ -416,18 +416,6 @@ pub async fn blend(
     Ok(frames::stream(p, st.metrics.clone(), plan, method, format))
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AnimationBody {
-    keys: Vec<usize>,
-    frames: usize,
-    method: Option<String>,
-    fps: Option<f64>,
-}
-
-/// Most frames of one animation glb (it is built whole: a glb is one file).
-const MAX_ANIMATION_FRAMES: usize = 2000;
-
 /// `POST /v1/sessions/{id}/animation`: keyframes → one glb with a morph animation.
 pub async fn animation(
     State(st): State<AppState>,
@@ -435,50 +423,83 @@ pub async fn animation(
     body: Bytes,
 ) -> Result<Response<Body>, ApiError> {
     let id = parse_id(&id)?;
-    let b: AnimationBody = json_body(&body)?;
-    let method = frames::parse_method(b.method.as_deref())?;
-    let fps = b.fps.unwrap_or(24.0);
-    if !(fps.is_finite() && fps > 0.0) {
-        return Err(ApiError::bad_request(format!(
-            "fps = {fps}: expected a positive number"
-        )));
-    }
-    if b.frames < 2 || b.frames > MAX_ANIMATION_FRAMES {
-        return Err(ApiError::bad_request(format!(
-            "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
-            b.frames
-        )));
-    }
-    if b.keys.len() < 2 {
-        return Err(ApiError::bad_request("keys: give at least 2 poses"));
-    }
+    let plan: AnimationPlan = json_body(&body)?;
+    let method = plan.check()?;
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
-    let n = p.interp.pose_count();
-    if let Some(k) = b.keys.iter().find(|&&k| k >= n) {
-        return Err(ApiError::bad_request(format!(
-            "key {k}: the session has poses 0..{}",
-            n - 1
-        )));
-    }
+    plan.check_poses(p.interp.pose_count())?;
     let metrics = st.metrics.clone();
-    let glb = tokio::task::spawn_blocking(move || {
-        p.with_scratch(|(scratch, welded)| {
-            let mut frames = Vec::with_capacity(b.frames);
-            for k in 0..b.frames {
-                let d = k as f64 / (b.frames - 1) as f64;
-                p.interp
-                    .keyframe(&b.keys, d, method, scratch, welded)
-                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
-                frames.push(p.set.uploaded_positions(welded));
-            }
-            metrics.frames_served.fetch_add(b.frames as u64, Relaxed);
-            Ok::<_, ApiError>(glb_animation(p.set.layout(), &frames, fps))
-        })
-    })
-    .await
-    .map_err(|e| ApiError::internal(format!("animation task: {e}")))??;
+    let glb = tokio::task::spawn_blocking(move || plan.render(&p, method, &metrics))
+        .await
+        .map_err(|e| ApiError::internal(format!("animation task: {e}")))??;
     Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
+}
+
+// ---------------------------------------------------------------- jobs
+
+/// `POST /v1/jobs`: a batch over a session; 202 with the job.
+pub async fn create_job(
+    State(st): State<AppState>,
+    body: Bytes,
+) -> Result<Response<Body>, ApiError> {
+    let spec: super::jobs::JobSpec = json_body(&body)?;
+    let jobs = st.jobs.clone();
+    let v = tokio::task::spawn_blocking(move || jobs.submit(spec))
+        .await
+        .map_err(|e| ApiError::internal(format!("job task: {e}")))??;
+    let mut r = (StatusCode::ACCEPTED, Json(v.clone())).into_response();
+    if let Some(id) = v["id"].as_str() {
+        r.headers_mut().insert(
+            header::LOCATION,
+            HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ascii"),
+        );
+    }
+    Ok(r)
+}
+
+pub async fn list_jobs(State(st): State<AppState>) -> Json<Value> {
+    Json(st.jobs.list())
+}
+
+pub async fn get_job(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    Ok(Json(st.jobs.get(parse_id(&id)?)?))
+}
+
+/// `GET /v1/jobs/{id}/result`: the tar (manifest.json + one file per request).
+pub async fn job_result(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response<Body>, ApiError> {
+    let path = st.jobs.result_path(parse_id(&id)?)?;
+    let file = tokio::fs::File::open(&path)
+        .await
+        .map_err(|e| ApiError::internal(format!("result: {e}")))?;
+    let len = file.metadata().await.map(|m| m.len()).ok();
+    let mut r = Response::new(Body::from_stream(tokio_util::io::ReaderStream::new(file)));
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/x-tar"),
+    );
+    if let Some(n) = len {
+        r.headers_mut()
+            .insert(header::CONTENT_LENGTH, HeaderValue::from(n));
+    }
+    Ok(r)
+}
+
+pub async fn delete_job(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    let id = parse_id(&id)?;
+    let jobs = st.jobs.clone();
+    tokio::task::spawn_blocking(move || jobs.delete(id))
+        .await
+        .map_err(|e| ApiError::internal(format!("delete task: {e}")))??;
+    Ok(StatusCode::NO_CONTENT)
 }
 
 /// Answers unknown paths.

@@ -469,6 +469,8 @@ impl Sessions {
         };
         let prepare_ms = t.elapsed().as_secs_f64() * 1e3;
         tracing::info!(ms = prepare_ms, bytes = prepared.bytes, "prepared");
+        // Cached before it is marked ready: a client that sees `ready` finds it warm.
+        self.insert_cache(s, Arc::new(prepared));
         self.update_meta(s, |m| {
             m.status = Status::Ready;
             m.error = None;
@@ -482,7 +484,6 @@ impl Sessions {
         if let Ok(mut p) = s.progress.lock() {
             *p = ("done".into(), 1.0);
         }
-        self.insert_cache(s, Arc::new(prepared));
     }
 
     pub fn get(&self, id: Id) -> Result<Arc<Session>, ApiError> {

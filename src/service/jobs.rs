@@ -1,0 +1,756 @@
+//! Render-farm jobs: a batch of frame, blend and animation requests over a session,
+//! run from a persistent queue in the store, outputs written to the store and packed
+//! into one tar.
+//!
+//! ```text
+//! jobs/{id}/job.json        the accepted spec (never rewritten)
+//! jobs/{id}/state.json      status, progress, attempts, outputs (atomic rewrites)
+//! jobs/{id}/lease           {"owner", "expires_ms"}: who runs it, until when
+//! jobs/{id}/outputs/…       000-frames.f32, 001-animation.glb, … (each atomic)
+//! jobs/{id}/result.tar      manifest.json + the outputs, when done
+//! ```
+//! Exactly once: a runner takes the lease by creating the file exclusively (an
+//! expired lease is first renamed away, which only one taker can do), renews it while
+//! working, and skips outputs an earlier attempt already finished; the `done`
+//! transition happens once, by the lease holder.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use axum::http::StatusCode;
+use dashmap::DashMap;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use super::error::ApiError;
+use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use super::id::Id;
+use super::metrics::Metrics;
+use super::sessions::{now_ms, Sessions};
+use super::store::Status as SessionStatus;
+use crate::mesh::export::write_atomic;
+
+/// One request of a job.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum JobRequest {
+    /// In-betweens of two poses (as `GET …/frames`).
+    Frames {
+        from: usize,
+        to: usize,
+        count: Option<usize>,
+        deltas: Option<Vec<f64>>,
+        method: Option<String>,
+        format: Option<String>,
+    },
+    /// Blends, one weight vector per frame (as `POST …/blend`).
+    Blend {
+        weights: Vec<Vec<f64>>,
+        method: Option<String>,
+        format: Option<String>,
+    },
+    /// A keyframe animation glb (as `POST …/animation`).
+    Animation(AnimationPlan),
+}
+
+/// What a client submits.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub session: String,
+    pub requests: Vec<JobRequest>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Done,
+    Failed,
+}
+
+/// The persisted state of a job.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct JobState {
+    pub status: JobStatus,
+    pub error: Option<String>,
+    pub created_ms: u64,
+    pub started_ms: Option<u64>,
+    pub finished_ms: Option<u64>,
+    /// Runs started (more than one after a restart or a lost lease).
+    pub attempts: u32,
+    pub frames_done: usize,
+    pub frames_total: usize,
+    /// Output file of each finished request, in request order.
+    pub outputs: Vec<String>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Lease {
+    owner: String,
+    expires_ms: u64,
+}
+
+/// A request, checked and ready to run.
+enum Planned {
+    Frames(FramePlan, crate::interp::InterpMethod, FrameFormat),
+    Animation(AnimationPlan, crate::interp::InterpMethod),
+}
+
+impl JobRequest {
+    fn plan(&self) -> Result<Planned, ApiError> {
+        match self {
+            JobRequest::Frames {
+                from,
+                to,
+                count,
+                deltas,
+                method,
+                format,
+            } => {
+                let deltas = match (count, deltas) {
+                    (Some(n), None) if *n >= 1 => {
+                        if *n == 1 {
+                            vec![0.0]
+                        } else {
+                            (0..*n).map(|k| k as f64 / (*n - 1) as f64).collect()
+                        }
+                    }
+                    (None, Some(d)) => d.clone(),
+                    _ => {
+                        return Err(ApiError::bad_request(
+                            "a frames request needs exactly one of 'count' (≥ 1) or 'deltas'",
+                        ))
+                    }
+                };
+                Ok(Planned::Frames(
+                    FramePlan::Pair {
+                        from: *from,
+                        to: *to,
+                        deltas,
+                    },
+                    frames::parse_method(method.as_deref())?,
+                    FrameFormat::parse(format.as_deref())?,
+                ))
+            }
+            JobRequest::Blend {
+                weights,
+                method,
+                format,
+            } => Ok(Planned::Frames(
+                FramePlan::Blend {
+                    weights: weights.clone(),
+                },
+                frames::parse_method(method.as_deref())?,
+                FrameFormat::parse(format.as_deref())?,
+            )),
+            JobRequest::Animation(a) => {
+                let m = a.check()?;
+                Ok(Planned::Animation(a.clone(), m))
+            }
+        }
+    }
+}
+
+impl Planned {
+    fn frames(&self) -> usize {
+        match self {
+            Planned::Frames(p, ..) => p.len(),
+            Planned::Animation(a, _) => a.frames,
+        }
+    }
+
+    fn file_name(&self, k: usize) -> String {
+        match self {
+            Planned::Frames(FramePlan::Pair { .. }, _, f) => format!("{k:03}-frames.{}", f.ext()),
+            Planned::Frames(FramePlan::Blend { .. }, _, f) => format!("{k:03}-blend.{}", f.ext()),
+            Planned::Animation(..) => format!("{k:03}-animation.glb"),
+        }
+    }
+}
+
+struct Job {
+    id: Id,
+    spec: JobSpec,
+    state: Mutex<JobState>,
+    cancelled: AtomicBool,
+}
+
+/// Limits and identity of the job runner.
+#[derive(Clone, Debug)]
+pub struct JobLimits {
+    /// Jobs queued or running before submissions get 429.
+    pub queue: usize,
+    /// How long a lease lasts without renewal.
+    pub lease: Duration,
+}
+
+pub struct Jobs {
+    dir: PathBuf,
+    map: DashMap<Id, Arc<Job>>,
+    limits: JobLimits,
+    /// This process's lease owner name (random per start).
+    owner: String,
+    wake: tokio::sync::Notify,
+    sessions: Arc<Sessions>,
+    metrics: Arc<Metrics>,
+    completed: AtomicU64,
+}
+
+fn io_err(p: &Path, e: std::io::Error) -> String {
+    format!("{}: {e}", p.display())
+}
+
+impl Jobs {
+    /// Loads the stored jobs: unfinished ones are queued again (they run to the end,
+    /// skipping outputs already written).
+    pub fn load(
+        root: &Path,
+        limits: JobLimits,
+        sessions: Arc<Sessions>,
+        metrics: Arc<Metrics>,
+    ) -> Result<Arc<Jobs>, String> {
+        let dir = root.join("jobs");
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        let jobs = Jobs {
+            dir: dir.clone(),
+            map: DashMap::new(),
+            limits,
+            owner: Id::random().to_string(),
+            wake: tokio::sync::Notify::new(),
+            sessions,
+            metrics,
+            completed: AtomicU64::new(0),
+        };
+        for e in std::fs::read_dir(&dir)
+            .map_err(|e| io_err(&dir, e))?
+            .flatten()
+        {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with(".incoming-") {
+                let _ = std::fs::remove_dir_all(e.path());
+                continue;
+            }
+            let Ok(id) = Id::parse(&name) else { continue };
+            let read = |f: &str| std::fs::read(e.path().join(f)).ok();
+            let spec = read("job.json").and_then(|b| serde_json::from_slice::<JobSpec>(&b).ok());
+            let state =
+                read("state.json").and_then(|b| serde_json::from_slice::<JobState>(&b).ok());
+            let (Some(spec), Some(mut state)) = (spec, state) else {
+                tracing::warn!(job = %id, "stored job unreadable; skipped");
+                continue;
+            };
+            if state.status == JobStatus::Running {
+                state.status = JobStatus::Queued;
+            }
+            jobs.map.insert(
+                id,
+                Arc::new(Job {
+                    id,
+                    spec,
+                    state: Mutex::new(state),
+                    cancelled: AtomicBool::new(false),
+                }),
+            );
+        }
+        Ok(Arc::new(jobs))
+    }
+
+    /// Starts the runner (one job at a time; its frames use the solver pool).
+    pub fn start(self: &Arc<Self>) {
+        let this = self.clone();
+        tokio::spawn(async move {
+            loop {
+                match this.next_job() {
+                    Some(job) => {
+                        if this.take_lease(&job) {
+                            this.run(&job).await;
+                        }
+                    }
+                    None => {
+                        let _ =
+                            tokio::time::timeout(Duration::from_millis(500), this.wake.notified())
+                                .await;
+                    }
+                }
+                // Leases held elsewhere expire with time: look again soon.
+                tokio::task::yield_now().await;
+            }
+        });
+    }
+
+    fn dir_of(&self, id: Id) -> PathBuf {
+        self.dir.join(id.to_string())
+    }
+
+    fn next_job(&self) -> Option<Arc<Job>> {
+        let now = now_ms();
+        self.map
+            .iter()
+            .filter(|e| {
+                let st = e.value().state.lock().expect("job state");
+                st.status == JobStatus::Queued
+            })
+            .filter(|e| !self.lease_held_elsewhere(e.value().id, now))
+            .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
+            .map(|e| e.value().clone())
+    }
+
+    fn lease_held_elsewhere(&self, id: Id, now: u64) -> bool {
+        let p = self.dir_of(id).join("lease");
+        match std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
+        {
+            Some(l) => l.owner != self.owner && l.expires_ms > now,
+            None => false,
+        }
+    }
+
+    fn lease_bytes(&self) -> Vec<u8> {
+        serde_json::to_vec(&Lease {
+            owner: self.owner.clone(),
+            expires_ms: now_ms() + self.limits.lease.as_millis() as u64,
+        })
+        .expect("a lease serializes")
+    }
+
+    /// Takes the job's lease: exclusive create; an expired lease is renamed away first
+    /// (rename is atomic: of two takers, one wins).
+    fn take_lease(&self, job: &Job) -> bool {
+        let p = self.dir_of(job.id).join("lease");
+        let create = || {
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&p)
+                .and_then(|mut f| {
+                    f.write_all(&self.lease_bytes())?;
+                    f.sync_all()
+                })
+        };
+        if create().is_ok() {
+            return true;
+        }
+        let current = std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok());
+        let expired = current.as_ref().is_none_or(|l| l.expires_ms <= now_ms());
+        if !expired {
+            return false;
+        }
+        let stale = self
+            .dir_of(job.id)
+            .join(format!("lease.stale-{}", Id::random()));
+        if std::fs::rename(&p, &stale).is_err() {
+            return false;
+        }
+        let _ = std::fs::remove_file(&stale);
+        create().is_ok()
+    }
+
+    fn renew_lease(&self, job: &Job) -> bool {
+        let p = self.dir_of(job.id).join("lease");
+        let ours = std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
+            .is_some_and(|l| l.owner == self.owner);
+        ours && write_atomic(&p, &self.lease_bytes()).is_ok()
+    }
+
+    fn release_lease(&self, job: &Job) {
+        let _ = std::fs::remove_file(self.dir_of(job.id).join("lease"));
+    }
+
+    fn persist(&self, job: &Job) {
+        let st = job.state.lock().expect("job state").clone();
+        if job.cancelled.load(Relaxed) {
+            return;
+        }
+        let bytes = serde_json::to_vec_pretty(&st).expect("a job state serializes");
+        if let Err(e) = write_atomic(&self.dir_of(job.id).join("state.json"), &bytes) {
+            tracing::error!(job = %job.id, error = %e, "cannot persist job state");
+        }
+    }
+
+    fn update(&self, job: &Job, f: impl FnOnce(&mut JobState)) {
+        f(&mut job.state.lock().expect("job state"));
+        self.persist(job);
+    }
+
+    /// Accepts a job: checked, stored whole, queued.
+    pub fn submit(&self, spec: JobSpec) -> Result<Value, ApiError> {
+        let session = Id::parse(&spec.session)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_id", e.to_string()))?;
+        let s = self.sessions.get(session)?;
+        if s.status() == SessionStatus::Failed {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "session_failed",
+                format!("session {session} failed; it cannot serve a job"),
+            ));
+        }
+        if spec.requests.is_empty() {
+            return Err(ApiError::bad_request("a job needs at least one request"));
+        }
+        let mut total = 0;
+        for (k, r) in spec.requests.iter().enumerate() {
+            let p = r.plan().map_err(|mut e| {
+                e.message = format!("request {k}: {}", e.message);
+                e
+            })?;
+            if let Planned::Frames(plan, ..) = &p {
+                if plan.is_empty() || plan.len() > frames::MAX_FRAMES {
+                    return Err(ApiError::bad_request(format!(
+                        "request {k}: 1 to {} frames",
+                        frames::MAX_FRAMES
+                    )));
+                }
+            }
+            total += p.frames();
+        }
+        let active = self
+            .map
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e.value().state.lock().map(|s| s.status),
+                    Ok(JobStatus::Queued | JobStatus::Running)
+                )
+            })
+            .count();
+        if active >= self.limits.queue {
+            let mut e = ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "queue_full",
+                format!(
+                    "{active} jobs are queued or running (limit {}); retry later",
+                    self.limits.queue
+                ),
+            );
+            e.retry_after = Some(10);
+            return Err(e);
+        }
+        let id = Id::random();
+        let state = JobState {
+            status: JobStatus::Queued,
+            error: None,
+            created_ms: now_ms(),
+            started_ms: None,
+            finished_ms: None,
+            attempts: 0,
+            frames_done: 0,
+            frames_total: total,
+            outputs: Vec::new(),
+        };
+        let tmp = self.dir.join(format!(".incoming-{id}"));
+        let stored = (|| {
+            std::fs::create_dir_all(tmp.join("outputs")).map_err(|e| io_err(&tmp, e))?;
+            write_atomic(
+                &tmp.join("job.json"),
+                &serde_json::to_vec_pretty(&spec).expect("spec"),
+            )
+            .map_err(|e| e.to_string())?;
+            write_atomic(
+                &tmp.join("state.json"),
+                &serde_json::to_vec_pretty(&state).expect("state"),
+            )
+            .map_err(|e| e.to_string())?;
+            std::fs::rename(&tmp, self.dir_of(id)).map_err(|e| io_err(&tmp, e))?;
+            if let Ok(d) = std::fs::File::open(&self.dir) {
+                let _ = d.sync_all();
+            }
+            Ok::<_, String>(())
+        })();
+        if let Err(e) = stored {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(ApiError::internal(format!("cannot store the job: {e}")));
+        }
+        let job = Arc::new(Job {
+            id,
+            spec,
+            state: Mutex::new(state),
+            cancelled: AtomicBool::new(false),
+        });
+        self.map.insert(id, job.clone());
+        self.wake.notify_one();
+        tracing::info!(job = %id, session = %session, frames = total, "job accepted");
+        Ok(self.view(&job))
+    }
+
+    fn fail(&self, job: &Job, why: String) {
+        tracing::warn!(job = %job.id, error = %why, "job failed");
+        self.update(job, |s| {
+            s.status = JobStatus::Failed;
+            s.error = Some(why);
+            s.finished_ms = Some(now_ms());
+        });
+        self.release_lease(job);
+    }
+
+    async fn run(&self, job: &Arc<Job>) {
+        let span = tracing::info_span!("job", job = %job.id);
+        let _e = span.enter();
+        self.update(job, |s| {
+            s.status = JobStatus::Running;
+            s.attempts += 1;
+            s.started_ms.get_or_insert(now_ms());
+        });
+        let Ok(session) = Id::parse(&job.spec.session) else {
+            return self.fail(job, "bad session id".into());
+        };
+        // Wait for the session to be ready (jobs may be submitted right after it).
+        let prep = loop {
+            if job.cancelled.load(Relaxed) {
+                return self.finish_cancel(job);
+            }
+            let s = match self.sessions.get(session) {
+                Ok(s) => s,
+                Err(_) => return self.fail(job, format!("session {session} no longer exists")),
+            };
+            match s.status() {
+                SessionStatus::Ready => match self.sessions.prepared(&s).await {
+                    Ok(p) => break p,
+                    Err(e) => return self.fail(job, e.message),
+                },
+                SessionStatus::Failed => {
+                    return self.fail(job, format!("session {session} failed"))
+                }
+                _ => {
+                    let _ = self.renew_lease(job);
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+        };
+        let outputs = self.dir_of(job.id).join("outputs");
+        let mut done_frames = 0;
+        let mut last_renew = std::time::Instant::now();
+        let renew_every = self.limits.lease / 3;
+        for (k, r) in job.spec.requests.iter().enumerate() {
+            let planned = match r.plan() {
+                Ok(p) => p,
+                Err(e) => return self.fail(job, format!("request {k}: {}", e.message)),
+            };
+            let name = planned.file_name(k);
+            let path = outputs.join(&name);
+            if path.exists() {
+                // Finished by an earlier attempt (outputs are written atomically).
+                done_frames += planned.frames();
+                self.update(job, |s| {
+                    s.frames_done = done_frames;
+                    if !s.outputs.contains(&name) {
+                        s.outputs.push(name.clone());
+                    }
+                });
+                continue;
+            }
+            let bytes = match planned {
+                Planned::Frames(plan, method, format) => {
+                    if let Err(e) = plan.check(prep.interp.pose_count()) {
+                        return self.fail(job, format!("request {k}: {}", e.message));
+                    }
+                    let n = plan.len();
+                    let plan = Arc::new(plan);
+                    let mut buf = Vec::new();
+                    for f in 0..n {
+                        if job.cancelled.load(Relaxed) {
+                            return self.finish_cancel(job);
+                        }
+                        match frames::solve_frame(
+                            prep.clone(),
+                            plan.clone(),
+                            f,
+                            method,
+                            format,
+                            self.metrics.clone(),
+                        )
+                        .await
+                        {
+                            Ok(b) => buf.extend_from_slice(&b),
+                            Err(e) => return self.fail(job, format!("request {k}: {e}")),
+                        }
+                        done_frames += 1;
+                        if last_renew.elapsed() >= renew_every {
+                            if !self.renew_lease(job) {
+                                tracing::warn!("lease lost; another runner has the job");
+                                return;
+                            }
+                            last_renew = std::time::Instant::now();
+                            let d = done_frames;
+                            self.update(job, |s| s.frames_done = d);
+                        }
+                    }
+                    self.metrics.frames_served.fetch_add(n as u64, Relaxed);
+                    buf
+                }
+                Planned::Animation(a, method) => {
+                    if let Err(e) = a.check_poses(prep.interp.pose_count()) {
+                        return self.fail(job, format!("request {k}: {}", e.message));
+                    }
+                    let (p, metrics) = (prep.clone(), self.metrics.clone());
+                    let frames = a.frames;
+                    match tokio::task::spawn_blocking(move || a.render(&p, method, &metrics)).await
+                    {
+                        Ok(Ok(b)) => {
+                            done_frames += frames;
+                            b
+                        }
+                        Ok(Err(e)) => return self.fail(job, format!("request {k}: {}", e.message)),
+                        Err(e) => return self.fail(job, format!("request {k}: {e}")),
+                    }
+                }
+            };
+            if job.cancelled.load(Relaxed) {
+                return self.finish_cancel(job);
+            }
+            if let Err(e) = write_atomic(&path, &bytes) {
+                return self.fail(job, e.to_string());
+            }
+            let d = done_frames;
+            self.update(job, |s| {
+                s.frames_done = d;
+                if !s.outputs.contains(&name) {
+                    s.outputs.push(name.clone());
+                }
+            });
+        }
+        // The result: manifest + outputs in one tar, written atomically.
+        let st = job.state.lock().expect("job state").clone();
+        match self.pack(job, &st) {
+            Ok(()) => {}
+            Err(e) => return self.fail(job, format!("packing the result: {e}")),
+        }
+        self.update(job, |s| {
+            s.status = JobStatus::Done;
+            s.finished_ms = Some(now_ms());
+        });
+        self.release_lease(job);
+        self.completed.fetch_add(1, Relaxed);
+        tracing::info!(frames = done_frames, "job done");
+    }
+
+    fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
+        let dir = self.dir_of(job.id);
+        let mut b = tar::Builder::new(Vec::new());
+        let manifest = serde_json::to_vec_pretty(&json!({
+            "job": job.id.to_string(),
+            "session": job.spec.session,
+            "requests": job.spec.requests,
+            "outputs": st.outputs,
+        }))
+        .expect("a manifest serializes");
+        let mut h = tar::Header::new_gnu();
+        h.set_size(manifest.len() as u64);
+        h.set_mode(0o644);
+        h.set_mtime(now_ms() / 1000);
+        h.set_cksum();
+        b.append_data(&mut h, "manifest.json", manifest.as_slice())
+            .map_err(|e| e.to_string())?;
+        for name in &st.outputs {
+            let p = dir.join("outputs").join(name);
+            b.append_path_with_name(&p, name)
+                .map_err(|e| io_err(&p, e))?;
+        }
+        let bytes = b.into_inner().map_err(|e| e.to_string())?;
+        write_atomic(&dir.join("result.tar"), &bytes).map_err(|e| e.to_string())
+    }
+
+    fn finish_cancel(&self, job: &Job) {
+        self.release_lease(job);
+        let _ = std::fs::remove_dir_all(self.dir_of(job.id));
+        tracing::info!(job = %job.id, "job cancelled");
+    }
+
+    pub fn get(&self, id: Id) -> Result<Value, ApiError> {
+        let j = self
+            .map
+            .get(&id)
+            .map(|e| e.value().clone())
+            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        Ok(self.view(&j))
+    }
+
+    pub fn list(&self) -> Value {
+        let mut all: Vec<Arc<Job>> = self.map.iter().map(|e| e.value().clone()).collect();
+        all.sort_by_key(|j| j.state.lock().map(|s| s.created_ms).unwrap_or(0));
+        json!({"jobs": all.iter().map(|j| self.view(j)).collect::<Vec<_>>()})
+    }
+
+    /// The result tar's path, once the job is done (409 before).
+    pub fn result_path(&self, id: Id) -> Result<PathBuf, ApiError> {
+        let j = self
+            .map
+            .get(&id)
+            .map(|e| e.value().clone())
+            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        let st = j.state.lock().expect("job state").status;
+        if st != JobStatus::Done {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "not_done",
+                format!("job {id} is {st:?}, not done").to_lowercase(),
+            ));
+        }
+        Ok(self.dir_of(id).join("result.tar"))
+    }
+
+    /// Cancels (if unfinished) and removes a job from memory and disk.
+    pub fn delete(&self, id: Id) -> Result<(), ApiError> {
+        let (_, j) = self
+            .map
+            .remove(&id)
+            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        j.cancelled.store(true, Relaxed);
+        let running = j
+            .state
+            .lock()
+            .map(|s| s.status == JobStatus::Running)
+            .unwrap_or(false);
+        if !running {
+            let _ = std::fs::remove_dir_all(self.dir_of(id));
+        }
+        Ok(())
+    }
+
+    /// Jobs by state, for /metrics.
+    pub fn counts(&self) -> [(&'static str, usize); 4] {
+        let mut c = [0usize; 4];
+        for e in self.map.iter() {
+            if let Ok(s) = e.value().state.lock() {
+                c[s.status as usize] += 1;
+            }
+        }
+        [
+            ("queued", c[0]),
+            ("running", c[1]),
+            ("done", c[2]),
+            ("failed", c[3]),
+        ]
+    }
+
+    fn view(&self, j: &Job) -> Value {
+        let s = j.state.lock().expect("job state").clone();
+        json!({
+            "id": j.id.to_string(),
+            "session": j.spec.session,
+            "status": s.status,
+            "error": s.error,
+            "progress": {
+                "frames_done": s.frames_done,
+                "frames_total": s.frames_total,
+                "fraction": if s.frames_total == 0 { 1.0 } else { s.frames_done as f64 / s.frames_total as f64 },
+            },
+            "requests": j.spec.requests.len(),
+            "outputs": s.outputs,
+            "attempts": s.attempts,
+            "created_ms": s.created_ms,
+            "started_ms": s.started_ms,
+            "finished_ms": s.finished_ms,
+            "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", j.id)),
+        })
+    }
+}

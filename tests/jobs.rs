@@ -1,0 +1,293 @@
+//! Render-farm jobs over real TCP: results equal direct queries, a job survives a
+//! kill -9 and completes once, cancel, queue bound.
+
+mod common;
+#[path = "service/harness.rs"]
+mod harness;
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::time::{Duration, Instant};
+
+use harness::*;
+use serde_json::{json, Value};
+
+const READY: Duration = Duration::from_secs(180);
+
+/// The files of a tar, by name.
+fn untar(bytes: &[u8]) -> BTreeMap<String, Vec<u8>> {
+    let mut a = tar::Archive::new(bytes);
+    let mut out = BTreeMap::new();
+    for e in a.entries().unwrap() {
+        let mut e = e.unwrap();
+        let name = e.path().unwrap().to_string_lossy().into_owned();
+        let mut b = Vec::new();
+        e.read_to_end(&mut b).unwrap();
+        out.insert(name, b);
+    }
+    out
+}
+
+fn submit(c: &reqwest::blocking::Client, s: &Server, body: &Value) -> reqwest::blocking::Response {
+    c.post(s.url("/v1/jobs")).json(body).send().unwrap()
+}
+
+fn wait_job(c: &reqwest::blocking::Client, s: &Server, id: &str, limit: Duration) -> Value {
+    let t = Instant::now();
+    loop {
+        let v = json(c.get(s.url(&format!("/v1/jobs/{id}"))).send().unwrap());
+        match v["status"].as_str().unwrap() {
+            "done" => return v,
+            "failed" => panic!("job failed: {v}"),
+            _ => {}
+        }
+        assert!(
+            t.elapsed() < limit,
+            "job not done after {limit:?}: {v}; log {}",
+            s.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_job_produces_the_same_frames_as_direct_queries() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &[]);
+    let c = client();
+    let id = upload(&c, &s, &biped_objs(3, 40));
+    // Submitted before the session is ready: the job waits for it.
+    let r = submit(
+        &c,
+        &s,
+        &json!({"session": id, "requests": [
+            {"type": "frames", "from": 1, "to": 2, "count": 9},
+            {"type": "frames", "from": 0, "to": 2, "deltas": [0, 0.3, 1], "format": "ndjson", "method": "gradient"},
+            {"type": "blend", "weights": [[0.2, 0.3, 0.5], [0, 1, 0]]},
+            {"type": "animation", "keys": [0, 2, 1], "frames": 12}
+        ]}),
+    );
+    assert_eq!(r.status(), 202, "{}", r.text().unwrap());
+    let job = json(r)["id"].as_str().unwrap().to_string();
+    wait_ready(&c, &s, &id, READY);
+    let v = wait_job(&c, &s, &job, READY);
+    assert_eq!(v["progress"]["frames_done"], 9 + 3 + 2 + 12);
+    assert_eq!(v["attempts"], 1);
+    let tar = c
+        .get(s.url(&format!("/v1/jobs/{job}/result")))
+        .send()
+        .unwrap();
+    assert_eq!(tar.headers()["content-type"], "application/x-tar");
+    let files = untar(&tar.bytes().unwrap());
+    let manifest: Value = serde_json::from_slice(&files["manifest.json"]).unwrap();
+    assert_eq!(manifest["outputs"].as_array().unwrap().len(), 4);
+    let direct = |q: &str| {
+        c.get(s.url(&format!("/v1/sessions/{id}/frames?{q}")))
+            .send()
+            .unwrap()
+            .bytes()
+            .unwrap()
+            .to_vec()
+    };
+    assert_eq!(files["000-frames.f32"], direct("from=1&to=2&count=9"));
+    assert_eq!(
+        files["001-frames.ndjson"],
+        direct("from=0&to=2&deltas=0,0.3,1&format=ndjson&method=gradient")
+    );
+    let blend = c
+        .post(s.url(&format!("/v1/sessions/{id}/blend")))
+        .json(&json!({"weights": [[0.2, 0.3, 0.5], [0, 1, 0]]}))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(files["002-blend.f32"], blend.to_vec());
+    let anim = c
+        .post(s.url(&format!("/v1/sessions/{id}/animation")))
+        .json(&json!({"keys": [0, 2, 1], "frames": 12}))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(files["003-animation.glb"], anim.to_vec());
+    let p = tmp.path().join("job-animation.glb");
+    std::fs::write(&p, &files["003-animation.glb"]).unwrap();
+    common::validate_glb("job animation", &[p]);
+    let list = json(c.get(s.url("/v1/jobs")).send().unwrap());
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn the_cat_job_equals_direct_queries() {
+    let Some(data) = common::data_dir("the_cat_job_equals_direct_queries") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &[]);
+    let c = client();
+    let files: Vec<(String, Vec<u8>)> = common::cat_files(&data)
+        .iter()
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(p).unwrap(),
+            )
+        })
+        .collect();
+    let id = upload(&c, &s, &files);
+    wait_ready(&c, &s, &id, READY);
+    let r = submit(
+        &c,
+        &s,
+        &json!({"session": id, "requests": [{"type": "frames", "from": 0, "to": 5, "count": 50}]}),
+    );
+    let job = json(r)["id"].as_str().unwrap().to_string();
+    wait_job(&c, &s, &job, READY);
+    let files = untar(
+        &c.get(s.url(&format!("/v1/jobs/{job}/result")))
+            .send()
+            .unwrap()
+            .bytes()
+            .unwrap(),
+    );
+    let direct = c
+        .get(s.url(&format!("/v1/sessions/{id}/frames?from=0&to=5&count=50")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(parse_f32(&files["000-frames.f32"]).len(), 50);
+    assert_eq!(files["000-frames.f32"], direct.to_vec());
+}
+
+#[test]
+fn a_job_accepted_before_a_kill_completes_after_the_restart_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("data");
+    let c = client();
+    let s = Server::start(&dir, &["--job-lease", "1s"]);
+    let id = upload(&c, &s, &biped_objs(3, 40));
+    wait_ready(&c, &s, &id, READY);
+    let body = json!({"session": id, "requests": [
+        {"type": "frames", "from": 1, "to": 2, "count": 40},
+        {"type": "frames", "from": 0, "to": 1, "count": 1500}
+    ]});
+    let job = json(submit(&c, &s, &body))["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Kill it mid-run: once the first output is written, before the end.
+    let t = Instant::now();
+    loop {
+        let v = json(c.get(s.url(&format!("/v1/jobs/{job}"))).send().unwrap());
+        if !v["outputs"].as_array().unwrap().is_empty() || v["status"] == "done" {
+            break;
+        }
+        assert!(t.elapsed() < READY);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    s.kill9();
+    let state: Value = serde_json::from_slice(
+        &std::fs::read(dir.join("jobs").join(&job).join("state.json")).unwrap(),
+    )
+    .unwrap();
+    let interrupted = state["status"] != "done";
+
+    let s = Server::start(&dir, &["--job-lease", "1s"]);
+    let v = wait_job(&c, &s, &job, READY);
+    if interrupted {
+        assert_eq!(v["attempts"], 2, "{v}");
+    } else {
+        eprintln!("NOTICE: the job finished before the kill");
+    }
+    assert_eq!(v["progress"]["frames_done"], 1540);
+    let files = untar(
+        &c.get(s.url(&format!("/v1/jobs/{job}/result")))
+            .send()
+            .unwrap()
+            .bytes()
+            .unwrap(),
+    );
+    let f0 = parse_f32(&files["000-frames.f32"]);
+    let f1 = parse_f32(&files["001-frames.f32"]);
+    assert_eq!((f0.len(), f1.len()), (40, 1500), "each frame once");
+    let direct = c
+        .get(s.url(&format!("/v1/sessions/{id}/frames?from=0&to=1&count=1500")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(files["001-frames.f32"], direct.to_vec());
+    // Done once: no lease left, finished once.
+    assert!(!dir.join("jobs").join(&job).join("lease").exists());
+}
+
+#[test]
+fn cancel_removes_a_running_job_and_a_full_queue_answers_429() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &["--job-queue", "1"]);
+    let c = client();
+    let id = upload(&c, &s, &biped_objs(3, 40));
+    wait_ready(&c, &s, &id, READY);
+    let big = json!({"session": id, "requests": [{"type": "frames", "from": 0, "to": 1, "count": 20000}]});
+    let job = json(submit(&c, &s, &big))["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // The queue holds one job: the next is refused.
+    let r = submit(&c, &s, &big);
+    assert!(r.headers().get("retry-after").is_some());
+    let (code, _) = error(r, 429);
+    assert_eq!(code, "queue_full");
+    // Not done: no result yet.
+    error(
+        c.get(s.url(&format!("/v1/jobs/{job}/result")))
+            .send()
+            .unwrap(),
+        409,
+    );
+    let r = c.delete(s.url(&format!("/v1/jobs/{job}"))).send().unwrap();
+    assert_eq!(r.status(), 204);
+    error(
+        c.get(s.url(&format!("/v1/jobs/{job}"))).send().unwrap(),
+        404,
+    );
+    let t = Instant::now();
+    while s.dir.join("jobs").join(&job).exists() {
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "cancelled job's files remain"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Room again; bad jobs are refused up front.
+    let small =
+        json!({"session": id, "requests": [{"type": "frames", "from": 0, "to": 1, "count": 2}]});
+    assert_eq!(submit(&c, &s, &small).status(), 202);
+    error(submit(&c, &s, &json!({"session": id, "requests": []})), 400);
+    error(
+        submit(
+            &c,
+            &s,
+            &json!({"session": "0123456789abcdef0123456789abcdef", "requests": [{"type": "frames", "from": 0, "to": 1, "count": 2}]}),
+        ),
+        404,
+    );
+    error(
+        submit(
+            &c,
+            &s,
+            &json!({"session": id, "requests": [{"type": "frames", "from": 0, "to": 1}]}),
+        ),
+        400,
+    );
+    error(
+        submit(
+            &c,
+            &s,
+            &json!({"session": id, "requests": [{"type": "wobble"}]}),
+        ),
+        422,
+    );
+    error(c.get(s.url("/v1/jobs/nothex")).send().unwrap(), 400);
+}
