@@ -101,6 +101,7 @@ components:
         requests: {type: integer}
         outputs: {type: array, items: {type: string}}
         attempts: {type: integer, description: Runs started (more than 1 after a restart).}
+        runner: {type: [string, 'null'], description: The replica holding the job's lease (as in /healthz).}
         created_ms: {type: integer}
         started_ms: {type: [integer, 'null']}
         finished_ms: {type: [integer, 'null']}
@@ -117,10 +118,10 @@ security:
 paths:
   /healthz:
     get:
-      summary: Liveness.
+      summary: Liveness, and this replica's name (the lease owner of the jobs it runs).
       security: []
       responses:
-        '200': {description: Alive., content: {application/json: {schema: {type: object}}}}
+        '200': {description: Alive., content: {application/json: {schema: {type: object, properties: {status: {type: string}, replica: {type: string}}}}}}
   /readyz:
     get:
       summary: Readiness (the store accepts writes, not shutting down).

@@ -178,6 +178,20 @@ struct Job {
     spec: JobSpec,
     state: Mutex<JobState>,
     cancelled: AtomicBool,
+    /// This process holds its lease and runs it.
+    running_here: AtomicBool,
+}
+
+impl Job {
+    fn new(id: Id, spec: JobSpec, state: JobState) -> Job {
+        Job {
+            id,
+            spec,
+            state: Mutex::new(state),
+            cancelled: AtomicBool::new(false),
+            running_here: AtomicBool::new(false),
+        }
+    }
 }
 
 /// Limits and identity of the job runner.
@@ -199,6 +213,8 @@ pub struct Jobs {
     sessions: Arc<Sessions>,
     metrics: Arc<Metrics>,
     completed: AtomicU64,
+    /// Jobs deleted here whose directory a runner has yet to remove.
+    deleted: DashMap<Id, ()>,
 }
 
 fn io_err(p: &Path, e: std::io::Error) -> String {
@@ -225,6 +241,7 @@ impl Jobs {
             sessions,
             metrics,
             completed: AtomicU64::new(0),
+            deleted: DashMap::new(),
         };
         for e in std::fs::read_dir(&dir)
             .map_err(|e| io_err(&dir, e))?
@@ -247,15 +264,7 @@ impl Jobs {
             if state.status == JobStatus::Running {
                 state.status = JobStatus::Queued;
             }
-            jobs.map.insert(
-                id,
-                Arc::new(Job {
-                    id,
-                    spec,
-                    state: Mutex::new(state),
-                    cancelled: AtomicBool::new(false),
-                }),
-            );
+            jobs.map.insert(id, Arc::new(Job::new(id, spec, state)));
         }
         Ok(Arc::new(jobs))
     }
@@ -268,13 +277,29 @@ impl Jobs {
                 match this.next_job() {
                     Some(job) => {
                         if this.take_lease(&job) {
-                            this.run(&job).await;
+                            // The store is the truth: another replica may have run it.
+                            this.refresh(&job);
+                            job.running_here.store(true, Relaxed);
+                            let done = job
+                                .state
+                                .lock()
+                                .map(|s| s.status == JobStatus::Done)
+                                .unwrap_or(false);
+                            if done {
+                                this.release_lease(&job);
+                            } else {
+                                this.run(&job).await;
+                            }
+                            job.running_here.store(false, Relaxed);
                         }
                     }
                     None => {
                         let _ =
                             tokio::time::timeout(Duration::from_millis(500), this.wake.notified())
                                 .await;
+                        // Jobs other replicas accepted (shared store).
+                        let scan = this.clone();
+                        let _ = tokio::task::spawn_blocking(move || scan.rescan()).await;
                     }
                 }
                 // Leases held elsewhere expire with time: look again soon.
@@ -287,6 +312,43 @@ impl Jobs {
         self.dir.join(id.to_string())
     }
 
+    /// Reads a job from the store.
+    fn read(&self, id: Id) -> Option<(JobSpec, JobState)> {
+        let d = self.dir_of(id);
+        let spec = std::fs::read(d.join("job.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())?;
+        let state = std::fs::read(d.join("state.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())?;
+        Some((spec, state))
+    }
+
+    /// Adds jobs found in the store that this process does not know yet.
+    fn rescan(&self) {
+        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let Ok(id) = Id::parse(&e.file_name().to_string_lossy()) else {
+                continue;
+            };
+            if !self.map.contains_key(&id) && !self.deleted.contains_key(&id) {
+                if let Some((spec, state)) = self.read(id) {
+                    self.map.insert(id, Arc::new(Job::new(id, spec, state)));
+                }
+            }
+        }
+    }
+
+    /// Replaces the in-memory state by the stored one.
+    fn refresh(&self, job: &Job) {
+        if let Some((_, st)) = self.read(job.id) {
+            *job.state.lock().expect("job state") = st;
+        }
+    }
+
+    /// The next job to run: queued, or running elsewhere under a lease that expired.
     fn next_job(&self) -> Option<Arc<Job>> {
         let now = now_ms();
         self.map
@@ -294,6 +356,7 @@ impl Jobs {
             .filter(|e| {
                 let st = e.value().state.lock().expect("job state");
                 st.status == JobStatus::Queued
+                    || (st.status == JobStatus::Running && !e.value().running_here.load(Relaxed))
             })
             .filter(|e| !self.lease_held_elsewhere(e.value().id, now))
             .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
@@ -470,12 +533,7 @@ impl Jobs {
             let _ = std::fs::remove_dir_all(&tmp);
             return Err(ApiError::internal(format!("cannot store the job: {e}")));
         }
-        let job = Arc::new(Job {
-            id,
-            spec,
-            state: Mutex::new(state),
-            cancelled: AtomicBool::new(false),
-        });
+        let job = Arc::new(Job::new(id, spec, state));
         self.map.insert(id, job.clone());
         self.wake.notify_one();
         tracing::info!(job = %id, session = %session, frames = total, "job accepted");
@@ -665,12 +723,31 @@ impl Jobs {
         tracing::info!(job = %job.id, "job cancelled");
     }
 
-    pub fn get(&self, id: Id) -> Result<Value, ApiError> {
-        let j = self
-            .map
-            .get(&id)
-            .map(|e| e.value().clone())
+    /// The job, from memory or else from the store (another replica's); its state is
+    /// read from the store unless this process runs it.
+    fn find(&self, id: Id) -> Result<Arc<Job>, ApiError> {
+        if self.deleted.contains_key(&id) {
+            return Err(ApiError::not_found(format!("no job {id}")));
+        }
+        if let Some(j) = self.map.get(&id).map(|e| e.value().clone()) {
+            if !j.running_here.load(Relaxed) {
+                self.refresh(&j);
+            }
+            return Ok(j);
+        }
+        let (spec, state) = self
+            .read(id)
             .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        Ok(self
+            .map
+            .entry(id)
+            .or_insert_with(|| Arc::new(Job::new(id, spec, state)))
+            .value()
+            .clone())
+    }
+
+    pub fn get(&self, id: Id) -> Result<Value, ApiError> {
+        let j = self.find(id)?;
         Ok(self.view(&j))
     }
 
@@ -682,11 +759,7 @@ impl Jobs {
 
     /// The result tar's path, once the job is done (409 before).
     pub fn result_path(&self, id: Id) -> Result<PathBuf, ApiError> {
-        let j = self
-            .map
-            .get(&id)
-            .map(|e| e.value().clone())
-            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        let j = self.find(id)?;
         let st = j.state.lock().expect("job state").status;
         if st != JobStatus::Done {
             return Err(ApiError::new(
@@ -700,17 +773,13 @@ impl Jobs {
 
     /// Cancels (if unfinished) and removes a job from memory and disk.
     pub fn delete(&self, id: Id) -> Result<(), ApiError> {
-        let (_, j) = self
-            .map
-            .remove(&id)
-            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+        let j = self.find(id)?;
+        self.deleted.insert(id, ());
+        self.map.remove(&id);
         j.cancelled.store(true, Relaxed);
-        let running = j
-            .state
-            .lock()
-            .map(|s| s.status == JobStatus::Running)
-            .unwrap_or(false);
-        if !running {
+        // A job this process runs is removed by its runner when it sees the flag (a
+        // job another replica runs fails there once its directory is gone).
+        if !j.running_here.load(Relaxed) {
             let _ = std::fs::remove_dir_all(self.dir_of(id));
         }
         Ok(())
@@ -732,8 +801,18 @@ impl Jobs {
         ]
     }
 
+    /// This replica's lease owner name (also in `/healthz`).
+    pub fn owner(&self) -> &str {
+        &self.owner
+    }
+
     fn view(&self, j: &Job) -> Value {
         let s = j.state.lock().expect("job state").clone();
+        let runner = std::fs::read(self.dir_of(j.id).join("lease"))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
+            .filter(|l| l.expires_ms > now_ms())
+            .map(|l| l.owner);
         json!({
             "id": j.id.to_string(),
             "session": j.spec.session,
@@ -747,6 +826,7 @@ impl Jobs {
             "requests": j.spec.requests.len(),
             "outputs": s.outputs,
             "attempts": s.attempts,
+            "runner": runner,
             "created_ms": s.created_ms,
             "started_ms": s.started_ms,
             "finished_ms": s.finished_ms,

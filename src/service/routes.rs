@@ -19,8 +19,8 @@ use super::AppState;
 use crate::mesh::import::ImportOptions;
 use crate::mms::{ErosionPriority, ExtractParams, Method};
 
-pub async fn healthz() -> Json<Value> {
-    Json(json!({"status": "ok"}))
+pub async fn healthz(State(st): State<AppState>) -> Json<Value> {
+    Json(json!({"status": "ok", "replica": st.jobs.owner()}))
 }
 
 pub async fn readyz(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {

@@ -84,6 +84,8 @@ pub struct Session {
     prepared: Mutex<Option<Arc<Prepared>>>,
     rebuild: tokio::sync::Mutex<()>,
     deleted: AtomicBool,
+    /// This process runs (or queued) its extraction.
+    extracting_here: AtomicBool,
 }
 
 impl Session {
@@ -98,6 +100,7 @@ impl Session {
             prepared: Mutex::new(None),
             rebuild: tokio::sync::Mutex::new(()),
             deleted: AtomicBool::new(false),
+            extracting_here: AtomicBool::new(false),
         }
     }
 
@@ -387,13 +390,16 @@ impl Sessions {
     }
 
     fn spawn_extraction(self: &Arc<Self>, s: Arc<Session>, set: Option<PoseSet>) {
+        s.extracting_here.store(true, Relaxed);
         let this = self.clone();
         tokio::spawn(async move {
             let permit = this.slots.clone().acquire_owned().await;
             let worker = this.clone();
+            let s_done = s.clone();
             let result = tokio::task::spawn_blocking(move || worker.extract_now(&s, set)).await;
             drop(permit);
             this.pending.fetch_sub(1, Relaxed);
+            s_done.extracting_here.store(false, Relaxed);
             if let Err(e) = result {
                 tracing::error!(error = %e, "extraction task panicked");
             }
@@ -486,11 +492,27 @@ impl Sessions {
         }
     }
 
+    /// The session, from memory or else from the store: with a shared store another
+    /// replica may have created it. A session this process is not extracting, seen
+    /// queued or extracting, is refreshed from the store (the other replica's progress).
     pub fn get(&self, id: Id) -> Result<Arc<Session>, ApiError> {
-        self.map
-            .get(&id)
-            .map(|e| e.value().clone())
-            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))
+        if let Some(s) = self.map.get(&id).map(|e| e.value().clone()) {
+            let stale = matches!(s.status(), Status::Queued | Status::Extracting)
+                && !s.extracting_here.load(Relaxed);
+            if stale {
+                if let Some(m) = self.store.read_meta(id) {
+                    *s.meta.lock().expect("meta lock") = m;
+                }
+            }
+            return Ok(s);
+        }
+        let meta = self
+            .store
+            .read_meta(id)
+            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))?;
+        let s = Arc::new(Session::new(id, meta));
+        s.touch();
+        Ok(self.map.entry(id).or_insert(s).value().clone())
     }
 
     pub fn list(&self) -> Vec<Arc<Session>> {

@@ -163,6 +163,14 @@ impl Store {
         result
     }
 
+    /// The stored meta of one session, `None` if there is no such session.
+    pub fn read_meta(&self, id: Id) -> Option<SessionMeta> {
+        let p = self.dir(id).join("meta.json");
+        std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+    }
+
     pub fn write_meta(&self, id: Id, meta: &SessionMeta) -> Result<(), StoreError> {
         write_json(&self.dir(id).join("meta.json"), meta)
     }
