@@ -109,6 +109,11 @@ enum Command {
         #[command(flatten)]
         args: cli::serve::ServeArgs,
     },
+    /// Exit 0 when a local server answers /healthz (the container's healthcheck).
+    Healthcheck {
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: String,
+    },
     /// Build the embedded synthetic character, write its poses, known parts, a
     /// ground-truth in-between animation and its rig as glb, read them back and
     /// print the summary.
@@ -164,6 +169,7 @@ fn main() -> ExitCode {
             cli::bench::run(data.as_deref(), repeat, json.as_deref())
         }
         Command::Serve { args } => cli::serve::run(&args),
+        Command::Healthcheck { addr } => cli::serve::healthcheck(&addr),
         Command::Demo {
             out_dir,
             character,

@@ -11,22 +11,22 @@ use shapeshift::service::{serve, ServeConfig};
 #[derive(clap::Args, Clone, Debug)]
 pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free port; the bound address is printed).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, env = "SHAPESHIFT_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
     /// The disk store: every session's inputs, options and pose configuration.
-    #[arg(long, default_value = "./shapeshift-data")]
+    #[arg(long, env = "SHAPESHIFT_DATA_DIR", default_value = "./shapeshift-data")]
     pub data_dir: PathBuf,
     /// Memory for prepared sessions (LRU by bytes held), MiB.
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, env = "SHAPESHIFT_CACHE_MB", default_value_t = 1024)]
     pub cache_mb: usize,
     /// Sessions unused this long are removed: 90s, 30m, 24h, 7d (or seconds).
-    #[arg(long, default_value = "24h", value_parser = parse_duration)]
+    #[arg(long, env = "SHAPESHIFT_SESSION_TTL", default_value = "24h", value_parser = parse_duration)]
     pub session_ttl: Duration,
     /// Largest request body, MiB.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, env = "SHAPESHIFT_MAX_UPLOAD_MB", default_value_t = 256)]
     pub max_upload_mb: usize,
     /// Allowed CORS origin (repeat, or comma separated; '*' for any).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, env = "SHAPESHIFT_CORS_ORIGIN", value_delimiter = ',')]
     pub cors_origin: Vec<String>,
     /// Bearer token required on every route but /healthz and /readyz.
     #[arg(long, env = "SHAPESHIFT_TOKEN", hide_env_values = true)]
@@ -47,7 +47,7 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 64)]
     pub job_queue: usize,
     /// A job lease's life without renewal: a job whose runner died is taken over after it.
-    #[arg(long, default_value = "30s", value_parser = parse_duration)]
+    #[arg(long, env = "SHAPESHIFT_JOB_LEASE", default_value = "30s", value_parser = parse_duration)]
     pub job_lease: Duration,
 }
 
@@ -73,6 +73,32 @@ pub fn parse_duration(s: &str) -> Result<Duration, String> {
         return Err(format!("'{s}': must be positive"));
     }
     Ok(Duration::from_secs_f64(secs))
+}
+
+/// `shapeshift healthcheck`: GET /healthz on `addr` with a plain TCP request (the
+/// container image has no HTTP client); success when it answers 200.
+pub fn healthcheck(addr: &str) -> Result<()> {
+    use std::io::{Read, Write};
+    let target: SocketAddr = addr
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--addr {addr}: {e}"))?;
+    let timeout = Duration::from_secs(3);
+    let mut tcp = std::net::TcpStream::connect_timeout(&target, timeout)?;
+    tcp.set_read_timeout(Some(timeout))?;
+    write!(
+        tcp,
+        "GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )?;
+    let mut head = [0u8; 12];
+    tcp.read_exact(&mut head)?;
+    if &head[9..12] == b"200" {
+        Ok(())
+    } else {
+        bail!(
+            "{addr}: /healthz answered {}",
+            String::from_utf8_lossy(&head)
+        );
+    }
 }
 
 pub fn run(args: &ServeArgs) -> Result<()> {
