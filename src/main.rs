@@ -109,6 +109,11 @@ enum Command {
         #[command(flatten)]
         args: cli::serve::ServeArgs,
     },
+    /// A client of a running service: upload, wait, fetch frames, run a job.
+    Client {
+        #[command(flatten)]
+        args: cli::client::ClientArgs,
+    },
     /// Exit 0 when a local server answers /healthz (the container's healthcheck).
     Healthcheck {
         #[arg(long, default_value = "127.0.0.1:8080")]
@@ -170,6 +175,7 @@ fn main() -> ExitCode {
         }
         Command::Serve { args } => cli::serve::run(&args),
         Command::Healthcheck { addr } => cli::serve::healthcheck(&addr),
+        Command::Client { args } => cli::client::run(&args),
         Command::Demo {
             out_dir,
             character,

@@ -291,3 +291,89 @@ fn cancel_removes_a_running_job_and_a_full_queue_answers_429() {
     );
     error(c.get(s.url("/v1/jobs/nothex")).send().unwrap(), 400);
 }
+
+/// `shapeshift client …` against a server.
+fn client_cmd(s: &Server, args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shapeshift"))
+        .args(["client", "--url", &s.base])
+        .args(args)
+        .env_remove("SHAPESHIFT_TOKEN")
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).trim().to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+#[test]
+fn the_client_uploads_waits_fetches_frames_and_runs_a_job() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &[]);
+    let mut files = Vec::new();
+    for (name, bytes) in biped_objs(3, 40) {
+        let p = tmp.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        files.push(p.to_string_lossy().into_owned());
+    }
+    let mut args = vec!["upload", "--wait", "--option", "levels=5"];
+    args.extend(files.iter().map(String::as_str));
+    let (ok, id, err) = client_cmd(&s, &args);
+    assert!(ok, "{err}");
+    assert_eq!(id.len(), 32, "{id}");
+    let out = tmp.path().join("frames.f32");
+    let (ok, _, err) = client_cmd(
+        &s,
+        &[
+            "frames",
+            &id,
+            "--from",
+            "1",
+            "--to",
+            "2",
+            "--count",
+            "6",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(ok, "{err}");
+    let c = client();
+    let direct = c
+        .get(s.url(&format!("/v1/sessions/{id}/frames?from=1&to=2&count=6")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(std::fs::read(&out).unwrap(), direct.to_vec());
+    let reqs = tmp.path().join("requests.json");
+    std::fs::write(
+        &reqs,
+        r#"[{"type": "frames", "from": 1, "to": 2, "count": 6}, {"type": "animation", "keys": [0, 1], "frames": 5}]"#,
+    )
+    .unwrap();
+    let tar_path = tmp.path().join("result.tar");
+    let (ok, job, err) = client_cmd(
+        &s,
+        &[
+            "job",
+            &id,
+            "--requests",
+            reqs.to_str().unwrap(),
+            "--out",
+            tar_path.to_str().unwrap(),
+        ],
+    );
+    assert!(ok, "{err}");
+    assert_eq!(job.len(), 32);
+    let files = untar(&std::fs::read(&tar_path).unwrap());
+    assert_eq!(files["000-frames.f32"], direct.to_vec());
+    assert!(files.contains_key("001-animation.glb"));
+    // Errors are the service's message, with a non-zero exit.
+    let (ok, _, err) = client_cmd(&s, &["wait", "0123456789abcdef0123456789abcdef"]);
+    assert!(
+        !ok && err.contains("404") && err.contains("no session"),
+        "{err}"
+    );
+}

@@ -2,6 +2,7 @@
 
 pub mod animate;
 pub mod bench;
+pub mod client;
 pub mod demo;
 pub mod eval;
 pub mod extract;
