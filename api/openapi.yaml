@@ -102,6 +102,12 @@ components:
         outputs: {type: array, items: {type: string}}
         attempts: {type: integer, description: Runs started (more than 1 after a restart).}
         runner: {type: [string, 'null'], description: The replica holding the job's lease (as in /healthz).}
+        callback:
+          type: [object, 'null']
+          properties:
+            url: {type: string}
+            attempts: {type: integer}
+            status: {type: [integer, 'null'], description: The last answer's status (2xx = delivered).}
         created_ms: {type: integer}
         started_ms: {type: [integer, 'null']}
         finished_ms: {type: [integer, 'null']}
@@ -180,6 +186,14 @@ paths:
               properties:
                 pose: {type: array, items: {type: string, format: binary}}
                 buffer: {type: array, items: {type: string, format: binary}}
+                url:
+                  type: array
+                  items: {type: string}
+                  description: |
+                    Pose files by URL (instead of `pose` parts), fetched in order within
+                    the size and time limits, only from hosts in --allow-fetch; hosts
+                    allowed by name or pattern must resolve to public addresses (private,
+                    loopback and link-local are refused, redirects included).
           model/gltf-binary:
             schema: {type: string, format: binary}
           model/gltf+json:
@@ -326,6 +340,14 @@ paths:
               additionalProperties: false
               properties:
                 session: {type: string, pattern: '^[0-9a-f]{32}$'}
+                callback:
+                  type: string
+                  description: |
+                    POSTed a JSON notice when the job ends (job, session, status, error,
+                    outputs, result, finished_ms), signed: header `X-Shapeshift-Signature:
+                    sha256=<hex HMAC-SHA256 of the body with --callback-secret>`; retried
+                    with backoff (6 tries from 0.5 s) until a 2xx. Same host rules as
+                    input URLs (--allow-fetch).
                 requests:
                   type: array
                   minItems: 1

@@ -49,6 +49,14 @@ pub struct ServeArgs {
     /// A job lease's life without renewal: a job whose runner died is taken over after it.
     #[arg(long, env = "SHAPESHIFT_JOB_LEASE", default_value = "30s", value_parser = parse_duration)]
     pub job_lease: Duration,
+    /// Hosts that input URLs and job callbacks may reach: names, `*.suffix`, `*`, or IP
+    /// literals (repeat or comma separated). Hosts matched by name or pattern must
+    /// resolve to public addresses; an IP literal listed here is allowed as written.
+    #[arg(long, env = "SHAPESHIFT_ALLOW_FETCH", value_delimiter = ',')]
+    pub allow_fetch: Vec<String>,
+    /// Key for the HMAC-SHA256 signature of job callbacks (header X-Shapeshift-Signature).
+    #[arg(long, env = "SHAPESHIFT_CALLBACK_SECRET", hide_env_values = true)]
+    pub callback_secret: Option<String>,
 }
 
 /// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
@@ -126,6 +134,8 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         demo: !args.no_demo,
         job_queue: args.job_queue.max(1),
         job_lease: args.job_lease,
+        allow_fetch: args.allow_fetch.clone(),
+        callback_secret: args.callback_secret.clone().filter(|s| !s.is_empty()),
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -62,6 +62,9 @@ pub enum JobRequest {
 pub struct JobSpec {
     pub session: String,
     pub requests: Vec<JobRequest>,
+    /// POSTed a signed notice when the job ends (done or failed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub callback: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -87,6 +90,11 @@ pub struct JobState {
     pub frames_total: usize,
     /// Output file of each finished request, in request order.
     pub outputs: Vec<String>,
+    /// Callback deliveries tried, and the status that ended them (2xx: delivered).
+    #[serde(default)]
+    pub callback_attempts: u32,
+    #[serde(default)]
+    pub callback_status: Option<u16>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -213,6 +221,8 @@ pub struct Jobs {
     sessions: Arc<Sessions>,
     metrics: Arc<Metrics>,
     completed: AtomicU64,
+    fetch: Arc<super::fetch::FetchPolicy>,
+    callback_secret: Option<String>,
     /// Jobs deleted here whose directory a runner has yet to remove.
     deleted: DashMap<Id, ()>,
 }
@@ -229,6 +239,8 @@ impl Jobs {
         limits: JobLimits,
         sessions: Arc<Sessions>,
         metrics: Arc<Metrics>,
+        fetch: Arc<super::fetch::FetchPolicy>,
+        callback_secret: Option<String>,
     ) -> Result<Arc<Jobs>, String> {
         let dir = root.join("jobs");
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
@@ -241,6 +253,8 @@ impl Jobs {
             sessions,
             metrics,
             completed: AtomicU64::new(0),
+            fetch,
+            callback_secret,
             deleted: DashMap::new(),
         };
         for e in std::fs::read_dir(&dir)
@@ -269,8 +283,23 @@ impl Jobs {
         Ok(Arc::new(jobs))
     }
 
-    /// Starts the runner (one job at a time; its frames use the solver pool).
+    /// Starts the runner (one job at a time; its frames use the solver pool), and
+    /// delivers callbacks a stop interrupted.
     pub fn start(self: &Arc<Self>) {
+        let undelivered: Vec<Arc<Job>> = self
+            .map
+            .iter()
+            .filter(|e| {
+                let s = e.value().state.lock().expect("job state");
+                e.value().spec.callback.is_some()
+                    && matches!(s.status, JobStatus::Done | JobStatus::Failed)
+                    && !s.callback_status.is_some_and(|c| (200..300).contains(&c))
+            })
+            .map(|e| e.value().clone())
+            .collect();
+        for j in undelivered {
+            self.spawn_callback(j);
+        }
         let this = self.clone();
         tokio::spawn(async move {
             loop {
@@ -289,6 +318,16 @@ impl Jobs {
                                 this.release_lease(&job);
                             } else {
                                 this.run(&job).await;
+                                let ended = job
+                                    .state
+                                    .lock()
+                                    .map(|s| {
+                                        matches!(s.status, JobStatus::Done | JobStatus::Failed)
+                                    })
+                                    .unwrap_or(false);
+                                if ended && !job.cancelled.load(Relaxed) {
+                                    this.spawn_callback(job.clone());
+                                }
                             }
                             job.running_here.store(false, Relaxed);
                         }
@@ -509,6 +548,8 @@ impl Jobs {
             frames_done: 0,
             frames_total: total,
             outputs: Vec::new(),
+            callback_attempts: 0,
+            callback_status: None,
         };
         let tmp = self.dir.join(format!(".incoming-{id}"));
         let stored = (|| {
@@ -538,6 +579,73 @@ impl Jobs {
         self.wake.notify_one();
         tracing::info!(job = %id, session = %session, frames = total, "job accepted");
         Ok(self.view(&job))
+    }
+
+    /// A callback URL given with a job: needs the secret and the fetch rules' blessing.
+    pub async fn check_callback(&self, url: &str) -> Result<(), ApiError> {
+        if self.callback_secret.is_none() {
+            return Err(ApiError::bad_request(
+                "callbacks need the server to have a --callback-secret (they are signed)",
+            ));
+        }
+        self.fetch.allowed(url).await
+    }
+
+    /// POSTs the job's end notice, signed, retrying with backoff (0.5 s doubling, 6 tries).
+    fn spawn_callback(self: &Arc<Self>, job: Arc<Job>) {
+        let (Some(url), Some(secret)) = (job.spec.callback.clone(), self.callback_secret.clone())
+        else {
+            return;
+        };
+        let this = self.clone();
+        tokio::spawn(async move {
+            let body = {
+                let s = job.state.lock().expect("job state").clone();
+                serde_json::to_vec(&json!({
+                    "job": job.id.to_string(),
+                    "session": job.spec.session,
+                    "status": s.status,
+                    "error": s.error,
+                    "outputs": s.outputs,
+                    "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", job.id)),
+                    "finished_ms": s.finished_ms,
+                }))
+                .expect("a notice serializes")
+            };
+            let signature = {
+                use hmac::Mac;
+                let mut mac = hmac::Hmac::<sha2::Sha256>::new_from_slice(secret.as_bytes())
+                    .expect("HMAC takes any key length");
+                mac.update(&body);
+                format!("sha256={}", hex::encode(mac.finalize().into_bytes()))
+            };
+            let mut wait = Duration::from_millis(500);
+            for attempt in 1..=6u32 {
+                let status = this
+                    .fetch
+                    .post(
+                        &url,
+                        body.clone(),
+                        &[("x-shapeshift-signature", signature.clone())],
+                    )
+                    .await;
+                let code = status.as_ref().ok().copied();
+                this.update(&job, |s| {
+                    s.callback_attempts = attempt;
+                    s.callback_status = code;
+                });
+                match status {
+                    Ok(c) if (200..300).contains(&c) => {
+                        tracing::info!(job = %job.id, attempt, "callback delivered");
+                        return;
+                    }
+                    Ok(c) => tracing::warn!(job = %job.id, attempt, status = c, "callback refused"),
+                    Err(e) => tracing::warn!(job = %job.id, attempt, error = %e, "callback failed"),
+                }
+                tokio::time::sleep(wait).await;
+                wait *= 2;
+            }
+        });
     }
 
     fn fail(&self, job: &Job, why: String) {
@@ -827,6 +935,7 @@ impl Jobs {
             "outputs": s.outputs,
             "attempts": s.attempts,
             "runner": runner,
+            "callback": j.spec.callback.as_ref().map(|u| json!({"url": u, "attempts": s.callback_attempts, "status": s.callback_status})),
             "created_ms": s.created_ms,
             "started_ms": s.started_ms,
             "finished_ms": s.finished_ms,

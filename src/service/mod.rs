@@ -4,6 +4,7 @@
 //! streamed as they are done.
 
 mod error;
+mod fetch;
 mod frames;
 mod id;
 mod jobs;
@@ -59,6 +60,10 @@ pub struct ServeConfig {
     pub job_queue: usize,
     /// A job lease's life without renewal (a dead runner's job is taken over after it).
     pub job_lease: Duration,
+    /// Hosts input URLs and callbacks may reach (see `fetch`); empty: none.
+    pub allow_fetch: Vec<String>,
+    /// Key of the HMAC-SHA256 signature on job callbacks.
+    pub callback_secret: Option<String>,
 }
 
 impl Default for ServeConfig {
@@ -77,6 +82,8 @@ impl Default for ServeConfig {
             demo: false,
             job_queue: 64,
             job_lease: Duration::from_secs(30),
+            allow_fetch: Vec::new(),
+            callback_secret: None,
         }
     }
 }
@@ -85,6 +92,7 @@ impl Default for ServeConfig {
 #[derive(Clone)]
 pub struct AppState {
     pub sessions: Arc<Sessions>,
+    pub fetch: Arc<fetch::FetchPolicy>,
     pub jobs: Arc<jobs::Jobs>,
     pub metrics: Arc<Metrics>,
     pub token: Option<Arc<str>>,
@@ -287,20 +295,29 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     } else {
         None
     };
+    let fetch = Arc::new(fetch::FetchPolicy {
+        allow: config.allow_fetch.clone(),
+        max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
+        timeout: Duration::from_secs(30),
+    });
     let jobs = {
         let (root, sessions, metrics) =
             (config.data_dir.clone(), sessions.clone(), metrics.clone());
+        let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
         let limits = jobs::JobLimits {
             queue: config.job_queue,
             lease: config.job_lease,
         };
-        tokio::task::spawn_blocking(move || jobs::Jobs::load(&root, limits, sessions, metrics))
-            .await?
-            .map_err(|e| anyhow::anyhow!("job store: {e}"))?
+        tokio::task::spawn_blocking(move || {
+            jobs::Jobs::load(&root, limits, sessions, metrics, fetch, secret)
+        })
+        .await?
+        .map_err(|e| anyhow::anyhow!("job store: {e}"))?
     };
     jobs.start();
     let state = AppState {
         sessions: sessions.clone(),
+        fetch,
         jobs,
         metrics,
         token: config.token.as_deref().map(Arc::from),

@@ -167,6 +167,7 @@ pub async fn create_session(
 ) -> Result<Response<Body>, ApiError> {
     let mut fields = query;
     let mut poses: Vec<Upload> = Vec::new();
+    let mut urls: Vec<String> = Vec::new();
     let mut buffers: HashMap<String, Vec<u8>> = HashMap::new();
     let ctype = headers
         .get(header::CONTENT_TYPE)
@@ -195,6 +196,9 @@ pub async fn create_session(
                     check_buffer_name(&n)?;
                     let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
                     buffers.insert(n, bytes);
+                }
+                "url" if file.is_none() => {
+                    urls.push(field.text().await.map_err(multipart_error)?);
                 }
                 _ if file.is_none() => {
                     let text = field.text().await.map_err(multipart_error)?;
@@ -233,9 +237,28 @@ pub async fn create_session(
             ),
         ));
     }
+    if !poses.is_empty() && !urls.is_empty() {
+        return Err(ApiError::bad_request(
+            "give poses as 'pose' parts or as 'url' fields, not both",
+        ));
+    }
+    for u in &urls {
+        // Fetched under the server's rules (--allow-fetch), in order.
+        let bytes = st.fetch.get(u).await?;
+        let name = u
+            .rsplit('/')
+            .next()
+            .filter(|n| !n.is_empty())
+            .unwrap_or("download")
+            .split(['?', '#'])
+            .next()
+            .unwrap_or("download")
+            .to_string();
+        poses.push(Upload { name, bytes });
+    }
     if poses.is_empty() {
         return Err(ApiError::bad_request(
-            "no poses: send 'pose' parts (one file each, in order) or one glTF/glb body",
+            "no poses: send 'pose' parts (one file each, in order), 'url' fields, or one glTF/glb body",
         ));
     }
     let (import, extract) = session_options(&fields)?;
@@ -443,6 +466,9 @@ pub async fn create_job(
     body: Bytes,
 ) -> Result<Response<Body>, ApiError> {
     let spec: super::jobs::JobSpec = json_body(&body)?;
+    if let Some(cb) = &spec.callback {
+        st.jobs.check_callback(cb).await?;
+    }
     let jobs = st.jobs.clone();
     let v = tokio::task::spawn_blocking(move || jobs.submit(spec))
         .await
