@@ -336,10 +336,19 @@ paths:
           application/json:
             schema:
               type: object
-              required: [session, requests]
+              required: [requests]
               additionalProperties: false
+              description: Exactly one of `session` or `inputs`.
               properties:
                 session: {type: string, pattern: '^[0-9a-f]{32}$'}
+                inputs:
+                  type: object
+                  description: Input URLs (fetched under --allow-fetch) for a new session, with session options as in POST /v1/sessions.
+                  required: [urls]
+                  additionalProperties: false
+                  properties:
+                    urls: {type: array, items: {type: string}, minItems: 1}
+                    options: {type: object, additionalProperties: {type: string}}
                 callback:
                   type: string
                   description: |

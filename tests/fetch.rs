@@ -270,3 +270,65 @@ fn job_callbacks_are_signed_and_retried_until_delivered() {
     let (code, _) = error(r, 422);
     assert_eq!(code, "fetch_refused");
 }
+
+#[test]
+fn a_job_over_input_urls_creates_its_session_and_runs() {
+    let objs = biped_objs(3, 32);
+    let (base, _) = peer(objs.clone());
+    let urls: Vec<String> = objs.iter().map(|(n, _)| format!("{base}/f/{n}")).collect();
+    let tmp = tempfile::tempdir().unwrap();
+    let c = client();
+    let s = Server::start(&tmp.path().join("d"), &["--allow-fetch", "127.0.0.1"]);
+    let r = c
+        .post(s.url("/v1/jobs"))
+        .json(
+            &json!({"inputs": {"urls": urls, "options": {"levels": "5"}},
+                      "requests": [{"type": "frames", "from": 1, "to": 2, "count": 4}]}),
+        )
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let v = json(r);
+    let (job, session) = (
+        v["id"].as_str().unwrap().to_string(),
+        v["session"].as_str().unwrap().to_string(),
+    );
+    let t = Instant::now();
+    while json(c.get(s.url(&format!("/v1/jobs/{job}"))).send().unwrap())["status"] != "done" {
+        assert!(t.elapsed() < READY, "job not done");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let tar = c
+        .get(s.url(&format!("/v1/jobs/{job}/result")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    let direct = c
+        .get(s.url(&format!(
+            "/v1/sessions/{session}/frames?from=1&to=2&count=4"
+        )))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    let mut a = tar::Archive::new(&tar[..]);
+    let mut found = false;
+    for e in a.entries().unwrap() {
+        let mut e = e.unwrap();
+        if e.path().unwrap().to_string_lossy() == "000-frames.f32" {
+            let mut b = Vec::new();
+            e.read_to_end(&mut b).unwrap();
+            assert_eq!(b, direct.to_vec());
+            found = true;
+        }
+    }
+    assert!(found);
+    // Neither or both of session and inputs: refused.
+    let r = c
+        .post(s.url("/v1/jobs"))
+        .json(&json!({"requests": [{"type": "frames", "from": 0, "to": 1, "count": 2}]}))
+        .send()
+        .unwrap();
+    error(r, 400);
+}

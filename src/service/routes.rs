@@ -245,16 +245,10 @@ pub async fn create_session(
     for u in &urls {
         // Fetched under the server's rules (--allow-fetch), in order.
         let bytes = st.fetch.get(u).await?;
-        let name = u
-            .rsplit('/')
-            .next()
-            .filter(|n| !n.is_empty())
-            .unwrap_or("download")
-            .split(['?', '#'])
-            .next()
-            .unwrap_or("download")
-            .to_string();
-        poses.push(Upload { name, bytes });
+        poses.push(Upload {
+            name: url_file_name(u),
+            bytes,
+        });
     }
     if poses.is_empty() {
         return Err(ApiError::bad_request(
@@ -460,12 +454,74 @@ pub async fn animation(
 
 // ---------------------------------------------------------------- jobs
 
+/// A job as submitted: over an existing session, or over input URLs (a new session).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSubmission {
+    session: Option<String>,
+    inputs: Option<JobInputs>,
+    requests: Vec<super::jobs::JobRequest>,
+    callback: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobInputs {
+    urls: Vec<String>,
+    #[serde(default)]
+    options: HashMap<String, String>,
+}
+
+/// The file name of a URL (for messages and format detection).
+fn url_file_name(u: &str) -> String {
+    u.split(['?', '#'])
+        .next()
+        .and_then(|p| p.rsplit('/').next())
+        .filter(|n| !n.is_empty())
+        .unwrap_or("download")
+        .to_string()
+}
+
 /// `POST /v1/jobs`: a batch over a session; 202 with the job.
 pub async fn create_job(
     State(st): State<AppState>,
     body: Bytes,
 ) -> Result<Response<Body>, ApiError> {
-    let spec: super::jobs::JobSpec = json_body(&body)?;
+    let sub: JobSubmission = json_body(&body)?;
+    let session = match (sub.session, sub.inputs) {
+        (Some(id), None) => id,
+        (None, Some(inputs)) => {
+            // Input URLs: a new session, fetched and imported as an upload would be.
+            if inputs.urls.is_empty() {
+                return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
+            }
+            let (import, extract) = session_options(&inputs.options)?;
+            let mut poses = Vec::new();
+            for u in &inputs.urls {
+                let bytes = st.fetch.get(u).await?;
+                poses.push(Upload {
+                    name: url_file_name(u),
+                    bytes,
+                });
+            }
+            let new = tokio::task::spawn_blocking(move || {
+                accept(poses, HashMap::new(), import, extract)
+            })
+            .await
+            .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
+            st.sessions.create(new)?.id.to_string()
+        }
+        _ => {
+            return Err(ApiError::bad_request(
+                "give exactly one of 'session' (an id) or 'inputs' ({\"urls\": [...], \"options\": {...}})",
+            ))
+        }
+    };
+    let spec = super::jobs::JobSpec {
+        session,
+        requests: sub.requests,
+        callback: sub.callback,
+    };
     if let Some(cb) = &spec.callback {
         st.jobs.check_callback(cb).await?;
     }
