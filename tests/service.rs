@@ -235,15 +235,7 @@ fn the_cat_streams_the_same_frames_as_the_cli() {
     let s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let cat = common::cat_files(&data);
-    let files: Vec<(String, Vec<u8>)> = cat
-        .iter()
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(p).unwrap(),
-            )
-        })
-        .collect();
+    let files = uploads_of(&cat);
     let id = upload(&c, &s, &files);
     let v = wait_ready(&c, &s, &id, READY);
     assert_eq!(v["stats"]["poses"], 10);

@@ -98,8 +98,7 @@ pub fn run(
     let deltas: Vec<f64> = match (&args.deltas, args.frames) {
         (Some(d), _) => d.clone(),
         (None, Some(0)) => bail!("--frames must be at least 1"),
-        (None, Some(1)) => vec![0.0],
-        (None, Some(n)) => (0..n).map(|k| k as f64 / (n - 1) as f64).collect(),
+        (None, Some(n)) => shapeshift::interp::even_deltas(n),
         (None, None) => bail!("give --frames or --deltas"),
     };
     if let Some(d) = deltas.iter().find(|d| !d.is_finite()) {

@@ -6,3 +6,13 @@ mod poisson;
 
 pub use interpolator::{FrameScratch, InterpError, InterpMethod, Interpolator};
 pub use poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
+
+/// N frames evenly spaced from δ = 0 to δ = 1, both included (one frame: δ = 0); the
+/// meaning of a frame count in the CLI, the service and jobs.
+pub fn even_deltas(n: usize) -> Vec<f64> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![0.0],
+        _ => (0..n).map(|k| k as f64 / (n - 1) as f64).collect(),
+    }
+}

@@ -121,13 +121,7 @@ impl JobRequest {
                 format,
             } => {
                 let deltas = match (count, deltas) {
-                    (Some(n), None) if *n >= 1 => {
-                        if *n == 1 {
-                            vec![0.0]
-                        } else {
-                            (0..*n).map(|k| k as f64 / (*n - 1) as f64).collect()
-                        }
-                    }
+                    (Some(n), None) if *n >= 1 => crate::interp::even_deltas(*n),
                     (None, Some(d)) => d.clone(),
                     _ => {
                         return Err(ApiError::bad_request(

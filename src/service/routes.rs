@@ -374,11 +374,7 @@ pub async fn frames(
                     frames::MAX_FRAMES
                 )));
             }
-            if n == 1 {
-                vec![0.0]
-            } else {
-                (0..n).map(|k| k as f64 / (n - 1) as f64).collect()
-            }
+            crate::interp::even_deltas(n)
         }
         _ => {
             return Err(ApiError::bad_request(

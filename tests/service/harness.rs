@@ -169,6 +169,19 @@ pub fn biped_objs(n: usize, resolution: usize) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// Files as uploads: (file name, bytes).
+pub fn uploads_of(paths: &[PathBuf]) -> Vec<(String, Vec<u8>)> {
+    paths
+        .iter()
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(p).unwrap(),
+            )
+        })
+        .collect()
+}
+
 /// A multipart form of `pose` parts (and option fields).
 pub fn form(files: &[(String, Vec<u8>)], fields: &[(&str, &str)]) -> multipart::Form {
     let mut f = multipart::Form::new();
