@@ -187,17 +187,12 @@ fn a_job_accepted_before_a_kill_completes_after_the_restart_once() {
 
     let s = Server::start(&dir, &["--job-lease", "1s"]);
     let v = wait_job(&c, &s, &job, READY);
-    // Normally 2 (the restart runs it again); once in CI the store showed the job
-    // unfinished after the kill and it came back done after one attempt — not
-    // understood yet (see the closing note), so the count is reported, and the
-    // invariants that matter (done once, every frame once, equal to direct queries)
-    // are asserted below.
-    let attempts = v["attempts"].as_u64().unwrap();
-    assert!((1..=2).contains(&attempts), "{v}");
-    if !interrupted {
+    // Interrupted: run again after the restart (attempt 2). (A race once put a stale
+    // state over the running job's, and the restart then counted 1: fixed in `refresh`.)
+    if interrupted {
+        assert_eq!(v["attempts"], 2, "{v}");
+    } else {
         eprintln!("NOTICE: the job finished before the kill");
-    } else if attempts != 2 {
-        eprintln!("NOTICE: interrupted, yet done after {attempts} attempt(s): {v}");
     }
     assert_eq!(v["progress"]["frames_done"], 1540);
     let files = untar(

@@ -301,8 +301,8 @@ impl Jobs {
                     Some(job) => {
                         if this.take_lease(&job) {
                             // The store is the truth: another replica may have run it.
-                            this.refresh(&job);
                             job.running_here.store(true, Relaxed);
+                            this.refresh(&job, true);
                             let done = job
                                 .state
                                 .lock()
@@ -374,10 +374,17 @@ impl Jobs {
         }
     }
 
-    /// Replaces the in-memory state by the stored one.
-    fn refresh(&self, job: &Job) {
+    /// Replaces the in-memory state by the stored one — unless this process runs the
+    /// job (`force`: the runner itself, when it starts). The check is made under the
+    /// state lock: a query that read the store before the runner started must not put
+    /// that older state back over the runner's (it once reverted a running job to
+    /// `queued` with 0 attempts on disk).
+    fn refresh(&self, job: &Job, force: bool) {
         if let Some((_, st)) = self.read(job.id) {
-            *job.state.lock().expect("job state") = st;
+            let mut cur = job.state.lock().expect("job state");
+            if force || !job.running_here.load(Relaxed) {
+                *cur = st;
+            }
         }
     }
 
@@ -832,9 +839,7 @@ impl Jobs {
             return Err(ApiError::not_found(format!("no job {id}")));
         }
         if let Some(j) = self.map.get(&id).map(|e| e.value().clone()) {
-            if !j.running_here.load(Relaxed) {
-                self.refresh(&j);
-            }
+            self.refresh(&j, false);
             return Ok(j);
         }
         let (spec, state) = self

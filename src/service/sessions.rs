@@ -383,6 +383,8 @@ impl Sessions {
             return Err(ApiError::internal(format!("cannot store the session: {e}")));
         }
         let s = Arc::new(Session::new(id, new.meta));
+        // Marked before it is visible, so a query never refreshes it from the store.
+        s.extracting_here.store(true, Relaxed);
         self.map.insert(id, s.clone());
         tracing::info!(session = %id, poses = new.set.pose_count(), "session accepted");
         self.spawn_extraction(s.clone(), Some(new.set));
@@ -501,7 +503,14 @@ impl Sessions {
                 && !s.extracting_here.load(Relaxed);
             if stale {
                 if let Some(m) = self.store.read_meta(id) {
-                    *s.meta.lock().expect("meta lock") = m;
+                    // Re-checked under the lock: never put an older state back over
+                    // an extraction this process started meanwhile.
+                    let mut cur = s.meta.lock().expect("meta lock");
+                    let still = matches!(cur.status, Status::Queued | Status::Extracting)
+                        && !s.extracting_here.load(Relaxed);
+                    if still {
+                        *cur = m;
+                    }
                 }
             }
             return Ok(s);
