@@ -11,7 +11,9 @@ info:
 
     Errors are always JSON `{"error": {"code", "message"}}`. With a token configured
     (`--token` / `SHAPESHIFT_TOKEN`) every route but `/healthz` and `/readyz` needs
-    `Authorization: Bearer <token>`.
+    `Authorization: Bearer <token>` (else 401). Any route may answer 503 `timeout` when
+    the response head takes longer than `--request-timeout`, and 413 when a body is over
+    `--max-upload-mb`. A malformed id in a path is 400 `bad_id`.
 
     Frame formats (`format`):
     - `f32`: per frame, little-endian `[u32 index][f32 δ][u32 vertex count][count×3 f32]`,
@@ -238,6 +240,7 @@ paths:
           content:
             application/json: {schema: {$ref: '#/components/schemas/Components'}}
             model/gltf-binary: {schema: {type: string, format: binary}}
+        '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/frames:
@@ -364,6 +367,7 @@ paths:
                     oneOf:
                       - type: object
                         required: [type, from, to]
+                        additionalProperties: false
                         properties:
                           type: {const: frames}
                           from: {type: integer}
@@ -374,6 +378,7 @@ paths:
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
                         required: [type, weights]
+                        additionalProperties: false
                         properties:
                           type: {const: blend}
                           weights: {type: array, items: {type: array, items: {type: number}}}
@@ -381,6 +386,7 @@ paths:
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
                         required: [type, keys, frames]
+                        additionalProperties: false
                         properties:
                           type: {const: animation}
                           keys: {type: array, items: {type: integer}, minItems: 2}
@@ -398,6 +404,8 @@ paths:
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
+        '415': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
         '429': {$ref: '#/components/responses/Error'}
   /v1/jobs/{id}:
@@ -412,6 +420,7 @@ paths:
       summary: Cancel a job (if unfinished) and remove it and its outputs.
       responses:
         '204': {description: Cancelled and removed.}
+        '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
   /v1/jobs/{id}/result:
     parameters: [{$ref: '#/components/parameters/id'}]
@@ -419,5 +428,6 @@ paths:
       summary: The job's outputs as one tar (manifest.json + one file per request).
       responses:
         '200': {description: The tar., content: {application/x-tar: {schema: {type: string, format: binary}}}}
+        '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}

@@ -16,7 +16,7 @@ use super::ImportArgs;
 #[derive(clap::Args, Clone, Debug)]
 pub struct ExtractArgs {
     /// mms (multiresolution mean shift) or ms (plain mean shift, the baseline).
-    #[arg(long, default_value = "mms", value_parser = parse_method)]
+    #[arg(long, default_value = "mms", value_parser = str::parse::<Method>)]
     pub method: Method,
     #[command(flatten)]
     pub tuning: ExtractTuning,
@@ -36,7 +36,7 @@ pub struct ExtractTuning {
     pub epsilon: f64,
     /// Erosion order: similarity (to the cluster's rotations, default) or rigidity
     /// (the paper's eq. 3 edge rigidity).
-    #[arg(long, default_value = "similarity", value_parser = parse_erosion)]
+    #[arg(long, default_value = "similarity", value_parser = str::parse::<ErosionPriority>)]
     pub erosion: ErosionPriority,
     /// Core radius (× h) of a significant mode's basin.
     #[arg(long, default_value_t = ExtractParams::default().core_radius)]
@@ -54,24 +54,6 @@ impl ExtractTuning {
             erosion: self.erosion,
             ..ExtractParams::default()
         }
-    }
-}
-
-fn parse_method(s: &str) -> Result<Method, String> {
-    match s {
-        "mms" => Ok(Method::Mms),
-        "ms" => Ok(Method::Ms),
-        _ => Err(format!("unknown method '{s}': expected mms or ms")),
-    }
-}
-
-fn parse_erosion(s: &str) -> Result<ErosionPriority, String> {
-    match s {
-        "similarity" => Ok(ErosionPriority::ClusterSimilarity),
-        "rigidity" => Ok(ErosionPriority::EdgeRigidity),
-        _ => Err(format!(
-            "unknown erosion order '{s}': expected similarity or rigidity"
-        )),
     }
 }
 

@@ -31,7 +31,7 @@ pub struct InterpolateArgs {
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub deltas: Option<Vec<f64>>,
     /// mms (the paper), linear or gradient (Xu et al. 2005).
-    #[arg(long, default_value = "mms", value_parser = parse_method)]
+    #[arg(long, default_value = "mms", value_parser = str::parse::<InterpMethod>)]
     pub method: InterpMethod,
     /// A pose configuration from `shapeshift extract` (else it is extracted now).
     #[arg(long)]
@@ -48,17 +48,6 @@ pub struct InterpolateArgs {
     /// Frames per second of the glb animation.
     #[arg(long, default_value_t = 24.0)]
     pub fps: f64,
-}
-
-fn parse_method(s: &str) -> Result<InterpMethod, String> {
-    match s {
-        "mms" => Ok(InterpMethod::Mms),
-        "linear" => Ok(InterpMethod::Linear),
-        "gradient" => Ok(InterpMethod::Gradient),
-        _ => Err(format!(
-            "unknown method '{s}': expected mms, linear or gradient"
-        )),
-    }
 }
 
 /// The pose configuration: read from `path` (checked against the pose set) or extracted.

@@ -24,6 +24,21 @@ pub enum InterpMethod {
     Gradient,
 }
 
+impl std::str::FromStr for InterpMethod {
+    type Err = String;
+    /// The CLI's and the service's spelling: `mms`, `linear` or `gradient`.
+    fn from_str(s: &str) -> Result<InterpMethod, String> {
+        match s {
+            "mms" => Ok(InterpMethod::Mms),
+            "linear" => Ok(InterpMethod::Linear),
+            "gradient" => Ok(InterpMethod::Gradient),
+            _ => Err(format!(
+                "unknown method '{s}': expected mms, linear or gradient"
+            )),
+        }
+    }
+}
+
 /// Why an interpolator could not be built or a frame asked for is invalid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InterpError {

@@ -30,7 +30,9 @@ pub enum ExtractError {
     },
 }
 
-fn check(params: &ExtractParams) -> Result<(), ExtractError> {
+/// Refuses parameters extraction cannot run with (also used by the service to answer
+/// an upload at once).
+pub fn check(params: &ExtractParams) -> Result<(), ExtractError> {
     let bad = |name, value, why| Err(ExtractError::Params { name, value, why });
     if !(params.epsilon.is_finite() && params.epsilon > 0.0) {
         return bad("epsilon", params.epsilon, "must be a positive number");
@@ -57,6 +59,13 @@ fn check(params: &ExtractParams) -> Result<(), ExtractError> {
             "min_part_triangles",
             params.min_part_triangles,
             "must be at least 1",
+        );
+    }
+    if !(params.core_radius.is_finite() && params.core_radius > 0.0) {
+        return bad(
+            "core_radius",
+            params.core_radius,
+            "must be a positive number",
         );
     }
     if params.max_iterations == 0 || params.ms_rounds == 0 {

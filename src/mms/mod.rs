@@ -26,7 +26,7 @@ mod stats;
 
 pub use config::{PoseConfiguration, TransformRecord};
 pub use erode::{edge_rigidity, erode, erode_by, Erosion};
-pub use extract::{extract, ExtractError};
+pub use extract::{check as check_params, extract, ExtractError};
 pub use hierarchy::{build_hierarchy, Hierarchy};
 pub use meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
 pub use params::{ErosionPriority, ExtractParams, Method};

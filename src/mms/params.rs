@@ -11,6 +11,32 @@ pub enum Method {
     Ms,
 }
 
+impl std::str::FromStr for Method {
+    type Err = String;
+    /// The CLI's and the service's spelling: `mms` or `ms`.
+    fn from_str(s: &str) -> Result<Method, String> {
+        match s {
+            "mms" => Ok(Method::Mms),
+            "ms" => Ok(Method::Ms),
+            _ => Err(format!("unknown method '{s}': expected mms or ms")),
+        }
+    }
+}
+
+impl std::str::FromStr for ErosionPriority {
+    type Err = String;
+    /// The CLI's and the service's spelling: `similarity` or `rigidity`.
+    fn from_str(s: &str) -> Result<ErosionPriority, String> {
+        match s {
+            "similarity" => Ok(ErosionPriority::ClusterSimilarity),
+            "rigidity" => Ok(ErosionPriority::EdgeRigidity),
+            _ => Err(format!(
+                "unknown erosion order '{s}': expected similarity or rigidity"
+            )),
+        }
+    }
+}
+
 /// How erosion (paper §4.3) orders the flexible triangles it hands to rigid clusters.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]

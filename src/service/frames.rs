@@ -64,14 +64,7 @@ impl FrameFormat {
 }
 
 pub fn parse_method(s: Option<&str>) -> Result<InterpMethod, ApiError> {
-    match s.unwrap_or("mms") {
-        "mms" => Ok(InterpMethod::Mms),
-        "linear" => Ok(InterpMethod::Linear),
-        "gradient" => Ok(InterpMethod::Gradient),
-        other => Err(ApiError::bad_request(format!(
-            "method '{other}': expected mms, linear or gradient"
-        ))),
-    }
+    s.unwrap_or("mms").parse().map_err(ApiError::bad_request)
 }
 
 /// What to solve, one entry per frame.
@@ -99,8 +92,8 @@ impl FramePlan {
         self.len() == 0
     }
 
-    /// Checks the plan against a session of `poses` poses.
-    pub fn check(&self, poses: usize) -> Result<(), ApiError> {
+    /// Checks what needs no session: the frame count.
+    pub fn check_size(&self) -> Result<(), ApiError> {
         if self.is_empty() {
             return Err(ApiError::bad_request("no frames asked for"));
         }
@@ -110,6 +103,12 @@ impl FramePlan {
                 self.len()
             )));
         }
+        Ok(())
+    }
+
+    /// Checks the plan against a session of `poses` poses (the size included).
+    pub fn check(&self, poses: usize) -> Result<(), ApiError> {
+        self.check_size()?;
         match self {
             FramePlan::Pair { from, to, deltas } => {
                 for (name, p) in [("from", from), ("to", to)] {

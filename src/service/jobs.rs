@@ -16,7 +16,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -214,7 +214,6 @@ pub struct Jobs {
     wake: tokio::sync::Notify,
     sessions: Arc<Sessions>,
     metrics: Arc<Metrics>,
-    completed: AtomicU64,
     fetch: Arc<super::fetch::FetchPolicy>,
     callback_secret: Option<String>,
     /// Jobs deleted here whose directory a runner has yet to remove.
@@ -246,7 +245,6 @@ impl Jobs {
             wake: tokio::sync::Notify::new(),
             sessions,
             metrics,
-            completed: AtomicU64::new(0),
             fetch,
             callback_secret,
             deleted: DashMap::new(),
@@ -507,12 +505,10 @@ impl Jobs {
                 e
             })?;
             if let Planned::Frames(plan, ..) = &p {
-                if plan.is_empty() || plan.len() > frames::MAX_FRAMES {
-                    return Err(ApiError::bad_request(format!(
-                        "request {k}: 1 to {} frames",
-                        frames::MAX_FRAMES
-                    )));
-                }
+                plan.check_size().map_err(|mut e| {
+                    e.message = format!("request {k}: {}", e.message);
+                    e
+                })?;
             }
             total += p.frames();
         }
@@ -796,7 +792,6 @@ impl Jobs {
             s.finished_ms = Some(now_ms());
         });
         self.release_lease(job);
-        self.completed.fetch_add(1, Relaxed);
         tracing::info!(frames = done_frames, "job done");
     }
 

@@ -17,7 +17,7 @@ use super::id::Id;
 use super::sessions::{accept, check_buffer_name, Upload};
 use super::AppState;
 use crate::mesh::import::ImportOptions;
-use crate::mms::{ErosionPriority, ExtractParams, Method};
+use crate::mms::ExtractParams;
 
 pub async fn healthz(State(st): State<AppState>) -> Json<Value> {
     Json(json!({"status": "ok", "replica": st.jobs.owner()}))
@@ -94,28 +94,12 @@ fn session_options(
             "targets" => import.targets = Some(list(k, v)?),
             "anim_times" => import.anim_times = Some(list(k, v)?),
             "animation" => import.animation = Some(v.clone()),
-            "method" => {
-                extract.method = match v.as_str() {
-                    "mms" => Method::Mms,
-                    "ms" => Method::Ms,
-                    _ => return Err(ApiError::bad_request(format!("method '{v}': expected mms or ms"))),
-                }
-            }
+            "method" => extract.method = v.parse().map_err(ApiError::bad_request)?,
             "levels" => extract.levels = number(k, v)?,
             "coarsest" => extract.coarsest = number(k, v)?,
             "epsilon" => extract.epsilon = number(k, v)?,
             "core_radius" => extract.core_radius = number(k, v)?,
-            "erosion" => {
-                extract.erosion = match v.as_str() {
-                    "similarity" => ErosionPriority::ClusterSimilarity,
-                    "rigidity" => ErosionPriority::EdgeRigidity,
-                    _ => {
-                        return Err(ApiError::bad_request(format!(
-                            "erosion '{v}': expected similarity or rigidity"
-                        )))
-                    }
-                }
-            }
+            "erosion" => extract.erosion = v.parse().map_err(ApiError::bad_request)?,
             other => {
                 return Err(ApiError::bad_request(format!(
                     "unknown option '{other}' (options: reference, mesh, targets, anim_times, animation, method, levels, coarsest, epsilon, core_radius, erosion)"
@@ -123,23 +107,13 @@ fn session_options(
             }
         }
     }
-    // The same limits extraction checks, answered before the upload is stored.
-    if !(1..=12).contains(&extract.levels) {
+    // Extraction's own checks, answered before the upload is stored; the service also
+    // caps the levels (each level costs a QEM pass of every pose).
+    crate::mms::check_params(&extract).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    if extract.levels > 12 {
         return Err(ApiError::bad_request(format!(
             "levels = {}: expected 1 to 12",
             extract.levels
-        )));
-    }
-    if !(extract.epsilon.is_finite() && extract.epsilon > 0.0) {
-        return Err(ApiError::bad_request(format!(
-            "epsilon = {}: expected a positive number",
-            extract.epsilon
-        )));
-    }
-    if !(extract.core_radius.is_finite() && extract.core_radius > 0.0) {
-        return Err(ApiError::bad_request(format!(
-            "core_radius = {}: expected a positive number",
-            extract.core_radius
         )));
     }
     Ok((import, extract))
