@@ -4,7 +4,7 @@
 //! two (manifold) or more (non-manifold). All three are kept; nothing here panics
 //! on them.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// Edges, their triangles, triangle adjacency and connected pieces of one index buffer.
 ///
@@ -47,7 +47,8 @@ impl Topology {
                 && t[0] != t[1]
                 && t[1] != t[2]
                 && t[0] != t[2]));
-        let mut edge_index: HashMap<(u32, u32), u32> = HashMap::with_capacity(triangles.len() * 2);
+        let mut edge_index: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity_and_hasher(triangles.len() * 2, Default::default());
         let mut edges = Vec::with_capacity(triangles.len() * 3 / 2 + 1);
         let mut triangle_edges = Vec::with_capacity(triangles.len());
         for t in &triangles {

@@ -5,7 +5,7 @@
 //! `relative_tolerance × bbox diagonal` in *every* pose; a vertex that coincides with
 //! another only in some poses (lips, eyelids) stays apart.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use crate::math::{Aabb, Point};
 
@@ -73,7 +73,8 @@ pub fn weld(poses: &[Vec<Point>], params: &WeldParams) -> WeldMap {
             .all(|(pose, &t)| (pose[a] - pose[b]).norm() <= t)
     };
 
-    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::with_capacity(n);
+    let mut grid: HashMap<[i64; 3], Vec<u32>> =
+        HashMap::with_capacity_and_hasher(n, Default::default());
     let mut welded_of_uploaded = Vec::with_capacity(n);
     let mut representative: Vec<u32> = Vec::new();
     for (v, p) in first.iter().enumerate() {

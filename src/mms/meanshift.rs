@@ -8,11 +8,10 @@
 //! run of their own. Seeds run in parallel in fixed batches and claims are applied in
 //! seed order, so the result does not depend on the thread count.
 
-use std::collections::HashMap;
-
 use rayon::prelude::*;
 
 use super::rotation_sequence::{l1_within, RotationSequences};
+use super::sequence_index::SequenceIndex;
 
 /// Knobs of [`mean_shift`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,230 +47,43 @@ const SEED_BATCH: usize = 32;
 /// A converged seed claims the unclaimed points within this × h of its mode, and
 /// converged points this close are one mode.
 const CLAIM: f32 = 0.5;
-const GRID_DIMS: usize = 3;
-
-/// Principal directions used to prune range queries.
-const PRUNE_DIMS: usize = 16;
-
-struct Index {
-    dim: usize,
-    mean: Vec<f32>,
-    /// Sign vectors (±1) of the principal directions, `k × dim` (k ≤ PRUNE_DIMS); the
-    /// first GRID_DIMS span the grid.
-    axes: Vec<Vec<f32>>,
-    /// Projections of every point on `axes`, `n × k`.
-    proj: Vec<f32>,
-    cell: f32,
-    cells: HashMap<[i32; GRID_DIMS], Vec<u32>>,
-}
-
-impl Index {
-    /// Indexes `points` along the sign vectors of their principal directions.
-    fn new(points: &RotationSequences, cell: f32) -> Index {
-        let dim = points.dim;
-        let n = points.len();
-        let mut mean = vec![0f32; dim];
-        for i in 0..n {
-            for (m, x) in mean.iter_mut().zip(points.get(i)) {
-                *m += x;
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= n.max(1) as f32);
-        // Covariance of a deterministic subsample, then power iteration with deflation
-        // on it (dim² per step instead of a pass over the samples).
-        let step = (n / 600).max(1);
-        let mut cov = vec![0f64; dim * dim];
-        let mut centred = vec![0f64; dim];
-        for i in (0..n).step_by(step) {
-            for (c, (x, m)) in centred.iter_mut().zip(points.get(i).iter().zip(&mean)) {
-                *c = (x - m) as f64;
-            }
-            for r in 0..dim {
-                let cr = centred[r];
-                if cr == 0.0 {
-                    continue;
-                }
-                let row = &mut cov[r * dim..(r + 1) * dim];
-                for (o, &cc) in row.iter_mut().zip(&centred) {
-                    *o += cr * cc;
-                }
-            }
-        }
-        let k_dims = PRUNE_DIMS.min(dim);
-        let mut unit: Vec<Vec<f64>> = Vec::with_capacity(k_dims);
-        for k in 0..k_dims {
-            let mut v: Vec<f64> = (0..dim)
-                .map(|j| (((j * 7 + k * 13) % 11) as f64 - 5.0) + 0.5)
-                .collect();
-            for _ in 0..25 {
-                let mut w: Vec<f64> = (0..dim)
-                    .map(|r| {
-                        cov[r * dim..(r + 1) * dim]
-                            .iter()
-                            .zip(&v)
-                            .map(|(a, b)| a * b)
-                            .sum()
-                    })
-                    .collect();
-                orthogonalize(&mut w, &unit);
-                let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if norm <= 1e-20 {
-                    break;
-                }
-                v = w.into_iter().map(|x| x / norm).collect();
-            }
-            orthogonalize(&mut v, &unit);
-            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if norm <= 1e-6 {
-                break; // the data spans fewer directions
-            }
-            unit.push(v.into_iter().map(|x| x / norm).collect());
-        }
-        // Project on the sign vectors of the principal directions: for s ∈ {±1}^d,
-        // |⟨Δ, s⟩| ≤ ‖Δ‖₁, nearly tight for Δ along the direction, so both the grid
-        // (cells of h) and the pruning are exact for L1 balls and far tighter than
-        // unit-vector projections in many dimensions.
-        let mut axes: Vec<Vec<f32>> = unit
-            .iter()
-            .map(|a| {
-                a.iter()
-                    .map(|&x| if x < 0.0 { -1.0 } else { 1.0 })
-                    .collect()
-            })
-            .collect();
-        while axes.len() < GRID_DIMS.max(1) {
-            axes.push(vec![0.0; dim]); // degenerate data: extra grid axes are constant
-        }
-        Index::with_axes(points, cell, mean, axes)
-    }
-
-    /// Indexes `points` along given axes (another index's, for points of the same space).
-    fn with_axes(
-        points: &RotationSequences,
-        cell: f32,
-        mean: Vec<f32>,
-        axes: Vec<Vec<f32>>,
-    ) -> Index {
-        let n = points.len();
-        let k = axes.len();
-        let proj: Vec<f32> = (0..n)
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                let p = points.get(i);
-                axes.iter()
-                    .map(|a| {
-                        p.iter()
-                            .zip(&mean)
-                            .zip(a)
-                            .map(|((x, m), d)| (x - m) * d)
-                            .sum::<f32>()
-                    })
-                    .collect::<Vec<f32>>()
-            })
-            .collect();
-        let mut index = Index {
-            dim: points.dim,
-            mean,
-            axes,
-            proj,
-            cell,
-            cells: HashMap::new(),
-        };
-        for i in 0..n {
-            let key = index.key_of(&index.proj[i * k..i * k + GRID_DIMS]);
-            index.cells.entry(key).or_default().push(i as u32);
-        }
-        index
-    }
-
-    /// Projections of `y` on the axes, on the stack (no allocation per query).
-    fn project(&self, y: &[f32]) -> [f32; PRUNE_DIMS] {
-        let mut out = [0f32; PRUNE_DIMS];
-        for (o, a) in out.iter_mut().zip(&self.axes) {
-            *o = y
-                .iter()
-                .zip(&self.mean)
-                .zip(a)
-                .map(|((x, m), d)| (x - m) * d)
-                .sum();
-        }
-        out
-    }
-
-    fn key_of(&self, p: &[f32]) -> [i32; GRID_DIMS] {
-        std::array::from_fn(|k| (p[k] / self.cell).floor() as i32)
-    }
-
-    /// Calls `f(i, distance)` for every point within L1 `radius` (≤ cell) of `y`.
-    /// Candidates come from the grid cells around `y`; any projection differing by more
-    /// than `radius` (a lower bound of the L1 distance) discards them before the full L1.
-    fn for_each_within(
-        &self,
-        points: &RotationSequences,
-        y: &[f32],
-        radius: f32,
-        mut f: impl FnMut(u32, f32),
-    ) {
-        debug_assert!(radius <= self.cell * 1.0001 && y.len() == self.dim);
-        let py = self.project(y);
-        let k = self.axes.len();
-        let key = self.key_of(&py[..GRID_DIMS]);
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(c) = self.cells.get(&[key[0] + dx, key[1] + dy, key[2] + dz]) else {
-                        continue;
-                    };
-                    for &i in c {
-                        let pi = &self.proj[i as usize * k..(i as usize + 1) * k];
-                        if pi.iter().zip(&py[..k]).any(|(a, b)| (a - b).abs() > radius) {
-                            continue;
-                        }
-                        if let Some(d) = l1_within(points.get(i as usize), y, radius) {
-                            f(i, d);
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-fn orthogonalize(w: &mut [f64], axes: &[Vec<f64>]) {
-    for prev in axes {
-        let d: f64 = w.iter().zip(prev).map(|(a, b)| a * b).sum();
-        for (wj, pj) in w.iter_mut().zip(prev) {
-            *wj -= d * pj;
-        }
-    }
-}
-
-/// Runs one seed to convergence; returns the converged point.
+/// Runs seed `s` to convergence; returns the converged point and the points within
+/// `CLAIM × h` of it.
 fn shift(
-    index: &Index,
-    points: &RotationSequences,
+    index: &SequenceIndex,
     weights: &[f64],
+    s: u32,
     start: &[f32],
     h: f32,
     max_iter: usize,
-) -> Vec<f32> {
-    let dim = points.dim;
+) -> (Vec<f32>, Vec<u32>) {
+    let dim = index.dim;
     let mut y = start.to_vec();
+    let mut py = index.projection_of(s);
+    let mut centre = y.clone();
     let mut acc = vec![0f64; dim];
     let mut members: Vec<u32> = Vec::new();
     let mut prev: Vec<u32> = Vec::new();
-    for _ in 0..max_iter {
+    // Whether `members` holds the window around `centre` (not so after the last
+    // iteration's swap when the cap ends the loop).
+    let mut window_kept = false;
+    for it in 0..max_iter {
+        if it > 0 {
+            py = index.project(&y);
+        }
+        centre.copy_from_slice(&y);
         acc.iter_mut().for_each(|a| *a = 0.0);
         members.clear();
         let mut wsum = 0.0;
-        index.for_each_within(points, &y, h, |i, _| {
+        index.for_each_within(&y, &py, h, |i, _, x| {
             let w = weights[i as usize];
             wsum += w;
             members.push(i);
-            for (a, x) in acc.iter_mut().zip(points.get(i as usize)) {
+            for (a, x) in acc.iter_mut().zip(x) {
                 *a += w * *x as f64;
             }
         });
+        window_kept = true;
         if wsum <= 0.0 {
             break;
         }
@@ -285,8 +97,23 @@ fn shift(
             break;
         }
         std::mem::swap(&mut members, &mut prev);
+        window_kept = false;
     }
-    y
+    let claim = h * CLAIM;
+    let mut near = Vec::new();
+    // The last window holds every point within h − ‖y − centre‖ of y, so when y
+    // moved little in the last step the claim needs no query of its own.
+    let moved = l1_within(&y, &centre, 0.4 * h);
+    if window_kept && moved.is_some() {
+        for &i in &members {
+            if l1_within(index.sequence(i), &y, claim).is_some() {
+                near.push(i);
+            }
+        }
+    } else {
+        index.for_each_within(&y, &index.project(&y), claim, |i, _, _| near.push(i));
+    }
+    (y, near)
 }
 
 /// Mean shift over `points` with per-point kernel `weights` (areas) and `counts`
@@ -306,7 +133,7 @@ pub fn mean_shift(
         };
     }
     let h = params.bandwidth as f32;
-    let index = Index::new(points, h);
+    let index = SequenceIndex::new(points);
     // Heaviest first: large clusters converge first and claim their neighbourhoods.
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_by(|&a, &b| {
@@ -333,17 +160,14 @@ pub fn mean_shift(
         let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
             .map(|&s| {
-                let y = shift(
+                shift(
                     &index,
-                    points,
                     weights,
+                    s,
                     points.get(s as usize),
                     h,
                     params.max_iterations,
-                );
-                let mut near = Vec::new();
-                index.for_each_within(points, &y, h * CLAIM, |i, _| near.push(i));
-                (y, near)
+                )
             })
             .collect();
         for (&s, (y, near)) in batch.iter().zip(results) {
@@ -374,7 +198,7 @@ pub fn mean_shift(
         dim: points.dim,
         data: converged.concat(),
     };
-    let conv_index = Index::with_axes(&conv, h, index.mean.clone(), index.axes.clone());
+    let conv_index = SequenceIndex::like(&index, &conv);
     for &c in &by_size {
         if mode_of[c].is_some() {
             continue;
@@ -382,7 +206,8 @@ pub fn mean_shift(
         let m = mode_points.len();
         mode_points.push(c);
         mode_of[c] = Some(m);
-        conv_index.for_each_within(&conv, &converged[c], h * CLAIM, |o, _| {
+        let y = &converged[c];
+        conv_index.for_each_within(y, &conv_index.project(y), h * CLAIM, |o, _, _| {
             if mode_of[o as usize].is_none() {
                 mode_of[o as usize] = Some(m);
             }

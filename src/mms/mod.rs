@@ -3,6 +3,7 @@
 //! ```text
 //! simplify        multi-pose QEM hierarchy, collapses recorded as vertex splits
 //! rotation_sequence  per-triangle deformation gradients → rotation sequences
+//! sequence_index  L1 range queries (kd-tree over sign-vector projections)
 //! meanshift       flat-kernel L1 mean shift, significant modes
 //! multiresolution the MMS loop: virtual flexible triangles, conditions #1–#3, splits
 //! baseline        plain MS (`--method ms`)
@@ -21,6 +22,7 @@ mod meanshift;
 mod multiresolution;
 mod params;
 mod rotation_sequence;
+mod sequence_index;
 mod simplify;
 mod stats;
 

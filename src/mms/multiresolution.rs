@@ -10,7 +10,8 @@ use super::clusters::{connected_subsets, grow_and_merge};
 use super::meanshift::{mean_shift, MeanShiftParams};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
-    similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
+    similarity_distance, triangle_deformation, triangle_deformation_reusing, RotationSequences,
+    TriangleDeformation,
 };
 use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
@@ -256,8 +257,38 @@ pub(crate) fn multiresolution(
     let nt_full = full.triangles.len();
     let mut labels: Vec<Option<u32>> = vec![None; nt_full];
     let mut stats = Vec::with_capacity(n_levels);
+    // The input mesh's deformation first: a coarser level's triangle whose corners
+    // kept their input positions in every pose has the same one.
+    let mut full_deform = Some(triangle_deformation(
+        &full.corners,
+        &full.positions,
+        reference,
+    ));
+    let mut full_local = vec![u32::MAX; nt_full];
+    for (k, &t) in full.triangles.iter().enumerate() {
+        full_local[t as usize] = k as u32;
+    }
+    let mut deform_of = |level: &Level| -> TriangleDeformation {
+        if std::ptr::eq(level, full) {
+            if let Some(d) = full_deform.take() {
+                return d;
+            }
+        }
+        let known = full_deform.as_ref();
+        triangle_deformation_reusing(&level.corners, &level.positions, reference, known, |t| {
+            let k = full_local[level.triangles[t] as usize];
+            let c = level.corners[t];
+            let unchanged = c == full.corners[k as usize]
+                && level
+                    .positions
+                    .iter()
+                    .zip(&full.positions)
+                    .all(|(lp, fp)| c.iter().all(|&v| lp[v as usize] == fp[v as usize]));
+            unchanged.then_some(k as usize)
+        })
+    };
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
-    let mut deform = triangle_deformation(&mesh.level.corners, &mesh.level.positions, reference);
+    let mut deform = deform_of(mesh.level);
     let mut clusters_local: Vec<Vec<u32>> = Vec::new();
     for i in 0..n_levels {
         progress("mean shift", i as f64 / n_levels as f64);
@@ -297,8 +328,7 @@ pub(crate) fn multiresolution(
             reference,
         );
         let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
-        let next_deform =
-            triangle_deformation(&next.level.corners, &next.level.positions, reference);
+        let next_deform = deform_of(next.level);
         split_to_next_level(
             &hier.splits[i],
             &mut labels,

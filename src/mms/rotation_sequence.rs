@@ -55,18 +55,47 @@ pub fn triangle_deformation(
     positions: &[Vec<Point>],
     reference: usize,
 ) -> TriangleDeformation {
+    triangle_deformation_reusing(corners, positions, reference, None, |_| None)
+}
+
+/// [`triangle_deformation`], copying triangle t's deformation from `known`'s triangle
+/// `same(t)` where the caller knows them equal (same corners, same positions).
+pub(crate) fn triangle_deformation_reusing(
+    corners: &[[u32; 3]],
+    positions: &[Vec<Point>],
+    reference: usize,
+    known: Option<&TriangleDeformation>,
+    same: impl Fn(usize) -> Option<usize> + Sync,
+) -> TriangleDeformation {
     let n = positions.len();
     let x_ref = &positions[reference];
-    let per: Vec<(Vec<Matrix3>, Vec<f32>, f64)> = corners
-        .par_iter()
-        .map(|c| {
+    let mut out = TriangleDeformation {
+        sequences: RotationSequences {
+            dim: 9 * n,
+            data: vec![0.0; corners.len() * 9 * n],
+        },
+        gradients: vec![Matrix3::zeros(); corners.len() * n],
+        areas: vec![0.0; corners.len()],
+    };
+    out.sequences
+        .data
+        .par_chunks_mut(9 * n)
+        .zip(out.gradients.par_chunks_mut(n))
+        .zip(out.areas.par_iter_mut())
+        .enumerate()
+        .for_each(|(t, ((seq, grads), area))| {
+            if let (Some(k), Some(from)) = (same(t), known) {
+                seq.copy_from_slice(from.sequences.get(k));
+                grads.copy_from_slice(&from.gradients[k * n..(k + 1) * n]);
+                *area = from.areas[k];
+                return;
+            }
+            let c = corners[t];
             let [a, b, d] = c.map(|v| x_ref[v as usize]);
             let frame = triangle_frame(&a, &b, &d);
-            let area = 0.5 * (b - a).cross(&(d - a)).norm();
-            let inv = frame.try_inverse().filter(|_| area > 0.0);
-            let mut grads = Vec::with_capacity(n);
-            let mut seq = Vec::with_capacity(9 * n);
-            for pose in positions {
+            *area = 0.5 * (b - a).cross(&(d - a)).norm();
+            let inv = frame.try_inverse().filter(|_| *area > 0.0);
+            for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
                 let g = match &inv {
                     Some(inv) => {
                         let [pa, pb, pd] = c.map(|v| pose[v as usize]);
@@ -77,43 +106,42 @@ pub fn triangle_deformation(
                 let r = polar(&g).rotation;
                 for row in 0..3 {
                     for col in 0..3 {
-                        seq.push(r[(row, col)] as f32);
+                        r_out[3 * row + col] = r[(row, col)] as f32;
                     }
                 }
-                grads.push(g);
+                *g_out = g;
             }
-            (grads, seq, area)
-        })
-        .collect();
-    let mut out = TriangleDeformation {
-        sequences: RotationSequences {
-            dim: 9 * n,
-            data: Vec::with_capacity(corners.len() * 9 * n),
-        },
-        gradients: Vec::with_capacity(corners.len() * n),
-        areas: Vec::with_capacity(corners.len()),
-    };
-    for (g, s, a) in per {
-        out.gradients.extend(g);
-        out.sequences.data.extend(s);
-        out.areas.push(a);
-    }
+        });
     out
 }
 
 /// L1 distance between two sequences, stopping early once it exceeds `limit`.
+///
+/// Sums in eight independent lanes (so the compiler can vectorize) and checks the
+/// limit every 32 numbers; this is the innermost loop of mean shift.
 #[inline]
 pub fn l1_within(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
+    const LANES: usize = 8;
+    const BLOCK: usize = 4 * LANES;
+    debug_assert_eq!(a.len(), b.len());
     let mut d = 0.0f32;
-    for (ca, cb) in a.chunks(9).zip(b.chunks(9)) {
-        for k in 0..ca.len() {
-            d += (ca[k] - cb[k]).abs();
+    let (mut ba, mut bb) = (a.chunks_exact(BLOCK), b.chunks_exact(BLOCK));
+    for (x, y) in (&mut ba).zip(&mut bb) {
+        let mut acc = [0f32; LANES];
+        for (xs, ys) in x.chunks_exact(LANES).zip(y.chunks_exact(LANES)) {
+            for k in 0..LANES {
+                acc[k] += (xs[k] - ys[k]).abs();
+            }
         }
+        d += acc.iter().sum::<f32>();
         if d > limit {
             return None;
         }
     }
-    Some(d)
+    for (x, y) in ba.remainder().iter().zip(bb.remainder()) {
+        d += (x - y).abs();
+    }
+    (d <= limit).then_some(d)
 }
 
 /// Paper eq. (2): max over poses of ‖R_a^f − R_a^σ‖²_F.
