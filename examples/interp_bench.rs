@@ -32,21 +32,37 @@ fn main() {
         .unwrap();
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
+    // Pair 1 → 4 (its data stays in cache), then random pairs as a service sees them;
+    // the minimum beside the median, as this machine's timings are noisy.
     for m in [InterpMethod::Mms, InterpMethod::Gradient] {
-        let frame = pool.install(|| {
-            median(
-                (0..200)
+        for random in [false, true] {
+            let mut times: Vec<f64> = pool.install(|| {
+                (0..400)
                     .map(|k| {
+                        let (from, to) = if random {
+                            (k % 10, (k * 7 + 3) % 10)
+                        } else {
+                            (1, 4)
+                        };
                         let t = Instant::now();
                         interp
-                            .frame(1, 4, (k % 10) as f64 / 10.0, m, &mut scratch, &mut out)
+                            .frame(from, to, (k % 10) as f64 / 10.0, m, &mut scratch, &mut out)
                             .unwrap();
                         t.elapsed().as_secs_f64() * 1e3
                     })
-                    .collect(),
-            )
-        });
-        println!("{m:?}: one frame (interpolate + solve, 1 thread) median {frame:.3} ms");
+                    .collect()
+            });
+            let min = times.iter().copied().fold(f64::INFINITY, f64::min);
+            let pairs = if random {
+                "random pairs"
+            } else {
+                "pair 1 → 4"
+            };
+            println!(
+                "{m:?}: one frame (interpolate + solve, 1 thread, {pairs}) median {:.3} ms, min {min:.3} ms",
+                median(std::mem::take(&mut times))
+            );
+        }
     }
     let anim = median(
         (0..5)

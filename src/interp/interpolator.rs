@@ -77,20 +77,23 @@ impl Sym3 {
         let [xx, yy, zz, xy, xz, yz] = self.0;
         Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
     }
-    fn lerp(&self, b: &Sym3, t: f64) -> Sym3 {
-        let mut out = self.0;
-        for (o, y) in out.iter_mut().zip(&b.0) {
-            *o += (y - *o) * t;
-        }
-        Sym3(out)
-    }
 }
 
-/// A triangle's factors in one pose: a rotation and the symmetric stretch (80 bytes).
+/// A triangle's factors in one pose (80 bytes): a rotation Q and the symmetric
+/// stretch S, kept as its products S·(A∇φ₀), S·(A∇φ₁) with the triangle's weighted
+/// gradients in the Poisson system. A target T = R·S then enters the right-hand side
+/// as R·(S·A∇φ): two matrix-vector products instead of a 3×3 matrix product and three.
+/// S blends linearly, so its products do.
 #[derive(Clone, Copy, Debug)]
 struct Factors {
     rotation: Rotation,
-    stretch: Sym3,
+    stretched: [Vector; 2],
+}
+
+impl Factors {
+    fn stretched_lerp(&self, b: &Factors, t: f64) -> [Vector; 2] {
+        [0, 1].map(|k| self.stretched[k].lerp(&b.stretched[k], t))
+    }
 }
 
 /// A rigid motion about a joint centre: x ↦ q(x − J) + J + t.
@@ -233,28 +236,6 @@ impl Interpolator {
                     .collect()
             })
             .collect();
-        let detail: Vec<Vec<Factors>> = polar_factors
-            .par_iter()
-            .zip(&global)
-            .map(|(f, gl)| {
-                f.iter()
-                    .zip(&labels)
-                    .map(|((r, stretch), &l)| {
-                        let q = gl[l as usize].rotation.inverse() * r;
-                        // The hemisphere nearest identity: detail rotations are small.
-                        let rotation = if q.w < 0.0 {
-                            Rotation::new_unchecked(-q.into_inner())
-                        } else {
-                            q
-                        };
-                        Factors {
-                            rotation,
-                            stretch: *stretch,
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
         // Pins: per root, its vertex nearest its joint centre (its centroid).
         let mut preferred = Vec::new();
         for &r in &config.roots {
@@ -274,12 +255,43 @@ impl Interpolator {
                 preferred.push(v);
             }
         }
-        let weights = stiffness(&max_stretch(&detail));
+        let weights = stiffness(&max_stretch(&polar_factors));
+        let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
+        // S enters the frames as its products with the system's weighted gradients.
+        let weighted = system.weighted_gradients();
+        let detail: Vec<Vec<Factors>> = polar_factors
+            .par_iter()
+            .zip(&global)
+            .map(|(f, gl)| {
+                f.iter()
+                    .zip(&labels)
+                    .enumerate()
+                    .map(|(t, ((r, stretch), &l))| {
+                        let q = gl[l as usize].rotation.inverse() * r;
+                        // The hemisphere nearest identity: detail rotations are small.
+                        let rotation = if q.w < 0.0 {
+                            Rotation::new_unchecked(-q.into_inner())
+                        } else {
+                            q
+                        };
+                        let s = stretch.matrix();
+                        let stretched = weighted
+                            .get(t)
+                            .copied()
+                            .flatten()
+                            .map_or([Vector::zeros(); 2], |g| g.map(|g| s * g));
+                        Factors {
+                            rotation,
+                            stretched,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
         let polar: Vec<Vec<Rotation>> = polar_factors
             .into_iter()
             .map(|f| f.into_iter().map(|(r, _)| r).collect())
             .collect();
-        let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
         let tri_of_vertex = {
             let mut m = vec![u32::MAX; topo.vertex_count()];
             for (t, c) in topo.triangles().iter().enumerate() {
@@ -471,10 +483,14 @@ impl Interpolator {
                     .sum::<Vector>(),
             )
         };
-        let mix_stretch = |t: usize| {
-            w.iter()
-                .map(|&(p, x)| self.detail[p][t].stretch.matrix() * x)
-                .sum::<Matrix3>()
+        let mix_stretched = |t: usize| {
+            let mut out = [Vector::zeros(); 2];
+            for &(p, x) in &w {
+                let s = &self.detail[p][t].stretched;
+                out[0] += s[0] * x;
+                out[1] += s[1] * x;
+            }
+            out
         };
         match method {
             InterpMethod::Linear => {
@@ -482,16 +498,18 @@ impl Interpolator {
                 out.extend((0..self.poses[0].len() as u32).map(mix_point));
             }
             InterpMethod::Gradient => {
-                let target = |t: usize| {
+                let products = |_, t: usize| {
                     let r = blend_rotations(
                         &self.polar[base][t],
                         w.iter().map(|&(p, x)| (&self.polar[p][t], x)),
                     );
-                    r.to_rotation_matrix().into_inner() * mix_stretch(t)
+                    let r = r.to_rotation_matrix().into_inner();
+                    mix_stretched(t).map(|s| r * s)
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| mix_point(v)));
-                self.system.solve(target, pinned, mix_point, poisson, out);
+                self.system
+                    .solve_products(products, pinned, mix_point, poisson, out);
             }
             InterpMethod::Mms => {
                 let motions = self.compose(|c| {
@@ -504,15 +522,15 @@ impl Interpolator {
                         w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum(),
                     )
                 });
-                let target = |t: usize| {
+                let products = |_, t: usize| {
                     let q = blend_rotations(
                         &self.detail[base][t].rotation,
                         w.iter().map(|&(p, x)| (&self.detail[p][t].rotation, x)),
                     );
-                    (motions[self.labels[t] as usize].rotation * q)
+                    let r = (motions[self.labels[t] as usize].rotation * q)
                         .to_rotation_matrix()
-                        .into_inner()
-                        * mix_stretch(t)
+                        .into_inner();
+                    mix_stretched(t).map(|s| r * s)
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
@@ -521,7 +539,8 @@ impl Interpolator {
                             .map(|&(p, x)| self.pin_residual[p][k] * x)
                             .sum::<Vector>()
                 }));
-                self.system.solve(target, pinned, mix_point, poisson, out);
+                self.system
+                    .solve_products(products, pinned, mix_point, poisson, out);
             }
         }
         Ok(())
@@ -559,47 +578,77 @@ impl Interpolator {
             InterpMethod::Gradient => {
                 let (ra, rb) = (&self.polar[from], &self.polar[to]);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let target = |t: usize| {
-                    slerp(&ra[t], &rb[t], delta)
+                let products = |_, t: usize| {
+                    for v in [ra, rb] {
+                        prefetch(v, t + PREFETCH_AHEAD);
+                    }
+                    prefetch(da, t + PREFETCH_AHEAD);
+                    prefetch(db, t + PREFETCH_AHEAD);
+                    let r = slerp(&ra[t], &rb[t], delta)
                         .to_rotation_matrix()
-                        .into_inner()
-                        * da[t].stretch.lerp(&db[t].stretch, delta).matrix()
+                        .into_inner();
+                    da[t].stretched_lerp(&db[t], delta).map(|s| r * s)
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().map(|&v| lerp(v)));
-                self.system.solve(target, pinned, lerp, poisson, out);
+                self.system
+                    .solve_products(products, pinned, lerp, poisson, out);
             }
             InterpMethod::Mms => {
                 let motions = self.component_motions(from, to, delta);
+                // R_c·(Q·u) as two matrix-vector products with R_c as a matrix (once per
+                // component) costs less than composing the quaternions and converting.
+                let motion_mats: Vec<Matrix3> = motions
+                    .iter()
+                    .map(|m| m.rotation.to_rotation_matrix().into_inner())
+                    .collect();
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let target = |t: usize| {
+                let products = |_, t: usize| {
+                    prefetch(da, t + PREFETCH_AHEAD);
+                    prefetch(db, t + PREFETCH_AHEAD);
                     let (a, b) = (&da[t], &db[t]);
-                    (motions[self.labels[t] as usize].rotation
-                        * slerp(&a.rotation, &b.rotation, delta))
-                    .to_rotation_matrix()
-                    .into_inner()
-                        * a.stretch.lerp(&b.stretch, delta).matrix()
+                    let q = slerp(&a.rotation, &b.rotation, delta)
+                        .to_rotation_matrix()
+                        .into_inner();
+                    let m = &motion_mats[self.labels[t] as usize];
+                    a.stretched_lerp(b, delta).map(|s| m * (q * s))
                 };
                 pinned.clear();
                 pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
                     motions[self.pin_root[k]].apply(&self.reference[v as usize])
                         + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
                 }));
-                self.system.solve(target, pinned, lerp, poisson, out);
+                self.system
+                    .solve_products(products, pinned, lerp, poisson, out);
             }
         }
         Ok(())
     }
 }
 
+/// How far ahead of the triangle being computed its pose data is prefetched: a
+/// service reads two random poses' detail arrays per frame, from L3 or memory.
+const PREFETCH_AHEAD: usize = 16;
+
+/// Asks for `v[i]`'s cache line ahead of use (a hint; nothing past the end).
+#[inline(always)]
+fn prefetch<T>(v: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(x) = v.get(i) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: SSE is part of x86_64; a prefetch is a hint and reads nothing.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>()) };
+    }
+}
+
 /// Largest ‖S − I‖_F of every triangle over the poses.
-fn max_stretch(factors: &[Vec<Factors>]) -> Vec<f64> {
+fn max_stretch(factors: &[Vec<(Rotation, Sym3)>]) -> Vec<f64> {
     let nt = factors.first().map_or(0, Vec::len);
     (0..nt)
         .map(|t| {
             factors
                 .iter()
-                .map(|d| (d[t].stretch.matrix() - Matrix3::identity()).norm())
+                .map(|d| (d[t].1.matrix() - Matrix3::identity()).norm())
                 .fold(0.0, f64::max)
         })
         .collect()

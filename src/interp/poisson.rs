@@ -41,8 +41,10 @@ struct TriangleGeometry {
 /// The factored system of a reference pose; `Send + Sync`, shared by all frames.
 pub struct PoissonSystem {
     vertex_count: usize,
-    /// The right-hand side's terms, one per non-degenerate triangle.
+    /// The right-hand side's terms, one per non-degenerate triangle, and each term's
+    /// weighted gradients (apart: a caller with its own products never reads them).
     terms: Vec<RhsTerm>,
+    term_grads: Vec<[Vector; 2]>,
     /// Row of each free vertex in the reduced system, `None` if pinned or unused.
     row: Vec<Option<u32>>,
     /// One pinned vertex per connected piece (of the non-degenerate triangles).
@@ -56,14 +58,13 @@ pub struct PoissonSystem {
 }
 
 /// One triangle's part of the right-hand side: b_r += T · (A ∇φ_k) for each corner k
-/// with a reduced row r (64 bytes: a frame streams through these).
+/// with a reduced row r (16 bytes: a frame streams through these). A ∇φ₀ and A ∇φ₁
+/// (weighted area) are in `term_grads`; A ∇φ₂ = −(A ∇φ₀ + A ∇φ₁).
 #[derive(Clone, Copy, Debug)]
 struct RhsTerm {
     triangle: u32,
     /// Reduced row of each corner, `u32::MAX` for pinned corners.
     rows: [u32; 3],
-    /// A ∇φ₀ and A ∇φ₁ (weighted area); A ∇φ₂ = −(A ∇φ₀ + A ∇φ₁).
-    grad: [[f64; 3]; 2],
 }
 
 /// The Cholesky factor of the reduced system.
@@ -319,25 +320,24 @@ impl PoissonSystem {
                 values,
             },
         };
-        let terms = triangles
+        let (terms, term_grads) = triangles
             .iter()
             .enumerate()
             .filter_map(|(t, g)| {
                 let g = g.as_ref()?;
-                let ag = |k: usize| {
-                    let v = g.grad[k] * g.area;
-                    [v.x, v.y, v.z]
-                };
-                Some(RhsTerm {
-                    triangle: t as u32,
-                    rows: g.corners.map(|v| row[v as usize].unwrap_or(u32::MAX)),
-                    grad: [ag(0), ag(1)],
-                })
+                Some((
+                    RhsTerm {
+                        triangle: t as u32,
+                        rows: g.corners.map(|v| row[v as usize].unwrap_or(u32::MAX)),
+                    },
+                    [g.grad[0] * g.area, g.grad[1] * g.area],
+                ))
             })
-            .collect();
+            .unzip();
         Ok(PoissonSystem {
             vertex_count: nv,
             terms,
+            term_grads,
             row,
             pins,
             floating,
@@ -362,6 +362,7 @@ impl PoissonSystem {
     pub fn heap_bytes(&self) -> usize {
         use std::mem::size_of;
         self.terms.capacity() * size_of::<RhsTerm>()
+            + self.term_grads.capacity() * size_of::<[Vector; 2]>()
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
@@ -410,24 +411,62 @@ impl PoissonSystem {
         scratch: &mut PoissonScratch,
         out: &mut Vec<Point>,
     ) {
+        self.solve_products(
+            |term, t| {
+                let m = target(t);
+                self.term_grads[term].map(|g| m * g)
+            },
+            pinned,
+            floating,
+            scratch,
+            out,
+        )
+    }
+
+    /// Per triangle (None where degenerate): the weighted gradients A∇φ₀ and A∇φ₁ of
+    /// its first two corners, the vectors [`Self::solve_products`] multiplies.
+    pub fn weighted_gradients(&self) -> Vec<Option<[Vector; 2]>> {
+        let n = self
+            .terms
+            .iter()
+            .map(|t| t.triangle as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut out = vec![None; n];
+        for (term, g) in self.terms.iter().zip(&self.term_grads) {
+            out[term.triangle as usize] = Some(*g);
+        }
+        out
+    }
+
+    /// [`Self::solve`] given `products(term, t)`: T·(A∇φ₀), T·(A∇φ₁) for triangle t's
+    /// target T and weighted gradients (`term` numbers the calls): a caller that keeps
+    /// the stretch part of T already multiplied by them saves a matrix product per
+    /// triangle, and the gradients are not read.
+    pub fn solve_products(
+        &self,
+        products: impl Fn(usize, usize) -> [Vector; 2],
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
         let x = &mut scratch.x;
         x.fill([0.0; 3]);
-        // Targets are built a block at a time into a small buffer that stays in L1,
+        // Products are built a block at a time into a small buffer that stays in L1,
         // then scattered: one pass over the triangle data, and two tight loops rather
         // than one that runs out of registers.
         const BLOCK: usize = 64;
-        let mut buf = [Matrix3::zeros(); BLOCK];
-        for block in self.terms.chunks(BLOCK) {
+        let mut buf = [[Vector::zeros(); 2]; BLOCK];
+        for (b, block) in self.terms.chunks(BLOCK).enumerate() {
             for (j, term) in block.iter().enumerate() {
-                buf[j] = target(term.triangle as usize);
+                buf[j] = products(b * BLOCK + j, term.triangle as usize);
             }
             for (j, term) in block.iter().enumerate() {
-                let m = &buf[j];
-                let [g0, g1] = term.grad;
-                let g2 = [-(g0[0] + g1[0]), -(g0[1] + g1[1]), -(g0[2] + g1[2])];
-                for (r, g) in term.rows.iter().zip([g0, g1, g2]) {
+                let [b0, b1] = buf[j];
+                let b2 = -(b0 + b1);
+                for (r, b) in term.rows.iter().zip([b0, b1, b2]) {
                     if *r != u32::MAX {
-                        let b = m * Vector::new(g[0], g[1], g[2]);
                         let xr = &mut x[*r as usize];
                         xr[0] += b.x;
                         xr[1] += b.y;
