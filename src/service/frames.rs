@@ -315,18 +315,41 @@ pub fn solvers() -> &'static rayon::ThreadPool {
     })
 }
 
-/// Streams the frames of `plan` (checked) as they are solved.
-pub fn stream(
+/// Streams the frames of `plan` (checked) as they are solved; a single frame is
+/// answered whole (with its length, no streaming task).
+pub async fn stream(
     prep: Arc<Prepared>,
     metrics: Arc<Metrics>,
     plan: FramePlan,
     method: InterpMethod,
     format: FrameFormat,
-) -> Response<Body> {
+) -> Result<Response<Body>, ApiError> {
     let count = plan.len();
     let vertices = prep.set.layout().vertex_count;
-    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
     let plan = Arc::new(plan);
+    let headers = move |r: &mut Response<Body>| {
+        let h = r.headers_mut();
+        h.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(format.content_type()),
+        );
+        h.insert("x-frame-count", HeaderValue::from(count));
+        h.insert("x-vertex-count", HeaderValue::from(vertices));
+    };
+    if count == 1 {
+        let buf = solve_frame(prep, plan, 0, method, format, metrics.clone())
+            .await
+            .map_err(|e| {
+                // Checked up front; a failure here is a bug.
+                tracing::error!(error = %e, "frame failed after the checks");
+                ApiError::internal(e)
+            })?;
+        metrics.frames_served.fetch_add(1, Relaxed);
+        let mut r = Response::new(Body::from(buf));
+        headers(&mut r);
+        return Ok(r);
+    }
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
     let solving = prep.clone();
     tokio::spawn(async move {
         // One solver job per frame, one frame in flight per request: frames of all
@@ -358,12 +381,6 @@ pub fn stream(
         }
     });
     let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));
-    let h = r.headers_mut();
-    h.insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static(format.content_type()),
-    );
-    h.insert("x-frame-count", HeaderValue::from(count));
-    h.insert("x-vertex-count", HeaderValue::from(vertices));
-    r
+    headers(&mut r);
+    Ok(r)
 }

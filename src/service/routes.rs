@@ -360,7 +360,7 @@ pub async fn frames(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Pair { from, to, deltas };
     plan.check(p.interp.pose_count())?;
-    Ok(frames::stream(p, st.metrics.clone(), plan, method, format))
+    frames::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
 /// One weight vector or a list of them.
@@ -400,7 +400,7 @@ pub async fn blend(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Blend { weights };
     plan.check(p.interp.pose_count())?;
-    Ok(frames::stream(p, st.metrics.clone(), plan, method, format))
+    frames::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
 /// `POST /v1/sessions/{id}/animation`: keyframes → one glb with a morph animation.
