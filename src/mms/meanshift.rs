@@ -199,6 +199,17 @@ pub fn mean_shift(
         data: converged.concat(),
     };
     let conv_index = SequenceIndex::like(&index, &conv);
+    // The neighbourhoods in parallel (most converged points are lone modes, so few
+    // are wasted), the absorption in order.
+    let near: Vec<Vec<u32>> = converged
+        .par_iter()
+        .map(|y| {
+            let mut near = Vec::new();
+            conv_index
+                .for_each_within(y, &conv_index.project(y), h * CLAIM, |o, _, _| near.push(o));
+            near
+        })
+        .collect();
     for &c in &by_size {
         if mode_of[c].is_some() {
             continue;
@@ -206,12 +217,11 @@ pub fn mean_shift(
         let m = mode_points.len();
         mode_points.push(c);
         mode_of[c] = Some(m);
-        let y = &converged[c];
-        conv_index.for_each_within(y, &conv_index.project(y), h * CLAIM, |o, _, _| {
+        for &o in &near[c] {
             if mode_of[o as usize].is_none() {
                 mode_of[o as usize] = Some(m);
             }
-        });
+        }
     }
     let mut mode_count = vec![0f64; mode_points.len()];
     for (c, m) in mode_of.iter().enumerate() {

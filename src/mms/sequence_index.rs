@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use super::rotation_sequence::{l1_within, RotationSequences};
 
 /// Principal directions the points are projected on.
-pub(crate) const PRUNE_DIMS: usize = 16;
+pub(crate) const PRUNE_DIMS: usize = 12;
 
 /// Points per leaf.
 const LEAF: usize = 8;
