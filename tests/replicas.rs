@@ -116,3 +116,70 @@ fn two_servers_on_one_store_share_sessions_and_take_over_jobs() {
         "each frame once, in order"
     );
 }
+
+/// Replicas without a shared directory: sessions in an object store (`file://`, the
+/// same object_store code path as S3), each process with a data dir of its own.
+#[test]
+fn two_servers_on_one_object_store_share_sessions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bucket = tmp.path().join("bucket");
+    std::fs::create_dir_all(&bucket).unwrap();
+    let url = format!("file://{}", bucket.display());
+    let args = ["--store-url", url.as_str()];
+    let c = client();
+    let a = Server::start(&tmp.path().join("a"), &args);
+    let b = Server::start(&tmp.path().join("b"), &args);
+    let id = upload(&c, &a, &biped_objs(3, 40));
+    wait_ready(&c, &b, &id, READY);
+    let q = format!("/v1/sessions/{id}/frames?from=1&to=2&count=5");
+    let via_a = c.get(a.url(&q)).send().unwrap().bytes().unwrap();
+    let via_b = c.get(b.url(&q)).send().unwrap().bytes().unwrap();
+    assert_eq!(via_a, via_b);
+    assert_eq!(parse_f32(&via_b).len(), 5);
+    // The objects are the store: nothing of the session sits in A's or B's directory
+    // but B's cached inputs.
+    assert!(bucket.join(format!("sessions/{id}/meta.json")).is_file());
+    assert!(bucket.join(format!("sessions/{id}/config.json")).is_file());
+    assert!(!tmp.path().join(format!("a/sessions/{id}")).exists());
+    assert_eq!(c.get(b.url("/readyz")).send().unwrap().status(), 200);
+
+    // A new replica with an empty data dir serves it after A and B are gone.
+    a.kill9();
+    b.kill9();
+    let fresh = Server::start(&tmp.path().join("c"), &args);
+    let listed = json(c.get(fresh.url("/v1/sessions")).send().unwrap());
+    assert!(listed.to_string().contains(&id), "{listed}");
+    let via_fresh = c.get(fresh.url(&q)).send().unwrap().bytes().unwrap();
+    assert_eq!(via_fresh, via_a);
+
+    // Delete removes it from the object store.
+    let r = c
+        .delete(fresh.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+    let left: Vec<_> = walk(&bucket.join(format!("sessions/{id}")));
+    assert!(left.is_empty(), "objects left: {left:?}");
+    assert_eq!(
+        c.get(fresh.url(&q)).send().unwrap().status(),
+        404,
+        "deleted session served"
+    );
+}
+
+/// Files under `dir` (none if it does not exist).
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .flat_map(|e| {
+            if e.path().is_dir() {
+                walk(&e.path())
+            } else {
+                vec![e.path()]
+            }
+        })
+        .collect()
+}

@@ -57,6 +57,11 @@ pub struct ServeArgs {
     /// Key for the HMAC-SHA256 signature of job callbacks (header X-Shapeshift-Signature).
     #[arg(long, env = "SHAPESHIFT_CALLBACK_SECRET", hide_env_values = true)]
     pub callback_secret: Option<String>,
+    /// Keep sessions in object storage: `s3://bucket/prefix` (settings from the AWS_*
+    /// variables: credentials, AWS_REGION, AWS_ENDPOINT, AWS_ALLOW_HTTP) or
+    /// `file:///dir`; --data-dir then caches inputs and holds the jobs.
+    #[arg(long, env = "SHAPESHIFT_STORE_URL")]
+    pub store_url: Option<String>,
 }
 
 /// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
@@ -136,6 +141,7 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         job_lease: args.job_lease,
         allow_fetch: args.allow_fetch.clone(),
         callback_secret: args.callback_secret.clone().filter(|s| !s.is_empty()),
+        store_url: args.store_url.clone().filter(|s| !s.is_empty()),
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

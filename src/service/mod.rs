@@ -9,6 +9,7 @@ mod frames;
 mod id;
 mod jobs;
 mod metrics;
+mod objects;
 mod routes;
 mod sessions;
 mod store;
@@ -64,6 +65,9 @@ pub struct ServeConfig {
     pub allow_fetch: Vec<String>,
     /// Key of the HMAC-SHA256 signature on job callbacks.
     pub callback_secret: Option<String>,
+    /// Sessions in object storage (`s3://bucket/prefix`, `file:///dir`) instead of
+    /// `data_dir`, which then caches inputs and holds the jobs.
+    pub store_url: Option<String>,
 }
 
 impl Default for ServeConfig {
@@ -84,6 +88,7 @@ impl Default for ServeConfig {
             job_lease: Duration::from_secs(30),
             allow_fetch: Vec::new(),
             callback_secret: None,
+            store_url: None,
         }
     }
 }
@@ -272,7 +277,16 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
 /// once the socket is bound (tests and scripts wait for that line).
 pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let metrics = Arc::new(Metrics::default());
-    let store = Store::open(&config.data_dir)?;
+    let objects = match &config.store_url {
+        Some(url) => {
+            let url = url.clone();
+            Some(Arc::new(
+                tokio::task::spawn_blocking(move || objects::Objects::open(&url)).await??,
+            ))
+        }
+        None => None,
+    };
+    let store = Store::open_with(&config.data_dir, objects)?;
     let limits = SessionLimits {
         cache_bytes: config.cache_mb.saturating_mul(1 << 20),
         ttl: config.session_ttl,

@@ -440,7 +440,12 @@ impl Sessions {
         let t = Instant::now();
         let (set, reimport_ms) = match set {
             Some(set) => (set, None),
-            None => match import_files(&self.store.input_paths(s.id, &meta), &meta.import) {
+            None => match self
+                .store
+                .input_paths(s.id, &meta)
+                .map_err(|e| e.to_string())
+                .and_then(|paths| import_files(&paths, &meta.import).map_err(|e| e.to_string()))
+            {
                 Ok(set) => (set, Some(t.elapsed().as_secs_f64() * 1e3)),
                 Err(e) => return fail(format!("re-reading the stored inputs: {e}")),
             },
@@ -556,7 +561,11 @@ impl Sessions {
         let built = tokio::task::spawn_blocking(move || {
             let t = Instant::now();
             let meta = session.meta();
-            let set = import_files(&this.store.input_paths(session.id, &meta), &meta.import)
+            let set = this
+                .store
+                .input_paths(session.id, &meta)
+                .map_err(|e| e.to_string())
+                .and_then(|paths| import_files(&paths, &meta.import).map_err(|e| e.to_string()))
                 .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
             let bytes = this
                 .store

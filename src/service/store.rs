@@ -8,6 +8,11 @@
 //! ```
 //! A session directory appears by one rename after its inputs and meta are synced, so
 //! a crash leaves either a whole session or an `.incoming-` leftover, removed at start.
+//!
+//! With `--store-url` the same keys live in object storage ([`Objects`]) instead, and
+//! `--data-dir` only caches the inputs the importer reads. Each object is written whole;
+//! a session's `meta.json` is written after its inputs, so a session without one is a
+//! half-accepted upload, never listed.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,6 +20,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::id::Id;
+use super::objects::Objects;
 use crate::mesh::export::write_atomic;
 use crate::mesh::import::ImportOptions;
 use crate::mms::ExtractParams;
@@ -82,6 +88,8 @@ pub enum StoreError {
     Write(#[from] crate::mesh::export::WriteError),
     #[error("{path}: corrupt: {message}")]
     Corrupt { path: PathBuf, message: String },
+    #[error("{key}: {message}")]
+    Object { key: String, message: String },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
@@ -94,15 +102,32 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
 /// A stored session's id and its meta (or why it cannot be read).
 pub type StoredSession = (Id, Result<SessionMeta, StoreError>);
 
-/// The local-directory store.
+/// The session store: a local directory, or object storage with a local cache.
 #[derive(Clone, Debug)]
 pub struct Store {
     root: PathBuf,
+    objects: Option<std::sync::Arc<Objects>>,
 }
 
 impl Store {
-    /// Opens (creating) the store and removes half-accepted sessions of a crash.
+    /// Opens (creating) the local store and removes half-accepted sessions of a crash.
     pub fn open(root: &Path) -> Result<Store, StoreError> {
+        Store::open_with(root, None)
+    }
+
+    /// Opens the store in `objects` (if given; `root` then only caches inputs) or in
+    /// `root`.
+    pub fn open_with(
+        root: &Path,
+        objects: Option<std::sync::Arc<Objects>>,
+    ) -> Result<Store, StoreError> {
+        if let Some(objects) = objects {
+            std::fs::create_dir_all(root).map_err(io(root))?;
+            return Ok(Store {
+                root: root.to_path_buf(),
+                objects: Some(objects),
+            });
+        }
         let sessions = root.join("sessions");
         std::fs::create_dir_all(&sessions).map_err(io(&sessions))?;
         for e in std::fs::read_dir(&sessions).map_err(io(&sessions))? {
@@ -117,6 +142,7 @@ impl Store {
         }
         Ok(Store {
             root: root.to_path_buf(),
+            objects: None,
         })
     }
 
@@ -124,14 +150,45 @@ impl Store {
         &self.root
     }
 
+    /// Where the store is, for messages: the directory or the object store's URL.
+    pub fn location(&self) -> String {
+        match &self.objects {
+            Some(o) => o.url().to_string(),
+            None => self.root.display().to_string(),
+        }
+    }
+
     fn dir(&self, id: Id) -> PathBuf {
         self.root.join("sessions").join(id.to_string())
     }
 
-    /// Paths of the session's pose inputs, in order.
-    pub fn input_paths(&self, id: Id, meta: &SessionMeta) -> Vec<PathBuf> {
-        let dir = self.dir(id).join("inputs");
-        meta.inputs.iter().map(|i| dir.join(&i.file)).collect()
+    fn key(id: Id, file: &str) -> String {
+        format!("sessions/{id}/{file}")
+    }
+
+    /// Local paths of the session's pose inputs, in order (from object storage they
+    /// are fetched into the cache first, with the glTF buffers beside them).
+    pub fn input_paths(&self, id: Id, meta: &SessionMeta) -> Result<Vec<PathBuf>, StoreError> {
+        let Some(objects) = &self.objects else {
+            let dir = self.dir(id).join("inputs");
+            return Ok(meta.inputs.iter().map(|i| dir.join(&i.file)).collect());
+        };
+        let dir = self.root.join("cache").join(id.to_string()).join("inputs");
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let files = meta.inputs.iter().map(|i| &i.file).chain(&meta.buffers);
+        for file in files {
+            let local = dir.join(file);
+            if local.exists() {
+                continue;
+            }
+            let key = Store::key(id, &format!("inputs/{file}"));
+            let bytes = objects.get(&key)?.ok_or_else(|| StoreError::Object {
+                key: key.clone(),
+                message: "missing from the object store".into(),
+            })?;
+            write_atomic(&local, &bytes)?;
+        }
+        Ok(meta.inputs.iter().map(|i| dir.join(&i.file)).collect())
     }
 
     /// Writes a new session whole: `files` (name under `inputs/`, bytes) and its meta.
@@ -141,6 +198,18 @@ impl Store {
         files: &[(String, &[u8])],
         meta: &SessionMeta,
     ) -> Result<(), StoreError> {
+        if let Some(objects) = &self.objects {
+            let result = (|| {
+                for (name, bytes) in files {
+                    objects.put(&Store::key(id, &format!("inputs/{name}")), bytes)?;
+                }
+                objects.put(&Store::key(id, "meta.json"), &to_json(meta))
+            })();
+            if result.is_err() {
+                let _ = objects.delete_all(&format!("sessions/{id}"));
+            }
+            return result;
+        }
         let sessions = self.root.join("sessions");
         let tmp = sessions.join(format!(".incoming-{id}"));
         let inputs = tmp.join("inputs");
@@ -165,27 +234,56 @@ impl Store {
 
     /// The stored meta of one session, `None` if there is no such session.
     pub fn read_meta(&self, id: Id) -> Option<SessionMeta> {
-        let p = self.dir(id).join("meta.json");
-        std::fs::read(&p)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
+        let bytes = match &self.objects {
+            Some(o) => o.get(&Store::key(id, "meta.json")).ok().flatten(),
+            None => std::fs::read(self.dir(id).join("meta.json")).ok(),
+        };
+        bytes.and_then(|b| serde_json::from_slice(&b).ok())
     }
 
     pub fn write_meta(&self, id: Id, meta: &SessionMeta) -> Result<(), StoreError> {
-        write_json(&self.dir(id).join("meta.json"), meta)
+        match &self.objects {
+            Some(o) => o.put(&Store::key(id, "meta.json"), &to_json(meta)),
+            None => write_json(&self.dir(id).join("meta.json"), meta),
+        }
     }
 
     pub fn write_config(&self, id: Id, bytes: &[u8]) -> Result<(), StoreError> {
-        Ok(write_atomic(&self.dir(id).join("config.json"), bytes)?)
+        match &self.objects {
+            Some(o) => o.put(&Store::key(id, "config.json"), bytes),
+            None => Ok(write_atomic(&self.dir(id).join("config.json"), bytes)?),
+        }
     }
 
     pub fn read_config(&self, id: Id) -> Result<Vec<u8>, StoreError> {
+        if let Some(o) = &self.objects {
+            let key = Store::key(id, "config.json");
+            return o.get(&key)?.ok_or(StoreError::Object {
+                key,
+                message: "no pose configuration".into(),
+            });
+        }
         let p = self.dir(id).join("config.json");
         std::fs::read(&p).map_err(io(&p))
     }
 
     /// Every stored session: its meta, or why it cannot be read.
     pub fn list(&self) -> Result<Vec<StoredSession>, StoreError> {
+        if let Some(o) = &self.objects {
+            let mut out = Vec::new();
+            for name in o.children("sessions")? {
+                let Ok(id) = Id::parse(&name) else { continue };
+                let key = Store::key(id, "meta.json");
+                // No meta yet: an upload being accepted (or one a crash cut short).
+                let Some(bytes) = o.get(&key)? else { continue };
+                let meta = serde_json::from_slice(&bytes).map_err(|err| StoreError::Corrupt {
+                    path: PathBuf::from(format!("{}/{key}", o.url())),
+                    message: err.to_string(),
+                });
+                out.push((id, meta));
+            }
+            return Ok(out);
+        }
         let sessions = self.root.join("sessions");
         let mut out = Vec::new();
         for e in std::fs::read_dir(&sessions).map_err(io(&sessions))? {
@@ -207,6 +305,10 @@ impl Store {
 
     /// Removes the session from disk.
     pub fn delete(&self, id: Id) -> Result<(), StoreError> {
+        if let Some(o) = &self.objects {
+            let _ = std::fs::remove_dir_all(self.root.join("cache").join(id.to_string()));
+            return o.delete_all(&format!("sessions/{id}"));
+        }
         let d = self.dir(id);
         match std::fs::remove_dir_all(&d) {
             Ok(()) => Ok(()),
@@ -217,6 +319,10 @@ impl Store {
 
     /// Whether the store accepts writes (for `/readyz`).
     pub fn writable(&self) -> bool {
+        if let Some(o) = &self.objects {
+            let key = format!(".readyz-{}", std::process::id());
+            return o.put(&key, b"ok").is_ok() && o.delete(&key).is_ok();
+        }
         let p = self.root.join(".readyz");
         let ok = std::fs::write(&p, b"ok").is_ok();
         let _ = std::fs::remove_file(&p);
@@ -237,7 +343,10 @@ fn remove_temps(dir: &Path) {
     }
 }
 
+fn to_json<T: Serialize>(value: &T) -> Vec<u8> {
+    serde_json::to_vec_pretty(value).expect("store records serialize")
+}
+
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), StoreError> {
-    let bytes = serde_json::to_vec_pretty(value).expect("store records serialize");
-    Ok(write_atomic(path, &bytes)?)
+    Ok(write_atomic(path, &to_json(value))?)
 }

@@ -1,0 +1,206 @@
+//! Object storage (the `object_store` crate: S3 and compatible servers, or `file://`)
+//! as a key–value store for [`super::store::Store`], for replicas that cannot share a
+//! directory.
+//!
+//! Every object is written whole by one PUT, so a reader sees an old or a new
+//! version, never a part. The store's calls are synchronous (the store is used from
+//! blocking threads and async handlers alike); each runs its request on this
+//! backend's own runtime from a scoped thread, so it never blocks inside, or nests,
+//! the caller's runtime.
+
+use std::future::Future;
+use std::sync::Arc;
+
+use futures_util::TryStreamExt;
+use object_store::path::Path as ObjectPath;
+use object_store::{ObjectStore, PutMode, PutOptions, PutPayload};
+
+use super::store::StoreError;
+
+/// An object store under a key prefix.
+pub struct Objects {
+    store: Arc<dyn ObjectStore>,
+    prefix: ObjectPath,
+    /// The URL it was opened from, for messages.
+    url: String,
+    runtime: tokio::runtime::Runtime,
+}
+
+impl std::fmt::Debug for Objects {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Objects").field("url", &self.url).finish()
+    }
+}
+
+impl Objects {
+    /// Opens `url` (`s3://bucket/prefix`, `file:///dir`, `memory://`). S3 settings
+    /// (credentials, region, endpoint, `AWS_ALLOW_HTTP`, …) come from the `AWS_*`
+    /// environment variables, as in the AWS tools.
+    pub fn open(url: &str) -> Result<Objects, StoreError> {
+        let fail = |message: String| StoreError::Object {
+            key: url.to_string(),
+            message,
+        };
+        let parsed = url::Url::parse(url).map_err(|e| fail(format!("not a URL: {e}")))?;
+        let options: Vec<(String, String)> = std::env::vars()
+            .filter(|(k, _)| k.starts_with("AWS_"))
+            .map(|(k, v)| (k.to_ascii_lowercase(), v))
+            .collect();
+        let (store, prefix): (Box<dyn ObjectStore>, ObjectPath) = if parsed.scheme() == "file" {
+            // Empty directories left by deletes would list as sessions without objects.
+            let fs = object_store::local::LocalFileSystem::new().with_automatic_cleanup(true);
+            let prefix =
+                ObjectPath::from_url_path(parsed.path()).map_err(|e| fail(e.to_string()))?;
+            (Box::new(fs), prefix)
+        } else {
+            object_store::parse_url_opts(&parsed, options).map_err(|e| fail(e.to_string()))?
+        };
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("object-store")
+            .enable_all()
+            .build()
+            .map_err(|e| fail(format!("runtime: {e}")))?;
+        Ok(Objects {
+            store: Arc::from(store),
+            prefix,
+            url: url.to_string(),
+            runtime,
+        })
+    }
+
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    fn path(&self, key: &str) -> ObjectPath {
+        key.split('/')
+            .filter(|p| !p.is_empty())
+            .fold(self.prefix.clone(), |p, part| p.child(part))
+    }
+
+    fn error(&self, key: &str, e: impl std::fmt::Display) -> StoreError {
+        StoreError::Object {
+            key: format!("{}/{key}", self.url.trim_end_matches('/')),
+            message: e.to_string(),
+        }
+    }
+
+    /// Runs `f` on this backend's runtime, from a thread of its own.
+    fn run<T: Send>(&self, f: impl Future<Output = T> + Send) -> T {
+        std::thread::scope(|s| {
+            s.spawn(|| self.runtime.block_on(f))
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p))
+        })
+    }
+
+    /// The object's bytes, `None` if there is none.
+    pub fn get(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        let path = self.path(key);
+        self.run(async {
+            match self.store.get(&path).await {
+                Ok(r) => r.bytes().await.map(|b| Some(b.to_vec())),
+                Err(object_store::Error::NotFound { .. }) => Ok(None),
+                Err(e) => Err(e),
+            }
+        })
+        .map_err(|e| self.error(key, e))
+    }
+
+    /// Writes the object whole (replacing it).
+    pub fn put(&self, key: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let path = self.path(key);
+        let payload = PutPayload::from(bytes.to_vec());
+        self.run(self.store.put(&path, payload))
+            .map(|_| ())
+            .map_err(|e| self.error(key, e))
+    }
+
+    /// Writes the object only if there is none: false if one exists.
+    pub fn put_new(&self, key: &str, bytes: &[u8]) -> Result<bool, StoreError> {
+        let path = self.path(key);
+        let payload = PutPayload::from(bytes.to_vec());
+        let opts = PutOptions {
+            mode: PutMode::Create,
+            ..Default::default()
+        };
+        match self.run(self.store.put_opts(&path, payload, opts)) {
+            Ok(_) => Ok(true),
+            Err(object_store::Error::AlreadyExists { .. }) => Ok(false),
+            Err(e) => Err(self.error(key, e)),
+        }
+    }
+
+    /// Names one level below `key` that hold objects (`sessions` → the session ids).
+    pub fn children(&self, key: &str) -> Result<Vec<String>, StoreError> {
+        let path = self.path(key);
+        let listed = self
+            .run(self.store.list_with_delimiter(Some(&path)))
+            .map_err(|e| self.error(key, e))?;
+        let mut names: Vec<String> = listed
+            .common_prefixes
+            .iter()
+            .filter_map(|p| p.filename().map(str::to_string))
+            .collect();
+        names.sort();
+        Ok(names)
+    }
+
+    /// Removes every object under `key`.
+    pub fn delete_all(&self, key: &str) -> Result<(), StoreError> {
+        let path = self.path(key);
+        self.run(async {
+            let objects: Vec<_> = self.store.list(Some(&path)).try_collect().await?;
+            for o in objects {
+                match self.store.delete(&o.location).await {
+                    Ok(()) | Err(object_store::Error::NotFound { .. }) => {}
+                    Err(e) => return Err(e),
+                }
+            }
+            Ok(())
+        })
+        .map_err(|e| self.error(key, e))
+    }
+
+    /// Removes one object (none is fine).
+    pub fn delete(&self, key: &str) -> Result<(), StoreError> {
+        let path = self.path(key);
+        match self.run(self.store.delete(&path)) {
+            Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
+            Err(e) => Err(self.error(key, e)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn objects_round_trip_create_once_list_and_delete() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("file://{}", dir.path().display());
+        let o = Objects::open(&url).unwrap();
+        assert_eq!(o.get("sessions/a/meta.json").unwrap(), None);
+        o.put("sessions/a/meta.json", b"one").unwrap();
+        o.put("sessions/a/inputs/pose-000.obj", b"v 0 0 0").unwrap();
+        o.put("sessions/b/meta.json", b"two").unwrap();
+        assert_eq!(o.get("sessions/a/meta.json").unwrap().unwrap(), b"one");
+        o.put("sessions/a/meta.json", b"uno").unwrap();
+        assert_eq!(o.get("sessions/a/meta.json").unwrap().unwrap(), b"uno");
+        assert!(o.put_new("lease", b"x").unwrap());
+        assert!(!o.put_new("lease", b"y").unwrap());
+        assert_eq!(o.get("lease").unwrap().unwrap(), b"x");
+        assert_eq!(o.children("sessions").unwrap(), ["a", "b"]);
+        o.delete_all("sessions/a").unwrap();
+        assert_eq!(o.children("sessions").unwrap(), ["b"]);
+        assert_eq!(o.get("sessions/a/inputs/pose-000.obj").unwrap(), None);
+        o.delete("lease").unwrap();
+        o.delete("lease").unwrap();
+        // Usable from inside a runtime too (the service calls it from handlers).
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        rt.block_on(async { assert_eq!(o.get("sessions/b/meta.json").unwrap().unwrap(), b"two") });
+        assert!(Objects::open("nope://x").is_err());
+    }
+}
