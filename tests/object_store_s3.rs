@@ -63,6 +63,12 @@ fn start_moto() -> Option<(Moto, String)> {
     Some((moto, url))
 }
 
+/// The bucket's listing (XML) of the session's objects.
+fn objects_of(c: &reqwest::blocking::Client, endpoint: &str, id: &str) -> String {
+    let url = format!("{endpoint}/frames-bucket?list-type=2&prefix=shapeshift/sessions/{id}/");
+    c.get(url).send().unwrap().text().unwrap()
+}
+
 #[test]
 fn sessions_live_in_an_s3_bucket() {
     let Some((_moto, endpoint)) = start_moto() else {
@@ -94,14 +100,7 @@ fn sessions_live_in_an_s3_bucket() {
     assert_eq!(parse_f32(&via_a).len(), 4);
     assert_eq!(c.get(a.url("/readyz")).send().unwrap().status(), 200);
     // The objects are in the bucket, under the prefix.
-    let listing = c
-        .get(format!(
-            "{endpoint}/frames-bucket?list-type=2&prefix=shapeshift/sessions/{id}/"
-        ))
-        .send()
-        .unwrap()
-        .text()
-        .unwrap();
+    let listing = objects_of(&c, &endpoint, &id);
     for key in ["meta.json", "config.json", "inputs/pose-000.obj"] {
         assert!(
             listing.contains(&format!("shapeshift/sessions/{id}/{key}")),
@@ -118,13 +117,6 @@ fn sessions_live_in_an_s3_bucket() {
         .send()
         .unwrap();
     assert!(r.status().is_success(), "{}", r.status());
-    let listing = c
-        .get(format!(
-            "{endpoint}/frames-bucket?list-type=2&prefix=shapeshift/sessions/{id}/"
-        ))
-        .send()
-        .unwrap()
-        .text()
-        .unwrap();
+    let listing = objects_of(&c, &endpoint, &id);
     assert!(!listing.contains("<Key>"), "objects left: {listing}");
 }
