@@ -20,13 +20,19 @@ fn replica(c: &reqwest::blocking::Client, s: &Server) -> String {
         .to_string()
 }
 
-#[test]
-fn two_servers_on_one_store_share_sessions_and_take_over_jobs() {
+/// Two servers on one data dir, leases of 1 s (and the temporary dir they live in).
+fn two_replicas() -> (tempfile::TempDir, Server, Server) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("shared");
-    let c = client();
     let a = Server::start(&dir, &["--job-lease", "1s"]);
     let b = Server::start(&dir, &["--job-lease", "1s"]);
+    (tmp, a, b)
+}
+
+#[test]
+fn two_servers_on_one_store_share_sessions_and_take_over_jobs() {
+    let (_tmp, a, b) = two_replicas();
+    let c = client();
     // A session created through A, polled and served through B.
     let id = upload(&c, &a, &biped_objs(3, 40));
     wait_ready(&c, &b, &id, READY);
@@ -182,4 +188,42 @@ fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
             }
         })
         .collect()
+}
+
+/// An extraction is claimed by its replica: the other leaves it alone while the claim
+/// is renewed, and takes it over when the claimant dies.
+#[test]
+fn a_dead_replicas_extraction_is_taken_over_and_a_live_ones_is_not() {
+    let (_tmp, a, b) = two_replicas();
+    let c = client();
+    // A lives: B serves the session A extracted, without extracting it again.
+    let id = upload(&c, &a, &biped_objs(3, 40));
+    let v = wait_ready(&c, &b, &id, READY);
+    assert_eq!(v["requeued"], 0, "{v}");
+
+    // A dies while extracting: B takes over once A's claim is stale.
+    let id = upload(&c, &a, &biped_objs(4, 60));
+    let t = Instant::now();
+    let killed_while = loop {
+        let v = json(c.get(a.url(&format!("/v1/sessions/{id}"))).send().unwrap());
+        if v["status"] == "extracting" || v["status"] == "ready" {
+            break v["status"].as_str().unwrap().to_string();
+        }
+        assert!(t.elapsed() < READY, "never started: {v}");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    a.kill9();
+    let v = wait_ready(&c, &b, &id, READY);
+    if killed_while == "ready" {
+        eprintln!("NOTICE: the extraction finished before its replica was killed");
+    } else {
+        assert_eq!(v["requeued"], 1, "{v}; log {}", b.log_text());
+    }
+    let frames = c
+        .get(b.url(&format!("/v1/sessions/{id}/frames?from=0&to=3&count=3")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(parse_f32(&frames).len(), 3);
 }

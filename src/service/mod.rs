@@ -273,6 +273,23 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
         .with_state(state)
 }
 
+/// Runs `f(sessions)` on the blocking pool every `period` (store work: file or object
+/// requests).
+fn periodically(
+    period: Duration,
+    sessions: Arc<Sessions>,
+    f: fn(&Arc<Sessions>),
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(period);
+        loop {
+            tick.tick().await;
+            let s = sessions.clone();
+            let _ = tokio::task::spawn_blocking(move || f(&s)).await;
+        }
+    })
+}
+
 /// Runs the service until SIGTERM/SIGINT. Prints `listening on http://ADDR` on stdout
 /// once the socket is bound (tests and scripts wait for that line).
 pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
@@ -292,6 +309,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         ttl: config.session_ttl,
         extract_workers: config.extract_workers,
         queue: config.queue,
+        lease: config.job_lease,
     };
     let sessions = {
         let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
@@ -337,19 +355,16 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         token: config.token.as_deref().map(Arc::from),
         draining: Arc::new(AtomicBool::new(false)),
     };
-    let sweeper = {
-        let sessions = sessions.clone();
-        let every =
-            (config.session_ttl / 10).clamp(Duration::from_millis(200), Duration::from_secs(60));
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(every);
-            loop {
-                tick.tick().await;
-                let s = sessions.clone();
-                let _ = tokio::task::spawn_blocking(move || s.sweep()).await;
-            }
-        })
-    };
+    let claims = periodically(
+        (config.job_lease / 3).max(Duration::from_millis(100)),
+        sessions.clone(),
+        |s| s.tend_extractions(),
+    );
+    let sweeper = periodically(
+        (config.session_ttl / 10).clamp(Duration::from_millis(200), Duration::from_secs(60)),
+        sessions.clone(),
+        |s| s.sweep(),
+    );
     let app = router(state.clone(), &config);
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
@@ -377,6 +392,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         })
         .await?;
     sweeper.abort();
+    claims.abort();
     Ok(())
 }
 

@@ -15,7 +15,7 @@ use tokio::sync::Semaphore;
 use super::error::ApiError;
 use super::id::Id;
 use super::metrics::Metrics;
-use super::store::{SessionMeta, SessionStats, Status, Store, StoredInput};
+use super::store::{ExtractionClaim, SessionMeta, SessionStats, Status, Store, StoredInput};
 use crate::interp::{FrameScratch, Interpolator};
 use crate::mesh::import::{
     import_files, import_inputs, BufferResolver, Format, ImportOptions, Input,
@@ -23,6 +23,18 @@ use crate::mesh::import::{
 use crate::mesh::PoseSet;
 use crate::mms::{extract, ExtractParams, PoseConfiguration};
 use std::collections::HashMap;
+
+/// This machine's name (a pod's, in a cluster), for extraction claims.
+fn host_name() -> String {
+    static NAME: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    NAME.get_or_init(|| {
+        std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|s| s.trim().to_string())
+            .or_else(|_| std::env::var("HOSTNAME"))
+            .unwrap_or_default()
+    })
+    .clone()
+}
 
 pub fn now_ms() -> u64 {
     SystemTime::now()
@@ -130,6 +142,9 @@ pub struct SessionLimits {
     pub extract_workers: usize,
     /// Sessions waiting for or in extraction before uploads get 429.
     pub queue: usize,
+    /// Life of an extraction claim without renewal (another replica takes the
+    /// extraction over after it; `--job-lease`).
+    pub lease: Duration,
 }
 
 /// A new session's accepted inputs, already imported (so bad input is answered at once).
@@ -292,7 +307,8 @@ pub struct Sessions {
 
 impl Sessions {
     /// Loads every stored session; the ones that were queued or extracting when the
-    /// process stopped are queued again (their inputs are whole: they were accepted).
+    /// process stopped are queued again (their inputs are whole: they were accepted),
+    /// unless another live replica's claim on the extraction is fresh.
     pub fn load(
         store: Store,
         limits: SessionLimits,
@@ -317,6 +333,7 @@ impl Sessions {
                 }
             };
             match meta.status {
+                Status::Queued | Status::Extracting if sessions.claimed_elsewhere(id) => {}
                 Status::Queued | Status::Extracting => {
                     meta.status = Status::Queued;
                     meta.requeued += 1;
@@ -335,6 +352,93 @@ impl Sessions {
             sessions.map.insert(id, Arc::new(Session::new(id, meta)));
         }
         Ok(sessions)
+    }
+
+    /// This process's claim on an extraction, as of now.
+    fn claim(&self) -> ExtractionClaim {
+        ExtractionClaim {
+            host: host_name(),
+            pid: std::process::id(),
+            at_ms: now_ms(),
+        }
+    }
+
+    /// Whether another live process runs (or queued) the extraction: its claim (written
+    /// with the session) is younger than the lease and not a dead process's on this
+    /// host.
+    fn claimed_elsewhere(&self, id: Id) -> bool {
+        let now = now_ms();
+        let lease = self.limits.lease.as_millis() as u64;
+        let Some(c) = self.store.read_claim(id) else {
+            return false;
+        };
+        let fresh = now.saturating_sub(c.at_ms) < lease;
+        let mine = c.host == host_name() && c.pid == std::process::id();
+        let dead_here = c.host == host_name()
+            && !mine
+            && !std::path::Path::new(&format!("/proc/{}", c.pid)).exists();
+        fresh && !mine && !dead_here
+    }
+
+    /// Renews this process's claims, and takes over the extractions whose claim went
+    /// stale (their replica died): run every third of the lease.
+    pub fn tend_extractions(self: &Arc<Self>) {
+        // Sessions other replicas accepted since this one looked: the busy ones are
+        // watched (a dead replica's would wait for a query otherwise).
+        for id in self.store.ids().unwrap_or_default() {
+            if self.map.contains_key(&id) {
+                continue;
+            }
+            if let Some(meta) = self.store.read_meta(id) {
+                if matches!(meta.status, Status::Queued | Status::Extracting) {
+                    self.map
+                        .entry(id)
+                        .or_insert_with(|| Arc::new(Session::new(id, meta)));
+                }
+            }
+        }
+        let all: Vec<Arc<Session>> = self.map.iter().map(|e| e.value().clone()).collect();
+        for s in all {
+            if s.deleted.load(Relaxed) || !matches!(s.status(), Status::Queued | Status::Extracting)
+            {
+                continue;
+            }
+            if s.extracting_here.load(Relaxed) {
+                let _ = self.store.write_claim(s.id, &self.claim());
+                continue;
+            }
+            // Another replica's: is it still at work (or deleted there)?
+            let Some(stored) = self.store.read_meta(s.id) else {
+                self.map.remove(&s.id);
+                continue;
+            };
+            let busy = matches!(stored.status, Status::Queued | Status::Extracting);
+            if busy && !self.claimed_elsewhere(s.id) {
+                let claimed = {
+                    let mut cur = s.meta.lock().expect("meta lock");
+                    if s.extracting_here.swap(true, Relaxed) {
+                        false // started here meanwhile
+                    } else {
+                        *cur = stored;
+                        cur.status = Status::Queued;
+                        cur.requeued += 1;
+                        true
+                    }
+                };
+                if claimed {
+                    tracing::info!(session = %s.id, "extraction taken over from a stale claim");
+                    let _ = self.store.write_claim(s.id, &self.claim());
+                    self.update_meta(&s, |_| {});
+                    self.pending.fetch_add(1, Relaxed);
+                    self.spawn_extraction(s, None);
+                }
+                continue;
+            }
+            let mut cur = s.meta.lock().expect("meta lock");
+            if !s.extracting_here.load(Relaxed) {
+                *cur = stored;
+            }
+        }
     }
 
     /// Starts the extractions that a restart re-queued (needs the tokio runtime).
@@ -378,7 +482,7 @@ impl Sessions {
             .iter()
             .map(|(n, b)| (n.clone(), b.as_slice()))
             .collect();
-        if let Err(e) = self.store.create(id, &files, &new.meta) {
+        if let Err(e) = self.store.create(id, &files, &self.claim(), &new.meta) {
             self.pending.fetch_sub(1, Relaxed);
             return Err(ApiError::internal(format!("cannot store the session: {e}")));
         }
@@ -395,6 +499,11 @@ impl Sessions {
         s.extracting_here.store(true, Relaxed);
         let this = self.clone();
         tokio::spawn(async move {
+            let (claimer, id) = (this.clone(), s.id);
+            let _ = tokio::task::spawn_blocking(move || {
+                claimer.store.write_claim(id, &claimer.claim())
+            })
+            .await;
             let permit = this.slots.clone().acquire_owned().await;
             let worker = this.clone();
             let s_done = s.clone();
@@ -640,8 +749,17 @@ impl Sessions {
         let ttl = self.limits.ttl.as_millis() as u64;
         let all: Vec<Arc<Session>> = self.map.iter().map(|e| e.value().clone()).collect();
         for s in all {
-            let used = s.last_used_ms.load(Relaxed);
+            let mut used = s.last_used_ms.load(Relaxed);
             let busy = matches!(s.status(), Status::Queued | Status::Extracting);
+            if !busy && now.saturating_sub(used) > ttl {
+                // Another replica may have served it since: its use is in the store.
+                let stored = self.store.read_meta(s.id).map_or(0, |m| m.last_used_ms);
+                if stored > used {
+                    s.last_used_ms.fetch_max(stored, Relaxed);
+                    s.persisted_used_ms.fetch_max(stored, Relaxed);
+                    used = stored;
+                }
+            }
             if !busy && now.saturating_sub(used) > ttl {
                 tracing::info!(session = %s.id, "expired");
                 let _ = self.delete(s.id);

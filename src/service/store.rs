@@ -75,6 +75,15 @@ pub struct SessionMeta {
     pub requeued: u32,
 }
 
+/// Who runs (or queued) a session's extraction, renewed while it does: replicas on one
+/// store leave a session with a fresh claim to its owner and take over a stale one.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ExtractionClaim {
+    pub host: String,
+    pub pid: u32,
+    pub at_ms: u64,
+}
+
 /// A store operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -191,11 +200,13 @@ impl Store {
         Ok(meta.inputs.iter().map(|i| dir.join(&i.file)).collect())
     }
 
-    /// Writes a new session whole: `files` (name under `inputs/`, bytes) and its meta.
+    /// Writes a new session whole: `files` (name under `inputs/`, bytes), the claim on
+    /// its extraction, and its meta.
     pub fn create(
         &self,
         id: Id,
         files: &[(String, &[u8])],
+        claim: &ExtractionClaim,
         meta: &SessionMeta,
     ) -> Result<(), StoreError> {
         if let Some(objects) = &self.objects {
@@ -203,6 +214,7 @@ impl Store {
                 for (name, bytes) in files {
                     objects.put(&Store::key(id, &format!("inputs/{name}")), bytes)?;
                 }
+                objects.put(&Store::key(id, "extraction.json"), &to_json(claim))?;
                 objects.put(&Store::key(id, "meta.json"), &to_json(meta))
             })();
             if result.is_err() {
@@ -218,6 +230,7 @@ impl Store {
             for (name, bytes) in files {
                 write_atomic(&inputs.join(name), bytes)?;
             }
+            write_json(&tmp.join("extraction.json"), claim)?;
             write_json(&tmp.join("meta.json"), meta)?;
             let dest = self.dir(id);
             std::fs::rename(&tmp, &dest).map_err(io(&dest))?;
@@ -265,6 +278,37 @@ impl Store {
         }
         let p = self.dir(id).join("config.json");
         std::fs::read(&p).map_err(io(&p))
+    }
+
+    pub fn write_claim(&self, id: Id, claim: &ExtractionClaim) -> Result<(), StoreError> {
+        match &self.objects {
+            Some(o) => o.put(&Store::key(id, "extraction.json"), &to_json(claim)),
+            None => write_json(&self.dir(id).join("extraction.json"), claim),
+        }
+    }
+
+    pub fn read_claim(&self, id: Id) -> Option<ExtractionClaim> {
+        let bytes = match &self.objects {
+            Some(o) => o.get(&Store::key(id, "extraction.json")).ok().flatten(),
+            None => std::fs::read(self.dir(id).join("extraction.json")).ok(),
+        };
+        bytes.and_then(|b| serde_json::from_slice(&b).ok())
+    }
+
+    /// The ids of the stored sessions (without reading them).
+    pub fn ids(&self) -> Result<Vec<Id>, StoreError> {
+        let names = match &self.objects {
+            Some(o) => o.children("sessions")?,
+            None => {
+                let sessions = self.root.join("sessions");
+                std::fs::read_dir(&sessions)
+                    .map_err(io(&sessions))?
+                    .flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            }
+        };
+        Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
     }
 
     /// Every stored session: its meta, or why it cannot be read.
