@@ -190,28 +190,45 @@ fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
         .collect()
 }
 
+/// Polls until the session is extracting (or already ready); returns which.
+fn wait_extracting(c: &reqwest::blocking::Client, s: &Server, id: &str) -> String {
+    let t = Instant::now();
+    loop {
+        let v = json(c.get(s.url(&format!("/v1/sessions/{id}"))).send().unwrap());
+        if v["status"] == "extracting" || v["status"] == "ready" {
+            return v["status"].as_str().unwrap().to_string();
+        }
+        assert!(t.elapsed() < READY, "never started: {v}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// An extraction is claimed by its replica: the other leaves it alone while the claim
 /// is renewed, and takes it over when the claimant dies.
 #[test]
 fn a_dead_replicas_extraction_is_taken_over_and_a_live_ones_is_not() {
-    let (_tmp, a, b) = two_replicas();
+    let (tmp, a, b) = two_replicas();
     let c = client();
     // A lives: B serves the session A extracted, without extracting it again.
     let id = upload(&c, &a, &biped_objs(3, 40));
     let v = wait_ready(&c, &b, &id, READY);
     assert_eq!(v["requeued"], 0, "{v}");
+    // A replica starting while A extracts leaves the extraction to A.
+    let id = upload(&c, &a, &biped_objs(4, 60));
+    wait_extracting(&c, &a, &id);
+    let late = Server::start(&tmp.path().join("shared"), &["--job-lease", "1s"]);
+    let v = wait_ready(&c, &late, &id, READY);
+    assert_eq!(v["requeued"], 0, "{v}");
+    let log = late.log_text();
+    assert!(
+        !log.lines()
+            .any(|l| l.contains("re-queued") && l.contains(&id)),
+        "{log}"
+    );
 
     // A dies while extracting: B takes over once A's claim is stale.
     let id = upload(&c, &a, &biped_objs(4, 60));
-    let t = Instant::now();
-    let killed_while = loop {
-        let v = json(c.get(a.url(&format!("/v1/sessions/{id}"))).send().unwrap());
-        if v["status"] == "extracting" || v["status"] == "ready" {
-            break v["status"].as_str().unwrap().to_string();
-        }
-        assert!(t.elapsed() < READY, "never started: {v}");
-        std::thread::sleep(Duration::from_millis(5));
-    };
+    let killed_while = wait_extracting(&c, &a, &id);
     a.kill9();
     let v = wait_ready(&c, &b, &id, READY);
     if killed_while == "ready" {

@@ -349,7 +349,11 @@ impl Sessions {
                 }
                 Status::Failed => {}
             }
-            sessions.map.insert(id, Arc::new(Session::new(id, meta)));
+            let s = Arc::new(Session::new(id, meta));
+            // Re-queued here (extracted by `resume`, claimed meanwhile); another live
+            // replica's stay its own.
+            s.extracting_here.store(requeue.contains(&id), Relaxed);
+            sessions.map.insert(id, s);
         }
         Ok(sessions)
     }
@@ -369,8 +373,11 @@ impl Sessions {
     fn claimed_elsewhere(&self, id: Id) -> bool {
         let now = now_ms();
         let lease = self.limits.lease.as_millis() as u64;
-        let Some(c) = self.store.read_claim(id) else {
-            return false;
+        let c = match self.store.read_claim(id) {
+            Ok(Some(c)) => c,
+            Ok(None) => return false,
+            // Unknown (the store did not answer): not taken over this time.
+            Err(_) => return true,
         };
         let fresh = now.saturating_sub(c.at_ms) < lease;
         let mine = c.host == host_name() && c.pid == std::process::id();
@@ -446,7 +453,9 @@ impl Sessions {
         let queued: Vec<Arc<Session>> = self
             .map
             .iter()
-            .filter(|e| e.value().status() == Status::Queued)
+            .filter(|e| {
+                e.value().status() == Status::Queued && e.value().extracting_here.load(Relaxed)
+            })
             .map(|e| e.value().clone())
             .collect();
         for s in queued {

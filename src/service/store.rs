@@ -287,12 +287,20 @@ impl Store {
         }
     }
 
-    pub fn read_claim(&self, id: Id) -> Option<ExtractionClaim> {
+    /// The claim on the session's extraction (`None`: none, or unreadable).
+    pub fn read_claim(&self, id: Id) -> Result<Option<ExtractionClaim>, StoreError> {
         let bytes = match &self.objects {
-            Some(o) => o.get(&Store::key(id, "extraction.json")).ok().flatten(),
-            None => std::fs::read(self.dir(id).join("extraction.json")).ok(),
+            Some(o) => o.get(&Store::key(id, "extraction.json"))?,
+            None => {
+                let p = self.dir(id).join("extraction.json");
+                match std::fs::read(&p) {
+                    Ok(b) => Some(b),
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+                    Err(e) => return Err(io(&p)(e)),
+                }
+            }
         };
-        bytes.and_then(|b| serde_json::from_slice(&b).ok())
+        Ok(bytes.and_then(|b| serde_json::from_slice(&b).ok()))
     }
 
     /// The ids of the stored sessions (without reading them).
