@@ -49,9 +49,8 @@ fn main() {
                 ..ServeConfig::default()
             };
             std::thread::spawn(move || {
-                tokio::runtime::Builder::new_multi_thread()
-                    .enable_all()
-                    .build()
+                // As `serve` runs by default (one async worker).
+                shapeshift::service::runtime(1)
                     .unwrap()
                     .block_on(serve(config))
                     .unwrap()

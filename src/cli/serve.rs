@@ -34,6 +34,10 @@ pub struct ServeArgs {
     /// Extractions running at once (each uses both cores in parts).
     #[arg(long, default_value_t = 1)]
     pub extract_workers: usize,
+    /// Threads of the async runtime (HTTP and I/O only: frames are solved on a pool
+    /// of one thread per core, extractions on the blocking pool).
+    #[arg(long, env = "SHAPESHIFT_ASYNC_WORKERS", default_value_t = 1)]
+    pub async_workers: usize,
     /// Sessions queued or extracting before uploads are answered 429.
     #[arg(long, default_value_t = 16)]
     pub queue: usize,
@@ -143,8 +147,5 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         callback_secret: args.callback_secret.clone().filter(|s| !s.is_empty()),
         store_url: args.store_url.clone().filter(|s| !s.is_empty()),
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(serve(config))
+    shapeshift::service::runtime(args.async_workers)?.block_on(serve(config))
 }
