@@ -21,7 +21,8 @@ info:
     - `ndjson`: one JSON object per line, `{"index", "delta", "positions": [x0, y0, z0, x1, …]}`.
     - `glb`: one self-contained glb per frame, back to back (each glb header carries its
       length).
-    Frames are streamed (chunked) as they are solved.
+    Several frames are streamed (chunked) as they are solved; a single frame is answered
+    whole, with its Content-Length. Both carry `X-Frame-Count` and `X-Vertex-Count`.
 servers:
   - url: http://127.0.0.1:8080
 components:
@@ -73,7 +74,7 @@ components:
         created_ms: {type: integer, description: Unix time, milliseconds.}
         last_used_ms: {type: integer}
         expires_ms: {type: integer, description: When the session expires unless used again.}
-        requeued: {type: integer, description: Extractions restarted after a server restart.}
+        requeued: {type: integer, description: 'Extractions restarted: after a server restart, or taken over from a replica whose claim on it went stale.'}
         cached: {type: boolean, description: Whether the prepared session is in memory.}
         memory_bytes: {type: [integer, 'null'], description: Bytes the prepared session holds.}
     Components:
@@ -149,7 +150,10 @@ paths:
         '200': {description: OpenAPI 3.1., content: {application/yaml: {schema: {type: string}}}}
   /v1/sessions:
     get:
-      summary: All sessions.
+      summary: The sessions this server knows.
+      description: >-
+        Those in the store when it started, those created or queried through it, and
+        those other replicas on the same store are extracting. With one server: all.
       responses:
         '200':
           description: Sessions, oldest first.
@@ -289,6 +293,9 @@ paths:
       responses:
         '200':
           description: The blended frames, in the order of the weight vectors.
+          headers:
+            X-Frame-Count: {schema: {type: integer}}
+            X-Vertex-Count: {schema: {type: integer}}
           content:
             application/octet-stream: {schema: {type: string, format: binary}}
             application/x-ndjson: {schema: {type: string}}
