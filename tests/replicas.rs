@@ -29,17 +29,28 @@ fn two_replicas() -> (tempfile::TempDir, Server, Server) {
     (tmp, a, b)
 }
 
+/// A session uploaded to `a`, awaited through `b`; both serve the same frames. Returns
+/// its id, the frame query and the frames.
+fn shared_session(
+    c: &reqwest::blocking::Client,
+    a: &Server,
+    b: &Server,
+) -> (String, String, bytes::Bytes) {
+    let id = upload(c, a, &biped_objs(3, 40));
+    wait_ready(c, b, &id, READY);
+    let q = format!("/v1/sessions/{id}/frames?from=1&to=2&count=5");
+    let via_a = c.get(a.url(&q)).send().unwrap().bytes().unwrap();
+    let via_b = c.get(b.url(&q)).send().unwrap().bytes().unwrap();
+    assert_eq!(via_a, via_b);
+    (id, q, via_a)
+}
+
 #[test]
 fn two_servers_on_one_store_share_sessions_and_take_over_jobs() {
     let (_tmp, a, b) = two_replicas();
     let c = client();
     // A session created through A, polled and served through B.
-    let id = upload(&c, &a, &biped_objs(3, 40));
-    wait_ready(&c, &b, &id, READY);
-    let q = format!("/v1/sessions/{id}/frames?from=1&to=2&count=5");
-    let via_a = c.get(a.url(&q)).send().unwrap().bytes().unwrap();
-    let via_b = c.get(b.url(&q)).send().unwrap().bytes().unwrap();
-    assert_eq!(via_a, via_b);
+    let (id, _, _) = shared_session(&c, &a, &b);
 
     // A job accepted by A; whichever replica holds its lease is killed mid-run.
     let body = json!({"session": id, "requests": [
@@ -135,13 +146,8 @@ fn two_servers_on_one_object_store_share_sessions() {
     let c = client();
     let a = Server::start(&tmp.path().join("a"), &args);
     let b = Server::start(&tmp.path().join("b"), &args);
-    let id = upload(&c, &a, &biped_objs(3, 40));
-    wait_ready(&c, &b, &id, READY);
-    let q = format!("/v1/sessions/{id}/frames?from=1&to=2&count=5");
-    let via_a = c.get(a.url(&q)).send().unwrap().bytes().unwrap();
-    let via_b = c.get(b.url(&q)).send().unwrap().bytes().unwrap();
-    assert_eq!(via_a, via_b);
-    assert_eq!(parse_f32(&via_b).len(), 5);
+    let (id, q, via_a) = shared_session(&c, &a, &b);
+    assert_eq!(parse_f32(&via_a).len(), 5);
     // The objects are the store: nothing of the session sits in A's or B's directory
     // but B's cached inputs.
     assert!(bucket.join(format!("sessions/{id}/meta.json")).is_file());

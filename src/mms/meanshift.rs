@@ -53,11 +53,11 @@ fn shift(
     index: &SequenceIndex,
     weights: &[f64],
     s: u32,
-    start: &[f32],
     h: f32,
     max_iter: usize,
 ) -> (Vec<f32>, Vec<u32>) {
     let dim = index.dim;
+    let start = index.sequence(s);
     let mut y = start.to_vec();
     let mut py = index.projection_of(s);
     let mut centre = y.clone();
@@ -159,16 +159,7 @@ pub fn mean_shift(
         // seed order so the outcome does not depend on the thread count.
         let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
-            .map(|&s| {
-                shift(
-                    &index,
-                    weights,
-                    s,
-                    points.get(s as usize),
-                    h,
-                    params.max_iterations,
-                )
-            })
+            .map(|&s| shift(&index, weights, s, h, params.max_iterations))
             .collect();
         for (&s, (y, near)) in batch.iter().zip(results) {
             let id = converged.len() as u32;

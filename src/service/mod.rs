@@ -276,8 +276,9 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
 /// The runtime `serve` runs on: `async_workers` threads for HTTP and I/O. One is
 /// the default: the heavy work is elsewhere (frames on the per-core solver pool,
 /// extraction on the blocking pool), and on two cores a second async worker only
-/// competes with the solvers (single-frame load: 1,830–1,900/s, p99 22–24 ms with one
-/// against 1,730–1,865/s, p99 23–26 ms with two).
+/// competes with the solvers (`serve_bench`, single frames: 1,727–1,900/s, p99
+/// 22.2–26.0 ms over five runs with one, 1,732–1,865/s, p99 22.9–26.3 ms over ten with
+/// two; docs/decisions.md).
 pub fn runtime(async_workers: usize) -> std::io::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(async_workers.max(1))

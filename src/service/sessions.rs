@@ -303,6 +303,8 @@ pub struct Sessions {
     slots: Arc<Semaphore>,
     pending: AtomicUsize,
     metrics: Arc<Metrics>,
+    /// Stored sessions of other replicas seen ready or failed (not watched again).
+    settled: Mutex<std::collections::HashSet<Id>>,
 }
 
 impl Sessions {
@@ -322,6 +324,7 @@ impl Sessions {
             cache_bytes: AtomicUsize::new(0),
             pending: AtomicUsize::new(0),
             metrics,
+            settled: Mutex::new(Default::default()),
         });
         let mut requeue = Vec::new();
         for (id, meta) in sessions.store.list()? {
@@ -337,6 +340,7 @@ impl Sessions {
                 Status::Queued | Status::Extracting => {
                     meta.status = Status::Queued;
                     meta.requeued += 1;
+                    let _ = sessions.store.write_claim(id, &sessions.claim());
                     let _ = sessions.store.write_meta(id, &meta);
                     requeue.push(id);
                 }
@@ -392,8 +396,15 @@ impl Sessions {
     pub fn tend_extractions(self: &Arc<Self>) {
         // Sessions other replicas accepted since this one looked: the busy ones are
         // watched (a dead replica's would wait for a query otherwise).
+        // A ready or failed one stays so: its meta is read once, not at every tick.
+        let mut settled = self.settled.lock().expect("settled ids");
+        let mut still_settled = std::collections::HashSet::new();
         for id in self.store.ids().unwrap_or_default() {
             if self.map.contains_key(&id) {
+                continue;
+            }
+            if settled.contains(&id) {
+                still_settled.insert(id);
                 continue;
             }
             if let Some(meta) = self.store.read_meta(id) {
@@ -401,9 +412,13 @@ impl Sessions {
                     self.map
                         .entry(id)
                         .or_insert_with(|| Arc::new(Session::new(id, meta)));
+                } else {
+                    still_settled.insert(id);
                 }
             }
         }
+        *settled = still_settled;
+        drop(settled);
         let all: Vec<Arc<Session>> = self.map.iter().map(|e| e.value().clone()).collect();
         for s in all {
             if s.deleted.load(Relaxed) || !matches!(s.status(), Status::Queued | Status::Extracting)
@@ -508,11 +523,6 @@ impl Sessions {
         s.extracting_here.store(true, Relaxed);
         let this = self.clone();
         tokio::spawn(async move {
-            let (claimer, id) = (this.clone(), s.id);
-            let _ = tokio::task::spawn_blocking(move || {
-                claimer.store.write_claim(id, &claimer.claim())
-            })
-            .await;
             let permit = this.slots.clone().acquire_owned().await;
             let worker = this.clone();
             let s_done = s.clone();
