@@ -526,11 +526,18 @@ impl Sessions {
             let permit = this.slots.clone().acquire_owned().await;
             let worker = this.clone();
             let s_done = s.clone();
-            let result = tokio::task::spawn_blocking(move || worker.extract_now(&s, set)).await;
+            // The queue place is given back on the extracting thread as soon as the
+            // session is ready, not after a hop back to the async worker (a client
+            // that saw `ready` and uploaded at once could still find the queue full).
+            let result = tokio::task::spawn_blocking(move || {
+                worker.extract_now(&s, set);
+                worker.pending.fetch_sub(1, Relaxed);
+            })
+            .await;
             drop(permit);
-            this.pending.fetch_sub(1, Relaxed);
             s_done.extracting_here.store(false, Relaxed);
             if let Err(e) = result {
+                this.pending.fetch_sub(1, Relaxed); // the panic skipped it
                 tracing::error!(error = %e, "extraction task panicked");
             }
         });
