@@ -179,6 +179,29 @@ fn two_servers_on_one_object_store_share_sessions() {
     );
 }
 
+#[test]
+fn a_session_deleted_through_one_replica_is_gone_from_both() {
+    let (tmp, a, b) = two_replicas();
+    let c = client();
+    let (id, q, _) = shared_session(&c, &a, &b);
+    // A holds it prepared in its cache; B deletes it.
+    let r = c
+        .delete(b.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    assert!(!tmp.path().join(format!("shared/sessions/{id}")).exists());
+    assert_eq!(c.get(b.url(&q)).send().unwrap().status(), 404);
+    // A notices within a third of its lease (1 s).
+    let t = Instant::now();
+    while c.get(a.url(&q)).send().unwrap().status() != 404 {
+        assert!(t.elapsed() < Duration::from_secs(10), "A still serves it");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let listed = json(c.get(a.url("/v1/sessions")).send().unwrap());
+    assert!(!listed.to_string().contains(&id), "{listed}");
+}
+
 /// Files under `dir` (none if it does not exist).
 fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     let Ok(entries) = std::fs::read_dir(dir) else {

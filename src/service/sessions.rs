@@ -397,9 +397,13 @@ impl Sessions {
         // Sessions other replicas accepted since this one looked: the busy ones are
         // watched (a dead replica's would wait for a query otherwise).
         // A ready or failed one stays so: its meta is read once, not at every tick.
+        let Ok(stored_ids) = self.store.ids() else {
+            return;
+        };
+        self.forget_deleted_elsewhere(&stored_ids);
         let mut settled = self.settled.lock().expect("settled ids");
         let mut still_settled = std::collections::HashSet::new();
-        for id in self.store.ids().unwrap_or_default() {
+        for id in stored_ids {
             if self.map.contains_key(&id) {
                 continue;
             }
@@ -459,6 +463,27 @@ impl Sessions {
             let mut cur = s.meta.lock().expect("meta lock");
             if !s.extracting_here.load(Relaxed) {
                 *cur = stored;
+            }
+        }
+    }
+
+    /// Drops what this process holds of sessions another replica deleted: without it a
+    /// cached session would be served here until it expired.
+    fn forget_deleted_elsewhere(&self, stored_ids: &[Id]) {
+        let stored: std::collections::HashSet<Id> = stored_ids.iter().copied().collect();
+        let gone: Vec<Arc<Session>> = self
+            .map
+            .iter()
+            .filter(|e| !stored.contains(e.key()) && !e.value().extracting_here.load(Relaxed))
+            .map(|e| e.value().clone())
+            .collect();
+        for s in gone {
+            // Read again: one created here after the listing is in the store by now.
+            if self.store.read_meta(s.id).is_none() {
+                tracing::info!(session = %s.id, "deleted by another replica");
+                s.deleted.store(true, Relaxed);
+                self.map.remove(&s.id);
+                self.evict(&s);
             }
         }
     }
@@ -639,6 +664,9 @@ impl Sessions {
     /// queued or extracting, is refreshed from the store (the other replica's progress).
     pub fn get(&self, id: Id) -> Result<Arc<Session>, ApiError> {
         if let Some(s) = self.map.get(&id).map(|e| e.value().clone()) {
+            if s.deleted.load(Relaxed) {
+                return Err(ApiError::not_found(format!("no session {id}")));
+            }
             let stale = matches!(s.status(), Status::Queued | Status::Extracting)
                 && !s.extracting_here.load(Relaxed);
             if stale {
@@ -755,15 +783,18 @@ impl Sessions {
 
     /// Removes a session from memory and disk.
     pub fn delete(&self, id: Id) -> Result<(), ApiError> {
-        let (_, s) = self
-            .map
-            .remove(&id)
-            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))?;
+        // Through `get`: a session another replica created is deleted here too.
+        let s = self.get(id)?;
         s.deleted.store(true, Relaxed);
-        self.evict(&s);
-        self.store
+        // The store first, the map after: while the entry is in the map (flagged) a query
+        // answers 404, and once it is gone `get` finds nothing to load back.
+        let removed = self
+            .store
             .delete(id)
-            .map_err(|e| ApiError::internal(format!("cannot remove session {id}: {e}")))?;
+            .map_err(|e| ApiError::internal(format!("cannot remove session {id}: {e}")));
+        self.map.remove(&id);
+        self.evict(&s);
+        removed?;
         tracing::info!(session = %id, "deleted");
         Ok(())
     }

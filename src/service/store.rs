@@ -357,11 +357,20 @@ impl Store {
 
     /// Removes the session from disk.
     pub fn delete(&self, id: Id) -> Result<(), StoreError> {
+        // meta.json first: without it the session does not exist for any replica, so a
+        // removal cut short leaves no half a session that could be loaded.
         if let Some(o) = &self.objects {
             let _ = std::fs::remove_dir_all(self.root.join("cache").join(id.to_string()));
+            o.delete(&format!("sessions/{id}/meta.json"))?;
             return o.delete_all(&format!("sessions/{id}"));
         }
         let d = self.dir(id);
+        let meta = d.join("meta.json");
+        match std::fs::remove_file(&meta) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(&meta)(e)),
+        }
         match std::fs::remove_dir_all(&d) {
             Ok(()) => Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
