@@ -1,6 +1,8 @@
 //! The session store on an S3-compatible server (moto's, from PyPI: `pip install
 //! 'moto[server]'`; `.ci/run` installs it): sessions written by one replica are served
-//! by a fresh one with an empty data dir, and deletes reach the bucket. Skipped, with a
+//! by a fresh one with an empty data dir, and deletes reach the bucket; jobs are queued,
+//! leased (conditional writes: If-None-Match, If-Match on the ETag) and written there,
+//! and one whose runner is killed is finished by the other replica. Skipped, with a
 //! notice, where `moto_server` is not installed.
 
 mod common;
@@ -69,28 +71,44 @@ fn objects_of(c: &reqwest::blocking::Client, endpoint: &str, id: &str) -> String
     c.get(url).send().unwrap().text().unwrap()
 }
 
-#[test]
-fn sessions_live_in_an_s3_bucket() {
-    let Some((_moto, endpoint)) = start_moto() else {
+/// moto with the bucket `frames-bucket`, or `None` (with a notice) where moto is not
+/// installed and not required.
+fn moto_bucket(c: &reqwest::blocking::Client) -> Option<(Moto, String)> {
+    let Some((moto, endpoint)) = start_moto() else {
         assert!(
             std::env::var_os("SHAPESHIFT_REQUIRE_MOTO").is_none(),
             "moto_server is required here (SHAPESHIFT_REQUIRE_MOTO)"
         );
         eprintln!("NOTICE: moto_server not installed (pip install 'moto[server]'); skipped");
-        return;
+        return None;
     };
-    let c = client();
     // moto accepts an unsigned bucket creation.
     let r = c.put(format!("{endpoint}/frames-bucket")).send().unwrap();
     assert!(r.status().is_success(), "create bucket: {}", r.status());
-    let env = [
-        ("AWS_ENDPOINT", endpoint.as_str()),
+    Some((moto, endpoint))
+}
+
+/// The settings a replica reads to reach moto.
+fn aws_env(endpoint: &str) -> [(&'static str, &str); 5] {
+    [
+        ("AWS_ENDPOINT", endpoint),
         ("AWS_ALLOW_HTTP", "true"),
         ("AWS_ACCESS_KEY_ID", "test"),
         ("AWS_SECRET_ACCESS_KEY", "test"),
         ("AWS_REGION", "us-east-1"),
-    ];
-    let args = ["--store-url", "s3://frames-bucket/shapeshift"];
+    ]
+}
+
+const STORE: [&str; 2] = ["--store-url", "s3://frames-bucket/shapeshift"];
+
+#[test]
+fn sessions_live_in_an_s3_bucket() {
+    let c = client();
+    let Some((_moto, endpoint)) = moto_bucket(&c) else {
+        return;
+    };
+    let env = aws_env(&endpoint);
+    let args = STORE;
     let tmp = tempfile::tempdir().unwrap();
     let a = Server::start_env(&tmp.path().join("a"), &args, &env);
     let id = upload(&c, &a, &biped_objs(3, 40));
@@ -119,4 +137,35 @@ fn sessions_live_in_an_s3_bucket() {
     assert!(r.status().is_success(), "{}", r.status());
     let listing = objects_of(&c, &endpoint, &id);
     assert!(!listing.contains("<Key>"), "objects left: {listing}");
+}
+
+#[test]
+fn jobs_in_an_s3_bucket_outlive_their_runner() {
+    let c = client();
+    let Some((_moto, endpoint)) = moto_bucket(&c) else {
+        return;
+    };
+    let env = aws_env(&endpoint);
+    let args = [STORE[0], STORE[1], "--job-lease", "1s"];
+    // No shared directory: each replica has a data dir of its own.
+    let tmp = tempfile::tempdir().unwrap();
+    let a = Server::start_env(&tmp.path().join("a"), &args, &env);
+    let b = Server::start_env(&tmp.path().join("b"), &args, &env);
+    let id = upload(&c, &a, &biped_objs(3, 40));
+    wait_ready(&c, &b, &id, Duration::from_secs(180));
+    let job = job_outlives_its_runner(&c, a, b, &id, Duration::from_secs(180));
+    let url = format!("{endpoint}/frames-bucket?list-type=2&prefix=shapeshift/jobs/{job}/");
+    let listing = c.get(url).send().unwrap().text().unwrap();
+    for key in [
+        "job.json",
+        "state.json",
+        "outputs/001-frames.f32",
+        "result.tar",
+    ] {
+        assert!(
+            listing.contains(&format!("shapeshift/jobs/{job}/{key}")),
+            "{key}: {listing}"
+        );
+    }
+    assert!(!tmp.path().join(format!("a/jobs/{job}")).exists());
 }

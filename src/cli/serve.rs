@@ -61,9 +61,9 @@ pub struct ServeArgs {
     /// Key for the HMAC-SHA256 signature of job callbacks (header X-Shapeshift-Signature).
     #[arg(long, env = "SHAPESHIFT_CALLBACK_SECRET", hide_env_values = true)]
     pub callback_secret: Option<String>,
-    /// Keep sessions in object storage: `s3://bucket/prefix` (settings from the AWS_*
-    /// variables: credentials, AWS_REGION, AWS_ENDPOINT, AWS_ALLOW_HTTP) or
-    /// `file:///dir`; --data-dir then caches inputs and holds the jobs.
+    /// Keep sessions and jobs in object storage: `s3://bucket/prefix` (settings from the
+    /// AWS_* variables: credentials, AWS_REGION, AWS_ENDPOINT, AWS_ALLOW_HTTP) or
+    /// `file:///dir`; --data-dir then caches inputs and job results.
     #[arg(long, env = "SHAPESHIFT_STORE_URL")]
     pub store_url: Option<String>,
 }

@@ -14,8 +14,7 @@
 //! working, and skips outputs an earlier attempt already finished; the `done`
 //! transition happens once, by the lease holder.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -28,10 +27,10 @@ use serde_json::{json, Value};
 use super::error::ApiError;
 use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use super::id::Id;
+use super::job_store::JobStore;
 use super::metrics::Metrics;
 use super::sessions::{now_ms, Sessions};
 use super::store::Status as SessionStatus;
-use crate::mesh::export::write_atomic;
 
 /// One request of a job.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -206,7 +205,7 @@ pub struct JobLimits {
 }
 
 pub struct Jobs {
-    dir: PathBuf,
+    store: JobStore,
     map: DashMap<Id, Arc<Job>>,
     limits: JobLimits,
     /// This process's lease owner name (random per start).
@@ -220,25 +219,21 @@ pub struct Jobs {
     deleted: DashMap<Id, ()>,
 }
 
-fn io_err(p: &Path, e: std::io::Error) -> String {
-    format!("{}: {e}", p.display())
-}
-
 impl Jobs {
     /// Loads the stored jobs: unfinished ones are queued again (they run to the end,
     /// skipping outputs already written).
     pub fn load(
-        root: &Path,
+        store: JobStore,
         limits: JobLimits,
         sessions: Arc<Sessions>,
         metrics: Arc<Metrics>,
         fetch: Arc<super::fetch::FetchPolicy>,
         callback_secret: Option<String>,
     ) -> Result<Arc<Jobs>, String> {
-        let dir = root.join("jobs");
-        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        store.clean_incoming();
+        let ids = store.ids()?;
         let jobs = Jobs {
-            dir: dir.clone(),
+            store,
             map: DashMap::new(),
             limits,
             owner: Id::random().to_string(),
@@ -249,22 +244,9 @@ impl Jobs {
             callback_secret,
             deleted: DashMap::new(),
         };
-        for e in std::fs::read_dir(&dir)
-            .map_err(|e| io_err(&dir, e))?
-            .flatten()
-        {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with(".incoming-") {
-                let _ = std::fs::remove_dir_all(e.path());
-                continue;
-            }
-            let Ok(id) = Id::parse(&name) else { continue };
-            let read = |f: &str| std::fs::read(e.path().join(f)).ok();
-            let spec = read("job.json").and_then(|b| serde_json::from_slice::<JobSpec>(&b).ok());
-            let state =
-                read("state.json").and_then(|b| serde_json::from_slice::<JobState>(&b).ok());
-            let (Some(spec), Some(mut state)) = (spec, state) else {
-                tracing::warn!(job = %id, "stored job unreadable; skipped");
+        for id in ids {
+            let Some((spec, mut state)) = jobs.read(id) else {
+                tracing::warn!(job = %id, store = %jobs.store.location(), "stored job unreadable; skipped");
                 continue;
             };
             if state.status == JobStatus::Running {
@@ -339,31 +321,33 @@ impl Jobs {
         });
     }
 
-    fn dir_of(&self, id: Id) -> PathBuf {
-        self.dir.join(id.to_string())
-    }
-
     /// Reads a job from the store.
     fn read(&self, id: Id) -> Option<(JobSpec, JobState)> {
-        let d = self.dir_of(id);
-        let spec = std::fs::read(d.join("job.json"))
-            .ok()
+        let spec = self
+            .store
+            .read(id, "job.json")
             .and_then(|b| serde_json::from_slice(&b).ok())?;
-        let state = std::fs::read(d.join("state.json"))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())?;
-        Some((spec, state))
+        Some((spec, self.read_state(id)?))
+    }
+
+    fn read_state(&self, id: Id) -> Option<JobState> {
+        self.store
+            .read(id, "state.json")
+            .and_then(|b| serde_json::from_slice(&b).ok())
+    }
+
+    fn read_lease(&self, id: Id) -> Option<Lease> {
+        self.store
+            .read(id, "lease")
+            .and_then(|b| serde_json::from_slice(&b).ok())
     }
 
     /// Adds jobs found in the store that this process does not know yet.
     fn rescan(&self) {
-        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+        let Ok(ids) = self.store.ids() else {
             return;
         };
-        for e in entries.flatten() {
-            let Ok(id) = Id::parse(&e.file_name().to_string_lossy()) else {
-                continue;
-            };
+        for id in ids {
             if !self.map.contains_key(&id) && !self.deleted.contains_key(&id) {
                 if let Some((spec, state)) = self.read(id) {
                     self.map.insert(id, Arc::new(Job::new(id, spec, state)));
@@ -378,7 +362,7 @@ impl Jobs {
     /// that older state back over the runner's (it once reverted a running job to
     /// `queued` with 0 attempts on disk).
     fn refresh(&self, job: &Job, force: bool) {
-        if let Some((_, st)) = self.read(job.id) {
+        if let Some(st) = self.read_state(job.id) {
             let mut cur = job.state.lock().expect("job state");
             if force || !job.running_here.load(Relaxed) {
                 *cur = st;
@@ -402,14 +386,8 @@ impl Jobs {
     }
 
     fn lease_held_elsewhere(&self, id: Id, now: u64) -> bool {
-        let p = self.dir_of(id).join("lease");
-        match std::fs::read(&p)
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
-        {
-            Some(l) => l.owner != self.owner && l.expires_ms > now,
-            None => false,
-        }
+        self.read_lease(id)
+            .is_some_and(|l| l.owner != self.owner && l.expires_ms > now)
     }
 
     fn lease_bytes(&self) -> Vec<u8> {
@@ -420,51 +398,25 @@ impl Jobs {
         .expect("a lease serializes")
     }
 
-    /// Takes the job's lease: exclusive create; an expired lease is renamed away first
-    /// (rename is atomic: of two takers, one wins).
+    /// Takes the job's lease: if there is none, or the current one expired (of two
+    /// takers, one wins).
     fn take_lease(&self, job: &Job) -> bool {
-        let p = self.dir_of(job.id).join("lease");
-        let create = || {
-            std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&p)
-                .and_then(|mut f| {
-                    f.write_all(&self.lease_bytes())?;
-                    f.sync_all()
-                })
-        };
-        if create().is_ok() {
-            return true;
-        }
-        let current = std::fs::read(&p)
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok());
-        let expired = current.as_ref().is_none_or(|l| l.expires_ms <= now_ms());
-        if !expired {
-            return false;
-        }
-        let stale = self
-            .dir_of(job.id)
-            .join(format!("lease.stale-{}", Id::random()));
-        if std::fs::rename(&p, &stale).is_err() {
-            return false;
-        }
-        let _ = std::fs::remove_file(&stale);
-        create().is_ok()
+        let now = now_ms();
+        self.store
+            .take_lease(job.id, &self.lease_bytes(), |current| {
+                serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
+            })
     }
 
     fn renew_lease(&self, job: &Job) -> bool {
-        let p = self.dir_of(job.id).join("lease");
-        let ours = std::fs::read(&p)
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
-            .is_some_and(|l| l.owner == self.owner);
-        ours && write_atomic(&p, &self.lease_bytes()).is_ok()
+        self.store
+            .renew_lease(job.id, &self.lease_bytes(), |current| {
+                serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
+            })
     }
 
     fn release_lease(&self, job: &Job) {
-        let _ = std::fs::remove_file(self.dir_of(job.id).join("lease"));
+        self.store.release_lease(job.id);
     }
 
     fn persist(&self, job: &Job) {
@@ -473,7 +425,7 @@ impl Jobs {
             return;
         }
         let bytes = serde_json::to_vec_pretty(&st).expect("a job state serializes");
-        if let Err(e) = write_atomic(&self.dir_of(job.id).join("state.json"), &bytes) {
+        if let Err(e) = self.store.write(job.id, "state.json", &bytes) {
             tracing::error!(job = %job.id, error = %e, "cannot persist job state");
         }
     }
@@ -548,27 +500,12 @@ impl Jobs {
             callback_attempts: 0,
             callback_status: None,
         };
-        let tmp = self.dir.join(format!(".incoming-{id}"));
-        let stored = (|| {
-            std::fs::create_dir_all(tmp.join("outputs")).map_err(|e| io_err(&tmp, e))?;
-            write_atomic(
-                &tmp.join("job.json"),
-                &serde_json::to_vec_pretty(&spec).expect("spec"),
-            )
-            .map_err(|e| e.to_string())?;
-            write_atomic(
-                &tmp.join("state.json"),
-                &serde_json::to_vec_pretty(&state).expect("state"),
-            )
-            .map_err(|e| e.to_string())?;
-            std::fs::rename(&tmp, self.dir_of(id)).map_err(|e| io_err(&tmp, e))?;
-            if let Ok(d) = std::fs::File::open(&self.dir) {
-                let _ = d.sync_all();
-            }
-            Ok::<_, String>(())
-        })();
+        let stored = self.store.create(
+            id,
+            &serde_json::to_vec_pretty(&spec).expect("spec"),
+            &serde_json::to_vec_pretty(&state).expect("state"),
+        );
         if let Err(e) = stored {
-            let _ = std::fs::remove_dir_all(&tmp);
             return Err(ApiError::internal(format!("cannot store the job: {e}")));
         }
         let job = Arc::new(Job::new(id, spec, state));
@@ -689,7 +626,6 @@ impl Jobs {
                 }
             }
         };
-        let outputs = self.dir_of(job.id).join("outputs");
         let mut done_frames = 0;
         let mut last_renew = std::time::Instant::now();
         let renew_every = self.limits.lease / 3;
@@ -699,8 +635,8 @@ impl Jobs {
                 Err(e) => return self.fail(job, format!("request {k}: {}", e.message)),
             };
             let name = planned.file_name(k);
-            let path = outputs.join(&name);
-            if path.exists() {
+            let output = format!("outputs/{name}");
+            if self.store.exists(job.id, &output).unwrap_or(false) {
                 // Finished by an earlier attempt (outputs are written atomically).
                 done_frames += planned.frames();
                 self.update(job, |s| {
@@ -770,8 +706,11 @@ impl Jobs {
             if job.cancelled.load(Relaxed) {
                 return self.finish_cancel(job);
             }
-            if let Err(e) = write_atomic(&path, &bytes) {
-                return self.fail(job, e.to_string());
+            // Outputs run to megabytes: an object-store PUT must not hold up the
+            // async worker that answers queries meanwhile.
+            let written = tokio::task::block_in_place(|| self.store.write(job.id, &output, &bytes));
+            if let Err(e) = written {
+                return self.fail(job, e);
             }
             let d = done_frames;
             self.update(job, |s| {
@@ -783,7 +722,7 @@ impl Jobs {
         }
         // The result: manifest + outputs in one tar, written atomically.
         let st = job.state.lock().expect("job state").clone();
-        match self.pack(job, &st) {
+        match tokio::task::block_in_place(|| self.pack(job, &st)) {
             Ok(()) => {}
             Err(e) => return self.fail(job, format!("packing the result: {e}")),
         }
@@ -796,7 +735,6 @@ impl Jobs {
     }
 
     fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
-        let dir = self.dir_of(job.id);
         let mut b = tar::Builder::new(Vec::new());
         let manifest = serde_json::to_vec_pretty(&json!({
             "job": job.id.to_string(),
@@ -805,25 +743,21 @@ impl Jobs {
             "outputs": st.outputs,
         }))
         .expect("a manifest serializes");
-        let mut h = tar::Header::new_gnu();
-        h.set_size(manifest.len() as u64);
-        h.set_mode(0o644);
-        h.set_mtime(now_ms() / 1000);
-        h.set_cksum();
-        b.append_data(&mut h, "manifest.json", manifest.as_slice())
-            .map_err(|e| e.to_string())?;
+        append_file(&mut b, "manifest.json", &manifest)?;
         for name in &st.outputs {
-            let p = dir.join("outputs").join(name);
-            b.append_path_with_name(&p, name)
-                .map_err(|e| io_err(&p, e))?;
+            let bytes = self
+                .store
+                .read(job.id, &format!("outputs/{name}"))
+                .ok_or_else(|| format!("output {name} of job {} is missing", job.id))?;
+            append_file(&mut b, name, &bytes)?;
         }
         let bytes = b.into_inner().map_err(|e| e.to_string())?;
-        write_atomic(&dir.join("result.tar"), &bytes).map_err(|e| e.to_string())
+        self.store.write(job.id, "result.tar", &bytes)
     }
 
     fn finish_cancel(&self, job: &Job) {
         self.release_lease(job);
-        let _ = std::fs::remove_dir_all(self.dir_of(job.id));
+        self.store.remove(job.id);
         tracing::info!(job = %job.id, "job cancelled");
     }
 
@@ -870,7 +804,9 @@ impl Jobs {
                 format!("job {id} is {st:?}, not done").to_lowercase(),
             ));
         }
-        Ok(self.dir_of(id).join("result.tar"))
+        self.store
+            .result_file(id)
+            .map_err(|e| ApiError::internal(format!("result of job {id}: {e}")))
     }
 
     /// Cancels (if unfinished) and removes a job from memory and disk.
@@ -882,7 +818,7 @@ impl Jobs {
         // A job this process runs is removed by its runner when it sees the flag (a
         // job another replica runs fails there once its directory is gone).
         if !j.running_here.load(Relaxed) {
-            let _ = std::fs::remove_dir_all(self.dir_of(id));
+            self.store.remove(id);
         }
         Ok(())
     }
@@ -910,9 +846,8 @@ impl Jobs {
 
     fn view(&self, j: &Job) -> Value {
         let s = j.state.lock().expect("job state").clone();
-        let runner = std::fs::read(self.dir_of(j.id).join("lease"))
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Lease>(&b).ok())
+        let runner = self
+            .read_lease(j.id)
             .filter(|l| l.expires_ms > now_ms())
             .map(|l| l.owner);
         json!({
@@ -936,4 +871,15 @@ impl Jobs {
             "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", j.id)),
         })
     }
+}
+
+/// One file of the result tar (mode 644, stamped now).
+fn append_file(b: &mut tar::Builder<Vec<u8>>, name: &str, bytes: &[u8]) -> Result<(), String> {
+    let mut h = tar::Header::new_gnu();
+    h.set_size(bytes.len() as u64);
+    h.set_mode(0o644);
+    h.set_mtime(now_ms() / 1000);
+    h.set_cksum();
+    b.append_data(&mut h, name, bytes)
+        .map_err(|e| e.to_string())
 }

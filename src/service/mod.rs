@@ -7,6 +7,7 @@ mod error;
 mod fetch;
 mod frames;
 mod id;
+mod job_store;
 mod jobs;
 mod metrics;
 mod objects;
@@ -65,8 +66,8 @@ pub struct ServeConfig {
     pub allow_fetch: Vec<String>,
     /// Key of the HMAC-SHA256 signature on job callbacks.
     pub callback_secret: Option<String>,
-    /// Sessions in object storage (`s3://bucket/prefix`, `file:///dir`) instead of
-    /// `data_dir`, which then caches inputs and holds the jobs.
+    /// Sessions and jobs in object storage (`s3://bucket/prefix`, `file:///dir`)
+    /// instead of `data_dir`, which then caches inputs and job results.
     pub store_url: Option<String>,
 }
 
@@ -316,7 +317,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let store = Store::open_with(&config.data_dir, objects)?;
+    let store = Store::open_with(&config.data_dir, objects.clone())?;
     let limits = SessionLimits {
         cache_bytes: config.cache_mb.saturating_mul(1 << 20),
         ttl: config.session_ttl,
@@ -348,13 +349,15 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let jobs = {
         let (root, sessions, metrics) =
             (config.data_dir.clone(), sessions.clone(), metrics.clone());
+        let objects = objects.clone();
         let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
         let limits = jobs::JobLimits {
             queue: config.job_queue,
             lease: config.job_lease,
         };
         tokio::task::spawn_blocking(move || {
-            jobs::Jobs::load(&root, limits, sessions, metrics, fetch, secret)
+            let store = job_store::JobStore::open(&root, objects)?;
+            jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
         })
         .await?
         .map_err(|e| anyhow::anyhow!("job store: {e}"))?

@@ -13,9 +13,13 @@ use std::sync::Arc;
 
 use futures_util::TryStreamExt;
 use object_store::path::Path as ObjectPath;
-use object_store::{ObjectStore, PutMode, PutOptions, PutPayload};
+use object_store::{ObjectStore, PutMode, PutOptions, PutPayload, UpdateVersion};
 
 use super::store::StoreError;
+
+/// The version of an object a conditional write is made against.
+#[derive(Clone, Debug)]
+pub struct Version(UpdateVersion);
 
 /// An object store under a key prefix.
 pub struct Objects {
@@ -132,6 +136,61 @@ impl Objects {
         }
     }
 
+    /// The object's bytes with the version a conditional [`Objects::put_if`] names.
+    pub fn get_versioned(&self, key: &str) -> Result<Option<(Vec<u8>, Version)>, StoreError> {
+        let path = self.path(key);
+        self.run(async {
+            match self.store.get(&path).await {
+                Ok(r) => {
+                    let version = Version(UpdateVersion {
+                        e_tag: r.meta.e_tag.clone(),
+                        version: r.meta.version.clone(),
+                    });
+                    r.bytes().await.map(|b| Some((b.to_vec(), version)))
+                }
+                Err(object_store::Error::NotFound { .. }) => Ok(None),
+                Err(e) => Err(e),
+            }
+        })
+        .map_err(|e| self.error(key, e))
+    }
+
+    /// Replaces the object only if it is still at `version`: false if another writer
+    /// changed (or removed) it since. S3 does this with `If-Match` on the ETag.
+    pub fn put_if(&self, key: &str, bytes: &[u8], version: &Version) -> Result<bool, StoreError> {
+        let path = self.path(key);
+        let payload = PutPayload::from(bytes.to_vec());
+        let opts = PutOptions {
+            mode: PutMode::Update(version.0.clone()),
+            ..Default::default()
+        };
+        match self.run(self.store.put_opts(&path, payload, opts)) {
+            Ok(_) => Ok(true),
+            Err(
+                object_store::Error::Precondition { .. } | object_store::Error::NotFound { .. },
+            ) => Ok(false),
+            Err(e) => Err(self.error(key, e)),
+        }
+    }
+
+    /// Whether the object exists.
+    pub fn exists(&self, key: &str) -> Result<bool, StoreError> {
+        let path = self.path(key);
+        match self.run(self.store.head(&path)) {
+            Ok(_) => Ok(true),
+            Err(object_store::Error::NotFound { .. }) => Ok(false),
+            Err(e) => Err(self.error(key, e)),
+        }
+    }
+
+    /// The directory a `file://` store keeps its objects in (`None` for the others).
+    pub fn local_dir(&self) -> Option<std::path::PathBuf> {
+        url::Url::parse(&self.url)
+            .ok()
+            .filter(|u| u.scheme() == "file")
+            .and_then(|u| u.to_file_path().ok())
+    }
+
     /// Names one level below `key` that hold objects (`sessions` → the session ids).
     pub fn children(&self, key: &str) -> Result<Vec<String>, StoreError> {
         let path = self.path(key);
@@ -202,5 +261,24 @@ mod tests {
         let rt = tokio::runtime::Runtime::new().unwrap();
         rt.block_on(async { assert_eq!(o.get("sessions/b/meta.json").unwrap().unwrap(), b"two") });
         assert!(Objects::open("nope://x").is_err());
+    }
+
+    #[test]
+    fn a_conditional_put_fails_once_the_object_changed() {
+        let o = Objects::open("memory://").unwrap();
+        assert!(o.put_new("jobs/a/lease", b"one").unwrap());
+        assert!(o.exists("jobs/a/lease").unwrap());
+        assert!(!o.exists("jobs/b/lease").unwrap());
+        let (bytes, v1) = o.get_versioned("jobs/a/lease").unwrap().unwrap();
+        assert_eq!(bytes, b"one");
+        assert!(o.put_if("jobs/a/lease", b"two", &v1).unwrap());
+        // A second writer holding the first version loses.
+        assert!(!o.put_if("jobs/a/lease", b"three", &v1).unwrap());
+        assert_eq!(o.get("jobs/a/lease").unwrap().unwrap(), b"two");
+        let (_, v2) = o.get_versioned("jobs/a/lease").unwrap().unwrap();
+        o.delete("jobs/a/lease").unwrap();
+        assert!(!o.put_if("jobs/a/lease", b"four", &v2).unwrap());
+        assert_eq!(o.get_versioned("jobs/a/lease").unwrap().map(|v| v.0), None);
+        assert_eq!(o.local_dir(), None);
     }
 }

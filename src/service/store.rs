@@ -10,7 +10,7 @@
 //! a crash leaves either a whole session or an `.incoming-` leftover, removed at start.
 //!
 //! With `--store-url` the same keys live in object storage ([`Objects`]) instead, and
-//! `--data-dir` only caches the inputs the importer reads. Each object is written whole;
+//! `--data-dir` only caches the inputs the importer reads (jobs: `job_store`). Each object is written whole;
 //! a session's `meta.json` is written after its inputs, so a session without one is a
 //! half-accepted upload, never listed.
 

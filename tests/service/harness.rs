@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use reqwest::blocking::{multipart, Client, Response};
-use serde_json::Value;
+use serde_json::{json, Value};
 use shapeshift::mesh::export::obj_frame;
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
@@ -282,4 +282,106 @@ pub fn diagonal(p: &[[f32; 3]]) -> f32 {
         }
     }
     (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt()
+}
+
+/// The replica name a server gives in `/healthz`.
+pub fn replica(c: &Client, s: &Server) -> String {
+    json(c.get(s.url("/healthz")).send().unwrap())["replica"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Two replicas on one store (leases of 1 s) and a ready session `id`: a job accepted
+/// by `a` has whichever replica holds its lease killed (SIGKILL) mid-run; the other
+/// takes it over, and the result holds every frame once, equal to direct queries.
+/// Returns the job's id.
+pub fn job_outlives_its_runner(
+    c: &Client,
+    a: Server,
+    b: Server,
+    id: &str,
+    limit: Duration,
+) -> String {
+    // A job accepted by A; whichever replica holds its lease is killed mid-run.
+    let body = json!({"session": id, "requests": [
+        {"type": "frames", "from": 1, "to": 2, "count": 30},
+        {"type": "frames", "from": 0, "to": 1, "count": 1500}
+    ]});
+    let r = c.post(a.url("/v1/jobs")).json(&body).send().unwrap();
+    assert_eq!(r.status(), 202);
+    let job = json(r)["id"].as_str().unwrap().to_string();
+    let t = Instant::now();
+    let runner = loop {
+        let v = json(c.get(b.url(&format!("/v1/jobs/{job}"))).send().unwrap());
+        if !v["outputs"].as_array().unwrap().is_empty() {
+            if let Some(r) = v["runner"].as_str() {
+                break r.to_string();
+            }
+        }
+        assert!(t.elapsed() < limit, "job not started: {v}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (ra, rb) = (replica(c, &a), replica(c, &b));
+    let survivor = if runner == ra {
+        a.kill9();
+        b
+    } else {
+        assert_eq!(runner, rb);
+        b.kill9();
+        a
+    };
+    let t = Instant::now();
+    let v: Value = loop {
+        let v = json(
+            c.get(survivor.url(&format!("/v1/jobs/{job}")))
+                .send()
+                .unwrap(),
+        );
+        if v["status"] == "done" {
+            break v;
+        }
+        assert_ne!(v["status"], "failed", "{v}");
+        assert!(
+            t.elapsed() < limit,
+            "not taken over: {v}; log {}",
+            survivor.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let finished_mid_run = v["attempts"] == 1;
+    if finished_mid_run {
+        eprintln!("NOTICE: the job finished before its runner was killed");
+    } else {
+        assert_eq!(v["attempts"], 2, "{v}");
+    }
+    assert_eq!(v["progress"]["frames_done"], 1530);
+    let tar = c
+        .get(survivor.url(&format!("/v1/jobs/{job}/result")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    let mut files = std::collections::BTreeMap::new();
+    let mut archive = tar::Archive::new(&tar[..]);
+    for e in archive.entries().unwrap() {
+        let mut e = e.unwrap();
+        let name = e.path().unwrap().to_string_lossy().into_owned();
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(&mut e, &mut bytes).unwrap();
+        files.insert(name, bytes);
+    }
+    assert_eq!(parse_f32(&files["000-frames.f32"]).len(), 30);
+    let direct = c
+        .get(survivor.url(&format!("/v1/sessions/{id}/frames?from=0&to=1&count=1500")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(
+        files["001-frames.f32"],
+        direct.to_vec(),
+        "each frame once, in order"
+    );
+    job
 }

@@ -1,0 +1,344 @@
+//! Where jobs live: a directory (the data dir, or a volume replicas share) or object
+//! storage (beside the sessions, under `jobs/`). Layout, the same in both:
+//!
+//! ```text
+//! jobs/{id}/job.json       the accepted spec (written once)
+//! jobs/{id}/state.json     status, progress, outputs (whole rewrites; written last at
+//!                          submission, so a job without it is not one yet)
+//! jobs/{id}/lease          the runner's lease: {"owner", "expires_ms"}
+//! jobs/{id}/outputs/NAME   one file per finished request
+//! jobs/{id}/result.tar     manifest + outputs, once done
+//! ```
+//!
+//! The lease is the one place two replicas race. A directory settles it with exclusive
+//! create and rename (of two renames of the same expired lease one fails); object
+//! storage with conditional writes: create-if-absent, and replace-if-unchanged on the
+//! version (ETag) read. A `file://` object store keeps its jobs as a directory: the
+//! `object_store` crate's local backend has no conditional replace, the filesystem's
+//! own primitives do the same job.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::id::Id;
+use super::objects::Objects;
+use crate::mesh::export::write_atomic;
+
+pub enum JobStore {
+    Dir(PathBuf),
+    Objects {
+        objects: Arc<Objects>,
+        /// Local copies of finished results, served as files.
+        cache: PathBuf,
+    },
+}
+
+fn io_err(p: &Path, e: std::io::Error) -> String {
+    format!("{}: {e}", p.display())
+}
+
+impl JobStore {
+    /// The jobs of a store rooted at `root`, or in `objects` when given.
+    pub fn open(root: &Path, objects: Option<Arc<Objects>>) -> Result<JobStore, String> {
+        let store = match objects {
+            Some(o) => match o.local_dir() {
+                Some(dir) => JobStore::Dir(dir.join("jobs")),
+                None => JobStore::Objects {
+                    objects: o,
+                    cache: root.join("cache").join("jobs"),
+                },
+            },
+            None => JobStore::Dir(root.join("jobs")),
+        };
+        let dir = match &store {
+            JobStore::Dir(d) => d,
+            JobStore::Objects { cache, .. } => cache,
+        };
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+        Ok(store)
+    }
+
+    /// Where messages say the jobs are.
+    pub fn location(&self) -> String {
+        match self {
+            JobStore::Dir(d) => d.display().to_string(),
+            JobStore::Objects { objects, .. } => format!("{}/jobs", objects.url()),
+        }
+    }
+
+    fn key(id: Id, name: &str) -> String {
+        format!("jobs/{id}/{name}")
+    }
+
+    fn path(&self, id: Id, name: &str) -> PathBuf {
+        match self {
+            JobStore::Dir(d) => d.join(id.to_string()).join(name),
+            JobStore::Objects { cache, .. } => cache.join(id.to_string()).join(name),
+        }
+    }
+
+    /// Removes what interrupted submissions left (a directory's `.incoming-*`).
+    pub fn clean_incoming(&self) {
+        let JobStore::Dir(d) = self else { return };
+        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(".incoming-") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+
+    /// The ids of the stored jobs (complete or not: [`JobStore::read`] tells).
+    pub fn ids(&self) -> Result<Vec<Id>, String> {
+        let names: Vec<String> = match self {
+            JobStore::Dir(d) => std::fs::read_dir(d)
+                .map_err(|e| io_err(d, e))?
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect(),
+            JobStore::Objects { objects, .. } => {
+                objects.children("jobs").map_err(|e| e.to_string())?
+            }
+        };
+        Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
+    }
+
+    /// One of the job's files; `None` if absent or unreadable.
+    pub fn read(&self, id: Id, name: &str) -> Option<Vec<u8>> {
+        match self {
+            JobStore::Dir(_) => std::fs::read(self.path(id, name)).ok(),
+            JobStore::Objects { objects, .. } => objects.get(&Self::key(id, name)).ok().flatten(),
+        }
+    }
+
+    /// Writes one of the job's files whole (atomically).
+    pub fn write(&self, id: Id, name: &str, bytes: &[u8]) -> Result<(), String> {
+        match self {
+            JobStore::Dir(_) => {
+                let p = self.path(id, name);
+                if let Some(parent) = p.parent() {
+                    std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+                }
+                write_atomic(&p, bytes).map_err(|e| e.to_string())
+            }
+            JobStore::Objects { objects, .. } => objects
+                .put(&Self::key(id, name), bytes)
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    pub fn exists(&self, id: Id, name: &str) -> Result<bool, String> {
+        match self {
+            JobStore::Dir(_) => Ok(self.path(id, name).exists()),
+            JobStore::Objects { objects, .. } => objects
+                .exists(&Self::key(id, name))
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    /// Stores a new job whole: its spec, then its state (which makes it a job).
+    pub fn create(&self, id: Id, spec: &[u8], state: &[u8]) -> Result<(), String> {
+        match self {
+            JobStore::Dir(d) => {
+                let tmp = d.join(format!(".incoming-{id}"));
+                let stored = (|| {
+                    std::fs::create_dir_all(tmp.join("outputs")).map_err(|e| io_err(&tmp, e))?;
+                    write_atomic(&tmp.join("job.json"), spec).map_err(|e| e.to_string())?;
+                    write_atomic(&tmp.join("state.json"), state).map_err(|e| e.to_string())?;
+                    let dest = d.join(id.to_string());
+                    std::fs::rename(&tmp, &dest).map_err(|e| io_err(&tmp, e))?;
+                    if let Ok(f) = std::fs::File::open(d) {
+                        let _ = f.sync_all();
+                    }
+                    Ok::<_, String>(())
+                })();
+                if stored.is_err() {
+                    let _ = std::fs::remove_dir_all(&tmp);
+                }
+                stored
+            }
+            JobStore::Objects { objects, .. } => {
+                let stored = objects
+                    .put(&Self::key(id, "job.json"), spec)
+                    .and_then(|()| objects.put(&Self::key(id, "state.json"), state));
+                if stored.is_err() {
+                    let _ = objects.delete_all(&format!("jobs/{id}"));
+                }
+                stored.map_err(|e| e.to_string())
+            }
+        }
+    }
+
+    /// Removes the job (its state first: a removal cut short leaves no job behind).
+    pub fn remove(&self, id: Id) {
+        match self {
+            JobStore::Dir(d) => {
+                let _ = std::fs::remove_file(self.path(id, "state.json"));
+                let _ = std::fs::remove_dir_all(d.join(id.to_string()));
+            }
+            JobStore::Objects { objects, cache } => {
+                let _ = objects.delete(&Self::key(id, "state.json"));
+                let _ = objects.delete_all(&format!("jobs/{id}"));
+                let _ = std::fs::remove_dir_all(cache.join(id.to_string()));
+            }
+        }
+    }
+
+    /// Takes the lease: creates it if there is none, or replaces it when `takeable`
+    /// says the current one may be (expired). Of two replicas racing, one wins.
+    pub fn take_lease(&self, id: Id, lease: &[u8], takeable: impl Fn(&[u8]) -> bool) -> bool {
+        match self {
+            JobStore::Dir(_) => {
+                let p = self.path(id, "lease");
+                let create = || {
+                    std::fs::OpenOptions::new()
+                        .write(true)
+                        .create_new(true)
+                        .open(&p)
+                        .and_then(|mut f| {
+                            f.write_all(lease)?;
+                            f.sync_all()
+                        })
+                };
+                if create().is_ok() {
+                    return true;
+                }
+                // An unreadable lease (a write cut short) may be taken too.
+                let current = std::fs::read(&p).unwrap_or_default();
+                if !takeable(&current) {
+                    return false;
+                }
+                let stale = self.path(id, &format!("lease.stale-{}", Id::random()));
+                if std::fs::rename(&p, &stale).is_err() {
+                    return false;
+                }
+                let _ = std::fs::remove_file(&stale);
+                create().is_ok()
+            }
+            JobStore::Objects { objects, .. } => {
+                let key = Self::key(id, "lease");
+                match objects.put_new(&key, lease) {
+                    Ok(true) => return true,
+                    Ok(false) => {}
+                    Err(e) => {
+                        tracing::warn!(job = %id, error = %e, "cannot create a lease");
+                        return false;
+                    }
+                }
+                match objects.get_versioned(&key) {
+                    Ok(Some((current, version))) if takeable(&current) => {
+                        objects.put_if(&key, lease, &version).unwrap_or(false)
+                    }
+                    // Released between the two calls: try once more.
+                    Ok(None) => objects.put_new(&key, lease).unwrap_or(false),
+                    _ => false,
+                }
+            }
+        }
+    }
+
+    /// Renews the lease if `ours` says it is still this runner's; false otherwise.
+    pub fn renew_lease(&self, id: Id, lease: &[u8], ours: impl Fn(&[u8]) -> bool) -> bool {
+        match self {
+            JobStore::Dir(_) => {
+                let p = self.path(id, "lease");
+                std::fs::read(&p).is_ok_and(|b| ours(&b)) && write_atomic(&p, lease).is_ok()
+            }
+            JobStore::Objects { objects, .. } => {
+                let key = Self::key(id, "lease");
+                match objects.get_versioned(&key) {
+                    // Conditional: a taker that replaced it meanwhile keeps it.
+                    Ok(Some((current, version))) if ours(&current) => {
+                        objects.put_if(&key, lease, &version).unwrap_or(false)
+                    }
+                    _ => false,
+                }
+            }
+        }
+    }
+
+    pub fn release_lease(&self, id: Id) {
+        match self {
+            JobStore::Dir(_) => {
+                let _ = std::fs::remove_file(self.path(id, "lease"));
+            }
+            JobStore::Objects { objects, .. } => {
+                let _ = objects.delete(&Self::key(id, "lease"));
+            }
+        }
+    }
+
+    /// The finished result as a local file (object storage: downloaded once into the
+    /// cache; a result never changes once written).
+    pub fn result_file(&self, id: Id) -> Result<PathBuf, String> {
+        let p = self.path(id, "result.tar");
+        if let JobStore::Objects { objects, .. } = self {
+            if !p.is_file() {
+                let key = Self::key(id, "result.tar");
+                let bytes = objects
+                    .get(&key)
+                    .map_err(|e| e.to_string())?
+                    .ok_or_else(|| format!("{}/{key}: missing", objects.url()))?;
+                if let Some(parent) = p.parent() {
+                    std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+                }
+                write_atomic(&p, &bytes).map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stores(tmp: &Path) -> Vec<JobStore> {
+        let objects = Arc::new(Objects::open("memory://").unwrap());
+        vec![
+            JobStore::open(&tmp.join("dir"), None).unwrap(),
+            JobStore::open(&tmp.join("obj"), Some(objects)).unwrap(),
+        ]
+    }
+
+    #[test]
+    fn a_job_is_stored_whole_listed_and_removed() {
+        let tmp = tempfile::tempdir().unwrap();
+        for s in stores(tmp.path()) {
+            let id = Id::random();
+            s.create(id, b"spec", b"state").unwrap();
+            assert_eq!(s.ids().unwrap(), [id], "{}", s.location());
+            assert_eq!(s.read(id, "job.json").unwrap(), b"spec");
+            s.write(id, "outputs/000.f32", b"frames").unwrap();
+            assert!(s.exists(id, "outputs/000.f32").unwrap());
+            assert!(!s.exists(id, "outputs/001.f32").unwrap());
+            s.write(id, "result.tar", b"tar").unwrap();
+            assert_eq!(std::fs::read(s.result_file(id).unwrap()).unwrap(), b"tar");
+            s.remove(id);
+            assert!(s.ids().unwrap().is_empty());
+            assert_eq!(s.read(id, "state.json"), None);
+        }
+    }
+
+    #[test]
+    fn one_lease_holder_at_a_time() {
+        let tmp = tempfile::tempdir().unwrap();
+        for s in stores(tmp.path()) {
+            let id = Id::random();
+            s.create(id, b"spec", b"state").unwrap();
+            let expired = |b: &[u8]| b == b"a-expired";
+            assert!(s.take_lease(id, b"a", expired));
+            // Held and not expired: neither a taker nor another's renewal gets it.
+            assert!(!s.take_lease(id, b"b", expired));
+            assert!(!s.renew_lease(id, b"b", |cur| cur == b"b"));
+            assert!(s.renew_lease(id, b"a-expired", |cur| cur == b"a"));
+            assert_eq!(s.read(id, "lease").unwrap(), b"a-expired");
+            // Expired: taken over, and the old holder's renewal then fails.
+            assert!(s.take_lease(id, b"b", expired));
+            assert!(!s.renew_lease(id, b"a", |cur| cur.starts_with(b"a")));
+            assert_eq!(s.read(id, "lease").unwrap(), b"b");
+            s.release_lease(id);
+            assert!(s.take_lease(id, b"c", |_| false));
+        }
+    }
+}
