@@ -1,10 +1,11 @@
-# syntax=docker/dockerfile:1
 # Multi-stage: build with the Rust toolchain, run from a small Debian image as a
 # non-root user. The build command is README's (tests/deploy.rs checks they match).
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin shapeshift
+# The release profile keeps line tables for profiling; the image needs none (115 → ~20 MB).
+RUN strip target/release/shapeshift
 
 FROM debian:bookworm-slim
 RUN useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin shapeshift \
