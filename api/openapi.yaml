@@ -13,7 +13,8 @@ info:
     (`--token` / `SHAPESHIFT_TOKEN`) every route but `/healthz` and `/readyz` needs
     `Authorization: Bearer <token>` (else 401). Any route may answer 503 `timeout` when
     the response head takes longer than `--request-timeout`, and 413 when a body is over
-    `--max-upload-mb`. A malformed id in a path is 400 `bad_id`.
+    `--max-upload-mb`. A malformed id in a path is 400 `bad_id`. Every response carries
+    `X-Shapeshift-Replica`, the name of the replica that answered (as in `/healthz`).
 
     Frame formats (`format`):
     - `f32`: per frame, little-endian `[u32 index][f32 δ][u32 vertex count][count×3 f32]`,

@@ -103,7 +103,13 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     pub token: Option<Arc<str>>,
     pub draining: Arc<AtomicBool>,
+    /// This replica's name (as in `/healthz`), sent with every response.
+    pub replica: HeaderValue,
 }
+
+/// The response header that names the replica that answered: behind a load balancer it
+/// shows where a session's queries land.
+pub const REPLICA_HEADER: &str = "x-shapeshift-replica";
 
 /// Every route: (method, path, handler). The router is built from this table and the
 /// OpenAPI test reads it, so the two cannot drift apart silently.
@@ -191,6 +197,8 @@ async fn observe(State(st): State<AppState>, req: Request, next: Next) -> Respon
     st.metrics
         .request(&method, route, r.status().as_u16(), secs);
     span.in_scope(|| tracing::info!(status = r.status().as_u16(), ms = secs * 1e3, "answered"));
+    let mut r = r;
+    r.headers_mut().insert(REPLICA_HEADER, st.replica.clone());
     r
 }
 
@@ -267,6 +275,7 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
                     header::LOCATION,
                     header::HeaderName::from_static("x-frame-count"),
                     header::HeaderName::from_static("x-vertex-count"),
+                    header::HeaderName::from_static(REPLICA_HEADER),
                 ]),
         );
     }
@@ -366,10 +375,11 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let state = AppState {
         sessions: sessions.clone(),
         fetch,
-        jobs,
         metrics,
         token: config.token.as_deref().map(Arc::from),
         draining: Arc::new(AtomicBool::new(false)),
+        replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
+        jobs,
     };
     let claims = periodically(
         (config.job_lease / 3).max(Duration::from_millis(100)),
