@@ -349,7 +349,7 @@ paths:
               type: object
               required: [requests]
               additionalProperties: false
-              description: Exactly one of `session` or `inputs`.
+              description: Exactly one of `session` or `inputs` (or send multipart, below).
               properties:
                 session: {type: string, pattern: '^[0-9a-f]{32}$'}
                 inputs:
@@ -401,6 +401,21 @@ paths:
                           frames: {type: integer, minimum: 2, maximum: 2000}
                           method: {type: string, enum: [mms, linear, gradient]}
                           fps: {type: number}
+          multipart/form-data:
+            schema:
+              type: object
+              required: [job]
+              description: |
+                A job that brings its poses: the parts and fields of POST /v1/sessions
+                (`pose`, `buffer`, `url`, session options) make a new session, and the
+                `job` field is the job as JSON without `session` or `inputs`. Everything
+                about the job (requests, callback host, queue room) is checked before the
+                session is made, so a refused job leaves none.
+              properties:
+                job: {type: string, description: 'JSON: {"requests": [...], "callback": ...}'}
+                pose: {type: array, items: {type: string, format: binary}}
+                buffer: {type: array, items: {type: string, format: binary}}
+                url: {type: array, items: {type: string}}
       responses:
         '202':
           description: Accepted.

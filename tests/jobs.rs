@@ -118,6 +118,65 @@ fn a_job_produces_the_same_frames_as_direct_queries() {
 }
 
 #[test]
+fn a_multipart_job_brings_its_poses_and_a_refused_one_makes_no_session() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &[]);
+    let c = client();
+    let poses = biped_objs(3, 40);
+    let post = |fields: &[(&str, &str)]| {
+        c.post(s.url("/v1/jobs"))
+            .multipart(form(&poses, fields))
+            .send()
+            .unwrap()
+    };
+    let sessions = || json(c.get(s.url("/v1/sessions")).send().unwrap())["sessions"].clone();
+
+    // Refused before any session is made: no job field, a session named beside the
+    // poses, a bad request, a bad session option.
+    let (code, msg) = error(post(&[]), 400);
+    assert!(
+        code == "bad_request" && msg.contains("'job' field"),
+        "{msg}"
+    );
+    let with_session = r#"{"session": "00000000000000000000000000000000", "requests": [{"type": "frames", "from": 0, "to": 1}]}"#;
+    let (_, msg) = error(post(&[("job", with_session)]), 400);
+    assert!(msg.contains("no 'session'"), "{msg}");
+    let bad = r#"{"requests": [{"type": "frames", "from": 0, "to": 1, "count": 0}]}"#;
+    let r = post(&[("job", bad)]);
+    assert!(r.status().is_client_error(), "{}", r.status());
+    let (_, msg) = error(post(&[("job", "{\"requests\": 3}")]), 422);
+    assert!(msg.contains("field 'job'"), "{msg}");
+    let good = r#"{"requests": [{"type": "frames", "from": 1, "to": 2, "count": 6}]}"#;
+    let (_, msg) = error(post(&[("job", good), ("epsilon", "-1")]), 400);
+    assert!(msg.contains("epsilon"), "{msg}");
+    assert_eq!(
+        sessions().as_array().unwrap().len(),
+        0,
+        "a refused job made a session"
+    );
+
+    // Accepted: a new session from the poses, and the job over it.
+    let r = post(&[("job", good)]);
+    assert_eq!(r.status(), 202, "{}", r.text().unwrap());
+    let v = json(r);
+    let (job, id) = (v["id"].as_str().unwrap(), v["session"].as_str().unwrap());
+    assert_eq!(sessions().as_array().unwrap().len(), 1);
+    wait_job(&c, &s, job, READY);
+    let tar = c
+        .get(s.url(&format!("/v1/jobs/{job}/result")))
+        .send()
+        .unwrap();
+    let files = untar(&tar.bytes().unwrap());
+    let direct = c
+        .get(s.url(&format!("/v1/sessions/{id}/frames?from=1&to=2&count=6")))
+        .send()
+        .unwrap()
+        .bytes()
+        .unwrap();
+    assert_eq!(files["000-frames.f32"], direct.to_vec());
+}
+
+#[test]
 fn the_cat_job_equals_direct_queries() {
     let Some(data) = common::data_dir("the_cat_job_equals_direct_queries") else {
         return;

@@ -435,23 +435,14 @@ impl Jobs {
         self.persist(job);
     }
 
-    /// Accepts a job: checked, stored whole, queued.
-    pub fn submit(&self, spec: JobSpec) -> Result<Value, ApiError> {
-        let session = Id::parse(&spec.session)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_id", e.to_string()))?;
-        let s = self.sessions.get(session)?;
-        if s.status() == SessionStatus::Failed {
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                "session_failed",
-                format!("session {session} failed; it cannot serve a job"),
-            ));
-        }
-        if spec.requests.is_empty() {
+    /// Checks a job's requests and that the queue has room for it; returns its frame
+    /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
+    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ApiError> {
+        if requests.is_empty() {
             return Err(ApiError::bad_request("a job needs at least one request"));
         }
         let mut total = 0;
-        for (k, r) in spec.requests.iter().enumerate() {
+        for (k, r) in requests.iter().enumerate() {
             let p = r.plan().map_err(|mut e| {
                 e.message = format!("request {k}: {}", e.message);
                 e
@@ -486,6 +477,22 @@ impl Jobs {
             e.retry_after = Some(10);
             return Err(e);
         }
+        Ok(total)
+    }
+
+    /// Accepts a job: checked, stored whole, queued.
+    pub fn submit(&self, spec: JobSpec) -> Result<Value, ApiError> {
+        let session = Id::parse(&spec.session)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_id", e.to_string()))?;
+        let s = self.sessions.get(session)?;
+        if s.status() == SessionStatus::Failed {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "session_failed",
+                format!("session {session} failed; it cannot serve a job"),
+            ));
+        }
+        let total = self.check_requests(&spec.requests)?;
         let id = Id::random();
         let state = JobState {
             status: JobStatus::Queued,

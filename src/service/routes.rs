@@ -131,25 +131,28 @@ fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
     ApiError::new(status, code, format!("multipart body: {}", e.body_text()))
 }
 
-/// `POST /v1/sessions`: multipart `pose` parts (+ `buffer` parts, + option fields),
-/// or one glTF/glb body. Imported now (bad input is answered at once), extracted later.
-pub async fn create_session(
-    State(st): State<AppState>,
-    Query(query): Query<HashMap<String, String>>,
-    headers: HeaderMap,
+/// The poses of an upload as `POST /v1/sessions` takes them: multipart `pose` parts (+
+/// `buffer` parts, `url` fields, option fields), or one glTF/glb body. Text fields other
+/// than `url` are in `fields` (with the query's).
+struct UploadParts {
+    poses: Vec<Upload>,
+    buffers: HashMap<String, Vec<u8>>,
+    fields: HashMap<String, String>,
+}
+
+async fn upload_parts(
+    st: &AppState,
+    query: HashMap<String, String>,
+    headers: &HeaderMap,
     req: Request,
-) -> Result<Response<Body>, ApiError> {
+) -> Result<UploadParts, ApiError> {
     let mut fields = query;
     let mut poses: Vec<Upload> = Vec::new();
     let mut urls: Vec<String> = Vec::new();
     let mut buffers: HashMap<String, Vec<u8>> = HashMap::new();
-    let ctype = headers
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ctype = content_type(headers);
     if ctype.starts_with("multipart/form-data") {
-        let mut mp = Multipart::from_request(req, &st)
+        let mut mp = Multipart::from_request(req, st)
             .await
             .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
         while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
@@ -190,7 +193,7 @@ pub async fn create_session(
         || ctype.starts_with("application/octet-stream")
         || ctype.starts_with("application/json")
     {
-        let body = Bytes::from_request(req, &st)
+        let body = Bytes::from_request(req, st)
             .await
             .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
         let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
@@ -229,12 +232,49 @@ pub async fn create_session(
             "no poses: send 'pose' parts (one file each, in order), 'url' fields, or one glTF/glb body",
         ));
     }
+    Ok(UploadParts {
+        poses,
+        buffers,
+        fields,
+    })
+}
+
+fn content_type(headers: &HeaderMap) -> String {
+    headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+/// Imports an upload (bad input is answered at once) and accepts it as a new session,
+/// extracted later.
+async fn accept_upload(
+    st: &AppState,
+    parts: UploadParts,
+) -> Result<std::sync::Arc<super::sessions::Session>, ApiError> {
+    let UploadParts {
+        poses,
+        buffers,
+        fields,
+    } = parts;
     let (import, extract) = session_options(&fields)?;
     // Import on the blocking pool: parsing and welding are CPU work.
     let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
         .await
         .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
-    let s = st.sessions.create(new)?;
+    st.sessions.create(new)
+}
+
+/// `POST /v1/sessions`: an upload (see [`upload_parts`]), imported now, extracted later.
+pub async fn create_session(
+    State(st): State<AppState>,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    req: Request,
+) -> Result<Response<Body>, ApiError> {
+    let parts = upload_parts(&st, query, &headers, req).await?;
+    let s = accept_upload(&st, parts).await?;
     let mut r = (StatusCode::ACCEPTED, Json(st.sessions.view(&s))).into_response();
     r.headers_mut().insert(
         header::LOCATION,
@@ -455,17 +495,52 @@ fn url_file_name(u: &str) -> String {
 /// `POST /v1/jobs`: a batch over a session; 202 with the job.
 pub async fn create_job(
     State(st): State<AppState>,
-    body: Bytes,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    req: Request,
 ) -> Result<Response<Body>, ApiError> {
-    let sub: JobSubmission = json_body(&body)?;
-    let session = match (sub.session, sub.inputs) {
-        (Some(id), None) => id,
-        (None, Some(inputs)) => {
+    // JSON over a session or input URLs; or multipart: an upload as POST /v1/sessions
+    // takes it, with the job (requests, callback) as its `job` field.
+    let (sub, upload) = if content_type(&headers).starts_with("multipart/form-data") {
+        let mut parts = upload_parts(&st, query, &headers, req).await?;
+        let job = parts.fields.remove("job").ok_or_else(|| {
+            ApiError::bad_request(
+                "a multipart job needs a 'job' field: {\"requests\": [...], \"callback\": ...}",
+            )
+        })?;
+        let sub: JobSubmission = json_body(job.as_bytes()).map_err(|mut e| {
+            e.message = format!("field 'job': {}", e.message);
+            e
+        })?;
+        if sub.session.is_some() || sub.inputs.is_some() {
+            return Err(ApiError::bad_request(
+                "a multipart job brings its poses: its 'job' field gives no 'session' or 'inputs'",
+            ));
+        }
+        (sub, Some(parts))
+    } else {
+        let body = Bytes::from_request(req, &st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
+        (json_body::<JobSubmission>(&body)?, None)
+    };
+    if let Some(cb) = &sub.callback {
+        st.jobs.check_callback(cb).await?;
+    }
+    // Everything about a job is checked before a session is made for it (over an
+    // existing session, `submit` checks it, after the session).
+    if upload.is_some() || sub.inputs.is_some() {
+        st.jobs.check_requests(&sub.requests)?;
+    }
+    let session = match (upload, sub.session, sub.inputs) {
+        (Some(parts), None, None) => accept_upload(&st, parts).await?.id.to_string(),
+        (None, Some(id), None) => id,
+        (None, None, Some(inputs)) => {
             // Input URLs: a new session, fetched and imported as an upload would be.
             if inputs.urls.is_empty() {
                 return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
             }
-            let (import, extract) = session_options(&inputs.options)?;
+            session_options(&inputs.options)?; // refused before anything is fetched
             let mut poses = Vec::new();
             for u in &inputs.urls {
                 let bytes = st.fetch.get(u).await?;
@@ -474,16 +549,16 @@ pub async fn create_job(
                     bytes,
                 });
             }
-            let new = tokio::task::spawn_blocking(move || {
-                accept(poses, HashMap::new(), import, extract)
-            })
-            .await
-            .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
-            st.sessions.create(new)?.id.to_string()
+            let parts = UploadParts {
+                poses,
+                buffers: HashMap::new(),
+                fields: inputs.options,
+            };
+            accept_upload(&st, parts).await?.id.to_string()
         }
         _ => {
             return Err(ApiError::bad_request(
-                "give exactly one of 'session' (an id) or 'inputs' ({\"urls\": [...], \"options\": {...}})",
+                "give exactly one of 'session' (an id) or 'inputs' ({\"urls\": [...], \"options\": {...}}), or send the poses as multipart with the job as its 'job' field",
             ))
         }
     };
