@@ -45,5 +45,6 @@ pub mod interp;
 pub mod math;
 pub mod mesh;
 pub mod mms;
+pub mod process;
 pub mod service;
 pub mod synth;

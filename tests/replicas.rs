@@ -186,3 +186,26 @@ fn a_dead_replicas_extraction_is_taken_over_and_a_live_ones_is_not() {
         .unwrap();
     assert_eq!(parse_f32(&frames).len(), 3);
 }
+
+#[test]
+fn a_starting_replica_removes_only_what_dead_writers_left() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("shared");
+    let sessions = dir.join("sessions");
+    let host = shapeshift::process::host_name();
+    // In the making by live processes (pid 1 always runs; another host's, young) and
+    // left by a dead one (no pid is u32::MAX).
+    let live = sessions.join(format!(".incoming-{}~{host}~1", "a".repeat(32)));
+    let foreign = sessions.join(format!(".incoming-{}~elsewhere~7", "b".repeat(32)));
+    let dead = sessions.join(format!(".incoming-{}~{host}~{}", "c".repeat(32), u32::MAX));
+    let jobs = dir.join("jobs");
+    let dead_job = jobs.join(format!(".incoming-{}~{host}~{}", "d".repeat(32), u32::MAX));
+    let live_job = jobs.join(format!(".incoming-{}~{host}~1", "e".repeat(32)));
+    for d in [&live, &foreign, &dead, &dead_job, &live_job] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    // Started (it prints its address after opening the store).
+    let _s = Server::start(&dir, &[]);
+    assert!(live.exists() && foreign.exists() && live_job.exists());
+    assert!(!dead.exists() && !dead_job.exists());
+}

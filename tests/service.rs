@@ -738,7 +738,7 @@ fn sessions_survive_a_kill_and_interrupted_extractions_are_requeued() {
     assert_eq!(parse_f32(&r.bytes().unwrap()).len(), 3);
     // No leftovers of the killed process's half-written files (the live server may
     // be writing its own right now: their names carry its pid).
-    let live = format!(".tmp{}-", s.pid());
+    let live = format!("~{}~", s.pid());
     for e in walk(&dir) {
         let n = e.file_name().unwrap().to_string_lossy().into_owned();
         assert!(

@@ -78,11 +78,13 @@ impl JobStore {
         }
     }
 
-    /// Removes what interrupted submissions left (a directory's `.incoming-*`).
+    /// Removes what interrupted submissions left (a directory's `.incoming-*` whose
+    /// writer is gone: another replica's may be in progress).
     pub fn clean_incoming(&self) {
         let JobStore::Dir(d) = self else { return };
         for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
-            if e.file_name().to_string_lossy().starts_with(".incoming-") {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with(".incoming-") && crate::process::left_behind(&e.path()) {
                 let _ = std::fs::remove_dir_all(e.path());
             }
         }
@@ -140,7 +142,7 @@ impl JobStore {
     pub fn create(&self, id: Id, spec: &[u8], state: &[u8]) -> Result<(), String> {
         match self {
             JobStore::Dir(d) => {
-                let tmp = d.join(format!(".incoming-{id}"));
+                let tmp = d.join(format!(".incoming-{id}{}", crate::process::writer_tag()));
                 let stored = (|| {
                     std::fs::create_dir_all(tmp.join("outputs")).map_err(|e| io_err(&tmp, e))?;
                     write_atomic(&tmp.join("job.json"), spec).map_err(|e| e.to_string())?;

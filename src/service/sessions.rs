@@ -22,19 +22,8 @@ use crate::mesh::import::{
 };
 use crate::mesh::PoseSet;
 use crate::mms::{extract, ExtractParams, PoseConfiguration};
+use crate::process::host_name;
 use std::collections::HashMap;
-
-/// This machine's name (a pod's, in a cluster), for extraction claims.
-fn host_name() -> String {
-    static NAME: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    NAME.get_or_init(|| {
-        std::fs::read_to_string("/proc/sys/kernel/hostname")
-            .map(|s| s.trim().to_string())
-            .or_else(|_| std::env::var("HOSTNAME"))
-            .unwrap_or_default()
-    })
-    .clone()
-}
 
 pub fn now_ms() -> u64 {
     SystemTime::now()
@@ -365,7 +354,7 @@ impl Sessions {
     /// This process's claim on an extraction, as of now.
     fn claim(&self) -> ExtractionClaim {
         ExtractionClaim {
-            host: host_name(),
+            host: host_name().to_string(),
             pid: std::process::id(),
             at_ms: now_ms(),
         }
@@ -385,9 +374,7 @@ impl Sessions {
         };
         let fresh = now.saturating_sub(c.at_ms) < lease;
         let mine = c.host == host_name() && c.pid == std::process::id();
-        let dead_here = c.host == host_name()
-            && !mine
-            && !std::path::Path::new(&format!("/proc/{}", c.pid)).exists();
+        let dead_here = c.host == host_name() && !mine && !crate::process::alive_here(c.pid);
         fresh && !mine && !dead_here
     }
 

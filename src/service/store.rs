@@ -7,7 +7,9 @@
 //! sessions/.incoming-{id}/    a session being accepted (renamed into place when whole)
 //! ```
 //! A session directory appears by one rename after its inputs and meta are synced, so
-//! a crash leaves either a whole session or an `.incoming-` leftover, removed at start.
+//! a crash leaves either a whole session or an `.incoming-` leftover, removed at a later
+//! start if its writer is gone (its name carries host and pid: another replica's upload
+//! in progress is left alone; see `process::left_behind`).
 //!
 //! With `--store-url` the same keys live in object storage ([`Objects`]) instead, and
 //! `--data-dir` only caches the inputs the importer reads (jobs: `job_store`). Each object is written whole;
@@ -142,7 +144,9 @@ impl Store {
         for e in std::fs::read_dir(&sessions).map_err(io(&sessions))? {
             let e = e.map_err(io(&sessions))?;
             if e.file_name().to_string_lossy().starts_with(".incoming-") {
-                let _ = std::fs::remove_dir_all(e.path());
+                if crate::process::left_behind(&e.path()) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
             } else if e.path().is_dir() {
                 // Temporary files of atomic writes a crash interrupted.
                 remove_temps(&e.path());
@@ -223,7 +227,7 @@ impl Store {
             return result;
         }
         let sessions = self.root.join("sessions");
-        let tmp = sessions.join(format!(".incoming-{id}"));
+        let tmp = sessions.join(format!(".incoming-{id}{}", crate::process::writer_tag()));
         let inputs = tmp.join("inputs");
         let result = (|| {
             std::fs::create_dir_all(&inputs).map_err(io(&inputs))?;
@@ -391,14 +395,14 @@ impl Store {
     }
 }
 
-/// Removes `.NAME.tmpPID-SEQ` files (see `write_atomic`) from `dir`.
+/// Removes `.NAME.tmp~HOST~PID~SEQ` files (see `write_atomic`) their writer left in `dir`.
 fn remove_temps(dir: &Path) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };
     for e in entries.flatten() {
         let n = e.file_name().to_string_lossy().into_owned();
-        if n.starts_with('.') && n.contains(".tmp") {
+        if n.starts_with('.') && n.contains(".tmp") && crate::process::left_behind(&e.path()) {
             let _ = std::fs::remove_file(e.path());
         }
     }

@@ -37,12 +37,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    // Unique per process and call: concurrent writers of one path never share a temp.
+    // Unique per host, process and call: concurrent writers of one path never share a
+    // temp, also replicas on one volume (in containers, every one is pid 1); the tag
+    // tells a dead writer's leftover from a live one's (`process::left_behind`).
     static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let seq = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp{}-{seq}", std::process::id()));
+    let tmp = dir.join(format!(".{name}.tmp{}~{seq}", crate::process::writer_tag()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = std::fs::File::create_new(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)?;
