@@ -10,18 +10,15 @@
 //! jobs/{id}/result.tar     manifest + outputs, once done
 //! ```
 //!
-//! The lease is the one place two replicas race. A directory settles it with exclusive
-//! create and rename (of two renames of the same expired lease one fails); object
-//! storage with conditional writes: create-if-absent, and replace-if-unchanged on the
-//! version (ETag) read. A `file://` object store keeps its jobs as a directory: the
-//! `object_store` crate's local backend has no conditional replace, the filesystem's
-//! own primitives do the same job.
+//! The lease is the one place two replicas race ([`super::lease`]). A `file://` object
+//! store keeps its jobs as a directory: the `object_store` crate's local backend has no
+//! conditional replace, the filesystem's own primitives do the same job.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use super::id::Id;
+use super::lease::Place;
 use super::objects::Objects;
 use crate::mesh::export::write_atomic;
 
@@ -186,87 +183,11 @@ impl JobStore {
         }
     }
 
-    /// Takes the lease: creates it if there is none, or replaces it when `takeable`
-    /// says the current one may be (expired). Of two replicas racing, one wins.
-    pub fn take_lease(&self, id: Id, lease: &[u8], takeable: impl Fn(&[u8]) -> bool) -> bool {
+    /// The job's lease record (see [`super::lease`]).
+    pub fn lease(&self, id: Id) -> Place<'_> {
         match self {
-            JobStore::Dir(_) => {
-                let p = self.path(id, "lease");
-                let create = || {
-                    std::fs::OpenOptions::new()
-                        .write(true)
-                        .create_new(true)
-                        .open(&p)
-                        .and_then(|mut f| {
-                            f.write_all(lease)?;
-                            f.sync_all()
-                        })
-                };
-                if create().is_ok() {
-                    return true;
-                }
-                // An unreadable lease (a write cut short) may be taken too.
-                let current = std::fs::read(&p).unwrap_or_default();
-                if !takeable(&current) {
-                    return false;
-                }
-                let stale = self.path(id, &format!("lease.stale-{}", Id::random()));
-                if std::fs::rename(&p, &stale).is_err() {
-                    return false;
-                }
-                let _ = std::fs::remove_file(&stale);
-                create().is_ok()
-            }
-            JobStore::Objects { objects, .. } => {
-                let key = Self::key(id, "lease");
-                match objects.put_new(&key, lease) {
-                    Ok(true) => return true,
-                    Ok(false) => {}
-                    Err(e) => {
-                        tracing::warn!(job = %id, error = %e, "cannot create a lease");
-                        return false;
-                    }
-                }
-                match objects.get_versioned(&key) {
-                    Ok(Some((current, version))) if takeable(&current) => {
-                        objects.put_if(&key, lease, &version).unwrap_or(false)
-                    }
-                    // Released between the two calls: try once more.
-                    Ok(None) => objects.put_new(&key, lease).unwrap_or(false),
-                    _ => false,
-                }
-            }
-        }
-    }
-
-    /// Renews the lease if `ours` says it is still this runner's; false otherwise.
-    pub fn renew_lease(&self, id: Id, lease: &[u8], ours: impl Fn(&[u8]) -> bool) -> bool {
-        match self {
-            JobStore::Dir(_) => {
-                let p = self.path(id, "lease");
-                std::fs::read(&p).is_ok_and(|b| ours(&b)) && write_atomic(&p, lease).is_ok()
-            }
-            JobStore::Objects { objects, .. } => {
-                let key = Self::key(id, "lease");
-                match objects.get_versioned(&key) {
-                    // Conditional: a taker that replaced it meanwhile keeps it.
-                    Ok(Some((current, version))) if ours(&current) => {
-                        objects.put_if(&key, lease, &version).unwrap_or(false)
-                    }
-                    _ => false,
-                }
-            }
-        }
-    }
-
-    pub fn release_lease(&self, id: Id) {
-        match self {
-            JobStore::Dir(_) => {
-                let _ = std::fs::remove_file(self.path(id, "lease"));
-            }
-            JobStore::Objects { objects, .. } => {
-                let _ = objects.delete(&Self::key(id, "lease"));
-            }
+            JobStore::Dir(_) => Place::File(self.path(id, "lease")),
+            JobStore::Objects { objects, .. } => Place::Object(objects, Self::key(id, "lease")),
         }
     }
 
@@ -328,19 +249,20 @@ mod tests {
         for s in stores(tmp.path()) {
             let id = Id::random();
             s.create(id, b"spec", b"state").unwrap();
+            let lease = s.lease(id);
             let expired = |b: &[u8]| b == b"a-expired";
-            assert!(s.take_lease(id, b"a", expired));
+            assert!(lease.take(b"a", expired));
             // Held and not expired: neither a taker nor another's renewal gets it.
-            assert!(!s.take_lease(id, b"b", expired));
-            assert!(!s.renew_lease(id, b"b", |cur| cur == b"b"));
-            assert!(s.renew_lease(id, b"a-expired", |cur| cur == b"a"));
+            assert!(!lease.take(b"b", expired));
+            assert!(!lease.renew(b"b", |cur| cur == b"b"));
+            assert!(lease.renew(b"a-expired", |cur| cur == b"a"));
             assert_eq!(s.read(id, "lease").unwrap(), b"a-expired");
             // Expired: taken over, and the old holder's renewal then fails.
-            assert!(s.take_lease(id, b"b", expired));
-            assert!(!s.renew_lease(id, b"a", |cur| cur.starts_with(b"a")));
+            assert!(lease.take(b"b", expired));
+            assert!(!lease.renew(b"a", |cur| cur.starts_with(b"a")));
             assert_eq!(s.read(id, "lease").unwrap(), b"b");
-            s.release_lease(id);
-            assert!(s.take_lease(id, b"c", |_| false));
+            lease.release();
+            assert!(lease.take(b"c", |_| false));
         }
     }
 }

@@ -403,20 +403,22 @@ impl Jobs {
     fn take_lease(&self, job: &Job) -> bool {
         let now = now_ms();
         self.store
-            .take_lease(job.id, &self.lease_bytes(), |current| {
+            .lease(job.id)
+            .take(&self.lease_bytes(), |current| {
                 serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
             })
     }
 
     fn renew_lease(&self, job: &Job) -> bool {
         self.store
-            .renew_lease(job.id, &self.lease_bytes(), |current| {
+            .lease(job.id)
+            .renew(&self.lease_bytes(), |current| {
                 serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
             })
     }
 
     fn release_lease(&self, job: &Job) {
-        self.store.release_lease(job.id);
+        self.store.lease(job.id).release();
     }
 
     fn persist(&self, job: &Job) {

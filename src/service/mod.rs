@@ -9,6 +9,7 @@ mod frames;
 mod id;
 mod job_store;
 mod jobs;
+mod lease;
 mod metrics;
 mod objects;
 mod routes;

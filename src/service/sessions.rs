@@ -325,11 +325,10 @@ impl Sessions {
                 }
             };
             match meta.status {
-                Status::Queued | Status::Extracting if sessions.claimed_elsewhere(id) => {}
+                Status::Queued | Status::Extracting if !sessions.take_claim(id) => {}
                 Status::Queued | Status::Extracting => {
                     meta.status = Status::Queued;
                     meta.requeued += 1;
-                    let _ = sessions.store.write_claim(id, &sessions.claim());
                     let _ = sessions.store.write_meta(id, &meta);
                     requeue.push(id);
                 }
@@ -360,22 +359,19 @@ impl Sessions {
         }
     }
 
-    /// Whether another live process runs (or queued) the extraction: its claim (written
-    /// with the session) is younger than the lease and not a dead process's on this
-    /// host.
-    fn claimed_elsewhere(&self, id: Id) -> bool {
+    /// Takes the session's extraction if no other live process holds it: no claim, or
+    /// one older than the lease (its replica died or stalled), or a dead process's on
+    /// this host. Conditional in the store: of two replicas, one takes it.
+    fn take_claim(&self, id: Id) -> bool {
         let now = now_ms();
         let lease = self.limits.lease.as_millis() as u64;
-        let c = match self.store.read_claim(id) {
-            Ok(Some(c)) => c,
-            Ok(None) => return false,
-            // Unknown (the store did not answer): not taken over this time.
-            Err(_) => return true,
-        };
-        let fresh = now.saturating_sub(c.at_ms) < lease;
-        let mine = c.host == host_name() && c.pid == std::process::id();
-        let dead_here = c.host == host_name() && !mine && !crate::process::alive_here(c.pid);
-        fresh && !mine && !dead_here
+        self.store.take_claim(id, &self.claim(), |current| {
+            let Some(c) = current else { return true };
+            let fresh = now.saturating_sub(c.at_ms) < lease;
+            let mine = c.host == host_name() && c.pid == std::process::id();
+            let dead_here = c.host == host_name() && !mine && !crate::process::alive_here(c.pid);
+            mine || dead_here || !fresh
+        })
     }
 
     /// Renews this process's claims, and takes over the extractions whose claim went
@@ -417,7 +413,11 @@ impl Sessions {
                 continue;
             }
             if s.extracting_here.load(Relaxed) {
-                let _ = self.store.write_claim(s.id, &self.claim());
+                if !self.store.renew_claim(s.id, &self.claim()) {
+                    // Stalled past the lease and taken over: the other replica's result
+                    // is the same; this one finishes too (both writes are whole).
+                    tracing::warn!(session = %s.id, "extraction claim lost to another replica");
+                }
                 continue;
             }
             // Another replica's: is it still at work (or deleted there)?
@@ -426,7 +426,7 @@ impl Sessions {
                 continue;
             };
             let busy = matches!(stored.status, Status::Queued | Status::Extracting);
-            if busy && !self.claimed_elsewhere(s.id) {
+            if busy && self.take_claim(s.id) {
                 let claimed = {
                     let mut cur = s.meta.lock().expect("meta lock");
                     if s.extracting_here.swap(true, Relaxed) {
@@ -440,7 +440,6 @@ impl Sessions {
                 };
                 if claimed {
                     tracing::info!(session = %s.id, "extraction taken over from a stale claim");
-                    let _ = self.store.write_claim(s.id, &self.claim());
                     self.update_meta(&s, |_| {});
                     self.pending.fetch_add(1, Relaxed);
                     self.spawn_extraction(s, None);

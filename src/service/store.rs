@@ -284,27 +284,33 @@ impl Store {
         std::fs::read(&p).map_err(io(&p))
     }
 
-    pub fn write_claim(&self, id: Id, claim: &ExtractionClaim) -> Result<(), StoreError> {
+    /// The record of the session's extraction claim, as a lease replicas race for.
+    fn claim_place(&self, id: Id) -> super::lease::Place<'_> {
         match &self.objects {
-            Some(o) => o.put(&Store::key(id, "extraction.json"), &to_json(claim)),
-            None => write_json(&self.dir(id).join("extraction.json"), claim),
+            Some(o) => super::lease::Place::Object(o, Store::key(id, "extraction.json")),
+            None => super::lease::Place::File(self.dir(id).join("extraction.json")),
         }
     }
 
-    /// The claim on the session's extraction (`None`: none, or unreadable).
-    pub fn read_claim(&self, id: Id) -> Result<Option<ExtractionClaim>, StoreError> {
-        let bytes = match &self.objects {
-            Some(o) => o.get(&Store::key(id, "extraction.json"))?,
-            None => {
-                let p = self.dir(id).join("extraction.json");
-                match std::fs::read(&p) {
-                    Ok(b) => Some(b),
-                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-                    Err(e) => return Err(io(&p)(e)),
-                }
-            }
-        };
-        Ok(bytes.and_then(|b| serde_json::from_slice(&b).ok()))
+    /// Takes the extraction over when `takeable` says the current claim may be (none,
+    /// or unreadable, is passed as `None`): of two replicas racing, one wins.
+    pub fn take_claim(
+        &self,
+        id: Id,
+        claim: &ExtractionClaim,
+        takeable: impl Fn(Option<&ExtractionClaim>) -> bool,
+    ) -> bool {
+        self.claim_place(id).take(&to_json(claim), |current| {
+            takeable(serde_json::from_slice(current).ok().as_ref())
+        })
+    }
+
+    /// Renews this process's claim; false if it is not this process's any more.
+    pub fn renew_claim(&self, id: Id, claim: &ExtractionClaim) -> bool {
+        self.claim_place(id).renew(&to_json(claim), |current| {
+            serde_json::from_slice::<ExtractionClaim>(current)
+                .is_ok_and(|c| c.host == claim.host && c.pid == claim.pid)
+        })
     }
 
     /// The ids of the stored sessions (without reading them).
