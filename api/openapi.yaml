@@ -228,7 +228,11 @@ paths:
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
     delete:
-      summary: Remove a session from memory and disk.
+      summary: Remove a session from memory and the store.
+      description: >-
+        Through any replica: the store's copy goes first (so a 404 afterwards means it is
+        gone from the store too), and replicas on the same store drop their cached copy
+        within a third of --job-lease.
       responses:
         '204': {description: Removed.}
         '400': {$ref: '#/components/responses/Error'}
@@ -330,11 +334,14 @@ paths:
         '422': {$ref: '#/components/responses/Error'}
   /v1/jobs:
     get:
-      summary: All jobs, oldest first.
+      summary: The jobs this server knows, oldest first.
+      description: >-
+        Those in the store when it started, those submitted or queried through it, and
+        those its runner found in the store while idle. With one server: all.
       responses:
         '200': {description: Jobs., content: {application/json: {schema: {type: object}}}}
     post:
-      summary: Submit a render-farm job over a session (runs from a persistent queue).
+      summary: Submit a render-farm job over a session — an existing one, or one made from input URLs or an upload (runs from a persistent queue).
       description: |
         Requests run in order; each writes one output: `frames` and `blend` in their
         `format` (f32, ndjson or glb, as the streaming routes), `animation` a glb. A job
@@ -428,7 +435,6 @@ paths:
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
-        '415': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
         '429': {$ref: '#/components/responses/Error'}
   /v1/jobs/{id}:

@@ -162,18 +162,13 @@ fn a_multipart_job_brings_its_poses_and_a_refused_one_makes_no_session() {
     let (job, id) = (v["id"].as_str().unwrap(), v["session"].as_str().unwrap());
     assert_eq!(sessions().as_array().unwrap().len(), 1);
     wait_job(&c, &s, job, READY);
-    let tar = c
-        .get(s.url(&format!("/v1/jobs/{job}/result")))
-        .send()
-        .unwrap();
-    let files = untar(&tar.bytes().unwrap());
-    let direct = c
-        .get(s.url(&format!("/v1/sessions/{id}/frames?from=1&to=2&count=6")))
-        .send()
-        .unwrap()
-        .bytes()
-        .unwrap();
-    assert_eq!(files["000-frames.f32"], direct.to_vec());
+    let files = untar(&get_bytes(&c, &s, &format!("/v1/jobs/{job}/result")));
+    let direct = get_bytes(
+        &c,
+        &s,
+        &format!("/v1/sessions/{id}/frames?from=1&to=2&count=6"),
+    );
+    assert_eq!(files["000-frames.f32"], direct);
 }
 
 #[test]

@@ -20,6 +20,7 @@ use std::sync::Arc;
 use super::id::Id;
 use super::lease::Place;
 use super::objects::Objects;
+use super::store::ids_under;
 use crate::mesh::export::write_atomic;
 
 pub enum JobStore {
@@ -33,6 +34,15 @@ pub enum JobStore {
 
 fn io_err(p: &Path, e: std::io::Error) -> String {
     format!("{}: {e}", p.display())
+}
+
+/// Writes a file atomically, making its directory first (`outputs/` appears with the
+/// first output).
+fn write_file(p: &Path, bytes: &[u8]) -> Result<(), String> {
+    if let Some(parent) = p.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+    }
+    write_atomic(p, bytes).map_err(|e| e.to_string())
 }
 
 impl JobStore {
@@ -89,17 +99,11 @@ impl JobStore {
 
     /// The ids of the stored jobs (complete or not: [`JobStore::read`] tells).
     pub fn ids(&self) -> Result<Vec<Id>, String> {
-        let names: Vec<String> = match self {
-            JobStore::Dir(d) => std::fs::read_dir(d)
-                .map_err(|e| io_err(d, e))?
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect(),
-            JobStore::Objects { objects, .. } => {
-                objects.children("jobs").map_err(|e| e.to_string())?
-            }
-        };
-        Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
+        match self {
+            JobStore::Dir(d) => ids_under(None, "jobs", d),
+            JobStore::Objects { objects, cache } => ids_under(Some(objects), "jobs", cache),
+        }
+        .map_err(|e| e.to_string())
     }
 
     /// One of the job's files; `None` if absent or unreadable.
@@ -113,13 +117,7 @@ impl JobStore {
     /// Writes one of the job's files whole (atomically).
     pub fn write(&self, id: Id, name: &str, bytes: &[u8]) -> Result<(), String> {
         match self {
-            JobStore::Dir(_) => {
-                let p = self.path(id, name);
-                if let Some(parent) = p.parent() {
-                    std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
-                }
-                write_atomic(&p, bytes).map_err(|e| e.to_string())
-            }
+            JobStore::Dir(_) => write_file(&self.path(id, name), bytes),
             JobStore::Objects { objects, .. } => objects
                 .put(&Self::key(id, name), bytes)
                 .map_err(|e| e.to_string()),
@@ -202,10 +200,7 @@ impl JobStore {
                     .get(&key)
                     .map_err(|e| e.to_string())?
                     .ok_or_else(|| format!("{}/{key}: missing", objects.url()))?;
-                if let Some(parent) = p.parent() {
-                    std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
-                }
-                write_atomic(&p, &bytes).map_err(|e| e.to_string())?;
+                write_file(&p, &bytes)?;
             }
         }
         Ok(p)

@@ -323,23 +323,20 @@ impl Jobs {
 
     /// Reads a job from the store.
     fn read(&self, id: Id) -> Option<(JobSpec, JobState)> {
-        let spec = self
-            .store
-            .read(id, "job.json")
-            .and_then(|b| serde_json::from_slice(&b).ok())?;
-        Some((spec, self.read_state(id)?))
+        Some((self.read_json(id, "job.json")?, self.read_state(id)?))
     }
 
     fn read_state(&self, id: Id) -> Option<JobState> {
-        self.store
-            .read(id, "state.json")
-            .and_then(|b| serde_json::from_slice(&b).ok())
+        self.read_json(id, "state.json")
     }
 
     fn read_lease(&self, id: Id) -> Option<Lease> {
-        self.store
-            .read(id, "lease")
-            .and_then(|b| serde_json::from_slice(&b).ok())
+        self.read_json(id, "lease")
+    }
+
+    /// One of the job's JSON records (`None`: absent or unreadable).
+    fn read_json<T: serde::de::DeserializeOwned>(&self, id: Id, name: &str) -> Option<T> {
+        serde_json::from_slice(&self.store.read(id, name)?).ok()
     }
 
     /// Adds jobs found in the store that this process does not know yet.

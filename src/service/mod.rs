@@ -187,7 +187,7 @@ async fn observe(State(st): State<AppState>, req: Request, next: Next) -> Respon
     let route = metrics::route_label(req.uri().path());
     let span = tracing::info_span!("request", %method, path = %req.uri().path());
     let t = Instant::now();
-    let r = {
+    let mut r = {
         let _e = span.enter();
         tracing::debug!("started");
         drop(_e);
@@ -198,7 +198,6 @@ async fn observe(State(st): State<AppState>, req: Request, next: Next) -> Respon
     st.metrics
         .request(&method, route, r.status().as_u16(), secs);
     span.in_scope(|| tracing::info!(status = r.status().as_u16(), ms = secs * 1e3, "answered"));
-    let mut r = r;
     r.headers_mut().insert(REPLICA_HEADER, st.replica.clone());
     r
 }

@@ -219,14 +219,7 @@ async fn upload_parts(
             "give poses as 'pose' parts or as 'url' fields, not both",
         ));
     }
-    for u in &urls {
-        // Fetched under the server's rules (--allow-fetch), in order.
-        let bytes = st.fetch.get(u).await?;
-        poses.push(Upload {
-            name: url_file_name(u),
-            bytes,
-        });
-    }
+    poses.extend(fetch_poses(st, &urls).await?);
     if poses.is_empty() {
         return Err(ApiError::bad_request(
             "no poses: send 'pose' parts (one file each, in order), 'url' fields, or one glTF/glb body",
@@ -237,6 +230,19 @@ async fn upload_parts(
         buffers,
         fields,
     })
+}
+
+/// Pose files by URL, fetched under the server's rules (--allow-fetch), in order.
+async fn fetch_poses(st: &AppState, urls: &[String]) -> Result<Vec<Upload>, ApiError> {
+    let mut poses = Vec::with_capacity(urls.len());
+    for u in urls {
+        let bytes = st.fetch.get(u).await?;
+        poses.push(Upload {
+            name: url_file_name(u),
+            bytes,
+        });
+    }
+    Ok(poses)
 }
 
 fn content_type(headers: &HeaderMap) -> String {
@@ -492,7 +498,8 @@ fn url_file_name(u: &str) -> String {
         .to_string()
 }
 
-/// `POST /v1/jobs`: a batch over a session; 202 with the job.
+/// `POST /v1/jobs`: a batch over a session (an existing one, or one made from input
+/// URLs or an upload); 202 with the job.
 pub async fn create_job(
     State(st): State<AppState>,
     Query(query): Query<HashMap<String, String>>,
@@ -541,16 +548,8 @@ pub async fn create_job(
                 return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
             }
             session_options(&inputs.options)?; // refused before anything is fetched
-            let mut poses = Vec::new();
-            for u in &inputs.urls {
-                let bytes = st.fetch.get(u).await?;
-                poses.push(Upload {
-                    name: url_file_name(u),
-                    bytes,
-                });
-            }
             let parts = UploadParts {
-                poses,
+                poses: fetch_poses(&st, &inputs.urls).await?,
                 buffers: HashMap::new(),
                 fields: inputs.options,
             };
@@ -567,13 +566,7 @@ pub async fn create_job(
         requests: sub.requests,
         callback: sub.callback,
     };
-    if let Some(cb) = &spec.callback {
-        st.jobs.check_callback(cb).await?;
-    }
-    let jobs = st.jobs.clone();
-    let v = tokio::task::spawn_blocking(move || jobs.submit(spec))
-        .await
-        .map_err(|e| ApiError::internal(format!("job task: {e}")))??;
+    let v = with_jobs(&st, move |j| j.submit(spec)).await?;
     let mut r = (StatusCode::ACCEPTED, Json(v.clone())).into_response();
     if let Some(id) = v["id"].as_str() {
         r.headers_mut().insert(
@@ -584,15 +577,28 @@ pub async fn create_job(
     Ok(r)
 }
 
-pub async fn list_jobs(State(st): State<AppState>) -> Json<Value> {
-    Json(st.jobs.list())
+/// Runs `f` on the jobs from the blocking pool: their store may be object storage, and a
+/// status poll or a result download must not stall the async worker.
+async fn with_jobs<T: Send + 'static>(
+    st: &AppState,
+    f: impl FnOnce(&super::jobs::Jobs) -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    let jobs = st.jobs.clone();
+    tokio::task::spawn_blocking(move || f(&jobs))
+        .await
+        .map_err(|e| ApiError::internal(format!("job task: {e}")))?
+}
+
+pub async fn list_jobs(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {
+    Ok(Json(with_jobs(&st, |j| Ok(j.list())).await?))
 }
 
 pub async fn get_job(
     State(st): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    Ok(Json(st.jobs.get(parse_id(&id)?)?))
+    let id = parse_id(&id)?;
+    Ok(Json(with_jobs(&st, move |j| j.get(id)).await?))
 }
 
 /// `GET /v1/jobs/{id}/result`: the tar (manifest.json + one file per request).
@@ -600,7 +606,8 @@ pub async fn job_result(
     State(st): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response<Body>, ApiError> {
-    let path = st.jobs.result_path(parse_id(&id)?)?;
+    let id = parse_id(&id)?;
+    let path = with_jobs(&st, move |j| j.result_path(id)).await?;
     let file = tokio::fs::File::open(&path)
         .await
         .map_err(|e| ApiError::internal(format!("result: {e}")))?;
@@ -622,10 +629,7 @@ pub async fn delete_job(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     let id = parse_id(&id)?;
-    let jobs = st.jobs.clone();
-    tokio::task::spawn_blocking(move || jobs.delete(id))
-        .await
-        .map_err(|e| ApiError::internal(format!("delete task: {e}")))??;
+    with_jobs(&st, move |j| j.delete(id)).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -367,10 +367,10 @@ impl Sessions {
         let lease = self.limits.lease.as_millis() as u64;
         self.store.take_claim(id, &self.claim(), |current| {
             let Some(c) = current else { return true };
+            let here = c.host == host_name();
             let fresh = now.saturating_sub(c.at_ms) < lease;
-            let mine = c.host == host_name() && c.pid == std::process::id();
-            let dead_here = c.host == host_name() && !mine && !crate::process::alive_here(c.pid);
-            mine || dead_here || !fresh
+            // This process's own, or its host's dead process's (a restart), or stale.
+            (here && (c.pid == std::process::id() || !crate::process::alive_here(c.pid))) || !fresh
         })
     }
 
@@ -422,7 +422,7 @@ impl Sessions {
             }
             // Another replica's: is it still at work (or deleted there)?
             let Some(stored) = self.store.read_meta(s.id) else {
-                self.map.remove(&s.id);
+                self.forget(&s);
                 continue;
             };
             let busy = matches!(stored.status, Status::Queued | Status::Extracting);
@@ -466,12 +466,17 @@ impl Sessions {
         for s in gone {
             // Read again: one created here after the listing is in the store by now.
             if self.store.read_meta(s.id).is_none() {
-                tracing::info!(session = %s.id, "deleted by another replica");
-                s.deleted.store(true, Relaxed);
-                self.map.remove(&s.id);
-                self.evict(&s);
+                self.forget(&s);
             }
         }
+    }
+
+    /// Drops a session another replica deleted from the store.
+    fn forget(&self, s: &Arc<Session>) {
+        tracing::info!(session = %s.id, "deleted by another replica");
+        s.deleted.store(true, Relaxed);
+        self.map.remove(&s.id);
+        self.evict(s);
     }
 
     /// Starts the extractions that a restart re-queued (needs the tokio runtime).

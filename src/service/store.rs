@@ -309,24 +309,17 @@ impl Store {
     pub fn renew_claim(&self, id: Id, claim: &ExtractionClaim) -> bool {
         self.claim_place(id).renew(&to_json(claim), |current| {
             serde_json::from_slice::<ExtractionClaim>(current)
-                .is_ok_and(|c| c.host == claim.host && c.pid == claim.pid)
+                .is_ok_and(|c| (&c.host, c.pid) == (&claim.host, claim.pid))
         })
     }
 
     /// The ids of the stored sessions (without reading them).
     pub fn ids(&self) -> Result<Vec<Id>, StoreError> {
-        let names = match &self.objects {
-            Some(o) => o.children("sessions")?,
-            None => {
-                let sessions = self.root.join("sessions");
-                std::fs::read_dir(&sessions)
-                    .map_err(io(&sessions))?
-                    .flatten()
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .collect()
-            }
-        };
-        Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
+        ids_under(
+            self.objects.as_deref(),
+            "sessions",
+            &self.root.join("sessions"),
+        )
     }
 
     /// Every stored session: its meta, or why it cannot be read.
@@ -399,6 +392,24 @@ impl Store {
         let _ = std::fs::remove_file(&p);
         ok
     }
+}
+
+/// The ids one level below `key` in `objects`, or in directory `dir` without them
+/// (anything else there — temporaries, leftovers — is not an id and is skipped).
+pub(super) fn ids_under(
+    objects: Option<&Objects>,
+    key: &str,
+    dir: &Path,
+) -> Result<Vec<Id>, StoreError> {
+    let names = match objects {
+        Some(o) => o.children(key)?,
+        None => std::fs::read_dir(dir)
+            .map_err(io(dir))?
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect(),
+    };
+    Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
 }
 
 /// Removes `.NAME.tmp~HOST~PID~SEQ` files (see `write_atomic`) their writer left in `dir`.

@@ -284,6 +284,11 @@ pub fn diagonal(p: &[[f32; 3]]) -> f32 {
     (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt()
 }
 
+/// The body of a GET of `path` (any status).
+pub fn get_bytes(c: &Client, s: &Server, path: &str) -> Vec<u8> {
+    c.get(s.url(path)).send().unwrap().bytes().unwrap().to_vec()
+}
+
 /// The replica name a server gives in `/healthz`.
 pub fn replica(c: &Client, s: &Server) -> String {
     json(c.get(s.url("/healthz")).send().unwrap())["replica"]
@@ -356,12 +361,7 @@ pub fn job_outlives_its_runner(
         assert_eq!(v["attempts"], 2, "{v}");
     }
     assert_eq!(v["progress"]["frames_done"], 1530);
-    let tar = c
-        .get(survivor.url(&format!("/v1/jobs/{job}/result")))
-        .send()
-        .unwrap()
-        .bytes()
-        .unwrap();
+    let tar = get_bytes(c, &survivor, &format!("/v1/jobs/{job}/result"));
     let mut files = std::collections::BTreeMap::new();
     let mut archive = tar::Archive::new(&tar[..]);
     for e in archive.entries().unwrap() {
@@ -372,16 +372,11 @@ pub fn job_outlives_its_runner(
         files.insert(name, bytes);
     }
     assert_eq!(parse_f32(&files["000-frames.f32"]).len(), 30);
-    let direct = c
-        .get(survivor.url(&format!("/v1/sessions/{id}/frames?from=0&to=1&count=1500")))
-        .send()
-        .unwrap()
-        .bytes()
-        .unwrap();
-    assert_eq!(
-        files["001-frames.f32"],
-        direct.to_vec(),
-        "each frame once, in order"
+    let direct = get_bytes(
+        c,
+        &survivor,
+        &format!("/v1/sessions/{id}/frames?from=0&to=1&count=1500"),
     );
+    assert_eq!(files["001-frames.f32"], direct, "each frame once, in order");
     job
 }
