@@ -87,7 +87,7 @@ pub fn extract(
     }
     let start = Instant::now();
     let mut timings = BTreeMap::new();
-    let mut lap = |name: &str, t: Instant| {
+    let lap = |timings: &mut BTreeMap<String, f64>, name: &str, t: Instant| {
         timings.insert(name.to_string(), t.elapsed().as_secs_f64() * 1e3);
     };
     let topo = set.topology();
@@ -96,25 +96,33 @@ pub fn extract(
 
     let (labels, levels, deform) = match params.method {
         Method::Mms => {
-            let t = Instant::now();
             progress("simplify", 0.0);
             let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            let hier = simplify(topo, set.poses(), &targets);
-            lap("simplify", t);
+            // The QEM collapses are sequential: the input mesh's rotation sequences are
+            // computed beside them, on the other core.
+            let ((hier, t_simplify), (deform, t_sequences)) = rayon::join(
+                || (simplify(topo, set.poses(), &targets), Instant::now()),
+                || {
+                    let d = triangle_deformation(topo.triangles(), set.poses(), reference);
+                    (d, Instant::now())
+                },
+            );
+            timings.insert("simplify".into(), ms_between(start, t_simplify));
+            timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
             let t = Instant::now();
-            let out = multiresolution(&hier, topo.vertex_count(), reference, params, progress);
-            lap("clustering", t);
+            let out = multiresolution(&hier, deform, reference, params, progress);
+            lap(&mut timings, "clustering", t);
             out
         }
         Method::Ms => {
             let t = Instant::now();
             progress("rotation sequences", 0.0);
             let deform = triangle_deformation(topo.triangles(), set.poses(), reference);
-            lap("rotation_sequences", t);
+            lap(&mut timings, "rotation_sequences", t);
             let t = Instant::now();
             progress("mean shift", 0.1);
             let (labels, stats) = plain_mean_shift(topo, &deform, params, poses);
-            lap("clustering", t);
+            lap(&mut timings, "clustering", t);
             (labels, stats, deform)
         }
     };
@@ -150,12 +158,12 @@ pub fn extract(
         })
         .collect();
     let components = components as usize;
-    lap("erosion", t);
+    lap(&mut timings, "erosion", t);
 
     let t = Instant::now();
     progress("hierarchy", 0.9);
     let hierarchy = build_hierarchy(topo, set.pose(reference), &labels, components);
-    lap("hierarchy", t);
+    lap(&mut timings, "hierarchy", t);
 
     let t = Instant::now();
     progress("rigid fits", 0.95);
@@ -183,7 +191,7 @@ pub fn extract(
                 .collect()
         })
         .collect();
-    lap("rigid_fits", t);
+    lap(&mut timings, "rigid_fits", t);
     timings.insert("total".to_string(), start.elapsed().as_secs_f64() * 1e3);
     progress("done", 1.0);
 
@@ -209,6 +217,10 @@ pub fn extract(
         params: *params,
         timings_ms: timings,
     })
+}
+
+fn ms_between(from: Instant, to: Instant) -> f64 {
+    to.duration_since(from).as_secs_f64() * 1e3
 }
 
 /// Rotation sequence (eq. 1 fit) of each rigid cluster `0..count` of the input mesh.

@@ -5,8 +5,9 @@
 //! three principal directions of the points (an L1 ball of radius h lies within h of
 //! its centre along any unit direction, so the grid misses no neighbour); a seed's
 //! converged mode claims the unclaimed points within h/2 of it, which then need no
-//! run of their own. Seeds run in parallel in fixed batches and claims are applied in
-//! seed order, so the result does not depend on the thread count.
+//! run of their own. Seeds run speculatively in parallel batches and claims are
+//! applied in seed order, a seed claimed earlier in its batch dropped, so the result is
+//! that of a sequential run whatever the thread count or batch size.
 
 use rayon::prelude::*;
 
@@ -42,7 +43,9 @@ pub struct MeanShiftResult {
     pub all_modes: usize,
 }
 
-const SEED_BATCH: usize = 32;
+/// Seeds shifted together (in parallel) before their claims are applied.
+const MIN_BATCH: usize = 32;
+const MAX_BATCH: usize = 512;
 
 /// A converged seed claims the unclaimed points within this × h of its mode, and
 /// converged points this close are one mode.
@@ -146,22 +149,29 @@ pub fn mean_shift(
     let mut shifted: Vec<Option<u32>> = vec![None; n];
     let mut converged: Vec<Vec<f32>> = Vec::new();
     let mut cursor = 0;
+    let mut batch_len = MIN_BATCH;
     while cursor < n {
-        let mut batch = Vec::with_capacity(SEED_BATCH);
-        while cursor < n && batch.len() < SEED_BATCH {
+        let mut batch = Vec::with_capacity(batch_len);
+        while cursor < n && batch.len() < batch_len {
             let s = order[cursor];
             if shifted[s as usize].is_none() {
                 batch.push(s);
             }
             cursor += 1;
         }
-        // Shift and gather each seed's claim candidates in parallel; apply the claims in
-        // seed order so the outcome does not depend on the thread count.
+        // Shift and gather each seed's claim candidates in parallel; apply them in seed
+        // order, dropping a seed an earlier one of its batch claimed: the outcome is
+        // that of running the seeds one by one, whatever the batch or thread count.
         let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
             .map(|&s| shift(&index, weights, s, h, params.max_iterations))
             .collect();
+        let mut dropped = 0;
         for (&s, (y, near)) in batch.iter().zip(results) {
+            if shifted[s as usize].is_some() {
+                dropped += 1;
+                continue;
+            }
             let id = converged.len() as u32;
             shifted[s as usize] = Some(id);
             for i in near {
@@ -171,6 +181,14 @@ pub fn mean_shift(
             }
             converged.push(y);
         }
+        // Speculation pays where seeds rarely claim one another (the smear of joints,
+        // most points of a level in MMS): larger batches then, smaller when seeds
+        // run in vain.
+        batch_len = if dropped * 8 > batch.len() {
+            (batch_len / 2).max(MIN_BATCH)
+        } else {
+            (batch_len * 2).min(MAX_BATCH)
+        };
     }
 
     // Merge converged points into modes: by basin size, each mode absorbs the converged

@@ -10,8 +10,7 @@ use super::clusters::{connected_subsets, grow_and_merge};
 use super::meanshift::{mean_shift, MeanShiftParams};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
-    similarity_distance, triangle_deformation, triangle_deformation_reusing, RotationSequences,
-    TriangleDeformation,
+    similarity_distance, triangle_deformation_reusing, RotationSequences, TriangleDeformation,
 };
 use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
@@ -242,12 +241,13 @@ pub(crate) fn split_to_next_level(
     }
 }
 
-/// Runs the whole MMS loop over the hierarchy; returns the label of every triangle of
-/// the input mesh (`None` = flexible), per-level statistics with timings, and the
-/// input mesh's triangle deformation (for erosion).
+/// Runs the whole MMS loop over the hierarchy, given the input mesh's triangle
+/// deformation (`full_deform`, in the input's triangle order); returns the label of
+/// every triangle of the input mesh (`None` = flexible), per-level statistics with
+/// timings, and that deformation back (for erosion).
 pub(crate) fn multiresolution(
     hier: &MeshHierarchy,
-    vertex_count: usize,
+    full_deform: TriangleDeformation,
     reference: usize,
     params: &ExtractParams,
     progress: &(dyn Fn(&str, f64) + Sync),
@@ -255,15 +255,12 @@ pub(crate) fn multiresolution(
     let n_levels = hier.levels.len();
     let full = &hier.levels[n_levels - 1];
     let nt_full = full.triangles.len();
+    let vertex_count = full.positions[0].len();
     let mut labels: Vec<Option<u32>> = vec![None; nt_full];
     let mut stats = Vec::with_capacity(n_levels);
-    // The input mesh's deformation first: a coarser level's triangle whose corners
-    // kept their input positions in every pose has the same one.
-    let mut full_deform = Some(triangle_deformation(
-        &full.corners,
-        &full.positions,
-        reference,
-    ));
+    // A coarser level's triangle whose corners kept their input positions in every
+    // pose has the input's deformation.
+    let mut full_deform = Some(full_deform);
     let mut full_local = vec![u32::MAX; nt_full];
     for (k, &t) in full.triangles.iter().enumerate() {
         full_local[t as usize] = k as u32;
