@@ -1,13 +1,16 @@
 //! Mean shift with a flat kernel of L1 radius h over rotation sequences (paper §4.1,
 //! DESIGN "Rotation sequence").
 //!
-//! Fast without changing the answer much: range queries go through a grid over the
-//! three principal directions of the points (an L1 ball of radius h lies within h of
-//! its centre along any unit direction, so the grid misses no neighbour); a seed's
-//! converged mode claims the unclaimed points within h/2 of it, which then need no
-//! run of their own. Seeds run speculatively in parallel batches and claims are
-//! applied in seed order, a seed claimed earlier in its batch dropped, so the result is
-//! that of a sequential run whatever the thread count or batch size.
+//! Fast without changing the answer much: range queries go through a kd-tree over the
+//! projections on the sign vectors of the principal directions (an L1 ball of radius
+//! h lies within h of its centre along any sign vector, so the tree misses no
+//! neighbour; `sequence_index`). A seed claims the unclaimed points within h/2 of its
+//! converged mode and of its own start (their windows are nearly the seed's first
+//! one, so they would climb to the same mode), which then need no run of their own;
+//! the start claim keeps a dense near-rigid part from seeding hundreds of runs that
+//! all reach one mode. Seeds run speculatively in parallel batches and claims are
+//! applied in seed order, a seed claimed earlier in its batch dropped, so the result
+//! is that of a sequential run whatever the thread count or batch size.
 
 use rayon::prelude::*;
 
@@ -51,7 +54,7 @@ const MAX_BATCH: usize = 512;
 /// converged points this close are one mode.
 const CLAIM: f32 = 0.5;
 /// Runs seed `s` to convergence; returns the converged point and the points within
-/// `CLAIM × h` of it.
+/// `CLAIM × h` of it or of the seed's start.
 fn shift(
     index: &SequenceIndex,
     weights: &[f64],
@@ -70,6 +73,7 @@ fn shift(
     // Whether `members` holds the window around `centre` (not so after the last
     // iteration's swap when the cap ends the loop).
     let mut window_kept = false;
+    let mut near_start: Vec<u32> = Vec::new();
     for it in 0..max_iter {
         if it > 0 {
             py = index.project(&y);
@@ -78,7 +82,10 @@ fn shift(
         acc.iter_mut().for_each(|a| *a = 0.0);
         members.clear();
         let mut wsum = 0.0;
-        index.for_each_within(&y, &py, h, |i, _, x| {
+        index.for_each_within(&y, &py, h, |i, d, x| {
+            if it == 0 && d <= h * CLAIM {
+                near_start.push(i);
+            }
             let w = weights[i as usize];
             wsum += w;
             members.push(i);
@@ -103,7 +110,7 @@ fn shift(
         window_kept = false;
     }
     let claim = h * CLAIM;
-    let mut near = Vec::new();
+    let mut near = near_start;
     // The last window holds every point within h − ‖y − centre‖ of y, so when y
     // moved little in the last step the claim needs no query of its own.
     let moved = l1_within(&y, &centre, 0.4 * h);
