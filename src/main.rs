@@ -103,6 +103,10 @@ enum Command {
         /// Also write the results as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also the cat (10 poses) midpoint-subdivided 1..=K rounds (4^k times the
+        /// triangles): how MS and MMS scale. K = 2 adds ~3 min.
+        #[arg(long, default_value_t = 1)]
+        subdivide: usize,
     },
     /// Run the HTTP service (api/openapi.yaml): sessions, cache, streamed frames.
     Serve {
@@ -170,9 +174,12 @@ fn main() -> ExitCode {
             extract,
             args,
         } => cli::eval::run(&inputs, &import, &extract, &args),
-        Command::Bench { data, repeat, json } => {
-            cli::bench::run(data.as_deref(), repeat, json.as_deref())
-        }
+        Command::Bench {
+            data,
+            repeat,
+            json,
+            subdivide,
+        } => cli::bench::run(data.as_deref(), repeat, json.as_deref(), subdivide),
         Command::Serve { args } => cli::serve::run(&args),
         Command::Healthcheck { addr } => cli::serve::healthcheck(&addr),
         Command::Client { args } => cli::client::run(&args),

@@ -12,9 +12,10 @@ use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
-/// The datasets: the cat with 10 and with 2 poses and the horse when the data folder
-/// has them, and always the embedded synthetic biped (8 poses).
-fn datasets(data: &Path) -> Result<Vec<(String, PoseSet)>> {
+/// The datasets: the cat with 10 and with 2 poses (and the 10 subdivided 1..=`subdivide`
+/// rounds) and the horse when the data folder has them, and always the embedded
+/// synthetic biped (8 poses).
+fn datasets(data: &Path, subdivide: usize) -> Result<Vec<(String, PoseSet)>> {
     let mut out = Vec::new();
     let cat = data.join("cat-poses");
     if cat.is_dir() {
@@ -28,6 +29,13 @@ fn datasets(data: &Path) -> Result<Vec<(String, PoseSet)>> {
             "cat (2 poses)".to_string(),
             import_files(&files[..2], &ImportOptions::default())?,
         ));
+        for k in 1..=subdivide {
+            let fine = shapeshift::mesh::subdivide(&out[0].1, k)?;
+            out.push((
+                format!("cat ×{} (10 poses, subdivided)", 1 << (2 * k)),
+                fine,
+            ));
+        }
     }
     let horse = data.join("three-horse/Horse.glb");
     if horse.is_file() {
@@ -61,7 +69,12 @@ fn median_run(set: &PoseSet, method: Method, repeat: usize) -> Result<PoseConfig
     Ok(runs.swap_remove(mid))
 }
 
-pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Result<()> {
+pub fn run(
+    data: Option<&Path>,
+    repeat: usize,
+    json_out: Option<&Path>,
+    subdivide: usize,
+) -> Result<()> {
     let default_dir = PathBuf::from("../shared/data");
     let dir = data
         .map(Path::to_path_buf)
@@ -76,7 +89,7 @@ pub fn run(data: Option<&Path>, repeat: usize, json_out: Option<&Path>) -> Resul
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stage_lines = Vec::new();
     let mut table1 = Vec::new();
-    for (name, set) in datasets(&dir)? {
+    for (name, set) in datasets(&dir, subdivide)? {
         let ms = median_run(&set, Method::Ms, repeat)?;
         let mms = median_run(&set, Method::Mms, repeat)?;
         let (t_ms, t_mms) = (ms.timings_ms["total"] / 1e3, mms.timings_ms["total"] / 1e3);

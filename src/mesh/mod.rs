@@ -7,12 +7,14 @@ pub mod export;
 pub mod import;
 mod pose_set;
 mod stats;
+mod subdivide;
 mod topology;
 mod trimesh;
 mod weld;
 
 pub use pose_set::{NamedMesh, PoseSet, PoseSetError, UploadLayout};
 pub use stats::PoseSetStats;
+pub use subdivide::subdivide;
 pub use topology::Topology;
 pub use trimesh::TriMesh;
 pub use weld::{weld, WeldMap, WeldParams};
