@@ -359,6 +359,10 @@ impl Jobs {
     /// that older state back over the runner's (it once reverted a running job to
     /// `queued` with 0 attempts on disk).
     fn refresh(&self, job: &Job, force: bool) {
+        // The replica running a job holds its state: nothing to read.
+        if !force && job.running_here.load(Relaxed) {
+            return;
+        }
         if let Some(st) = self.read_state(job.id) {
             let mut cur = job.state.lock().expect("job state");
             if force || !job.running_here.load(Relaxed) {
@@ -852,10 +856,16 @@ impl Jobs {
 
     fn view(&self, j: &Job) -> Value {
         let s = j.state.lock().expect("job state").clone();
-        let runner = self
-            .read_lease(j.id)
-            .filter(|l| l.expires_ms > now_ms())
-            .map(|l| l.owner);
+        // Only a running job has a runner; this replica knows when it is the one.
+        let runner = if j.running_here.load(Relaxed) {
+            Some(self.owner.clone())
+        } else if s.status == JobStatus::Running {
+            self.read_lease(j.id)
+                .filter(|l| l.expires_ms > now_ms())
+                .map(|l| l.owner)
+        } else {
+            None
+        };
         json!({
             "id": j.id.to_string(),
             "session": j.spec.session,
