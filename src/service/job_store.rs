@@ -20,7 +20,7 @@ use std::sync::Arc;
 use super::id::Id;
 use super::lease::Place;
 use super::objects::Objects;
-use super::store::ids_under;
+use super::store::{ids_under, remove_temps};
 use crate::mesh::export::write_atomic;
 
 pub enum JobStore {
@@ -85,14 +85,24 @@ impl JobStore {
         }
     }
 
-    /// Removes what interrupted submissions left (a directory's `.incoming-*` whose
-    /// writer is gone: another replica's may be in progress).
-    pub fn clean_incoming(&self) {
-        let JobStore::Dir(d) = self else { return };
+    /// Removes what interrupted writers left: a directory's `.incoming-*` submissions
+    /// and the temporary files of atomic writes in a job's folder, its `outputs/` or
+    /// the object-store cache — only where the writer is gone (another replica's may be
+    /// in progress).
+    pub fn clean_leftovers(&self) {
+        let d = match self {
+            JobStore::Dir(d) => d,
+            JobStore::Objects { cache, .. } => cache,
+        };
         for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with(".incoming-") && crate::process::left_behind(&e.path()) {
-                let _ = std::fs::remove_dir_all(e.path());
+            if name.starts_with(".incoming-") {
+                if crate::process::left_behind(&e.path()) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            } else if e.path().is_dir() {
+                remove_temps(&e.path());
+                remove_temps(&e.path().join("outputs"));
             }
         }
     }
@@ -235,6 +245,35 @@ mod tests {
             s.remove(id);
             assert!(s.ids().unwrap().is_empty());
             assert_eq!(s.read(id, "state.json"), None);
+        }
+    }
+
+    /// A dead writer's temporary files go at start; a live writer's stay.
+    #[test]
+    fn leftovers_of_dead_writers_are_removed() {
+        let tmp = tempfile::tempdir().unwrap();
+        let host = crate::process::host_name();
+        for s in stores(tmp.path()) {
+            let id = Id::random();
+            s.create(id, b"spec", b"state").unwrap();
+            s.write(id, "outputs/000.f32", b"frames").unwrap();
+            let dead = format!(".000.f32.tmp~{host}~{}~3", u32::MAX);
+            let live = format!(".state.json.tmp~{host}~1~0");
+            let files = [
+                s.path(id, &format!("outputs/{dead}")),
+                s.path(id, &dead),
+                s.path(id, &live),
+            ];
+            for f in &files {
+                std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+                std::fs::write(f, b"half").unwrap();
+            }
+            s.clean_leftovers();
+            assert!(!files[0].exists() && !files[1].exists(), "{}", s.location());
+            // pid 1 lives (unless this test is pid 1 itself, whose leftovers are its own).
+            assert_eq!(files[2].exists(), std::process::id() != 1);
+            assert!(s.exists(id, "outputs/000.f32").unwrap());
+            assert_eq!(s.read(id, "job.json").unwrap(), b"spec");
         }
     }
 

@@ -230,7 +230,7 @@ impl Jobs {
         fetch: Arc<super::fetch::FetchPolicy>,
         callback_secret: Option<String>,
     ) -> Result<Arc<Jobs>, String> {
-        store.clean_incoming();
+        store.clean_leftovers();
         let ids = store.ids()?;
         let jobs = Jobs {
             store,

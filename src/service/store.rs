@@ -413,7 +413,7 @@ pub(super) fn ids_under(
 }
 
 /// Removes `.NAME.tmp~HOST~PID~SEQ` files (see `write_atomic`) their writer left in `dir`.
-fn remove_temps(dir: &Path) {
+pub(crate) fn remove_temps(dir: &Path) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };
