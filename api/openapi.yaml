@@ -105,7 +105,7 @@ components:
         requests: {type: integer}
         outputs: {type: array, items: {type: string}}
         attempts: {type: integer, description: Runs started (more than 1 after a restart).}
-        runner: {type: [string, 'null'], description: The replica holding the job's lease (as in /healthz).}
+        runner: {type: [string, 'null'], description: 'While the job runs, the replica running it: the holder of its lease (as in /healthz); null when it is not running.'}
         callback:
           type: [object, 'null']
           properties:

@@ -21,21 +21,22 @@ fn datasets(data: &Path, subdivide: usize) -> Result<Vec<(String, PoseSet)>> {
     if cat.is_dir() {
         let mut files = vec![cat.join("cat-reference.obj")];
         files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
-        out.push((
-            "cat (10 poses)".to_string(),
-            import_files(&files, &ImportOptions::default())?,
-        ));
+        let cat10 = import_files(&files, &ImportOptions::default())?;
+        let finer = (1..=subdivide)
+            .map(|k| {
+                let fine = shapeshift::mesh::subdivide(&cat10, k)?;
+                Ok((
+                    format!("cat ×{} (10 poses, subdivided)", 1 << (2 * k)),
+                    fine,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        out.push(("cat (10 poses)".to_string(), cat10));
         out.push((
             "cat (2 poses)".to_string(),
             import_files(&files[..2], &ImportOptions::default())?,
         ));
-        for k in 1..=subdivide {
-            let fine = shapeshift::mesh::subdivide(&out[0].1, k)?;
-            out.push((
-                format!("cat ×{} (10 poses, subdivided)", 1 << (2 * k)),
-                fine,
-            ));
-        }
+        out.extend(finer);
     }
     let horse = data.join("three-horse/Horse.glb");
     if horse.is_file() {

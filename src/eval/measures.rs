@@ -58,7 +58,7 @@ pub fn area_distortion(
 ) -> f64 {
     let area = |x: &[Point], t: &[u32; 3]| {
         let [a, b, c] = t.map(|v| x[v as usize]);
-        0.5 * (b - a).cross(&(c - a)).norm()
+        crate::geom::triangle_area(&a, &b, &c)
     };
     mean_relative_deviation(
         topo.triangles()

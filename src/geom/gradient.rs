@@ -12,6 +12,11 @@ pub fn triangle_frame(a: &Point, b: &Point, c: &Point) -> Matrix3 {
     Matrix3::from_columns(&[e1, e2, n])
 }
 
+/// The area of triangle abc.
+pub fn triangle_area(a: &Point, b: &Point, c: &Point) -> f64 {
+    0.5 * (b - a).cross(&(c - a)).norm()
+}
+
 /// G = [x1−x3, x2−x3, n] · [X1−X3, X2−X3, N]⁻¹ mapping the reference triangle
 /// (`inv_ref` = the inverse of its frame) to the posed one. Column vectors.
 pub fn deformation_gradient(inv_ref: &Matrix3, a: &Point, b: &Point, c: &Point) -> Matrix3 {

@@ -6,7 +6,7 @@ mod polar;
 mod rigid_fit;
 mod slerp;
 
-pub use gradient::{deformation_gradient, triangle_frame};
+pub use gradient::{deformation_gradient, triangle_area, triangle_frame};
 pub use polar::{polar, Polar};
 pub use rigid_fit::{rigid_fit, RigidTransform};
 pub use slerp::slerp;

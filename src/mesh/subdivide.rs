@@ -68,9 +68,9 @@ mod tests {
             s.topology()
                 .triangles()
                 .iter()
-                .map(|&[a, b, c]| {
-                    let (a, b, c) = (x[a as usize], x[b as usize], x[c as usize]);
-                    0.5 * (b - a).cross(&(c - a)).norm()
+                .map(|t| {
+                    let [a, b, c] = t.map(|v| x[v as usize]);
+                    crate::geom::triangle_area(&a, &b, &c)
                 })
                 .sum()
         };

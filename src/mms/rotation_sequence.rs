@@ -93,7 +93,7 @@ pub(crate) fn triangle_deformation_reusing(
             let c = corners[t];
             let [a, b, d] = c.map(|v| x_ref[v as usize]);
             let frame = triangle_frame(&a, &b, &d);
-            *area = 0.5 * (b - a).cross(&(d - a)).norm();
+            *area = crate::geom::triangle_area(&a, &b, &d);
             let inv = frame.try_inverse().filter(|_| *area > 0.0);
             for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
                 let g = match &inv {

@@ -20,7 +20,7 @@ use std::sync::Arc;
 use super::id::Id;
 use super::lease::Place;
 use super::objects::Objects;
-use super::store::{ids_under, remove_temps};
+use super::store::{ids_under, remove_leftovers};
 use crate::mesh::export::write_atomic;
 
 pub enum JobStore {
@@ -58,12 +58,17 @@ impl JobStore {
             },
             None => JobStore::Dir(root.join("jobs")),
         };
-        let dir = match &store {
-            JobStore::Dir(d) => d,
-            JobStore::Objects { cache, .. } => cache,
-        };
+        let dir = store.local();
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         Ok(store)
+    }
+
+    /// The local folder: the jobs themselves, or the cache of an object store's.
+    fn local(&self) -> &Path {
+        match self {
+            JobStore::Dir(d) => d,
+            JobStore::Objects { cache, .. } => cache,
+        }
     }
 
     /// Where messages say the jobs are.
@@ -79,10 +84,7 @@ impl JobStore {
     }
 
     fn path(&self, id: Id, name: &str) -> PathBuf {
-        match self {
-            JobStore::Dir(d) => d.join(id.to_string()).join(name),
-            JobStore::Objects { cache, .. } => cache.join(id.to_string()).join(name),
-        }
+        self.local().join(id.to_string()).join(name)
     }
 
     /// Removes what interrupted writers left: a directory's `.incoming-*` submissions
@@ -90,21 +92,7 @@ impl JobStore {
     /// the object-store cache — only where the writer is gone (another replica's may be
     /// in progress).
     pub fn clean_leftovers(&self) {
-        let d = match self {
-            JobStore::Dir(d) => d,
-            JobStore::Objects { cache, .. } => cache,
-        };
-        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with(".incoming-") {
-                if crate::process::left_behind(&e.path()) {
-                    let _ = std::fs::remove_dir_all(e.path());
-                }
-            } else if e.path().is_dir() {
-                remove_temps(&e.path());
-                remove_temps(&e.path().join("outputs"));
-            }
-        }
+        let _ = remove_leftovers(self.local(), "outputs");
     }
 
     /// The ids of the stored jobs (complete or not: [`JobStore::read`] tells).

@@ -365,6 +365,7 @@ impl Jobs {
         }
         if let Some(st) = self.read_state(job.id) {
             let mut cur = job.state.lock().expect("job state");
+            // Again under the lock: the job may have started here meanwhile.
             if force || !job.running_here.load(Relaxed) {
                 *cur = st;
             }

@@ -281,12 +281,20 @@ pub async fn create_session(
 ) -> Result<Response<Body>, ApiError> {
     let parts = upload_parts(&st, query, &headers, req).await?;
     let s = accept_upload(&st, parts).await?;
-    let mut r = (StatusCode::ACCEPTED, Json(st.sessions.view(&s))).into_response();
-    r.headers_mut().insert(
-        header::LOCATION,
-        HeaderValue::from_str(&format!("/v1/sessions/{}", s.id)).expect("ascii"),
-    );
-    Ok(r)
+    Ok(accepted(
+        st.sessions.view(&s),
+        Some(&format!("/v1/sessions/{}", s.id)),
+    ))
+}
+
+/// 202 with `body`, and `Location` where the new resource is.
+fn accepted(body: Value, location: Option<&str>) -> Response<Body> {
+    let mut r = (StatusCode::ACCEPTED, Json(body)).into_response();
+    if let Some(l) = location {
+        r.headers_mut()
+            .insert(header::LOCATION, HeaderValue::from_str(l).expect("ascii"));
+    }
+    r
 }
 
 // ---------------------------------------------------------------- session routes
@@ -567,14 +575,8 @@ pub async fn create_job(
         callback: sub.callback,
     };
     let v = with_jobs(&st, move |j| j.submit(spec)).await?;
-    let mut r = (StatusCode::ACCEPTED, Json(v.clone())).into_response();
-    if let Some(id) = v["id"].as_str() {
-        r.headers_mut().insert(
-            header::LOCATION,
-            HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ascii"),
-        );
-    }
-    Ok(r)
+    let location = v["id"].as_str().map(|id| format!("/v1/jobs/{id}"));
+    Ok(accepted(v, location.as_deref()))
 }
 
 /// Runs `f` on the jobs from the blocking pool: their store may be object storage, and a

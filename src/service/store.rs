@@ -141,18 +141,7 @@ impl Store {
         }
         let sessions = root.join("sessions");
         std::fs::create_dir_all(&sessions).map_err(io(&sessions))?;
-        for e in std::fs::read_dir(&sessions).map_err(io(&sessions))? {
-            let e = e.map_err(io(&sessions))?;
-            if e.file_name().to_string_lossy().starts_with(".incoming-") {
-                if crate::process::left_behind(&e.path()) {
-                    let _ = std::fs::remove_dir_all(e.path());
-                }
-            } else if e.path().is_dir() {
-                // Temporary files of atomic writes a crash interrupted.
-                remove_temps(&e.path());
-                remove_temps(&e.path().join("inputs"));
-            }
-        }
+        remove_leftovers(&sessions, "inputs").map_err(io(&sessions))?;
         Ok(Store {
             root: root.to_path_buf(),
             objects: None,
@@ -412,8 +401,27 @@ pub(super) fn ids_under(
     Ok(names.iter().filter_map(|n| Id::parse(n).ok()).collect())
 }
 
+/// Removes what interrupted writers left in `dir` (a store's `sessions/` or `jobs/`):
+/// `.incoming-*` folders, and the temporary files of atomic writes in each entry's
+/// folder and its `sub` folder — only where the writer is gone (another replica's may
+/// be in progress; see `process::left_behind`).
+pub(super) fn remove_leftovers(dir: &Path, sub: &str) -> std::io::Result<()> {
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        if e.file_name().to_string_lossy().starts_with(".incoming-") {
+            if crate::process::left_behind(&e.path()) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        } else if e.path().is_dir() {
+            remove_temps(&e.path());
+            remove_temps(&e.path().join(sub));
+        }
+    }
+    Ok(())
+}
+
 /// Removes `.NAME.tmp~HOST~PID~SEQ` files (see `write_atomic`) their writer left in `dir`.
-pub(crate) fn remove_temps(dir: &Path) {
+fn remove_temps(dir: &Path) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };
