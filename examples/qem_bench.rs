@@ -10,7 +10,13 @@ fn main() {
     let mut times: Vec<f64> = (0..15)
         .map(|_| {
             let t0 = std::time::Instant::now();
-            let h = simplify(set.topology(), set.poses(), &targets);
+            let h = simplify(
+                set.topology(),
+                set.poses(),
+                &targets,
+                &shapeshift::mms::Stop::never(),
+            )
+            .expect("never stopped");
             std::hint::black_box(&h);
             t0.elapsed().as_secs_f64() * 1e3
         })

@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{bail, Result};
+use shapeshift::mesh::import::ImportLimits;
+use shapeshift::service::limits::Limits;
 use shapeshift::service::{serve, ServeConfig};
 
 /// Flags of `serve`.
@@ -66,6 +68,50 @@ pub struct ServeArgs {
     /// `file:///dir`; --data-dir then caches inputs and job results.
     #[arg(long, env = "SHAPESHIFT_STORE_URL")]
     pub store_url: Option<String>,
+    /// Most poses of one upload (files, morph targets + base, or animation samples).
+    #[arg(long, env = "SHAPESHIFT_MAX_POSES", default_value_t = DEFAULTS.import.max_poses)]
+    pub max_poses: usize,
+    /// Most poses × vertices of one upload (extraction memory grows with it: about
+    /// 150 bytes each).
+    #[arg(long, env = "SHAPESHIFT_MAX_POSE_VERTICES", default_value_t = DEFAULTS.import.max_pose_vertices)]
+    pub max_pose_vertices: usize,
+    /// Most corners of one OBJ polygon.
+    #[arg(long, default_value_t = DEFAULTS.import.max_polygon)]
+    pub max_polygon: usize,
+    /// Most frames of one frames or blend request (HTTP or job).
+    #[arg(long, env = "SHAPESHIFT_MAX_FRAMES", default_value_t = DEFAULTS.max_frames)]
+    pub max_frames: usize,
+    /// Most keys of one animation.
+    #[arg(long, default_value_t = DEFAULTS.max_keys)]
+    pub max_keys: usize,
+    /// Largest animation glb (built whole in memory: frames × vertices × 24 bytes), MiB.
+    #[arg(long, env = "SHAPESHIFT_MAX_ANIMATION_MB", default_value_t = DEFAULTS.max_animation_bytes >> 20)]
+    pub max_animation_mb: u64,
+    /// Largest total output of one job in the store (its result tar as much again), MiB.
+    #[arg(long, env = "SHAPESHIFT_MAX_JOB_MB", default_value_t = DEFAULTS.max_job_bytes >> 20)]
+    pub max_job_mb: u64,
+    /// Wall time of one extraction, after which it fails with the reason (e.g. 10m).
+    #[arg(long, env = "SHAPESHIFT_EXTRACT_TIMEOUT", default_value = "600s", value_parser = parse_duration)]
+    pub extract_timeout: Duration,
+}
+
+const DEFAULTS: Limits = Limits::DEFAULT;
+
+impl ServeArgs {
+    fn limits(&self) -> Limits {
+        Limits {
+            import: ImportLimits {
+                max_poses: self.max_poses.max(2),
+                max_pose_vertices: self.max_pose_vertices,
+                max_polygon: self.max_polygon.max(3),
+            },
+            max_frames: self.max_frames.max(1),
+            max_keys: self.max_keys.max(2),
+            max_animation_bytes: self.max_animation_mb.saturating_mul(1 << 20),
+            max_job_bytes: self.max_job_mb.saturating_mul(1 << 20),
+            extract_timeout: self.extract_timeout,
+        }
+    }
 }
 
 /// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
@@ -146,6 +192,7 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         allow_fetch: args.allow_fetch.clone(),
         callback_secret: args.callback_secret.clone().filter(|s| !s.is_empty()),
         store_url: args.store_url.clone().filter(|s| !s.is_empty()),
+        limits: args.limits(),
     };
     shapeshift::service::runtime(args.async_workers)?.block_on(serve(config))
 }

@@ -5,10 +5,12 @@
 use std::time::Instant;
 
 use super::clusters::connected_subsets;
+use super::extract::ExtractError;
 use super::meanshift::{mean_shift, MeanShiftParams};
 use super::params::ExtractParams;
 use super::rotation_sequence::{RotationSequences, TriangleDeformation};
 use super::stats::LevelStats;
+use super::stop::Stop;
 use crate::mesh::Topology;
 
 /// Labels (`None` = flexible) and per-round statistics.
@@ -17,7 +19,8 @@ pub(crate) fn plain_mean_shift(
     deform: &TriangleDeformation,
     params: &ExtractParams,
     poses: usize,
-) -> (Vec<Option<u32>>, Vec<LevelStats>) {
+    stop: &Stop,
+) -> Result<(Vec<Option<u32>>, Vec<LevelStats>), ExtractError> {
     let nt = topo.triangles().len();
     let mut labels: Vec<Option<u32>> = vec![None; nt];
     let mut next = 0u32;
@@ -54,7 +57,8 @@ pub(crate) fn plain_mean_shift(
                 core_radius: params.core_radius,
                 max_iterations: params.max_iterations,
             },
-        );
+            stop,
+        )?;
         let mut members: Vec<Vec<u32>> = vec![Vec::new(); ms.modes.len()];
         for (i, a) in ms.assignment.iter().enumerate() {
             if let Some(m) = a {
@@ -87,5 +91,5 @@ pub(crate) fn plain_mean_shift(
             break;
         }
     }
-    (labels, stats)
+    Ok((labels, stats))
 }

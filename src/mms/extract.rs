@@ -14,6 +14,7 @@ use super::multiresolution::multiresolution;
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
 use super::simplify::{level_targets, simplify};
+use super::stop::Stop;
 use crate::geom::rigid_fit;
 use crate::mesh::PoseSet;
 
@@ -28,6 +29,10 @@ pub enum ExtractError {
         value: f64,
         why: &'static str,
     },
+    #[error("cancelled")]
+    Cancelled,
+    #[error("ran out of time: the extraction budget is {seconds} s (--extract-timeout)")]
+    OutOfTime { seconds: f64 },
 }
 
 /// Refuses parameters extraction cannot run with (also used by the service to answer
@@ -81,6 +86,16 @@ pub fn extract(
     params: &ExtractParams,
     progress: &(dyn Fn(&str, f64) + Sync),
 ) -> Result<PoseConfiguration, ExtractError> {
+    extract_until(set, params, progress, &Stop::never())
+}
+
+/// [`extract`], giving up with an error when `stop` says so.
+pub fn extract_until(
+    set: &PoseSet,
+    params: &ExtractParams,
+    progress: &(dyn Fn(&str, f64) + Sync),
+    stop: &Stop,
+) -> Result<PoseConfiguration, ExtractError> {
     check(params)?;
     if set.pose_count() < 2 {
         return Err(ExtractError::TooFewPoses(set.pose_count()));
@@ -101,16 +116,17 @@ pub fn extract(
             // The QEM collapses are sequential: the input mesh's rotation sequences are
             // computed beside them, on the other core.
             let ((hier, t_simplify), (deform, t_sequences)) = rayon::join(
-                || (simplify(topo, set.poses(), &targets), Instant::now()),
+                || (simplify(topo, set.poses(), &targets, stop), Instant::now()),
                 || {
                     let d = triangle_deformation(topo.triangles(), set.poses(), reference);
                     (d, Instant::now())
                 },
             );
+            let hier = hier?;
             timings.insert("simplify".into(), ms_between(start, t_simplify));
             timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
             let t = Instant::now();
-            let out = multiresolution(&hier, deform, reference, params, progress);
+            let out = multiresolution(&hier, deform, reference, params, progress, stop)?;
             lap(&mut timings, "clustering", t);
             out
         }
@@ -121,7 +137,7 @@ pub fn extract(
             lap(&mut timings, "rotation_sequences", t);
             let t = Instant::now();
             progress("mean shift", 0.1);
-            let (labels, stats) = plain_mean_shift(topo, &deform, params, poses);
+            let (labels, stats) = plain_mean_shift(topo, &deform, params, poses, stop)?;
             lap(&mut timings, "clustering", t);
             (labels, stats, deform)
         }
@@ -133,6 +149,7 @@ pub fn extract(
         l.len()
     };
 
+    stop.check()?;
     let t = Instant::now();
     progress("erosion", 0.85);
     let erosion = match params.erosion {

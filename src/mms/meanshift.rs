@@ -14,8 +14,10 @@
 
 use rayon::prelude::*;
 
+use super::extract::ExtractError;
 use super::rotation_sequence::{l1_within, RotationSequences};
 use super::sequence_index::SequenceIndex;
+use super::stop::Stop;
 
 /// Knobs of [`mean_shift`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,19 +130,21 @@ fn shift(
 
 /// Mean shift over `points` with per-point kernel `weights` (areas) and `counts`
 /// (triangles represented, for the significance test).
+/// Gives up when `stop` says so (checked between batches of seeds).
 pub fn mean_shift(
     points: &RotationSequences,
     weights: &[f64],
     counts: &[f64],
     params: &MeanShiftParams,
-) -> MeanShiftResult {
+    stop: &Stop,
+) -> Result<MeanShiftResult, ExtractError> {
     let n = points.len();
     if n == 0 {
-        return MeanShiftResult {
+        return Ok(MeanShiftResult {
             modes: Vec::new(),
             assignment: Vec::new(),
             all_modes: 0,
-        };
+        });
     }
     let h = params.bandwidth as f32;
     let index = SequenceIndex::new(points);
@@ -158,6 +162,7 @@ pub fn mean_shift(
     let mut cursor = 0;
     let mut batch_len = MIN_BATCH;
     while cursor < n {
+        stop.check()?;
         let mut batch = Vec::with_capacity(batch_len);
         while cursor < n && batch.len() < batch_len {
             let s = order[cursor];
@@ -282,11 +287,11 @@ pub fn mean_shift(
             best.map(|b| b.0)
         })
         .collect();
-    MeanShiftResult {
+    Ok(MeanShiftResult {
         modes,
         assignment,
         all_modes: mode_points.len(),
-    }
+    })
 }
 
 #[cfg(test)]
@@ -319,7 +324,9 @@ mod tests {
                 core_radius: 0.5,
                 max_iterations: 50,
             },
-        );
+            &Stop::never(),
+        )
+        .unwrap();
         assert_eq!(r.modes.len(), 2);
         assert_eq!(r.all_modes, 3);
         assert!(r.assignment[..50].iter().all(|a| *a == Some(0)));

@@ -25,10 +25,11 @@ mod rotation_sequence;
 mod sequence_index;
 mod simplify;
 mod stats;
+mod stop;
 
 pub use config::{PoseConfiguration, TransformRecord};
 pub use erode::{edge_rigidity, erode, erode_by, Erosion};
-pub use extract::{check as check_params, extract, ExtractError};
+pub use extract::{check as check_params, extract, extract_until, ExtractError};
 pub use hierarchy::{build_hierarchy, Hierarchy};
 pub use meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
 pub use params::{ErosionPriority, ExtractParams, Method};
@@ -37,3 +38,4 @@ pub use rotation_sequence::{
 };
 pub use simplify::{level_targets, simplify, Level, MeshHierarchy, VertexSplit};
 pub use stats::LevelStats;
+pub use stop::Stop;

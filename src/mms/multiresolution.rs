@@ -7,6 +7,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::clusters::{connected_subsets, grow_and_merge};
+use super::extract::ExtractError;
 use super::meanshift::{mean_shift, MeanShiftParams};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
@@ -14,6 +15,7 @@ use super::rotation_sequence::{
 };
 use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
+use super::stop::Stop;
 use crate::geom::rigid_fit;
 use crate::math::Point;
 use crate::mesh::Topology;
@@ -115,7 +117,8 @@ pub(crate) fn cluster_level(
     reference: usize,
     params: &ExtractParams,
     stats: &mut LevelStats,
-) -> Vec<Vec<u32>> {
+    stop: &Stop,
+) -> Result<Vec<Vec<u32>>, ExtractError> {
     let nt = mesh.level.triangles.len();
     let n_poses = mesh.level.positions.len();
     let mut in_cluster = vec![false; nt];
@@ -164,7 +167,8 @@ pub(crate) fn cluster_level(
             core_radius: params.core_radius,
             max_iterations: params.max_iterations,
         },
-    );
+        stop,
+    )?;
     stats.ms_points = points.len();
     stats.modes = ms.all_modes;
     stats.significant_modes = ms.modes.len();
@@ -209,7 +213,7 @@ pub(crate) fn cluster_level(
     out.extend(restored.into_iter().map(|c| clusters[c].clone()));
     stats.rigid_clusters = out.len();
     stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();
-    out
+    Ok(out)
 }
 
 /// Step 2: undo the collapses between `coarse` and the next level, assigning every
@@ -251,7 +255,8 @@ pub(crate) fn multiresolution(
     reference: usize,
     params: &ExtractParams,
     progress: &(dyn Fn(&str, f64) + Sync),
-) -> (Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation) {
+    stop: &Stop,
+) -> Result<(Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation), ExtractError> {
     let n_levels = hier.levels.len();
     let full = &hier.levels[n_levels - 1];
     let nt_full = full.triangles.len();
@@ -289,14 +294,22 @@ pub(crate) fn multiresolution(
     let mut clusters_local: Vec<Vec<u32>> = Vec::new();
     for i in 0..n_levels {
         progress("mean shift", i as f64 / n_levels as f64);
+        stop.check()?;
         let t0 = Instant::now();
         let mut st = LevelStats {
             level: i + 1,
             triangles: mesh.level.triangles.len(),
             ..Default::default()
         };
-        let mut clusters =
-            cluster_level(&mesh, &deform, &clusters_local, reference, params, &mut st);
+        let mut clusters = cluster_level(
+            &mesh,
+            &deform,
+            &clusters_local,
+            reference,
+            params,
+            &mut st,
+            stop,
+        )?;
         st.mean_shift_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
         if i + 1 == n_levels {
@@ -345,5 +358,5 @@ pub(crate) fn multiresolution(
         mesh = next;
         deform = next_deform;
     }
-    (labels, stats, deform)
+    Ok((labels, stats, deform))
 }

@@ -14,6 +14,8 @@ use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
+use super::extract::ExtractError;
+use super::stop::Stop;
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
 
@@ -214,7 +216,14 @@ pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<us
 /// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
 /// input count). Stops early, with a coarser level holding more triangles than asked,
 /// if no valid collapse is left.
-pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> MeshHierarchy {
+/// Gives up when `stop` says so (checked every few thousand collapses).
+pub fn simplify(
+    topo: &Topology,
+    poses: &[Vec<Point>],
+    targets: &[usize],
+    stop: &Stop,
+) -> Result<MeshHierarchy, ExtractError> {
+    stop.check()?;
     let nv = topo.vertex_count();
     let np = poses.len();
     let tris = topo.triangles();
@@ -305,8 +314,13 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
     let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
     let mut pending: Vec<VertexSplit> = Vec::new();
     levels_rev.push(st.snapshot());
+    let mut popped = 0u32;
     for &target in targets.iter().rev().skip(1) {
         while st.alive_count > target {
+            popped = popped.wrapping_add(1);
+            if popped % 4096 == 0 {
+                stop.check()?;
+            }
             let Some(c) = heap.pop() else { break };
             if !st.vert_alive[c.u as usize] || !st.vert_alive[c.v as usize] {
                 continue;
@@ -340,10 +354,10 @@ pub fn simplify(topo: &Topology, poses: &[Vec<Point>], targets: &[usize]) -> Mes
     }
     levels_rev.reverse();
     splits_rev.reverse();
-    MeshHierarchy {
+    Ok(MeshHierarchy {
         levels: levels_rev,
         splits: splits_rev,
-    }
+    })
 }
 
 impl State {
@@ -583,7 +597,7 @@ mod tests {
             .collect();
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
         let targets = level_targets(c.triangles.len(), 4, 800);
-        let h = simplify(&topo, &poses, &targets);
+        let h = simplify(&topo, &poses, &targets, &Stop::never()).unwrap();
         assert_eq!(h.levels.len(), 4);
         assert_eq!(h.splits.len(), 3);
         assert_eq!(h.levels[3].triangles.len(), c.triangles.len());

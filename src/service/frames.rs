@@ -12,14 +12,12 @@ use bytes::Bytes;
 use tokio_stream::wrappers::ReceiverStream;
 
 use super::error::ApiError;
+use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
 use crate::interp::InterpMethod;
 use crate::math::Point;
 use crate::mesh::export::glb_frame;
-
-/// Most frames one request may ask for.
-pub const MAX_FRAMES: usize = 100_000;
 
 /// The wire format of streamed frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -92,25 +90,54 @@ impl FramePlan {
         self.len() == 0
     }
 
-    /// Checks what needs no session: the frame count.
-    pub fn check_size(&self) -> Result<(), ApiError> {
+    /// Checks what needs no session: the frame count, δ and weight values.
+    pub fn check_size(&self, max_frames: usize) -> Result<(), ApiError> {
         if self.is_empty() {
             return Err(ApiError::bad_request("no frames asked for"));
         }
-        if self.len() > MAX_FRAMES {
-            return Err(ApiError::bad_request(format!(
-                "{} frames asked for; at most {MAX_FRAMES} per request",
-                self.len()
-            )));
+        check_frame_count(self.len(), max_frames)?;
+        let (lo, hi) = DELTA_RANGE;
+        match self {
+            FramePlan::Pair { deltas, .. } => {
+                if let Some(d) = deltas
+                    .iter()
+                    .find(|d| !(d.is_finite() && (lo..=hi).contains(*d)))
+                {
+                    return Err(ApiError::bad_request(format!(
+                        "δ = {d}: expected a number from {lo} to {hi} (0 and 1 are the end poses; beyond them the motion is extrapolated)"
+                    )));
+                }
+            }
+            FramePlan::Blend { weights } => {
+                let (lo, hi) = WEIGHT_RANGE;
+                for (k, w) in weights.iter().enumerate() {
+                    if w.iter().any(|x| !x.is_finite()) {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k} has a weight that is not finite"
+                        )));
+                    }
+                    let sum: f64 = w.iter().sum();
+                    if sum.abs() < 1e-12 {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k} sums to zero"
+                        )));
+                    }
+                    if let Some(x) = w.iter().map(|x| x / sum).find(|x| !(lo..=hi).contains(x)) {
+                        return Err(ApiError::bad_request(format!(
+                            "weight vector {k}: a weight is {x:.3} of the sum; expected {lo} to {hi} (weights are normalized to sum 1; negative ones extrapolate)"
+                        )));
+                    }
+                }
+            }
         }
         Ok(())
     }
 
     /// Checks the plan against a session of `poses` poses (the size included).
-    pub fn check(&self, poses: usize) -> Result<(), ApiError> {
-        self.check_size()?;
+    pub fn check(&self, poses: usize, max_frames: usize) -> Result<(), ApiError> {
+        self.check_size(max_frames)?;
         match self {
-            FramePlan::Pair { from, to, deltas } => {
+            FramePlan::Pair { from, to, .. } => {
                 for (name, p) in [("from", from), ("to", to)] {
                     if *p >= poses {
                         return Err(ApiError::bad_request(format!(
@@ -118,9 +145,6 @@ impl FramePlan {
                             poses.saturating_sub(1)
                         )));
                     }
-                }
-                if let Some(d) = deltas.iter().find(|d| !d.is_finite()) {
-                    return Err(ApiError::bad_request(format!("δ = {d} is not finite")));
                 }
             }
             FramePlan::Blend { weights } => {
@@ -131,30 +155,50 @@ impl FramePlan {
                             w.len()
                         )));
                     }
-                    if w.iter().any(|x| !x.is_finite()) {
-                        return Err(ApiError::bad_request(format!(
-                            "weight vector {k} has a weight that is not finite"
-                        )));
-                    }
-                    if w.iter().sum::<f64>().abs() < 1e-12 {
-                        return Err(ApiError::bad_request(format!(
-                            "weight vector {k} sums to zero"
-                        )));
-                    }
                 }
             }
         }
         Ok(())
     }
+
+    /// Bytes of the plan's frames in `format` over `vertices` uploaded vertices and
+    /// `indices` indices (an estimate for ndjson: 16 characters a coordinate).
+    pub fn bytes(&self, format: FrameFormat, vertices: usize, indices: usize) -> u64 {
+        self.len() as u64 * frame_bytes(format, vertices, indices)
+    }
+}
+
+/// Bytes of one frame in `format`.
+pub fn frame_bytes(format: FrameFormat, vertices: usize, indices: usize) -> u64 {
+    let (v, i) = (vertices as u64, indices as u64);
+    match format {
+        FrameFormat::F32 => 12 + 12 * v,
+        FrameFormat::Ndjson => 64 + 48 * v,
+        FrameFormat::Glb => 2048 + 24 * v + 4 * i,
+    }
+}
+
+/// Refuses a frame count over the limit, before anything of that size is allocated.
+pub fn check_frame_count(n: usize, max_frames: usize) -> Result<(), ApiError> {
+    if n > max_frames {
+        return Err(too_large(
+            format!("{n} frames asked for; at most {max_frames} per request"),
+            "--max-frames",
+        ));
+    }
+    Ok(())
 }
 
 /// A keyframe animation: keys (poses), frame count, method, frames per second.
 #[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnimationPlan {
+    #[serde(deserialize_with = "super::integral::list")]
     pub keys: Vec<usize>,
+    #[serde(deserialize_with = "super::integral::one")]
     pub frames: usize,
     pub method: Option<String>,
+    /// Frames per second of the glb's timeline; absent or null: 24.
     pub fps: Option<f64>,
 }
 
@@ -163,7 +207,7 @@ pub const MAX_ANIMATION_FRAMES: usize = 2000;
 
 impl AnimationPlan {
     /// Checks what needs no session; returns the method.
-    pub fn check(&self) -> Result<InterpMethod, ApiError> {
+    pub fn check(&self, limits: &Limits) -> Result<InterpMethod, ApiError> {
         let method = parse_method(self.method.as_deref())?;
         let fps = self.fps.unwrap_or(24.0);
         if !(fps.is_finite() && fps > 0.0) {
@@ -180,29 +224,51 @@ impl AnimationPlan {
         if self.keys.len() < 2 {
             return Err(ApiError::bad_request("keys: give at least 2 poses"));
         }
+        if self.keys.len() > limits.max_keys {
+            return Err(too_large(
+                format!(
+                    "{} keys; at most {} per animation",
+                    self.keys.len(),
+                    limits.max_keys
+                ),
+                "--max-keys",
+            ));
+        }
         Ok(method)
     }
 
-    pub fn check_poses(&self, poses: usize) -> Result<(), ApiError> {
-        match self.keys.iter().find(|&&k| k >= poses) {
-            Some(k) => Err(ApiError::bad_request(format!(
+    /// Checks the keys against a session of `poses` poses and the glb's size against
+    /// the budget (`vertices`, `indices` of the uploaded layout).
+    pub fn check_session(
+        &self,
+        poses: usize,
+        vertices: usize,
+        indices: usize,
+        limits: &Limits,
+    ) -> Result<(), ApiError> {
+        if let Some(k) = self.keys.iter().find(|&&k| k >= poses) {
+            return Err(ApiError::bad_request(format!(
                 "key {k}: the session has poses 0..{}",
                 poses.saturating_sub(1)
-            ))),
-            None => Ok(()),
+            )));
         }
+        limits.check_animation(self.frames, vertices, indices)
     }
 
-    /// The animation glb (blocking work).
+    /// The animation glb (blocking work); `None` once `cancelled` is set.
     pub fn render(
         &self,
         p: &Prepared,
         method: InterpMethod,
         metrics: &Metrics,
-    ) -> Result<Vec<u8>, ApiError> {
+        cancelled: &std::sync::atomic::AtomicBool,
+    ) -> Result<Option<Vec<u8>>, ApiError> {
         p.with_scratch(|(scratch, welded)| {
             let mut frames = Vec::with_capacity(self.frames);
             for k in 0..self.frames {
+                if cancelled.load(Relaxed) {
+                    return Ok(None);
+                }
                 let d = k as f64 / (self.frames - 1) as f64;
                 p.interp
                     .keyframe(&self.keys, d, method, scratch, welded)
@@ -210,11 +276,11 @@ impl AnimationPlan {
                 frames.push(p.set.uploaded_positions(welded));
             }
             metrics.frames_served.fetch_add(self.frames as u64, Relaxed);
-            Ok(crate::mesh::export::glb_animation(
+            Ok(Some(crate::mesh::export::glb_animation(
                 p.set.layout(),
                 &frames,
                 self.fps.unwrap_or(24.0),
-            ))
+            )))
         })
     }
 }

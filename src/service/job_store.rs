@@ -21,7 +21,7 @@ use super::id::Id;
 use super::lease::Place;
 use super::objects::Objects;
 use super::store::{ids_under, remove_leftovers};
-use crate::mesh::export::write_atomic;
+use crate::mesh::export::{write_atomic, AtomicFile};
 
 pub enum JobStore {
     Dir(PathBuf),
@@ -122,6 +122,54 @@ impl JobStore {
         }
     }
 
+    /// A file of the job to write as a stream (an output, the result): local until
+    /// [`JobStore::publish`].
+    pub fn create_file(&self, id: Id, name: &str) -> Result<AtomicFile, String> {
+        let p = self.path(id, name);
+        if let Some(parent) = p.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+        }
+        AtomicFile::create(&p).map_err(|e| e.to_string())
+    }
+
+    /// Publishes a file made by [`JobStore::create_file`]: renamed into place, and on
+    /// object storage uploaded in parts (the local copy stays until
+    /// [`JobStore::drop_local_outputs`]).
+    pub fn publish(&self, id: Id, name: &str, file: AtomicFile) -> Result<(), String> {
+        file.commit().map_err(|e| e.to_string())?;
+        match self {
+            JobStore::Dir(_) => Ok(()),
+            JobStore::Objects { objects, .. } => objects
+                .put_file(&Self::key(id, name), &self.path(id, name))
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    /// One of the job's files, opened for reading from a local copy (object storage:
+    /// downloaded first, streamed to disk, when this replica has none).
+    pub fn open_file(&self, id: Id, name: &str) -> Result<std::fs::File, String> {
+        let p = self.path(id, name);
+        if let JobStore::Objects { objects, .. } = self {
+            if !p.is_file() {
+                let key = Self::key(id, name);
+                let mut f = self.create_file(id, name)?;
+                if !objects.get_into(&key, &mut f).map_err(|e| e.to_string())? {
+                    return Err(format!("{}/{key}: missing", objects.url()));
+                }
+                f.commit().map_err(|e| e.to_string())?;
+            }
+        }
+        std::fs::File::open(&p).map_err(|e| io_err(&p, e))
+    }
+
+    /// Object storage: removes this replica's local copies of a job's outputs (they are
+    /// in the bucket, and in the result once packed).
+    pub fn drop_local_outputs(&self, id: Id) {
+        if let JobStore::Objects { cache, .. } = self {
+            let _ = std::fs::remove_dir_all(cache.join(id.to_string()).join("outputs"));
+        }
+    }
+
     pub fn exists(&self, id: Id, name: &str) -> Result<bool, String> {
         match self {
             JobStore::Dir(_) => Ok(self.path(id, name).exists()),
@@ -190,18 +238,8 @@ impl JobStore {
     /// The finished result as a local file (object storage: downloaded once into the
     /// cache; a result never changes once written).
     pub fn result_file(&self, id: Id) -> Result<PathBuf, String> {
-        let p = self.path(id, "result.tar");
-        if let JobStore::Objects { objects, .. } = self {
-            if !p.is_file() {
-                let key = Self::key(id, "result.tar");
-                let bytes = objects
-                    .get(&key)
-                    .map_err(|e| e.to_string())?
-                    .ok_or_else(|| format!("{}/{key}: missing", objects.url()))?;
-                write_file(&p, &bytes)?;
-            }
-        }
-        Ok(p)
+        self.open_file(id, "result.tar")?;
+        Ok(self.path(id, "result.tar"))
     }
 }
 

@@ -27,10 +27,13 @@ use serde_json::{json, Value};
 use super::error::ApiError;
 use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use super::id::Id;
+use super::integral;
 use super::job_store::JobStore;
+use super::limits::Limits;
 use super::metrics::Metrics;
 use super::sessions::{now_ms, Sessions};
 use super::store::Status as SessionStatus;
+use crate::mesh::export::AtomicFile;
 
 /// One request of a job.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -38,8 +41,11 @@ use super::store::Status as SessionStatus;
 pub enum JobRequest {
     /// In-betweens of two poses (as `GET …/frames`).
     Frames {
+        #[serde(deserialize_with = "integral::one")]
         from: usize,
+        #[serde(deserialize_with = "integral::one")]
         to: usize,
+        #[serde(default, deserialize_with = "integral::optional")]
         count: Option<usize>,
         deltas: Option<Vec<f64>>,
         method: Option<String>,
@@ -109,7 +115,9 @@ enum Planned {
 }
 
 impl JobRequest {
-    fn plan(&self) -> Result<Planned, ApiError> {
+    /// Checks what needs no session (sizes before any allocation that depends on them)
+    /// and plans the request.
+    fn plan(&self, limits: &Limits) -> Result<Planned, ApiError> {
         match self {
             JobRequest::Frames {
                 from,
@@ -120,7 +128,10 @@ impl JobRequest {
                 format,
             } => {
                 let deltas = match (count, deltas) {
-                    (Some(n), None) if *n >= 1 => crate::interp::even_deltas(*n),
+                    (Some(n), None) if *n >= 1 => {
+                        frames::check_frame_count(*n, limits.max_frames)?;
+                        crate::interp::even_deltas(*n)
+                    }
                     (None, Some(d)) => d.clone(),
                     _ => {
                         return Err(ApiError::bad_request(
@@ -150,7 +161,7 @@ impl JobRequest {
                 FrameFormat::parse(format.as_deref())?,
             )),
             JobRequest::Animation(a) => {
-                let m = a.check()?;
+                let m = a.check(limits)?;
                 Ok(Planned::Animation(a.clone(), m))
             }
         }
@@ -162,6 +173,14 @@ impl Planned {
         match self {
             Planned::Frames(p, ..) => p.len(),
             Planned::Animation(a, _) => a.frames,
+        }
+    }
+
+    /// Bytes of the output over `vertices` uploaded vertices and `indices` indices.
+    fn bytes(&self, vertices: usize, indices: usize) -> u64 {
+        match self {
+            Planned::Frames(p, _, f) => p.bytes(*f, vertices, indices),
+            Planned::Animation(a, _) => super::limits::animation_bytes(a.frames, vertices, indices),
         }
     }
 
@@ -202,6 +221,8 @@ pub struct JobLimits {
     pub queue: usize,
     /// How long a lease lasts without renewal.
     pub lease: Duration,
+    /// Request sizes and the disk budget of a job's outputs.
+    pub budget: Limits,
 }
 
 pub struct Jobs {
@@ -446,16 +467,14 @@ impl Jobs {
             return Err(ApiError::bad_request("a job needs at least one request"));
         }
         let mut total = 0;
+        let budget = &self.limits.budget;
         for (k, r) in requests.iter().enumerate() {
-            let p = r.plan().map_err(|mut e| {
-                e.message = format!("request {k}: {}", e.message);
-                e
-            })?;
+            let p = r
+                .plan(budget)
+                .map_err(|e| e.context(format!("request {k}")))?;
             if let Planned::Frames(plan, ..) = &p {
-                plan.check_size().map_err(|mut e| {
-                    e.message = format!("request {k}: {}", e.message);
-                    e
-                })?;
+                plan.check_size(budget.max_frames)
+                    .map_err(|e| e.context(format!("request {k}")))?;
             }
             total += p.frames();
         }
@@ -484,6 +503,39 @@ impl Jobs {
         Ok(total)
     }
 
+    /// Refuses a job whose outputs would not fit the disk budget, or with an animation
+    /// over the memory budget of one glb (sized from the session's vertex count).
+    fn check_output_size(
+        &self,
+        requests: &[JobRequest],
+        stats: &super::store::SessionStats,
+    ) -> Result<(), ApiError> {
+        let budget = &self.limits.budget;
+        let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
+        let mut bytes = 0u64;
+        for (k, r) in requests.iter().enumerate() {
+            let p = r.plan(budget)?;
+            if let Planned::Animation(a, _) = &p {
+                budget
+                    .check_animation(a.frames, vertices, indices)
+                    .map_err(|e| e.context(format!("request {k}")))?;
+            }
+            bytes = bytes.saturating_add(p.bytes(vertices, indices));
+        }
+        if bytes > budget.max_job_bytes {
+            return Err(super::limits::too_large(
+                format!(
+                    "the job's outputs would take {} MiB ({} vertices a frame); at most {} MiB",
+                    bytes >> 20,
+                    vertices,
+                    budget.max_job_bytes >> 20
+                ),
+                "--max-job-mb",
+            ));
+        }
+        Ok(())
+    }
+
     /// Accepts a job: checked, stored whole, queued.
     pub fn submit(&self, spec: JobSpec) -> Result<Value, ApiError> {
         let session = Id::parse(&spec.session)
@@ -497,6 +549,7 @@ impl Jobs {
             ));
         }
         let total = self.check_requests(&spec.requests)?;
+        self.check_output_size(&spec.requests, &s.meta().stats)?;
         let id = Id::random();
         let state = JobState {
             status: JobStatus::Queued,
@@ -641,7 +694,7 @@ impl Jobs {
         let mut last_renew = std::time::Instant::now();
         let renew_every = self.limits.lease / 3;
         for (k, r) in job.spec.requests.iter().enumerate() {
-            let planned = match r.plan() {
+            let planned = match r.plan(&self.limits.budget) {
                 Ok(p) => p,
                 Err(e) => return self.fail(job, format!("request {k}: {}", e.message)),
             };
@@ -658,19 +711,27 @@ impl Jobs {
                 });
                 continue;
             }
-            let bytes = match planned {
+            // Each output is written to the store as it is solved: a job's memory does
+            // not grow with its frame count.
+            let mut file = match self.store.create_file(job.id, &output) {
+                Ok(f) => f,
+                Err(e) => return self.fail(job, e),
+            };
+            let write = |file: &mut AtomicFile, bytes: &[u8]| {
+                std::io::Write::write_all(file, bytes).map_err(|e| file.error(e).to_string())
+            };
+            match planned {
                 Planned::Frames(plan, method, format) => {
-                    if let Err(e) = plan.check(prep.interp.pose_count()) {
+                    if let Err(e) = plan.check(prep.interp.pose_count(), usize::MAX) {
                         return self.fail(job, format!("request {k}: {}", e.message));
                     }
                     let n = plan.len();
                     let plan = Arc::new(plan);
-                    let mut buf = Vec::new();
                     for f in 0..n {
                         if job.cancelled.load(Relaxed) {
                             return self.finish_cancel(job);
                         }
-                        match frames::solve_frame(
+                        let frame = frames::solve_frame(
                             prep.clone(),
                             plan.clone(),
                             f,
@@ -678,10 +739,12 @@ impl Jobs {
                             format,
                             self.metrics.clone(),
                         )
-                        .await
-                        {
-                            Ok(b) => buf.extend_from_slice(&b),
-                            Err(e) => return self.fail(job, format!("request {k}: {e}")),
+                        .await;
+                        let written = frame
+                            .map_err(|e| format!("request {k}: {e}"))
+                            .and_then(|b| tokio::task::block_in_place(|| write(&mut file, &b)));
+                        if let Err(e) = written {
+                            return self.fail(job, e);
                         }
                         done_frames += 1;
                         if last_renew.elapsed() >= renew_every {
@@ -695,32 +758,46 @@ impl Jobs {
                         }
                     }
                     self.metrics.frames_served.fetch_add(n as u64, Relaxed);
-                    buf
                 }
                 Planned::Animation(a, method) => {
-                    if let Err(e) = a.check_poses(prep.interp.pose_count()) {
+                    let layout = prep.set.layout();
+                    let (poses, v, i) = (
+                        prep.interp.pose_count(),
+                        layout.vertex_count,
+                        layout.triangles.len() * 3,
+                    );
+                    if let Err(e) = a.check_session(poses, v, i, &self.limits.budget) {
                         return self.fail(job, format!("request {k}: {}", e.message));
                     }
                     let (p, metrics) = (prep.clone(), self.metrics.clone());
                     let frames = a.frames;
-                    match tokio::task::spawn_blocking(move || a.render(&p, method, &metrics)).await
-                    {
-                        Ok(Ok(b)) => {
-                            done_frames += frames;
-                            b
-                        }
-                        Ok(Err(e)) => return self.fail(job, format!("request {k}: {}", e.message)),
-                        Err(e) => return self.fail(job, format!("request {k}: {e}")),
+                    // The glb is built whole (its size is checked against
+                    // --max-animation-mb), then written.
+                    let j = job.clone();
+                    let glb = tokio::task::spawn_blocking(move || {
+                        a.render(&p, method, &metrics, &j.cancelled)
+                    })
+                    .await;
+                    let written = match glb {
+                        Ok(Ok(None)) => return self.finish_cancel(job),
+                        Ok(Ok(Some(b))) => tokio::task::block_in_place(|| write(&mut file, &b)),
+                        Ok(Err(e)) => Err(format!("request {k}: {}", e.message)),
+                        Err(e) => Err(format!("request {k}: {e}")),
+                    };
+                    if let Err(e) = written {
+                        return self.fail(job, e);
                     }
+                    done_frames += frames;
                 }
-            };
+            }
             if job.cancelled.load(Relaxed) {
                 return self.finish_cancel(job);
             }
-            // Outputs run to megabytes: an object-store PUT must not hold up the
-            // async worker that answers queries meanwhile.
-            let written = tokio::task::block_in_place(|| self.store.write(job.id, &output, &bytes));
-            if let Err(e) = written {
+            // An object-store upload of megabytes must not hold up the async worker
+            // that answers queries meanwhile.
+            let published =
+                tokio::task::block_in_place(|| self.store.publish(job.id, &output, file));
+            if let Err(e) = published {
                 return self.fail(job, e);
             }
             let d = done_frames;
@@ -745,8 +822,8 @@ impl Jobs {
         tracing::info!(frames = done_frames, "job done");
     }
 
+    /// Packs manifest and outputs into `result.tar`, streamed file to file.
     fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
-        let mut b = tar::Builder::new(Vec::new());
         let manifest = serde_json::to_vec_pretty(&json!({
             "job": job.id.to_string(),
             "session": job.spec.session,
@@ -754,16 +831,23 @@ impl Jobs {
             "outputs": st.outputs,
         }))
         .expect("a manifest serializes");
-        append_file(&mut b, "manifest.json", &manifest)?;
+        let file = self.store.create_file(job.id, "result.tar")?;
+        let mut b = tar::Builder::new(file);
+        append_file(
+            &mut b,
+            "manifest.json",
+            manifest.len() as u64,
+            &manifest[..],
+        )?;
         for name in &st.outputs {
-            let bytes = self
-                .store
-                .read(job.id, &format!("outputs/{name}"))
-                .ok_or_else(|| format!("output {name} of job {} is missing", job.id))?;
-            append_file(&mut b, name, &bytes)?;
+            let f = self.store.open_file(job.id, &format!("outputs/{name}"))?;
+            let len = f.metadata().map_err(|e| e.to_string())?.len();
+            append_file(&mut b, name, len, f)?;
         }
-        let bytes = b.into_inner().map_err(|e| e.to_string())?;
-        self.store.write(job.id, "result.tar", &bytes)
+        let file = b.into_inner().map_err(|e| e.to_string())?;
+        self.store.publish(job.id, "result.tar", file)?;
+        self.store.drop_local_outputs(job.id);
+        Ok(())
     }
 
     fn finish_cancel(&self, job: &Job) {
@@ -890,13 +974,18 @@ impl Jobs {
     }
 }
 
-/// One file of the result tar (mode 644, stamped now).
-fn append_file(b: &mut tar::Builder<Vec<u8>>, name: &str, bytes: &[u8]) -> Result<(), String> {
+/// One file of the result tar (mode 644, stamped now), `len` bytes from `data`.
+fn append_file(
+    b: &mut tar::Builder<AtomicFile>,
+    name: &str,
+    len: u64,
+    data: impl std::io::Read,
+) -> Result<(), String> {
     let mut h = tar::Header::new_gnu();
-    h.set_size(bytes.len() as u64);
+    h.set_size(len);
     h.set_mode(0o644);
     h.set_mtime(now_ms() / 1000);
     h.set_cksum();
-    b.append_data(&mut h, name, bytes)
-        .map_err(|e| e.to_string())
+    b.append_data(&mut h, name, data)
+        .map_err(|e| format!("result.tar: {name}: {e}"))
 }

@@ -3,13 +3,16 @@
 //! bounded cache of prepared sessions; frames are solved on the blocking pool and
 //! streamed as they are done.
 
+mod conn;
 mod error;
 mod fetch;
 mod frames;
 mod id;
+mod integral;
 mod job_store;
 mod jobs;
 mod lease;
+pub mod limits;
 mod metrics;
 mod objects;
 mod routes;
@@ -70,6 +73,8 @@ pub struct ServeConfig {
     /// Sessions and jobs in object storage (`s3://bucket/prefix`, `file:///dir`)
     /// instead of `data_dir`, which then caches inputs and job results.
     pub store_url: Option<String>,
+    /// Request, upload and job budgets.
+    pub limits: limits::Limits,
 }
 
 impl Default for ServeConfig {
@@ -91,6 +96,7 @@ impl Default for ServeConfig {
             allow_fetch: Vec::new(),
             callback_secret: None,
             store_url: None,
+            limits: limits::Limits::default(),
         }
     }
 }
@@ -106,6 +112,7 @@ pub struct AppState {
     pub draining: Arc<AtomicBool>,
     /// This replica's name (as in `/healthz`), sent with every response.
     pub replica: HeaderValue,
+    pub limits: limits::Limits,
 }
 
 /// The response header that names the replica that answered: behind a load balancer it
@@ -333,6 +340,8 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         extract_workers: config.extract_workers,
         queue: config.queue,
         lease: config.job_lease,
+        import: config.limits.import,
+        extract_timeout: config.limits.extract_timeout,
     };
     let sessions = {
         let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
@@ -363,6 +372,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         let limits = jobs::JobLimits {
             queue: config.job_queue,
             lease: config.job_lease,
+            budget: config.limits,
         };
         tokio::task::spawn_blocking(move || {
             let store = job_store::JobStore::open(&root, objects)?;
@@ -380,6 +390,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         draining: Arc::new(AtomicBool::new(false)),
         replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
         jobs,
+        limits: config.limits,
     };
     let claims = periodically(
         (config.job_lease / 3).max(Duration::from_millis(100)),
@@ -391,6 +402,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
         sessions.clone(),
         |s| s.sweep(),
     );
+    let jobs_owner = state.jobs.owner().to_string();
     let app = router(state.clone(), &config);
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
@@ -410,6 +422,10 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     }
     tracing::info!(%addr, data_dir = %config.data_dir.display(), "serving");
     let draining = state.draining.clone();
+    let listener = conn::Listener {
+        inner: listener,
+        replica: jobs_owner,
+    };
     axum::serve(listener, app)
         .with_graceful_shutdown(async move {
             shutdown_signal().await;

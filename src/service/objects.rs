@@ -17,6 +17,9 @@ use object_store::{ObjectStore, PutMode, PutOptions, PutPayload, UpdateVersion};
 
 use super::store::StoreError;
 
+/// Part size of streamed uploads (S3's minimum is 5 MiB).
+const PART: usize = 8 << 20;
+
 /// The version of an object a conditional write is made against.
 #[derive(Clone, Debug)]
 pub struct Version(UpdateVersion);
@@ -119,6 +122,62 @@ impl Objects {
         self.run(self.store.put(&path, payload))
             .map(|_| ())
             .map_err(|e| self.error(key, e))
+    }
+
+    /// Writes the object from the file at `file`, streamed in parts (a multipart upload:
+    /// memory holds a few parts, not the file).
+    pub fn put_file(&self, key: &str, file: &std::path::Path) -> Result<(), StoreError> {
+        use std::io::Read;
+        let path = self.path(key);
+        let mut f = std::fs::File::open(file).map_err(|e| self.error(key, e))?;
+        self.run(async {
+            let upload = self.store.put_multipart(&path).await?;
+            let mut w = object_store::WriteMultipart::new_with_chunk_size(upload, PART);
+            let mut buf = vec![0u8; PART];
+            loop {
+                let n = match f.read(&mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => n,
+                    Err(e) => {
+                        let _ = w.abort().await;
+                        return Err(object_store::Error::Generic {
+                            store: "local file",
+                            source: Box::new(e),
+                        });
+                    }
+                };
+                w.wait_for_capacity(2).await?;
+                w.write(&buf[..n]);
+            }
+            w.finish().await.map(|_| ())
+        })
+        .map_err(|e| self.error(key, e))
+    }
+
+    /// Streams the object into `out`; false if there is none.
+    pub fn get_into(
+        &self,
+        key: &str,
+        out: &mut (impl std::io::Write + Send),
+    ) -> Result<bool, StoreError> {
+        let path = self.path(key);
+        self.run(async {
+            let r = match self.store.get(&path).await {
+                Ok(r) => r,
+                Err(object_store::Error::NotFound { .. }) => return Ok(false),
+                Err(e) => return Err(e),
+            };
+            let mut chunks = r.into_stream();
+            while let Some(chunk) = chunks.try_next().await? {
+                out.write_all(&chunk)
+                    .map_err(|e| object_store::Error::Generic {
+                        store: "local file",
+                        source: Box::new(e),
+                    })?;
+            }
+            Ok(true)
+        })
+        .map_err(|e| self.error(key, e))
     }
 
     /// Writes the object only if there is none: false if one exists.

@@ -84,8 +84,12 @@ fn number<T: std::str::FromStr>(name: &str, v: &str) -> Result<T, ApiError> {
 /// Session options (query or form fields), named as the CLI flags with `_`.
 fn session_options(
     fields: &HashMap<String, String>,
+    limits: &super::limits::Limits,
 ) -> Result<(ImportOptions, ExtractParams), ApiError> {
-    let mut import = ImportOptions::default();
+    let mut import = ImportOptions {
+        limits: limits.import,
+        ..ImportOptions::default()
+    };
     let mut extract = ExtractParams::default();
     for (k, v) in fields {
         match k.as_str() {
@@ -264,7 +268,7 @@ async fn accept_upload(
         buffers,
         fields,
     } = parts;
-    let (import, extract) = session_options(&fields)?;
+    let (import, extract) = session_options(&fields, &st.limits)?;
     // Import on the blocking pool: parsing and welding are CPU work.
     let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
         .await
@@ -396,12 +400,10 @@ pub async fn frames(
         (Some(d), None) => list::<f64>("deltas", d)?,
         (None, Some(c)) => {
             let n: usize = number("count", c)?;
-            if n == 0 || n > frames::MAX_FRAMES {
-                return Err(ApiError::bad_request(format!(
-                    "count = {n}: expected 1 to {}",
-                    frames::MAX_FRAMES
-                )));
+            if n == 0 {
+                return Err(ApiError::bad_request("count = 0: expected at least 1"));
             }
+            frames::check_frame_count(n, st.limits.max_frames)?;
             crate::interp::even_deltas(n)
         }
         _ => {
@@ -413,7 +415,7 @@ pub async fn frames(
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Pair { from, to, deltas };
-    plan.check(p.interp.pose_count())?;
+    plan.check(p.interp.pose_count(), st.limits.max_frames)?;
     frames::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
@@ -453,7 +455,7 @@ pub async fn blend(
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Blend { weights };
-    plan.check(p.interp.pose_count())?;
+    plan.check(p.interp.pose_count(), st.limits.max_frames)?;
     frames::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
@@ -465,14 +467,22 @@ pub async fn animation(
 ) -> Result<Response<Body>, ApiError> {
     let id = parse_id(&id)?;
     let plan: AnimationPlan = json_body(&body)?;
-    let method = plan.check()?;
+    let method = plan.check(&st.limits)?;
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
-    plan.check_poses(p.interp.pose_count())?;
+    let layout = p.set.layout();
+    plan.check_session(
+        p.interp.pose_count(),
+        layout.vertex_count,
+        layout.triangles.len() * 3,
+        &st.limits,
+    )?;
     let metrics = st.metrics.clone();
-    let glb = tokio::task::spawn_blocking(move || plan.render(&p, method, &metrics))
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let glb = tokio::task::spawn_blocking(move || plan.render(&p, method, &metrics, &never))
         .await
-        .map_err(|e| ApiError::internal(format!("animation task: {e}")))??;
+        .map_err(|e| ApiError::internal(format!("animation task: {e}")))??
+        .unwrap_or_default();
     Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
 }
 
@@ -555,7 +565,7 @@ pub async fn create_job(
             if inputs.urls.is_empty() {
                 return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
             }
-            session_options(&inputs.options)?; // refused before anything is fetched
+            session_options(&inputs.options, &st.limits)?; // refused before anything is fetched
             let parts = UploadParts {
                 poses: fetch_poses(&st, &inputs.urls).await?,
                 buffers: HashMap::new(),

@@ -18,10 +18,10 @@ use super::metrics::Metrics;
 use super::store::{ExtractionClaim, SessionMeta, SessionStats, Status, Store, StoredInput};
 use crate::interp::{FrameScratch, Interpolator};
 use crate::mesh::import::{
-    import_files, import_inputs, BufferResolver, Format, ImportOptions, Input,
+    import_files, import_inputs, BufferResolver, Format, ImportError, ImportOptions, Input,
 };
 use crate::mesh::PoseSet;
-use crate::mms::{extract, ExtractParams, PoseConfiguration};
+use crate::mms::{extract_until, ExtractError, ExtractParams, PoseConfiguration, Stop};
 use crate::process::host_name;
 use std::collections::HashMap;
 
@@ -134,6 +134,10 @@ pub struct SessionLimits {
     /// Life of an extraction claim without renewal (another replica takes the
     /// extraction over after it; `--job-lease`).
     pub lease: Duration,
+    /// Sizes an import (upload or re-import) may have.
+    pub import: crate::mesh::import::ImportLimits,
+    /// Wall time of one extraction.
+    pub extract_timeout: Duration,
 }
 
 /// A new session's accepted inputs, already imported (so bad input is answered at once).
@@ -216,8 +220,12 @@ pub fn accept(
     let resolver = MemoryBuffers(buffers);
     let resolvers: Vec<&dyn BufferResolver> = inputs.iter().map(|_| &resolver as _).collect();
     let t = Instant::now();
-    let set = import_inputs(&inputs, &resolvers, &import)
-        .map_err(|e| ApiError::unprocessable(e.to_string()))?;
+    let set = import_inputs(&inputs, &resolvers, &import).map_err(|e| match e {
+        ImportError::Limit { .. } => {
+            ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "too_large", e.to_string())
+        }
+        e => ApiError::unprocessable(e.to_string()),
+    })?;
     let import_ms = t.elapsed().as_secs_f64() * 1e3;
     if set.pose_count() < 2 {
         let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
@@ -572,6 +580,19 @@ impl Sessions {
         }
     }
 
+    /// The stored inputs of a session, imported again (under this server's limits).
+    fn reimport(&self, id: Id, meta: &SessionMeta) -> Result<PoseSet, String> {
+        let paths = self
+            .store
+            .input_paths(id, meta)
+            .map_err(|e| e.to_string())?;
+        let opts = ImportOptions {
+            limits: self.limits.import,
+            ..meta.import.clone()
+        };
+        import_files(&paths, &opts).map_err(|e| e.to_string())
+    }
+
     /// Imports (if not given), extracts, stores the configuration, prepares and caches.
     fn extract_now(&self, s: &Arc<Session>, set: Option<PoseSet>) {
         if s.deleted.load(Relaxed) {
@@ -591,12 +612,7 @@ impl Sessions {
         let t = Instant::now();
         let (set, reimport_ms) = match set {
             Some(set) => (set, None),
-            None => match self
-                .store
-                .input_paths(s.id, &meta)
-                .map_err(|e| e.to_string())
-                .and_then(|paths| import_files(&paths, &meta.import).map_err(|e| e.to_string()))
-            {
+            None => match self.reimport(s.id, &meta) {
                 Ok(set) => (set, Some(t.elapsed().as_secs_f64() * 1e3)),
                 Err(e) => return fail(format!("re-reading the stored inputs: {e}")),
             },
@@ -607,8 +623,15 @@ impl Sessions {
                 *p = (stage.to_string(), f);
             }
         };
-        let config = match extract(&set, &meta.extract, &progress) {
+        // A delete stops the extraction at its next check (and frees its memory); the
+        // wall-time budget fails it with the reason.
+        let stop = Stop::new(Some(&s.deleted), Some(self.limits.extract_timeout));
+        let config = match extract_until(&set, &meta.extract, &progress, &stop) {
             Ok(c) => c,
+            Err(ExtractError::Cancelled) => {
+                tracing::info!("extraction stopped: the session was deleted");
+                return;
+            }
             Err(e) => return fail(format!("extraction: {e}")),
         };
         let extract_s = t.elapsed().as_secs_f64();
@@ -716,10 +739,7 @@ impl Sessions {
             let t = Instant::now();
             let meta = session.meta();
             let set = this
-                .store
-                .input_paths(session.id, &meta)
-                .map_err(|e| e.to_string())
-                .and_then(|paths| import_files(&paths, &meta.import).map_err(|e| e.to_string()))
+                .reimport(session.id, &meta)
                 .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
             let bytes = this
                 .store

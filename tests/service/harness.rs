@@ -33,7 +33,11 @@ impl Server {
             .append(true)
             .open(&log)
             .unwrap();
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_shapeshift"));
+        // SHAPESHIFT_TEST_BIN runs the tests against another build (an older one, to
+        // see a test fail before its fix).
+        let bin = std::env::var_os("SHAPESHIFT_TEST_BIN")
+            .unwrap_or_else(|| env!("CARGO_BIN_EXE_shapeshift").into());
+        let mut cmd = Command::new(bin);
         cmd.args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--data-dir"])
             .arg(dir)
             .args(args)
@@ -76,6 +80,11 @@ impl Server {
     pub fn kill9(mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+
+    /// The process has not exited.
+    pub fn running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
     }
 
     pub fn pid(&self) -> u32 {

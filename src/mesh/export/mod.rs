@@ -25,38 +25,89 @@ pub struct WriteError {
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory,
 /// fsync, rename. A reader never sees a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
-    let err = |source| WriteError {
-        path: path.to_path_buf(),
-        source,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    // Unique per host, process and call: concurrent writers of one path never share a
-    // temp, also replicas on one volume (in containers, every one is pid 1); the tag
-    // tells a dead writer's leftover from a live one's (`process::left_behind`).
-    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let seq = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp{}~{seq}", crate::process::writer_tag()));
-    let result = (|| {
-        let mut f = std::fs::File::create_new(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)?;
-        // The rename itself is durable once the directory is synced (best effort:
-        // not every filesystem lets a directory be opened for sync).
-        if let Ok(d) = std::fs::File::open(&dir) {
+    let mut w = AtomicFile::create(path)?;
+    w.write_all(bytes).map_err(|e| w.error(e))?;
+    w.commit()
+}
+
+/// A file written as a stream and published whole: a temporary file beside `path`
+/// until [`AtomicFile::commit`] (fsync, rename); dropped uncommitted, it is removed.
+pub struct AtomicFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl AtomicFile {
+    pub fn create(path: &Path) -> Result<AtomicFile, WriteError> {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        // Unique per host, process and call: concurrent writers of one path never share a
+        // temp, also replicas on one volume (in containers, every one is pid 1); the tag
+        // tells a dead writer's leftover from a live one's (`process::left_behind`).
+        static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let seq = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tmp = dir.join(format!(".{name}.tmp{}~{seq}", crate::process::writer_tag()));
+        let file = std::fs::File::create_new(&tmp).map_err(|source| WriteError {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(std::io::BufWriter::with_capacity(1 << 16, file)),
+        })
+    }
+
+    /// The error of writing this file.
+    pub fn error(&self, source: std::io::Error) -> WriteError {
+        WriteError {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Syncs and renames the file into place.
+    pub fn commit(mut self) -> Result<(), WriteError> {
+        let file = self.file.take().expect("committed once");
+        let done = (|| {
+            let f = file.into_inner().map_err(|e| e.into_error())?;
+            f.sync_all()?;
+            std::fs::rename(&self.tmp, &self.path)
+        })();
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(self.error(e));
+        }
+        // The rename itself is durable once the directory is synced (best effort: not
+        // every filesystem lets a directory be opened for sync).
+        if let Some(d) = self.path.parent().and_then(|d| std::fs::File::open(d).ok()) {
             let _ = d.sync_all();
         }
         Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
     }
-    result.map_err(err)
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.file.as_mut().expect("not committed").write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.as_mut().expect("not committed").flush()
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }

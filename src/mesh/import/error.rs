@@ -51,6 +51,9 @@ pub enum ImportError {
     Content { file: String, what: String },
     #[error("{file}: {what}")]
     Options { file: String, what: String },
+    /// The input is larger than a configured limit allows.
+    #[error("{file}: too large: {what}")]
+    Limit { file: String, what: String },
     #[error("{file}: pose {pose} vertex {vertex} has a non-finite coordinate {value}")]
     NonFinite {
         file: String,

@@ -37,6 +37,65 @@ pub struct ImportOptions {
     pub reference: usize,
     #[serde(skip)]
     pub weld: WeldParams,
+    /// Sizes refused before the memory they would take is allocated.
+    #[serde(skip)]
+    pub limits: ImportLimits,
+}
+
+/// What an import may grow to. Inputs are sized against these before anything that
+/// depends on them is allocated: extraction's memory grows with poses × vertices (QEM
+/// keeps a quadric per vertex and pose) and with poses² (the mean-shift index's
+/// principal directions of 9·poses dimensions).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImportLimits {
+    /// Most poses (files, morph targets + base, or animation samples).
+    pub max_poses: usize,
+    /// Most poses × vertices (every morph target of a glTF counts, chosen or not:
+    /// all are read).
+    pub max_pose_vertices: usize,
+    /// Most corners of one OBJ polygon.
+    pub max_polygon: usize,
+}
+
+impl ImportLimits {
+    pub const DEFAULT: ImportLimits = ImportLimits {
+        max_poses: 256,
+        max_pose_vertices: 16_000_000,
+        max_polygon: 256,
+    };
+}
+
+impl Default for ImportLimits {
+    fn default() -> Self {
+        ImportLimits::DEFAULT
+    }
+}
+
+/// A surface of V vertices has about 2V triangles (a closed one: 2V − 4 + 4·genus);
+/// more than this many per used vertex is not a surface but a pile of repeats, which
+/// only costs extraction time.
+pub const MAX_TRIANGLES_PER_VERTEX: usize = 4;
+
+impl ImportLimits {
+    fn check_poses(&self, file: &str, poses: usize, vertices: usize) -> Result<(), ImportError> {
+        if poses > self.max_poses {
+            return Err(ImportError::Limit {
+                file: file.to_string(),
+                what: format!("{poses} poses; at most {} (--max-poses)", self.max_poses),
+            });
+        }
+        if poses.saturating_mul(vertices) > self.max_pose_vertices {
+            return Err(ImportError::Limit {
+                file: file.to_string(),
+                what: format!(
+                    "{poses} poses × {vertices} vertices = {} pose vertices; at most {} (--max-pose-vertices)",
+                    poses.saturating_mul(vertices),
+                    self.max_pose_vertices
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// One input: a name for messages (the file name) and its bytes.
@@ -122,6 +181,11 @@ pub fn import_inputs(
 ) -> Result<PoseSet, ImportError> {
     let meshes = read_poses(inputs, resolvers, opts)?;
     check_compatible(&meshes)?;
+    if let Some((file, m)) = meshes.first() {
+        opts.limits
+            .check_poses(file, meshes.len(), m.mesh.positions.len())?;
+        check_surface(file, &m.mesh)?;
+    }
     let named = meshes.into_iter().map(|(_, m)| m).collect();
     Ok(PoseSet::with_params(named, opts.reference, &opts.weld)?)
 }
@@ -136,6 +200,7 @@ pub fn read_poses(
         return Err(ImportError::NoInputs);
     }
     let single = inputs.len() == 1;
+    opts.limits.check_poses(&inputs[0].name, inputs.len(), 0)?;
     if !single && (opts.targets.is_some() || opts.anim_times.is_some()) {
         return Err(ImportError::Options {
             file: inputs[0].name.clone(),
@@ -171,12 +236,33 @@ fn read_input(
         }
         return Ok(vec![NamedMesh {
             name: file.to_string(),
-            mesh: parse_obj(file, &input.bytes)?,
+            mesh: obj::parse_obj_limited(file, &input.bytes, opts.limits.max_polygon)?,
         }]);
     }
     let data = container::load_gltf(file, &input.bytes, format == Format::Glb, resolver)?;
     let doc = &data.doc;
     let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
+    // Sized from the JSON before any target or sample is read.
+    let vertices: usize = mesh
+        .primitives()
+        .filter_map(|p| p.get(&gltf::Semantic::Positions).map(|a| a.count()))
+        .fold(0usize, usize::saturating_add);
+    let stored_targets = mesh
+        .primitives()
+        .map(|p| p.morph_targets().len())
+        .max()
+        .unwrap_or(0);
+    let poses = match (&opts.anim_times, &opts.targets) {
+        (Some(times), _) if single => times.len(),
+        _ if !single => 1,
+        (_, Some(chosen)) => 1 + chosen.len(),
+        (_, None) => 1 + stored_targets,
+    };
+    opts.limits.check_poses(file, poses, vertices)?;
+    if single && opts.anim_times.is_none() {
+        opts.limits
+            .check_poses(file, 1, vertices.saturating_mul(1 + stored_targets))?;
+    }
     let instance = doc
         .nodes()
         .find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
@@ -284,6 +370,30 @@ fn read_input(
         });
     }
     Ok(poses)
+}
+
+/// Refuses a triangle list that no surface of its vertices can have (see
+/// [`MAX_TRIANGLES_PER_VERTEX`]).
+fn check_surface(file: &str, mesh: &TriMesh) -> Result<(), ImportError> {
+    let mut used = vec![false; mesh.positions.len()];
+    for t in &mesh.triangles {
+        for &v in t {
+            if let Some(u) = used.get_mut(v as usize) {
+                *u = true;
+            }
+        }
+    }
+    let used = used.iter().filter(|&&u| u).count();
+    if mesh.triangles.len() > MAX_TRIANGLES_PER_VERTEX * used.max(1) {
+        return Err(ImportError::Content {
+            file: file.to_string(),
+            what: format!(
+                "{} triangles over {used} used vertices: a surface has about 2 per vertex, at most {MAX_TRIANGLES_PER_VERTEX} are accepted (repeated faces?)",
+                mesh.triangles.len()
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Poses from different files must agree; the message names the file that differs.

@@ -8,6 +8,15 @@ use crate::mesh::TriMesh;
 
 /// Parses OBJ text. `file` names the input in errors.
 pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
+    parse_obj_limited(file, bytes, usize::MAX)
+}
+
+/// [`parse_obj`], refusing polygons of more than `max_polygon` corners.
+pub fn parse_obj_limited(
+    file: &str,
+    bytes: &[u8],
+    max_polygon: usize,
+) -> Result<TriMesh, ImportError> {
     let text = String::from_utf8_lossy(bytes);
     let err = |line: usize, what: String| ImportError::Obj {
         file: file.to_string(),
@@ -66,7 +75,7 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
                     let index = if i > 0 {
                         i - 1
                     } else if i < 0 {
-                        if -i > count {
+                        if i.unsigned_abs() > count as u64 {
                             return Err(err(
                                 line_no,
                                 format!("relative vertex index {i} reaches before the first vertex ({count} read so far)"),
@@ -84,6 +93,14 @@ pub fn parse_obj(file: &str, bytes: &[u8]) -> Result<TriMesh, ImportError> {
                     }
                     if index >= count && max_index.is_none_or(|(_, _, m)| (index as u64) > m) {
                         max_index = Some((line_no, triangles.len(), index as u64));
+                    }
+                    if corners.len() == max_polygon {
+                        return Err(ImportError::Limit {
+                            file: file.to_string(),
+                            what: format!(
+                                "line {line_no}: face has more than {max_polygon} corners (--max-polygon)"
+                            ),
+                        });
                     }
                     corners.push(index as u32);
                 }
@@ -165,6 +182,14 @@ mod tests {
         assert!(e.to_string().contains("index 0"), "{e}");
         let e = parse_obj("n.obj", b"v 0 0 0\nf 1 1\n").unwrap_err();
         assert!(e.to_string().contains("at least 3"), "{e}");
+        let e = parse_obj("n.obj", b"v 0 0 0\nf 1 1 -9223372036854775808\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("relative vertex index -9223372036854775808 reaches before"),
+            "{e}"
+        );
+        let e = parse_obj_limited("n.obj", b"v 0 0 0\nf 1 1 1 1 1\n", 4).unwrap_err();
+        assert!(e.to_string().contains("more than 4 corners"), "{e}");
         let e = parse_obj("n.obj", b"# nothing\n").unwrap_err();
         assert!(e.to_string().contains("no triangles"), "{e}");
     }
