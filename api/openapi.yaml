@@ -24,6 +24,29 @@ info:
       length).
     Several frames are streamed (chunked) as they are solved; a single frame is answered
     whole, with its Content-Length. Both carry `X-Frame-Count` and `X-Vertex-Count`.
+
+    Limits (each a `serve` flag; defaults in brackets). Every request and upload is sized
+    before the work it asks for starts; over a limit the answer is 413 `too_large`, and
+    its message names the flag:
+    - `--max-upload-mb` [256]: a request body.
+    - `--max-poses` [256]: poses of one upload (files, morph targets + base, or
+      animation samples); `--max-pose-vertices` [16,000,000]: poses × vertices (all of
+      a glTF's morph targets count); `--max-polygon` [256]: corners of one OBJ face.
+      More than 4 triangles per used vertex is not a surface: 422.
+    - `--max-frames` [100,000]: frames (or weight vectors) of one request.
+    - `--max-keys` [1,000]: keys of one animation; `--max-animation-mb` [256]: one
+      animation glb (it is built whole: frames × vertices × 24 bytes), 2 to 2,000 frames.
+    - `--max-job-mb` [4,096]: the outputs of one job in the store.
+    - `--extract-timeout` [600 s]: an extraction that runs longer fails with the reason.
+    - δ from −1 to 2 (0 and 1 are the end poses; outside [0, 1] the motion is
+      extrapolated); blend weights, normalized to sum 1, each from −1 to 2 (negative
+      weights extrapolate away from a pose). Beyond: 400.
+    - A request line over 64 KiB is 414 `uri_too_long`, a head with over 100 header
+      fields or over ~400 KiB 431 `headers_too_large`, both JSON like every error.
+
+    Integers in JSON bodies may be written with a zero fraction (`68.0` is `68`), as
+    JSON Schema counts them. `null` is no value anywhere in a request body (422): an
+    optional field is left out for its default.
 servers:
   - url: http://127.0.0.1:8080
 components:
@@ -148,7 +171,7 @@ paths:
     get:
       summary: This document.
       responses:
-        '200': {description: OpenAPI 3.1., content: {application/yaml: {schema: {type: string}}}}
+        '200': {description: OpenAPI 3.1., content: {application/yaml: {schema: {type: object, required: [openapi, paths]}}}}
   /v1/sessions:
     get:
       summary: The sessions this server knows.
@@ -190,6 +213,13 @@ paths:
           multipart/form-data:
             schema:
               type: object
+              description: >-
+                At least one `pose` part or `url` field, not both (else 400). `url`
+                fields need the server to allow their host (--allow-fetch; by default
+                none is, and a URL is 422 `fetch_refused`).
+              anyOf:
+                - {required: [pose]}
+                - {required: [url]}
               properties:
                 pose: {type: array, items: {type: string, format: binary}}
                 buffer: {type: array, items: {type: string, format: binary}}
@@ -257,10 +287,10 @@ paths:
     get:
       summary: In-betweens of two poses, streamed as they are solved.
       parameters:
-        - {name: from, in: query, required: true, schema: {type: integer}}
-        - {name: to, in: query, required: true, schema: {type: integer}}
-        - {name: deltas, in: query, description: δ values (comma separated); or count., schema: {type: string}}
-        - {name: count, in: query, description: N frames at δ = k/(N−1)., schema: {type: integer, minimum: 1}}
+        - {name: from, in: query, required: true, description: A pose of the session (0-based)., schema: {type: integer, minimum: 0}}
+        - {name: to, in: query, required: true, schema: {type: integer, minimum: 0}}
+        - {name: deltas, in: query, description: 'δ values, comma separated, each from −1 to 2; exactly one of deltas or count (an empty value is an absent one).', schema: {type: string}}
+        - {name: count, in: query, description: 'N frames at δ = k/(N−1); at most --max-frames.', schema: {type: integer, minimum: 1, maximum: 100000}}
         - {name: method, in: query, schema: {type: string, enum: [mms, linear, gradient], default: mms}}
         - {name: format, in: query, schema: {type: string, enum: [f32, ndjson, glb], default: f32}}
       responses:
@@ -276,6 +306,7 @@ paths:
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/blend:
     parameters: [{$ref: '#/components/parameters/id'}]
     post:
@@ -290,9 +321,13 @@ paths:
               additionalProperties: false
               properties:
                 weights:
+                  description: >-
+                    One weight per pose of the session (else 400), or a list of such
+                    vectors (at most --max-frames). Each vector is normalized to sum 1
+                    (a zero sum is 400); a normalized weight must lie from −1 to 2.
                   oneOf:
-                    - {type: array, items: {type: number}}
-                    - {type: array, items: {type: array, items: {type: number}}}
+                    - {type: array, items: {type: number}, minItems: 1}
+                    - {type: array, items: {type: array, items: {type: number}, minItems: 1}, minItems: 1}
                 method: {type: string, enum: [mms, linear, gradient]}
                 format: {type: string, enum: [f32, ndjson, glb]}
       responses:
@@ -308,6 +343,7 @@ paths:
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/animation:
     parameters: [{$ref: '#/components/parameters/id'}]
@@ -322,15 +358,16 @@ paths:
               required: [keys, frames]
               additionalProperties: false
               properties:
-                keys: {type: array, items: {type: integer}, minItems: 2}
-                frames: {type: integer, minimum: 2, maximum: 2000}
+                keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000, description: 'Poses of the session, in order (at most --max-keys).'}
+                frames: {type: integer, minimum: 2, maximum: 2000, description: 'Also within --max-animation-mb (frames × vertices × 24 bytes).'}
                 method: {type: string, enum: [mms, linear, gradient]}
-                fps: {type: number, default: 24}
+                fps: {type: number, exclusiveMinimum: 0, default: 24}
       responses:
         '200': {description: The animation., content: {model/gltf-binary: {schema: {type: string, format: binary}}}}
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
   /v1/jobs:
     get:
@@ -347,7 +384,10 @@ paths:
         `format` (f32, ndjson or glb, as the streaming routes), `animation` a glb. A job
         accepted survives restarts and completes once (a lease in the store; outputs
         already written are kept). The result is a tar: `manifest.json` and one file per
-        request (`000-frames.f32`, `001-animation.glb`, …).
+        request (`000-frames.f32`, `001-animation.glb`, …). Outputs are written to the
+        store as they are solved; a job whose outputs would exceed --max-job-mb (sized
+        from the session's vertex count) is refused with 413. A callback needs the server
+        to have a --callback-secret (else 400).
       requestBody:
         required: true
         content:
@@ -357,6 +397,9 @@ paths:
               required: [requests]
               additionalProperties: false
               description: Exactly one of `session` or `inputs` (or send multipart, below).
+              oneOf:
+                - {required: [session]}
+                - {required: [inputs]}
               properties:
                 session: {type: string, pattern: '^[0-9a-f]{32}$'}
                 inputs:
@@ -383,12 +426,13 @@ paths:
                       - type: object
                         required: [type, from, to]
                         additionalProperties: false
+                        description: Exactly one of count or deltas.
                         properties:
                           type: {const: frames}
-                          from: {type: integer}
-                          to: {type: integer}
-                          count: {type: integer, minimum: 1}
-                          deltas: {type: array, items: {type: number}}
+                          from: {type: integer, minimum: 0}
+                          to: {type: integer, minimum: 0}
+                          count: {type: integer, minimum: 1, maximum: 100000}
+                          deltas: {type: array, items: {type: number, minimum: -1, maximum: 2}, minItems: 1, maxItems: 100000}
                           method: {type: string, enum: [mms, linear, gradient]}
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
@@ -396,7 +440,7 @@ paths:
                         additionalProperties: false
                         properties:
                           type: {const: blend}
-                          weights: {type: array, items: {type: array, items: {type: number}}}
+                          weights: {type: array, items: {type: array, items: {type: number}, minItems: 1}, minItems: 1, maxItems: 100000, description: One vector per frame, one weight per pose (as POST …/blend).}
                           method: {type: string, enum: [mms, linear, gradient]}
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
@@ -404,10 +448,10 @@ paths:
                         additionalProperties: false
                         properties:
                           type: {const: animation}
-                          keys: {type: array, items: {type: integer}, minItems: 2}
+                          keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000}
                           frames: {type: integer, minimum: 2, maximum: 2000}
                           method: {type: string, enum: [mms, linear, gradient]}
-                          fps: {type: number}
+                          fps: {type: number, exclusiveMinimum: 0}
           multipart/form-data:
             schema:
               type: object

@@ -1,6 +1,7 @@
 //! The command line as scripts call it: JSON on stdout, errors on stderr with a
 //! non-zero exit.
 
+#[macro_use]
 mod common;
 
 use std::process::Command;

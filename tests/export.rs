@@ -2,6 +2,7 @@
 //! view, OBJ frames, a rig; all in the uploaded layout; every glb passes the Khronos
 //! validator (when node and the validator are installed).
 
+#[macro_use]
 mod common;
 
 use std::path::PathBuf;

@@ -1,6 +1,7 @@
 //! Pose configuration extraction (paper §4) on characters with known parts, the real
 //! meshes when present, and the structural guarantees every configuration keeps.
 
+#[macro_use]
 mod common;
 
 use shapeshift::eval::adjusted_rand_index;

@@ -1,6 +1,7 @@
 //! Inputs by URL and job callbacks: fetched only from allowed hosts, never from private
 //! addresses unless listed, redirects checked; callbacks signed and retried.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;

@@ -2,6 +2,7 @@
 //! replaced by hostile values, and random OBJ text. Each input must give `Ok` or a
 //! clear `Err` — never a panic, a hang or a huge allocation.
 
+#[macro_use]
 mod common;
 
 use common::{glb, import_one, quad};

@@ -3,6 +3,7 @@
 //! edges, so it is not the near-rigid in-between MMS makes); the numbers are pinned so a
 //! change in any of the three methods shows up. Skipped when the data is absent.
 
+#[macro_use]
 mod common;
 
 use shapeshift::eval::{edge_length_distortion, inbetween_error};

@@ -3,6 +3,7 @@
 //! server is alive and answering `/healthz` afterwards. One test per finding of the
 //! reliability review (F1–F7), plus the contract decisions that came with it.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -115,7 +116,7 @@ fn slow_poses() -> Vec<(String, Vec<u8>)> {
     use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
     let c = Character::new(CharacterKind::Biped, &CharacterParams::default());
     let mut keys = vec![JointPose::rest(c.part_count())];
-    keys.extend((1..6u64).map(|s| c.random_pose(s, &PoseRange::default())));
+    keys.extend((1..8u64).map(|s| c.random_pose(s, &PoseRange::default())));
     let set = shapeshift::mesh::subdivide(&c.pose_set(&keys).unwrap(), 2).unwrap();
     (0..set.pose_count())
         .map(|i| {
@@ -158,7 +159,7 @@ fn delete_stops_an_extraction_and_a_budget_ends_a_long_one() {
     wait_ready(&c, &s, &small, READY);
     let took = deleted.elapsed();
     assert!(
-        took < Duration::from_secs(3),
+        took < Duration::from_secs(1),
         "the next upload took {took:?}"
     );
     let t = Instant::now();
@@ -400,7 +401,7 @@ fn uri_too_long_and_header_floods_are_answered_with_json() {
     }
 }
 
-/// Contract decisions: integral floats are integers, `fps: null` is the default, δ and
+/// Contract decisions: integral floats are integers, `null` is refused (leave a field out), δ and
 /// blend weights are bounded, and the limits are named.
 #[test]
 fn integral_numbers_null_fps_and_extrapolation_bounds() {
@@ -411,10 +412,17 @@ fn integral_numbers_null_fps_and_extrapolation_bounds() {
     let url = s.url(&format!("/v1/sessions/{id}/animation"));
     let r = c
         .post(&url)
-        .json(&json!({"keys": [0.0, 1, 2.0], "frames": 6.0, "fps": null}))
+        .json(&json!({"keys": [0.0, 1, 2.0], "frames": 6.0}))
         .send()
         .unwrap();
     assert_eq!(r.status(), 200, "{}", r.text().unwrap());
+    let r = c
+        .post(&url)
+        .json(&json!({"keys": [0, 1], "frames": 6, "fps": null}))
+        .send()
+        .unwrap();
+    let (_, msg) = error(r, 422);
+    assert!(msg.contains("'fps' is null"), "{msg}");
     let (_, msg) = error(
         c.post(&url)
             .json(&json!({"keys": [0, 1], "frames": 6.5}))

@@ -1,6 +1,7 @@
 //! Every bad input of the foundation issue gets a clear error naming the file and
 //! the element; none panics.
 
+#[macro_use]
 mod common;
 
 use common::{glb, import_one, quad};

@@ -2,6 +2,7 @@
 //! side-by-side buffers, .glb, mesh choice, merged primitives, node transforms,
 //! strips and fans, morph targets (dense and sparse), skins.
 
+#[macro_use]
 mod common;
 
 use base64::Engine;

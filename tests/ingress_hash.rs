@@ -8,6 +8,7 @@
 //! `hash … consistent` stands in for it here.) Skipped, with a notice, without nginx
 //! (`apt-get install nginx`; `.ci/run` installs it and requires it).
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -161,7 +162,7 @@ fn the_ingress_key_pins_a_session_to_one_replica() {
             std::env::var_os("SHAPESHIFT_REQUIRE_NGINX").is_none(),
             "nginx is required here (SHAPESHIFT_REQUIRE_NGINX)"
         );
-        eprintln!("NOTICE: nginx not installed (apt-get install nginx); skipped");
+        notice!("NOTICE: nginx not installed (apt-get install nginx); skipped");
         return;
     };
     let c = client();

@@ -1,6 +1,7 @@
 //! Interpolation on the real cat poses (skipped when ../shared/data is absent):
 //! reference → each of the 9 poses at δ = 0.5, edge-length distortion per method.
 
+#[macro_use]
 mod common;
 
 use shapeshift::eval::edge_length_distortion;

@@ -1,6 +1,7 @@
 //! Render-farm jobs over real TCP: results equal direct queries, a job survives a
 //! kill -9 and completes once, cancel, queue bound.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -246,7 +247,7 @@ fn a_job_accepted_before_a_kill_completes_after_the_restart_once() {
     if interrupted {
         assert_eq!(v["attempts"], 2, "{v}");
     } else {
-        eprintln!("NOTICE: the job finished before the kill");
+        notice!("NOTICE: the job finished before the kill");
     }
     assert_eq!(v["progress"]["frames_done"], 1540);
     let files = untar(

@@ -5,6 +5,7 @@
 //! and one whose runner is killed is finished by the other replica. Skipped, with a
 //! notice, where `moto_server` is not installed.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -79,7 +80,7 @@ fn moto_bucket(c: &reqwest::blocking::Client) -> Option<(Moto, String)> {
             std::env::var_os("SHAPESHIFT_REQUIRE_MOTO").is_none(),
             "moto_server is required here (SHAPESHIFT_REQUIRE_MOTO)"
         );
-        eprintln!("NOTICE: moto_server not installed (pip install 'moto[server]'); skipped");
+        notice!("NOTICE: moto_server not installed (pip install 'moto[server]'); skipped");
         return None;
     };
     // moto accepts an unsigned bucket creation.

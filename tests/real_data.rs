@@ -1,6 +1,7 @@
 //! The real meshes of `../shared/data` (or `$SHAPESHIFT_DATA`): counts as the data
 //! README states them. Skipped with a notice when the folder is absent.
 
+#[macro_use]
 mod common;
 
 use shapeshift::mesh::import::{import_files, ImportOptions};

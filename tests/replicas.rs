@@ -2,6 +2,7 @@
 //! created through one is served by the other, and a job whose runner is killed is
 //! taken over by the other once its lease expires, and completes once.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -174,7 +175,7 @@ fn a_dead_replicas_extraction_is_taken_over_and_a_live_ones_is_not() {
     a.kill9();
     let v = wait_ready(&c, &b, &id, READY);
     if killed_while == "ready" {
-        eprintln!("NOTICE: the extraction finished before its replica was killed");
+        notice!("NOTICE: the extraction finished before its replica was killed");
     } else {
         assert_eq!(v["requeued"], 1, "{v}; log {}", b.log_text());
     }

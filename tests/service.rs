@@ -2,6 +2,7 @@
 //! a reqwest client. Sessions, streamed frames in every format, blends, animations,
 //! bad input, restarts, eviction, ids, tokens, limits, and the OpenAPI contract.
 
+#[macro_use]
 mod common;
 #[path = "service/harness.rs"]
 mod harness;
@@ -220,7 +221,7 @@ fn frames_of_a_session_not_ready_are_409() {
         assert_eq!(code, "not_ready");
         assert!(msg.contains(&second), "{msg}");
     } else {
-        eprintln!("NOTICE: extraction finished before the 409 check ({before} → {after})");
+        notice!("NOTICE: extraction finished before the 409 check ({before} → {after})");
     }
     wait_ready(&c, &s, &first, READY);
     wait_ready(&c, &s, &second, READY);
@@ -296,7 +297,7 @@ fn the_horse_glb_upload_gives_a_valid_animation() {
     };
     let horse = data.join("three-horse/Horse.glb");
     if !horse.exists() {
-        eprintln!("NOTICE: Horse.glb absent; skipped");
+        notice!("NOTICE: Horse.glb absent; skipped");
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -728,7 +729,7 @@ fn sessions_survive_a_kill_and_interrupted_extractions_are_requeued() {
     if interrupted {
         assert_eq!(b["requeued"], 1, "{b}");
     } else {
-        eprintln!("NOTICE: the second extraction finished before the kill");
+        notice!("NOTICE: the second extraction finished before the kill");
     }
     wait_ready(&c, &s, &busy, READY);
     let r = c
@@ -964,7 +965,7 @@ fn a_full_queue_answers_429_with_retry_after() {
         let (code, _) = error(r, 429);
         assert_eq!(code, "queue_full");
     } else {
-        eprintln!("NOTICE: the first extraction finished before the second upload");
+        notice!("NOTICE: the first extraction finished before the second upload");
     }
     wait_ready(&c, &s, &first, READY);
     // Room again.

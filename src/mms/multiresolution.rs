@@ -245,6 +245,10 @@ pub(crate) fn split_to_next_level(
     }
 }
 
+/// Labels of the input mesh's triangles (`None` = flexible), per-level statistics, and
+/// the input's triangle deformation.
+pub(crate) type Clustered = (Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation);
+
 /// Runs the whole MMS loop over the hierarchy, given the input mesh's triangle
 /// deformation (`full_deform`, in the input's triangle order); returns the label of
 /// every triangle of the input mesh (`None` = flexible), per-level statistics with
@@ -256,7 +260,7 @@ pub(crate) fn multiresolution(
     params: &ExtractParams,
     progress: &(dyn Fn(&str, f64) + Sync),
     stop: &Stop,
-) -> Result<(Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation), ExtractError> {
+) -> Result<Clustered, ExtractError> {
     let n_levels = hier.levels.len();
     let full = &hier.levels[n_levels - 1];
     let nt_full = full.triangles.len();

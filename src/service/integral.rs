@@ -36,7 +36,8 @@ pub fn one<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
     d.deserialize_any(Integral)
 }
 
-/// On an `Option<usize>` (with `#[serde(default)]`): `null` is `None`.
+/// On an `Option<usize>` (with `#[serde(default)]`): `null` is `None` (stored job specs
+/// hold it; request bodies are refused with any `null` before they get here).
 pub fn optional<'de, D: Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Error> {
     struct Opt;
     impl<'de> Visitor<'de> for Opt {
@@ -55,6 +56,38 @@ pub fn optional<'de, D: Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Err
         }
     }
     d.deserialize_option(Opt)
+}
+
+/// The path of the first `null` in `v` (`requests[0].count`), if any.
+pub fn first_null(v: &serde_json::Value) -> Option<String> {
+    use serde_json::Value;
+    match v {
+        Value::Null => Some(String::new()),
+        Value::Array(items) => items.iter().enumerate().find_map(|(k, x)| {
+            first_null(x).map(|p| {
+                format!(
+                    "[{k}]{}",
+                    if p.starts_with('[') || p.is_empty() {
+                        p
+                    } else {
+                        format!(".{p}")
+                    }
+                )
+            })
+        }),
+        Value::Object(m) => m.iter().find_map(|(k, x)| {
+            first_null(x).map(|p| {
+                if p.is_empty() {
+                    k.clone()
+                } else if p.starts_with('[') {
+                    format!("{k}{p}")
+                } else {
+                    format!("{k}.{p}")
+                }
+            })
+        }),
+        _ => None,
+    }
 }
 
 /// On a `Vec<usize>`.
@@ -97,6 +130,15 @@ mod tests {
         assert_eq!((t.n, t.o, t.l), (68, Some(3), vec![0, 1, 2]));
         let t: T = serde_json::from_str(r#"{"n": 1, "o": null}"#).unwrap();
         assert_eq!(t.o, None);
+        let v: serde_json::Value =
+            serde_json::from_str(r#"{"a": 1, "requests": [{"count": 2}, {"count": null}]}"#)
+                .unwrap();
+        assert_eq!(super::first_null(&v).as_deref(), Some("requests[1].count"));
+        assert_eq!(
+            super::first_null(&serde_json::json!({"w": [[1, null]]})).as_deref(),
+            Some("w[0][1]")
+        );
+        assert_eq!(super::first_null(&serde_json::json!({"w": [1]})), None);
         for bad in [
             r#"{"n": 68.5}"#,
             r#"{"n": -1}"#,

@@ -388,6 +388,16 @@ pub async fn frames(
     Query(q): Query<FramesQuery>,
 ) -> Result<Response<Body>, ApiError> {
     let id = parse_id(&id)?;
+    // An empty value (`deltas=`) is an absent one, as forms send them.
+    let given = |v: Option<String>| v.filter(|v| !v.is_empty());
+    let q = FramesQuery {
+        from: given(q.from),
+        to: given(q.to),
+        deltas: given(q.deltas),
+        count: given(q.count),
+        method: given(q.method),
+        format: given(q.format),
+    };
     let method = frames::parse_method(q.method.as_deref())?;
     let format = FrameFormat::parse(q.format.as_deref())?;
     let need = |name: &str, v: &Option<String>| {
@@ -435,8 +445,22 @@ pub struct BlendBody {
     format: Option<String>,
 }
 
+/// A JSON request body. `null` is no value in this API: an optional field is left out
+/// for its default (the contract gives every field one type).
 fn json_body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    serde_json::from_slice(bytes).map_err(|e| ApiError::unprocessable(format!("request body: {e}")))
+    let bad = |e: String| ApiError::unprocessable(format!("request body: {e}"));
+    let v: Value = serde_json::from_slice(bytes).map_err(|e| bad(e.to_string()))?;
+    if let Some(path) = super::integral::first_null(&v) {
+        let at = if path.is_empty() {
+            "the body".to_string()
+        } else {
+            format!("'{path}'")
+        };
+        return Err(bad(format!(
+            "{at} is null; leave an optional field out for its default"
+        )));
+    }
+    serde_json::from_value(v).map_err(|e| bad(e.to_string()))
 }
 
 pub async fn blend(

@@ -2,6 +2,16 @@
 //! the crate's own writer), the real-data folder, and the Khronos validator.
 #![allow(dead_code)]
 
+/// `eprintln!` past cargo's output capture (it captures the print macros only), so a
+/// skip notice reaches the terminal of `cargo test`.
+#[allow(unused_macros)]
+macro_rules! notice {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -94,7 +104,7 @@ pub fn data_dir(test: &str) -> Option<PathBuf> {
     if dir.join("cat-poses").is_dir() || dir.join("three-horse").is_dir() {
         Some(dir)
     } else {
-        eprintln!(
+        notice!(
             "NOTICE: {test} skipped: real meshes not found at {} (set SHAPESHIFT_DATA)",
             dir.display()
         );
@@ -122,7 +132,7 @@ pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
             !required,
             "SHAPESHIFT_REQUIRE_VALIDATOR is set but the validator is not installed"
         );
-        eprintln!(
+        notice!(
             "NOTICE: {test}: glTF validator not installed (cd tests/validator && npm ci); skipped"
         );
         return None;
@@ -138,7 +148,7 @@ pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
                 !required,
                 "SHAPESHIFT_REQUIRE_VALIDATOR is set but node cannot run: {e}"
             );
-            eprintln!("NOTICE: {test}: node not runnable ({e}); validator skipped");
+            notice!("NOTICE: {test}: node not runnable ({e}); validator skipped");
             return None;
         }
     };

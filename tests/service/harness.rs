@@ -36,6 +36,7 @@ impl Server {
         // SHAPESHIFT_TEST_BIN runs the tests against another build (an older one, to
         // see a test fail before its fix).
         let bin = std::env::var_os("SHAPESHIFT_TEST_BIN")
+            .filter(|b| !b.is_empty())
             .unwrap_or_else(|| env!("CARGO_BIN_EXE_shapeshift").into());
         let mut cmd = Command::new(bin);
         cmd.args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--data-dir"])
@@ -365,7 +366,7 @@ pub fn job_outlives_its_runner(
     };
     let finished_mid_run = v["attempts"] == 1;
     if finished_mid_run {
-        eprintln!("NOTICE: the job finished before its runner was killed");
+        notice!("NOTICE: the job finished before its runner was killed");
     } else {
         assert_eq!(v["attempts"], 2, "{v}");
     }
