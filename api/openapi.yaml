@@ -41,8 +41,8 @@ info:
     - δ from −1 to 2 (0 and 1 are the end poses; outside [0, 1] the motion is
       extrapolated); blend weights, normalized to sum 1, each from −1 to 2 (negative
       weights extrapolate away from a pose). Beyond: 400.
-    - A request line over 64 KiB is 414 `uri_too_long`, a head with over 100 header
-      fields or over ~400 KiB 431 `headers_too_large`, both JSON like every error.
+    - A request line over 64 KiB is 414 `uri_too_long`, over 100 header fields or
+      over 64 KiB of them 431 `headers_too_large`, both JSON like every error.
 
     Integers in JSON bodies may be written with a zero fraction (`68.0` is `68`), as
     JSON Schema counts them. `null` is no value anywhere in a request body (422): an
@@ -94,6 +94,7 @@ components:
             components: {type: [integer, 'null']}
         timings_ms: {type: object, additionalProperties: {type: number}}
         inputs: {type: array, items: {type: string}, description: The uploaded file names.}
+        warnings: {type: array, items: {type: string}, description: 'What the upload holds that may not be meant, e.g. a pose that repeats another exactly.'}
         options: {type: object}
         created_ms: {type: integer, description: Unix time, milliseconds.}
         last_used_ms: {type: integer}

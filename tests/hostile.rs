@@ -472,5 +472,23 @@ fn integral_numbers_null_fps_and_extrapolation_bounds() {
             .status(),
         202
     );
+    // A pose that repeats another is accepted with a warning (Horse.glb's base is its
+    // target 0).
+    let mut files = biped_objs(2, 24);
+    files.push(("again.obj".into(), files[0].1.clone()));
+    let r = c
+        .post(s.url("/v1/sessions"))
+        .multipart(form(&files, &[]))
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let v = json(r);
+    let w = v["warnings"][0].as_str().unwrap_or_else(|| panic!("{v}"));
+    assert!(
+        w.contains("pose 2 (again.obj) equals pose 0 (biped-0.obj)"),
+        "{w}"
+    );
+    let plain = upload(&c, &s, &biped_objs(2, 24));
+    assert_eq!(status(&c, &s, &plain)["warnings"], json!([]));
     alive(&c, &mut s);
 }

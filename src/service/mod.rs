@@ -13,6 +13,7 @@ mod job_store;
 mod jobs;
 mod lease;
 pub mod limits;
+mod memory;
 mod metrics;
 mod objects;
 mod routes;
@@ -227,6 +228,30 @@ async fn announced_length(req: Request, next: Next, limit: usize) -> Response {
     }
 }
 
+/// Most bytes of a request's header fields. hyper refuses a head over its read buffer
+/// (~400 KiB) only when the head arrives in pieces; this makes the limit exact.
+const MAX_HEADER_BYTES: usize = 64 << 10;
+
+async fn header_size(req: Request, next: Next) -> Response {
+    let bytes: usize = req
+        .headers()
+        .iter()
+        .map(|(k, v)| k.as_str().len() + v.len() + 4)
+        .sum();
+    if bytes > MAX_HEADER_BYTES {
+        return ApiError::new(
+            StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
+            "headers_too_large",
+            format!(
+                "the header fields take {bytes} bytes; at most {} KiB",
+                MAX_HEADER_BYTES >> 10
+            ),
+        )
+        .into_response();
+    }
+    next.run(req).await
+}
+
 async fn timeout_json(req: Request, next: Next, limit: Duration) -> Response<Body> {
     match tokio::time::timeout(limit, next.run(req)).await {
         Ok(r) => r,
@@ -260,6 +285,7 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
             timeout_json(req, next, limit)
         }))
         .layer(middleware::from_fn_with_state(state.clone(), auth))
+        .layer(middleware::from_fn(header_size))
         .layer(middleware::map_response(error::json_errors))
         .layer(CompressionLayer::new().gzip(true).compress_when(compress));
     if !config.cors_origins.is_empty() {
@@ -320,90 +346,122 @@ fn periodically(
     })
 }
 
+/// The service without its listener: the state, the router over it, the periodic store
+/// tasks, and the demo session if one was made. [`serve`] puts it on a socket; tests and
+/// the fuzzer call the router in process.
+pub struct Service {
+    pub state: AppState,
+    pub router: Router,
+    /// Created because the store was empty (`ServeConfig::demo`).
+    pub demo: Option<Id>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl Service {
+    /// Opens the store, loads sessions and jobs, resumes their work and starts the
+    /// periodic tasks (on the current runtime).
+    pub async fn start(config: &ServeConfig) -> anyhow::Result<Service> {
+        memory::tune();
+        let metrics = Arc::new(Metrics::default());
+        let objects = match &config.store_url {
+            Some(url) => {
+                let url = url.clone();
+                Some(Arc::new(
+                    tokio::task::spawn_blocking(move || objects::Objects::open(&url)).await??,
+                ))
+            }
+            None => None,
+        };
+        let store = Store::open_with(&config.data_dir, objects.clone())?;
+        let limits = SessionLimits {
+            cache_bytes: config.cache_mb.saturating_mul(1 << 20),
+            ttl: config.session_ttl,
+            extract_workers: config.extract_workers,
+            queue: config.queue,
+            lease: config.job_lease,
+            import: config.limits.import,
+            extract_timeout: config.limits.extract_timeout,
+        };
+        let sessions = {
+            let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
+            tokio::task::spawn_blocking(move || Sessions::load(store, limits, metrics)).await??
+        };
+        sessions.resume();
+        let demo = if config.demo && sessions.list().is_empty() {
+            let s = sessions.clone();
+            let new = tokio::task::spawn_blocking(sessions::demo_session).await??;
+            Some(
+                s.create(new)
+                    .map_err(|e| anyhow::anyhow!("demo session: {e}"))?
+                    .id,
+            )
+        } else {
+            None
+        };
+        let fetch = Arc::new(fetch::FetchPolicy {
+            allow: config.allow_fetch.clone(),
+            max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
+            timeout: Duration::from_secs(30),
+        });
+        let jobs = {
+            let (root, sessions, metrics) =
+                (config.data_dir.clone(), sessions.clone(), metrics.clone());
+            let objects = objects.clone();
+            let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
+            let limits = jobs::JobLimits {
+                queue: config.job_queue,
+                lease: config.job_lease,
+                budget: config.limits,
+            };
+            tokio::task::spawn_blocking(move || {
+                let store = job_store::JobStore::open(&root, objects)?;
+                jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
+            })
+            .await?
+            .map_err(|e| anyhow::anyhow!("job store: {e}"))?
+        };
+        jobs.start();
+        let state = AppState {
+            sessions: sessions.clone(),
+            fetch,
+            metrics,
+            token: config.token.as_deref().map(Arc::from),
+            draining: Arc::new(AtomicBool::new(false)),
+            replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
+            jobs,
+            limits: config.limits,
+        };
+        let claims = periodically(
+            (config.job_lease / 3).max(Duration::from_millis(100)),
+            sessions.clone(),
+            |s| s.tend_extractions(),
+        );
+        let sweeper = periodically(
+            (config.session_ttl / 10).clamp(Duration::from_millis(200), Duration::from_secs(60)),
+            sessions.clone(),
+            |s| s.sweep(),
+        );
+        let router = router(state.clone(), config);
+        Ok(Service {
+            state,
+            router,
+            demo,
+            tasks: vec![claims, sweeper],
+        })
+    }
+}
+
 /// Runs the service until SIGTERM/SIGINT. Prints `listening on http://ADDR` on stdout
 /// once the socket is bound (tests and scripts wait for that line).
 pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
-    let metrics = Arc::new(Metrics::default());
-    let objects = match &config.store_url {
-        Some(url) => {
-            let url = url.clone();
-            Some(Arc::new(
-                tokio::task::spawn_blocking(move || objects::Objects::open(&url)).await??,
-            ))
-        }
-        None => None,
-    };
-    let store = Store::open_with(&config.data_dir, objects.clone())?;
-    let limits = SessionLimits {
-        cache_bytes: config.cache_mb.saturating_mul(1 << 20),
-        ttl: config.session_ttl,
-        extract_workers: config.extract_workers,
-        queue: config.queue,
-        lease: config.job_lease,
-        import: config.limits.import,
-        extract_timeout: config.limits.extract_timeout,
-    };
-    let sessions = {
-        let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
-        tokio::task::spawn_blocking(move || Sessions::load(store, limits, metrics)).await??
-    };
-    sessions.resume();
-    let demo = if config.demo && sessions.list().is_empty() {
-        let s = sessions.clone();
-        let new = tokio::task::spawn_blocking(sessions::demo_session).await??;
-        Some(
-            s.create(new)
-                .map_err(|e| anyhow::anyhow!("demo session: {e}"))?
-                .id,
-        )
-    } else {
-        None
-    };
-    let fetch = Arc::new(fetch::FetchPolicy {
-        allow: config.allow_fetch.clone(),
-        max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
-        timeout: Duration::from_secs(30),
-    });
-    let jobs = {
-        let (root, sessions, metrics) =
-            (config.data_dir.clone(), sessions.clone(), metrics.clone());
-        let objects = objects.clone();
-        let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
-        let limits = jobs::JobLimits {
-            queue: config.job_queue,
-            lease: config.job_lease,
-            budget: config.limits,
-        };
-        tokio::task::spawn_blocking(move || {
-            let store = job_store::JobStore::open(&root, objects)?;
-            jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
-        })
-        .await?
-        .map_err(|e| anyhow::anyhow!("job store: {e}"))?
-    };
-    jobs.start();
-    let state = AppState {
-        sessions: sessions.clone(),
-        fetch,
-        metrics,
-        token: config.token.as_deref().map(Arc::from),
-        draining: Arc::new(AtomicBool::new(false)),
-        replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
-        jobs,
-        limits: config.limits,
-    };
-    let claims = periodically(
-        (config.job_lease / 3).max(Duration::from_millis(100)),
-        sessions.clone(),
-        |s| s.tend_extractions(),
-    );
-    let sweeper = periodically(
-        (config.session_ttl / 10).clamp(Duration::from_millis(200), Duration::from_secs(60)),
-        sessions.clone(),
-        |s| s.sweep(),
-    );
+    let service = Service::start(&config).await?;
+    let Service {
+        state,
+        router: app,
+        demo,
+        tasks,
+    } = service;
     let jobs_owner = state.jobs.owner().to_string();
-    let app = router(state.clone(), &config);
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
         .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", config.addr))?;
@@ -433,8 +491,9 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
             tracing::info!("shutting down: finishing open requests");
         })
         .await?;
-    sweeper.abort();
-    claims.abort();
+    for t in tasks {
+        t.abort();
+    }
     Ok(())
 }
 

@@ -259,8 +259,41 @@ pub fn accept(
         },
         timings_ms: [("import".to_string(), import_ms)].into(),
         requeued: 0,
+        warnings: repeated_poses(&set),
     };
+    for w in &meta.warnings {
+        tracing::warn!(warning = %w, "upload");
+    }
     Ok(NewSession { files, meta, set })
+}
+
+/// A warning per pose that repeats an earlier one exactly (Horse.glb's base is its
+/// target 0): it adds nothing to extraction, and interpolating between the two is still.
+fn repeated_poses(set: &PoseSet) -> Vec<String> {
+    use std::hash::{Hash, Hasher};
+    let key = |p: usize| {
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for v in set.pose(p) {
+            [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()].hash(&mut h);
+        }
+        h.finish()
+    };
+    let mut first: HashMap<u64, usize> = HashMap::new();
+    let names = set.names();
+    let mut out = Vec::new();
+    for p in 0..set.pose_count() {
+        match first.get(&key(p)) {
+            Some(&q) if set.pose(q) == set.pose(p) => out.push(format!(
+                "pose {p} ({}) equals pose {q} ({}): it adds nothing to extraction, and frames between the two do not move",
+                names[p], names[q]
+            )),
+            Some(_) => {}
+            None => {
+                first.insert(key(p), p);
+            }
+        }
+    }
+    out
 }
 
 /// The demo session: the synthetic biped in its rest pose and two random poses, as
@@ -554,7 +587,7 @@ impl Sessions {
             // session is ready, not after a hop back to the async worker (a client
             // that saw `ready` and uploaded at once could still find the queue full).
             let result = tokio::task::spawn_blocking(move || {
-                worker.extract_now(&s, set);
+                worker.extract_and_trim(&s, set);
                 worker.pending.fetch_sub(1, Relaxed);
             })
             .await;
@@ -671,6 +704,12 @@ impl Sessions {
         if let Ok(mut p) = s.progress.lock() {
             *p = ("done".into(), 1.0);
         }
+    }
+
+    /// [`Sessions::extract_now`], then the extraction's transient memory back to the system.
+    fn extract_and_trim(&self, s: &Arc<Session>, set: Option<PoseSet>) {
+        self.extract_now(s, set);
+        super::memory::trim();
     }
 
     /// The session, from memory or else from the store: with a shared store another
@@ -885,6 +924,7 @@ impl Sessions {
             "stats": m.stats,
             "timings_ms": timings,
             "inputs": m.inputs.iter().map(|i| &i.name).collect::<Vec<_>>(),
+            "warnings": m.warnings,
             "options": {"import": m.import, "extract": m.extract},
             "created_ms": m.created_ms,
             "last_used_ms": used,

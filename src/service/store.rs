@@ -75,6 +75,9 @@ pub struct SessionMeta {
     /// Times extraction was re-queued after a restart.
     #[serde(default)]
     pub requeued: u32,
+    /// What the upload holds that a client may not have meant (a pose repeating another).
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 /// Who runs (or queued) a session's extraction, renewed while it does: replicas on one

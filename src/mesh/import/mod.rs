@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 pub use container::{BufferResolver, NoExternalBuffers};
 pub use error::ImportError;
-pub use obj::parse_obj;
+pub use obj::{parse_obj, parse_obj_limited};
 
 use super::{NamedMesh, PoseSet, TriMesh, WeldParams};
 use crate::math::{Matrix4, Point};
