@@ -298,6 +298,35 @@ fn a_long_job_streams_its_frames_to_the_store() {
         ("000-frames.f32".to_string(), output),
         "{sizes:?}"
     );
+    // A DELETE stops a running job at its next frame and removes it from the store.
+    let r = c.post(s.url("/v1/jobs")).json(&body).send().unwrap();
+    let job = json(r)["id"].as_str().unwrap().to_string();
+    let t = Instant::now();
+    let folder = s.dir.join("jobs").join(&job).join("outputs");
+    while std::fs::read_dir(&folder).map_or(0, |d| d.count()) == 0 {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the job does not start"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let deleted = Instant::now();
+    let r = c.delete(s.url(&format!("/v1/jobs/{job}"))).send().unwrap();
+    assert_eq!(r.status(), 204);
+    while folder.exists() {
+        assert!(
+            deleted.elapsed() < Duration::from_secs(1),
+            "the job's folder is still there"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(
+        c.get(s.url(&format!("/v1/jobs/{job}")))
+            .send()
+            .unwrap()
+            .status(),
+        404
+    );
     alive(&c, &mut s);
 }
 
