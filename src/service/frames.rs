@@ -99,10 +99,10 @@ impl FramePlan {
         let (lo, hi) = DELTA_RANGE;
         match self {
             FramePlan::Pair { deltas, .. } => {
-                if let Some(d) = deltas
-                    .iter()
-                    .find(|d| !(d.is_finite() && (lo..=hi).contains(*d)))
-                {
+                if let Some(d) = deltas.iter().find(|d| !d.is_finite()) {
+                    return Err(ApiError::bad_request(format!("δ = {d} is not finite")));
+                }
+                if let Some(d) = deltas.iter().find(|d| !(lo..=hi).contains(*d)) {
                     return Err(ApiError::bad_request(format!(
                         "δ = {d}: expected a number from {lo} to {hi} (0 and 1 are the end poses; beyond them the motion is extrapolated)"
                     )));

@@ -78,6 +78,17 @@ pub const MAX_TRIANGLES_PER_VERTEX: usize = 4;
 
 impl ImportLimits {
     fn check_poses(&self, file: &str, poses: usize, vertices: usize) -> Result<(), ImportError> {
+        self.check_poses_of(file, poses, vertices, "")
+    }
+
+    /// `of` says where the vertex count comes from (" (POSITION accessor 0: N elements)").
+    fn check_poses_of(
+        &self,
+        file: &str,
+        poses: usize,
+        vertices: usize,
+        of: &str,
+    ) -> Result<(), ImportError> {
         if poses > self.max_poses {
             return Err(ImportError::Limit {
                 file: file.to_string(),
@@ -88,7 +99,7 @@ impl ImportLimits {
             return Err(ImportError::Limit {
                 file: file.to_string(),
                 what: format!(
-                    "{poses} poses × {vertices} vertices = {} pose vertices; at most {} (--max-pose-vertices)",
+                    "{poses} poses × {vertices} vertices{of} = {} pose vertices; at most {} (--max-pose-vertices)",
                     poses.saturating_mul(vertices),
                     self.max_pose_vertices
                 ),
@@ -243,10 +254,22 @@ fn read_input(
     let doc = &data.doc;
     let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
     // Sized from the JSON before any target or sample is read.
-    let vertices: usize = mesh
+    let positions: Vec<gltf::Accessor> = mesh
         .primitives()
-        .filter_map(|p| p.get(&gltf::Semantic::Positions).map(|a| a.count()))
+        .filter_map(|p| p.get(&gltf::Semantic::Positions))
+        .collect();
+    let vertices = positions
+        .iter()
+        .map(|a| a.count())
         .fold(0usize, usize::saturating_add);
+    let of = format!(
+        " (POSITION {})",
+        positions
+            .iter()
+            .map(|a| format!("accessor {}: {} elements", a.index(), a.count()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     let stored_targets = mesh
         .primitives()
         .map(|p| p.morph_targets().len())
@@ -258,10 +281,10 @@ fn read_input(
         (_, Some(chosen)) => 1 + chosen.len(),
         (_, None) => 1 + stored_targets,
     };
-    opts.limits.check_poses(file, poses, vertices)?;
+    opts.limits.check_poses_of(file, poses, vertices, &of)?;
     if single && opts.anim_times.is_none() {
-        opts.limits
-            .check_poses(file, 1, vertices.saturating_mul(1 + stored_targets))?;
+        let all = vertices.saturating_mul(1 + stored_targets);
+        opts.limits.check_poses_of(file, 1, all, &of)?;
     }
     let instance = doc
         .nodes()
