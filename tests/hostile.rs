@@ -521,3 +521,32 @@ fn integral_numbers_null_fps_and_extrapolation_bounds() {
     assert_eq!(status(&c, &s, &plain)["warnings"], json!([]));
     alive(&c, &mut s);
 }
+
+/// A job whose outputs would not fit the disk budget is refused at submission.
+#[test]
+fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = Server::start(&tmp.path().join("data"), &["--max-job-mb", "2"]);
+    let c = client();
+    let id = ready_demo_like(&c, &s);
+    let body = json!({"session": id, "requests": [
+        {"type": "frames", "from": 0, "to": 1, "count": 10},
+        {"type": "frames", "from": 0, "to": 1, "count": 1000, "format": "ndjson"}]});
+    let (code, msg) = error(c.post(s.url("/v1/jobs")).json(&body).send().unwrap(), 413);
+    assert_eq!(code, "too_large");
+    assert!(
+        msg.contains("--max-job-mb") && msg.contains("at most 2 MiB"),
+        "{msg}"
+    );
+    let small =
+        json!({"session": id, "requests": [{"type": "frames", "from": 0, "to": 1, "count": 10}]});
+    assert_eq!(
+        c.post(s.url("/v1/jobs"))
+            .json(&small)
+            .send()
+            .unwrap()
+            .status(),
+        202
+    );
+    alive(&c, &mut s);
+}
