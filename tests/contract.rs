@@ -15,17 +15,35 @@ use std::time::Duration;
 
 use harness::*;
 
+/// The installed script, or its entry point where scripts are not on PATH (a user
+/// install by pip).
+fn schemathesis() -> Option<Command> {
+    let entry = "import sys; from schemathesis.cli import schemathesis; sys.argv[0] = 'schemathesis'; sys.exit(schemathesis())";
+    let tries = [("schemathesis", vec![]), ("python3", vec!["-c", entry])];
+    tries.into_iter().find_map(|(program, pre)| {
+        let ok = Command::new(program)
+            .args(&pre)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        ok.then(|| {
+            let mut c = Command::new(program);
+            c.args(&pre);
+            c
+        })
+    })
+}
+
 #[test]
 fn schemathesis_finds_no_contract_violation() {
-    let found = Command::new("schemathesis").arg("--version").output();
-    if !found.is_ok_and(|o| o.status.success()) {
+    let Some(mut run) = schemathesis() else {
         assert!(
             std::env::var_os("SHAPESHIFT_REQUIRE_SCHEMATHESIS").is_none(),
             "schemathesis is required (pip install schemathesis) but was not found"
         );
         notice!("NOTICE: schemathesis not installed (pip install schemathesis): skipped");
         return;
-    }
+    };
     let tmp = tempfile::tempdir().unwrap();
     // Small budgets: a schema-valid request may otherwise stream 100,000 frames.
     let mut s = Server::start(
@@ -40,7 +58,7 @@ fn schemathesis_finds_no_contract_violation() {
         env!("CARGO_MANIFEST_DIR"),
         "/tests/schemathesis/schemathesis.toml"
     );
-    let out = Command::new("schemathesis")
+    let out = run
         .args(["--config-file", config, "run"])
         .arg(s.url("/v1/openapi.yaml"))
         .args(["--checks", "all", "--phases", "examples,coverage,fuzzing"])
