@@ -550,3 +550,23 @@ fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
     );
     alive(&c, &mut s);
 }
+
+/// A DELETE right after an upload, while its extraction starts writing into the
+/// session's folder, removes it (the fuzzer found a 500 here: the folder was not empty).
+#[test]
+fn a_session_deleted_right_after_its_upload_is_gone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let c = client();
+    let files = biped_objs(2, 16);
+    for _ in 0..40 {
+        let id = upload(&c, &s, &files);
+        let r = c
+            .delete(s.url(&format!("/v1/sessions/{id}")))
+            .send()
+            .unwrap();
+        assert_eq!(r.status(), 204, "{}", r.text().unwrap());
+        assert!(!s.dir.join("sessions").join(&id).exists());
+    }
+    alive(&c, &mut s);
+}

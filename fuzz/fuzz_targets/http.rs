@@ -179,4 +179,18 @@ fuzz_target!(|data: &[u8]| {
             .unwrap_or_else(|e| panic!("{status} for {uri}: not JSON ({e})"));
         assert!(v["error"]["code"].is_string() && v["error"]["message"].is_string(), "{v}");
     }
+    // A session or job the input made is deleted again: the store stays small, so every
+    // input runs against the same state (and as fast as the first).
+    if status == 202 {
+        let v: serde_json::Value = serde_json::from_slice(&bytes).expect("a 202 is JSON");
+        let kind = if v.get("requests").is_some() { "jobs" } else { "sessions" };
+        if let Some(id) = v["id"].as_str() {
+            let req = Request::delete(format!("/v1/{kind}/{id}")).body(Body::empty()).unwrap();
+            let r = app.runtime.block_on(app.router.clone().oneshot(req)).unwrap();
+            let status = r.status();
+            let body = app.runtime.block_on(axum::body::to_bytes(r.into_body(), 1 << 20));
+            let text = body.map(|b| String::from_utf8_lossy(&b).into_owned()).unwrap_or_default();
+            assert!(status.as_u16() < 500, "DELETE of a new {kind}: {status} {text}");
+        }
+    }
 });

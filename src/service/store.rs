@@ -366,10 +366,21 @@ impl Store {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(io(&meta)(e)),
         }
-        match std::fs::remove_dir_all(&d) {
-            Ok(()) => Ok(()),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(io(&d)(e)),
+        // A write that began before the caller flagged the session deleted (its status,
+        // its extraction claim) may land a file while the folder is being emptied: the
+        // removal then finds it not empty and goes again (the fuzzer's DELETE right after
+        // an upload met this as a 500).
+        let mut tries = 0;
+        loop {
+            match std::fs::remove_dir_all(&d) {
+                Ok(()) => return Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::DirectoryNotEmpty && tries < 50 => {
+                    tries += 1;
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                Err(e) => return Err(io(&d)(e)),
+            }
         }
     }
 
