@@ -463,11 +463,18 @@ impl Jobs {
     /// Checks a job's requests and that the queue has room for it; returns its frame
     /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
     pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ApiError> {
+        self.plan_requests(requests).map(|(total, _)| total)
+    }
+
+    /// [`Jobs::check_requests`], keeping the planned requests (sized once, reused by the
+    /// output budget check).
+    fn plan_requests(&self, requests: &[JobRequest]) -> Result<(usize, Vec<Planned>), ApiError> {
         if requests.is_empty() {
             return Err(ApiError::bad_request("a job needs at least one request"));
         }
         let mut total = 0;
         let budget = &self.limits.budget;
+        let mut planned = Vec::with_capacity(requests.len());
         for (k, r) in requests.iter().enumerate() {
             let p = r
                 .plan(budget)
@@ -477,6 +484,7 @@ impl Jobs {
                     .map_err(|e| e.context(format!("request {k}")))?;
             }
             total += p.frames();
+            planned.push(p);
         }
         let active = self
             .map
@@ -500,22 +508,21 @@ impl Jobs {
             e.retry_after = Some(10);
             return Err(e);
         }
-        Ok(total)
+        Ok((total, planned))
     }
 
     /// Refuses a job whose outputs would not fit the disk budget, or with an animation
     /// over the memory budget of one glb (sized from the session's vertex count).
     fn check_output_size(
         &self,
-        requests: &[JobRequest],
+        planned: &[Planned],
         stats: &super::store::SessionStats,
     ) -> Result<(), ApiError> {
         let budget = &self.limits.budget;
         let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
         let mut bytes = 0u64;
-        for (k, r) in requests.iter().enumerate() {
-            let p = r.plan(budget)?;
-            if let Planned::Animation(a, _) = &p {
+        for (k, p) in planned.iter().enumerate() {
+            if let Planned::Animation(a, _) = p {
                 budget
                     .check_animation(a.frames, vertices, indices)
                     .map_err(|e| e.context(format!("request {k}")))?;
@@ -548,8 +555,8 @@ impl Jobs {
                 format!("session {session} failed; it cannot serve a job"),
             ));
         }
-        let total = self.check_requests(&spec.requests)?;
-        self.check_output_size(&spec.requests, &s.meta().stats)?;
+        let (total, planned) = self.plan_requests(&spec.requests)?;
+        self.check_output_size(&planned, &s.meta().stats)?;
         let id = Id::random();
         let state = JobState {
             status: JobStatus::Queued,

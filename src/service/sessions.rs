@@ -282,15 +282,12 @@ fn repeated_poses(set: &PoseSet) -> Vec<String> {
     let names = set.names();
     let mut out = Vec::new();
     for p in 0..set.pose_count() {
-        match first.get(&key(p)) {
-            Some(&q) if set.pose(q) == set.pose(p) => out.push(format!(
+        let q = *first.entry(key(p)).or_insert(p);
+        if q != p && set.pose(q) == set.pose(p) {
+            out.push(format!(
                 "pose {p} ({}) equals pose {q} ({}): it adds nothing to extraction, and frames between the two do not move",
                 names[p], names[q]
-            )),
-            Some(_) => {}
-            None => {
-                first.insert(key(p), p);
-            }
+            ));
         }
     }
     out
