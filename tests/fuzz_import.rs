@@ -1,15 +1,18 @@
 //! Property tests of the importers: mutated glb bytes, glTF JSON with numbers
 //! replaced by hostile values, and random OBJ text. Each input must give `Ok` or a
-//! clear `Err` — never a panic, a hang or a huge allocation.
+//! clear `Err` — never a panic, a hang or a huge allocation. Inputs come from a seeded
+//! generator (a failure names its case, which reproduces it); `FUZZ_CASES` raises the
+//! count for a long campaign (cargo-fuzz, `fuzz/`, is the coverage-guided one).
 
 #[macro_use]
 mod common;
 
 use common::{glb, import_one, quad};
-use proptest::prelude::*;
 use serde_json::Value;
 use shapeshift::mesh::import::ImportOptions;
-use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+use shapeshift::synth::{
+    Character, CharacterKind, CharacterParams, JointPose, PoseRange, SplitMix64,
+};
 
 fn rig_glb() -> Vec<u8> {
     let c = Character::new(
@@ -94,51 +97,145 @@ fn split_json(bytes: &[u8]) -> (Value, Vec<u8>) {
     (json, bin)
 }
 
-proptest! {
-    // PROPTEST_CASES raises the count for a long campaign.
-    #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(600), failure_persistence: None, ..ProptestConfig::default() })]
+/// Cases per property (600 unless `FUZZ_CASES` says otherwise).
+fn cases() -> u64 {
+    std::env::var("FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(600)
+}
 
-    #[test]
-    fn mutated_glb_bytes_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8), cut in any::<prop::sample::Index>(), truncate in any::<bool>()) {
-        let mut bytes = if which == 0 { let (j, b) = quad(); glb(&j, &b) } else { rig_glb() };
-        for (i, v) in edits {
-            let i = i.index(bytes.len());
-            bytes[i] = v;
+/// A uniform index below `n` (≥ 1).
+fn below(r: &mut SplitMix64, n: usize) -> usize {
+    (r.next_u64() % n as u64) as usize
+}
+
+/// Runs `property` over `cases()` seeded generators; a panic names the case.
+fn for_cases(name: &str, property: impl Fn(&mut SplitMix64)) {
+    for case in 0..cases() {
+        let mut r = SplitMix64::new(case.wrapping_mul(0x9e37_79b9) ^ name.len() as u64);
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| property(&mut r)));
+        if let Err(e) = run {
+            panic!("{name}: case {case} panicked: {e:?}");
         }
-        if truncate {
-            bytes.truncate(cut.index(bytes.len()));
+    }
+}
+
+fn base_glb(r: &mut SplitMix64, rig: &[u8]) -> Vec<u8> {
+    if below(r, 2) == 0 {
+        let (j, b) = quad();
+        glb(&j, &b)
+    } else {
+        rig.to_vec()
+    }
+}
+
+#[test]
+fn mutated_glb_bytes_never_panic() {
+    let rig = rig_glb();
+    for_cases("mutated glb", |r| {
+        let mut bytes = base_glb(r, &rig);
+        for _ in 0..1 + below(r, 7) {
+            let i = below(r, bytes.len());
+            bytes[i] = r.next_u64() as u8;
+        }
+        if below(r, 2) == 0 {
+            let cut = below(r, bytes.len());
+            bytes.truncate(cut);
         }
         for opts in opts_all() {
             let _ = import_one("fuzz.glb", bytes.clone(), &opts);
         }
-    }
+    });
+}
 
-    #[test]
-    fn hostile_numbers_in_gltf_json_never_panic(which in 0usize..2, picks in proptest::collection::vec((any::<prop::sample::Index>(), 0usize..HOSTILE.len()), 1..4)) {
-        let base = if which == 0 { let (j, b) = quad(); glb(&j, &b) } else { rig_glb() };
+#[test]
+fn hostile_numbers_in_gltf_json_never_panic() {
+    let rig = rig_glb();
+    for_cases("hostile numbers", |r| {
+        let base = base_glb(r, &rig);
         let (mut json, bin) = split_json(&base);
         let mut paths = Vec::new();
         number_paths(&json, &mut Vec::new(), &mut paths);
-        for (p, h) in picks {
-            let path = &paths[p.index(paths.len())];
-            let v = HOSTILE[h];
-            *at(&mut json, path) = if v.fract() == 0.0 && v.abs() < 1e19 { Value::from(v as i64) } else { Value::from(v) };
+        for _ in 0..1 + below(r, 3) {
+            let path = &paths[below(r, paths.len())];
+            let v = HOSTILE[below(r, HOSTILE.len())];
+            *at(&mut json, path) = if v.fract() == 0.0 && v.abs() < 1e19 {
+                Value::from(v as i64)
+            } else {
+                Value::from(v)
+            };
         }
         for opts in opts_all() {
             let _ = import_one("fuzz.glb", glb(&json, &bin), &opts);
         }
-    }
+    });
+}
 
-    #[test]
-    fn random_obj_text_never_panics(lines in proptest::collection::vec(
-        prop_oneof![
-            "v( -?[0-9]{1,3}(\\.[0-9]{0,3})?){0,4}",
-            "v (nan|inf|-inf|1e999|x) 0 0",
-            "f( -?[0-9]{1,2}(/[0-9]{0,2}){0,2}){0,5}",
-            "(vn|vt|g|o|s|usemtl|#)[ a-z0-9]{0,10}",
-            "[ -~]{0,20}",
-        ], 0..40)) {
+/// One line of OBJ-like text: vertices (some not numbers), faces with slashes and
+/// negative or out-of-range indices, other statements, and printable noise.
+fn obj_line(r: &mut SplitMix64) -> String {
+    let mut s = String::new();
+    let digits = |r: &mut SplitMix64, n: usize| -> String {
+        (0..1 + below(r, n))
+            .map(|_| char::from(b'0' + below(r, 10) as u8))
+            .collect()
+    };
+    match below(r, 5) {
+        0 => {
+            s.push('v');
+            for _ in 0..below(r, 5) {
+                s.push(' ');
+                if below(r, 2) == 0 {
+                    s.push('-');
+                }
+                s += &digits(r, 3);
+                if below(r, 2) == 0 {
+                    s.push('.');
+                    s += &digits(r, 3);
+                }
+            }
+        }
+        1 => {
+            let bad = ["nan", "inf", "-inf", "1e999", "x"][below(r, 5)];
+            s = format!("v {bad} 0 0");
+        }
+        2 => {
+            s.push('f');
+            for _ in 0..below(r, 6) {
+                s.push(' ');
+                if below(r, 3) == 0 {
+                    s.push('-');
+                }
+                s += &digits(r, 2);
+                for _ in 0..below(r, 3) {
+                    s.push('/');
+                    if below(r, 2) == 0 {
+                        s += &digits(r, 2);
+                    }
+                }
+            }
+        }
+        3 => {
+            s += ["vn", "vt", "g", "o", "s", "usemtl", "#"][below(r, 7)];
+            for _ in 0..below(r, 11) {
+                s.push(b" abcxyz0123456789"[below(r, 17)] as char);
+            }
+        }
+        _ => {
+            for _ in 0..below(r, 21) {
+                s.push(char::from(b' ' + below(r, 95) as u8));
+            }
+        }
+    }
+    s
+}
+
+#[test]
+fn random_obj_text_never_panics() {
+    for_cases("random obj", |r| {
+        let lines: Vec<String> = (0..below(r, 40)).map(|_| obj_line(r)).collect();
         let text = lines.join("\n");
         let _ = import_one("fuzz.obj", text.into_bytes(), &ImportOptions::default());
-    }
+    });
 }

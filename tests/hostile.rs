@@ -570,3 +570,107 @@ fn a_session_deleted_right_after_its_upload_is_gone() {
     }
     alive(&c, &mut s);
 }
+
+/// Resident memory now (VmRSS), bytes.
+fn rss(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .unwrap()
+        * 1024
+}
+
+/// Memory: under a mixed load (frames and blends from four clients, a new upload every
+/// half second) resident memory stays within the cache budget plus the fixed overhead
+/// docs/decisions.md states (the runtime and one extraction in progress), and returns
+/// near it when idle. glibc's per-thread arenas kept freed extraction memory: before
+/// `service::memory`, RSS settled at several times the budget and stayed there.
+#[test]
+fn resident_memory_stays_within_the_cache_budget_under_load() {
+    const CACHE_MB: u64 = 16;
+    // Measured here (2026-12-14, release): peak RSS 71 MB under this load, 35 MB idle;
+    // with `service::memory` switched off, 145 MB under load.
+    const LOAD_OVERHEAD_MB: u64 = 96;
+    const IDLE_OVERHEAD_MB: u64 = 48;
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = CACHE_MB.to_string();
+    let mut s = Server::start(
+        &tmp.path().join("data"),
+        &["--cache-mb", &cache, "--queue", "64"],
+    );
+    let c = client();
+    let main = upload(&c, &s, &biped_objs(6, 56));
+    wait_ready(&c, &s, &main, READY);
+    let until = Instant::now() + Duration::from_secs(12);
+    let peak = std::sync::atomic::AtomicU64::new(0);
+    let made = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for k in 0..4u64 {
+            let (c, s, main) = (&c, &s, &main);
+            scope.spawn(move || {
+                let mut n = k;
+                while Instant::now() < until {
+                    n += 1;
+                    let r = if n % 2 == 0 {
+                        let d = (n % 97) as f64 / 97.0;
+                        c.get(s.url(&format!(
+                            "/v1/sessions/{main}/frames?from={}&to={}&deltas={d}",
+                            n % 6,
+                            (n + 1) % 6
+                        )))
+                        .send()
+                        .unwrap()
+                    } else {
+                        let w: Vec<f64> = (0..6).map(|i| ((n + i) % 5 + 1) as f64).collect();
+                        c.post(s.url(&format!("/v1/sessions/{main}/blend")))
+                            .json(&json!({"weights": w}))
+                            .send()
+                            .unwrap()
+                    };
+                    assert_eq!(r.status(), 200);
+                    let _ = r.bytes().unwrap();
+                }
+            });
+        }
+        scope.spawn(|| {
+            let mut seed = 0;
+            while Instant::now() < until {
+                seed += 1;
+                let mut poses = biped_objs(4 + seed % 3, 48 + 4 * (seed % 3));
+                poses.rotate_left(seed % 4);
+                made.lock().unwrap().push(upload(&c, &s, &poses));
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        });
+        while Instant::now() < until {
+            peak.fetch_max(rss(s.pid()), std::sync::atomic::Ordering::Relaxed);
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    });
+    for id in made.into_inner().unwrap() {
+        wait_ready(&c, &s, &id, READY);
+    }
+    let peak = peak.into_inner();
+    let budget = (CACHE_MB + LOAD_OVERHEAD_MB) << 20;
+    assert!(
+        peak <= budget,
+        "RSS reached {} MB under load; the cache budget is {CACHE_MB} MiB + {LOAD_OVERHEAD_MB} MiB overhead",
+        peak >> 20
+    );
+    // Idle: the cache is all that stays (freed extraction memory is returned).
+    std::thread::sleep(Duration::from_secs(2));
+    let idle = rss(s.pid());
+    assert!(
+        idle <= (CACHE_MB + IDLE_OVERHEAD_MB) << 20,
+        "RSS {} MB idle after the load; the cache budget is {CACHE_MB} MiB + {IDLE_OVERHEAD_MB} MiB",
+        idle >> 20
+    );
+    notice!(
+        "memory under load: peak RSS {} MB, idle {} MB (cache budget {CACHE_MB} MiB)",
+        peak >> 20,
+        idle >> 20
+    );
+    alive(&c, &mut s);
+}

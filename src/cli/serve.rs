@@ -164,17 +164,35 @@ pub fn healthcheck(addr: &str) -> Result<()> {
     }
 }
 
+/// `RUST_LOG` as target=level directives (`info`, `shapeshift=debug,tower_http=warn`);
+/// info when unset or not understood. (tracing-subscriber's `Targets`: its `EnvFilter`
+/// would add a regex engine to the build for span-field filters nobody here uses.)
+fn log_filter() -> tracing_subscriber::filter::Targets {
+    let default = || tracing_subscriber::filter::Targets::new().with_default(tracing::Level::INFO);
+    match std::env::var("RUST_LOG") {
+        Ok(v) if !v.trim().is_empty() => v.parse().unwrap_or_else(|e| {
+            eprintln!("RUST_LOG={v}: {e}; logging at info");
+            default()
+        }),
+        _ => default(),
+    }
+}
+
 pub fn run(args: &ServeArgs) -> Result<()> {
     if args.cache_mb == 0 && args.max_upload_mb == 0 {
         bail!("--cache-mb and --max-upload-mb must be positive");
     }
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
+    {
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::util::SubscriberInitExt;
+        let logs = tracing_subscriber::fmt::layer()
+            .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
+        let _ = tracing_subscriber::registry()
+            .with(logs)
+            .with(log_filter())
+            .try_init();
+    }
     let config = ServeConfig {
         addr: args.addr,
         data_dir: args.data_dir.clone(),
