@@ -93,6 +93,40 @@ fn two_servers_on_one_object_store_share_sessions() {
     );
 }
 
+/// An extraction cut short by kill -9 on a `file://` store is taken up again by the next
+/// process (its claim, a lease in the store, was the dead process's). The store once
+/// went through the `object_store` crate's local backend, which has no conditional
+/// replace: the dead claim could never be taken and the session stayed queued.
+#[test]
+fn an_extraction_killed_on_a_file_store_is_resumed_after_a_restart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bucket = tmp.path().join("bucket");
+    std::fs::create_dir_all(&bucket).unwrap();
+    let url = format!("file://{}", bucket.display());
+    let args = ["--store-url", url.as_str()];
+    let c = client();
+    let a = Server::start(&tmp.path().join("a"), &args);
+    let id = upload(&c, &a, &biped_objs(5, 72));
+    a.kill9();
+    let meta: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(bucket.join(format!("sessions/{id}/meta.json"))).unwrap(),
+    )
+    .unwrap();
+    if meta["status"] == "ready" {
+        notice!("NOTICE: the extraction finished before the kill");
+    }
+    let b = Server::start(&tmp.path().join("b"), &args);
+    let v = wait_ready(&c, &b, &id, READY);
+    if meta["status"] != "ready" {
+        assert_eq!(v["requeued"], 1, "{v}");
+    }
+    let r = c
+        .get(b.url(&format!("/v1/sessions/{id}/frames?from=0&to=4&count=3")))
+        .send()
+        .unwrap();
+    assert_eq!(parse_f32(&r.bytes().unwrap()).len(), 3);
+}
+
 #[test]
 fn a_session_deleted_through_one_replica_is_gone_from_both() {
     let (tmp, a, b) = two_replicas();

@@ -28,11 +28,10 @@ use super::error::ApiError;
 use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use super::id::Id;
 use super::integral;
-use super::job_store::JobStore;
 use super::limits::Limits;
 use super::metrics::Metrics;
 use super::sessions::{now_ms, Sessions};
-use super::store::Status as SessionStatus;
+use super::storage::{JobStore, SessionStats, Status as SessionStatus};
 use crate::mesh::export::AtomicFile;
 
 /// One request of a job.
@@ -252,7 +251,7 @@ impl Jobs {
         callback_secret: Option<String>,
     ) -> Result<Arc<Jobs>, String> {
         store.clean_leftovers();
-        let ids = store.ids()?;
+        let ids = store.ids().map_err(|e| e.to_string())?;
         let jobs = Jobs {
             store,
             map: DashMap::new(),
@@ -516,7 +515,7 @@ impl Jobs {
     fn check_output_size(
         &self,
         planned: &[Planned],
-        stats: &super::store::SessionStats,
+        stats: &SessionStats,
     ) -> Result<(), ApiError> {
         let budget = &self.limits.budget;
         let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
@@ -722,7 +721,7 @@ impl Jobs {
             // not grow with its frame count.
             let mut file = match self.store.create_file(job.id, &output) {
                 Ok(f) => f,
-                Err(e) => return self.fail(job, e),
+                Err(e) => return self.fail(job, e.to_string()),
             };
             let write = |file: &mut AtomicFile, bytes: &[u8]| {
                 std::io::Write::write_all(file, bytes).map_err(|e| file.error(e).to_string())
@@ -805,7 +804,7 @@ impl Jobs {
             let published =
                 tokio::task::block_in_place(|| self.store.publish(job.id, &output, file));
             if let Err(e) = published {
-                return self.fail(job, e);
+                return self.fail(job, e.to_string());
             }
             let d = done_frames;
             self.update(job, |s| {
@@ -838,7 +837,10 @@ impl Jobs {
             "outputs": st.outputs,
         }))
         .expect("a manifest serializes");
-        let file = self.store.create_file(job.id, "result.tar")?;
+        let file = self
+            .store
+            .create_file(job.id, "result.tar")
+            .map_err(|e| e.to_string())?;
         let mut b = tar::Builder::new(file);
         append_file(
             &mut b,
@@ -847,12 +849,17 @@ impl Jobs {
             &manifest[..],
         )?;
         for name in &st.outputs {
-            let f = self.store.open_file(job.id, &format!("outputs/{name}"))?;
+            let f = self
+                .store
+                .open_file(job.id, &format!("outputs/{name}"))
+                .map_err(|e| e.to_string())?;
             let len = f.metadata().map_err(|e| e.to_string())?.len();
             append_file(&mut b, name, len, f)?;
         }
         let file = b.into_inner().map_err(|e| e.to_string())?;
-        self.store.publish(job.id, "result.tar", file)?;
+        self.store
+            .publish(job.id, "result.tar", file)
+            .map_err(|e| e.to_string())?;
         self.store.drop_local_outputs(job.id);
         Ok(())
     }

@@ -9,16 +9,13 @@ mod fetch;
 mod frames;
 mod id;
 mod integral;
-mod job_store;
 mod jobs;
-mod lease;
 pub mod limits;
 mod memory;
 mod metrics;
-mod objects;
 mod routes;
 mod sessions;
-mod store;
+mod storage;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -41,7 +38,7 @@ pub use error::ApiError;
 pub use id::Id;
 pub use metrics::Metrics;
 pub use sessions::{SessionLimits, Sessions};
-pub use store::{Status, Store, StoreError};
+pub use storage::{SessionStore, Status, StoreError};
 
 /// The OpenAPI document, served at `/v1/openapi.yaml`.
 pub const OPENAPI: &str = include_str!("../../api/openapi.yaml");
@@ -363,16 +360,11 @@ impl Service {
     pub async fn start(config: &ServeConfig) -> anyhow::Result<Service> {
         memory::tune();
         let metrics = Arc::new(Metrics::default());
-        let objects = match &config.store_url {
-            Some(url) => {
-                let url = url.clone();
-                Some(Arc::new(
-                    tokio::task::spawn_blocking(move || objects::Objects::open(&url)).await??,
-                ))
-            }
-            None => None,
+        let backend = {
+            let (root, url) = (config.data_dir.clone(), config.store_url.clone());
+            tokio::task::spawn_blocking(move || storage::open(&root, url.as_deref())).await??
         };
-        let store = Store::open_with(&config.data_dir, objects.clone())?;
+        let store = SessionStore::open(backend.clone(), config.data_dir.join("cache"))?;
         let limits = SessionLimits {
             cache_bytes: config.cache_mb.saturating_mul(1 << 20),
             ttl: config.session_ttl,
@@ -406,7 +398,6 @@ impl Service {
         let jobs = {
             let (root, sessions, metrics) =
                 (config.data_dir.clone(), sessions.clone(), metrics.clone());
-            let objects = objects.clone();
             let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
             let limits = jobs::JobLimits {
                 queue: config.job_queue,
@@ -414,7 +405,8 @@ impl Service {
                 budget: config.limits,
             };
             tokio::task::spawn_blocking(move || {
-                let store = job_store::JobStore::open(&root, objects)?;
+                let store = storage::JobStore::open(backend, root.join("cache").join("jobs"))
+                    .map_err(|e| e.to_string())?;
                 jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
             })
             .await?

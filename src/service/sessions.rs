@@ -15,7 +15,9 @@ use tokio::sync::Semaphore;
 use super::error::ApiError;
 use super::id::Id;
 use super::metrics::Metrics;
-use super::store::{ExtractionClaim, SessionMeta, SessionStats, Status, Store, StoredInput};
+use super::storage::{
+    ExtractionClaim, SessionMeta, SessionStats, SessionStore, Status, StoreError, StoredInput,
+};
 use crate::interp::{FrameScratch, Interpolator};
 use crate::mesh::import::{
     import_files, import_inputs, BufferResolver, Format, ImportError, ImportOptions, Input,
@@ -323,7 +325,7 @@ pub fn demo_session() -> Result<NewSession, ApiError> {
 }
 
 pub struct Sessions {
-    store: Store,
+    store: SessionStore,
     map: DashMap<Id, Arc<Session>>,
     limits: SessionLimits,
     cache_bytes: AtomicUsize,
@@ -339,10 +341,10 @@ impl Sessions {
     /// process stopped are queued again (their inputs are whole: they were accepted),
     /// unless another live replica's claim on the extraction is fresh.
     pub fn load(
-        store: Store,
+        store: SessionStore,
         limits: SessionLimits,
         metrics: Arc<Metrics>,
-    ) -> Result<Arc<Sessions>, super::store::StoreError> {
+    ) -> Result<Arc<Sessions>, StoreError> {
         let sessions = Arc::new(Sessions {
             store,
             map: DashMap::new(),
@@ -534,7 +536,7 @@ impl Sessions {
         }
     }
 
-    pub fn store(&self) -> &Store {
+    pub fn store(&self) -> &SessionStore {
         &self.store
     }
 

@@ -1,5 +1,5 @@
-//! Where jobs live: a directory (the data dir, or a volume replicas share) or object
-//! storage (beside the sessions, under `jobs/`). Layout, the same in both:
+//! The layout of a job in the store (a directory, or object storage beside the
+//! sessions, under `jobs/`):
 //!
 //! ```text
 //! jobs/{id}/job.json       the accepted spec (written once)
@@ -10,81 +10,66 @@
 //! jobs/{id}/result.tar     manifest + outputs, once done
 //! ```
 //!
-//! The lease is the one place two replicas race ([`super::lease`]). A `file://` object
-//! store keeps its jobs as a directory: the `object_store` crate's local backend has no
-//! conditional replace, the filesystem's own primitives do the same job.
+//! The lease is the one place two replicas race ([`Lease`]). Outputs and the result are
+//! written as local files first (in place in a directory, in `cache/jobs/` for object
+//! storage, then uploaded in parts).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use super::id::Id;
-use super::lease::Place;
-use super::objects::Objects;
-use super::store::{ids_under, remove_leftovers};
-use crate::mesh::export::{write_atomic, AtomicFile};
+use super::super::id::Id;
+use super::{ids_in, leftovers, Backend, Lease, StoreError};
+use crate::mesh::export::AtomicFile;
 
-pub enum JobStore {
-    Dir(PathBuf),
-    Objects {
-        objects: Arc<Objects>,
-        /// Local copies of finished results, served as files.
-        cache: PathBuf,
-    },
+#[derive(Debug)]
+pub struct JobStore {
+    backend: Arc<dyn Backend>,
+    /// Local copies of outputs and results (object storage).
+    cache: PathBuf,
 }
 
-fn io_err(p: &Path, e: std::io::Error) -> String {
-    format!("{}: {e}", p.display())
+fn key(id: Id, name: &str) -> String {
+    format!("jobs/{id}/{name}")
 }
 
-/// Writes a file atomically, making its directory first (`outputs/` appears with the
-/// first output).
-fn write_file(p: &Path, bytes: &[u8]) -> Result<(), String> {
-    if let Some(parent) = p.parent() {
-        std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+    move |source| StoreError::Io {
+        path: path.to_path_buf(),
+        source,
     }
-    write_atomic(p, bytes).map_err(|e| e.to_string())
 }
 
 impl JobStore {
-    /// The jobs of a store rooted at `root`, or in `objects` when given.
-    pub fn open(root: &Path, objects: Option<Arc<Objects>>) -> Result<JobStore, String> {
-        let store = match objects {
-            Some(o) => match o.local_dir() {
-                Some(dir) => JobStore::Dir(dir.join("jobs")),
-                None => JobStore::Objects {
-                    objects: o,
-                    cache: root.join("cache").join("jobs"),
-                },
-            },
-            None => JobStore::Dir(root.join("jobs")),
-        };
+    /// The jobs in `backend`, with local copies under `cache` when it is not a directory.
+    pub fn open(backend: Arc<dyn Backend>, cache: PathBuf) -> Result<JobStore, StoreError> {
+        let store = JobStore { backend, cache };
         let dir = store.local();
-        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         Ok(store)
     }
 
     /// The local folder: the jobs themselves, or the cache of an object store's.
-    fn local(&self) -> &Path {
-        match self {
-            JobStore::Dir(d) => d,
-            JobStore::Objects { cache, .. } => cache,
-        }
+    fn local(&self) -> PathBuf {
+        self.backend
+            .local_path("jobs")
+            .unwrap_or_else(|| self.cache.clone())
     }
 
     /// Where messages say the jobs are.
     pub fn location(&self) -> String {
-        match self {
-            JobStore::Dir(d) => d.display().to_string(),
-            JobStore::Objects { objects, .. } => format!("{}/jobs", objects.url()),
-        }
+        format!("{}/jobs", self.backend.location().trim_end_matches('/'))
     }
 
-    fn key(id: Id, name: &str) -> String {
-        format!("jobs/{id}/{name}")
-    }
-
+    /// The local file of one of the job's files.
     fn path(&self, id: Id, name: &str) -> PathBuf {
-        self.local().join(id.to_string()).join(name)
+        self.backend
+            .local_path(&key(id, name))
+            .unwrap_or_else(|| self.cache.join(id.to_string()).join(name))
+    }
+
+    /// Whether the files are the store itself (a directory) rather than copies.
+    fn in_place(&self) -> bool {
+        self.backend.local_path("").is_some()
     }
 
     /// Removes what interrupted writers left: a directory's `.incoming-*` submissions
@@ -92,152 +77,96 @@ impl JobStore {
     /// the object-store cache — only where the writer is gone (another replica's may be
     /// in progress).
     pub fn clean_leftovers(&self) {
-        let _ = remove_leftovers(self.local(), "outputs");
+        let _ = leftovers::remove(&self.local(), "outputs");
     }
 
     /// The ids of the stored jobs (complete or not: [`JobStore::read`] tells).
-    pub fn ids(&self) -> Result<Vec<Id>, String> {
-        match self {
-            JobStore::Dir(d) => ids_under(None, "jobs", d),
-            JobStore::Objects { objects, cache } => ids_under(Some(objects), "jobs", cache),
-        }
-        .map_err(|e| e.to_string())
+    pub fn ids(&self) -> Result<Vec<Id>, StoreError> {
+        Ok(ids_in(self.backend.children("jobs")?))
     }
 
     /// One of the job's files; `None` if absent or unreadable.
     pub fn read(&self, id: Id, name: &str) -> Option<Vec<u8>> {
-        match self {
-            JobStore::Dir(_) => std::fs::read(self.path(id, name)).ok(),
-            JobStore::Objects { objects, .. } => objects.get(&Self::key(id, name)).ok().flatten(),
-        }
+        self.backend.get(&key(id, name)).ok().flatten()
     }
 
     /// Writes one of the job's files whole (atomically).
-    pub fn write(&self, id: Id, name: &str, bytes: &[u8]) -> Result<(), String> {
-        match self {
-            JobStore::Dir(_) => write_file(&self.path(id, name), bytes),
-            JobStore::Objects { objects, .. } => objects
-                .put(&Self::key(id, name), bytes)
-                .map_err(|e| e.to_string()),
-        }
+    pub fn write(&self, id: Id, name: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.backend.put(&key(id, name), bytes)
     }
 
     /// A file of the job to write as a stream (an output, the result): local until
     /// [`JobStore::publish`].
-    pub fn create_file(&self, id: Id, name: &str) -> Result<AtomicFile, String> {
+    pub fn create_file(&self, id: Id, name: &str) -> Result<AtomicFile, StoreError> {
         let p = self.path(id, name);
         if let Some(parent) = p.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| io_err(parent, e))?;
+            std::fs::create_dir_all(parent).map_err(io(parent))?;
         }
-        AtomicFile::create(&p).map_err(|e| e.to_string())
+        Ok(AtomicFile::create(&p)?)
     }
 
     /// Publishes a file made by [`JobStore::create_file`]: renamed into place, and on
     /// object storage uploaded in parts (the local copy stays until
     /// [`JobStore::drop_local_outputs`]).
-    pub fn publish(&self, id: Id, name: &str, file: AtomicFile) -> Result<(), String> {
-        file.commit().map_err(|e| e.to_string())?;
-        match self {
-            JobStore::Dir(_) => Ok(()),
-            JobStore::Objects { objects, .. } => objects
-                .put_file(&Self::key(id, name), &self.path(id, name))
-                .map_err(|e| e.to_string()),
+    pub fn publish(&self, id: Id, name: &str, file: AtomicFile) -> Result<(), StoreError> {
+        file.commit()?;
+        if self.in_place() {
+            return Ok(());
         }
+        self.backend.put_file(&key(id, name), &self.path(id, name))
     }
 
     /// One of the job's files, opened for reading from a local copy (object storage:
     /// downloaded first, streamed to disk, when this replica has none).
-    pub fn open_file(&self, id: Id, name: &str) -> Result<std::fs::File, String> {
+    pub fn open_file(&self, id: Id, name: &str) -> Result<std::fs::File, StoreError> {
         let p = self.path(id, name);
-        if let JobStore::Objects { objects, .. } = self {
-            if !p.is_file() {
-                let key = Self::key(id, name);
-                let mut f = self.create_file(id, name)?;
-                if !objects.get_into(&key, &mut f).map_err(|e| e.to_string())? {
-                    return Err(format!("{}/{key}: missing", objects.url()));
-                }
-                f.commit().map_err(|e| e.to_string())?;
+        if !self.in_place() && !p.is_file() {
+            let mut f = self.create_file(id, name)?;
+            if !self.backend.get_into(&key(id, name), &mut f)? {
+                return Err(StoreError::Missing {
+                    location: format!("{}/{}", self.backend.location(), key(id, name)),
+                });
             }
+            f.commit()?;
         }
-        std::fs::File::open(&p).map_err(|e| io_err(&p, e))
+        std::fs::File::open(&p).map_err(io(&p))
     }
 
     /// Object storage: removes this replica's local copies of a job's outputs (they are
     /// in the bucket, and in the result once packed).
     pub fn drop_local_outputs(&self, id: Id) {
-        if let JobStore::Objects { cache, .. } = self {
-            let _ = std::fs::remove_dir_all(cache.join(id.to_string()).join("outputs"));
+        if !self.in_place() {
+            let _ = std::fs::remove_dir_all(self.cache.join(id.to_string()).join("outputs"));
         }
     }
 
-    pub fn exists(&self, id: Id, name: &str) -> Result<bool, String> {
-        match self {
-            JobStore::Dir(_) => Ok(self.path(id, name).exists()),
-            JobStore::Objects { objects, .. } => objects
-                .exists(&Self::key(id, name))
-                .map_err(|e| e.to_string()),
-        }
+    pub fn exists(&self, id: Id, name: &str) -> Result<bool, StoreError> {
+        self.backend.exists(&key(id, name))
     }
 
     /// Stores a new job whole: its spec, then its state (which makes it a job).
-    pub fn create(&self, id: Id, spec: &[u8], state: &[u8]) -> Result<(), String> {
-        match self {
-            JobStore::Dir(d) => {
-                let tmp = d.join(format!(".incoming-{id}{}", crate::process::writer_tag()));
-                let stored = (|| {
-                    std::fs::create_dir_all(tmp.join("outputs")).map_err(|e| io_err(&tmp, e))?;
-                    write_atomic(&tmp.join("job.json"), spec).map_err(|e| e.to_string())?;
-                    write_atomic(&tmp.join("state.json"), state).map_err(|e| e.to_string())?;
-                    let dest = d.join(id.to_string());
-                    std::fs::rename(&tmp, &dest).map_err(|e| io_err(&tmp, e))?;
-                    if let Ok(f) = std::fs::File::open(d) {
-                        let _ = f.sync_all();
-                    }
-                    Ok::<_, String>(())
-                })();
-                if stored.is_err() {
-                    let _ = std::fs::remove_dir_all(&tmp);
-                }
-                stored
-            }
-            JobStore::Objects { objects, .. } => {
-                let stored = objects
-                    .put(&Self::key(id, "job.json"), spec)
-                    .and_then(|()| objects.put(&Self::key(id, "state.json"), state));
-                if stored.is_err() {
-                    let _ = objects.delete_all(&format!("jobs/{id}"));
-                }
-                stored.map_err(|e| e.to_string())
-            }
-        }
+    pub fn create(&self, id: Id, spec: &[u8], state: &[u8]) -> Result<(), StoreError> {
+        let group = [("job.json".to_string(), spec), ("state.json".to_string(), state)];
+        self.backend.put_all(&format!("jobs/{id}"), &group)
     }
 
     /// Removes the job (its state first: a removal cut short leaves no job behind).
     pub fn remove(&self, id: Id) {
-        match self {
-            JobStore::Dir(d) => {
-                let _ = std::fs::remove_file(self.path(id, "state.json"));
-                let _ = std::fs::remove_dir_all(d.join(id.to_string()));
-            }
-            JobStore::Objects { objects, cache } => {
-                let _ = objects.delete(&Self::key(id, "state.json"));
-                let _ = objects.delete_all(&format!("jobs/{id}"));
-                let _ = std::fs::remove_dir_all(cache.join(id.to_string()));
-            }
+        let _ = self.backend.delete(&key(id, "state.json"));
+        let _ = self.backend.delete_all(&format!("jobs/{id}"));
+        if !self.in_place() {
+            let _ = std::fs::remove_dir_all(self.cache.join(id.to_string()));
         }
     }
 
-    /// The job's lease record (see [`super::lease`]).
-    pub fn lease(&self, id: Id) -> Place<'_> {
-        match self {
-            JobStore::Dir(_) => Place::File(self.path(id, "lease")),
-            JobStore::Objects { objects, .. } => Place::Object(objects, Self::key(id, "lease")),
-        }
+    /// The job's lease record (see [`Lease`]).
+    pub fn lease(&self, id: Id) -> Lease<'_> {
+        Lease::new(&*self.backend, key(id, "lease"))
     }
 
     /// The finished result as a local file (object storage: downloaded once into the
     /// cache; a result never changes once written).
-    pub fn result_file(&self, id: Id) -> Result<PathBuf, String> {
+    pub fn result_file(&self, id: Id) -> Result<PathBuf, StoreError> {
         self.open_file(id, "result.tar")?;
         Ok(self.path(id, "result.tar"))
     }
@@ -248,11 +177,10 @@ mod tests {
     use super::*;
 
     fn stores(tmp: &Path) -> Vec<JobStore> {
-        let objects = Arc::new(Objects::open("memory://").unwrap());
-        vec![
-            JobStore::open(&tmp.join("dir"), None).unwrap(),
-            JobStore::open(&tmp.join("obj"), Some(objects)).unwrap(),
-        ]
+        super::super::tests::backends(tmp)
+            .into_iter()
+            .map(|b| JobStore::open(b, tmp.join("cache").join("jobs")).unwrap())
+            .collect()
     }
 
     #[test]

@@ -1,6 +1,5 @@
-//! Object storage (the `object_store` crate: S3 and compatible servers, or `file://`)
-//! as a key–value store for [`super::store::Store`], for replicas that cannot share a
-//! directory.
+//! Object storage (the `object_store` crate: S3 and compatible servers; `memory://` in
+//! tests) as a [`Backend`], for replicas that cannot share a directory.
 //!
 //! Every object is written whole by one PUT, so a reader sees an old or a new
 //! version, never a part. The store's calls are synchronous (the store is used from
@@ -15,14 +14,10 @@ use futures_util::TryStreamExt;
 use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, PutMode, PutOptions, PutPayload, UpdateVersion};
 
-use super::store::StoreError;
+use super::{Backend, StoreError, Version};
 
 /// Part size of streamed uploads (S3's minimum is 5 MiB).
 const PART: usize = 8 << 20;
-
-/// The version of an object a conditional write is made against.
-#[derive(Clone, Debug)]
-pub struct Version(UpdateVersion);
 
 /// An object store under a key prefix.
 pub struct Objects {
@@ -40,7 +35,7 @@ impl std::fmt::Debug for Objects {
 }
 
 impl Objects {
-    /// Opens `url` (`s3://bucket/prefix`, `file:///dir`, `memory://`). S3 settings
+    /// Opens `url` (`s3://bucket/prefix`, `memory://`). S3 settings
     /// (credentials, region, endpoint, `AWS_ALLOW_HTTP`, …) come from the `AWS_*`
     /// environment variables, as in the AWS tools.
     pub fn open(url: &str) -> Result<Objects, StoreError> {
@@ -53,15 +48,8 @@ impl Objects {
             .filter(|(k, _)| k.starts_with("AWS_"))
             .map(|(k, v)| (k.to_ascii_lowercase(), v))
             .collect();
-        let (store, prefix): (Box<dyn ObjectStore>, ObjectPath) = if parsed.scheme() == "file" {
-            // Empty directories left by deletes would list as sessions without objects.
-            let fs = object_store::local::LocalFileSystem::new().with_automatic_cleanup(true);
-            let prefix =
-                ObjectPath::from_url_path(parsed.path()).map_err(|e| fail(e.to_string()))?;
-            (Box::new(fs), prefix)
-        } else {
-            object_store::parse_url_opts(&parsed, options).map_err(|e| fail(e.to_string()))?
-        };
+        let (store, prefix) =
+            object_store::parse_url_opts(&parsed, options).map_err(|e| fail(e.to_string()))?;
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("object-store")
@@ -74,10 +62,6 @@ impl Objects {
             url: url.to_string(),
             runtime,
         })
-    }
-
-    pub fn url(&self) -> &str {
-        &self.url
     }
 
     fn path(&self, key: &str) -> ObjectPath {
@@ -102,8 +86,19 @@ impl Objects {
         })
     }
 
+}
+
+impl Backend for Objects {
+    fn location(&self) -> String {
+        self.url.clone()
+    }
+
+    fn local_path(&self, _key: &str) -> Option<std::path::PathBuf> {
+        None
+    }
+
     /// The object's bytes, `None` if there is none.
-    pub fn get(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+    fn get(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
         let path = self.path(key);
         self.run(async {
             match self.store.get(&path).await {
@@ -116,7 +111,7 @@ impl Objects {
     }
 
     /// Writes the object whole (replacing it).
-    pub fn put(&self, key: &str, bytes: &[u8]) -> Result<(), StoreError> {
+    fn put(&self, key: &str, bytes: &[u8]) -> Result<(), StoreError> {
         let path = self.path(key);
         let payload = PutPayload::from(bytes.to_vec());
         self.run(self.store.put(&path, payload))
@@ -126,7 +121,7 @@ impl Objects {
 
     /// Writes the object from the file at `file`, streamed in parts (a multipart upload:
     /// memory holds a few parts, not the file).
-    pub fn put_file(&self, key: &str, file: &std::path::Path) -> Result<(), StoreError> {
+    fn put_file(&self, key: &str, file: &std::path::Path) -> Result<(), StoreError> {
         use std::io::Read;
         let path = self.path(key);
         let mut f = std::fs::File::open(file).map_err(|e| self.error(key, e))?;
@@ -155,11 +150,7 @@ impl Objects {
     }
 
     /// Streams the object into `out`; false if there is none.
-    pub fn get_into(
-        &self,
-        key: &str,
-        out: &mut (impl std::io::Write + Send),
-    ) -> Result<bool, StoreError> {
+    fn get_into(&self, key: &str, out: &mut (dyn std::io::Write + Send)) -> Result<bool, StoreError> {
         let path = self.path(key);
         self.run(async {
             let r = match self.store.get(&path).await {
@@ -180,8 +171,7 @@ impl Objects {
         .map_err(|e| self.error(key, e))
     }
 
-    /// Writes the object only if there is none: false if one exists.
-    pub fn put_new(&self, key: &str, bytes: &[u8]) -> Result<bool, StoreError> {
+    fn put_new(&self, key: &str, bytes: &[u8]) -> Result<bool, StoreError> {
         let path = self.path(key);
         let payload = PutPayload::from(bytes.to_vec());
         let opts = PutOptions {
@@ -196,12 +186,12 @@ impl Objects {
     }
 
     /// The object's bytes with the version a conditional [`Objects::put_if`] names.
-    pub fn get_versioned(&self, key: &str) -> Result<Option<(Vec<u8>, Version)>, StoreError> {
+    fn get_versioned(&self, key: &str) -> Result<Option<(Vec<u8>, Version)>, StoreError> {
         let path = self.path(key);
         self.run(async {
             match self.store.get(&path).await {
                 Ok(r) => {
-                    let version = Version(UpdateVersion {
+                    let version = Version::Tag(UpdateVersion {
                         e_tag: r.meta.e_tag.clone(),
                         version: r.meta.version.clone(),
                     });
@@ -216,11 +206,14 @@ impl Objects {
 
     /// Replaces the object only if it is still at `version`: false if another writer
     /// changed (or removed) it since. S3 does this with `If-Match` on the ETag.
-    pub fn put_if(&self, key: &str, bytes: &[u8], version: &Version) -> Result<bool, StoreError> {
+    fn put_if(&self, key: &str, bytes: &[u8], version: &Version) -> Result<bool, StoreError> {
+        let Version::Tag(version) = version else {
+            return Ok(false); // a directory's version: never this object's
+        };
         let path = self.path(key);
         let payload = PutPayload::from(bytes.to_vec());
         let opts = PutOptions {
-            mode: PutMode::Update(version.0.clone()),
+            mode: PutMode::Update(version.clone()),
             ..Default::default()
         };
         match self.run(self.store.put_opts(&path, payload, opts)) {
@@ -233,7 +226,7 @@ impl Objects {
     }
 
     /// Whether the object exists.
-    pub fn exists(&self, key: &str) -> Result<bool, StoreError> {
+    fn exists(&self, key: &str) -> Result<bool, StoreError> {
         let path = self.path(key);
         match self.run(self.store.head(&path)) {
             Ok(_) => Ok(true),
@@ -242,16 +235,8 @@ impl Objects {
         }
     }
 
-    /// The directory a `file://` store keeps its objects in (`None` for the others).
-    pub fn local_dir(&self) -> Option<std::path::PathBuf> {
-        url::Url::parse(&self.url)
-            .ok()
-            .filter(|u| u.scheme() == "file")
-            .and_then(|u| u.to_file_path().ok())
-    }
-
     /// Names one level below `key` that hold objects (`sessions` → the session ids).
-    pub fn children(&self, key: &str) -> Result<Vec<String>, StoreError> {
+    fn children(&self, key: &str) -> Result<Vec<String>, StoreError> {
         let path = self.path(key);
         let listed = self
             .run(self.store.list_with_delimiter(Some(&path)))
@@ -266,7 +251,7 @@ impl Objects {
     }
 
     /// Removes every object under `key`.
-    pub fn delete_all(&self, key: &str) -> Result<(), StoreError> {
+    fn delete_all(&self, key: &str) -> Result<(), StoreError> {
         let path = self.path(key);
         self.run(async {
             let objects: Vec<_> = self.store.list(Some(&path)).try_collect().await?;
@@ -282,62 +267,23 @@ impl Objects {
     }
 
     /// Removes one object (none is fine).
-    pub fn delete(&self, key: &str) -> Result<(), StoreError> {
+    fn delete(&self, key: &str) -> Result<(), StoreError> {
         let path = self.path(key);
         match self.run(self.store.delete(&path)) {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(self.error(key, e)),
         }
     }
-}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn objects_round_trip_create_once_list_and_delete() {
-        let dir = tempfile::tempdir().unwrap();
-        let url = format!("file://{}", dir.path().display());
-        let o = Objects::open(&url).unwrap();
-        assert_eq!(o.get("sessions/a/meta.json").unwrap(), None);
-        o.put("sessions/a/meta.json", b"one").unwrap();
-        o.put("sessions/a/inputs/pose-000.obj", b"v 0 0 0").unwrap();
-        o.put("sessions/b/meta.json", b"two").unwrap();
-        assert_eq!(o.get("sessions/a/meta.json").unwrap().unwrap(), b"one");
-        o.put("sessions/a/meta.json", b"uno").unwrap();
-        assert_eq!(o.get("sessions/a/meta.json").unwrap().unwrap(), b"uno");
-        assert!(o.put_new("lease", b"x").unwrap());
-        assert!(!o.put_new("lease", b"y").unwrap());
-        assert_eq!(o.get("lease").unwrap().unwrap(), b"x");
-        assert_eq!(o.children("sessions").unwrap(), ["a", "b"]);
-        o.delete_all("sessions/a").unwrap();
-        assert_eq!(o.children("sessions").unwrap(), ["b"]);
-        assert_eq!(o.get("sessions/a/inputs/pose-000.obj").unwrap(), None);
-        o.delete("lease").unwrap();
-        o.delete("lease").unwrap();
-        // Usable from inside a runtime too (the service calls it from handlers).
-        let rt = tokio::runtime::Runtime::new().unwrap();
-        rt.block_on(async { assert_eq!(o.get("sessions/b/meta.json").unwrap().unwrap(), b"two") });
-        assert!(Objects::open("nope://x").is_err());
-    }
-
-    #[test]
-    fn a_conditional_put_fails_once_the_object_changed() {
-        let o = Objects::open("memory://").unwrap();
-        assert!(o.put_new("jobs/a/lease", b"one").unwrap());
-        assert!(o.exists("jobs/a/lease").unwrap());
-        assert!(!o.exists("jobs/b/lease").unwrap());
-        let (bytes, v1) = o.get_versioned("jobs/a/lease").unwrap().unwrap();
-        assert_eq!(bytes, b"one");
-        assert!(o.put_if("jobs/a/lease", b"two", &v1).unwrap());
-        // A second writer holding the first version loses.
-        assert!(!o.put_if("jobs/a/lease", b"three", &v1).unwrap());
-        assert_eq!(o.get("jobs/a/lease").unwrap().unwrap(), b"two");
-        let (_, v2) = o.get_versioned("jobs/a/lease").unwrap().unwrap();
-        o.delete("jobs/a/lease").unwrap();
-        assert!(!o.put_if("jobs/a/lease", b"four", &v2).unwrap());
-        assert_eq!(o.get_versioned("jobs/a/lease").unwrap().map(|v| v.0), None);
-        assert_eq!(o.local_dir(), None);
+    fn put_all(&self, prefix: &str, files: &[(String, &[u8])]) -> Result<(), StoreError> {
+        // In order, the record that makes the group exist last; a failure removes the
+        // part written.
+        let stored = files
+            .iter()
+            .try_for_each(|(name, bytes)| self.put(&format!("{prefix}/{name}"), bytes));
+        if stored.is_err() {
+            let _ = self.delete_all(prefix);
+        }
+        stored
     }
 }
