@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::error::ApiError;
+use super::http::ApiError;
 
 /// Who may be fetched.
 #[derive(Clone, Debug, Default)]

@@ -11,7 +11,7 @@ use axum::http::{header, HeaderValue, Response};
 use bytes::Bytes;
 use tokio_stream::wrappers::ReceiverStream;
 
-use super::error::ApiError;
+use super::http::ApiError;
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;

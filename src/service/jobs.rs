@@ -24,8 +24,8 @@ use dashmap::DashMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::error::ApiError;
 use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use super::http::ApiError;
 use super::id::Id;
 use super::integral;
 use super::limits::Limits;
@@ -512,11 +512,7 @@ impl Jobs {
 
     /// Refuses a job whose outputs would not fit the disk budget, or with an animation
     /// over the memory budget of one glb (sized from the session's vertex count).
-    fn check_output_size(
-        &self,
-        planned: &[Planned],
-        stats: &SessionStats,
-    ) -> Result<(), ApiError> {
+    fn check_output_size(&self, planned: &[Planned], stats: &SessionStats) -> Result<(), ApiError> {
         let budget = &self.limits.budget;
         let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
         let mut bytes = 0u64;

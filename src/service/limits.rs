@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::error::ApiError;
+use super::http::ApiError;
 use crate::mesh::import::ImportLimits;
 
 /// The service's budgets.

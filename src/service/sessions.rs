@@ -12,7 +12,7 @@ use dashmap::DashMap;
 use serde_json::{json, Value};
 use tokio::sync::Semaphore;
 
-use super::error::ApiError;
+use super::http::ApiError;
 use super::id::Id;
 use super::metrics::Metrics;
 use super::storage::{

@@ -146,7 +146,10 @@ impl JobStore {
 
     /// Stores a new job whole: its spec, then its state (which makes it a job).
     pub fn create(&self, id: Id, spec: &[u8], state: &[u8]) -> Result<(), StoreError> {
-        let group = [("job.json".to_string(), spec), ("state.json".to_string(), state)];
+        let group = [
+            ("job.json".to_string(), spec),
+            ("state.json".to_string(), state),
+        ];
         self.backend.put_all(&format!("jobs/{id}"), &group)
     }
 

@@ -24,9 +24,7 @@ pub use dir::Dir;
 pub use jobs::JobStore;
 pub use lease::Lease;
 pub use objects::Objects;
-pub use sessions::{
-    ExtractionClaim, SessionMeta, SessionStats, SessionStore, Status, StoredInput,
-};
+pub use sessions::{ExtractionClaim, SessionMeta, SessionStats, SessionStore, Status, StoredInput};
 
 /// A store operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -187,7 +185,9 @@ mod tests {
             assert!(b.writable());
             // Usable from inside a runtime too (the service calls it from handlers).
             let rt = tokio::runtime::Runtime::new().unwrap();
-            rt.block_on(async { assert_eq!(b.get("sessions/b/meta.json").unwrap().unwrap(), b"two") });
+            rt.block_on(async {
+                assert_eq!(b.get("sessions/b/meta.json").unwrap().unwrap(), b"two")
+            });
         }
     }
 
@@ -200,7 +200,11 @@ mod tests {
             assert_eq!(bytes, b"one");
             assert!(b.put_if("jobs/a/lease", b"two", &v1).unwrap());
             // A second writer holding the first version loses.
-            assert!(!b.put_if("jobs/a/lease", b"three", &v1).unwrap(), "{}", b.location());
+            assert!(
+                !b.put_if("jobs/a/lease", b"three", &v1).unwrap(),
+                "{}",
+                b.location()
+            );
             assert_eq!(b.get("jobs/a/lease").unwrap().unwrap(), b"two");
             let (_, v2) = b.get_versioned("jobs/a/lease").unwrap().unwrap();
             b.delete("jobs/a/lease").unwrap();
@@ -219,7 +223,10 @@ mod tests {
             ];
             b.put_all("sessions/x", &files).unwrap();
             assert_eq!(b.children("sessions").unwrap(), ["x"], "{}", b.location());
-            assert_eq!(b.get("sessions/x/inputs/pose-000.obj").unwrap().unwrap(), b"v");
+            assert_eq!(
+                b.get("sessions/x/inputs/pose-000.obj").unwrap().unwrap(),
+                b"v"
+            );
             assert_eq!(b.get("sessions/x/meta.json").unwrap().unwrap(), b"{}");
         }
     }
@@ -229,7 +236,10 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let url = format!("file://{}", tmp.path().display());
         let b = open(Path::new("unused"), Some(&url)).unwrap();
-        assert_eq!(b.local_path("sessions/a"), Some(tmp.path().join("sessions/a")));
+        assert_eq!(
+            b.local_path("sessions/a"),
+            Some(tmp.path().join("sessions/a"))
+        );
         assert!(open(Path::new("unused"), Some("nope://x")).is_err());
         assert!(open(Path::new("unused"), Some("not a url")).is_err());
     }

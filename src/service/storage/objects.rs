@@ -85,7 +85,6 @@ impl Objects {
                 .unwrap_or_else(|p| std::panic::resume_unwind(p))
         })
     }
-
 }
 
 impl Backend for Objects {
@@ -150,7 +149,11 @@ impl Backend for Objects {
     }
 
     /// Streams the object into `out`; false if there is none.
-    fn get_into(&self, key: &str, out: &mut (dyn std::io::Write + Send)) -> Result<bool, StoreError> {
+    fn get_into(
+        &self,
+        key: &str,
+        out: &mut (dyn std::io::Write + Send),
+    ) -> Result<bool, StoreError> {
         let path = self.path(key);
         self.run(async {
             let r = match self.store.get(&path).await {

@@ -11,13 +11,12 @@ use axum::Json;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::error::ApiError;
-use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
-use super::id::Id;
-use super::sessions::{accept, check_buffer_name, Upload};
-use super::AppState;
+use super::{ApiError, AppState};
 use crate::mesh::import::ImportOptions;
 use crate::mms::ExtractParams;
+use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use crate::service::id::Id;
+use crate::service::sessions::{accept, check_buffer_name, Upload};
 
 pub async fn healthz(State(st): State<AppState>) -> Json<Value> {
     Json(json!({"status": "ok", "replica": st.jobs.owner()}))
@@ -56,7 +55,10 @@ pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
 }
 
 pub async fn openapi() -> impl IntoResponse {
-    ([(header::CONTENT_TYPE, "application/yaml")], super::OPENAPI)
+    (
+        [(header::CONTENT_TYPE, "application/yaml")],
+        crate::service::OPENAPI,
+    )
 }
 
 fn parse_id(s: &str) -> Result<Id, ApiError> {
@@ -84,7 +86,7 @@ fn number<T: std::str::FromStr>(name: &str, v: &str) -> Result<T, ApiError> {
 /// Session options (query or form fields), named as the CLI flags with `_`.
 fn session_options(
     fields: &HashMap<String, String>,
-    limits: &super::limits::Limits,
+    limits: &crate::service::limits::Limits,
 ) -> Result<(ImportOptions, ExtractParams), ApiError> {
     let mut import = ImportOptions {
         limits: limits.import,
@@ -262,7 +264,7 @@ fn content_type(headers: &HeaderMap) -> String {
 async fn accept_upload(
     st: &AppState,
     parts: UploadParts,
-) -> Result<std::sync::Arc<super::sessions::Session>, ApiError> {
+) -> Result<std::sync::Arc<crate::service::sessions::Session>, ApiError> {
     let UploadParts {
         poses,
         buffers,
@@ -450,7 +452,7 @@ pub struct BlendBody {
 fn json_body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let bad = |e: String| ApiError::unprocessable(format!("request body: {e}"));
     let v: Value = serde_json::from_slice(bytes).map_err(|e| bad(e.to_string()))?;
-    if let Some(path) = super::integral::first_null(&v) {
+    if let Some(path) = crate::service::integral::first_null(&v) {
         let at = if path.is_empty() {
             "the body".to_string()
         } else {
@@ -518,7 +520,7 @@ pub async fn animation(
 pub struct JobSubmission {
     session: Option<String>,
     inputs: Option<JobInputs>,
-    requests: Vec<super::jobs::JobRequest>,
+    requests: Vec<crate::service::jobs::JobRequest>,
     callback: Option<String>,
 }
 
@@ -603,7 +605,7 @@ pub async fn create_job(
             ))
         }
     };
-    let spec = super::jobs::JobSpec {
+    let spec = crate::service::jobs::JobSpec {
         session,
         requests: sub.requests,
         callback: sub.callback,
@@ -617,7 +619,7 @@ pub async fn create_job(
 /// status poll or a result download must not stall the async worker.
 async fn with_jobs<T: Send + 'static>(
     st: &AppState,
-    f: impl FnOnce(&super::jobs::Jobs) -> Result<T, ApiError> + Send + 'static,
+    f: impl FnOnce(&crate::service::jobs::Jobs) -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {
     let jobs = st.jobs.clone();
     tokio::task::spawn_blocking(move || f(&jobs))

@@ -1,0 +1,211 @@
+//! The running service: the store opened, sessions and jobs loaded and resumed, the
+//! periodic store tasks, and the socket.
+
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::http::HeaderValue;
+use axum::Router;
+
+use super::config::ServeConfig;
+use super::http::{self, AppState};
+use super::storage::{self, SessionStore};
+use super::{fetch, jobs, memory, sessions, Id, Metrics, SessionLimits, Sessions};
+
+/// The runtime `serve` runs on: `async_workers` threads for HTTP and I/O. One is
+/// the default: the heavy work is elsewhere (frames on the per-core solver pool,
+/// extraction on the blocking pool), and on two cores a second async worker only
+/// competes with the solvers (`serve_bench`, single frames: 1,727–1,900/s, p99
+/// 22.2–26.0 ms over five runs with one, 1,732–1,865/s, p99 22.9–26.3 ms over ten with
+/// two; docs/decisions.md).
+pub fn runtime(async_workers: usize) -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(async_workers.max(1))
+        .enable_all()
+        .build()
+}
+
+/// Runs `f(sessions)` on the blocking pool every `period` (store work: file or object
+/// requests).
+fn periodically(
+    period: Duration,
+    sessions: Arc<Sessions>,
+    f: fn(&Arc<Sessions>),
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(period);
+        loop {
+            tick.tick().await;
+            let s = sessions.clone();
+            let _ = tokio::task::spawn_blocking(move || f(&s)).await;
+        }
+    })
+}
+
+/// The service without its listener: the state, the router over it, the periodic store
+/// tasks, and the demo session if one was made. [`serve`] puts it on a socket; tests and
+/// the fuzzer call the router in process.
+pub struct Service {
+    pub state: AppState,
+    pub router: Router,
+    /// Created because the store was empty (`ServeConfig::demo`).
+    pub demo: Option<Id>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl Service {
+    /// Opens the store, loads sessions and jobs, resumes their work and starts the
+    /// periodic tasks (on the current runtime).
+    pub async fn start(config: &ServeConfig) -> anyhow::Result<Service> {
+        memory::tune();
+        let metrics = Arc::new(Metrics::default());
+        let backend = {
+            let (root, url) = (config.data_dir.clone(), config.store_url.clone());
+            tokio::task::spawn_blocking(move || storage::open(&root, url.as_deref())).await??
+        };
+        let store = SessionStore::open(backend.clone(), config.data_dir.join("cache"))?;
+        let limits = SessionLimits {
+            cache_bytes: config.cache_mb.saturating_mul(1 << 20),
+            ttl: config.session_ttl,
+            extract_workers: config.extract_workers,
+            queue: config.queue,
+            lease: config.job_lease,
+            import: config.limits.import,
+            extract_timeout: config.limits.extract_timeout,
+        };
+        let sessions = {
+            let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
+            tokio::task::spawn_blocking(move || Sessions::load(store, limits, metrics)).await??
+        };
+        sessions.resume();
+        let demo = if config.demo && sessions.list().is_empty() {
+            let s = sessions.clone();
+            let new = tokio::task::spawn_blocking(sessions::demo_session).await??;
+            Some(
+                s.create(new)
+                    .map_err(|e| anyhow::anyhow!("demo session: {e}"))?
+                    .id,
+            )
+        } else {
+            None
+        };
+        let fetch = Arc::new(fetch::FetchPolicy {
+            allow: config.allow_fetch.clone(),
+            max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
+            timeout: Duration::from_secs(30),
+        });
+        let jobs = {
+            let (root, sessions, metrics) =
+                (config.data_dir.clone(), sessions.clone(), metrics.clone());
+            let (fetch, secret) = (fetch.clone(), config.callback_secret.clone());
+            let limits = jobs::JobLimits {
+                queue: config.job_queue,
+                lease: config.job_lease,
+                budget: config.limits,
+            };
+            tokio::task::spawn_blocking(move || {
+                let store = storage::JobStore::open(backend, root.join("cache").join("jobs"))
+                    .map_err(|e| e.to_string())?;
+                jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
+            })
+            .await?
+            .map_err(|e| anyhow::anyhow!("job store: {e}"))?
+        };
+        jobs.start();
+        let state = AppState {
+            sessions: sessions.clone(),
+            fetch,
+            metrics,
+            token: config.token.as_deref().map(Arc::from),
+            draining: Arc::new(AtomicBool::new(false)),
+            replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
+            jobs,
+            limits: config.limits,
+        };
+        let claims = periodically(
+            (config.job_lease / 3).max(Duration::from_millis(100)),
+            sessions.clone(),
+            |s| s.tend_extractions(),
+        );
+        let sweeper = periodically(
+            (config.session_ttl / 10).clamp(Duration::from_millis(200), Duration::from_secs(60)),
+            sessions.clone(),
+            |s| s.sweep(),
+        );
+        let router = http::router(state.clone(), config);
+        Ok(Service {
+            state,
+            router,
+            demo,
+            tasks: vec![claims, sweeper],
+        })
+    }
+}
+
+/// Runs the service until SIGTERM/SIGINT. Prints `listening on http://ADDR` on stdout
+/// once the socket is bound (tests and scripts wait for that line).
+pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
+    let service = Service::start(&config).await?;
+    let Service {
+        state,
+        router: app,
+        demo,
+        tasks,
+    } = service;
+    let jobs_owner = state.jobs.owner().to_string();
+    let listener = tokio::net::TcpListener::bind(config.addr)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", config.addr))?;
+    let addr = listener.local_addr()?;
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "listening on http://{addr}");
+        if let Some(id) = demo {
+            let _ = writeln!(
+                out,
+                "demo session (synthetic biped): http://{addr}/v1/sessions/{id}"
+            );
+        }
+        let _ = out.flush();
+    }
+    tracing::info!(%addr, data_dir = %config.data_dir.display(), "serving");
+    let draining = state.draining.clone();
+    let listener = http::Listener {
+        inner: listener,
+        replica: jobs_owner,
+    };
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async move {
+            shutdown_signal().await;
+            draining.store(true, Relaxed);
+            tracing::info!("shutting down: finishing open requests");
+        })
+        .await?;
+    for t in tasks {
+        t.abort();
+    }
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
