@@ -142,7 +142,7 @@ components:
         result: {type: [string, 'null'], description: The result's path once done.}
   responses:
     Error:
-      description: An error.
+      description: An error. A 500 says "internal error" and the request id (every response carries it as `x-request-id`); the detail is in the server's log under that id.
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}

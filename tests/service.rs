@@ -1052,3 +1052,55 @@ fn sigterm_shuts_down_gracefully() {
         .expect("exited after SIGTERM");
     assert!(exit.success(), "{exit:?}");
 }
+
+/// A failure of ours is a 500 that says "internal error" and the request id, never the
+/// detail (paths, store errors); the log has the detail under the same id.
+#[test]
+fn an_internal_error_names_the_request_id_and_logs_the_detail() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("data");
+    let c = client();
+    let s = Server::start(&dir, &[]);
+    let id = upload(&c, &s, &biped_objs(3, 40));
+    wait_ready(&c, &s, &id, READY);
+    s.kill9();
+    // The stored pose configuration is damaged; a new process has nothing cached.
+    std::fs::write(dir.join("sessions").join(&id).join("config.json"), b"{oops").unwrap();
+    let s = Server::start(&dir, &[]);
+    let r = c
+        .get(s.url(&format!("/v1/sessions/{id}/frames?from=0&to=1&count=2")))
+        .send()
+        .unwrap();
+    let rid = r
+        .headers()
+        .get("x-request-id")
+        .expect("every response names its request")
+        .to_str()
+        .unwrap()
+        .to_string();
+    let (code, msg) = error(r, 500);
+    assert_eq!(code, "internal");
+    assert!(
+        msg.starts_with("internal error") && msg.contains(&rid),
+        "{msg}"
+    );
+    assert!(
+        !msg.contains("config") && !msg.contains(&id),
+        "detail leaked: {msg}"
+    );
+    let t = Instant::now();
+    loop {
+        let log = s.log_text();
+        let line = log
+            .lines()
+            .find(|l| l.contains(&rid) && l.contains("internal error"));
+        if let Some(l) = line {
+            assert!(l.contains("pose configuration"), "{l}");
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(5), "not logged: {log}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Other requests answer as before.
+    assert_eq!(c.get(s.url("/healthz")).send().unwrap().status(), 200);
+}

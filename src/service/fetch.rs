@@ -10,9 +10,7 @@
 use std::net::{IpAddr, SocketAddr};
 use std::time::Duration;
 
-use axum::http::StatusCode;
-
-use super::http::ApiError;
+use super::error::ServiceError;
 
 /// Who may be fetched.
 #[derive(Clone, Debug, Default)]
@@ -25,8 +23,8 @@ pub struct FetchPolicy {
 
 const MAX_REDIRECTS: usize = 5;
 
-fn refused(msg: String) -> ApiError {
-    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "fetch_refused", msg)
+fn refused(msg: String) -> ServiceError {
+    ServiceError::FetchRefused(msg)
 }
 
 /// Why `ip` is not a public address, if it is not.
@@ -90,7 +88,7 @@ impl FetchPolicy {
     }
 
     /// The checked address to connect to for `url`.
-    async fn check(&self, url: &reqwest::Url) -> Result<SocketAddr, ApiError> {
+    async fn check(&self, url: &reqwest::Url) -> Result<SocketAddr, ServiceError> {
         if !matches!(url.scheme(), "http" | "https") {
             return Err(refused(format!(
                 "{url}: only http and https URLs are fetched"
@@ -134,17 +132,17 @@ impl FetchPolicy {
     }
 
     /// A client that connects `host` to `addr` only (the checked address).
-    fn client(&self, host: &str, addr: SocketAddr) -> Result<reqwest::Client, ApiError> {
+    fn client(&self, host: &str, addr: SocketAddr) -> Result<reqwest::Client, ServiceError> {
         reqwest::Client::builder()
             .redirect(reqwest::redirect::Policy::none())
             .timeout(self.timeout)
             .resolve(host, addr)
             .build()
-            .map_err(|e| ApiError::internal(format!("HTTP client: {e}")))
+            .map_err(|e| ServiceError::internal(format!("HTTP client: {e}")))
     }
 
     /// GET `url` (following checked redirects), at most `max_bytes`.
-    pub async fn get(&self, url: &str) -> Result<Vec<u8>, ApiError> {
+    pub async fn get(&self, url: &str) -> Result<Vec<u8>, ServiceError> {
         let mut url = reqwest::Url::parse(url).map_err(|e| refused(format!("{url}: {e}")))?;
         for _ in 0..=MAX_REDIRECTS {
             let addr = self.check(&url).await?;
@@ -171,11 +169,10 @@ impl FetchPolicy {
             if r.content_length()
                 .is_some_and(|n| n as usize > self.max_bytes)
             {
-                return Err(ApiError::new(
-                    StatusCode::PAYLOAD_TOO_LARGE,
-                    "payload_too_large",
-                    format!("{url}: larger than {} bytes", self.max_bytes),
-                ));
+                return Err(ServiceError::FetchTooLarge(format!(
+                    "{url}: larger than {} bytes",
+                    self.max_bytes
+                )));
             }
             let mut body = Vec::new();
             while let Some(chunk) = r
@@ -185,11 +182,10 @@ impl FetchPolicy {
             {
                 body.extend_from_slice(&chunk);
                 if body.len() > self.max_bytes {
-                    return Err(ApiError::new(
-                        StatusCode::PAYLOAD_TOO_LARGE,
-                        "payload_too_large",
-                        format!("{url}: larger than {} bytes", self.max_bytes),
-                    ));
+                    return Err(ServiceError::FetchTooLarge(format!(
+                        "{url}: larger than {} bytes",
+                        self.max_bytes
+                    )));
                 }
             }
             return Ok(body);
@@ -205,7 +201,7 @@ impl FetchPolicy {
         url: &str,
         body: Vec<u8>,
         headers: &[(&str, String)],
-    ) -> Result<u16, ApiError> {
+    ) -> Result<u16, ServiceError> {
         let url = reqwest::Url::parse(url).map_err(|e| refused(format!("{url}: {e}")))?;
         let addr = self.check(&url).await?;
         let host = url.host_str().unwrap_or_default().to_string();
@@ -225,7 +221,7 @@ impl FetchPolicy {
     }
 
     /// Checks a URL without fetching it (for a callback given with a job).
-    pub async fn allowed(&self, url: &str) -> Result<(), ApiError> {
+    pub async fn allowed(&self, url: &str) -> Result<(), ServiceError> {
         let u = reqwest::Url::parse(url).map_err(|e| refused(format!("{url}: {e}")))?;
         self.check(&u).await.map(|_| ())
     }

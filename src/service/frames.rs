@@ -6,12 +6,7 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::Instant;
 
-use axum::body::Body;
-use axum::http::{header, HeaderValue, Response};
-use bytes::Bytes;
-use tokio_stream::wrappers::ReceiverStream;
-
-use super::http::ApiError;
+use super::error::ServiceError;
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
@@ -32,12 +27,12 @@ pub enum FrameFormat {
 }
 
 impl FrameFormat {
-    pub fn parse(s: Option<&str>) -> Result<FrameFormat, ApiError> {
+    pub fn parse(s: Option<&str>) -> Result<FrameFormat, ServiceError> {
         match s.unwrap_or("f32") {
             "f32" => Ok(FrameFormat::F32),
             "ndjson" => Ok(FrameFormat::Ndjson),
             "glb" => Ok(FrameFormat::Glb),
-            other => Err(ApiError::bad_request(format!(
+            other => Err(ServiceError::bad_request(format!(
                 "format '{other}': expected f32, ndjson or glb"
             ))),
         }
@@ -52,7 +47,7 @@ impl FrameFormat {
         }
     }
 
-    fn content_type(self) -> &'static str {
+    pub fn content_type(self) -> &'static str {
         match self {
             FrameFormat::F32 => "application/octet-stream",
             FrameFormat::Ndjson => "application/x-ndjson",
@@ -61,8 +56,10 @@ impl FrameFormat {
     }
 }
 
-pub fn parse_method(s: Option<&str>) -> Result<InterpMethod, ApiError> {
-    s.unwrap_or("mms").parse().map_err(ApiError::bad_request)
+pub fn parse_method(s: Option<&str>) -> Result<InterpMethod, ServiceError> {
+    s.unwrap_or("mms")
+        .parse()
+        .map_err(ServiceError::bad_request)
 }
 
 /// What to solve, one entry per frame.
@@ -91,19 +88,19 @@ impl FramePlan {
     }
 
     /// Checks what needs no session: the frame count, δ and weight values.
-    pub fn check_size(&self, max_frames: usize) -> Result<(), ApiError> {
+    pub fn check_size(&self, max_frames: usize) -> Result<(), ServiceError> {
         if self.is_empty() {
-            return Err(ApiError::bad_request("no frames asked for"));
+            return Err(ServiceError::bad_request("no frames asked for"));
         }
         check_frame_count(self.len(), max_frames)?;
         let (lo, hi) = DELTA_RANGE;
         match self {
             FramePlan::Pair { deltas, .. } => {
                 if let Some(d) = deltas.iter().find(|d| !d.is_finite()) {
-                    return Err(ApiError::bad_request(format!("δ = {d} is not finite")));
+                    return Err(ServiceError::bad_request(format!("δ = {d} is not finite")));
                 }
                 if let Some(d) = deltas.iter().find(|d| !(lo..=hi).contains(*d)) {
-                    return Err(ApiError::bad_request(format!(
+                    return Err(ServiceError::bad_request(format!(
                         "δ = {d}: expected a number from {lo} to {hi} (0 and 1 are the end poses; beyond them the motion is extrapolated)"
                     )));
                 }
@@ -112,18 +109,18 @@ impl FramePlan {
                 let (lo, hi) = WEIGHT_RANGE;
                 for (k, w) in weights.iter().enumerate() {
                     if w.iter().any(|x| !x.is_finite()) {
-                        return Err(ApiError::bad_request(format!(
+                        return Err(ServiceError::bad_request(format!(
                             "weight vector {k} has a weight that is not finite"
                         )));
                     }
                     let sum: f64 = w.iter().sum();
                     if sum.abs() < 1e-12 {
-                        return Err(ApiError::bad_request(format!(
+                        return Err(ServiceError::bad_request(format!(
                             "weight vector {k} sums to zero"
                         )));
                     }
                     if let Some(x) = w.iter().map(|x| x / sum).find(|x| !(lo..=hi).contains(x)) {
-                        return Err(ApiError::bad_request(format!(
+                        return Err(ServiceError::bad_request(format!(
                             "weight vector {k}: a weight is {x:.3} of the sum; expected {lo} to {hi} (weights are normalized to sum 1; negative ones extrapolate)"
                         )));
                     }
@@ -134,13 +131,13 @@ impl FramePlan {
     }
 
     /// Checks the plan against a session of `poses` poses (the size included).
-    pub fn check(&self, poses: usize, max_frames: usize) -> Result<(), ApiError> {
+    pub fn check(&self, poses: usize, max_frames: usize) -> Result<(), ServiceError> {
         self.check_size(max_frames)?;
         match self {
             FramePlan::Pair { from, to, .. } => {
                 for (name, p) in [("from", from), ("to", to)] {
                     if *p >= poses {
-                        return Err(ApiError::bad_request(format!(
+                        return Err(ServiceError::bad_request(format!(
                             "{name} = {p}: the session has poses 0..{}",
                             poses.saturating_sub(1)
                         )));
@@ -150,7 +147,7 @@ impl FramePlan {
             FramePlan::Blend { weights } => {
                 for (k, w) in weights.iter().enumerate() {
                     if w.len() != poses {
-                        return Err(ApiError::bad_request(format!(
+                        return Err(ServiceError::bad_request(format!(
                             "weight vector {k} has {} weights; the session has {poses} poses",
                             w.len()
                         )));
@@ -179,7 +176,7 @@ pub fn frame_bytes(format: FrameFormat, vertices: usize, indices: usize) -> u64 
 }
 
 /// Refuses a frame count over the limit, before anything of that size is allocated.
-pub fn check_frame_count(n: usize, max_frames: usize) -> Result<(), ApiError> {
+pub fn check_frame_count(n: usize, max_frames: usize) -> Result<(), ServiceError> {
     if n > max_frames {
         return Err(too_large(
             format!("{n} frames asked for; at most {max_frames} per request"),
@@ -207,22 +204,22 @@ pub const MAX_ANIMATION_FRAMES: usize = 2000;
 
 impl AnimationPlan {
     /// Checks what needs no session; returns the method.
-    pub fn check(&self, limits: &Limits) -> Result<InterpMethod, ApiError> {
+    pub fn check(&self, limits: &Limits) -> Result<InterpMethod, ServiceError> {
         let method = parse_method(self.method.as_deref())?;
         let fps = self.fps.unwrap_or(24.0);
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(ApiError::bad_request(format!(
+            return Err(ServiceError::bad_request(format!(
                 "fps = {fps}: expected a positive number"
             )));
         }
         if self.frames < 2 || self.frames > MAX_ANIMATION_FRAMES {
-            return Err(ApiError::bad_request(format!(
+            return Err(ServiceError::bad_request(format!(
                 "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
                 self.frames
             )));
         }
         if self.keys.len() < 2 {
-            return Err(ApiError::bad_request("keys: give at least 2 poses"));
+            return Err(ServiceError::bad_request("keys: give at least 2 poses"));
         }
         if self.keys.len() > limits.max_keys {
             return Err(too_large(
@@ -245,9 +242,9 @@ impl AnimationPlan {
         vertices: usize,
         indices: usize,
         limits: &Limits,
-    ) -> Result<(), ApiError> {
+    ) -> Result<(), ServiceError> {
         if let Some(k) = self.keys.iter().find(|&&k| k >= poses) {
-            return Err(ApiError::bad_request(format!(
+            return Err(ServiceError::bad_request(format!(
                 "key {k}: the session has poses 0..{}",
                 poses.saturating_sub(1)
             )));
@@ -262,7 +259,7 @@ impl AnimationPlan {
         method: InterpMethod,
         metrics: &Metrics,
         cancelled: &std::sync::atomic::AtomicBool,
-    ) -> Result<Option<Vec<u8>>, ApiError> {
+    ) -> Result<Option<Vec<u8>>, ServiceError> {
         p.with_scratch(|(scratch, welded)| {
             let mut frames = Vec::with_capacity(self.frames);
             for k in 0..self.frames {
@@ -272,7 +269,7 @@ impl AnimationPlan {
                 let d = k as f64 / (self.frames - 1) as f64;
                 p.interp
                     .keyframe(&self.keys, d, method, scratch, welded)
-                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                    .map_err(|e| ServiceError::bad_request(e.to_string()))?;
                 frames.push(p.set.uploaded_positions(welded));
             }
             metrics.frames_served.fetch_add(self.frames as u64, Relaxed);
@@ -379,74 +376,4 @@ pub fn solvers() -> &'static rayon::ThreadPool {
             .build()
             .expect("the solver thread pool")
     })
-}
-
-/// Streams the frames of `plan` (checked) as they are solved; a single frame is
-/// answered whole (with its length, no streaming task).
-pub async fn stream(
-    prep: Arc<Prepared>,
-    metrics: Arc<Metrics>,
-    plan: FramePlan,
-    method: InterpMethod,
-    format: FrameFormat,
-) -> Result<Response<Body>, ApiError> {
-    let count = plan.len();
-    let vertices = prep.set.layout().vertex_count;
-    let plan = Arc::new(plan);
-    let headers = move |r: &mut Response<Body>| {
-        let h = r.headers_mut();
-        h.insert(
-            header::CONTENT_TYPE,
-            HeaderValue::from_static(format.content_type()),
-        );
-        h.insert("x-frame-count", HeaderValue::from(count));
-        h.insert("x-vertex-count", HeaderValue::from(vertices));
-    };
-    if count == 1 {
-        let buf = solve_frame(prep, plan, 0, method, format, metrics.clone())
-            .await
-            .map_err(|e| {
-                // Checked up front; a failure here is a bug.
-                tracing::error!(error = %e, "frame failed after the checks");
-                ApiError::internal(e)
-            })?;
-        metrics.frames_served.fetch_add(1, Relaxed);
-        let mut r = Response::new(Body::from(buf));
-        headers(&mut r);
-        return Ok(r);
-    }
-    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
-    let solving = prep.clone();
-    tokio::spawn(async move {
-        // One solver job per frame, one frame in flight per request: frames of all
-        // requests queue FIFO for the cores (a long stream does not starve single
-        // frames), no thread blocks, and a slow client only slows its own stream.
-        for k in 0..count {
-            let frame = solve_frame(
-                solving.clone(),
-                plan.clone(),
-                k,
-                method,
-                format,
-                metrics.clone(),
-            )
-            .await;
-            let buf = match frame {
-                Ok(b) => b,
-                Err(e) => {
-                    // Checked up front; a failure here is a bug: end the stream broken.
-                    tracing::error!(error = %e, "frame failed after the checks");
-                    let _ = tx.send(Err(std::io::Error::other(e))).await;
-                    return;
-                }
-            };
-            if tx.send(Ok(Bytes::from(buf))).await.is_err() {
-                return; // the client went away
-            }
-            metrics.frames_served.fetch_add(1, Relaxed);
-        }
-    });
-    let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));
-    headers(&mut r);
-    Ok(r)
 }

@@ -19,13 +19,12 @@ use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use axum::http::StatusCode;
 use dashmap::DashMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use super::error::ServiceError;
 use super::frames::{self, AnimationPlan, FrameFormat, FramePlan};
-use super::http::ApiError;
 use super::id::Id;
 use super::integral;
 use super::limits::Limits;
@@ -116,7 +115,7 @@ enum Planned {
 impl JobRequest {
     /// Checks what needs no session (sizes before any allocation that depends on them)
     /// and plans the request.
-    fn plan(&self, limits: &Limits) -> Result<Planned, ApiError> {
+    fn plan(&self, limits: &Limits) -> Result<Planned, ServiceError> {
         match self {
             JobRequest::Frames {
                 from,
@@ -133,7 +132,7 @@ impl JobRequest {
                     }
                     (None, Some(d)) => d.clone(),
                     _ => {
-                        return Err(ApiError::bad_request(
+                        return Err(ServiceError::bad_request(
                             "a frames request needs exactly one of 'count' (≥ 1) or 'deltas'",
                         ))
                     }
@@ -461,15 +460,20 @@ impl Jobs {
 
     /// Checks a job's requests and that the queue has room for it; returns its frame
     /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
-    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ApiError> {
+    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ServiceError> {
         self.plan_requests(requests).map(|(total, _)| total)
     }
 
     /// [`Jobs::check_requests`], keeping the planned requests (sized once, reused by the
     /// output budget check).
-    fn plan_requests(&self, requests: &[JobRequest]) -> Result<(usize, Vec<Planned>), ApiError> {
+    fn plan_requests(
+        &self,
+        requests: &[JobRequest],
+    ) -> Result<(usize, Vec<Planned>), ServiceError> {
         if requests.is_empty() {
-            return Err(ApiError::bad_request("a job needs at least one request"));
+            return Err(ServiceError::bad_request(
+                "a job needs at least one request",
+            ));
         }
         let mut total = 0;
         let budget = &self.limits.budget;
@@ -496,23 +500,24 @@ impl Jobs {
             })
             .count();
         if active >= self.limits.queue {
-            let mut e = ApiError::new(
-                StatusCode::TOO_MANY_REQUESTS,
-                "queue_full",
-                format!(
+            return Err(ServiceError::Busy {
+                message: format!(
                     "{active} jobs are queued or running (limit {}); retry later",
                     self.limits.queue
                 ),
-            );
-            e.retry_after = Some(10);
-            return Err(e);
+                retry_after: 10,
+            });
         }
         Ok((total, planned))
     }
 
     /// Refuses a job whose outputs would not fit the disk budget, or with an animation
     /// over the memory budget of one glb (sized from the session's vertex count).
-    fn check_output_size(&self, planned: &[Planned], stats: &SessionStats) -> Result<(), ApiError> {
+    fn check_output_size(
+        &self,
+        planned: &[Planned],
+        stats: &SessionStats,
+    ) -> Result<(), ServiceError> {
         let budget = &self.limits.budget;
         let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
         let mut bytes = 0u64;
@@ -539,16 +544,13 @@ impl Jobs {
     }
 
     /// Accepts a job: checked, stored whole, queued.
-    pub fn submit(&self, spec: JobSpec) -> Result<Value, ApiError> {
-        let session = Id::parse(&spec.session)
-            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_id", e.to_string()))?;
+    pub fn submit(&self, spec: JobSpec) -> Result<Value, ServiceError> {
+        let session = Id::parse(&spec.session).map_err(|e| ServiceError::BadId(e.to_string()))?;
         let s = self.sessions.get(session)?;
         if s.status() == SessionStatus::Failed {
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                "session_failed",
-                format!("session {session} failed; it cannot serve a job"),
-            ));
+            return Err(ServiceError::SessionFailed(format!(
+                "session {session} failed; it cannot serve a job"
+            )));
         }
         let (total, planned) = self.plan_requests(&spec.requests)?;
         self.check_output_size(&planned, &s.meta().stats)?;
@@ -572,7 +574,7 @@ impl Jobs {
             &serde_json::to_vec_pretty(&state).expect("state"),
         );
         if let Err(e) = stored {
-            return Err(ApiError::internal(format!("cannot store the job: {e}")));
+            return Err(ServiceError::internal(format!("cannot store the job: {e}")));
         }
         let job = Arc::new(Job::new(id, spec, state));
         self.map.insert(id, job.clone());
@@ -582,9 +584,9 @@ impl Jobs {
     }
 
     /// A callback URL given with a job: needs the secret and the fetch rules' blessing.
-    pub async fn check_callback(&self, url: &str) -> Result<(), ApiError> {
+    pub async fn check_callback(&self, url: &str) -> Result<(), ServiceError> {
         if self.callback_secret.is_none() {
-            return Err(ApiError::bad_request(
+            return Err(ServiceError::bad_request(
                 "callbacks need the server to have a --callback-secret (they are signed)",
             ));
         }
@@ -681,7 +683,7 @@ impl Jobs {
             match s.status() {
                 SessionStatus::Ready => match self.sessions.prepared(&s).await {
                     Ok(p) => break p,
-                    Err(e) => return self.fail(job, e.message),
+                    Err(e) => return self.fail(job, e.to_string()),
                 },
                 SessionStatus::Failed => {
                     return self.fail(job, format!("session {session} failed"))
@@ -698,7 +700,7 @@ impl Jobs {
         for (k, r) in job.spec.requests.iter().enumerate() {
             let planned = match r.plan(&self.limits.budget) {
                 Ok(p) => p,
-                Err(e) => return self.fail(job, format!("request {k}: {}", e.message)),
+                Err(e) => return self.fail(job, format!("request {k}: {}", e)),
             };
             let name = planned.file_name(k);
             let output = format!("outputs/{name}");
@@ -725,7 +727,7 @@ impl Jobs {
             match planned {
                 Planned::Frames(plan, method, format) => {
                     if let Err(e) = plan.check(prep.interp.pose_count(), usize::MAX) {
-                        return self.fail(job, format!("request {k}: {}", e.message));
+                        return self.fail(job, format!("request {k}: {}", e));
                     }
                     let n = plan.len();
                     let plan = Arc::new(plan);
@@ -769,7 +771,7 @@ impl Jobs {
                         layout.triangles.len() * 3,
                     );
                     if let Err(e) = a.check_session(poses, v, i, &self.limits.budget) {
-                        return self.fail(job, format!("request {k}: {}", e.message));
+                        return self.fail(job, format!("request {k}: {}", e));
                     }
                     let (p, metrics) = (prep.clone(), self.metrics.clone());
                     let frames = a.frames;
@@ -783,7 +785,7 @@ impl Jobs {
                     let written = match glb {
                         Ok(Ok(None)) => return self.finish_cancel(job),
                         Ok(Ok(Some(b))) => tokio::task::block_in_place(|| write(&mut file, &b)),
-                        Ok(Err(e)) => Err(format!("request {k}: {}", e.message)),
+                        Ok(Err(e)) => Err(format!("request {k}: {}", e)),
                         Err(e) => Err(format!("request {k}: {e}")),
                     };
                     if let Err(e) = written {
@@ -868,9 +870,9 @@ impl Jobs {
 
     /// The job, from memory or else from the store (another replica's); its state is
     /// read from the store unless this process runs it.
-    fn find(&self, id: Id) -> Result<Arc<Job>, ApiError> {
+    fn find(&self, id: Id) -> Result<Arc<Job>, ServiceError> {
         if self.deleted.contains_key(&id) {
-            return Err(ApiError::not_found(format!("no job {id}")));
+            return Err(ServiceError::not_found(format!("no job {id}")));
         }
         if let Some(j) = self.map.get(&id).map(|e| e.value().clone()) {
             self.refresh(&j, false);
@@ -878,7 +880,7 @@ impl Jobs {
         }
         let (spec, state) = self
             .read(id)
-            .ok_or_else(|| ApiError::not_found(format!("no job {id}")))?;
+            .ok_or_else(|| ServiceError::not_found(format!("no job {id}")))?;
         Ok(self
             .map
             .entry(id)
@@ -887,7 +889,7 @@ impl Jobs {
             .clone())
     }
 
-    pub fn get(&self, id: Id) -> Result<Value, ApiError> {
+    pub fn get(&self, id: Id) -> Result<Value, ServiceError> {
         let j = self.find(id)?;
         Ok(self.view(&j))
     }
@@ -899,23 +901,21 @@ impl Jobs {
     }
 
     /// The result tar's path, once the job is done (409 before).
-    pub fn result_path(&self, id: Id) -> Result<PathBuf, ApiError> {
+    pub fn result_path(&self, id: Id) -> Result<PathBuf, ServiceError> {
         let j = self.find(id)?;
         let st = j.state.lock().expect("job state").status;
         if st != JobStatus::Done {
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                "not_done",
+            return Err(ServiceError::NotDone(
                 format!("job {id} is {st:?}, not done").to_lowercase(),
             ));
         }
         self.store
             .result_file(id)
-            .map_err(|e| ApiError::internal(format!("result of job {id}: {e}")))
+            .map_err(|e| ServiceError::internal(format!("result of job {id}: {e}")))
     }
 
     /// Cancels (if unfinished) and removes a job from memory and disk.
-    pub fn delete(&self, id: Id) -> Result<(), ApiError> {
+    pub fn delete(&self, id: Id) -> Result<(), ServiceError> {
         let j = self.find(id)?;
         self.deleted.insert(id, ());
         self.map.remove(&id);

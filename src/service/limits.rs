@@ -4,9 +4,7 @@
 
 use std::time::Duration;
 
-use axum::http::StatusCode;
-
-use super::http::ApiError;
+use super::error::ServiceError;
 use crate::mesh::import::ImportLimits;
 
 /// The service's budgets.
@@ -53,13 +51,9 @@ pub const DELTA_RANGE: (f64, f64) = (-1.0, 2.0);
 /// (negative weights extrapolate away from a pose).
 pub const WEIGHT_RANGE: (f64, f64) = (-1.0, 2.0);
 
-/// 413 naming the limit and the flag that sets it.
-pub fn too_large(what: String, flag: &str) -> ApiError {
-    ApiError::new(
-        StatusCode::PAYLOAD_TOO_LARGE,
-        "too_large",
-        format!("{what} ({flag})"),
-    )
+/// Over the budget `flag` sets.
+pub fn too_large(what: String, flag: &str) -> ServiceError {
+    ServiceError::too_large(what, flag)
 }
 
 impl Limits {
@@ -70,7 +64,7 @@ impl Limits {
         frames: usize,
         vertices: usize,
         indices: usize,
-    ) -> Result<(), ApiError> {
+    ) -> Result<(), ServiceError> {
         let bytes = animation_bytes(frames, vertices, indices);
         if bytes > self.max_animation_bytes {
             return Err(too_large(

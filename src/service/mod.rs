@@ -4,6 +4,7 @@
 //! streamed as they are done.
 
 mod config;
+mod error;
 mod fetch;
 mod frames;
 mod http;
@@ -18,6 +19,7 @@ mod sessions;
 mod storage;
 
 pub use config::ServeConfig;
+pub use error::ServiceError;
 pub use http::{route_table, ApiError, AppState, REPLICA_HEADER};
 pub use id::Id;
 pub use metrics::Metrics;

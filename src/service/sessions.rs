@@ -7,12 +7,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use axum::http::StatusCode;
 use dashmap::DashMap;
 use serde_json::{json, Value};
 use tokio::sync::Semaphore;
 
-use super::http::ApiError;
+use super::error::ServiceError;
 use super::id::Id;
 use super::metrics::Metrics;
 use super::storage::{
@@ -165,7 +164,7 @@ impl BufferResolver for MemoryBuffers {
 }
 
 /// A buffer's URI must be a plain file name: it becomes a file in the store.
-pub fn check_buffer_name(name: &str) -> Result<(), ApiError> {
+pub fn check_buffer_name(name: &str) -> Result<(), ServiceError> {
     let ok = !name.is_empty()
         && name.len() <= 128
         && !name.starts_with('.')
@@ -176,7 +175,7 @@ pub fn check_buffer_name(name: &str) -> Result<(), ApiError> {
     if ok {
         Ok(())
     } else {
-        Err(ApiError::bad_request(format!(
+        Err(ServiceError::bad_request(format!(
             "buffer part '{}': its file name must be the plain name the glTF refers to (letters, digits, '.', '_', '-')",
             name.chars().take(60).collect::<String>()
         )))
@@ -189,16 +188,12 @@ pub fn accept(
     buffers: HashMap<String, Vec<u8>>,
     import: ImportOptions,
     extract: ExtractParams,
-) -> Result<NewSession, ApiError> {
+) -> Result<NewSession, ServiceError> {
     let mut files = Vec::new();
     let mut stored = Vec::new();
     for (k, u) in poses.iter().enumerate() {
         let format = Format::detect(&u.name, &u.bytes).ok_or_else(|| {
-            ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported_format",
-                format!("{}: not an OBJ, glTF or glb file", u.name),
-            )
+            ServiceError::Unsupported(format!("{}: not an OBJ, glTF or glb file", u.name))
         })?;
         let ext = match format {
             Format::Obj => "obj",
@@ -223,15 +218,13 @@ pub fn accept(
     let resolvers: Vec<&dyn BufferResolver> = inputs.iter().map(|_| &resolver as _).collect();
     let t = Instant::now();
     let set = import_inputs(&inputs, &resolvers, &import).map_err(|e| match e {
-        ImportError::Limit { .. } => {
-            ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "too_large", e.to_string())
-        }
-        e => ApiError::unprocessable(e.to_string()),
+        ImportError::Limit { .. } => ServiceError::TooLarge(e.to_string()),
+        e => ServiceError::bad_input(e.to_string()),
     })?;
     let import_ms = t.elapsed().as_secs_f64() * 1e3;
     if set.pose_count() < 2 {
         let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
-        return Err(ApiError::unprocessable(format!(
+        return Err(ServiceError::bad_input(format!(
             "{}: {} pose: interpolation needs at least 2 (several files, or one glTF with morph targets or a skinned animation)",
             names.join(", "),
             set.pose_count()
@@ -297,7 +290,7 @@ fn repeated_poses(set: &PoseSet) -> Vec<String> {
 
 /// The demo session: the synthetic biped in its rest pose and two random poses, as
 /// OBJ uploads (it goes through the same path as a client's upload).
-pub fn demo_session() -> Result<NewSession, ApiError> {
+pub fn demo_session() -> Result<NewSession, ServiceError> {
     use crate::mesh::export::obj_frame;
     use crate::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
     let c = Character::new(CharacterKind::Biped, &CharacterParams::default());
@@ -309,7 +302,7 @@ pub fn demo_session() -> Result<NewSession, ApiError> {
     ];
     let set = c
         .pose_set(&keys)
-        .map_err(|e| ApiError::internal(format!("demo character: {e}")))?;
+        .map_err(|e| ServiceError::internal(format!("demo character: {e}")))?;
     let uploads = (0..keys.len())
         .map(|i| Upload {
             name: format!("biped-pose-{i}.obj"),
@@ -541,20 +534,17 @@ impl Sessions {
     }
 
     /// Accepts a new session: stored whole, then queued for extraction.
-    pub fn create(self: &Arc<Self>, new: NewSession) -> Result<Arc<Session>, ApiError> {
+    pub fn create(self: &Arc<Self>, new: NewSession) -> Result<Arc<Session>, ServiceError> {
         let queued = self.pending.fetch_add(1, Relaxed);
         if queued >= self.limits.queue {
             self.pending.fetch_sub(1, Relaxed);
-            let mut e = ApiError::new(
-                StatusCode::TOO_MANY_REQUESTS,
-                "queue_full",
-                format!(
+            return Err(ServiceError::Busy {
+                message: format!(
                     "{queued} sessions are waiting for extraction (limit {}); retry later",
                     self.limits.queue
                 ),
-            );
-            e.retry_after = Some(5);
-            return Err(e);
+                retry_after: 5,
+            });
         }
         let id = Id::random();
         let files: Vec<(String, &[u8])> = new
@@ -564,7 +554,9 @@ impl Sessions {
             .collect();
         if let Err(e) = self.store.create(id, &files, &self.claim(), &new.meta) {
             self.pending.fetch_sub(1, Relaxed);
-            return Err(ApiError::internal(format!("cannot store the session: {e}")));
+            return Err(ServiceError::internal(format!(
+                "cannot store the session: {e}"
+            )));
         }
         let s = Arc::new(Session::new(id, new.meta));
         // Marked before it is visible, so a query never refreshes it from the store.
@@ -714,10 +706,10 @@ impl Sessions {
     /// The session, from memory or else from the store: with a shared store another
     /// replica may have created it. A session this process is not extracting, seen
     /// queued or extracting, is refreshed from the store (the other replica's progress).
-    pub fn get(&self, id: Id) -> Result<Arc<Session>, ApiError> {
+    pub fn get(&self, id: Id) -> Result<Arc<Session>, ServiceError> {
         if let Some(s) = self.map.get(&id).map(|e| e.value().clone()) {
             if s.deleted.load(Relaxed) {
-                return Err(ApiError::not_found(format!("no session {id}")));
+                return Err(ServiceError::not_found(format!("no session {id}")));
             }
             let stale = matches!(s.status(), Status::Queued | Status::Extracting)
                 && !s.extracting_here.load(Relaxed);
@@ -738,7 +730,7 @@ impl Sessions {
         let meta = self
             .store
             .read_meta(id)
-            .ok_or_else(|| ApiError::not_found(format!("no session {id}")))?;
+            .ok_or_else(|| ServiceError::not_found(format!("no session {id}")))?;
         let s = Arc::new(Session::new(id, meta));
         s.touch();
         Ok(self.map.entry(id).or_insert(s).value().clone())
@@ -752,14 +744,15 @@ impl Sessions {
 
     /// The prepared session, from the cache or rebuilt from the store (inputs and the
     /// stored pose configuration: extraction is not run again). 409 unless ready.
-    pub async fn prepared(self: &Arc<Self>, s: &Arc<Session>) -> Result<Arc<Prepared>, ApiError> {
+    pub async fn prepared(
+        self: &Arc<Self>,
+        s: &Arc<Session>,
+    ) -> Result<Arc<Prepared>, ServiceError> {
         s.touch();
         match s.status() {
             Status::Ready => {}
             st => {
-                return Err(ApiError::new(
-                    StatusCode::CONFLICT,
-                    "not_ready",
+                return Err(ServiceError::NotReady(
                     format!("session {} is {st:?}, not ready", s.id).to_lowercase(),
                 ))
             }
@@ -790,8 +783,8 @@ impl Sessions {
             Ok::<_, String>(p)
         })
         .await
-        .map_err(|e| ApiError::internal(format!("rebuild task: {e}")))?
-        .map_err(|e| ApiError::internal(format!("session {}: {e}", s.id)))?;
+        .map_err(|e| ServiceError::internal(format!("rebuild task: {e}")))?
+        .map_err(|e| ServiceError::internal(format!("session {}: {e}", s.id)))?;
         self.metrics.cache_rebuilds.fetch_add(1, Relaxed);
         let p = Arc::new(built);
         self.insert_cache(s, p.clone());
@@ -831,7 +824,7 @@ impl Sessions {
     }
 
     /// Removes a session from memory and disk.
-    pub fn delete(&self, id: Id) -> Result<(), ApiError> {
+    pub fn delete(&self, id: Id) -> Result<(), ServiceError> {
         // Through `get`: a session another replica created is deleted here too.
         let s = self.get(id)?;
         s.deleted.store(true, Relaxed);
@@ -840,7 +833,7 @@ impl Sessions {
         let removed = self
             .store
             .delete(id)
-            .map_err(|e| ApiError::internal(format!("cannot remove session {id}: {e}")));
+            .map_err(|e| ServiceError::internal(format!("cannot remove session {id}: {e}")));
         self.map.remove(&id);
         self.evict(&s);
         removed?;

@@ -1,10 +1,15 @@
 //! JSON errors: `{"error": {"code", "message"}}` with a fitting status, for handlers
-//! and (through [`json_errors`]) for the framework's own 404/405/413/408 answers.
+//! and (through [`json_errors`]) for the framework's own 404/405/413/408 answers. The
+//! one map from the domain's [`ServiceError`] to a status and code is here. A 500 says
+//! "internal error" and the request id; its detail goes to the log under that id
+//! ([`super::middleware::observe`]).
 
 use axum::body::Body;
 use axum::http::{header, HeaderValue, Response, StatusCode};
 use axum::response::IntoResponse;
 use serde_json::json;
+
+use crate::service::error::ServiceError;
 
 /// An error answered to a client.
 #[derive(Debug, Clone)]
@@ -14,7 +19,17 @@ pub struct ApiError {
     pub message: String,
     /// Seconds, for 429/503.
     pub retry_after: Option<u64>,
+    /// What went wrong in a 500, for the log only.
+    pub detail: Option<String>,
 }
+
+/// The detail of a 500, carried on the response to the middleware that logs it with
+/// the request id.
+#[derive(Clone, Debug)]
+pub struct InternalDetail(pub String);
+
+/// The message a client gets for any 500.
+pub const INTERNAL_MESSAGE: &str = "internal error";
 
 impl ApiError {
     pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
@@ -23,6 +38,7 @@ impl ApiError {
             code,
             message: message.into(),
             retry_after: None,
+            detail: None,
         }
     }
     pub fn bad_request(message: impl Into<String>) -> Self {
@@ -34,8 +50,15 @@ impl ApiError {
     pub fn not_found(message: impl Into<String>) -> Self {
         Self::new(StatusCode::NOT_FOUND, "not_found", message)
     }
-    pub fn internal(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
+    /// A failure of ours: `detail` is logged, the client reads "internal error".
+    pub fn internal(detail: impl Into<String>) -> Self {
+        let mut e = Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            INTERNAL_MESSAGE,
+        );
+        e.detail = Some(detail.into());
+        e
     }
     /// The same error, its message prefixed with where it happened ("request 2: …").
     pub fn context(mut self, place: impl std::fmt::Display) -> Self {
@@ -58,10 +81,39 @@ impl std::fmt::Display for ApiError {
 
 impl std::error::Error for ApiError {}
 
+impl From<ServiceError> for ApiError {
+    fn from(e: ServiceError) -> ApiError {
+        use ServiceError::*;
+        let (status, code) = match &e {
+            BadRequest(_) => (StatusCode::BAD_REQUEST, "bad_request"),
+            BadId(_) => (StatusCode::BAD_REQUEST, "bad_id"),
+            BadInput(_) => (StatusCode::UNPROCESSABLE_ENTITY, "bad_input"),
+            FetchRefused(_) => (StatusCode::UNPROCESSABLE_ENTITY, "fetch_refused"),
+            Unsupported(_) => (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_format"),
+            TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "too_large"),
+            FetchTooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
+            NotFound(_) => (StatusCode::NOT_FOUND, "not_found"),
+            NotReady(_) => (StatusCode::CONFLICT, "not_ready"),
+            SessionFailed(_) => (StatusCode::CONFLICT, "session_failed"),
+            NotDone(_) => (StatusCode::CONFLICT, "not_done"),
+            Busy { .. } => (StatusCode::TOO_MANY_REQUESTS, "queue_full"),
+            Internal(detail) => return ApiError::internal(detail.clone()),
+        };
+        let mut out = ApiError::new(status, code, e.to_string());
+        if let Busy { retry_after, .. } = e {
+            out.retry_after = Some(retry_after);
+        }
+        out
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> axum::response::Response {
         let body = json!({"error": {"code": self.code, "message": self.message}});
         let mut r = (self.status, axum::Json(body)).into_response();
+        if let Some(d) = self.detail {
+            r.extensions_mut().insert(InternalDetail(d));
+        }
         if self.status == StatusCode::PAYLOAD_TOO_LARGE {
             // The rest of the body was not read: the connection cannot be reused.
             r.headers_mut()

@@ -9,8 +9,9 @@ use axum::http::{header, HeaderValue, Method, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
+use super::error::{InternalDetail, INTERNAL_MESSAGE};
 use super::{ApiError, AppState, REPLICA_HEADER};
-use crate::service::metrics;
+use crate::service::{metrics, Id};
 
 /// Paths open without the bearer token (probes).
 const OPEN_PATHS: [&str; 2] = ["/healthz", "/readyz"];
@@ -48,11 +49,16 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// Counts and times every request, inside a tracing span.
+/// The response header with the request's id (also in its log lines).
+pub const REQUEST_ID_HEADER: &str = "x-request-id";
+
+/// Counts and times every request, inside a tracing span that carries its id; a 500's
+/// detail is logged under that id and the client is told the id, not the detail.
 pub(super) async fn observe(State(st): State<AppState>, req: Request, next: Next) -> Response {
     let method = req.method().as_str().to_string();
     let route = metrics::route_label(req.uri().path());
-    let span = tracing::info_span!("request", %method, path = %req.uri().path());
+    let id = Id::random().to_string();
+    let span = tracing::info_span!("request", %method, path = %req.uri().path(), request_id = %id);
     let t = Instant::now();
     let mut r = {
         let _e = span.enter();
@@ -61,12 +67,33 @@ pub(super) async fn observe(State(st): State<AppState>, req: Request, next: Next
         use tracing::Instrument;
         next.run(req).instrument(span.clone()).await
     };
+    if let Some(InternalDetail(detail)) = r.extensions_mut().remove::<InternalDetail>() {
+        span.in_scope(|| tracing::error!(%detail, "internal error"));
+        r = with_request_id(r, &id);
+    }
     let secs = t.elapsed().as_secs_f64();
     st.metrics
         .request(&method, route, r.status().as_u16(), secs);
     span.in_scope(|| tracing::info!(status = r.status().as_u16(), ms = secs * 1e3, "answered"));
-    r.headers_mut().insert(REPLICA_HEADER, st.replica.clone());
+    let h = r.headers_mut();
+    h.insert(REPLICA_HEADER, st.replica.clone());
+    if let Ok(v) = HeaderValue::from_str(&id) {
+        h.insert(REQUEST_ID_HEADER, v);
+    }
     r
+}
+
+/// A 500 answered anew with the request id in its message (its headers kept).
+fn with_request_id(r: Response, id: &str) -> Response {
+    let message = format!("{INTERNAL_MESSAGE} (request id {id}; the detail is in the server log)");
+    let mut out = ApiError::new(r.status(), "internal", message).into_response();
+    for (k, v) in r.headers() {
+        if k != header::CONTENT_TYPE && k != header::CONTENT_LENGTH && k != header::CONTENT_ENCODING
+        {
+            out.headers_mut().insert(k.clone(), v.clone());
+        }
+    }
+    out
 }
 
 /// Refuses a body whose announced length is over the limit before reading any of it.

@@ -6,6 +6,7 @@ mod conn;
 mod error;
 mod middleware;
 mod routes;
+mod stream;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

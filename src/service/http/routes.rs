@@ -14,6 +14,7 @@ use serde_json::{json, Value};
 use super::{ApiError, AppState};
 use crate::mesh::import::ImportOptions;
 use crate::mms::ExtractParams;
+use crate::service::error::ServiceError;
 use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use crate::service::id::Id;
 use crate::service::sessions::{accept, check_buffer_name, Upload};
@@ -275,7 +276,7 @@ async fn accept_upload(
     let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
         .await
         .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
-    st.sessions.create(new)
+    Ok(st.sessions.create(new)?)
 }
 
 /// `POST /v1/sessions`: an upload (see [`upload_parts`]), imported now, extracted later.
@@ -428,7 +429,7 @@ pub async fn frames(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Pair { from, to, deltas };
     plan.check(p.interp.pose_count(), st.limits.max_frames)?;
-    frames::stream(p, st.metrics.clone(), plan, method, format).await
+    super::stream::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
 /// One weight vector or a list of them.
@@ -482,7 +483,7 @@ pub async fn blend(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Blend { weights };
     plan.check(p.interp.pose_count(), st.limits.max_frames)?;
-    frames::stream(p, st.metrics.clone(), plan, method, format).await
+    super::stream::stream(p, st.metrics.clone(), plan, method, format).await
 }
 
 /// `POST /v1/sessions/{id}/animation`: keyframes → one glb with a morph animation.
@@ -619,12 +620,13 @@ pub async fn create_job(
 /// status poll or a result download must not stall the async worker.
 async fn with_jobs<T: Send + 'static>(
     st: &AppState,
-    f: impl FnOnce(&crate::service::jobs::Jobs) -> Result<T, ApiError> + Send + 'static,
+    f: impl FnOnce(&crate::service::jobs::Jobs) -> Result<T, ServiceError> + Send + 'static,
 ) -> Result<T, ApiError> {
     let jobs = st.jobs.clone();
     tokio::task::spawn_blocking(move || f(&jobs))
         .await
         .map_err(|e| ApiError::internal(format!("job task: {e}")))?
+        .map_err(ApiError::from)
 }
 
 pub async fn list_jobs(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {
