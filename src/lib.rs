@@ -48,3 +48,4 @@ pub mod mms;
 pub mod process;
 pub mod service;
 pub mod synth;
+pub mod union_find;

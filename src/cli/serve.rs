@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Result};
 use shapeshift::mesh::import::ImportLimits;
+use shapeshift::service::config::{self, parse_duration, Defaults};
 use shapeshift::service::limits::Limits;
 use shapeshift::service::{serve, ServeConfig};
 
@@ -13,19 +14,19 @@ use shapeshift::service::{serve, ServeConfig};
 #[derive(clap::Args, Clone, Debug)]
 pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free port; the bound address is printed).
-    #[arg(long, env = "SHAPESHIFT_ADDR", default_value = "127.0.0.1:8080")]
+    #[arg(long, env = "SHAPESHIFT_ADDR", default_value = CONFIG.addr)]
     pub addr: SocketAddr,
     /// The disk store: every session's inputs, options and pose configuration.
-    #[arg(long, env = "SHAPESHIFT_DATA_DIR", default_value = "./shapeshift-data")]
+    #[arg(long, env = "SHAPESHIFT_DATA_DIR", default_value = CONFIG.data_dir)]
     pub data_dir: PathBuf,
     /// Memory for prepared sessions (LRU by bytes held), MiB.
-    #[arg(long, env = "SHAPESHIFT_CACHE_MB", default_value_t = 1024)]
+    #[arg(long, env = "SHAPESHIFT_CACHE_MB", default_value_t = CONFIG.cache_mb)]
     pub cache_mb: usize,
     /// Sessions unused this long are removed: 90s, 30m, 24h, 7d (or seconds).
-    #[arg(long, env = "SHAPESHIFT_SESSION_TTL", default_value = "24h", value_parser = parse_duration)]
+    #[arg(long, env = "SHAPESHIFT_SESSION_TTL", default_value = CONFIG.session_ttl, value_parser = parse_duration)]
     pub session_ttl: Duration,
     /// Largest request body, MiB.
-    #[arg(long, env = "SHAPESHIFT_MAX_UPLOAD_MB", default_value_t = 256)]
+    #[arg(long, env = "SHAPESHIFT_MAX_UPLOAD_MB", default_value_t = CONFIG.max_upload_mb)]
     pub max_upload_mb: usize,
     /// Allowed CORS origin (repeat, or comma separated; '*' for any).
     #[arg(long, env = "SHAPESHIFT_CORS_ORIGIN", value_delimiter = ',')]
@@ -34,26 +35,26 @@ pub struct ServeArgs {
     #[arg(long, env = "SHAPESHIFT_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
     /// Extractions running at once (each uses both cores in parts).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = CONFIG.extract_workers)]
     pub extract_workers: usize,
     /// Threads of the async runtime (HTTP and I/O only: frames are solved on a pool
     /// of one thread per core, extractions on the blocking pool).
-    #[arg(long, env = "SHAPESHIFT_ASYNC_WORKERS", default_value_t = 1)]
+    #[arg(long, env = "SHAPESHIFT_ASYNC_WORKERS", default_value_t = CONFIG.async_workers)]
     pub async_workers: usize,
     /// Sessions queued or extracting before uploads are answered 429.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = CONFIG.queue)]
     pub queue: usize,
     /// Time limit to a response's head (streams then go on), e.g. 60s.
-    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    #[arg(long, default_value = CONFIG.request_timeout, value_parser = parse_duration)]
     pub request_timeout: Duration,
     /// Do not create the demo session (the synthetic biped) in an empty store.
     #[arg(long)]
     pub no_demo: bool,
     /// Jobs queued or running before submissions are answered 429.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = CONFIG.job_queue)]
     pub job_queue: usize,
     /// A job lease's life without renewal: a job whose runner died is taken over after it.
-    #[arg(long, env = "SHAPESHIFT_JOB_LEASE", default_value = "30s", value_parser = parse_duration)]
+    #[arg(long, env = "SHAPESHIFT_JOB_LEASE", default_value = CONFIG.job_lease, value_parser = parse_duration)]
     pub job_lease: Duration,
     /// Hosts that input URLs and job callbacks may reach: names, `*.suffix`, `*`, or IP
     /// literals (repeat or comma separated). Hosts matched by name or pattern must
@@ -91,11 +92,12 @@ pub struct ServeArgs {
     #[arg(long, env = "SHAPESHIFT_MAX_JOB_MB", default_value_t = DEFAULTS.max_job_bytes >> 20)]
     pub max_job_mb: u64,
     /// Wall time of one extraction, after which it fails with the reason (e.g. 10m).
-    #[arg(long, env = "SHAPESHIFT_EXTRACT_TIMEOUT", default_value = "600s", value_parser = parse_duration)]
+    #[arg(long, env = "SHAPESHIFT_EXTRACT_TIMEOUT", default_value = CONFIG.extract_timeout, value_parser = parse_duration)]
     pub extract_timeout: Duration,
 }
 
 const DEFAULTS: Limits = Limits::DEFAULT;
+const CONFIG: Defaults = config::DEFAULTS;
 
 impl ServeArgs {
     fn limits(&self) -> Limits {
@@ -112,30 +114,6 @@ impl ServeArgs {
             extract_timeout: self.extract_timeout,
         }
     }
-}
-
-/// "90s", "30m", "24h", "7d", "250ms" or plain seconds.
-pub fn parse_duration(s: &str) -> Result<Duration, String> {
-    let s = s.trim();
-    let (num, unit) = match s.find(|c: char| c.is_ascii_alphabetic()) {
-        Some(i) => (&s[..i], &s[i..]),
-        None => (s, "s"),
-    };
-    let n: f64 = num
-        .parse()
-        .map_err(|_| format!("'{s}': expected a number with s, m, h, d or ms"))?;
-    let secs = match unit {
-        "ms" => n / 1e3,
-        "s" => n,
-        "m" => n * 60.0,
-        "h" => n * 3600.0,
-        "d" => n * 86400.0,
-        _ => return Err(format!("'{s}': unknown unit '{unit}' (ms, s, m, h, d)")),
-    };
-    if !(secs.is_finite() && secs > 0.0) {
-        return Err(format!("'{s}': must be positive"));
-    }
-    Ok(Duration::from_secs_f64(secs))
 }
 
 /// `shapeshift healthcheck`: GET /healthz on `addr` with a plain TCP request (the

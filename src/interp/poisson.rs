@@ -176,39 +176,27 @@ impl PoissonSystem {
             return Err(PoissonError::NoArea);
         }
         // Pieces of the non-degenerate triangles (union–find).
-        let mut parent: Vec<u32> = (0..nv as u32).collect();
-        fn find(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
+        let mut sets = crate::union_find::UnionFind::new(nv);
         let mut used = vec![false; nv];
         for t in triangles.iter().flatten() {
             for &v in &t.corners {
                 used[v as usize] = true;
             }
-            let r0 = find(&mut parent, t.corners[0]);
             for &v in &t.corners[1..] {
-                let r = find(&mut parent, v);
-                if r != r0 {
-                    let (lo, hi) = (r.min(r0), r.max(r0));
-                    parent[hi as usize] = lo;
-                }
+                sets.union(t.corners[0] as usize, v as usize);
             }
         }
         let mut pin_of_root: std::collections::BTreeMap<u32, u32> =
             std::collections::BTreeMap::new();
         for &v in preferred {
             if (v as usize) < nv && used[v as usize] {
-                let r = find(&mut parent, v);
+                let r = sets.find(v as usize) as u32;
                 pin_of_root.entry(r).or_insert(v);
             }
         }
         for v in 0..nv as u32 {
             if used[v as usize] {
-                let r = find(&mut parent, v);
+                let r = sets.find(v as usize) as u32;
                 pin_of_root.entry(r).or_insert(v);
             }
         }

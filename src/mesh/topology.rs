@@ -158,24 +158,10 @@ impl Topology {
 /// Connected pieces through shared vertices (union–find), numbered in order of first
 /// appearance so the numbering is deterministic.
 fn pieces(vertex_count: usize, triangles: &[[u32; 3]]) -> (Vec<u32>, Vec<u32>, usize) {
-    let mut parent: Vec<u32> = (0..vertex_count as u32).collect();
-    fn find(parent: &mut [u32], mut v: u32) -> u32 {
-        while parent[v as usize] != v {
-            let grand = parent[parent[v as usize] as usize];
-            parent[v as usize] = grand;
-            v = grand;
-        }
-        v
-    }
+    let mut sets = crate::union_find::UnionFind::new(vertex_count);
     for t in triangles {
-        let mut a = find(&mut parent, t[0]);
         for &v in &t[1..] {
-            let b = find(&mut parent, v);
-            if a != b {
-                let (lo, hi) = (a.min(b), a.max(b));
-                parent[hi as usize] = lo;
-                a = lo;
-            }
+            sets.union(t[0] as usize, v as usize);
         }
     }
     let mut root_piece = vec![u32::MAX; vertex_count];
@@ -183,7 +169,7 @@ fn pieces(vertex_count: usize, triangles: &[[u32; 3]]) -> (Vec<u32>, Vec<u32>, u
     let mut triangle_piece = Vec::with_capacity(triangles.len());
     let mut count = 0u32;
     for t in triangles {
-        let r = find(&mut parent, t[0]) as usize;
+        let r = sets.find(t[0] as usize);
         if root_piece[r] == u32::MAX {
             root_piece[r] = count;
             count += 1;

@@ -77,30 +77,20 @@ pub fn grow_and_merge(
         }
     }
     // Merge grown clusters that share an edge (union–find over seed indices).
-    let mut parent: Vec<usize> = (0..seeds.len()).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
+    let mut sets = crate::union_find::UnionFind::new(seeds.len());
     for (k, g) in grown.iter().enumerate() {
         for &t in g {
             for nb in topo.triangle_neighbors(t as usize) {
                 let o = owner[nb as usize];
                 if (o as usize) < seeds.len() && o as usize != k {
-                    let (a, b) = (find(&mut parent, k), find(&mut parent, o as usize));
-                    if a != b {
-                        parent[a.max(b)] = a.min(b);
-                    }
+                    sets.union(k, o as usize);
                 }
             }
         }
     }
     let mut merged: Vec<Vec<u32>> = vec![Vec::new(); seeds.len()];
     for (k, g) in grown.into_iter().enumerate() {
-        let r = find(&mut parent, k);
+        let r = sets.find(k);
         merged[r].extend(g);
     }
     let mut clusters: Vec<Vec<u32>> = merged.into_iter().filter(|m| !m.is_empty()).collect();

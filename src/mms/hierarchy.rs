@@ -95,19 +95,10 @@ pub fn build_hierarchy(
     let mut pairs: Vec<((u32, u32), f64)> = adjacency.iter().map(|(k, v)| (*k, *v)).collect();
     pairs.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     pairs.extend(vertex_links.keys().map(|k| (*k, 0.0)));
-    let mut uf: Vec<usize> = (0..components).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
+    let mut uf = crate::union_find::UnionFind::new(components);
     let mut tree: Vec<Vec<u32>> = vec![Vec::new(); components];
     for ((a, b), _) in &pairs {
-        let (ra, rb) = (find(&mut uf, *a as usize), find(&mut uf, *b as usize));
-        if ra != rb {
-            uf[ra.max(rb)] = ra.min(rb);
+        if uf.union(*a as usize, *b as usize) {
             tree[*a as usize].push(*b);
             tree[*b as usize].push(*a);
         }
@@ -115,7 +106,7 @@ pub fn build_hierarchy(
     // One root per tree: the component closest to its piece's centroid.
     let mut root_of_tree: BTreeMap<usize, u32> = BTreeMap::new();
     for c in 0..components {
-        let r = find(&mut uf, c);
+        let r = uf.find(c);
         let target = centroid(&piece_c[piece_of[c] as usize]);
         let d = (centroid(&comp_c[c]) - target).norm();
         match root_of_tree.get(&r) {

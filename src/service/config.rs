@@ -38,26 +38,109 @@ pub struct ServeConfig {
     pub limits: limits::Limits,
 }
 
+/// The defaults of the settings: `ServeConfig::default()` and the `serve` flags both
+/// read them here. Durations are written as the flags take them (see [`parse_duration`]).
+pub struct Defaults {
+    pub addr: &'static str,
+    pub data_dir: &'static str,
+    pub cache_mb: usize,
+    pub session_ttl: &'static str,
+    pub max_upload_mb: usize,
+    pub extract_workers: usize,
+    /// Threads of the async runtime (`serve --async-workers`; see [`super::runtime`]).
+    pub async_workers: usize,
+    pub queue: usize,
+    pub request_timeout: &'static str,
+    pub job_queue: usize,
+    pub job_lease: &'static str,
+    pub extract_timeout: &'static str,
+}
+
+pub const DEFAULTS: Defaults = Defaults {
+    addr: "127.0.0.1:8080",
+    data_dir: "./shapeshift-data",
+    cache_mb: 1024,
+    session_ttl: "24h",
+    max_upload_mb: 256,
+    extract_workers: 1,
+    async_workers: 1,
+    queue: 16,
+    request_timeout: "60s",
+    job_queue: 64,
+    job_lease: "30s",
+    extract_timeout: "10m",
+};
+
+/// A duration as the flags write it: a number and a unit (ms, s, m, h, d; seconds
+/// without one): `90s`, `30m`, `24h`, `7d`.
+pub fn parse_duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let (num, unit) = match s.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => (&s[..i], &s[i..]),
+        None => (s, "s"),
+    };
+    let n: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}': expected a number with s, m, h, d or ms"))?;
+    let secs = match unit {
+        "ms" => n / 1e3,
+        "s" => n,
+        "m" => n * 60.0,
+        "h" => n * 3600.0,
+        "d" => n * 86400.0,
+        _ => return Err(format!("'{s}': unknown unit '{unit}' (ms, s, m, h, d)")),
+    };
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("'{s}': must be positive"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+fn default_duration(s: &str) -> Duration {
+    parse_duration(s).expect("the defaults parse")
+}
+
+/// The defaults, without the demo session (`serve` makes one unless `--no-demo`).
 impl Default for ServeConfig {
     fn default() -> Self {
+        let d = &DEFAULTS;
         ServeConfig {
-            addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            data_dir: PathBuf::from("./shapeshift-data"),
-            cache_mb: 1024,
-            session_ttl: Duration::from_secs(24 * 3600),
-            max_upload_mb: 256,
+            addr: d.addr.parse().expect("the default address parses"),
+            data_dir: PathBuf::from(d.data_dir),
+            cache_mb: d.cache_mb,
+            session_ttl: default_duration(d.session_ttl),
+            max_upload_mb: d.max_upload_mb,
             cors_origins: Vec::new(),
             token: None,
-            extract_workers: 1,
-            queue: 16,
-            request_timeout: Duration::from_secs(60),
+            extract_workers: d.extract_workers,
+            queue: d.queue,
+            request_timeout: default_duration(d.request_timeout),
             demo: false,
-            job_queue: 64,
-            job_lease: Duration::from_secs(30),
+            job_queue: d.job_queue,
+            job_lease: default_duration(d.job_lease),
             allow_fetch: Vec::new(),
             callback_secret: None,
             store_url: None,
-            limits: limits::Limits::default(),
+            limits: limits::Limits {
+                extract_timeout: default_duration(d.extract_timeout),
+                ..limits::Limits::DEFAULT
+            },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_parse_and_agree_with_the_limits() {
+        let c = ServeConfig::default();
+        assert_eq!(c.session_ttl, Duration::from_secs(86_400));
+        assert_eq!(c.request_timeout, Duration::from_secs(60));
+        assert_eq!(c.limits, limits::Limits::DEFAULT);
+        assert_eq!(parse_duration("1.5m"), Ok(Duration::from_secs(90)));
+        assert_eq!(parse_duration("250ms"), Ok(Duration::from_millis(250)));
+        assert!(parse_duration("0s").is_err() && parse_duration("3w").is_err());
     }
 }

@@ -33,6 +33,7 @@ impl Limits {
         max_keys: 1_000,
         max_animation_bytes: 256 << 20,
         max_job_bytes: 4 << 30,
+        // `serve --extract-timeout` writes it as config::DEFAULTS.extract_timeout (10m).
         extract_timeout: Duration::from_secs(600),
     };
 }

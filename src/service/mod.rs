@@ -3,7 +3,7 @@
 //! bounded cache of prepared sessions; frames are solved on the blocking pool and
 //! streamed as they are done.
 
-mod config;
+pub mod config;
 mod error;
 mod fetch;
 mod frames;

@@ -1,7 +1,10 @@
 //! A directory as a [`Backend`]: a key is a path under the root. Records are written
-//! by atomic rename; a group appears by renaming its `.incoming-` folder into place; a
-//! conditional replace renames the record away first (of two renames of one file, one
-//! fails) and checks that what it moved is what it judged.
+//! by atomic rename, so a reader sees a whole old or new record, never a missing or
+//! half-written one; a group appears by renaming its `.incoming-` folder into place.
+//! Conditional writes (create-if-absent, replace-if-unchanged) hold an exclusive
+//! `flock` on a lock file beside the record while they compare and rename: the kernel
+//! releases it when its holder dies, so a crash never leaves the record locked, and
+//! replicas on one volume (NFS included) see one another's locks.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -59,23 +62,29 @@ impl Dir {
             .fold(self.root.clone(), |p, part| p.join(part))
     }
 
-    /// Creates `path` with `bytes` unless it exists.
-    fn create(path: &Path, bytes: &[u8]) -> Result<bool, StoreError> {
-        parent_of(path)?;
-        let made = std::fs::OpenOptions::new()
+    /// Runs `f` holding the exclusive lock of the record at `path` (its folder must
+    /// exist: a lock never brings back the folder of a removed session or job).
+    fn locked<T>(path: &Path, f: impl FnOnce() -> Result<T, StoreError>) -> Result<T, StoreError> {
+        use std::os::fd::AsRawFd;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let lock = path.with_file_name(format!(".{name}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
             .write(true)
-            .create_new(true)
-            .open(path);
-        match made {
-            Ok(mut f) => {
-                f.write_all(bytes)
-                    .and_then(|()| f.sync_all())
-                    .map_err(io(path))?;
-                Ok(true)
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
-            Err(e) => Err(io(path)(e)),
+            .open(&lock)
+            .map_err(io(&lock))?;
+        // SAFETY: flock on a descriptor this function owns; closing it (the drop below)
+        // releases the lock.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) } != 0 {
+            return Err(io(&lock)(std::io::Error::last_os_error()));
         }
+        let r = f();
+        drop(file);
+        r
     }
 }
 
@@ -148,7 +157,15 @@ impl Backend for Dir {
     }
 
     fn put_new(&self, key: &str, bytes: &[u8]) -> Result<bool, StoreError> {
-        Dir::create(&self.path(key), bytes)
+        let p = self.path(key);
+        parent_of(&p)?;
+        Dir::locked(&p, || {
+            if p.try_exists().map_err(io(&p))? {
+                return Ok(false);
+            }
+            write_atomic(&p, bytes)?;
+            Ok(true)
+        })
     }
 
     fn put_if(&self, key: &str, bytes: &[u8], version: &Version) -> Result<bool, StoreError> {
@@ -156,21 +173,16 @@ impl Backend for Dir {
             return Ok(false); // another backend's version: never this record's
         };
         let p = self.path(key);
-        let stale = p.with_extension(format!("stale-{}", super::super::id::Id::random()));
-        if std::fs::rename(&p, &stale).is_err() {
-            return Ok(false); // another writer was first (or removed it)
-        }
-        // What was renamed away must be the record judged: a faster writer may have
-        // replaced it meanwhile. Then its record is put back (a link never replaces a
-        // newer one) and this writer loses.
-        let moved = std::fs::read(&stale).unwrap_or_default();
-        if &moved != judged {
-            let _ = std::fs::hard_link(&stale, &p);
-            let _ = std::fs::remove_file(&stale);
-            return Ok(false);
-        }
-        let _ = std::fs::remove_file(&stale);
-        Dir::create(&p, bytes)
+        Dir::locked(&p, || {
+            match std::fs::read(&p) {
+                Ok(current) if &current == judged => {}
+                Ok(_) => return Ok(false),
+                Err(e) if not_found(&e) => return Ok(false),
+                Err(e) => return Err(io(&p)(e)),
+            }
+            write_atomic(&p, bytes)?;
+            Ok(true)
+        })
     }
 
     fn put_all(&self, prefix: &str, files: &[(String, &[u8])]) -> Result<(), StoreError> {

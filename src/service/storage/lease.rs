@@ -91,4 +91,31 @@ mod tests {
             }
         }
     }
+
+    /// A renewal never shows a reader a missing or half-written record (a replica that
+    /// started then would have taken a live lease as free).
+    #[test]
+    fn readers_always_see_a_whole_lease_while_it_is_renewed() {
+        let tmp = tempfile::tempdir().unwrap();
+        for b in super::super::tests::backends(tmp.path()) {
+            let lease = Lease::new(&*b, "jobs/x/lease".into());
+            assert!(lease.take(b"holder 0000", |_| false));
+            let stop = std::sync::atomic::AtomicBool::new(false);
+            std::thread::scope(|s| {
+                s.spawn(|| {
+                    for k in 0..300 {
+                        let mine = format!("holder {k:04}");
+                        assert!(lease.renew(mine.as_bytes(), |c| c.starts_with(b"holder")));
+                    }
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                });
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    let seen = b.get("jobs/x/lease").unwrap();
+                    let seen = seen.expect("the lease is always there");
+                    assert_eq!(seen.len(), 11, "{}: {seen:?}", b.location());
+                    assert!(!lease.take(b"taker", |_| false), "a held lease was taken");
+                }
+            });
+        }
+    }
 }
