@@ -4,9 +4,14 @@
 
 mod conn;
 mod error;
+mod frames;
+mod jobs;
 mod middleware;
-mod routes;
+mod probes;
+mod request;
+mod sessions;
 mod stream;
+mod upload;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -24,14 +29,14 @@ pub use conn::Listener;
 pub use error::ApiError;
 
 use super::config::ServeConfig;
-use super::{fetch, jobs, limits, Metrics, Sessions};
+use super::{fetch, limits, Metrics, Sessions};
 
 /// Shared state of the handlers.
 #[derive(Clone)]
 pub struct AppState {
     pub sessions: Arc<Sessions>,
     pub fetch: Arc<fetch::FetchPolicy>,
-    pub jobs: Arc<jobs::Jobs>,
+    pub jobs: Arc<crate::service::jobs::Jobs>,
     pub metrics: Arc<Metrics>,
     pub token: Option<Arc<str>>,
     pub draining: Arc<AtomicBool>,
@@ -47,7 +52,10 @@ pub const REPLICA_HEADER: &str = "x-shapeshift-replica";
 /// Every route: (method, path, handler). The router is built from this table and the
 /// OpenAPI test reads it, so the two cannot drift apart silently.
 fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
-    use routes::*;
+    use frames::*;
+    use jobs::*;
+    use probes::*;
+    use sessions::*;
     vec![
         (Method::GET, "/healthz", get(healthz)),
         (Method::GET, "/readyz", get(readyz)),
@@ -89,7 +97,7 @@ pub fn router(state: AppState, config: &ServeConfig) -> Router {
         .and(NotForContentType::new("application/octet-stream"))
         .and(NotForContentType::new("model/gltf-binary"));
     let mut app = r
-        .fallback(routes::fallback)
+        .fallback(request::fallback)
         .layer(DefaultBodyLimit::max(max_body))
         .layer(mw::from_fn(move |req, next| {
             middleware::announced_length(req, next, max_body)

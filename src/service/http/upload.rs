@@ -1,0 +1,217 @@
+//! Uploads as `POST /v1/sessions` and multipart jobs take them: pose parts, glTF buffer
+//! parts, `url` fields fetched under the rules, option fields; imported at once.
+
+use std::collections::HashMap;
+
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Multipart, Request};
+use axum::http::{header, HeaderMap, StatusCode};
+
+use super::request::{list, number};
+use super::{ApiError, AppState};
+use crate::mesh::import::ImportOptions;
+use crate::mms::ExtractParams;
+use crate::service::sessions::{accept, check_buffer_name, Upload};
+
+/// Session options (query or form fields), named as the CLI flags with `_`.
+pub(super) fn session_options(
+    fields: &HashMap<String, String>,
+    limits: &crate::service::limits::Limits,
+) -> Result<(ImportOptions, ExtractParams), ApiError> {
+    let mut import = ImportOptions {
+        limits: limits.import,
+        ..ImportOptions::default()
+    };
+    let mut extract = ExtractParams::default();
+    for (k, v) in fields {
+        match k.as_str() {
+            "reference" => import.reference = number(k, v)?,
+            "mesh" => import.mesh = Some(v.clone()),
+            "targets" => import.targets = Some(list(k, v)?),
+            "anim_times" => import.anim_times = Some(list(k, v)?),
+            "animation" => import.animation = Some(v.clone()),
+            "method" => extract.method = v.parse().map_err(ApiError::bad_request)?,
+            "levels" => extract.levels = number(k, v)?,
+            "coarsest" => extract.coarsest = number(k, v)?,
+            "epsilon" => extract.epsilon = number(k, v)?,
+            "core_radius" => extract.core_radius = number(k, v)?,
+            "erosion" => extract.erosion = v.parse().map_err(ApiError::bad_request)?,
+            other => {
+                return Err(ApiError::bad_request(format!(
+                    "unknown option '{other}' (options: reference, mesh, targets, anim_times, animation, method, levels, coarsest, epsilon, core_radius, erosion)"
+                )))
+            }
+        }
+    }
+    // Extraction's own checks, answered before the upload is stored; the service also
+    // caps the levels (each level costs a QEM pass of every pose).
+    crate::mms::check_params(&extract).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    if extract.levels > 12 {
+        return Err(ApiError::bad_request(format!(
+            "levels = {}: expected 1 to 12",
+            extract.levels
+        )));
+    }
+    Ok((import, extract))
+}
+
+pub(super) fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
+    let status = e.status();
+    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
+        "payload_too_large"
+    } else {
+        "bad_multipart"
+    };
+    ApiError::new(status, code, format!("multipart body: {}", e.body_text()))
+}
+
+/// The poses of an upload as `POST /v1/sessions` takes them: multipart `pose` parts (+
+/// `buffer` parts, `url` fields, option fields), or one glTF/glb body. Text fields other
+/// than `url` are in `fields` (with the query's).
+pub(super) struct UploadParts {
+    pub(super) poses: Vec<Upload>,
+    pub(super) buffers: HashMap<String, Vec<u8>>,
+    pub(super) fields: HashMap<String, String>,
+}
+
+pub(super) async fn upload_parts(
+    st: &AppState,
+    query: HashMap<String, String>,
+    headers: &HeaderMap,
+    req: Request,
+) -> Result<UploadParts, ApiError> {
+    let mut fields = query;
+    let mut poses: Vec<Upload> = Vec::new();
+    let mut urls: Vec<String> = Vec::new();
+    let mut buffers: HashMap<String, Vec<u8>> = HashMap::new();
+    let ctype = content_type(headers);
+    if ctype.starts_with("multipart/form-data") {
+        let mut mp = Multipart::from_request(req, st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
+        while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
+            let name = field.name().unwrap_or("").to_string();
+            let file = field.file_name().map(str::to_string);
+            match name.as_str() {
+                "pose" => {
+                    let n = file.unwrap_or_else(|| format!("pose {}", poses.len()));
+                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                    poses.push(Upload { name: n, bytes });
+                }
+                "buffer" => {
+                    let n = file.ok_or_else(|| {
+                        ApiError::bad_request(
+                            "a buffer part needs a file name: the URI the glTF uses",
+                        )
+                    })?;
+                    check_buffer_name(&n)?;
+                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                    buffers.insert(n, bytes);
+                }
+                "url" if file.is_none() => {
+                    urls.push(field.text().await.map_err(multipart_error)?);
+                }
+                _ if file.is_none() => {
+                    let text = field.text().await.map_err(multipart_error)?;
+                    fields.insert(name, text);
+                }
+                other => {
+                    return Err(ApiError::bad_request(format!(
+                        "unexpected file part '{other}': expected 'pose' or 'buffer'"
+                    )))
+                }
+            }
+        }
+    } else if ctype.starts_with("model/gltf-binary")
+        || ctype.starts_with("model/gltf+json")
+        || ctype.starts_with("application/octet-stream")
+        || ctype.starts_with("application/json")
+    {
+        let body = Bytes::from_request(req, st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
+        let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
+            "upload.glb"
+        } else {
+            "upload.gltf"
+        };
+        poses.push(Upload {
+            name: name.into(),
+            bytes: body.to_vec(),
+        });
+    } else {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+            format!(
+                "content type '{ctype}': send multipart/form-data with 'pose' parts, or one model/gltf-binary body"
+            ),
+        ));
+    }
+    if !poses.is_empty() && !urls.is_empty() {
+        return Err(ApiError::bad_request(
+            "give poses as 'pose' parts or as 'url' fields, not both",
+        ));
+    }
+    poses.extend(fetch_poses(st, &urls).await?);
+    if poses.is_empty() {
+        return Err(ApiError::bad_request(
+            "no poses: send 'pose' parts (one file each, in order), 'url' fields, or one glTF/glb body",
+        ));
+    }
+    Ok(UploadParts {
+        poses,
+        buffers,
+        fields,
+    })
+}
+
+/// Pose files by URL, fetched under the server's rules (--allow-fetch), in order.
+pub(super) async fn fetch_poses(st: &AppState, urls: &[String]) -> Result<Vec<Upload>, ApiError> {
+    let mut poses = Vec::with_capacity(urls.len());
+    for u in urls {
+        let bytes = st.fetch.get(u).await?;
+        poses.push(Upload {
+            name: url_file_name(u),
+            bytes,
+        });
+    }
+    Ok(poses)
+}
+
+pub(super) fn content_type(headers: &HeaderMap) -> String {
+    headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+/// Imports an upload (bad input is answered at once) and accepts it as a new session,
+/// extracted later.
+pub(super) async fn accept_upload(
+    st: &AppState,
+    parts: UploadParts,
+) -> Result<std::sync::Arc<crate::service::sessions::Session>, ApiError> {
+    let UploadParts {
+        poses,
+        buffers,
+        fields,
+    } = parts;
+    let (import, extract) = session_options(&fields, &st.limits)?;
+    // Import on the blocking pool: parsing and welding are CPU work.
+    let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
+        .await
+        .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
+    Ok(st.sessions.create(new)?)
+}
+
+/// The file name of a URL (for messages and format detection).
+pub(super) fn url_file_name(u: &str) -> String {
+    u.split(['?', '#'])
+        .next()
+        .and_then(|p| p.rsplit('/').next())
+        .filter(|n| !n.is_empty())
+        .unwrap_or("download")
+        .to_string()
+}

@@ -1,0 +1,61 @@
+//! The result: manifest and outputs in one tar, streamed file to file.
+
+use serde_json::json;
+
+use super::{Job, JobState, Jobs};
+use crate::mesh::export::AtomicFile;
+use crate::service::sessions::now_ms;
+
+impl Jobs {
+    /// Packs manifest and outputs into `result.tar`, streamed file to file.
+    pub(super) fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
+        let manifest = serde_json::to_vec_pretty(&json!({
+            "job": job.id.to_string(),
+            "session": job.spec.session,
+            "requests": job.spec.requests,
+            "outputs": st.outputs,
+        }))
+        .expect("a manifest serializes");
+        let file = self
+            .store
+            .create_file(job.id, "result.tar")
+            .map_err(|e| e.to_string())?;
+        let mut b = tar::Builder::new(file);
+        append_file(
+            &mut b,
+            "manifest.json",
+            manifest.len() as u64,
+            &manifest[..],
+        )?;
+        for name in &st.outputs {
+            let f = self
+                .store
+                .open_file(job.id, &format!("outputs/{name}"))
+                .map_err(|e| e.to_string())?;
+            let len = f.metadata().map_err(|e| e.to_string())?.len();
+            append_file(&mut b, name, len, f)?;
+        }
+        let file = b.into_inner().map_err(|e| e.to_string())?;
+        self.store
+            .publish(job.id, "result.tar", file)
+            .map_err(|e| e.to_string())?;
+        self.store.drop_local_outputs(job.id);
+        Ok(())
+    }
+}
+
+/// One file of the result tar (mode 644, stamped now), `len` bytes from `data`.
+fn append_file(
+    b: &mut tar::Builder<AtomicFile>,
+    name: &str,
+    len: u64,
+    data: impl std::io::Read,
+) -> Result<(), String> {
+    let mut h = tar::Header::new_gnu();
+    h.set_size(len);
+    h.set_mode(0o644);
+    h.set_mtime(now_ms() / 1000);
+    h.set_cksum();
+    b.append_data(&mut h, name, data)
+        .map_err(|e| format!("result.tar: {name}: {e}"))
+}

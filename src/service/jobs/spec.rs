@@ -1,0 +1,223 @@
+//! What a client submits (the spec, kept as accepted) and its requests checked and
+//! planned: sizes against the budgets before anything of that size is allocated.
+
+use serde::{Deserialize, Serialize};
+
+use super::{JobStatus, Jobs};
+
+use crate::service::error::ServiceError;
+use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use crate::service::integral;
+use crate::service::limits::Limits;
+use crate::service::storage::SessionStats;
+
+/// One request of a job.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum JobRequest {
+    /// In-betweens of two poses (as `GET …/frames`).
+    Frames {
+        #[serde(deserialize_with = "integral::one")]
+        from: usize,
+        #[serde(deserialize_with = "integral::one")]
+        to: usize,
+        #[serde(default, deserialize_with = "integral::optional")]
+        count: Option<usize>,
+        deltas: Option<Vec<f64>>,
+        method: Option<String>,
+        format: Option<String>,
+    },
+    /// Blends, one weight vector per frame (as `POST …/blend`).
+    Blend {
+        weights: Vec<Vec<f64>>,
+        method: Option<String>,
+        format: Option<String>,
+    },
+    /// A keyframe animation glb (as `POST …/animation`).
+    Animation(AnimationPlan),
+}
+
+/// What a client submits.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub session: String,
+    pub requests: Vec<JobRequest>,
+    /// POSTed a signed notice when the job ends (done or failed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub callback: Option<String>,
+}
+
+/// A request, checked and ready to run.
+pub(super) enum Planned {
+    Frames(FramePlan, crate::interp::InterpMethod, FrameFormat),
+    Animation(AnimationPlan, crate::interp::InterpMethod),
+}
+
+impl JobRequest {
+    /// Checks what needs no session (sizes before any allocation that depends on them)
+    /// and plans the request.
+    pub(super) fn plan(&self, limits: &Limits) -> Result<Planned, ServiceError> {
+        match self {
+            JobRequest::Frames {
+                from,
+                to,
+                count,
+                deltas,
+                method,
+                format,
+            } => {
+                let deltas = match (count, deltas) {
+                    (Some(n), None) if *n >= 1 => {
+                        frames::check_frame_count(*n, limits.max_frames)?;
+                        crate::interp::even_deltas(*n)
+                    }
+                    (None, Some(d)) => d.clone(),
+                    _ => {
+                        return Err(ServiceError::bad_request(
+                            "a frames request needs exactly one of 'count' (≥ 1) or 'deltas'",
+                        ))
+                    }
+                };
+                Ok(Planned::Frames(
+                    FramePlan::Pair {
+                        from: *from,
+                        to: *to,
+                        deltas,
+                    },
+                    frames::parse_method(method.as_deref())?,
+                    FrameFormat::parse(format.as_deref())?,
+                ))
+            }
+            JobRequest::Blend {
+                weights,
+                method,
+                format,
+            } => Ok(Planned::Frames(
+                FramePlan::Blend {
+                    weights: weights.clone(),
+                },
+                frames::parse_method(method.as_deref())?,
+                FrameFormat::parse(format.as_deref())?,
+            )),
+            JobRequest::Animation(a) => {
+                let m = a.check(limits)?;
+                Ok(Planned::Animation(a.clone(), m))
+            }
+        }
+    }
+}
+
+impl Planned {
+    pub(super) fn frames(&self) -> usize {
+        match self {
+            Planned::Frames(p, ..) => p.len(),
+            Planned::Animation(a, _) => a.frames,
+        }
+    }
+
+    /// Bytes of the output over `vertices` uploaded vertices and `indices` indices.
+    pub(super) fn bytes(&self, vertices: usize, indices: usize) -> u64 {
+        match self {
+            Planned::Frames(p, _, f) => p.bytes(*f, vertices, indices),
+            Planned::Animation(a, _) => {
+                crate::service::limits::animation_bytes(a.frames, vertices, indices)
+            }
+        }
+    }
+
+    pub(super) fn file_name(&self, k: usize) -> String {
+        match self {
+            Planned::Frames(FramePlan::Pair { .. }, _, f) => format!("{k:03}-frames.{}", f.ext()),
+            Planned::Frames(FramePlan::Blend { .. }, _, f) => format!("{k:03}-blend.{}", f.ext()),
+            Planned::Animation(..) => format!("{k:03}-animation.glb"),
+        }
+    }
+}
+
+impl Jobs {
+    /// Checks a job's requests and that the queue has room for it; returns its frame
+    /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
+    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ServiceError> {
+        self.plan_requests(requests).map(|(total, _)| total)
+    }
+
+    /// [`Jobs::check_requests`], keeping the planned requests (sized once, reused by the
+    /// output budget check).
+    pub(super) fn plan_requests(
+        &self,
+        requests: &[JobRequest],
+    ) -> Result<(usize, Vec<Planned>), ServiceError> {
+        if requests.is_empty() {
+            return Err(ServiceError::bad_request(
+                "a job needs at least one request",
+            ));
+        }
+        let mut total = 0;
+        let budget = &self.limits.budget;
+        let mut planned = Vec::with_capacity(requests.len());
+        for (k, r) in requests.iter().enumerate() {
+            let p = r
+                .plan(budget)
+                .map_err(|e| e.context(format!("request {k}")))?;
+            if let Planned::Frames(plan, ..) = &p {
+                plan.check_size(budget.max_frames)
+                    .map_err(|e| e.context(format!("request {k}")))?;
+            }
+            total += p.frames();
+            planned.push(p);
+        }
+        let active = self
+            .map
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e.value().state.lock().map(|s| s.status),
+                    Ok(JobStatus::Queued | JobStatus::Running)
+                )
+            })
+            .count();
+        if active >= self.limits.queue {
+            return Err(ServiceError::Busy {
+                message: format!(
+                    "{active} jobs are queued or running (limit {}); retry later",
+                    self.limits.queue
+                ),
+                retry_after: 10,
+            });
+        }
+        Ok((total, planned))
+    }
+
+    /// Refuses a job whose outputs would not fit the disk budget, or with an animation
+    /// over the memory budget of one glb (sized from the session's vertex count).
+    pub(super) fn check_output_size(
+        &self,
+        planned: &[Planned],
+        stats: &SessionStats,
+    ) -> Result<(), ServiceError> {
+        let budget = &self.limits.budget;
+        let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
+        let mut bytes = 0u64;
+        for (k, p) in planned.iter().enumerate() {
+            if let Planned::Animation(a, _) = p {
+                budget
+                    .check_animation(a.frames, vertices, indices)
+                    .map_err(|e| e.context(format!("request {k}")))?;
+            }
+            bytes = bytes.saturating_add(p.bytes(vertices, indices));
+        }
+        if bytes > budget.max_job_bytes {
+            return Err(crate::service::limits::too_large(
+                format!(
+                    "the job's outputs would take {} MiB ({} vertices a frame); at most {} MiB",
+                    bytes >> 20,
+                    vertices,
+                    budget.max_job_bytes >> 20
+                ),
+                "--max-job-mb",
+            ));
+        }
+        Ok(())
+    }
+}

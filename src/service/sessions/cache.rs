@@ -1,0 +1,152 @@
+//! The cache of prepared sessions (pose set, pose configuration, factorization,
+//! per-triangle detail): LRU by the bytes each holds, rebuilt from the store on a miss
+//! without extracting again.
+
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use super::{Session, Sessions};
+use crate::interp::{FrameScratch, Interpolator};
+use crate::mesh::PoseSet;
+use crate::mms::PoseConfiguration;
+use crate::service::error::ServiceError;
+use crate::service::storage::Status;
+
+/// Everything a frame query needs, built once per session (or per cache miss).
+pub struct Prepared {
+    pub set: PoseSet,
+    pub config: PoseConfiguration,
+    pub interp: Interpolator,
+    /// Heap bytes held (pose set + interpolator), the unit of the cache bound.
+    pub bytes: usize,
+    /// Frame workspaces and welded-position buffers, reused across requests.
+    scratch: Mutex<Vec<(FrameScratch, Vec<crate::math::Point>)>>,
+}
+
+impl Prepared {
+    pub fn build(set: PoseSet, config: PoseConfiguration) -> Result<Prepared, String> {
+        let interp = Interpolator::new(&set, &config).map_err(|e| e.to_string())?;
+        let bytes = set.heap_bytes()
+            + interp.heap_bytes()
+            + config.labels.capacity() * 4
+            + config.transforms.iter().map(Vec::len).sum::<usize>() * 96;
+        Ok(Prepared {
+            set,
+            config,
+            interp,
+            bytes,
+            scratch: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Runs `f` with a frame workspace and a position buffer from the pool.
+    pub fn with_scratch<R>(
+        &self,
+        f: impl FnOnce(&mut (FrameScratch, Vec<crate::math::Point>)) -> R,
+    ) -> R {
+        let taken = self.scratch.lock().map(|mut v| v.pop()).unwrap_or(None);
+        let mut s = taken.unwrap_or_else(|| (self.interp.scratch(), Vec::new()));
+        let r = f(&mut s);
+        if let Ok(mut v) = self.scratch.lock() {
+            if v.len() < 64 {
+                v.push(s);
+            }
+        }
+        r
+    }
+}
+
+impl Sessions {
+    /// The prepared session, from the cache or rebuilt from the store (inputs and the
+    /// stored pose configuration: extraction is not run again). 409 unless ready.
+    pub async fn prepared(
+        self: &Arc<Self>,
+        s: &Arc<Session>,
+    ) -> Result<Arc<Prepared>, ServiceError> {
+        s.touch();
+        match s.status() {
+            Status::Ready => {}
+            st => {
+                return Err(ServiceError::NotReady(
+                    format!("session {} is {st:?}, not ready", s.id).to_lowercase(),
+                ))
+            }
+        }
+        if let Some(p) = s.cached() {
+            return Ok(p);
+        }
+        let _guard = s.rebuild.lock().await;
+        if let Some(p) = s.cached() {
+            return Ok(p);
+        }
+        let this = self.clone();
+        let session = s.clone();
+        let built = tokio::task::spawn_blocking(move || {
+            let t = Instant::now();
+            let meta = session.meta();
+            let set = this
+                .reimport(session.id, &meta)
+                .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
+            let bytes = this
+                .store
+                .read_config(session.id)
+                .map_err(|e| e.to_string())?;
+            let config: PoseConfiguration = serde_json::from_slice(&bytes)
+                .map_err(|e| format!("stored pose configuration: {e}"))?;
+            let p = Prepared::build(set, config)?;
+            tracing::info!(session = %session.id, ms = t.elapsed().as_secs_f64() * 1e3, "rebuilt from the store");
+            Ok::<_, String>(p)
+        })
+        .await
+        .map_err(|e| ServiceError::internal(format!("rebuild task: {e}")))?
+        .map_err(|e| ServiceError::internal(format!("session {}: {e}", s.id)))?;
+        self.metrics.cache_rebuilds.fetch_add(1, Relaxed);
+        let p = Arc::new(built);
+        self.insert_cache(s, p.clone());
+        Ok(p)
+    }
+
+    /// Caches `p` for `s`, then evicts least recently used others while over budget
+    /// (the newest entry stays even if it alone exceeds the budget).
+    pub(super) fn insert_cache(&self, s: &Arc<Session>, p: Arc<Prepared>) {
+        if s.deleted.load(Relaxed) {
+            return;
+        }
+        let added = p.bytes;
+        let old = s.prepared.lock().expect("cache slot").replace(p);
+        self.cache_bytes.fetch_add(added, Relaxed);
+        if let Some(o) = old {
+            self.cache_bytes.fetch_sub(o.bytes, Relaxed);
+        }
+        while self.cache_bytes.load(Relaxed) > self.limits.cache_bytes {
+            let victim = self
+                .map
+                .iter()
+                .filter(|e| e.key() != &s.id && e.value().cached().is_some())
+                .min_by_key(|e| e.value().last_used_ms.load(Relaxed))
+                .map(|e| e.value().clone());
+            let Some(v) = victim else { break };
+            self.evict(&v);
+        }
+    }
+
+    pub(super) fn evict(&self, s: &Session) {
+        if let Some(o) = s.prepared.lock().expect("cache slot").take() {
+            self.cache_bytes.fetch_sub(o.bytes, Relaxed);
+            self.metrics.cache_evictions.fetch_add(1, Relaxed);
+            tracing::info!(session = %s.id, bytes = o.bytes, "evicted from the cache");
+        }
+    }
+
+    pub fn cache_bytes(&self) -> usize {
+        self.cache_bytes.load(Relaxed)
+    }
+
+    pub fn cached_count(&self) -> usize {
+        self.map
+            .iter()
+            .filter(|e| e.value().cached().is_some())
+            .count()
+    }
+}
