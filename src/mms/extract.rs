@@ -18,6 +18,11 @@ use super::stop::Stop;
 use crate::geom::rigid_fit;
 use crate::mesh::PoseSet;
 
+/// Most levels of the mesh hierarchy extraction accepts (each halves the triangles, so
+/// past ~20 there is nothing left to simplify; the service caps it lower, at
+/// `service::limits::MAX_LEVELS`, for time).
+pub const MAX_LEVELS: usize = 64;
+
 /// Why extraction refused to run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ExtractError {
@@ -27,7 +32,7 @@ pub enum ExtractError {
     Params {
         name: &'static str,
         value: f64,
-        why: &'static str,
+        why: String,
     },
     #[error("cancelled")]
     Cancelled,
@@ -38,12 +43,22 @@ pub enum ExtractError {
 /// Refuses parameters extraction cannot run with (also used by the service to answer
 /// an upload at once).
 pub fn check(params: &ExtractParams) -> Result<(), ExtractError> {
-    let bad = |name, value, why| Err(ExtractError::Params { name, value, why });
+    let bad = |name, value, why: &str| {
+        Err(ExtractError::Params {
+            name,
+            value,
+            why: why.to_string(),
+        })
+    };
     if !(params.epsilon.is_finite() && params.epsilon > 0.0) {
         return bad("epsilon", params.epsilon, "must be a positive number");
     }
-    if params.levels == 0 || params.levels > 64 {
-        return bad("levels", params.levels as f64, "must be between 1 and 64");
+    if params.levels == 0 || params.levels > MAX_LEVELS {
+        return bad(
+            "levels",
+            params.levels as f64,
+            &format!("must be between 1 and {MAX_LEVELS}"),
+        );
     }
     if params.coarsest < 4 {
         return bad(

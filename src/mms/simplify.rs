@@ -153,6 +153,15 @@ impl Quadric {
 /// Weight of the per-vertex point quadric relative to the plane quadrics (per unit area).
 const POINT_WEIGHT: f64 = 0.05;
 
+/// Weight of the plane through a boundary edge, perpendicular to its triangle, against
+/// a triangle's own plane (Garland & Heckbert's open-boundary penalty, scaled by the
+/// edge's squared length): large, so open boundaries collapse last and keep their shape.
+const BOUNDARY_WEIGHT: f64 = 100.0;
+
+/// A collapse that turns a surviving triangle's normal past this cosine (~87°) would
+/// fold the surface and is refused.
+const MIN_NORMAL_COS: f64 = 0.05;
+
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
     cost: f64,
@@ -268,7 +277,7 @@ pub fn simplify(
                 let len = side.norm();
                 if len > 0.0 {
                     let unit = side / len;
-                    let w = 100.0 * edge.norm_squared();
+                    let w = BOUNDARY_WEIGHT * edge.norm_squared();
                     let q = Quadric::plane(&unit, -unit.dot(&x[a as usize].coords), w);
                     qs[a as usize].add(&q);
                     qs[b as usize].add(&q);
@@ -294,7 +303,7 @@ pub fn simplify(
             .collect(),
         stamp: vec![0; nv],
         vert_alive: vec![true; nv],
-        min_normal_cos: 0.05,
+        min_normal_cos: MIN_NORMAL_COS,
     };
 
     let initial: Vec<Candidate> = topo

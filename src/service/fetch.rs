@@ -23,6 +23,9 @@ pub struct FetchPolicy {
 
 const MAX_REDIRECTS: usize = 5;
 
+/// Time for one fetch (an input URL, a callback), connection to last byte.
+pub const FETCH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 fn refused(msg: String) -> ServiceError {
     ServiceError::FetchRefused(msg)
 }

@@ -175,6 +175,27 @@ pub fn frame_bytes(format: FrameFormat, vertices: usize, indices: usize) -> u64 
     }
 }
 
+/// The δ of a frames request, given as exactly one of a count (evenly spaced from 0
+/// to 1) or a list; the count is checked against the limit before the list is made.
+/// (`GET …/frames` and a job's frames request both say it this way.)
+pub fn pair_deltas(
+    count: Option<usize>,
+    deltas: Option<Vec<f64>>,
+    max_frames: usize,
+) -> Result<Vec<f64>, ServiceError> {
+    match (count, deltas) {
+        (Some(0), None) => Err(ServiceError::bad_request("count = 0: expected at least 1")),
+        (Some(n), None) => {
+            check_frame_count(n, max_frames)?;
+            Ok(crate::interp::even_deltas(n))
+        }
+        (None, Some(d)) => Ok(d),
+        _ => Err(ServiceError::bad_request(
+            "give exactly one of 'count' (frames evenly spaced from 0 to 1) or 'deltas' (a list)",
+        )),
+    }
+}
+
 /// Refuses a frame count over the limit, before anything of that size is allocated.
 pub fn check_frame_count(n: usize, max_frames: usize) -> Result<(), ServiceError> {
     if n > max_frames {

@@ -44,6 +44,16 @@ impl Default for Limits {
     }
 }
 
+/// Most levels of an extraction the service runs (each level costs a QEM pass over every
+/// pose; extraction itself takes up to `mms::MAX_LEVELS`).
+pub const MAX_LEVELS: usize = 12;
+
+/// `Retry-After` of a full extraction queue, seconds: an extraction takes seconds.
+pub const SESSION_RETRY_AFTER_S: u64 = 5;
+
+/// `Retry-After` of a full job queue, seconds: a job holds its place for longer.
+pub const JOB_RETRY_AFTER_S: u64 = 10;
+
 /// δ outside [0, 1] extrapolates the motion (a limb swings past its end pose); this
 /// far is accepted, further is refused.
 pub const DELTA_RANGE: (f64, f64) = (-1.0, 2.0);

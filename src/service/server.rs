@@ -93,7 +93,7 @@ impl Service {
         let fetch = Arc::new(fetch::FetchPolicy {
             allow: config.allow_fetch.clone(),
             max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
-            timeout: Duration::from_secs(30),
+            timeout: fetch::FETCH_TIMEOUT,
         });
         let jobs = {
             let (root, sessions, metrics) =
@@ -124,7 +124,7 @@ impl Service {
             limits: config.limits,
         };
         let claims = periodically(
-            (config.job_lease / 3).max(Duration::from_millis(100)),
+            (config.job_lease / 3).max(MIN_TICK),
             sessions.clone(),
             |s| s.tend_extractions(),
         );
@@ -209,3 +209,7 @@ async fn shutdown_signal() {
         _ = term => {},
     }
 }
+
+/// The shortest period of the store tasks (claims are renewed every third of the lease;
+/// a test's lease of a few hundred milliseconds must not spin them).
+const MIN_TICK: Duration = Duration::from_millis(100);

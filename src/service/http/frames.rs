@@ -45,22 +45,17 @@ pub async fn frames(
             .and_then(|v| number::<usize>(name, v))
     };
     let (from, to) = (need("from", &q.from)?, need("to", &q.to)?);
-    let deltas = match (&q.deltas, &q.count) {
-        (Some(d), None) => list::<f64>("deltas", d)?,
-        (None, Some(c)) => {
-            let n: usize = number("count", c)?;
-            if n == 0 {
-                return Err(ApiError::bad_request("count = 0: expected at least 1"));
-            }
-            frames::check_frame_count(n, st.limits.max_frames)?;
-            crate::interp::even_deltas(n)
-        }
-        _ => {
-            return Err(ApiError::bad_request(
-                "give exactly one of 'deltas' (comma separated) or 'count'",
-            ))
-        }
-    };
+    let count = q
+        .count
+        .as_deref()
+        .map(|c| number::<usize>("count", c))
+        .transpose()?;
+    let listed = q
+        .deltas
+        .as_deref()
+        .map(|d| list::<f64>("deltas", d))
+        .transpose()?;
+    let deltas = frames::pair_deltas(count, listed, st.limits.max_frames)?;
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Pair { from, to, deltas };

@@ -11,6 +11,7 @@ use super::request::{list, number};
 use super::{ApiError, AppState};
 use crate::mesh::import::ImportOptions;
 use crate::mms::ExtractParams;
+use crate::service::limits::MAX_LEVELS;
 use crate::service::sessions::{accept, check_buffer_name, Upload};
 
 /// Session options (query or form fields), named as the CLI flags with `_`.
@@ -46,9 +47,9 @@ pub(super) fn session_options(
     // Extraction's own checks, answered before the upload is stored; the service also
     // caps the levels (each level costs a QEM pass of every pose).
     crate::mms::check_params(&extract).map_err(|e| ApiError::bad_request(e.to_string()))?;
-    if extract.levels > 12 {
+    if extract.levels > MAX_LEVELS {
         return Err(ApiError::bad_request(format!(
-            "levels = {}: expected 1 to 12",
+            "levels = {}: expected 1 to {MAX_LEVELS}",
             extract.levels
         )));
     }

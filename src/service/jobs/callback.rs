@@ -48,8 +48,8 @@ impl Jobs {
                 mac.update(&body);
                 format!("sha256={}", hex::encode(mac.finalize().into_bytes()))
             };
-            let mut wait = Duration::from_millis(500);
-            for attempt in 1..=6u32 {
+            let mut wait = CALLBACK_FIRST_WAIT;
+            for attempt in 1..=CALLBACK_TRIES {
                 let status = this
                     .fetch
                     .post(
@@ -77,3 +77,8 @@ impl Jobs {
         });
     }
 }
+
+/// Deliveries of a callback tried before giving up, the first wait between two, and
+/// doubling after each (0.5 + 1 + 2 + 4 + 8 s: a receiver down for ~15 s still gets it).
+const CALLBACK_TRIES: u32 = 6;
+const CALLBACK_FIRST_WAIT: Duration = Duration::from_millis(500);

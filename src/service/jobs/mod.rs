@@ -46,6 +46,25 @@ pub enum JobStatus {
     Failed,
 }
 
+impl JobStatus {
+    pub const ALL: [JobStatus; 4] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::Done,
+        JobStatus::Failed,
+    ];
+
+    /// The name clients and metrics see (as serialized).
+    pub fn name(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Done => "done",
+            JobStatus::Failed => "failed",
+        }
+    }
+}
+
 /// The persisted state of a job.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JobState {
@@ -327,18 +346,14 @@ impl Jobs {
 
     /// Jobs by state, for /metrics.
     pub fn counts(&self) -> [(&'static str, usize); 4] {
-        let mut c = [0usize; 4];
-        for e in self.map.iter() {
-            if let Ok(s) = e.value().state.lock() {
-                c[s.status as usize] += 1;
-            }
-        }
-        [
-            ("queued", c[0]),
-            ("running", c[1]),
-            ("done", c[2]),
-            ("failed", c[3]),
-        ]
+        JobStatus::ALL.map(|st| {
+            let n = self
+                .map
+                .iter()
+                .filter(|e| e.value().state.lock().is_ok_and(|s| s.status == st))
+                .count();
+            (st.name(), n)
+        })
     }
 
     /// This replica's lease owner name (also in `/healthz`).
@@ -378,5 +393,17 @@ impl Jobs {
             "finished_ms": s.finished_ms,
             "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", j.id)),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn job_status_names_are_their_serialized_form() {
+        for st in JobStatus::ALL {
+            assert_eq!(serde_json::to_value(st).unwrap(), st.name());
+        }
     }
 }

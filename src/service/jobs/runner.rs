@@ -66,9 +66,7 @@ impl Jobs {
                         }
                     }
                     None => {
-                        let _ =
-                            tokio::time::timeout(Duration::from_millis(500), this.wake.notified())
-                                .await;
+                        let _ = tokio::time::timeout(IDLE_POLL, this.wake.notified()).await;
                         // Jobs other replicas accepted (shared store).
                         let scan = this.clone();
                         let _ = tokio::task::spawn_blocking(move || scan.rescan()).await;
@@ -385,6 +383,10 @@ struct FrameSolve<'a> {
     method: InterpMethod,
     format: FrameFormat,
 }
+
+/// How often an idle runner looks for jobs other replicas accepted (a job accepted here
+/// wakes it at once).
+const IDLE_POLL: Duration = Duration::from_millis(500);
 
 /// How often a job waiting for its session looks again.
 const SESSION_POLL: Duration = Duration::from_millis(100);

@@ -67,18 +67,7 @@ impl JobRequest {
                 method,
                 format,
             } => {
-                let deltas = match (count, deltas) {
-                    (Some(n), None) if *n >= 1 => {
-                        frames::check_frame_count(*n, limits.max_frames)?;
-                        crate::interp::even_deltas(*n)
-                    }
-                    (None, Some(d)) => d.clone(),
-                    _ => {
-                        return Err(ServiceError::bad_request(
-                            "a frames request needs exactly one of 'count' (≥ 1) or 'deltas'",
-                        ))
-                    }
-                };
+                let deltas = frames::pair_deltas(*count, deltas.clone(), limits.max_frames)?;
                 Ok(Planned::Frames(
                     FramePlan::Pair {
                         from: *from,
@@ -183,7 +172,7 @@ impl Jobs {
                     "{active} jobs are queued or running (limit {}); retry later",
                     self.limits.queue
                 ),
-                retry_after: 10,
+                retry_after: crate::service::limits::JOB_RETRY_AFTER_S,
             });
         }
         Ok((total, planned))

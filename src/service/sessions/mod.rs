@@ -174,7 +174,7 @@ impl Sessions {
                     "{queued} sessions are waiting for extraction (limit {}); retry later",
                     self.limits.queue
                 ),
-                retry_after: 5,
+                retry_after: super::limits::SESSION_RETRY_AFTER_S,
             });
         }
         let id = Id::random();
@@ -299,17 +299,11 @@ impl Sessions {
     }
 
     /// Sessions by state, for /metrics.
-    pub fn counts(&self) -> Vec<(&'static str, usize)> {
-        let mut c = [0usize; 4];
-        for e in self.map.iter() {
-            c[e.value().status() as usize] += 1;
-        }
-        vec![
-            ("queued", c[0]),
-            ("extracting", c[1]),
-            ("ready", c[2]),
-            ("failed", c[3]),
-        ]
+    pub fn counts(&self) -> [(&'static str, usize); 4] {
+        Status::ALL.map(|st| {
+            let n = self.map.iter().filter(|e| e.value().status() == st).count();
+            (st.name(), n)
+        })
     }
 
     /// The JSON of `GET /v1/sessions/{id}`.

@@ -33,6 +33,25 @@ pub enum Status {
     Failed,
 }
 
+impl Status {
+    pub const ALL: [Status; 4] = [
+        Status::Queued,
+        Status::Extracting,
+        Status::Ready,
+        Status::Failed,
+    ];
+
+    /// The name clients and metrics see (as serialized).
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Queued => "queued",
+            Status::Extracting => "extracting",
+            Status::Ready => "ready",
+            Status::Failed => "failed",
+        }
+    }
+}
+
 /// Counts of a session's inputs.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct SessionStats {
@@ -256,5 +275,17 @@ impl SessionStore {
     /// Whether the store accepts writes (for `/readyz`).
     pub fn writable(&self) -> bool {
         self.backend.writable()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_names_are_their_serialized_form() {
+        for st in Status::ALL {
+            assert_eq!(serde_json::to_value(st).unwrap(), st.name());
+        }
     }
 }
