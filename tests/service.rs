@@ -1104,3 +1104,46 @@ fn an_internal_error_names_the_request_id_and_logs_the_detail() {
     // Other requests answer as before.
     assert_eq!(c.get(s.url("/healthz")).send().unwrap().status(), 200);
 }
+
+/// The service runs in process on a listener of the caller's (port 0) and stops when
+/// the caller's shutdown future resolves, after finishing open requests.
+#[test]
+fn the_service_runs_in_process_on_a_given_listener() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = shapeshift::service::ServeConfig {
+        data_dir: tmp.path().join("data"),
+        demo: true,
+        ..Default::default()
+    };
+    let rt = shapeshift::service::runtime(1).unwrap();
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let served = rt.spawn(async move {
+        shapeshift::service::serve_on(listener, &config, async {
+            let _ = stopped.await;
+        })
+        .await
+    });
+    let c = client();
+    let base = format!("http://{addr}");
+    let t = Instant::now();
+    let listed = loop {
+        match c.get(format!("{base}/v1/sessions")).send() {
+            Ok(r) if r.status() == 200 => break json(r),
+            _ => {
+                assert!(t.elapsed() < Duration::from_secs(30), "never served");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    assert_eq!(listed["sessions"].as_array().unwrap().len(), 1, "{listed}");
+    stop.send(()).unwrap();
+    rt.block_on(served).unwrap().unwrap();
+    assert!(
+        c.get(format!("{base}/healthz")).send().is_err(),
+        "still serving"
+    );
+}

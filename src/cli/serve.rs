@@ -190,5 +190,5 @@ pub fn run(args: &ServeArgs) -> Result<()> {
         store_url: args.store_url.clone().filter(|s| !s.is_empty()),
         limits: args.limits(),
     };
-    shapeshift::service::runtime(args.async_workers)?.block_on(serve(config))
+    Ok(shapeshift::service::runtime(args.async_workers)?.block_on(serve(config))?)
 }

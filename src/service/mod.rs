@@ -23,7 +23,7 @@ pub use error::ServiceError;
 pub use http::{route_table, ApiError, AppState, REPLICA_HEADER};
 pub use id::Id;
 pub use metrics::Metrics;
-pub use server::{runtime, serve, Service};
+pub use server::{runtime, serve, serve_on, ServeError, Service};
 pub use sessions::{SessionLimits, Sessions};
 pub use storage::{SessionStore, Status, StoreError};
 

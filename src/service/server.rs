@@ -1,6 +1,7 @@
 //! The running service: the store opened, sessions and jobs loaded and resumed, the
 //! periodic store tasks, and the socket.
 
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::Duration;
@@ -9,8 +10,9 @@ use axum::http::HeaderValue;
 use axum::Router;
 
 use super::config::ServeConfig;
+use super::error::ServiceError;
 use super::http::{self, AppState};
-use super::storage::{self, SessionStore};
+use super::storage::{self, SessionStore, StoreError};
 use super::{fetch, jobs, memory, sessions, Id, Metrics, SessionLimits, Sessions};
 
 /// The runtime `serve` runs on: `async_workers` threads for HTTP and I/O. One is
@@ -57,7 +59,7 @@ pub struct Service {
 impl Service {
     /// Opens the store, loads sessions and jobs, resumes their work and starts the
     /// periodic tasks (on the current runtime).
-    pub async fn start(config: &ServeConfig) -> anyhow::Result<Service> {
+    pub async fn start(config: &ServeConfig) -> Result<Service, ServeError> {
         memory::tune();
         let metrics = Arc::new(Metrics::default());
         let backend = {
@@ -81,10 +83,10 @@ impl Service {
         sessions.resume();
         let demo = if config.demo && sessions.list().is_empty() {
             let s = sessions.clone();
-            let new = tokio::task::spawn_blocking(sessions::demo_session).await??;
+            let new = tokio::task::spawn_blocking(sessions::demo_session).await?;
             Some(
-                s.create(new)
-                    .map_err(|e| anyhow::anyhow!("demo session: {e}"))?
+                s.create(new.map_err(ServeError::Demo)?)
+                    .map_err(ServeError::Demo)?
                     .id,
             )
         } else {
@@ -110,7 +112,7 @@ impl Service {
                 jobs::Jobs::load(store, limits, sessions, metrics, fetch, secret)
             })
             .await?
-            .map_err(|e| anyhow::anyhow!("job store: {e}"))?
+            .map_err(ServeError::Jobs)?
         };
         jobs.start();
         let state = AppState {
@@ -143,20 +145,52 @@ impl Service {
     }
 }
 
-/// Runs the service until SIGTERM/SIGINT. Prints `listening on http://ADDR` on stdout
-/// once the socket is bound (tests and scripts wait for that line).
-pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
-    let service = Service::start(&config).await?;
+/// Why the service could not start or stopped serving.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("the store: {0}")]
+    Store(#[from] StoreError),
+    #[error("the job store: {0}")]
+    Jobs(String),
+    #[error("the demo session: {0}")]
+    Demo(ServiceError),
+    #[error("cannot listen on {addr}: {source}")]
+    Listen {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("serving: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("a start-up task failed: {0}")]
+    Task(#[from] tokio::task::JoinError),
+}
+
+/// Runs the service on `config.addr` until SIGTERM/SIGINT (see [`serve_on`]).
+pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
+    let listener = tokio::net::TcpListener::bind(config.addr)
+        .await
+        .map_err(|source| ServeError::Listen {
+            addr: config.addr,
+            source,
+        })?;
+    serve_on(listener, &config, shutdown_signal()).await
+}
+
+/// Runs the service on `listener` until `shutdown` resolves, then finishes the open
+/// requests. Prints `listening on http://ADDR` on stdout once it serves (tests and
+/// scripts wait for that line).
+pub async fn serve_on(
+    listener: tokio::net::TcpListener,
+    config: &ServeConfig,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let service = Service::start(config).await?;
     let Service {
         state,
         router: app,
         demo,
         tasks,
     } = service;
-    let jobs_owner = state.jobs.owner().to_string();
-    let listener = tokio::net::TcpListener::bind(config.addr)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", config.addr))?;
     let addr = listener.local_addr()?;
     {
         use std::io::Write;
@@ -174,11 +208,11 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let draining = state.draining.clone();
     let listener = http::Listener {
         inner: listener,
-        replica: jobs_owner,
+        replica: state.jobs.owner().to_string(),
     };
     axum::serve(listener, app)
         .with_graceful_shutdown(async move {
-            shutdown_signal().await;
+            shutdown.await;
             draining.store(true, Relaxed);
             tracing::info!("shutting down: finishing open requests");
         })
