@@ -127,7 +127,9 @@ impl PoissonSystem {
     }
 
     /// [`weighted`](Self::weighted) with faer's choice of simplicial or supernodal
-    /// factorization overridden (tests of both solve paths).
+    /// factorization overridden (tests of both solve paths). The steps: each
+    /// triangle's geometry, one pin per connected piece, the numbering of the free
+    /// vertices, assembly, factorization, and the right-hand side's terms.
     fn build(
         topo: &Topology,
         reference: &[Point],
@@ -135,198 +137,24 @@ impl PoissonSystem {
         weights: Option<&[f64]>,
         supernodal: SupernodalThreshold,
     ) -> Result<PoissonSystem, PoissonError> {
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: supernodal,
-            ..Default::default()
-        };
         let nv = topo.vertex_count();
-        let triangles: Vec<Option<TriangleGeometry>> = topo
-            .triangles()
-            .iter()
-            .map(|&c| {
-                let [a, b, d] = c.map(|v| reference[v as usize]);
-                let n = (b - a).cross(&(d - a));
-                let twice = n.norm();
-                // Zero-area triangles (welding makes some) carry no gradient.
-                if twice <= 1e-300 || !twice.is_finite() {
-                    return None;
-                }
-                let unit = n / twice;
-                let edge = |p: &Point, q: &Point| unit.cross(&(q - p)) / twice;
-                Some(TriangleGeometry {
-                    corners: c,
-                    area: 0.5 * twice,
-                    grad: [edge(&b, &d), edge(&d, &a), edge(&a, &b)],
-                })
-            })
-            .collect();
-        let mut triangles = triangles;
-        if let Some(w) = weights {
-            for (t, geo) in triangles.iter_mut().enumerate() {
-                if let Some(g) = geo {
-                    g.area *= w
-                        .get(t)
-                        .copied()
-                        .filter(|x| x.is_finite() && *x > 0.0)
-                        .unwrap_or(1.0);
-                }
-            }
-        }
+        let triangles = triangle_geometry(topo, reference, weights);
         if triangles.iter().all(Option::is_none) {
             return Err(PoissonError::NoArea);
         }
-        // Pieces of the non-degenerate triangles (union–find).
-        let mut sets = crate::union_find::UnionFind::new(nv);
-        let mut used = vec![false; nv];
-        for t in triangles.iter().flatten() {
-            for &v in &t.corners {
-                used[v as usize] = true;
-            }
-            for &v in &t.corners[1..] {
-                sets.union(t.corners[0] as usize, v as usize);
-            }
-        }
-        let mut pin_of_root: std::collections::BTreeMap<u32, u32> =
-            std::collections::BTreeMap::new();
-        for &v in preferred {
-            if (v as usize) < nv && used[v as usize] {
-                let r = sets.find(v as usize) as u32;
-                pin_of_root.entry(r).or_insert(v);
-            }
-        }
-        for v in 0..nv as u32 {
-            if used[v as usize] {
-                let r = sets.find(v as usize) as u32;
-                pin_of_root.entry(r).or_insert(v);
-            }
-        }
-        let pins: Vec<u32> = pin_of_root.values().copied().collect();
+        let (pins, used) = pins_of_pieces(nv, &triangles, preferred);
         let floating: Vec<u32> = (0..nv as u32).filter(|&v| !used[v as usize]).collect();
-        let mut is_pin = vec![false; nv];
-        let mut pin_slot = vec![0u32; nv];
-        for (k, &p) in pins.iter().enumerate() {
-            is_pin[p as usize] = true;
-            pin_slot[p as usize] = k as u32;
-        }
-        let mut row = vec![None; nv];
-        let mut n_free = 0u32;
-        for v in 0..nv {
-            if used[v] && !is_pin[v] {
-                row[v] = Some(n_free);
-                n_free += 1;
-            }
-        }
-        // Assemble K over free vertices (lower triangle) and the pinned coupling.
-        let mut triplets: Vec<(u32, u32, f64)> = Vec::with_capacity(triangles.len() * 6);
-        let mut coupling = Vec::new();
-        for t in triangles.iter().flatten() {
-            for i in 0..3 {
-                for k in 0..3 {
-                    let w = t.area * t.grad[i].dot(&t.grad[k]);
-                    let (vi, vk) = (t.corners[i] as usize, t.corners[k] as usize);
-                    match (row[vi], row[vk]) {
-                        (Some(ri), Some(rk)) if ri >= rk => triplets.push((ri, rk, w)),
-                        (Some(ri), None) if is_pin[vk] => coupling.push((ri, pin_slot[vk], w)),
-                        _ => {}
-                    }
-                }
-            }
-        }
-        let n = n_free as usize;
-        let (symbolic, values) = if n == 0 {
-            let empty = SparseColMat::<usize, f64>::try_new_from_triplets(0, 0, &[])
-                .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
-            let sym = factorize_symbolic_cholesky(
-                empty.symbolic(),
-                Side::Lower,
-                Default::default(),
-                Default::default(),
-            )
-            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
-            (sym, Vec::new())
-        } else {
-            let k = lower_csc(n, &triplets);
-            let sym =
-                factorize_symbolic_cholesky(k.symbolic(), Side::Lower, Default::default(), params)
-                    .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
-            let mut values = vec![0.0; sym.len_val()];
-            let mut buf = MemBuffer::new(
-                sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-            );
-            sym.factorize_numeric_llt(
-                &mut values,
-                k.as_ref(),
-                Side::Lower,
-                Default::default(),
-                Par::Seq,
-                MemStack::new(&mut buf),
-                Default::default(),
-            )
-            .map_err(|e| PoissonError::Factorization(format!("{e:?}")))?;
-            (sym, values)
-        };
-        let factor = match symbolic.raw() {
-            SymbolicCholeskyRaw::Simplicial(sim) if n > 0 && n < u32::MAX as usize => {
-                // Renumber rows to the factor's order: faer solves P K Pᵀ with
-                // (P b)_i = b_fwd(i), so original row r sits at inv(r).
-                if let Some(perm) = symbolic.perm() {
-                    let inv = perm.arrays().1;
-                    for r in row.iter_mut().flatten() {
-                        *r = inv[*r as usize] as u32;
-                    }
-                    for c in &mut coupling {
-                        c.0 = inv[c.0 as usize] as u32;
-                    }
-                }
-                let (cp, ri) = (sim.col_ptr(), sim.row_idx());
-                let mut col_ptr = Vec::with_capacity(n + 1);
-                let mut row_idx = Vec::with_capacity(ri.len().saturating_sub(n));
-                let mut off = Vec::with_capacity(ri.len().saturating_sub(n));
-                let mut diag_inv = Vec::with_capacity(n);
-                col_ptr.push(0u32);
-                for j in 0..n {
-                    // Each column starts with its diagonal.
-                    let (a, b) = (cp[j], cp[j + 1]);
-                    debug_assert_eq!(ri[a], j);
-                    diag_inv.push(1.0 / values[a]);
-                    for k in a + 1..b {
-                        row_idx.push(ri[k] as u32);
-                        off.push(values[k]);
-                    }
-                    col_ptr.push(row_idx.len() as u32);
-                }
-                Factor::Simplicial {
-                    col_ptr,
-                    row_idx,
-                    values: off,
-                    diag_inv,
-                }
-            }
-            _ => Factor::Faer {
-                solve_scratch: symbolic.solve_in_place_scratch::<f64>(3, Par::Seq),
-                symbolic: Box::new(symbolic),
-                values,
-            },
-        };
-        let (terms, term_grads) = triangles
-            .iter()
-            .enumerate()
-            .filter_map(|(t, g)| {
-                let g = g.as_ref()?;
-                Some((
-                    RhsTerm {
-                        triangle: t as u32,
-                        rows: g.corners.map(|v| row[v as usize].unwrap_or(u32::MAX)),
-                    },
-                    [g.grad[0] * g.area, g.grad[1] * g.area],
-                ))
-            })
-            .unzip();
+        let mut rows = Numbering::new(&used, &pins);
+        let (triplets, mut coupling) = assemble(&triangles, &rows);
+        let n = rows.free as usize;
+        let (symbolic, values) = factorize(n, &triplets, supernodal)?;
+        let factor = Factor::new(symbolic, values, n, &mut rows.row, &mut coupling);
+        let (terms, term_grads) = rhs_terms(&triangles, &rows.row);
         Ok(PoissonSystem {
             vertex_count: nv,
             terms,
             term_grads,
-            row,
+            row: rows.row,
             pins,
             floating,
             coupling,
@@ -612,6 +440,259 @@ pub fn pose_gradients(topo: &Topology, reference: &[Point], pose: &[Point]) -> V
             }
         })
         .collect()
+}
+
+/// Each triangle's area (times its weight) and the gradients of its hat functions in
+/// the reference pose; `None` for a zero-area one (welding makes some): it carries no
+/// gradient.
+fn triangle_geometry(
+    topo: &Topology,
+    reference: &[Point],
+    weights: Option<&[f64]>,
+) -> Vec<Option<TriangleGeometry>> {
+    topo.triangles()
+        .iter()
+        .enumerate()
+        .map(|(t, &c)| {
+            let [a, b, d] = c.map(|v| reference[v as usize]);
+            let n = (b - a).cross(&(d - a));
+            let twice = n.norm();
+            if twice <= 1e-300 || !twice.is_finite() {
+                return None;
+            }
+            let unit = n / twice;
+            let edge = |p: &Point, q: &Point| unit.cross(&(q - p)) / twice;
+            let weight = weights
+                .and_then(|w| w.get(t).copied())
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .unwrap_or(1.0);
+            Some(TriangleGeometry {
+                corners: c,
+                area: 0.5 * twice * weight,
+                grad: [edge(&b, &d), edge(&d, &a), edge(&a, &b)],
+            })
+        })
+        .collect()
+}
+
+/// One pinned vertex per connected piece of the non-degenerate triangles (the first of
+/// `preferred` in it, else its lowest vertex), in the order of the pieces' roots; and
+/// which vertices those triangles use.
+fn pins_of_pieces(
+    nv: usize,
+    triangles: &[Option<TriangleGeometry>],
+    preferred: &[u32],
+) -> (Vec<u32>, Vec<bool>) {
+    let mut sets = crate::union_find::UnionFind::new(nv);
+    let mut used = vec![false; nv];
+    for t in triangles.iter().flatten() {
+        for &v in &t.corners {
+            used[v as usize] = true;
+        }
+        for &v in &t.corners[1..] {
+            sets.union(t.corners[0] as usize, v as usize);
+        }
+    }
+    let mut pin_of_root: std::collections::BTreeMap<usize, u32> = Default::default();
+    let candidates = preferred
+        .iter()
+        .copied()
+        .filter(|&v| (v as usize) < nv)
+        .chain(0..nv as u32);
+    for v in candidates {
+        if used[v as usize] {
+            pin_of_root.entry(sets.find(v as usize)).or_insert(v);
+        }
+    }
+    (pin_of_root.into_values().collect(), used)
+}
+
+/// Rows of the free vertices (used and not pinned), and each pin's slot.
+struct Numbering {
+    row: Vec<Option<u32>>,
+    is_pin: Vec<bool>,
+    pin_slot: Vec<u32>,
+    free: u32,
+}
+
+impl Numbering {
+    fn new(used: &[bool], pins: &[u32]) -> Numbering {
+        let nv = used.len();
+        let mut is_pin = vec![false; nv];
+        let mut pin_slot = vec![0u32; nv];
+        for (k, &p) in pins.iter().enumerate() {
+            is_pin[p as usize] = true;
+            pin_slot[p as usize] = k as u32;
+        }
+        let mut row = vec![None; nv];
+        let mut free = 0u32;
+        for v in 0..nv {
+            if used[v] && !is_pin[v] {
+                row[v] = Some(free);
+                free += 1;
+            }
+        }
+        Numbering {
+            row,
+            is_pin,
+            pin_slot,
+            free,
+        }
+    }
+}
+
+/// The lower triangle of K over the free vertices, and the coupling of free rows to
+/// pins (row, pin slot, weight).
+#[allow(clippy::type_complexity)]
+fn assemble(
+    triangles: &[Option<TriangleGeometry>],
+    rows: &Numbering,
+) -> (Vec<(u32, u32, f64)>, Vec<(u32, u32, f64)>) {
+    let mut triplets = Vec::with_capacity(triangles.len() * 6);
+    let mut coupling = Vec::new();
+    for t in triangles.iter().flatten() {
+        for i in 0..3 {
+            for k in 0..3 {
+                let w = t.area * t.grad[i].dot(&t.grad[k]);
+                let (vi, vk) = (t.corners[i] as usize, t.corners[k] as usize);
+                match (rows.row[vi], rows.row[vk]) {
+                    (Some(ri), Some(rk)) if ri >= rk => triplets.push((ri, rk, w)),
+                    (Some(ri), None) if rows.is_pin[vk] => {
+                        coupling.push((ri, rows.pin_slot[vk], w))
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    (triplets, coupling)
+}
+
+/// The symbolic and numeric Cholesky factorization of the `n × n` system (an empty
+/// one when every vertex is pinned).
+fn factorize(
+    n: usize,
+    triplets: &[(u32, u32, f64)],
+    supernodal: SupernodalThreshold,
+) -> Result<(SymbolicCholesky<usize>, Vec<f64>), PoissonError> {
+    let failed = |e: &dyn std::fmt::Debug| PoissonError::Factorization(format!("{e:?}"));
+    if n == 0 {
+        let empty =
+            SparseColMat::<usize, f64>::try_new_from_triplets(0, 0, &[]).map_err(|e| failed(&e))?;
+        let sym = factorize_symbolic_cholesky(
+            empty.symbolic(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| failed(&e))?;
+        return Ok((sym, Vec::new()));
+    }
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: supernodal,
+        ..Default::default()
+    };
+    let k = lower_csc(n, triplets);
+    let sym = factorize_symbolic_cholesky(k.symbolic(), Side::Lower, Default::default(), params)
+        .map_err(|e| failed(&e))?;
+    let mut values = vec![0.0; sym.len_val()];
+    let mut buf =
+        MemBuffer::new(sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()));
+    sym.factorize_numeric_llt(
+        &mut values,
+        k.as_ref(),
+        Side::Lower,
+        Default::default(),
+        Par::Seq,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|e| failed(&e))?;
+    Ok((sym, values))
+}
+
+impl Factor {
+    /// The factor in the form the solves use: a simplicial one copied out (its rows,
+    /// and the coupling's, renumbered to the factor's order), a supernodal one kept in
+    /// faer's.
+    fn new(
+        symbolic: SymbolicCholesky<usize>,
+        values: Vec<f64>,
+        n: usize,
+        row: &mut [Option<u32>],
+        coupling: &mut [(u32, u32, f64)],
+    ) -> Factor {
+        let SymbolicCholeskyRaw::Simplicial(sim) = symbolic.raw() else {
+            return Factor::faer(symbolic, values);
+        };
+        if n == 0 || n >= u32::MAX as usize {
+            return Factor::faer(symbolic, values);
+        }
+        // Renumber rows to the factor's order: faer solves P K Pᵀ with (P b)_i =
+        // b_fwd(i), so original row r sits at inv(r).
+        if let Some(perm) = symbolic.perm() {
+            let inv = perm.arrays().1;
+            for r in row.iter_mut().flatten() {
+                *r = inv[*r as usize] as u32;
+            }
+            for c in coupling.iter_mut() {
+                c.0 = inv[c.0 as usize] as u32;
+            }
+        }
+        let (cp, ri) = (sim.col_ptr(), sim.row_idx());
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::with_capacity(ri.len().saturating_sub(n));
+        let mut off = Vec::with_capacity(ri.len().saturating_sub(n));
+        let mut diag_inv = Vec::with_capacity(n);
+        col_ptr.push(0u32);
+        for j in 0..n {
+            // Each column starts with its diagonal.
+            let (a, b) = (cp[j], cp[j + 1]);
+            debug_assert_eq!(ri[a], j);
+            diag_inv.push(1.0 / values[a]);
+            for k in a + 1..b {
+                row_idx.push(ri[k] as u32);
+                off.push(values[k]);
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+        Factor::Simplicial {
+            col_ptr,
+            row_idx,
+            values: off,
+            diag_inv,
+        }
+    }
+
+    fn faer(symbolic: SymbolicCholesky<usize>, values: Vec<f64>) -> Factor {
+        Factor::Faer {
+            solve_scratch: symbolic.solve_in_place_scratch::<f64>(3, Par::Seq),
+            symbolic: Box::new(symbolic),
+            values,
+        }
+    }
+}
+
+/// Per non-degenerate triangle: its rows and its area-weighted gradients (the third is
+/// minus the sum of the two).
+fn rhs_terms(
+    triangles: &[Option<TriangleGeometry>],
+    row: &[Option<u32>],
+) -> (Vec<RhsTerm>, Vec<[Vector; 2]>) {
+    triangles
+        .iter()
+        .enumerate()
+        .filter_map(|(t, g)| {
+            let g = g.as_ref()?;
+            Some((
+                RhsTerm {
+                    triangle: t as u32,
+                    rows: g.corners.map(|v| row[v as usize].unwrap_or(u32::MAX)),
+                },
+                [g.grad[0] * g.area, g.grad[1] * g.area],
+            ))
+        })
+        .unzip()
 }
 
 #[cfg(test)]
