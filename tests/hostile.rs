@@ -24,15 +24,27 @@ fn alive(c: &reqwest::blocking::Client, s: &mut Server) {
     assert_eq!(r.status(), 200);
 }
 
-/// Peak resident memory of the process so far (VmHWM), bytes.
-fn peak_rss(pid: u32) -> u64 {
+/// A memory figure of the process from /proc (`VmHWM`: peak so far, `VmRSS`: now), bytes.
+fn proc_memory(pid: u32, field: &str) -> u64 {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     status
         .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .find_map(|l| l.strip_prefix(field))
+        .and_then(|v| {
+            v.trim_start_matches(':')
+                .trim()
+                .trim_end_matches("kB")
+                .trim()
+                .parse::<u64>()
+                .ok()
+        })
         .unwrap()
         * 1024
+}
+
+/// Peak resident memory of the process so far, bytes.
+fn peak_rss(pid: u32) -> u64 {
+    proc_memory(pid, "VmHWM")
 }
 
 fn ready_demo_like(c: &reqwest::blocking::Client, s: &Server) -> String {
@@ -571,15 +583,9 @@ fn a_session_deleted_right_after_its_upload_is_gone() {
     alive(&c, &mut s);
 }
 
-/// Resident memory now (VmRSS), bytes.
+/// Resident memory now, bytes.
 fn rss(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-        .unwrap()
-        * 1024
+    proc_memory(pid, "VmRSS")
 }
 
 /// Memory: under a mixed load (frames and blends from four clients, a new upload every

@@ -258,7 +258,9 @@ impl PoissonSystem {
     /// [`Self::solve`] given `products(term, t)`: T·(A∇φ₀), T·(A∇φ₁) for triangle t's
     /// target T and weighted gradients (`term` numbers the calls): a caller that keeps
     /// the stretch part of T already multiplied by them saves a matrix product per
-    /// triangle, and the gradients are not read.
+    /// triangle, and the gradients are not read. One piece on purpose: it is the
+    /// per-frame hot loop (right-hand side, pinned coupling, both solve paths) and
+    /// keeps its scratch and loop state in registers across the steps.
     pub fn solve_products(
         &self,
         products: impl Fn(usize, usize) -> [Vector; 2],

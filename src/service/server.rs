@@ -67,15 +67,7 @@ impl Service {
             tokio::task::spawn_blocking(move || storage::open(&root, url.as_deref())).await??
         };
         let store = SessionStore::open(backend.clone(), config.data_dir.join("cache"))?;
-        let limits = SessionLimits {
-            cache_bytes: config.cache_mb.saturating_mul(1 << 20),
-            ttl: config.session_ttl,
-            extract_workers: config.extract_workers,
-            queue: config.queue,
-            lease: config.job_lease,
-            import: config.limits.import,
-            extract_timeout: config.limits.extract_timeout,
-        };
+        let limits = SessionLimits::of(config);
         let sessions = {
             let (store, limits, metrics) = (store.clone(), limits.clone(), metrics.clone());
             tokio::task::spawn_blocking(move || Sessions::load(store, limits, metrics)).await??
@@ -247,3 +239,18 @@ async fn shutdown_signal() {
 /// The shortest period of the store tasks (claims are renewed every third of the lease;
 /// a test's lease of a few hundred milliseconds must not spin them).
 const MIN_TICK: Duration = Duration::from_millis(100);
+
+impl SessionLimits {
+    /// The session manager's part of the settings.
+    fn of(config: &ServeConfig) -> SessionLimits {
+        SessionLimits {
+            cache_bytes: config.cache_mb.saturating_mul(1 << 20),
+            ttl: config.session_ttl,
+            extract_workers: config.extract_workers,
+            queue: config.queue,
+            lease: config.job_lease,
+            import: config.limits.import,
+            extract_timeout: config.limits.extract_timeout,
+        }
+    }
+}
