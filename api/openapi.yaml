@@ -14,7 +14,8 @@ info:
     `Authorization: Bearer <token>` (else 401). Any route may answer 503 `timeout` when
     the response head takes longer than `--request-timeout`, and 413 when a body is over
     `--max-upload-mb`. A malformed id in a path is 400 `bad_id`. Every response carries
-    `X-Shapeshift-Replica`, the name of the replica that answered (as in `/healthz`).
+    `X-Shapeshift-Replica`, the name of the replica that answered (as in `/healthz`),
+    and `X-Request-Id`, the id the server's log gives the request.
 
     Frame formats (`format`):
     - `f32`: per frame, little-endian `[u32 index][f32 δ][u32 vertex count][count×3 f32]`,
@@ -65,27 +66,34 @@ components:
     Error:
       type: object
       required: [error]
+      additionalProperties: false
       properties:
         error:
           type: object
           required: [code, message]
+          additionalProperties: false
           properties:
             code: {type: string, examples: [not_found, bad_input, not_ready, queue_full]}
             message: {type: string}
     Session:
       type: object
-      required: [id, status, progress, stats]
+      required: [id, status, error, progress, stats, timings_ms, inputs, warnings, options, created_ms, last_used_ms, expires_ms, requeued, cached, memory_bytes]
+      additionalProperties: false
       properties:
-        id: {type: string}
+        id: {type: string, pattern: '^[0-9a-f]{32}$'}
         status: {type: string, enum: [queued, extracting, ready, failed]}
         error: {type: [string, 'null'], description: Why a failed session failed.}
         progress:
           type: object
+          required: [stage, fraction]
+          additionalProperties: false
           properties:
             stage: {type: string}
             fraction: {type: number, minimum: 0, maximum: 1}
         stats:
           type: object
+          required: [poses, vertices, triangles, uploaded_vertices, components]
+          additionalProperties: false
           properties:
             poses: {type: integer}
             vertices: {type: integer, description: Welded vertices.}
@@ -95,7 +103,13 @@ components:
         timings_ms: {type: object, additionalProperties: {type: number}}
         inputs: {type: array, items: {type: string}, description: The uploaded file names.}
         warnings: {type: array, items: {type: string}, description: 'What the upload holds that may not be meant, e.g. a pose that repeats another exactly.'}
-        options: {type: object}
+        options:
+          type: object
+          required: [import, extract]
+          additionalProperties: false
+          properties:
+            import: {type: object, description: The import options (reference pose, mesh, animation times).}
+            extract: {type: object, description: 'The extraction parameters (method, levels, ε, …).'}
         created_ms: {type: integer, description: Unix time, milliseconds.}
         last_used_ms: {type: integer}
         expires_ms: {type: integer, description: When the session expires unless used again.}
@@ -104,24 +118,29 @@ components:
         memory_bytes: {type: [integer, 'null'], description: Bytes the prepared session holds.}
     Components:
       type: object
+      required: [components, triangles, labels, parents, roots, joint_centres, timings_ms]
+      additionalProperties: false
       properties:
         components: {type: integer}
         triangles: {type: integer}
         labels: {type: array, items: {type: integer}, description: Component of each welded triangle.}
         parents: {type: array, items: {type: [integer, 'null']}}
         roots: {type: array, items: {type: integer}}
-        joint_centres: {type: array, items: {type: array, items: {type: number}}}
-        timings_ms: {type: object}
+        joint_centres: {type: array, items: {type: array, items: {type: number}, minItems: 3, maxItems: 3}}
+        timings_ms: {type: object, additionalProperties: {type: number}}
     Job:
       type: object
-      required: [id, session, status, progress]
+      required: [id, session, status, error, progress, requests, outputs, attempts, runner, callback, created_ms, started_ms, finished_ms, result]
+      additionalProperties: false
       properties:
-        id: {type: string}
-        session: {type: string}
+        id: {type: string, pattern: '^[0-9a-f]{32}$'}
+        session: {type: string, pattern: '^[0-9a-f]{32}$'}
         status: {type: string, enum: [queued, running, done, failed]}
         error: {type: [string, 'null']}
         progress:
           type: object
+          required: [frames_done, frames_total, fraction]
+          additionalProperties: false
           properties:
             frames_done: {type: integer}
             frames_total: {type: integer}
@@ -132,6 +151,8 @@ components:
         runner: {type: [string, 'null'], description: 'While the job runs, the replica running it: the holder of its lease (as in /healthz); null when it is not running.'}
         callback:
           type: [object, 'null']
+          required: [url, attempts, status]
+          additionalProperties: false
           properties:
             url: {type: string}
             attempts: {type: integer}
@@ -140,9 +161,15 @@ components:
         started_ms: {type: [integer, 'null']}
         finished_ms: {type: [integer, 'null']}
         result: {type: [string, 'null'], description: The result's path once done.}
+  headers:
+    RequestId:
+      description: The request's id, as the server's log has it (every response carries it).
+      schema: {type: string, pattern: '^[0-9a-f]{32}$'}
   responses:
     Error:
       description: An error. A 500 says "internal error" and the request id (every response carries it as `x-request-id`); the detail is in the server's log under that id.
+      headers:
+        x-request-id: {$ref: '#/components/headers/RequestId'}
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -155,13 +182,13 @@ paths:
       summary: Liveness, and this replica's name (the lease owner of the jobs it runs).
       security: []
       responses:
-        '200': {description: Alive., content: {application/json: {schema: {type: object, properties: {status: {type: string}, replica: {type: string}}}}}}
+        '200': {description: Alive., content: {application/json: {schema: {type: object, required: [status, replica], additionalProperties: false, properties: {status: {const: ok}, replica: {type: string}}}}}}
   /readyz:
     get:
       summary: Readiness (the store accepts writes, not shutting down).
       security: []
       responses:
-        '200': {description: Ready., content: {application/json: {schema: {type: object}}}}
+        '200': {description: Ready., content: {application/json: {schema: {type: object, required: [status], additionalProperties: false, properties: {status: {const: ready}}}}}}
         '503': {$ref: '#/components/responses/Error'}
   /metrics:
     get:
@@ -186,6 +213,8 @@ paths:
             application/json:
               schema:
                 type: object
+                required: [sessions]
+                additionalProperties: false
                 properties:
                   sessions: {type: array, items: {$ref: '#/components/schemas/Session'}}
     post:
@@ -377,7 +406,16 @@ paths:
         Those in the store when it started, those submitted or queried through it, and
         those its runner found in the store while idle. With one server: all.
       responses:
-        '200': {description: Jobs., content: {application/json: {schema: {type: object}}}}
+        '200':
+          description: Jobs, oldest first.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [jobs]
+                additionalProperties: false
+                properties:
+                  jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}
     post:
       summary: Submit a render-farm job over a session — an existing one, or one made from input URLs or an upload (runs from a persistent queue).
       description: |

@@ -10,6 +10,7 @@ mod harness;
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
+use harness::schema;
 use harness::*;
 use serde_json::{json, Value};
 
@@ -1145,5 +1146,45 @@ fn the_service_runs_in_process_on_a_given_listener() {
     assert!(
         c.get(format!("{base}/healthz")).send().is_err(),
         "still serving"
+    );
+}
+
+#[test]
+fn the_response_schemas_refuse_bodies_the_contract_does_not_describe() {
+    // Every JSON response of every operation has a schema the checker compiled.
+    assert!(
+        schema::json_responses() >= 40,
+        "{}",
+        schema::json_responses()
+    );
+    let id = "0123456789abcdef0123456789abcdef";
+    let refused = |path: &str, status: u16, body: Value| {
+        let r = std::panic::catch_unwind(|| schema::check(path, status, &body));
+        assert!(r.is_err(), "{status} {path} accepted {body}");
+    };
+    refused("/healthz", 200, json!({"status": "ok"}));
+    refused(
+        "/healthz",
+        200,
+        json!({"status": "ok", "replica": "r", "extra": 1}),
+    );
+    refused(
+        &format!("/v1/sessions/{id}"),
+        200,
+        json!({"id": id, "status": "ready"}),
+    );
+    refused("/v1/jobs", 200, json!({"jobs": [{"id": id}]}));
+    refused(
+        &format!("/v1/jobs/{id}"),
+        404,
+        json!({"error": {"code": "not_found"}}),
+    );
+    refused("/v1/sessions", 201, json!({}));
+    refused("/v1/nowhere", 200, json!({}));
+    // An error any route may answer is an Error.
+    schema::check(
+        &format!("/v1/sessions/{id}/frames"),
+        503,
+        &json!({"error": {"code": "timeout", "message": "m"}}),
     );
 }

@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+#[path = "schema.rs"]
+pub mod schema;
+
 use reqwest::blocking::{multipart, Client, Response};
 use serde_json::{json, Value};
 use shapeshift::mesh::export::obj_frame;
@@ -127,11 +130,16 @@ pub fn client() -> Client {
         .unwrap()
 }
 
-/// Body of a response as JSON (panics with the text otherwise).
+/// Body of a response as JSON (panics with the text otherwise), checked against its
+/// schema in api/openapi.yaml.
 pub fn json(r: Response) -> Value {
     let status = r.status();
+    let path = r.url().path().to_string();
     let text = r.text().unwrap();
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{status}: not JSON ({e}): {text}"))
+    let v =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{status}: not JSON ({e}): {text}"));
+    schema::check(&path, status.as_u16(), &v);
+    v
 }
 
 /// Asserts `r` is a JSON error with `status`; returns (code, message).

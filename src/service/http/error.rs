@@ -7,7 +7,6 @@
 use axum::body::Body;
 use axum::http::{header, HeaderValue, Response, StatusCode};
 use axum::response::IntoResponse;
-use serde_json::json;
 
 use crate::service::error::ServiceError;
 
@@ -109,7 +108,12 @@ impl From<ServiceError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> axum::response::Response {
-        let body = json!({"error": {"code": self.code, "message": self.message}});
+        let body = super::views::ErrorBody {
+            error: super::views::ErrorDetail {
+                code: self.code,
+                message: &self.message,
+            },
+        };
         let mut r = (self.status, axum::Json(body)).into_response();
         if let Some(d) = self.detail {
             r.extensions_mut().insert(InternalDetail(d));

@@ -8,14 +8,15 @@ use axum::extract::{FromRequest, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, Response, StatusCode};
 use axum::Json;
 use serde::Deserialize;
-use serde_json::Value;
 
 use super::request::{accepted, json_body, parse_id};
 use super::upload::{
     accept_upload, content_type, fetch_poses, session_options, upload_parts, UploadParts,
 };
+use super::views::JobList;
 use super::{ApiError, AppState};
 use crate::service::error::ServiceError;
+use crate::service::jobs::JobView;
 
 /// A job as submitted: over an existing session, or over input URLs (a new session).
 #[derive(Deserialize)]
@@ -104,8 +105,8 @@ pub async fn create_job(
         callback: sub.callback,
     };
     let v = with_jobs(&st, move |j| j.submit(spec)).await?;
-    let location = v["id"].as_str().map(|id| format!("/v1/jobs/{id}"));
-    Ok(accepted(v, location.as_deref()))
+    let location = format!("/v1/jobs/{}", v.id);
+    Ok(accepted(v, Some(&location)))
 }
 
 /// Runs `f` on the jobs from the blocking pool: their store may be object storage, and a
@@ -121,14 +122,15 @@ pub(super) async fn with_jobs<T: Send + 'static>(
         .map_err(ApiError::from)
 }
 
-pub async fn list_jobs(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {
-    Ok(Json(with_jobs(&st, |j| Ok(j.list())).await?))
+pub async fn list_jobs(State(st): State<AppState>) -> Result<Json<JobList>, ApiError> {
+    let jobs = with_jobs(&st, |j| Ok(j.list())).await?;
+    Ok(Json(JobList { jobs }))
 }
 
 pub async fn get_job(
     State(st): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<JobView>, ApiError> {
     let id = parse_id(&id)?;
     Ok(Json(with_jobs(&st, move |j| j.get(id)).await?))
 }

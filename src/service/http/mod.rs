@@ -12,6 +12,7 @@ mod request;
 mod sessions;
 mod stream;
 mod upload;
+mod views;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

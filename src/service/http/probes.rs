@@ -6,15 +6,18 @@ use axum::extract::State;
 use axum::http::{header, StatusCode};
 use axum::response::IntoResponse;
 use axum::Json;
-use serde_json::{json, Value};
 
+use super::views::{Health, Ready};
 use super::{ApiError, AppState};
 
-pub async fn healthz(State(st): State<AppState>) -> Json<Value> {
-    Json(json!({"status": "ok", "replica": st.jobs.owner()}))
+pub async fn healthz(State(st): State<AppState>) -> Json<Health> {
+    Json(Health {
+        status: "ok",
+        replica: st.jobs.owner().to_string(),
+    })
 }
 
-pub async fn readyz(State(st): State<AppState>) -> Result<Json<Value>, ApiError> {
+pub async fn readyz(State(st): State<AppState>) -> Result<Json<Ready>, ApiError> {
     if st.draining.load(Relaxed) {
         return Err(ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -33,7 +36,7 @@ pub async fn readyz(State(st): State<AppState>) -> Result<Json<Value>, ApiError>
             "the data directory does not accept writes",
         ));
     }
-    Ok(Json(json!({"status": "ready"})))
+    Ok(Json(Ready { status: "ready" }))
 }
 
 pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {

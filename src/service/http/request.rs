@@ -50,7 +50,7 @@ pub(super) fn json_body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<
 }
 
 /// 202 with `body`, and `Location` where the new resource is.
-pub(super) fn accepted(body: Value, location: Option<&str>) -> Response<Body> {
+pub(super) fn accepted(body: impl serde::Serialize, location: Option<&str>) -> Response<Body> {
     let mut r = (StatusCode::ACCEPTED, Json(body)).into_response();
     if let Some(l) = location {
         r.headers_mut()

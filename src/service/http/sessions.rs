@@ -8,11 +8,12 @@ use axum::http::{header, HeaderMap, Response, StatusCode};
 use axum::response::IntoResponse;
 use axum::Json;
 use serde::Deserialize;
-use serde_json::{json, Value};
 
 use super::request::{accepted, parse_id};
 use super::upload::{accept_upload, upload_parts};
+use super::views::{ComponentsView, SessionList};
 use super::{ApiError, AppState};
+use crate::service::sessions::SessionView;
 
 /// `POST /v1/sessions`: an upload (see [`upload_parts`]), imported now, extracted later.
 pub async fn create_session(
@@ -29,20 +30,20 @@ pub async fn create_session(
     ))
 }
 
-pub async fn list_sessions(State(st): State<AppState>) -> Json<Value> {
-    let all: Vec<Value> = st
+pub async fn list_sessions(State(st): State<AppState>) -> Json<SessionList> {
+    let sessions = st
         .sessions
         .list()
         .iter()
         .map(|s| st.sessions.view(s))
         .collect();
-    Json(json!({"sessions": all}))
+    Json(SessionList { sessions })
 }
 
 pub async fn get_session(
     State(st): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<SessionView>, ApiError> {
     let s = st.sessions.get(parse_id(&id)?)?;
     Ok(Json(st.sessions.view(&s)))
 }
@@ -72,19 +73,7 @@ pub async fn components(
     let s = st.sessions.get(parse_id(&id)?)?;
     let p = st.sessions.prepared(&s).await?;
     match q.format.as_deref().unwrap_or("json") {
-        "json" => {
-            let c = &p.config;
-            Ok(Json(json!({
-                "components": c.components,
-                "triangles": c.triangles,
-                "labels": c.labels,
-                "parents": c.parents,
-                "roots": c.roots,
-                "joint_centres": c.joint_centres,
-                "timings_ms": c.timings_ms,
-            }))
-            .into_response())
-        }
+        "json" => Ok(Json(ComponentsView::of(&p.config)).into_response()),
         "glb" => {
             let bytes = tokio::task::spawn_blocking(move || p.config.colors_glb(&p.set))
                 .await

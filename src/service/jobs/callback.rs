@@ -4,9 +4,9 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use serde_json::json;
+use super::view::EndNotice;
 
-use super::{Job, JobStatus, Jobs};
+use super::{Job, Jobs};
 use crate::service::error::ServiceError;
 
 impl Jobs {
@@ -30,16 +30,7 @@ impl Jobs {
         tokio::spawn(async move {
             let body = {
                 let s = job.state.lock().expect("job state").clone();
-                serde_json::to_vec(&json!({
-                    "job": job.id.to_string(),
-                    "session": job.spec.session,
-                    "status": s.status,
-                    "error": s.error,
-                    "outputs": s.outputs,
-                    "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", job.id)),
-                    "finished_ms": s.finished_ms,
-                }))
-                .expect("a notice serializes")
+                serde_json::to_vec(&EndNotice::of(&job, &s)).expect("a notice serializes")
             };
             let signature = {
                 use hmac::Mac;

@@ -20,7 +20,6 @@ use std::time::Duration;
 
 use dashmap::DashMap;
 use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
 
 use crate::service::error::ServiceError;
 use crate::service::id::Id;
@@ -33,9 +32,11 @@ mod callback;
 mod pack;
 mod runner;
 mod spec;
+mod view;
 
 use spec::Planned;
 pub use spec::{JobRequest, JobSpec};
+pub use view::JobView;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -245,7 +246,7 @@ impl Jobs {
     }
 
     /// Accepts a job: checked, stored whole, queued.
-    pub fn submit(&self, spec: JobSpec) -> Result<Value, ServiceError> {
+    pub fn submit(&self, spec: JobSpec) -> Result<JobView, ServiceError> {
         let session = Id::parse(&spec.session).map_err(|e| ServiceError::BadId(e.to_string()))?;
         let s = self.sessions.get(session)?;
         if s.status() == SessionStatus::Failed {
@@ -305,15 +306,16 @@ impl Jobs {
             .clone())
     }
 
-    pub fn get(&self, id: Id) -> Result<Value, ServiceError> {
+    pub fn get(&self, id: Id) -> Result<JobView, ServiceError> {
         let j = self.find(id)?;
         Ok(self.view(&j))
     }
 
-    pub fn list(&self) -> Value {
+    /// Every job this replica knows, oldest first.
+    pub fn list(&self) -> Vec<JobView> {
         let mut all: Vec<Arc<Job>> = self.map.iter().map(|e| e.value().clone()).collect();
         all.sort_by_key(|j| j.state.lock().map(|s| s.created_ms).unwrap_or(0));
-        json!({"jobs": all.iter().map(|j| self.view(j)).collect::<Vec<_>>()})
+        all.iter().map(|j| self.view(j)).collect()
     }
 
     /// The result tar's path, once the job is done (409 before).
@@ -361,7 +363,7 @@ impl Jobs {
         &self.owner
     }
 
-    fn view(&self, j: &Job) -> Value {
+    fn view(&self, j: &Job) -> JobView {
         let s = j.state.lock().expect("job state").clone();
         // Only a running job has a runner; this replica knows when it is the one.
         let runner = if j.running_here.load(Relaxed) {
@@ -373,26 +375,7 @@ impl Jobs {
         } else {
             None
         };
-        json!({
-            "id": j.id.to_string(),
-            "session": j.spec.session,
-            "status": s.status,
-            "error": s.error,
-            "progress": {
-                "frames_done": s.frames_done,
-                "frames_total": s.frames_total,
-                "fraction": if s.frames_total == 0 { 1.0 } else { s.frames_done as f64 / s.frames_total as f64 },
-            },
-            "requests": j.spec.requests.len(),
-            "outputs": s.outputs,
-            "attempts": s.attempts,
-            "runner": runner,
-            "callback": j.spec.callback.as_ref().map(|u| json!({"url": u, "attempts": s.callback_attempts, "status": s.callback_status})),
-            "created_ms": s.created_ms,
-            "started_ms": s.started_ms,
-            "finished_ms": s.finished_ms,
-            "result": (s.status == JobStatus::Done).then(|| format!("/v1/jobs/{}/result", j.id)),
-        })
+        JobView::of(j, s, runner)
     }
 }
 

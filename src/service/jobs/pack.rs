@@ -1,6 +1,6 @@
 //! The result: manifest and outputs in one tar, streamed file to file.
 
-use serde_json::json;
+use super::view::Manifest;
 
 use super::{Job, JobState, Jobs};
 use crate::mesh::export::AtomicFile;
@@ -9,12 +9,12 @@ use crate::service::sessions::now_ms;
 impl Jobs {
     /// Packs manifest and outputs into `result.tar`, streamed file to file.
     pub(super) fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
-        let manifest = serde_json::to_vec_pretty(&json!({
-            "job": job.id.to_string(),
-            "session": job.spec.session,
-            "requests": job.spec.requests,
-            "outputs": st.outputs,
-        }))
+        let manifest = serde_json::to_vec_pretty(&Manifest {
+            job: job.id.to_string(),
+            session: &job.spec.session,
+            requests: &job.spec.requests,
+            outputs: &st.outputs,
+        })
         .expect("a manifest serializes");
         let file = self
             .store

@@ -2,13 +2,11 @@
 //! LRU cache of prepared sessions (pose set + pose configuration + factorization +
 //! per-triangle detail), bounded by the bytes they actually hold.
 
-use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use dashmap::DashMap;
-use serde_json::{json, Value};
 use tokio::sync::Semaphore;
 
 use super::error::ServiceError;
@@ -19,9 +17,11 @@ use super::storage::{SessionMeta, SessionStore, Status, StoreError};
 mod accept;
 mod cache;
 mod extraction;
+mod view;
 
 pub use accept::{accept, check_buffer_name, demo_session, NewSession, Upload};
 pub use cache::Prepared;
+pub use view::{Progress, SessionOptions, SessionView};
 
 pub fn now_ms() -> u64 {
     SystemTime::now()
@@ -307,33 +307,38 @@ impl Sessions {
     }
 
     /// The JSON of `GET /v1/sessions/{id}`.
-    pub fn view(&self, s: &Session) -> Value {
+    pub fn view(&self, s: &Session) -> SessionView {
         let m = s.meta();
         let (stage, fraction) = s.progress.lock().map(|p| p.clone()).unwrap_or_default();
         let used = s.last_used_ms.load(Relaxed);
         let cached = s.cached();
         let progress = match m.status {
-            Status::Ready => json!({"stage": "done", "fraction": 1.0}),
-            Status::Queued => json!({"stage": "queued", "fraction": 0.0}),
-            _ => json!({"stage": stage, "fraction": fraction}),
+            Status::Ready => ("done".to_string(), 1.0),
+            Status::Queued => ("queued".to_string(), 0.0),
+            _ => (stage, fraction),
         };
-        let timings: BTreeMap<String, f64> = m.timings_ms.clone();
-        json!({
-            "id": s.id.to_string(),
-            "status": m.status,
-            "error": m.error,
-            "progress": progress,
-            "stats": m.stats,
-            "timings_ms": timings,
-            "inputs": m.inputs.iter().map(|i| &i.name).collect::<Vec<_>>(),
-            "warnings": m.warnings,
-            "options": {"import": m.import, "extract": m.extract},
-            "created_ms": m.created_ms,
-            "last_used_ms": used,
-            "expires_ms": used + self.limits.ttl.as_millis() as u64,
-            "requeued": m.requeued,
-            "cached": cached.is_some(),
-            "memory_bytes": cached.map(|p| p.bytes),
-        })
+        SessionView {
+            id: s.id.to_string(),
+            status: m.status,
+            error: m.error,
+            progress: Progress {
+                stage: progress.0,
+                fraction: progress.1,
+            },
+            stats: m.stats,
+            timings_ms: m.timings_ms,
+            inputs: m.inputs.into_iter().map(|i| i.name).collect(),
+            warnings: m.warnings,
+            options: SessionOptions {
+                import: m.import,
+                extract: m.extract,
+            },
+            created_ms: m.created_ms,
+            last_used_ms: used,
+            expires_ms: used + self.limits.ttl.as_millis() as u64,
+            requeued: m.requeued,
+            cached: cached.is_some(),
+            memory_bytes: cached.map(|p| p.bytes),
+        }
     }
 }
