@@ -111,7 +111,7 @@ enum Command {
     /// Run the HTTP service (api/openapi.yaml): sessions, cache, streamed frames.
     Serve {
         #[command(flatten)]
-        args: cli::serve::ServeArgs,
+        args: shapeshift::service::flags::ServeArgs,
     },
     /// A client of a running service: upload, wait, fetch frames, run a job.
     Client {

@@ -57,7 +57,7 @@ fn ready_demo_like(c: &reqwest::blocking::Client, s: &Server) -> String {
 #[test]
 fn a_job_asking_for_a_trillion_frames_is_refused_and_the_server_lives() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     for count in [1_000_000_000_000u64, 4_294_967_297, 1 << 62, 100_001] {
@@ -85,7 +85,7 @@ fn a_job_asking_for_a_trillion_frames_is_refused_and_the_server_lives() {
 #[test]
 fn a_glb_with_thousands_of_morph_targets_is_refused_at_once() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let (mut j, mut b) = quad();
     let off = b.len();
@@ -149,7 +149,7 @@ fn status(c: &reqwest::blocking::Client, s: &Server, id: &str) -> Value {
 #[test]
 fn delete_stops_an_extraction_and_a_budget_ends_a_long_one() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &["--max-upload-mb", "512"]);
+    let mut s = Server::process(&tmp.path().join("data"), &["--max-upload-mb", "512"]);
     let c = client();
     let big = slow_poses();
     let id = upload(&c, &s, &big);
@@ -182,7 +182,7 @@ fn delete_stops_an_extraction_and_a_budget_ends_a_long_one() {
     alive(&c, &mut s);
     drop(s);
 
-    let mut s = Server::start(
+    let mut s = Server::process(
         &tmp.path().join("budget"),
         &["--max-upload-mb", "512", "--extract-timeout", "500ms"],
     );
@@ -209,7 +209,7 @@ fn delete_stops_an_extraction_and_a_budget_ends_a_long_one() {
 #[test]
 fn piles_of_repeated_faces_and_huge_polygons_are_refused_at_upload() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let mut pile = b"v 0 0 0\nv 1 0 0\nv 0 1 0\n".to_vec();
     for _ in 0..1_000_000 {
@@ -259,7 +259,7 @@ fn piles_of_repeated_faces_and_huge_polygons_are_refused_at_upload() {
 #[test]
 fn a_long_job_streams_its_frames_to_the_store() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let id = upload(&c, &s, &biped_objs(3, 56));
     let v = wait_ready(&c, &s, &id, READY);
@@ -346,7 +346,7 @@ fn a_long_job_streams_its_frames_to_the_store() {
 #[test]
 fn animations_with_endless_keys_or_over_the_budget_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &["--max-animation-mb", "8"]);
+    let mut s = Server::process(&tmp.path().join("data"), &["--max-animation-mb", "8"]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let keys: Vec<usize> = [0usize, 1, 2].repeat(33_334);
@@ -403,7 +403,7 @@ fn raw(s: &Server, request: &[u8]) -> (u16, String, String) {
 #[test]
 fn uri_too_long_and_header_floods_are_answered_with_json() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let long = format!(
         "GET /v1/sessions?x={} HTTP/1.1\r\nHost: x\r\n\r\n",
@@ -447,7 +447,7 @@ fn uri_too_long_and_header_floods_are_answered_with_json() {
 #[test]
 fn integral_numbers_null_fps_and_extrapolation_bounds() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let url = s.url(&format!("/v1/sessions/{id}/animation"));
@@ -538,7 +538,7 @@ fn integral_numbers_null_fps_and_extrapolation_bounds() {
 #[test]
 fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &["--max-job-mb", "2"]);
+    let mut s = Server::process(&tmp.path().join("data"), &["--max-job-mb", "2"]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let body = json!({"session": id, "requests": [
@@ -568,7 +568,7 @@ fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
 #[test]
 fn a_session_deleted_right_after_its_upload_is_gone() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::start(&tmp.path().join("data"), &[]);
+    let mut s = Server::process(&tmp.path().join("data"), &[]);
     let c = client();
     let files = biped_objs(2, 16);
     for _ in 0..40 {
@@ -602,7 +602,7 @@ fn resident_memory_stays_within_the_cache_budget_under_load() {
     const IDLE_OVERHEAD_MB: u64 = 48;
     let tmp = tempfile::tempdir().unwrap();
     let cache = CACHE_MB.to_string();
-    let mut s = Server::start(
+    let mut s = Server::process(
         &tmp.path().join("data"),
         &["--cache-mb", &cache, "--queue", "64"],
     );

@@ -156,7 +156,7 @@ fn answered_by(c: &reqwest::blocking::Client, proxy: &str, path: &str) -> (Strin
 fn the_ingress_key_pins_a_session_to_one_replica() {
     let tmp = tempfile::tempdir().unwrap();
     let shared = tmp.path().join("shared");
-    let mut servers: Vec<Server> = (0..3).map(|_| Server::start(&shared, &[])).collect();
+    let mut servers: Vec<Server> = (0..3).map(|_| Server::process(&shared, &[])).collect();
     let Some((_nginx, proxy)) = start_nginx(tmp.path(), &servers) else {
         assert!(
             std::env::var_os("SHAPESHIFT_REQUIRE_NGINX").is_none(),

@@ -212,7 +212,7 @@ fn a_job_accepted_before_a_kill_completes_after_the_restart_once() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("data");
     let c = client();
-    let s = Server::start(&dir, &["--job-lease", "1s"]);
+    let s = Server::process(&dir, &["--job-lease", "1s"]);
     let id = upload(&c, &s, &biped_objs(3, 40));
     wait_ready(&c, &s, &id, READY);
     let body = json!({"session": id, "requests": [
@@ -240,7 +240,7 @@ fn a_job_accepted_before_a_kill_completes_after_the_restart_once() {
     .unwrap();
     let interrupted = state["status"] != "done";
 
-    let s = Server::start(&dir, &["--job-lease", "1s"]);
+    let s = Server::process(&dir, &["--job-lease", "1s"]);
     let v = wait_job(&c, &s, &job, READY);
     // Interrupted: run again after the restart (attempt 2). (A race once put a stale
     // state over the running job's, and the restart then counted 1: fixed in `refresh`.)

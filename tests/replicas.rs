@@ -17,8 +17,8 @@ const READY: Duration = Duration::from_secs(180);
 fn two_replicas() -> (tempfile::TempDir, Server, Server) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("shared");
-    let a = Server::start(&dir, &["--job-lease", "1s"]);
-    let b = Server::start(&dir, &["--job-lease", "1s"]);
+    let a = Server::process(&dir, &["--job-lease", "1s"]);
+    let b = Server::process(&dir, &["--job-lease", "1s"]);
     (tmp, a, b)
 }
 
@@ -58,8 +58,8 @@ fn two_servers_on_one_object_store_share_sessions() {
     let url = format!("file://{}", bucket.display());
     let args = ["--store-url", url.as_str()];
     let c = client();
-    let a = Server::start(&tmp.path().join("a"), &args);
-    let b = Server::start(&tmp.path().join("b"), &args);
+    let a = Server::process(&tmp.path().join("a"), &args);
+    let b = Server::process(&tmp.path().join("b"), &args);
     let (id, q, via_a) = shared_session(&c, &a, &b);
     assert_eq!(parse_f32(&via_a).len(), 5);
     // The objects are the store: nothing of the session sits in A's or B's directory
@@ -72,7 +72,7 @@ fn two_servers_on_one_object_store_share_sessions() {
     // A new replica with an empty data dir serves it after A and B are gone.
     a.kill9();
     b.kill9();
-    let fresh = Server::start(&tmp.path().join("c"), &args);
+    let fresh = Server::process(&tmp.path().join("c"), &args);
     let listed = json(c.get(fresh.url("/v1/sessions")).send().unwrap());
     assert!(listed.to_string().contains(&id), "{listed}");
     let via_fresh = c.get(fresh.url(&q)).send().unwrap().bytes().unwrap();
@@ -105,7 +105,7 @@ fn an_extraction_killed_on_a_file_store_is_resumed_after_a_restart() {
     let url = format!("file://{}", bucket.display());
     let args = ["--store-url", url.as_str()];
     let c = client();
-    let a = Server::start(&tmp.path().join("a"), &args);
+    let a = Server::process(&tmp.path().join("a"), &args);
     let id = upload(&c, &a, &biped_objs(5, 72));
     a.kill9();
     let meta: serde_json::Value = serde_json::from_slice(
@@ -115,7 +115,7 @@ fn an_extraction_killed_on_a_file_store_is_resumed_after_a_restart() {
     if meta["status"] == "ready" {
         notice!("NOTICE: the extraction finished before the kill");
     }
-    let b = Server::start(&tmp.path().join("b"), &args);
+    let b = Server::process(&tmp.path().join("b"), &args);
     let v = wait_ready(&c, &b, &id, READY);
     if meta["status"] != "ready" {
         assert_eq!(v["requeued"], 1, "{v}");
@@ -193,7 +193,7 @@ fn a_dead_replicas_extraction_is_taken_over_and_a_live_ones_is_not() {
     // A replica starting while A extracts leaves the extraction to A.
     let id = upload(&c, &a, &biped_objs(4, 60));
     wait_extracting(&c, &a, &id);
-    let late = Server::start(&tmp.path().join("shared"), &["--job-lease", "1s"]);
+    let late = Server::process(&tmp.path().join("shared"), &["--job-lease", "1s"]);
     let v = wait_ready(&c, &late, &id, READY);
     assert_eq!(v["requeued"], 0, "{v}");
     let log = late.log_text();
@@ -240,7 +240,7 @@ fn a_starting_replica_removes_only_what_dead_writers_left() {
         std::fs::create_dir_all(d).unwrap();
     }
     // Started (it prints its address after opening the store).
-    let _s = Server::start(&dir, &[]);
+    let _s = Server::process(&dir, &[]);
     assert!(live.exists() && foreign.exists() && live_job.exists());
     assert!(!dead.exists() && !dead_job.exists());
 }

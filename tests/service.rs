@@ -697,7 +697,7 @@ fn sessions_survive_a_kill_and_interrupted_extractions_are_requeued() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("data");
     let c = client();
-    let s = Server::start(&dir, &[]);
+    let s = Server::process(&dir, &[]);
     let id = upload(&c, &s, &biped_objs(3, 40));
     let before = wait_ready(&c, &s, &id, READY);
     let q = format!("/v1/sessions/{id}/frames?from=0&to=2&count=7");
@@ -711,7 +711,7 @@ fn sessions_survive_a_kill_and_interrupted_extractions_are_requeued() {
     .unwrap();
     let interrupted = meta["status"] != "ready";
 
-    let s = Server::start(&dir, &[]);
+    let s = Server::process(&dir, &[]);
     let after = json(c.get(s.url(&format!("/v1/sessions/{id}"))).send().unwrap());
     assert_eq!(after["status"], "ready");
     assert_eq!(
@@ -1038,7 +1038,7 @@ fn cors_gzip_probes_and_metrics() {
 #[test]
 fn sigterm_shuts_down_gracefully() {
     let tmp = tempfile::tempdir().unwrap();
-    let s = Server::start(&tmp.path().join("data"), &[]);
+    let s = Server::process(&tmp.path().join("data"), &[]);
     assert_eq!(
         client().get(s.url("/healthz")).send().unwrap().status(),
         200
@@ -1061,13 +1061,13 @@ fn an_internal_error_names_the_request_id_and_logs_the_detail() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("data");
     let c = client();
-    let s = Server::start(&dir, &[]);
+    let s = Server::process(&dir, &[]);
     let id = upload(&c, &s, &biped_objs(3, 40));
     wait_ready(&c, &s, &id, READY);
     s.kill9();
     // The stored pose configuration is damaged; a new process has nothing cached.
     std::fs::write(dir.join("sessions").join(&id).join("config.json"), b"{oops").unwrap();
-    let s = Server::start(&dir, &[]);
+    let s = Server::process(&dir, &[]);
     let r = c
         .get(s.url(&format!("/v1/sessions/{id}/frames?from=0&to=1&count=2")))
         .send()

@@ -6,6 +6,7 @@
 pub mod config;
 mod error;
 mod fetch;
+pub mod flags;
 mod frames;
 mod http;
 mod id;

@@ -157,7 +157,9 @@ pub enum ServeError {
     Task(#[from] tokio::task::JoinError),
 }
 
-/// Runs the service on `config.addr` until SIGTERM/SIGINT (see [`serve_on`]).
+/// Runs the service on `config.addr` until SIGTERM/SIGINT, and prints
+/// `listening on http://ADDR` on stdout once it serves (tests and scripts wait for that
+/// line), then the demo session's address if one was made.
 pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
@@ -165,30 +167,13 @@ pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
             addr: config.addr,
             source,
         })?;
-    serve_on(listener, &config, shutdown_signal()).await
-}
-
-/// Runs the service on `listener` until `shutdown` resolves, then finishes the open
-/// requests. Prints `listening on http://ADDR` on stdout once it serves (tests and
-/// scripts wait for that line).
-pub async fn serve_on(
-    listener: tokio::net::TcpListener,
-    config: &ServeConfig,
-    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
-) -> Result<(), ServeError> {
-    let service = Service::start(config).await?;
-    let Service {
-        state,
-        router: app,
-        demo,
-        tasks,
-    } = service;
+    let service = Service::start(&config).await?;
     let addr = listener.local_addr()?;
     {
         use std::io::Write;
         let mut out = std::io::stdout();
         let _ = writeln!(out, "listening on http://{addr}");
-        if let Some(id) = demo {
+        if let Some(id) = service.demo {
             let _ = writeln!(
                 out,
                 "demo session (synthetic biped): http://{addr}/v1/sessions/{id}"
@@ -196,23 +181,56 @@ pub async fn serve_on(
         }
         let _ = out.flush();
     }
-    tracing::info!(%addr, data_dir = %config.data_dir.display(), "serving");
-    let draining = state.draining.clone();
-    let listener = http::Listener {
-        inner: listener,
-        replica: state.jobs.owner().to_string(),
-    };
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            draining.store(true, Relaxed);
-            tracing::info!("shutting down: finishing open requests");
-        })
-        .await?;
-    for t in tasks {
-        t.abort();
+    service.run(listener, &config, shutdown_signal()).await
+}
+
+/// Runs the service on `listener` until `shutdown` resolves, then finishes the open
+/// requests (tests run it in process on 127.0.0.1:0).
+pub async fn serve_on(
+    listener: tokio::net::TcpListener,
+    config: &ServeConfig,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    Service::start(config)
+        .await?
+        .run(listener, config, shutdown)
+        .await
+}
+
+impl Service {
+    /// Serves on `listener` until `shutdown`, then finishes the open requests and stops
+    /// the periodic tasks.
+    async fn run(
+        self,
+        listener: tokio::net::TcpListener,
+        config: &ServeConfig,
+        shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    ) -> Result<(), ServeError> {
+        let Service {
+            state,
+            router: app,
+            tasks,
+            ..
+        } = self;
+        let addr = listener.local_addr()?;
+        tracing::info!(%addr, data_dir = %config.data_dir.display(), "serving");
+        let draining = state.draining.clone();
+        let listener = http::Listener {
+            inner: listener,
+            replica: state.jobs.owner().to_string(),
+        };
+        axum::serve(listener, app)
+            .with_graceful_shutdown(async move {
+                shutdown.await;
+                draining.store(true, Relaxed);
+                tracing::info!("shutting down: finishing open requests");
+            })
+            .await?;
+        for t in tasks {
+            t.abort();
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 async fn shutdown_signal() {

@@ -15,19 +15,108 @@ use serde_json::{json, Value};
 use shapeshift::mesh::export::obj_frame;
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
+/// A service under test: in this process (`serve_on` on 127.0.0.1:0, from the same
+/// flags as the CLI) or a `shapeshift serve` process, for what only a process shows
+/// (kill -9, signals, its log, its memory, several replicas).
 pub struct Server {
-    child: Child,
+    runs: Runs,
     pub base: String,
     pub dir: PathBuf,
     pub log: PathBuf,
 }
 
+enum Runs {
+    Process(Child),
+    InProcess {
+        stop: Option<tokio::sync::oneshot::Sender<()>>,
+        /// Says when the service's thread ends (in a Mutex: a Server is shared by threads).
+        done: std::sync::Mutex<std::sync::mpsc::Receiver<()>>,
+    },
+}
+
+/// SHAPESHIFT_TEST_BIN runs the tests against another build (an older one, to see a test
+/// fail before its fix): then every server is a process of it.
+fn test_bin() -> Option<std::ffi::OsString> {
+    std::env::var_os("SHAPESHIFT_TEST_BIN").filter(|b| !b.is_empty())
+}
+
+#[derive(clap::Parser)]
+struct Flags {
+    #[command(flatten)]
+    serve: shapeshift::service::flags::ServeArgs,
+}
+
 impl Server {
-    /// Starts a server on `dir` with extra flags, and waits for its "listening" line.
+    /// Starts the service on `dir` with extra flags, in this process.
     pub fn start(dir: &Path, args: &[&str]) -> Server {
+        if test_bin().is_some() {
+            return Self::process(dir, args);
+        }
+        use clap::Parser;
+        std::fs::create_dir_all(dir).unwrap();
+        let mut argv: Vec<std::ffi::OsString> = ["serve", "--addr", "127.0.0.1:0", "--no-demo"]
+            .iter()
+            .map(Into::into)
+            .collect();
+        argv.extend(["--data-dir".into(), dir.as_os_str().to_owned()]);
+        argv.extend(args.iter().map(Into::into));
+        let mut flags = Flags::try_parse_from(argv).unwrap_or_else(|e| panic!("{args:?}: {e}"));
+        if !args.contains(&"--token") {
+            flags.serve.token = None; // as the process is started without SHAPESHIFT_TOKEN
+        }
+        let config = flags.serve.config().expect("flags a service runs with");
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+        let (done_tx, done) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let rt = shapeshift::service::runtime(1).expect("a runtime");
+            let result = rt.block_on(async move {
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let _ = addr_tx.send(listener.local_addr()?);
+                let shutdown = async {
+                    let _ = stopped.await;
+                };
+                shapeshift::service::serve_on(listener, &config, shutdown)
+                    .await
+                    .map_err(std::io::Error::other)
+            });
+            if let Err(e) = result {
+                eprintln!("the service stopped: {e}");
+            }
+            rt.shutdown_timeout(Duration::from_secs(2));
+            let _ = done_tx.send(());
+        });
+        let addr = addr_rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the service binds a port");
+        let base = format!("http://{addr}");
+        // Serving once the store is open: /healthz answers.
+        let c = Client::new();
+        let t = Instant::now();
+        while c.get(format!("{base}/healthz")).send().is_err() {
+            assert!(
+                t.elapsed() < Duration::from_secs(60),
+                "the service did not start"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Server {
+            runs: Runs::InProcess {
+                stop: Some(stop),
+                done: std::sync::Mutex::new(done),
+            },
+            base,
+            dir: dir.to_path_buf(),
+            log: PathBuf::new(),
+        }
+    }
+
+    /// Starts a `shapeshift serve` process on `dir`, and waits for its "listening" line.
+    pub fn process(dir: &Path, args: &[&str]) -> Server {
         Self::start_env(dir, args, &[])
     }
 
+    /// A process with extra environment variables.
     pub fn start_env(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Server {
         std::fs::create_dir_all(dir).unwrap();
         let log = dir.with_extension(format!("log{}", std::process::id()));
@@ -36,11 +125,7 @@ impl Server {
             .append(true)
             .open(&log)
             .unwrap();
-        // SHAPESHIFT_TEST_BIN runs the tests against another build (an older one, to
-        // see a test fail before its fix).
-        let bin = std::env::var_os("SHAPESHIFT_TEST_BIN")
-            .filter(|b| !b.is_empty())
-            .unwrap_or_else(|| env!("CARGO_BIN_EXE_shapeshift").into());
+        let bin = test_bin().unwrap_or_else(|| env!("CARGO_BIN_EXE_shapeshift").into());
         let mut cmd = Command::new(bin);
         cmd.args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--data-dir"])
             .arg(dir)
@@ -69,7 +154,7 @@ impl Server {
             .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
             .to_string();
         Server {
-            child,
+            runs: Runs::Process(child),
             base,
             dir: dir.to_path_buf(),
             log,
@@ -80,26 +165,43 @@ impl Server {
         format!("{}{path}", self.base)
     }
 
-    /// SIGKILL: no shutdown code runs.
-    pub fn kill9(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+    fn child(&mut self) -> &mut Child {
+        match &mut self.runs {
+            Runs::Process(c) => c,
+            Runs::InProcess { .. } => panic!("this test needs Server::process"),
+        }
     }
 
-    /// The process has not exited.
+    /// SIGKILL: no shutdown code runs.
+    pub fn kill9(mut self) {
+        let c = self.child();
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+
+    /// The server has not stopped.
     pub fn running(&mut self) -> bool {
-        matches!(self.child.try_wait(), Ok(None))
+        match &mut self.runs {
+            Runs::Process(c) => matches!(c.try_wait(), Ok(None)),
+            Runs::InProcess { done, .. } => {
+                let done = done.get_mut().unwrap().try_recv();
+                matches!(done, Err(std::sync::mpsc::TryRecvError::Empty))
+            }
+        }
     }
 
     pub fn pid(&self) -> u32 {
-        self.child.id()
+        match &self.runs {
+            Runs::Process(c) => c.id(),
+            Runs::InProcess { .. } => panic!("this test needs Server::process"),
+        }
     }
 
     /// Waits for the process to exit by itself.
     pub fn wait_exit(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
         let t = Instant::now();
         while t.elapsed() < limit {
-            if let Ok(Some(s)) = self.child.try_wait() {
+            if let Ok(Some(s)) = self.child().try_wait() {
                 return Some(s);
             }
             std::thread::sleep(Duration::from_millis(50));
@@ -107,8 +209,12 @@ impl Server {
         None
     }
 
+    /// The process's log (stderr); an in-process service logs nowhere.
     pub fn log_text(&self) -> String {
-        read(&self.log)
+        match self.runs {
+            Runs::Process(_) => read(&self.log),
+            Runs::InProcess { .. } => "(in process: no log)".to_string(),
+        }
     }
 }
 
@@ -118,8 +224,21 @@ fn read(p: &Path) -> String {
 
 impl Drop for Server {
     fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        match &mut self.runs {
+            Runs::Process(c) => {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+            Runs::InProcess { stop, done } => {
+                if let Some(stop) = stop.take() {
+                    let _ = stop.send(());
+                }
+                // Open requests finish first; a stuck one must not hang the test.
+                if let Ok(done) = done.get_mut() {
+                    let _ = done.recv_timeout(Duration::from_secs(10));
+                }
+            }
+        }
     }
 }
 
