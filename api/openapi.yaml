@@ -194,7 +194,7 @@ paths:
     get:
       summary: Prometheus text metrics.
       responses:
-        '200': {description: Metrics., content: {text/plain: {schema: {type: string}}}}
+        '200': {description: 'Metrics, OpenMetrics text (Prometheus reads it).', content: {application/openmetrics-text: {schema: {type: string}}}}
   /v1/openapi.yaml:
     get:
       summary: This document.

@@ -293,7 +293,7 @@ impl AnimationPlan {
                     .map_err(|e| ServiceError::bad_request(e.to_string()))?;
                 frames.push(p.set.uploaded_positions(welded));
             }
-            metrics.frames_served.fetch_add(self.frames as u64, Relaxed);
+            metrics.frames_served.inc_by(self.frames as u64);
             Ok(Some(crate::mesh::export::glb_animation(
                 p.set.layout(),
                 &frames,

@@ -1,72 +1,110 @@
-//! Prometheus text metrics, kept by hand: request counts and latency histograms per
-//! route, frames served, extraction and per-frame solve times. Gauges (sessions by
-//! state, cache bytes) are read at scrape time.
+//! The service's metrics through `prometheus-client` (OpenMetrics text at `/metrics`):
+//! request counts and latency histograms per route, frames served, extraction and
+//! per-frame solve times, cache events. Gauges (sessions and jobs by state, cache bytes)
+//! are set at scrape time.
 
-use std::fmt::Write;
-use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::AtomicU64;
 
-use dashmap::DashMap;
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
+
+/// The content type of [`Metrics::render`]'s text.
+pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
 
 /// Upper bounds (seconds) of the latency buckets.
 const BUCKETS: [f64; 14] = [
     0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
 ];
 
-#[derive(Default)]
-struct Histogram {
-    counts: [AtomicU64; BUCKETS.len()],
-    count: AtomicU64,
-    /// Sum in microseconds (atomic integers; rendered in seconds).
-    sum_us: AtomicU64,
+fn histogram() -> Histogram {
+    Histogram::new(BUCKETS)
 }
 
-impl Histogram {
-    fn observe(&self, seconds: f64) {
-        for (b, c) in BUCKETS.iter().zip(&self.counts) {
-            if seconds <= *b {
-                c.fetch_add(1, Relaxed);
-            }
-        }
-        self.count.fetch_add(1, Relaxed);
-        self.sum_us.fetch_add((seconds * 1e6) as u64, Relaxed);
-    }
-
-    fn render(&self, out: &mut String, name: &str, labels: &str) {
-        let sep = if labels.is_empty() { "" } else { "," };
-        for (b, c) in BUCKETS.iter().zip(&self.counts) {
-            let _ = writeln!(
-                out,
-                "{name}_bucket{{{labels}{sep}le=\"{b}\"}} {}",
-                c.load(Relaxed)
-            );
-        }
-        let n = self.count.load(Relaxed);
-        let _ = writeln!(out, "{name}_bucket{{{labels}{sep}le=\"+Inf\"}} {n}");
-        let lb = if labels.is_empty() {
-            String::new()
-        } else {
-            format!("{{{labels}}}")
-        };
-        let _ = writeln!(
-            out,
-            "{name}_sum{lb} {}",
-            self.sum_us.load(Relaxed) as f64 / 1e6
-        );
-        let _ = writeln!(out, "{name}_count{lb} {n}");
-    }
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RequestLabels {
+    method: String,
+    route: String,
+    status: u16,
 }
 
-/// The service's counters.
-#[derive(Default)]
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RouteLabels {
+    method: String,
+    route: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct StateLabel {
+    state: &'static str,
+}
+
+/// The service's metrics and the registry that renders them.
 pub struct Metrics {
-    requests: DashMap<(String, String, u16), AtomicU64>,
-    latency: DashMap<(String, String), Histogram>,
-    pub frames_served: AtomicU64,
+    registry: Registry,
+    requests: Family<RequestLabels, Counter>,
+    latency: Family<RouteLabels, Histogram, fn() -> Histogram>,
+    pub frames_served: Counter<u64, AtomicU64>,
     extraction: Histogram,
     solve: Histogram,
-    pub extractions: AtomicU64,
-    pub cache_rebuilds: AtomicU64,
-    pub cache_evictions: AtomicU64,
+    pub cache_rebuilds: Counter<u64, AtomicU64>,
+    pub cache_evictions: Counter<u64, AtomicU64>,
+    sessions: Family<StateLabel, Gauge>,
+    jobs: Family<StateLabel, Gauge>,
+    cache_bytes: Gauge,
+    cache_sessions: Gauge,
+}
+
+impl Default for Metrics {
+    fn default() -> Metrics {
+        let m = Metrics {
+            registry: Registry::with_prefix("shapeshift"),
+            requests: Family::default(),
+            latency: Family::new_with_constructor(histogram),
+            frames_served: Counter::default(),
+            extraction: histogram(),
+            solve: histogram(),
+            cache_rebuilds: Counter::default(),
+            cache_evictions: Counter::default(),
+            sessions: Family::default(),
+            jobs: Family::default(),
+            cache_bytes: Gauge::default(),
+            cache_sessions: Gauge::default(),
+        };
+        m.registered()
+    }
+}
+
+impl Metrics {
+    /// Registers every metric (handles share their values with the registry). A
+    /// counter's name gets `_total` from the encoder.
+    fn registered(mut self) -> Metrics {
+        let r = &mut self.registry;
+        let help = "HTTP requests by method, route and status";
+        r.register("requests", help, self.requests.clone());
+        let help = "Time to the response head";
+        r.register("request_duration_seconds", help, self.latency.clone());
+        r.register("sessions", "Sessions by state", self.sessions.clone());
+        r.register("jobs", "Jobs by state", self.jobs.clone());
+        let help = "Bytes held by prepared sessions in memory";
+        r.register("cache_bytes", help, self.cache_bytes.clone());
+        let help = "Prepared sessions in memory";
+        r.register("cache_sessions", help, self.cache_sessions.clone());
+        let help = "Prepared sessions rebuilt from the store";
+        r.register("cache_rebuilds", help, self.cache_rebuilds.clone());
+        let help = "Prepared sessions evicted";
+        r.register("cache_evictions", help, self.cache_evictions.clone());
+        let help = "Frames sent (frames, blends, animations)";
+        r.register("frames_served", help, self.frames_served.clone());
+        let help = "Extraction time per session";
+        r.register("extraction_seconds", help, self.extraction.clone());
+        let help = "Interpolation and solve time per frame";
+        r.register("frame_solve_seconds", help, self.solve.clone());
+        self
+    }
 }
 
 /// A route label: the path with ids replaced by `{id}` (bounded label values).
@@ -106,18 +144,23 @@ pub fn route_label(path: &str) -> String {
 
 impl Metrics {
     pub fn request(&self, method: &str, route: String, status: u16, seconds: f64) {
-        self.requests
-            .entry((method.to_string(), route.clone(), status))
-            .or_default()
-            .fetch_add(1, Relaxed);
+        let (method, route) = (method.to_string(), route);
         self.latency
-            .entry((method.to_string(), route))
-            .or_default()
+            .get_or_create(&RouteLabels {
+                method: method.clone(),
+                route: route.clone(),
+            })
             .observe(seconds);
+        self.requests
+            .get_or_create(&RequestLabels {
+                method,
+                route,
+                status,
+            })
+            .inc();
     }
 
     pub fn extraction_seconds(&self, s: f64) {
-        self.extractions.fetch_add(1, Relaxed);
         self.extraction.observe(s);
     }
 
@@ -125,61 +168,53 @@ impl Metrics {
         self.solve.observe(s);
     }
 
-    /// The Prometheus text, with the scrape-time gauges given.
+    /// The OpenMetrics text, with the scrape-time gauges set from what is given.
     pub fn render(
         &self,
-        sessions_by_state: &[(&str, usize)],
-        jobs_by_state: &[(&str, usize)],
+        sessions_by_state: &[(&'static str, usize)],
+        jobs_by_state: &[(&'static str, usize)],
         cache_bytes: usize,
         cached: usize,
     ) -> String {
-        let mut out = String::new();
-        out.push_str("# HELP shapeshift_requests_total HTTP requests by method, route and status.\n# TYPE shapeshift_requests_total counter\n");
-        let mut rows: Vec<_> = self
-            .requests
-            .iter()
-            .map(|e| (e.key().clone(), e.value().load(Relaxed)))
-            .collect();
-        rows.sort();
-        for ((m, r, s), n) in rows {
-            let _ = writeln!(
-                out,
-                "shapeshift_requests_total{{method=\"{m}\",route=\"{r}\",status=\"{s}\"}} {n}"
-            );
-        }
-        out.push_str("# HELP shapeshift_request_duration_seconds Time to the response head.\n# TYPE shapeshift_request_duration_seconds histogram\n");
-        let mut keys: Vec<_> = self.latency.iter().map(|e| e.key().clone()).collect();
-        keys.sort();
-        for k in keys {
-            if let Some(h) = self.latency.get(&k) {
-                h.render(
-                    &mut out,
-                    "shapeshift_request_duration_seconds",
-                    &format!("method=\"{}\",route=\"{}\"", k.0, k.1),
-                );
+        for (family, counts) in [
+            (&self.sessions, sessions_by_state),
+            (&self.jobs, jobs_by_state),
+        ] {
+            for &(state, n) in counts {
+                family.get_or_create(&StateLabel { state }).set(n as i64);
             }
         }
-        out.push_str(
-            "# HELP shapeshift_sessions Sessions by state.\n# TYPE shapeshift_sessions gauge\n",
-        );
-        for (state, n) in sessions_by_state {
-            let _ = writeln!(out, "shapeshift_sessions{{state=\"{state}\"}} {n}");
-        }
-        out.push_str("# HELP shapeshift_jobs Jobs by state.\n# TYPE shapeshift_jobs gauge\n");
-        for (state, n) in jobs_by_state {
-            let _ = writeln!(out, "shapeshift_jobs{{state=\"{state}\"}} {n}");
-        }
-        let _ = writeln!(out, "# HELP shapeshift_cache_bytes Bytes held by prepared sessions in memory.\n# TYPE shapeshift_cache_bytes gauge\nshapeshift_cache_bytes {cache_bytes}");
-        let _ = writeln!(out, "# HELP shapeshift_cache_sessions Prepared sessions in memory.\n# TYPE shapeshift_cache_sessions gauge\nshapeshift_cache_sessions {cached}");
-        let _ = writeln!(out, "# HELP shapeshift_cache_rebuilds_total Prepared sessions rebuilt from the store.\n# TYPE shapeshift_cache_rebuilds_total counter\nshapeshift_cache_rebuilds_total {}", self.cache_rebuilds.load(Relaxed));
-        let _ = writeln!(out, "# HELP shapeshift_cache_evictions_total Prepared sessions evicted.\n# TYPE shapeshift_cache_evictions_total counter\nshapeshift_cache_evictions_total {}", self.cache_evictions.load(Relaxed));
-        let _ = writeln!(out, "# HELP shapeshift_frames_served_total Frames sent (frames, blends, animations).\n# TYPE shapeshift_frames_served_total counter\nshapeshift_frames_served_total {}", self.frames_served.load(Relaxed));
-        out.push_str("# HELP shapeshift_extraction_seconds Extraction time per session.\n# TYPE shapeshift_extraction_seconds histogram\n");
-        self.extraction
-            .render(&mut out, "shapeshift_extraction_seconds", "");
-        out.push_str("# HELP shapeshift_frame_solve_seconds Interpolation + solve time per frame.\n# TYPE shapeshift_frame_solve_seconds histogram\n");
-        self.solve
-            .render(&mut out, "shapeshift_frame_solve_seconds", "");
+        self.cache_bytes.set(cache_bytes as i64);
+        self.cache_sessions.set(cached as i64);
+        let mut out = String::new();
+        prometheus_client::encoding::text::encode(&mut out, &self.registry)
+            .expect("writing to a String cannot fail");
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_text_names_every_metric_with_its_labels() {
+        let m = Metrics::default();
+        m.request("GET", route_label("/v1/sessions"), 200, 0.002);
+        m.frames_served.inc_by(3);
+        m.extraction_seconds(1.5);
+        let text = m.render(&[("ready", 2)], &[("done", 1)], 4096, 1);
+        for line in [
+            "shapeshift_requests_total{method=\"GET\",route=\"/v1/sessions\",status=\"200\"} 1",
+            "shapeshift_request_duration_seconds_bucket{le=\"0.0025\",method=\"GET\",route=\"/v1/sessions\"} 1",
+            "shapeshift_frames_served_total 3",
+            "shapeshift_sessions{state=\"ready\"} 2",
+            "shapeshift_jobs{state=\"done\"} 1",
+            "shapeshift_cache_bytes 4096",
+            "shapeshift_extraction_seconds_count 1",
+            "# EOF",
+        ] {
+            assert!(text.lines().any(|l| l == line), "{line} not in\n{text}");
+        }
     }
 }

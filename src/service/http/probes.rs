@@ -46,7 +46,10 @@ pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
         st.sessions.cache_bytes(),
         st.sessions.cached_count(),
     );
-    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body)
+    (
+        [(header::CONTENT_TYPE, crate::service::metrics::CONTENT_TYPE)],
+        body,
+    )
 }
 
 pub async fn openapi() -> impl IntoResponse {

@@ -1,7 +1,6 @@
 //! Frame responses: each frame solved on the solver pool and streamed when done (the
 //! request was checked first, so errors are 4xx before the first byte).
 
-use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 
 use axum::body::Body;
@@ -44,7 +43,7 @@ pub async fn stream(
                 tracing::error!(error = %e, "frame failed after the checks");
                 ApiError::internal(e)
             })?;
-        metrics.frames_served.fetch_add(1, Relaxed);
+        metrics.frames_served.inc_by(1);
         let mut r = Response::new(Body::from(buf));
         headers(&mut r);
         return Ok(r);
@@ -77,7 +76,7 @@ pub async fn stream(
             if tx.send(Ok(Bytes::from(buf))).await.is_err() {
                 return; // the client went away
             }
-            metrics.frames_served.fetch_add(1, Relaxed);
+            metrics.frames_served.inc_by(1);
         }
     });
     let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));

@@ -309,7 +309,7 @@ impl Jobs {
                 self.update(job, |s| s.frames_done = d);
             }
         }
-        self.metrics.frames_served.fetch_add(n as u64, Relaxed);
+        self.metrics.frames_served.inc_by(n as u64);
         Ok(())
     }
 

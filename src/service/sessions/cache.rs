@@ -101,7 +101,7 @@ impl Sessions {
         .await
         .map_err(|e| ServiceError::internal(format!("rebuild task: {e}")))?
         .map_err(|e| ServiceError::internal(format!("session {}: {e}", s.id)))?;
-        self.metrics.cache_rebuilds.fetch_add(1, Relaxed);
+        self.metrics.cache_rebuilds.inc();
         let p = Arc::new(built);
         self.insert_cache(s, p.clone());
         Ok(p)
@@ -134,7 +134,7 @@ impl Sessions {
     pub(super) fn evict(&self, s: &Session) {
         if let Some(o) = s.prepared.lock().expect("cache slot").take() {
             self.cache_bytes.fetch_sub(o.bytes, Relaxed);
-            self.metrics.cache_evictions.fetch_add(1, Relaxed);
+            self.metrics.cache_evictions.inc();
             tracing::info!(session = %s.id, bytes = o.bytes, "evicted from the cache");
         }
     }
