@@ -1,107 +1,20 @@
 //! [`Interpolator`]: everything a session precomputes (per-pose local pose
 //! transformations, per-triangle detail, the factored Poisson system) so that a frame
 //! between any two poses is one gradient interpolation and one back-substitution.
+//! The parts are in their own modules: the hierarchy's motions (`pose_transform`), the
+//! per-triangle factors (`detail`), the pins (`pins`); here they are put together.
 
 use rayon::prelude::*;
 
-use super::poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
-use crate::geom::{polar, slerp, RigidTransform};
+use super::detail::{self, blend_rotations, Factors};
+use super::pins;
+use super::poisson::{pose_gradients, PoissonScratch, PoissonSystem};
+use super::pose_transform::Hierarchy;
+use super::{InterpError, InterpMethod};
+use crate::geom::{slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
-
-/// How in-betweens are made.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum InterpMethod {
-    /// The paper: hierarchical pose transformation + local detail + Poisson (§5).
-    #[default]
-    Mms,
-    /// Vertex lerp (the shrinking baseline of Fig. 1).
-    Linear,
-    /// Xu et al. 2005: per-triangle slerp/lerp of the polar factors, same Poisson solve,
-    /// no components.
-    Gradient,
-}
-
-impl std::str::FromStr for InterpMethod {
-    type Err = String;
-    /// The CLI's and the service's spelling: `mms`, `linear` or `gradient`.
-    fn from_str(s: &str) -> Result<InterpMethod, String> {
-        match s {
-            "mms" => Ok(InterpMethod::Mms),
-            "linear" => Ok(InterpMethod::Linear),
-            "gradient" => Ok(InterpMethod::Gradient),
-            _ => Err(format!(
-                "unknown method '{s}': expected mms, linear or gradient"
-            )),
-        }
-    }
-}
-
-/// Why an interpolator could not be built or a frame asked for is invalid.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum InterpError {
-    #[error(transparent)]
-    Poisson(#[from] PoissonError),
-    #[error("the pose configuration is for {found} triangles and {poses} poses, the pose set has {expected} triangles and {set_poses} poses")]
-    ConfigMismatch {
-        found: usize,
-        poses: usize,
-        expected: usize,
-        set_poses: usize,
-    },
-    #[error("invalid pose configuration: {0}")]
-    InvalidConfig(String),
-    #[error("pose {pose} does not exist: there are {count}")]
-    NoSuchPose { pose: usize, count: usize },
-    #[error("δ = {0} is not a finite number")]
-    BadDelta(f64),
-    #[error("blend weights: {0}")]
-    BadWeights(String),
-    #[error("keyframes: {0}")]
-    BadKeys(String),
-}
-
-/// A symmetric 3×3 matrix by its six entries (xx, yy, zz, xy, xz, yz).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Sym3([f64; 6]);
-
-impl Sym3 {
-    /// The symmetric part of `m` (a polar stretch is symmetric up to rounding).
-    fn of(m: &Matrix3) -> Sym3 {
-        let h = |i: usize, k: usize| 0.5 * (m[(i, k)] + m[(k, i)]);
-        Sym3([m[(0, 0)], m[(1, 1)], m[(2, 2)], h(0, 1), h(0, 2), h(1, 2)])
-    }
-    fn matrix(&self) -> Matrix3 {
-        let [xx, yy, zz, xy, xz, yz] = self.0;
-        Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
-    }
-}
-
-/// A triangle's factors in one pose (80 bytes): a rotation Q and the symmetric
-/// stretch S, kept as its products S·(A∇φ₀), S·(A∇φ₁) with the triangle's weighted
-/// gradients in the Poisson system. A target T = R·S then enters the right-hand side
-/// as R·(S·A∇φ): two matrix-vector products instead of a 3×3 matrix product and three.
-/// S blends linearly, so its products do.
-#[derive(Clone, Copy, Debug)]
-struct Factors {
-    rotation: Rotation,
-    stretched: [Vector; 2],
-}
-
-impl Factors {
-    fn stretched_lerp(&self, b: &Factors, t: f64) -> [Vector; 2] {
-        [0, 1].map(|k| self.stretched[k].lerp(&b.stretched[k], t))
-    }
-}
-
-/// A rigid motion about a joint centre: x ↦ q(x − J) + J + t.
-#[derive(Clone, Copy, Debug)]
-struct JointMotion {
-    rotation: Rotation,
-    residual: Vector,
-}
 
 /// Per-thread workspace of frames: the Poisson scratch, the target gradients and the
 /// pinned positions, so a frame allocates (almost) nothing.
@@ -114,12 +27,7 @@ pub struct FrameScratch {
 pub struct Interpolator {
     poses: Vec<Vec<Point>>,
     labels: Vec<u32>,
-    /// Components parents-first.
-    order: Vec<usize>,
-    parents: Vec<Option<u32>>,
-    joints: Vec<Point>,
-    /// local[pose][component]: motion relative to the parent after the parent's.
-    local: Vec<Vec<JointMotion>>,
+    hierarchy: Hierarchy,
     /// detail[pose][triangle]: Q and S with G = R_component · Q · S (§5.2), packed in
     /// one record: a frame streams through two of these arrays.
     detail: Vec<Vec<Factors>>,
@@ -131,25 +39,6 @@ pub struct Interpolator {
     pin_residual: Vec<Vec<Vector>>,
     system: PoissonSystem,
     reference: Vec<Point>,
-}
-
-/// The quaternion of a rotation matrix (`m` is already orthonormal: it comes from a
-/// polar decomposition, so no iterative re-orthogonalization).
-fn quat(m: &Matrix3) -> Rotation {
-    Rotation::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*m))
-}
-
-/// Σ wᵢ qᵢ through the exponential map around `base`: base·exp(Σ wᵢ log(base⁻¹ qᵢ)).
-/// With two rotations and weights (1 − t, t) around either of them this is their slerp.
-fn blend_rotations<'a>(
-    base: &Rotation,
-    items: impl Iterator<Item = (&'a Rotation, f64)>,
-) -> Rotation {
-    let mut v = Vector::zeros();
-    for (q, w) in items {
-        v += (base.inverse() * q).scaled_axis() * w;
-    }
-    base * Rotation::from_scaled_axis(v)
 }
 
 impl Interpolator {
@@ -167,172 +56,42 @@ impl Interpolator {
         }
         check_config(config)?;
         let reference = set.pose(set.reference()).to_vec();
-        let k = config.components;
-        // Parents-first order.
-        let mut order = Vec::with_capacity(k);
-        let mut placed = vec![false; k];
-        while order.len() < k {
-            let before = order.len();
-            for c in 0..k {
-                if !placed[c] && config.parents[c].is_none_or(|p| placed[p as usize]) {
-                    placed[c] = true;
-                    order.push(c);
-                }
-            }
-            if order.len() == before {
-                // A cycle (a hand-edited config): treat the rest as roots.
-                for (c, done) in placed.iter_mut().enumerate() {
-                    if !*done {
-                        *done = true;
-                        order.push(c);
-                    }
-                }
-            }
-        }
-        let joints: Vec<Point> = (0..k).map(|c| config.joint_centre(c)).collect();
+        // global[pose][component]: each component's rigid motion from the reference.
         let global: Vec<Vec<RigidTransform>> = (0..set.pose_count())
-            .map(|p| (0..k).map(|c| config.transform(p, c)).collect())
-            .collect();
-        let local: Vec<Vec<JointMotion>> = global
-            .iter()
-            .map(|g| {
-                (0..k)
-                    .map(|c| {
-                        let (r, t) = match config.parents[c] {
-                            Some(p) => {
-                                let rp_inv = g[p as usize].rotation.inverse();
-                                (
-                                    rp_inv * g[c].rotation,
-                                    rp_inv * (g[c].translation - g[p as usize].translation),
-                                )
-                            }
-                            None => (g[c].rotation, g[c].translation),
-                        };
-                        let j = joints[c];
-                        JointMotion {
-                            rotation: r,
-                            residual: (r * j + t) - j,
-                        }
-                    })
+            .map(|p| {
+                (0..config.components)
+                    .map(|c| config.transform(p, c))
                     .collect()
             })
             .collect();
+        let hierarchy = Hierarchy::new(config, &global);
         let gradients: Vec<Vec<Matrix3>> = set
             .poses()
             .par_iter()
             .map(|p| pose_gradients(topo, &reference, p))
             .collect();
-        let labels = config.labels.clone();
-        // One polar decomposition per triangle and pose, G = R·S, serves both methods:
-        // the §5.2 detail relative to the component is polar(R_cᵀ·G) = (R_cᵀ·R)·S.
-        let polar_factors: Vec<Vec<(Rotation, Sym3)>> = gradients
-            .par_iter()
-            .map(|g| {
-                g.iter()
-                    .map(|gt| {
-                        let p = polar(gt);
-                        (quat(&p.rotation), Sym3::of(&p.stretch))
-                    })
-                    .collect()
-            })
-            .collect();
-        // Pins: per root, its vertex nearest its joint centre (its centroid).
-        let mut preferred = Vec::new();
-        for &r in &config.roots {
-            let r = r as usize;
-            let best = topo
-                .triangles()
-                .iter()
-                .enumerate()
-                .filter(|(t, _)| labels[*t] as usize == r)
-                .flat_map(|(_, c)| c.iter().copied())
-                .min_by(|&a, &b| {
-                    (reference[a as usize] - joints[r])
-                        .norm()
-                        .total_cmp(&(reference[b as usize] - joints[r]).norm())
-                });
-            if let Some(v) = best {
-                preferred.push(v);
-            }
-        }
-        let weights = stiffness(&max_stretch(&polar_factors));
+        let polar_factors = detail::polar_factors(&gradients);
+        let preferred = pins::preferred(topo, config, &reference, hierarchy.joints());
+        let weights = detail::stiffness(&detail::max_stretch(&polar_factors));
         let system = PoissonSystem::weighted(topo, &reference, &preferred, Some(&weights))?;
-        // S enters the frames as its products with the system's weighted gradients.
-        let weighted = system.weighted_gradients();
-        let detail: Vec<Vec<Factors>> = polar_factors
-            .par_iter()
-            .zip(&global)
-            .map(|(f, gl)| {
-                f.iter()
-                    .zip(&labels)
-                    .enumerate()
-                    .map(|(t, ((r, stretch), &l))| {
-                        let q = gl[l as usize].rotation.inverse() * r;
-                        // The hemisphere nearest identity: detail rotations are small.
-                        let rotation = if q.w < 0.0 {
-                            Rotation::new_unchecked(-q.into_inner())
-                        } else {
-                            q
-                        };
-                        let s = stretch.matrix();
-                        let stretched = weighted
-                            .get(t)
-                            .copied()
-                            .flatten()
-                            .map_or([Vector::zeros(); 2], |g| g.map(|g| s * g));
-                        Factors {
-                            rotation,
-                            stretched,
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
-        let polar: Vec<Vec<Rotation>> = polar_factors
+        let labels = config.labels.clone();
+        let detail = detail::component_detail(
+            &polar_factors,
+            &global,
+            &labels,
+            &system.weighted_gradients(),
+        );
+        let polar = polar_factors
             .into_iter()
             .map(|f| f.into_iter().map(|(r, _)| r).collect())
             .collect();
-        let tri_of_vertex = {
-            let mut m = vec![u32::MAX; topo.vertex_count()];
-            for (t, c) in topo.triangles().iter().enumerate() {
-                for &v in c {
-                    if m[v as usize] == u32::MAX {
-                        m[v as usize] = t as u32;
-                    }
-                }
-            }
-            m
-        };
-        let pin_root: Vec<usize> = system
-            .pins()
-            .iter()
-            .map(|&v| {
-                let mut c = labels[tri_of_vertex[v as usize] as usize] as usize;
-                while let Some(p) = config.parents[c] {
-                    c = p as usize;
-                }
-                c
-            })
-            .collect();
-        let pin_residual = global
-            .iter()
-            .zip(set.poses())
-            .map(|(g, pose)| {
-                system
-                    .pins()
-                    .iter()
-                    .zip(&pin_root)
-                    .map(|(&v, &r)| pose[v as usize] - g[r].apply(&reference[v as usize]))
-                    .collect()
-            })
-            .collect();
+        let pin_root = pins::roots(system.pins(), topo, &labels, &config.parents);
+        let pin_residual =
+            pins::residuals(system.pins(), &pin_root, &global, set.poses(), &reference);
         Ok(Interpolator {
             poses: set.poses().to_vec(),
             labels,
-            order,
-            parents: config.parents.clone(),
-            joints,
-            local,
+            hierarchy,
             detail,
             polar,
             pin_root,
@@ -357,14 +116,11 @@ impl Interpolator {
                 + std::mem::size_of_val(v)
         }
         nested(&self.poses)
-            + nested(&self.local)
+            + self.hierarchy.heap_bytes()
             + nested(&self.detail)
             + nested(&self.polar)
             + nested(&self.pin_residual)
             + self.labels.capacity() * 4
-            + self.order.capacity() * size_of::<usize>()
-            + self.parents.capacity() * size_of::<Option<u32>>()
-            + self.joints.capacity() * size_of::<Point>()
             + self.pin_root.capacity() * size_of::<usize>()
             + self.reference.capacity() * size_of::<Point>()
             + self.system.heap_bytes()
@@ -376,42 +132,6 @@ impl Interpolator {
             poisson: self.system.scratch(),
             pinned: Vec::new(),
         }
-    }
-
-    /// The global rigid motion of every component at δ between poses `i` and `j`.
-    fn component_motions(&self, i: usize, j: usize, delta: f64) -> Vec<RigidTransform> {
-        self.compose(|c| {
-            let (a, b) = (&self.local[i][c], &self.local[j][c]);
-            (
-                slerp(&a.rotation, &b.rotation, delta),
-                a.residual.lerp(&b.residual, delta),
-            )
-        })
-    }
-
-    /// Composes per-component local motions (rotation q about the joint centre J and
-    /// residual t: x ↦ q(x − J) + J + t) down the tree into global motions.
-    fn compose(&self, local: impl Fn(usize) -> (Rotation, Vector)) -> Vec<RigidTransform> {
-        let mut out = vec![RigidTransform::identity(); self.joints.len()];
-        for &c in &self.order {
-            let (q, t) = local(c);
-            let jc = self.joints[c].coords;
-            let l = RigidTransform {
-                rotation: q,
-                translation: jc - q * jc + t,
-            };
-            out[c] = match self.parents[c] {
-                Some(p) => {
-                    let m = out[p as usize];
-                    RigidTransform {
-                        rotation: m.rotation * l.rotation,
-                        translation: m.rotation * l.translation + m.translation,
-                    }
-                }
-                None => l,
-            };
-        }
-        out
     }
 
     /// The frame of keyframe sequence `keys` at `delta` ∈ [0, 1]: the keys are equally
@@ -512,16 +232,7 @@ impl Interpolator {
                     .solve_products(products, pinned, mix_point, poisson, out);
             }
             InterpMethod::Mms => {
-                let motions = self.compose(|c| {
-                    let q = blend_rotations(
-                        &self.local[base][c].rotation,
-                        w.iter().map(|&(p, x)| (&self.local[p][c].rotation, x)),
-                    );
-                    (
-                        q,
-                        w.iter().map(|&(p, x)| self.local[p][c].residual * x).sum(),
-                    )
-                });
+                let motions = self.hierarchy.blended(&w, base);
                 let products = |_, t: usize| {
                     let q = blend_rotations(
                         &self.detail[base][t].rotation,
@@ -595,7 +306,7 @@ impl Interpolator {
                     .solve_products(products, pinned, lerp, poisson, out);
             }
             InterpMethod::Mms => {
-                let motions = self.component_motions(from, to, delta);
+                let motions = self.hierarchy.between(from, to, delta);
                 // R_c·(Q·u) as two matrix-vector products with R_c as a matrix (once per
                 // component) costs less than composing the quaternions and converting.
                 let motion_mats: Vec<Matrix3> = motions
@@ -639,32 +350,6 @@ fn prefetch<T>(v: &[T], i: usize) {
         // SAFETY: SSE is part of x86_64; a prefetch is a hint and reads nothing.
         unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>()) };
     }
-}
-
-/// Largest ‖S − I‖_F of every triangle over the poses.
-fn max_stretch(factors: &[Vec<(Rotation, Sym3)>]) -> Vec<f64> {
-    let nt = factors.first().map_or(0, Vec::len);
-    (0..nt)
-        .map(|t| {
-            factors
-                .iter()
-                .map(|d| (d[t].1.matrix() - Matrix3::identity()).norm())
-                .fold(0.0, f64::max)
-        })
-        .collect()
-}
-
-/// Poisson weight of a triangle from its largest stretch over the poses (‖S − I‖_F):
-/// STIFF for a triangle that never stretches, falling to 1 over ~STRETCH_SCALE. The
-/// least-squares mismatch of interpolated gradients then stays in the joints that
-/// deform instead of bending the rigid parts (measured in docs/decisions.md).
-fn stiffness(max_stretch: &[f64]) -> Vec<f64> {
-    const STIFF: f64 = 100.0;
-    const STRETCH_SCALE: f64 = 0.02;
-    max_stretch
-        .iter()
-        .map(|&s| 1.0 + (STIFF - 1.0) * (-s / STRETCH_SCALE).exp())
-        .collect()
 }
 
 /// A configuration read from a file must be internally consistent before use.
@@ -713,4 +398,98 @@ fn check_config(c: &PoseConfiguration) -> Result<(), InterpError> {
         return bad("non-finite joint centre or transform".to_string());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mms::{extract, ExtractParams};
+    use crate::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+
+    fn session() -> (PoseSet, PoseConfiguration) {
+        let c = Character::new(
+            CharacterKind::Star { arms: 3 },
+            &CharacterParams {
+                resolution: 24,
+                ..Default::default()
+            },
+        );
+        let mut keys = vec![JointPose::rest(c.part_count())];
+        keys.extend((1..3u64).map(|s| c.random_pose(s, &PoseRange::default())));
+        let set = c.pose_set(&keys).unwrap();
+        let config = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+        (set, config)
+    }
+
+    #[test]
+    fn a_configuration_that_contradicts_itself_is_refused_with_the_reason() {
+        let (set, good) = session();
+        let refused = |edit: &dyn Fn(&mut PoseConfiguration), says: &str| {
+            let mut c = good.clone();
+            edit(&mut c);
+            match Interpolator::new(&set, &c) {
+                Err(e) => assert!(e.to_string().contains(says), "{e} lacks {says:?}"),
+                Ok(_) => panic!("accepted a configuration that {says}"),
+            }
+        };
+        let k = good.components as u32;
+        refused(&|c| c.labels[0] = k, "triangle 0 has component");
+        refused(
+            &|c| c.parents[0] = Some(0),
+            "which is not another component",
+        );
+        refused(
+            &|c| c.transforms[1].pop().map(|_| ()).unwrap(),
+            "pose 1 has",
+        );
+        refused(&|c| c.joint_centres[0][1] = f64::NAN, "non-finite");
+        refused(
+            &|c| c.labels.pop().map(|_| ()).unwrap(),
+            "pose configuration is for",
+        );
+    }
+
+    #[test]
+    fn keyframes_are_equally_spaced_segments_of_pairwise_in_betweens() {
+        let (set, config) = session();
+        let it = Interpolator::new(&set, &config).unwrap();
+        let mut s = it.scratch();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let m = InterpMethod::Mms;
+        // Keys 0, 2, 1: δ = 0.25 is halfway from 0 to 2, δ = 0.5 is pose 2 itself.
+        it.keyframe(&[0, 2, 1], 0.25, m, &mut s, &mut a).unwrap();
+        it.frame(0, 2, 0.5, m, &mut s, &mut b).unwrap();
+        assert_eq!(a, b);
+        it.keyframe(&[0, 2, 1], 0.5, m, &mut s, &mut a).unwrap();
+        let e = a
+            .iter()
+            .zip(set.pose(2))
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max);
+        assert!(e < 1e-6, "{e}");
+        assert!(it.keyframe(&[1], 0.5, m, &mut s, &mut a).is_err());
+        assert!(it.keyframe(&[0, 1], f64::NAN, m, &mut s, &mut a).is_err());
+    }
+
+    #[test]
+    fn bad_weights_are_refused_and_heap_bytes_count_the_pose_data() {
+        let (set, config) = session();
+        let it = Interpolator::new(&set, &config).unwrap();
+        let mut s = it.scratch();
+        let mut out = Vec::new();
+        let m = InterpMethod::Gradient;
+        for (w, says) in [
+            (vec![1.0, 0.0], "2 weights for 3 poses"),
+            (vec![1.0, f64::INFINITY, 0.0], "finite"),
+            (vec![1.0, -1.0, 0.0], "sum to zero"),
+        ] {
+            let e = it.blend(&w, m, &mut s, &mut out).unwrap_err();
+            assert!(e.to_string().contains(says), "{e}");
+        }
+        // Positions, detail (80 bytes) and polar rotations (32) of every triangle and pose.
+        let nt = set.topology().triangles().len();
+        let nv = set.pose(0).len();
+        let floor = 3 * (nv * 24 + nt * (80 + 32));
+        assert!(it.heap_bytes() > floor, "{} ≤ {floor}", it.heap_bytes());
+    }
 }

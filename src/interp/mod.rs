@@ -1,10 +1,15 @@
 //! Shape interpolation (paper §5): pose transformation, local detail, nonlinear
 //! interpolation and the Poisson solve of the reference pose.
 
+mod detail;
 mod interpolator;
+mod method;
+mod pins;
 mod poisson;
+mod pose_transform;
 
-pub use interpolator::{FrameScratch, InterpError, InterpMethod, Interpolator};
+pub use interpolator::{FrameScratch, Interpolator};
+pub use method::{InterpError, InterpMethod};
 pub use poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
 
 /// N frames evenly spaced from δ = 0 to δ = 1, both included (one frame: δ = 0); the

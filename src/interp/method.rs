@@ -1,0 +1,57 @@
+//! What the caller chooses and what can go wrong: the interpolation method and the
+//! interpolator's errors.
+
+use super::poisson::PoissonError;
+
+/// How in-betweens are made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InterpMethod {
+    /// The paper: hierarchical pose transformation + local detail + Poisson (§5).
+    #[default]
+    Mms,
+    /// Vertex lerp (the shrinking baseline of Fig. 1).
+    Linear,
+    /// Xu et al. 2005: per-triangle slerp/lerp of the polar factors, same Poisson solve,
+    /// no components.
+    Gradient,
+}
+
+impl std::str::FromStr for InterpMethod {
+    type Err = String;
+    /// The CLI's and the service's spelling: `mms`, `linear` or `gradient`.
+    fn from_str(s: &str) -> Result<InterpMethod, String> {
+        match s {
+            "mms" => Ok(InterpMethod::Mms),
+            "linear" => Ok(InterpMethod::Linear),
+            "gradient" => Ok(InterpMethod::Gradient),
+            _ => Err(format!(
+                "unknown method '{s}': expected mms, linear or gradient"
+            )),
+        }
+    }
+}
+
+/// Why an interpolator could not be built or a frame asked for is invalid.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InterpError {
+    #[error(transparent)]
+    Poisson(#[from] PoissonError),
+    #[error("the pose configuration is for {found} triangles and {poses} poses, the pose set has {expected} triangles and {set_poses} poses")]
+    ConfigMismatch {
+        found: usize,
+        poses: usize,
+        expected: usize,
+        set_poses: usize,
+    },
+    #[error("invalid pose configuration: {0}")]
+    InvalidConfig(String),
+    #[error("pose {pose} does not exist: there are {count}")]
+    NoSuchPose { pose: usize, count: usize },
+    #[error("δ = {0} is not a finite number")]
+    BadDelta(f64),
+    #[error("blend weights: {0}")]
+    BadWeights(String),
+    #[error("keyframes: {0}")]
+    BadKeys(String),
+}
