@@ -163,49 +163,10 @@ pub fn run(args: &ClientArgs) -> Result<()> {
             files,
             options,
             wait,
-        } => {
-            let mut form = multipart::Form::new();
-            for f in files {
-                let bytes =
-                    std::fs::read(f).with_context(|| format!("{}: cannot read", f.display()))?;
-                let name = f
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                let part = multipart::Part::bytes(bytes).file_name(name);
-                // A .bin next to a .gltf is an external buffer, named by its URI.
-                let field = if f.extension().is_some_and(|e| e == "bin") {
-                    "buffer"
-                } else {
-                    "pose"
-                };
-                form = form.part(field, part);
-            }
-            for o in options {
-                let (k, v) = o
-                    .split_once('=')
-                    .with_context(|| format!("--option {o}: expected NAME=VALUE"))?;
-                form = form.text(k.to_string(), v.to_string());
-            }
-            let v: Value = api
-                .req(
-                    api.http
-                        .post(format!("{}/v1/sessions", api.base))
-                        .multipart(form),
-                )?
-                .json()?;
-            let id = v["id"].as_str().context("no id in the answer")?.to_string();
-            if *wait {
-                let v = api.wait_session(&id)?;
-                eprintln!(
-                    "session {id} ready: {} components",
-                    v["stats"]["components"]
-                );
-            }
-            println!("{id}");
-        }
+        } => upload(&api, files, options, *wait),
         ClientCommand::Wait { session } => {
             println!("{}", api.wait_session(session)?);
+            Ok(())
         }
         ClientCommand::Frames {
             session,
@@ -223,57 +184,109 @@ pub fn run(args: &ClientArgs) -> Result<()> {
                 (None, Some(d)) => q.push_str(&format!("&deltas={d}")),
                 _ => bail!("give --count or --deltas"),
             }
-            api.wait_session(session)?;
-            let r = api.req(
-                api.http
-                    .get(format!("{}/v1/sessions/{session}/frames?{q}", api.base)),
-            )?;
-            let frames = r
-                .headers()
-                .get("x-frame-count")
-                .and_then(|v| v.to_str().ok())
-                .unwrap_or("?")
-                .to_string();
-            let n = save(r, out)?;
-            eprintln!("{frames} frames, {n} bytes → {}", out.display());
+            frames(&api, session, &q, out)
         }
         ClientCommand::Job {
             session,
             requests,
             out,
-        } => {
-            let text = std::fs::read(requests)
-                .with_context(|| format!("{}: cannot read", requests.display()))?;
-            let v: Value = serde_json::from_slice(&text)
-                .with_context(|| format!("{}: not JSON", requests.display()))?;
-            let list = if v.is_array() {
-                v
-            } else {
-                v["requests"].clone()
-            };
-            let body = serde_json::json!({"session": session, "requests": list});
-            let job: Value = api
-                .req(api.http.post(format!("{}/v1/jobs", api.base)).json(&body))?
-                .json()?;
-            let id = job["id"]
-                .as_str()
-                .context("no job id in the answer")?
-                .to_string();
-            eprintln!("job {id} accepted");
-            api.poll(
-                &format!("/v1/jobs/{id}"),
-                &format!("job {id}"),
-                |v| match v["status"].as_str() {
-                    Some("done") => Ok(true),
-                    Some("failed") => bail!("job {id} failed: {}", v["error"]),
-                    _ => Ok(false),
-                },
-            )?;
-            let r = api.req(api.http.get(format!("{}/v1/jobs/{id}/result", api.base)))?;
-            let n = save(r, out)?;
-            eprintln!("job {id} done: {n} bytes → {}", out.display());
-            println!("{id}");
-        }
+        } => job(&api, session, requests, out),
     }
+}
+
+/// `client upload`: the files as a multipart upload; prints the session id.
+fn upload(api: &Api, files: &[PathBuf], options: &[String], wait: bool) -> Result<()> {
+    let mut form = multipart::Form::new();
+    for f in files {
+        let bytes = std::fs::read(f).with_context(|| format!("{}: cannot read", f.display()))?;
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let part = multipart::Part::bytes(bytes).file_name(name);
+        // A .bin next to a .gltf is an external buffer, named by its URI.
+        let field = if f.extension().is_some_and(|e| e == "bin") {
+            "buffer"
+        } else {
+            "pose"
+        };
+        form = form.part(field, part);
+    }
+    for o in options {
+        let (k, v) = o
+            .split_once('=')
+            .with_context(|| format!("--option {o}: expected NAME=VALUE"))?;
+        form = form.text(k.to_string(), v.to_string());
+    }
+    let v: Value = api
+        .req(
+            api.http
+                .post(format!("{}/v1/sessions", api.base))
+                .multipart(form),
+        )?
+        .json()?;
+    let id = v["id"].as_str().context("no id in the answer")?.to_string();
+    if wait {
+        let v = api.wait_session(&id)?;
+        eprintln!(
+            "session {id} ready: {} components",
+            v["stats"]["components"]
+        );
+    }
+    println!("{id}");
+    Ok(())
+}
+
+/// `client frames`: waits for the session, saves the frames of query `q` to `out`.
+fn frames(api: &Api, session: &str, q: &str, out: &Path) -> Result<()> {
+    api.wait_session(session)?;
+    let r = api.req(
+        api.http
+            .get(format!("{}/v1/sessions/{session}/frames?{q}", api.base)),
+    )?;
+    let frames = r
+        .headers()
+        .get("x-frame-count")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("?")
+        .to_string();
+    let n = save(r, out)?;
+    eprintln!("{frames} frames, {n} bytes → {}", out.display());
+    Ok(())
+}
+
+/// `client job`: submits the requests file as a job, waits, saves the result tar.
+fn job(api: &Api, session: &str, requests: &Path, out: &Path) -> Result<()> {
+    let text =
+        std::fs::read(requests).with_context(|| format!("{}: cannot read", requests.display()))?;
+    let v: Value = serde_json::from_slice(&text)
+        .with_context(|| format!("{}: not JSON", requests.display()))?;
+    let list = if v.is_array() {
+        v
+    } else {
+        v["requests"].clone()
+    };
+    let body = serde_json::json!({"session": session, "requests": list});
+    let job: Value = api
+        .req(api.http.post(format!("{}/v1/jobs", api.base)).json(&body))?
+        .json()?;
+    let id = job["id"]
+        .as_str()
+        .context("no job id in the answer")?
+        .to_string();
+    eprintln!("job {id} accepted");
+    api.poll(
+        &format!("/v1/jobs/{id}"),
+        &format!("job {id}"),
+        |v| match v["status"].as_str() {
+            Some("done") => Ok(true),
+            Some("failed") => bail!("job {id} failed: {}", v["error"]),
+            _ => Ok(false),
+        },
+    )?;
+    let r = api.req(api.http.get(format!("{}/v1/jobs/{id}/result", api.base)))?;
+    let n = save(r, out)?;
+    eprintln!("job {id} done: {n} bytes → {}", out.display());
+    println!("{id}");
     Ok(())
 }

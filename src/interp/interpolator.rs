@@ -171,31 +171,13 @@ impl Interpolator {
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
-        let n = self.poses.len();
-        if weights.len() != n {
-            return Err(InterpError::BadWeights(format!(
-                "{} weights for {n} poses",
-                weights.len()
-            )));
-        }
-        if weights.iter().any(|w| !w.is_finite()) {
-            return Err(InterpError::BadWeights("weights must be finite".into()));
-        }
-        let sum: f64 = weights.iter().sum();
-        if sum.abs() < 1e-12 {
-            return Err(InterpError::BadWeights("weights sum to zero".into()));
-        }
-        let FrameScratch { poisson, pinned } = scratch;
-        let w: Vec<(usize, f64)> = weights
-            .iter()
-            .enumerate()
-            .filter(|(_, &x)| x != 0.0)
-            .map(|(p, &x)| (p, x / sum))
-            .collect();
+        let w = normalized(weights, self.poses.len())?;
+        // Rotations blend around the heaviest pose's (the first of equals).
         let base = w
             .iter()
             .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()).then(b.0.cmp(&a.0)))
             .map_or(0, |x| x.0);
+        let FrameScratch { poisson, pinned } = scratch;
         let mix_point = |v: u32| {
             Point::from(
                 w.iter()
@@ -350,6 +332,29 @@ fn prefetch<T>(v: &[T], i: usize) {
         // SAFETY: SSE is part of x86_64; a prefetch is a hint and reads nothing.
         unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>()) };
     }
+}
+
+/// The nonzero weights as (pose, weight / Σ weights), or why they cannot blend `poses`.
+fn normalized(weights: &[f64], poses: usize) -> Result<Vec<(usize, f64)>, InterpError> {
+    if weights.len() != poses {
+        return Err(InterpError::BadWeights(format!(
+            "{} weights for {poses} poses",
+            weights.len()
+        )));
+    }
+    if weights.iter().any(|w| !w.is_finite()) {
+        return Err(InterpError::BadWeights("weights must be finite".into()));
+    }
+    let sum: f64 = weights.iter().sum();
+    if sum.abs() < 1e-12 {
+        return Err(InterpError::BadWeights("weights sum to zero".into()));
+    }
+    Ok(weights
+        .iter()
+        .enumerate()
+        .filter(|(_, &x)| x != 0.0)
+        .map(|(p, &x)| (p, x / sum))
+        .collect())
 }
 
 /// A configuration read from a file must be internally consistent before use.

@@ -251,9 +251,22 @@ fn read_input(
         }]);
     }
     let data = container::load_gltf(file, &input.bytes, format == Format::Glb, resolver)?;
-    let doc = &data.doc;
-    let mesh = gltf_mesh::choose_mesh(file, doc, opts.mesh.as_deref())?;
-    // Sized from the JSON before any target or sample is read.
+    let mesh = gltf_mesh::choose_mesh(file, &data.doc, opts.mesh.as_deref())?;
+    check_gltf_size(file, &mesh, opts, single)?;
+    match opts.anim_times.as_ref().filter(|_| single) {
+        Some(times) => read_animation_samples(file, &data, &mesh, times, opts),
+        None => read_morph_poses(file, &data, &mesh, opts, single),
+    }
+}
+
+/// Refuses a glTF mesh whose poses × vertices are over the limits, sized from the JSON
+/// before any target or sample is read.
+fn check_gltf_size(
+    file: &str,
+    mesh: &gltf::Mesh,
+    opts: &ImportOptions,
+    single: bool,
+) -> Result<(), ImportError> {
     let positions: Vec<gltf::Accessor> = mesh
         .primitives()
         .filter_map(|p| p.get(&gltf::Semantic::Positions))
@@ -286,49 +299,68 @@ fn read_input(
         let all = vertices.saturating_mul(1 + stored_targets);
         opts.limits.check_poses_of(file, 1, all, &of)?;
     }
+    Ok(())
+}
+
+/// A skinned mesh sampled at the animation `times`, one pose each.
+fn read_animation_samples(
+    file: &str,
+    data: &container::GltfData,
+    mesh: &gltf::Mesh,
+    times: &[f64],
+    opts: &ImportOptions,
+) -> Result<Vec<NamedMesh>, ImportError> {
+    let node = data
+        .doc
+        .nodes()
+        .find(|n| n.skin().is_some() && n.mesh().is_some_and(|m| m.index() == mesh.index()))
+        .ok_or_else(|| {
+            ImportError::content(
+                file,
+                format!(
+                    "--anim-times needs a skinned mesh, but no node skins mesh '{}'",
+                    mesh.name().unwrap_or("#0")
+                ),
+            )
+        })?;
+    let skin = node
+        .skin()
+        .ok_or_else(|| ImportError::content(file, "no skin"))?;
+    let raw = gltf_mesh::read_mesh(file, data, mesh, true)?;
+    if times.is_empty() || times.iter().any(|t| !t.is_finite()) {
+        return Err(ImportError::Options {
+            file: file.to_string(),
+            what: "--anim-times must list finite times".into(),
+        });
+    }
+    let poses = skin::sample_skinned(file, data, &raw, &skin, opts.animation.as_deref(), times)?;
+    Ok(poses
+        .into_iter()
+        .zip(times)
+        .map(|(positions, t)| NamedMesh {
+            name: format!("{file}@t={t}"),
+            mesh: TriMesh {
+                positions,
+                triangles: raw.triangles.clone(),
+            },
+        })
+        .collect())
+}
+
+/// The mesh placed in the scene (its node's world matrix), and, when the file is the
+/// only input, its morph targets (the chosen ones, or all) as further poses.
+fn read_morph_poses(
+    file: &str,
+    data: &container::GltfData,
+    mesh: &gltf::Mesh,
+    opts: &ImportOptions,
+    single: bool,
+) -> Result<Vec<NamedMesh>, ImportError> {
+    let doc = &data.doc;
+    let raw = gltf_mesh::read_mesh(file, data, mesh, false)?;
     let instance = doc
         .nodes()
         .find(|n| n.mesh().is_some_and(|m| m.index() == mesh.index()));
-
-    if let Some(times) = opts.anim_times.as_ref().filter(|_| single) {
-        let node = doc
-            .nodes()
-            .find(|n| n.skin().is_some() && n.mesh().is_some_and(|m| m.index() == mesh.index()))
-            .ok_or_else(|| {
-                ImportError::content(
-                    file,
-                    format!(
-                        "--anim-times needs a skinned mesh, but no node skins mesh '{}'",
-                        mesh.name().unwrap_or("#0")
-                    ),
-                )
-            })?;
-        let skin = node
-            .skin()
-            .ok_or_else(|| ImportError::content(file, "no skin"))?;
-        let raw = gltf_mesh::read_mesh(file, &data, &mesh, true)?;
-        if times.is_empty() || times.iter().any(|t| !t.is_finite()) {
-            return Err(ImportError::Options {
-                file: file.to_string(),
-                what: "--anim-times must list finite times".into(),
-            });
-        }
-        let poses =
-            skin::sample_skinned(file, &data, &raw, &skin, opts.animation.as_deref(), times)?;
-        return Ok(poses
-            .into_iter()
-            .zip(times)
-            .map(|(positions, t)| NamedMesh {
-                name: format!("{file}@t={t}"),
-                mesh: TriMesh {
-                    positions,
-                    triangles: raw.triangles.clone(),
-                },
-            })
-            .collect());
-    }
-
-    let raw = gltf_mesh::read_mesh(file, &data, &mesh, false)?;
     let world = match instance {
         Some(node) => {
             let locals: Vec<Matrix4> = doc.nodes().map(|n| scene::Local::of(&n).matrix()).collect();

@@ -18,128 +18,171 @@ pub fn parse_obj_limited(
     max_polygon: usize,
 ) -> Result<TriMesh, ImportError> {
     let text = String::from_utf8_lossy(bytes);
-    let err = |line: usize, what: String| ImportError::Obj {
-        file: file.to_string(),
-        line,
-        what,
+    let mut reader = ObjReader {
+        file,
+        max_polygon,
+        positions: Vec::new(),
+        triangles: Vec::new(),
+        max_index: None,
+        corners: Vec::with_capacity(8),
     };
-    let mut positions: Vec<Point> = Vec::new();
-    let mut triangles: Vec<[u32; 3]> = Vec::new();
-    // (line, triangle) of the first face whose positive index runs past the vertices
-    // read so far: it is checked once all vertices are known.
-    let mut max_index: Option<(usize, usize, u64)> = None;
-    let mut corners: Vec<u32> = Vec::with_capacity(8);
-
     for (n, raw) in text.lines().enumerate() {
-        let line_no = n + 1;
         let line = raw.split('#').next().unwrap_or("").trim();
         let mut tokens = line.split_ascii_whitespace();
         match tokens.next() {
-            Some("v") => {
-                let mut xyz = [0.0f64; 3];
-                for (k, c) in xyz.iter_mut().enumerate() {
-                    let tok = tokens.next().ok_or_else(|| {
-                        err(
-                            line_no,
-                            format!("vertex {} has {} coordinates, needs 3", positions.len(), k),
-                        )
-                    })?;
-                    *c = tok.parse::<f64>().map_err(|_| {
-                        err(
-                            line_no,
-                            format!("vertex {}: '{tok}' is not a number", positions.len()),
-                        )
-                    })?;
-                    if !c.is_finite() {
-                        return Err(ImportError::NonFinite {
-                            file: file.to_string(),
-                            pose: format!("line {line_no}"),
-                            vertex: positions.len(),
-                            value: *c,
-                        });
-                    }
-                }
-                if positions.len() >= u32::MAX as usize {
-                    return Err(err(line_no, "more than 2^32-1 vertices".into()));
-                }
-                positions.push(Point::new(xyz[0], xyz[1], xyz[2]));
-            }
-            Some("f") => {
-                corners.clear();
-                for tok in tokens {
-                    let first = tok.split('/').next().unwrap_or("");
-                    let i: i64 = first.parse().map_err(|_| {
-                        err(line_no, format!("face corner '{tok}' has no vertex index"))
-                    })?;
-                    let count = positions.len() as i64;
-                    let index = if i > 0 {
-                        i - 1
-                    } else if i < 0 {
-                        if i.unsigned_abs() > count as u64 {
-                            return Err(err(
-                                line_no,
-                                format!("relative vertex index {i} reaches before the first vertex ({count} read so far)"),
-                            ));
-                        }
-                        count + i
-                    } else {
-                        return Err(err(
-                            line_no,
-                            "vertex index 0 (OBJ indices start at 1)".into(),
-                        ));
-                    };
-                    if index >= u32::MAX as i64 {
-                        return Err(err(line_no, format!("vertex index {i} is too large")));
-                    }
-                    if index >= count && max_index.is_none_or(|(_, _, m)| (index as u64) > m) {
-                        max_index = Some((line_no, triangles.len(), index as u64));
-                    }
-                    if corners.len() == max_polygon {
-                        return Err(ImportError::Limit {
-                            file: file.to_string(),
-                            what: format!(
-                                "line {line_no}: face has more than {max_polygon} corners (--max-polygon)"
-                            ),
-                        });
-                    }
-                    corners.push(index as u32);
-                }
-                if corners.len() < 3 {
-                    return Err(err(
-                        line_no,
-                        format!("face has {} corners, needs at least 3", corners.len()),
-                    ));
-                }
-                for k in 1..corners.len() - 1 {
-                    triangles.push([corners[0], corners[k], corners[k + 1]]);
-                }
-            }
+            Some("v") => reader.vertex(n + 1, tokens)?,
+            Some("f") => reader.face(n + 1, tokens)?,
             _ => {}
         }
     }
-    if let Some((line, triangle, index)) = max_index {
-        if index as usize >= positions.len() {
-            return Err(ImportError::Obj {
-                file: file.to_string(),
-                line,
-                what: format!(
-                    "face (triangle {triangle}) refers to vertex {} but the file has {} vertices",
-                    index + 1,
-                    positions.len()
-                ),
-            });
+    reader.finish()
+}
+
+/// The state of a parse: what is read so far.
+struct ObjReader<'a> {
+    file: &'a str,
+    max_polygon: usize,
+    positions: Vec<Point>,
+    triangles: Vec<[u32; 3]>,
+    /// (line, triangle, index) of the face whose positive index runs furthest past the
+    /// vertices read so far: it is checked once all vertices are known.
+    max_index: Option<(usize, usize, u64)>,
+    /// The face being read (reused).
+    corners: Vec<u32>,
+}
+
+impl ObjReader<'_> {
+    fn err(&self, line: usize, what: String) -> ImportError {
+        ImportError::Obj {
+            file: self.file.to_string(),
+            line,
+            what,
         }
     }
-    if triangles.is_empty() {
-        return Err(ImportError::content(
-            file,
-            "no faces: the OBJ holds no triangles",
-        ));
+
+    /// `v x y z` (further values, e.g. colours, are ignored).
+    fn vertex<'t>(
+        &mut self,
+        line_no: usize,
+        mut tokens: impl Iterator<Item = &'t str>,
+    ) -> Result<(), ImportError> {
+        let vertex = self.positions.len();
+        let mut xyz = [0.0f64; 3];
+        for (k, c) in xyz.iter_mut().enumerate() {
+            let tok = tokens.next().ok_or_else(|| {
+                self.err(
+                    line_no,
+                    format!("vertex {vertex} has {k} coordinates, needs 3"),
+                )
+            })?;
+            *c = tok.parse::<f64>().map_err(|_| {
+                self.err(line_no, format!("vertex {vertex}: '{tok}' is not a number"))
+            })?;
+            if !c.is_finite() {
+                return Err(ImportError::NonFinite {
+                    file: self.file.to_string(),
+                    pose: format!("line {line_no}"),
+                    vertex,
+                    value: *c,
+                });
+            }
+        }
+        if vertex >= u32::MAX as usize {
+            return Err(self.err(line_no, "more than 2^32-1 vertices".into()));
+        }
+        self.positions.push(Point::new(xyz[0], xyz[1], xyz[2]));
+        Ok(())
     }
-    Ok(TriMesh {
-        positions,
-        triangles,
-    })
+
+    /// `f a b c …` (`v`, `v/vt`, `v//vn`, `v/vt/vn`; negative indices count back),
+    /// fanned into triangles.
+    fn face<'t>(
+        &mut self,
+        line_no: usize,
+        tokens: impl Iterator<Item = &'t str>,
+    ) -> Result<(), ImportError> {
+        self.corners.clear();
+        for tok in tokens {
+            let index = self.corner(line_no, tok)?;
+            if self.corners.len() == self.max_polygon {
+                return Err(ImportError::Limit {
+                    file: self.file.to_string(),
+                    what: format!(
+                        "line {line_no}: face has more than {} corners (--max-polygon)",
+                        self.max_polygon
+                    ),
+                });
+            }
+            self.corners.push(index);
+        }
+        let c = &self.corners;
+        if c.len() < 3 {
+            return Err(self.err(
+                line_no,
+                format!("face has {} corners, needs at least 3", c.len()),
+            ));
+        }
+        for k in 1..c.len() - 1 {
+            self.triangles.push([c[0], c[k], c[k + 1]]);
+        }
+        Ok(())
+    }
+
+    /// A face corner's 0-based vertex index.
+    fn corner(&mut self, line_no: usize, tok: &str) -> Result<u32, ImportError> {
+        let first = tok.split('/').next().unwrap_or("");
+        let i: i64 = first
+            .parse()
+            .map_err(|_| self.err(line_no, format!("face corner '{tok}' has no vertex index")))?;
+        let count = self.positions.len() as i64;
+        let index = if i > 0 {
+            i - 1
+        } else if i < 0 {
+            if i.unsigned_abs() > count as u64 {
+                return Err(self.err(
+                    line_no,
+                    format!("relative vertex index {i} reaches before the first vertex ({count} read so far)"),
+                ));
+            }
+            count + i
+        } else {
+            return Err(self.err(line_no, "vertex index 0 (OBJ indices start at 1)".into()));
+        };
+        if index >= u32::MAX as i64 {
+            return Err(self.err(line_no, format!("vertex index {i} is too large")));
+        }
+        if index >= count && self.max_index.is_none_or(|(_, _, m)| (index as u64) > m) {
+            self.max_index = Some((line_no, self.triangles.len(), index as u64));
+        }
+        Ok(index as u32)
+    }
+
+    /// The mesh, once every face's vertices exist and there is a face.
+    fn finish(self) -> Result<TriMesh, ImportError> {
+        if let Some((line, triangle, index)) = self.max_index {
+            if index as usize >= self.positions.len() {
+                return Err(ImportError::Obj {
+                    file: self.file.to_string(),
+                    line,
+                    what: format!(
+                        "face (triangle {triangle}) refers to vertex {} but the file has {} vertices",
+                        index + 1,
+                        self.positions.len()
+                    ),
+                });
+            }
+        }
+        if self.triangles.is_empty() {
+            return Err(ImportError::content(
+                self.file,
+                "no faces: the OBJ holds no triangles",
+            ));
+        }
+        Ok(TriMesh {
+            positions: self.positions,
+            triangles: self.triangles,
+        })
+    }
 }
 
 #[cfg(test)]

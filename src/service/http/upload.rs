@@ -81,65 +81,21 @@ pub(super) async fn upload_parts(
     headers: &HeaderMap,
     req: Request,
 ) -> Result<UploadParts, ApiError> {
-    let mut fields = query;
-    let mut poses: Vec<Upload> = Vec::new();
-    let mut urls: Vec<String> = Vec::new();
-    let mut buffers: HashMap<String, Vec<u8>> = HashMap::new();
+    let mut parts = UploadParts {
+        poses: Vec::new(),
+        buffers: HashMap::new(),
+        fields: query,
+    };
     let ctype = content_type(headers);
+    let mut urls = Vec::new();
     if ctype.starts_with("multipart/form-data") {
-        let mut mp = Multipart::from_request(req, st)
-            .await
-            .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
-        while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
-            let name = field.name().unwrap_or("").to_string();
-            let file = field.file_name().map(str::to_string);
-            match name.as_str() {
-                "pose" => {
-                    let n = file.unwrap_or_else(|| format!("pose {}", poses.len()));
-                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
-                    poses.push(Upload { name: n, bytes });
-                }
-                "buffer" => {
-                    let n = file.ok_or_else(|| {
-                        ApiError::bad_request(
-                            "a buffer part needs a file name: the URI the glTF uses",
-                        )
-                    })?;
-                    check_buffer_name(&n)?;
-                    let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
-                    buffers.insert(n, bytes);
-                }
-                "url" if file.is_none() => {
-                    urls.push(field.text().await.map_err(multipart_error)?);
-                }
-                _ if file.is_none() => {
-                    let text = field.text().await.map_err(multipart_error)?;
-                    fields.insert(name, text);
-                }
-                other => {
-                    return Err(ApiError::bad_request(format!(
-                        "unexpected file part '{other}': expected 'pose' or 'buffer'"
-                    )))
-                }
-            }
-        }
+        urls = read_multipart(st, req, &mut parts).await?;
     } else if ctype.starts_with("model/gltf-binary")
         || ctype.starts_with("model/gltf+json")
         || ctype.starts_with("application/octet-stream")
         || ctype.starts_with("application/json")
     {
-        let body = Bytes::from_request(req, st)
-            .await
-            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
-        let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
-            "upload.glb"
-        } else {
-            "upload.gltf"
-        };
-        poses.push(Upload {
-            name: name.into(),
-            bytes: body.to_vec(),
-        });
+        parts.poses.push(read_gltf_body(st, req, &ctype).await?);
     } else {
         return Err(ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -149,21 +105,78 @@ pub(super) async fn upload_parts(
             ),
         ));
     }
-    if !poses.is_empty() && !urls.is_empty() {
+    if !parts.poses.is_empty() && !urls.is_empty() {
         return Err(ApiError::bad_request(
             "give poses as 'pose' parts or as 'url' fields, not both",
         ));
     }
-    poses.extend(fetch_poses(st, &urls).await?);
-    if poses.is_empty() {
+    parts.poses.extend(fetch_poses(st, &urls).await?);
+    if parts.poses.is_empty() {
         return Err(ApiError::bad_request(
             "no poses: send 'pose' parts (one file each, in order), 'url' fields, or one glTF/glb body",
         ));
     }
-    Ok(UploadParts {
-        poses,
-        buffers,
-        fields,
+    Ok(parts)
+}
+
+/// A multipart upload's parts into `parts` (poses, buffers, option fields); returns its
+/// `url` fields, fetched once the whole body is read.
+async fn read_multipart(
+    st: &AppState,
+    req: Request,
+    parts: &mut UploadParts,
+) -> Result<Vec<String>, ApiError> {
+    let mut urls = Vec::new();
+    let mut mp = Multipart::from_request(req, st)
+        .await
+        .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
+    while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
+        let name = field.name().unwrap_or("").to_string();
+        let file = field.file_name().map(str::to_string);
+        match name.as_str() {
+            "pose" => {
+                let n = file.unwrap_or_else(|| format!("pose {}", parts.poses.len()));
+                let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                parts.poses.push(Upload { name: n, bytes });
+            }
+            "buffer" => {
+                let n = file.ok_or_else(|| {
+                    ApiError::bad_request("a buffer part needs a file name: the URI the glTF uses")
+                })?;
+                check_buffer_name(&n)?;
+                let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+                parts.buffers.insert(n, bytes);
+            }
+            "url" if file.is_none() => {
+                urls.push(field.text().await.map_err(multipart_error)?);
+            }
+            _ if file.is_none() => {
+                let text = field.text().await.map_err(multipart_error)?;
+                parts.fields.insert(name, text);
+            }
+            other => {
+                return Err(ApiError::bad_request(format!(
+                    "unexpected file part '{other}': expected 'pose' or 'buffer'"
+                )))
+            }
+        }
+    }
+    Ok(urls)
+}
+
+/// A glTF or glb sent as the whole body.
+async fn read_gltf_body(st: &AppState, req: Request, ctype: &str) -> Result<Upload, ApiError> {
+    let body = Bytes::from_request(req, st)
+        .await
+        .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
+    let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
+        "upload.glb"
+    } else {
+        "upload.gltf"
+    };
+    Ok(Upload {
+        name: name.into(),
+        bytes: body.to_vec(),
     })
 }
 
