@@ -12,8 +12,11 @@ use super::hierarchy::build_hierarchy;
 use super::multiresolution::cluster_sequences;
 use super::multiresolution::multiresolution;
 use super::params::{ErosionPriority, ExtractParams, Method};
-use super::rotation_sequence::{similarity_distance, triangle_deformation, RotationSequences};
+use super::rotation_sequence::{
+    similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
+};
 use super::simplify::{level_targets, simplify};
+use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
 use crate::mesh::PoseSet;
@@ -104,7 +107,9 @@ pub fn extract(
     extract_until(set, params, progress, &Stop::never())
 }
 
-/// [`extract`], giving up with an error when `stop` says so.
+/// [`extract`], giving up with an error when `stop` says so. The stages: rigid
+/// clusters (MMS over the QEM hierarchy, or plain mean shift), erosion of the flexible
+/// triangles into components, the hierarchy, and each component's rigid motion per pose.
 pub fn extract_until(
     set: &PoseSet,
     params: &ExtractParams,
@@ -117,46 +122,10 @@ pub fn extract_until(
     }
     let start = Instant::now();
     let mut timings = BTreeMap::new();
-    let lap = |timings: &mut BTreeMap<String, f64>, name: &str, t: Instant| {
-        timings.insert(name.to_string(), t.elapsed().as_secs_f64() * 1e3);
-    };
     let topo = set.topology();
     let reference = set.reference();
-    let poses = set.pose_count();
 
-    let (labels, levels, deform) = match params.method {
-        Method::Mms => {
-            progress("simplify", 0.0);
-            let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            // The QEM collapses are sequential: the input mesh's rotation sequences are
-            // computed beside them, on the other core.
-            let ((hier, t_simplify), (deform, t_sequences)) = rayon::join(
-                || (simplify(topo, set.poses(), &targets, stop), Instant::now()),
-                || {
-                    let d = triangle_deformation(topo.triangles(), set.poses(), reference);
-                    (d, Instant::now())
-                },
-            );
-            let hier = hier?;
-            timings.insert("simplify".into(), ms_between(start, t_simplify));
-            timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
-            let t = Instant::now();
-            let out = multiresolution(&hier, deform, reference, params, progress, stop)?;
-            lap(&mut timings, "clustering", t);
-            out
-        }
-        Method::Ms => {
-            let t = Instant::now();
-            progress("rotation sequences", 0.0);
-            let deform = triangle_deformation(topo.triangles(), set.poses(), reference);
-            lap(&mut timings, "rotation_sequences", t);
-            let t = Instant::now();
-            progress("mean shift", 0.1);
-            let (labels, stats) = plain_mean_shift(topo, &deform, params, poses, stop)?;
-            lap(&mut timings, "clustering", t);
-            (labels, stats, deform)
-        }
-    };
+    let (labels, levels, deform) = rigid_clusters(set, params, progress, stop, &mut timings)?;
     let rigid_clusters = {
         let mut l: Vec<u32> = labels.iter().flatten().copied().collect();
         l.sort_unstable();
@@ -168,7 +137,7 @@ pub fn extract_until(
     let t = Instant::now();
     progress("erosion", 0.85);
     let erosion = match params.erosion {
-        ErosionPriority::EdgeRigidity => erode(topo, &labels, &deform.gradients, poses),
+        ErosionPriority::EdgeRigidity => erode(topo, &labels, &deform.gradients, set.pose_count()),
         ErosionPriority::ClusterSimilarity => {
             let seqs = cluster_sequences_of(set, &labels, rigid_clusters);
             erode_by(topo, &labels, |_, l, f| {
@@ -176,20 +145,7 @@ pub fn extract_until(
             })
         }
     };
-    // Canonical numbering: components in order of their first triangle.
-    let mut renumber: Vec<Option<u32>> = vec![None; erosion.labels.len() + 1];
-    let mut components = 0u32;
-    let labels: Vec<u32> = erosion
-        .labels
-        .iter()
-        .map(|&l| {
-            *renumber[l as usize].get_or_insert_with(|| {
-                components += 1;
-                components - 1
-            })
-        })
-        .collect();
-    let components = components as usize;
+    let (labels, components) = canonical_numbering(&erosion.labels);
     lap(&mut timings, "erosion", t);
 
     let t = Instant::now();
@@ -199,30 +155,7 @@ pub fn extract_until(
 
     let t = Instant::now();
     progress("rigid fits", 0.95);
-    let mut verts_of: Vec<Vec<u32>> = vec![Vec::new(); components];
-    for (t, c) in topo.triangles().iter().enumerate() {
-        verts_of[labels[t] as usize].extend_from_slice(c);
-    }
-    for v in &mut verts_of {
-        v.sort_unstable();
-        v.dedup();
-    }
-    let x_ref = set.pose(reference);
-    let transforms: Vec<Vec<TransformRecord>> = set
-        .poses()
-        .par_iter()
-        .map(|pose| {
-            verts_of
-                .iter()
-                .map(|vs| {
-                    TransformRecord::from(&rigid_fit(
-                        vs.iter()
-                            .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
-                    ))
-                })
-                .collect()
-        })
-        .collect();
+    let transforms = component_motions(set, &labels, components);
     lap(&mut timings, "rigid_fits", t);
     timings.insert("total".to_string(), start.elapsed().as_secs_f64() * 1e3);
     progress("done", 1.0);
@@ -231,7 +164,7 @@ pub fn extract_until(
         method: params.method,
         triangles: topo.triangles().len(),
         vertices: topo.vertex_count(),
-        poses,
+        poses: set.pose_count(),
         reference,
         components,
         labels,
@@ -249,6 +182,108 @@ pub fn extract_until(
         params: *params,
         timings_ms: timings,
     })
+}
+
+fn lap(timings: &mut BTreeMap<String, f64>, name: &str, t: Instant) {
+    timings.insert(name.to_string(), t.elapsed().as_secs_f64() * 1e3);
+}
+
+/// The rigid clusters (a label per triangle, `None` = flexible), the per-level
+/// statistics and the input's triangle deformation.
+type Clusters = (Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation);
+
+/// [`Clusters`] by MMS or plain mean shift.
+fn rigid_clusters(
+    set: &PoseSet,
+    params: &ExtractParams,
+    progress: &(dyn Fn(&str, f64) + Sync),
+    stop: &Stop,
+    timings: &mut BTreeMap<String, f64>,
+) -> Result<Clusters, ExtractError> {
+    let topo = set.topology();
+    let reference = set.reference();
+    let start = Instant::now();
+    match params.method {
+        Method::Mms => {
+            progress("simplify", 0.0);
+            let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
+            // The QEM collapses are sequential: the input mesh's rotation sequences are
+            // computed beside them, on the other core.
+            let ((hier, t_simplify), (deform, t_sequences)) = rayon::join(
+                || (simplify(topo, set.poses(), &targets, stop), Instant::now()),
+                || {
+                    let d = triangle_deformation(topo.triangles(), set.poses(), reference);
+                    (d, Instant::now())
+                },
+            );
+            let hier = hier?;
+            timings.insert("simplify".into(), ms_between(start, t_simplify));
+            timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
+            let t = Instant::now();
+            let out = multiresolution(&hier, deform, reference, params, progress, stop)?;
+            lap(timings, "clustering", t);
+            Ok(out)
+        }
+        Method::Ms => {
+            progress("rotation sequences", 0.0);
+            let deform = triangle_deformation(topo.triangles(), set.poses(), reference);
+            lap(timings, "rotation_sequences", start);
+            let t = Instant::now();
+            progress("mean shift", 0.1);
+            let poses = set.pose_count();
+            let (labels, stats) = plain_mean_shift(topo, &deform, params, poses, stop)?;
+            lap(timings, "clustering", t);
+            Ok((labels, stats, deform))
+        }
+    }
+}
+
+/// Components numbered in order of their first triangle; and how many there are.
+fn canonical_numbering(labels: &[u32]) -> (Vec<u32>, usize) {
+    let mut renumber: Vec<Option<u32>> = vec![None; labels.len() + 1];
+    let mut components = 0u32;
+    let labels = labels
+        .iter()
+        .map(|&l| {
+            *renumber[l as usize].get_or_insert_with(|| {
+                components += 1;
+                components - 1
+            })
+        })
+        .collect();
+    (labels, components as usize)
+}
+
+/// transforms[pose][component]: the rigid fit of the component's vertices from the
+/// reference pose to the pose.
+fn component_motions(
+    set: &PoseSet,
+    labels: &[u32],
+    components: usize,
+) -> Vec<Vec<TransformRecord>> {
+    let mut verts_of: Vec<Vec<u32>> = vec![Vec::new(); components];
+    for (t, c) in set.topology().triangles().iter().enumerate() {
+        verts_of[labels[t] as usize].extend_from_slice(c);
+    }
+    for v in &mut verts_of {
+        v.sort_unstable();
+        v.dedup();
+    }
+    let x_ref = set.pose(set.reference());
+    set.poses()
+        .par_iter()
+        .map(|pose| {
+            verts_of
+                .iter()
+                .map(|vs| {
+                    TransformRecord::from(&rigid_fit(
+                        vs.iter()
+                            .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
+                    ))
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn ms_between(from: Instant, to: Instant) -> f64 {

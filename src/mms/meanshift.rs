@@ -138,8 +138,7 @@ pub fn mean_shift(
     params: &MeanShiftParams,
     stop: &Stop,
 ) -> Result<MeanShiftResult, ExtractError> {
-    let n = points.len();
-    if n == 0 {
+    if points.is_empty() {
         return Ok(MeanShiftResult {
             modes: Vec::new(),
             assignment: Vec::new(),
@@ -148,102 +147,17 @@ pub fn mean_shift(
     }
     let h = params.bandwidth as f32;
     let index = SequenceIndex::new(points);
-    // Heaviest first: large clusters converge first and claim their neighbourhoods.
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    order.sort_by(|&a, &b| {
-        weights[b as usize]
-            .total_cmp(&weights[a as usize])
-            .then(a.cmp(&b))
-    });
-
-    // shifted[i] = index into `converged` of the point i's shift ended at.
-    let mut shifted: Vec<Option<u32>> = vec![None; n];
-    let mut converged: Vec<Vec<f32>> = Vec::new();
-    let mut cursor = 0;
-    let mut batch_len = MIN_BATCH;
-    while cursor < n {
-        stop.check()?;
-        let mut batch = Vec::with_capacity(batch_len);
-        while cursor < n && batch.len() < batch_len {
-            let s = order[cursor];
-            if shifted[s as usize].is_none() {
-                batch.push(s);
+    let (shifted, converged) = shift_all(&index, weights, params, stop)?;
+    let basin = {
+        let mut basin = vec![0f64; converged.len()];
+        for (i, s) in shifted.iter().enumerate() {
+            if let Some(s) = s {
+                basin[*s as usize] += counts[i];
             }
-            cursor += 1;
         }
-        // Shift and gather each seed's claim candidates in parallel; apply them in seed
-        // order, dropping a seed an earlier one of its batch claimed: the outcome is
-        // that of running the seeds one by one, whatever the batch or thread count.
-        let results: Vec<(Vec<f32>, Vec<u32>)> = batch
-            .par_iter()
-            .map(|&s| shift(&index, weights, s, h, params.max_iterations))
-            .collect();
-        let mut dropped = 0;
-        for (&s, (y, near)) in batch.iter().zip(results) {
-            if shifted[s as usize].is_some() {
-                dropped += 1;
-                continue;
-            }
-            let id = converged.len() as u32;
-            shifted[s as usize] = Some(id);
-            for i in near {
-                if shifted[i as usize].is_none() {
-                    shifted[i as usize] = Some(id);
-                }
-            }
-            converged.push(y);
-        }
-        // Speculation pays where seeds rarely claim one another (the smear of joints,
-        // most points of a level in MMS): larger batches then, smaller when seeds
-        // run in vain.
-        batch_len = if dropped * 8 > batch.len() {
-            (batch_len / 2).max(MIN_BATCH)
-        } else {
-            (batch_len * 2).min(MAX_BATCH)
-        };
-    }
-
-    // Merge converged points into modes: by basin size, each mode absorbs the converged
-    // points within h/2 of it.
-    let mut basin = vec![0f64; converged.len()];
-    for (i, s) in shifted.iter().enumerate() {
-        if let Some(s) = s {
-            basin[*s as usize] += counts[i];
-        }
-    }
-    let mut by_size: Vec<usize> = (0..converged.len()).collect();
-    by_size.sort_by(|&a, &b| basin[b].total_cmp(&basin[a]).then(a.cmp(&b)));
-    let mut mode_of: Vec<Option<usize>> = vec![None; converged.len()];
-    let mut mode_points: Vec<usize> = Vec::new();
-    let conv = RotationSequences {
-        dim: points.dim,
-        data: converged.concat(),
+        basin
     };
-    let conv_index = SequenceIndex::like(&index, &conv);
-    // The neighbourhoods in parallel (most converged points are lone modes, so few
-    // are wasted), the absorption in order.
-    let near: Vec<Vec<u32>> = converged
-        .par_iter()
-        .map(|y| {
-            let mut near = Vec::new();
-            conv_index
-                .for_each_within(y, &conv_index.project(y), h * CLAIM, |o, _, _| near.push(o));
-            near
-        })
-        .collect();
-    for &c in &by_size {
-        if mode_of[c].is_some() {
-            continue;
-        }
-        let m = mode_points.len();
-        mode_points.push(c);
-        mode_of[c] = Some(m);
-        for &o in &near[c] {
-            if mode_of[o as usize].is_none() {
-                mode_of[o as usize] = Some(m);
-            }
-        }
-    }
+    let (mode_of, mode_points) = merge_into_modes(&index, &converged, &basin, h);
     let mut mode_count = vec![0f64; mode_points.len()];
     for (c, m) in mode_of.iter().enumerate() {
         if let Some(m) = m {
@@ -270,9 +184,134 @@ pub fn mean_shift(
         .iter()
         .map(|&m| converged[mode_points[m]].clone())
         .collect();
+    Ok(MeanShiftResult {
+        assignment: assign(&shifted, &converged, &modes, h),
+        modes,
+        all_modes: mode_points.len(),
+    })
+}
 
-    // A point joins the closest significant mode within h of its shifted point.
-    let assignment = shifted
+/// `shifted[i]`, the index into the converged points of where point i's shift ended,
+/// and the converged points.
+type Shifted = (Vec<Option<u32>>, Vec<Vec<f32>>);
+
+/// Shifts every point not claimed yet, heaviest first, in speculative parallel
+/// batches; a point a shift claims ends where that shift did.
+fn shift_all(
+    index: &SequenceIndex,
+    weights: &[f64],
+    params: &MeanShiftParams,
+    stop: &Stop,
+) -> Result<Shifted, ExtractError> {
+    let n = weights.len();
+    let h = params.bandwidth as f32;
+    // Heaviest first: large clusters converge first and claim their neighbourhoods.
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by(|&a, &b| {
+        weights[b as usize]
+            .total_cmp(&weights[a as usize])
+            .then(a.cmp(&b))
+    });
+    let mut shifted: Vec<Option<u32>> = vec![None; n];
+    let mut converged: Vec<Vec<f32>> = Vec::new();
+    let mut cursor = 0;
+    let mut batch_len = MIN_BATCH;
+    while cursor < n {
+        stop.check()?;
+        let mut batch = Vec::with_capacity(batch_len);
+        while cursor < n && batch.len() < batch_len {
+            let s = order[cursor];
+            if shifted[s as usize].is_none() {
+                batch.push(s);
+            }
+            cursor += 1;
+        }
+        // Shift and gather each seed's claim candidates in parallel; apply them in seed
+        // order, dropping a seed an earlier one of its batch claimed: the outcome is
+        // that of running the seeds one by one, whatever the batch or thread count.
+        let results: Vec<(Vec<f32>, Vec<u32>)> = batch
+            .par_iter()
+            .map(|&s| shift(index, weights, s, h, params.max_iterations))
+            .collect();
+        let mut dropped = 0;
+        for (&s, (y, near)) in batch.iter().zip(results) {
+            if shifted[s as usize].is_some() {
+                dropped += 1;
+                continue;
+            }
+            let id = converged.len() as u32;
+            shifted[s as usize] = Some(id);
+            for i in near {
+                if shifted[i as usize].is_none() {
+                    shifted[i as usize] = Some(id);
+                }
+            }
+            converged.push(y);
+        }
+        // Speculation pays where seeds rarely claim one another (the smear of joints,
+        // most points of a level in MMS): larger batches then, smaller when seeds
+        // run in vain.
+        batch_len = if dropped * 8 > batch.len() {
+            (batch_len / 2).max(MIN_BATCH)
+        } else {
+            (batch_len * 2).min(MAX_BATCH)
+        };
+    }
+    Ok((shifted, converged))
+}
+
+/// Merges converged points into modes: by basin size, each mode absorbs the converged
+/// points within h/2 of it. Returns each converged point's mode and each mode's point.
+fn merge_into_modes(
+    index: &SequenceIndex,
+    converged: &[Vec<f32>],
+    basin: &[f64],
+    h: f32,
+) -> (Vec<Option<usize>>, Vec<usize>) {
+    let mut by_size: Vec<usize> = (0..converged.len()).collect();
+    by_size.sort_by(|&a, &b| basin[b].total_cmp(&basin[a]).then(a.cmp(&b)));
+    let mut mode_of: Vec<Option<usize>> = vec![None; converged.len()];
+    let mut mode_points: Vec<usize> = Vec::new();
+    let conv = RotationSequences {
+        dim: index.dim,
+        data: converged.concat(),
+    };
+    let conv_index = SequenceIndex::like(index, &conv);
+    // The neighbourhoods in parallel (most converged points are lone modes, so few
+    // are wasted), the absorption in order.
+    let near: Vec<Vec<u32>> = converged
+        .par_iter()
+        .map(|y| {
+            let mut near = Vec::new();
+            conv_index
+                .for_each_within(y, &conv_index.project(y), h * CLAIM, |o, _, _| near.push(o));
+            near
+        })
+        .collect();
+    for &c in &by_size {
+        if mode_of[c].is_some() {
+            continue;
+        }
+        let m = mode_points.len();
+        mode_points.push(c);
+        mode_of[c] = Some(m);
+        for &o in &near[c] {
+            if mode_of[o as usize].is_none() {
+                mode_of[o as usize] = Some(m);
+            }
+        }
+    }
+    (mode_of, mode_points)
+}
+
+/// A point joins the closest significant mode within h of its shifted point.
+fn assign(
+    shifted: &[Option<u32>],
+    converged: &[Vec<f32>],
+    modes: &[Vec<f32>],
+    h: f32,
+) -> Vec<Option<u32>> {
+    shifted
         .par_iter()
         .map(|s| {
             let y = &converged[(*s)? as usize];
@@ -286,12 +325,7 @@ pub fn mean_shift(
             }
             best.map(|b| b.0)
         })
-        .collect();
-    Ok(MeanShiftResult {
-        modes,
-        assignment,
-        all_modes: mode_points.len(),
-    })
+        .collect()
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::clusters::{connected_subsets, grow_and_merge};
 use super::extract::ExtractError;
-use super::meanshift::{mean_shift, MeanShiftParams};
+use super::meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
     similarity_distance, triangle_deformation_reusing, RotationSequences, TriangleDeformation,
@@ -121,46 +121,11 @@ pub(crate) fn cluster_level(
 ) -> Result<Vec<Vec<u32>>, ExtractError> {
     let nt = mesh.level.triangles.len();
     let n_poses = mesh.level.positions.len();
-    let mut in_cluster = vec![false; nt];
-    for c in clusters {
-        for &t in c {
-            in_cluster[t as usize] = true;
-        }
-    }
-    let flexible: Vec<u32> = (0..nt as u32)
-        .filter(|&t| !in_cluster[t as usize])
-        .collect();
-
-    // Points: flexible triangles, then the virtual flexible triangles.
-    let dim = 9 * n_poses;
-    let mut points = RotationSequences {
-        dim,
-        data: Vec::with_capacity((flexible.len() + clusters.len()) * dim),
-    };
-    let mut weights = Vec::with_capacity(flexible.len() + clusters.len());
-    let mut counts = Vec::with_capacity(flexible.len() + clusters.len());
-    for &t in &flexible {
-        points
-            .data
-            .extend_from_slice(deform.sequences.get(t as usize));
-        weights.push(deform.areas[t as usize]);
-        counts.push(1.0);
-    }
-    let virtual_seqs = cluster_sequences(
-        &mesh.level.corners,
-        &mesh.level.positions,
-        clusters,
-        reference,
-    );
-    for (k, c) in clusters.iter().enumerate() {
-        points.data.extend_from_slice(virtual_seqs.get(k));
-        weights.push(area_of(c, deform));
-        counts.push(c.len() as f64);
-    }
+    let input = MeanShiftInput::of(mesh, deform, clusters, reference);
     let ms = mean_shift(
-        &points,
-        &weights,
-        &counts,
+        &input.points,
+        &input.weights,
+        &input.counts,
         &MeanShiftParams {
             bandwidth: params.bandwidth(n_poses),
             min_mode_count: params.min_mode_count(nt),
@@ -169,10 +134,86 @@ pub(crate) fn cluster_level(
         },
         stop,
     )?;
-    stats.ms_points = points.len();
+    stats.ms_points = input.points.len();
     stats.modes = ms.all_modes;
     stats.significant_modes = ms.modes.len();
+    let out = apply_conditions(mesh, deform, clusters, &input.flexible, &ms);
+    stats.rigid_clusters = out.len();
+    stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();
+    Ok(out)
+}
 
+/// The points of a level's mean shift: its flexible triangles' rotation sequences,
+/// then one virtual flexible triangle per rigid cluster (the cluster's sequence, its
+/// area, its triangle count).
+struct MeanShiftInput {
+    flexible: Vec<u32>,
+    points: RotationSequences,
+    weights: Vec<f64>,
+    counts: Vec<f64>,
+}
+
+impl MeanShiftInput {
+    fn of(
+        mesh: &LevelMesh,
+        deform: &TriangleDeformation,
+        clusters: &[Vec<u32>],
+        reference: usize,
+    ) -> MeanShiftInput {
+        let nt = mesh.level.triangles.len();
+        let mut in_cluster = vec![false; nt];
+        for c in clusters {
+            for &t in c {
+                in_cluster[t as usize] = true;
+            }
+        }
+        let flexible: Vec<u32> = (0..nt as u32)
+            .filter(|&t| !in_cluster[t as usize])
+            .collect();
+        let dim = 9 * mesh.level.positions.len();
+        let n = flexible.len() + clusters.len();
+        let mut input = MeanShiftInput {
+            points: RotationSequences {
+                dim,
+                data: Vec::with_capacity(n * dim),
+            },
+            weights: Vec::with_capacity(n),
+            counts: Vec::with_capacity(n),
+            flexible,
+        };
+        for &t in &input.flexible {
+            let seq = deform.sequences.get(t as usize);
+            input.points.data.extend_from_slice(seq);
+            input.weights.push(deform.areas[t as usize]);
+            input.counts.push(1.0);
+        }
+        let virtual_seqs = cluster_sequences(
+            &mesh.level.corners,
+            &mesh.level.positions,
+            clusters,
+            reference,
+        );
+        for (k, c) in clusters.iter().enumerate() {
+            input.points.data.extend_from_slice(virtual_seqs.get(k));
+            input.weights.push(area_of(c, deform));
+            input.counts.push(c.len() as f64);
+        }
+        input
+    }
+}
+
+/// The level's rigid clusters from the modes (§4.2, conditions #1–#3): a mode of real
+/// triangles only keeps its connected part of largest area; the clusters of a mode
+/// with virtual triangles grow over its triangles and merge; a cluster whose virtual
+/// triangle fell in no significant mode stays as it was.
+fn apply_conditions(
+    mesh: &LevelMesh,
+    deform: &TriangleDeformation,
+    clusters: &[Vec<u32>],
+    flexible: &[u32],
+    ms: &MeanShiftResult,
+) -> Vec<Vec<u32>> {
+    let nt = mesh.level.triangles.len();
     let mut real: Vec<Vec<u32>> = vec![Vec::new(); ms.modes.len()];
     let mut virt: Vec<Vec<usize>> = vec![Vec::new(); ms.modes.len()];
     let mut restored: Vec<usize> = Vec::new();
@@ -185,7 +226,6 @@ pub(crate) fn cluster_level(
             (None, false) => restored.push(i - flexible.len()),
         }
     }
-
     let mut out: Vec<Vec<u32>> = Vec::new();
     let mut mark = vec![0u32; nt];
     let mut owner = vec![u32::MAX; nt];
@@ -211,9 +251,7 @@ pub(crate) fn cluster_level(
         }
     }
     out.extend(restored.into_iter().map(|c| clusters[c].clone()));
-    stats.rigid_clusters = out.len();
-    stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();
-    Ok(out)
+    out
 }
 
 /// Step 2: undo the collapses between `coarse` and the next level, assigning every
@@ -267,32 +305,8 @@ pub(crate) fn multiresolution(
     let vertex_count = full.positions[0].len();
     let mut labels: Vec<Option<u32>> = vec![None; nt_full];
     let mut stats = Vec::with_capacity(n_levels);
-    // A coarser level's triangle whose corners kept their input positions in every
-    // pose has the input's deformation.
-    let mut full_deform = Some(full_deform);
-    let mut full_local = vec![u32::MAX; nt_full];
-    for (k, &t) in full.triangles.iter().enumerate() {
-        full_local[t as usize] = k as u32;
-    }
-    let mut deform_of = |level: &Level| -> TriangleDeformation {
-        if std::ptr::eq(level, full) {
-            if let Some(d) = full_deform.take() {
-                return d;
-            }
-        }
-        let known = full_deform.as_ref();
-        triangle_deformation_reusing(&level.corners, &level.positions, reference, known, |t| {
-            let k = full_local[level.triangles[t] as usize];
-            let c = level.corners[t];
-            let unchanged = c == full.corners[k as usize]
-                && level
-                    .positions
-                    .iter()
-                    .zip(&full.positions)
-                    .all(|(lp, fp)| c.iter().all(|&v| lp[v as usize] == fp[v as usize]));
-            unchanged.then_some(k as usize)
-        })
-    };
+    let mut deformations = LevelDeformations::new(full, full_deform, reference);
+    let mut deform_of = |level: &Level| deformations.of(level);
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
     let mut deform = deform_of(mesh.level);
     let mut clusters_local: Vec<Vec<u32>> = Vec::new();
@@ -317,17 +331,7 @@ pub(crate) fn multiresolution(
         st.mean_shift_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
         if i + 1 == n_levels {
-            // Keep each cluster edge-connected at the end: its largest piece stays.
-            let mut mark = vec![0u32; mesh.level.triangles.len()];
-            clusters = clusters
-                .iter()
-                .enumerate()
-                .filter_map(|(k, c)| {
-                    connected_subsets(&mesh.topo, c, &mut mark, 2 * k as u32 + 1)
-                        .into_iter()
-                        .max_by(|a, b| area_of(a, &deform).total_cmp(&area_of(b, &deform)))
-                })
-                .collect();
+            clusters = largest_pieces(&mesh, &clusters, &deform);
             write_labels(&mut labels, mesh.level, &clusters);
             st.rigid_clusters = clusters.len();
             stats.push(st);
@@ -350,17 +354,96 @@ pub(crate) fn multiresolution(
             &next_deform,
             &next.local_of,
         );
-        let mut regrouped: Vec<Vec<u32>> = vec![Vec::new(); clusters.len()];
-        for (local, &t) in next.level.triangles.iter().enumerate() {
-            if let Some(c) = labels[t as usize] {
-                regrouped[c as usize].push(local as u32);
-            }
-        }
-        clusters_local = regrouped.into_iter().filter(|c| !c.is_empty()).collect();
+        clusters_local = regrouped(&next, &labels, clusters.len());
         st.split_ms = t1.elapsed().as_secs_f64() * 1e3;
         stats.push(st);
         mesh = next;
         deform = next_deform;
     }
     Ok((labels, stats, deform))
+}
+
+/// The triangle deformation of each level, computed once per level: the input level's
+/// is given, and a coarser level's triangle whose corners kept their input positions
+/// in every pose has the input's deformation.
+struct LevelDeformations<'a> {
+    full: &'a Level,
+    full_deform: Option<TriangleDeformation>,
+    /// Each input triangle's index in the input level (by original id).
+    full_local: Vec<u32>,
+    reference: usize,
+}
+
+impl<'a> LevelDeformations<'a> {
+    fn new(full: &'a Level, full_deform: TriangleDeformation, reference: usize) -> Self {
+        let mut full_local = vec![u32::MAX; full.triangles.len()];
+        for (k, &t) in full.triangles.iter().enumerate() {
+            full_local[t as usize] = k as u32;
+        }
+        LevelDeformations {
+            full,
+            full_deform: Some(full_deform),
+            full_local,
+            reference,
+        }
+    }
+
+    /// `level`'s deformation (the input level's is handed over, once).
+    fn of(&mut self, level: &Level) -> TriangleDeformation {
+        let full = self.full;
+        if std::ptr::eq(level, full) {
+            if let Some(d) = self.full_deform.take() {
+                return d;
+            }
+        }
+        let known = self.full_deform.as_ref();
+        let full_local = &self.full_local;
+        triangle_deformation_reusing(
+            &level.corners,
+            &level.positions,
+            self.reference,
+            known,
+            |t| {
+                let k = full_local[level.triangles[t] as usize];
+                let c = level.corners[t];
+                let unchanged = c == full.corners[k as usize]
+                    && level
+                        .positions
+                        .iter()
+                        .zip(&full.positions)
+                        .all(|(lp, fp)| c.iter().all(|&v| lp[v as usize] == fp[v as usize]));
+                unchanged.then_some(k as usize)
+            },
+        )
+    }
+}
+
+/// Each cluster kept edge-connected at the end: its largest piece (by area) stays.
+fn largest_pieces(
+    mesh: &LevelMesh,
+    clusters: &[Vec<u32>],
+    deform: &TriangleDeformation,
+) -> Vec<Vec<u32>> {
+    let mut mark = vec![0u32; mesh.level.triangles.len()];
+    clusters
+        .iter()
+        .enumerate()
+        .filter_map(|(k, c)| {
+            connected_subsets(&mesh.topo, c, &mut mark, 2 * k as u32 + 1)
+                .into_iter()
+                .max_by(|a, b| area_of(a, deform).total_cmp(&area_of(b, deform)))
+        })
+        .collect()
+}
+
+/// The next level's clusters in its local indices, from the labels the splits carried
+/// down (clusters left empty dropped).
+fn regrouped(next: &LevelMesh, labels: &[Option<u32>], clusters: usize) -> Vec<Vec<u32>> {
+    let mut regrouped: Vec<Vec<u32>> = vec![Vec::new(); clusters];
+    for (local, &t) in next.level.triangles.iter().enumerate() {
+        if let Some(c) = labels[t as usize] {
+            regrouped[c as usize].push(local as u32);
+        }
+    }
+    regrouped.into_iter().filter(|c| !c.is_empty()).collect()
 }
