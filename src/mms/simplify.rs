@@ -233,11 +233,54 @@ pub fn simplify(
     stop: &Stop,
 ) -> Result<MeshHierarchy, ExtractError> {
     stop.check()?;
+    let mut st = State::new(topo, poses);
+    let initial: Vec<Candidate> = topo
+        .edges()
+        .par_iter()
+        .map(|&[u, v]| Candidate {
+            cost: st.cost(u, v),
+            u,
+            v,
+            stamp_u: 0,
+            stamp_v: 0,
+        })
+        .collect();
+    let mut heap = BinaryHeap::from(initial);
+
+    let mut levels_rev: Vec<Level> = Vec::with_capacity(targets.len());
+    let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
+    levels_rev.push(st.snapshot());
+    let mut popped = 0u32;
+    for &target in targets.iter().rev().skip(1) {
+        let mut splits = st.collapse_to(target, &mut heap, &mut popped, stop)?;
+        // Undoing goes in reverse collapse order.
+        splits.reverse();
+        splits_rev.push(splits);
+        levels_rev.push(st.snapshot());
+        if heap.is_empty() {
+            // Nothing left to collapse: the remaining levels are all this one.
+            for _ in levels_rev.len()..targets.len() {
+                splits_rev.push(Vec::new());
+                levels_rev.push(st.snapshot());
+            }
+            break;
+        }
+    }
+    levels_rev.reverse();
+    splits_rev.reverse();
+    Ok(MeshHierarchy {
+        levels: levels_rev,
+        splits: splits_rev,
+    })
+}
+
+/// Every vertex's quadric in every pose (`pose_major[p · nv + v]`): area-weighted plane
+/// quadrics plus a point quadric per vertex, and boundary-preserving planes.
+fn pose_quadrics(topo: &Topology, poses: &[Vec<Point>]) -> Vec<Quadric> {
     let nv = topo.vertex_count();
-    let np = poses.len();
     let tris = topo.triangles();
-    let mut pose_major = vec![Quadric::default(); np * nv];
-    // Per pose in parallel: area-weighted plane quadrics plus boundary-preserving planes.
+    let mut pose_major = vec![Quadric::default(); poses.len() * nv];
+    // Per pose in parallel.
     pose_major
         .par_chunks_mut(nv)
         .enumerate()
@@ -284,89 +327,75 @@ pub fn simplify(
                 }
             }
         });
-    let mut vert_tris = vec![Vec::new(); nv];
-    for (t, c) in tris.iter().enumerate() {
-        for &v in c {
-            vert_tris[v as usize].push(t as u32);
+    pose_major
+}
+
+impl State {
+    /// The input mesh, every vertex with its quadrics (vertex-major: `v · poses + p`).
+    fn new(topo: &Topology, poses: &[Vec<Point>]) -> State {
+        let nv = topo.vertex_count();
+        let np = poses.len();
+        let tris = topo.triangles();
+        let pose_major = pose_quadrics(topo, poses);
+        let mut vert_tris = vec![Vec::new(); nv];
+        for (t, c) in tris.iter().enumerate() {
+            for &v in c {
+                vert_tris[v as usize].push(t as u32);
+            }
+        }
+        State {
+            poses: np,
+            verts: nv,
+            corners: tris.to_vec(),
+            alive: vec![true; tris.len()],
+            alive_count: tris.len(),
+            vert_tris,
+            vpos: (0..nv * np).map(|i| poses[i % np][i / np]).collect(),
+            quadrics: (0..nv * np)
+                .map(|i| pose_major[(i % np) * nv + i / np])
+                .collect(),
+            stamp: vec![0; nv],
+            vert_alive: vec![true; nv],
+            min_normal_cos: MIN_NORMAL_COS,
         }
     }
-    let mut st = State {
-        poses: np,
-        verts: nv,
-        corners: tris.to_vec(),
-        alive: vec![true; tris.len()],
-        alive_count: tris.len(),
-        vert_tris,
-        vpos: (0..nv * np).map(|i| poses[i % np][i / np]).collect(),
-        quadrics: (0..nv * np)
-            .map(|i| pose_major[(i % np) * nv + i / np])
-            .collect(),
-        stamp: vec![0; nv],
-        vert_alive: vec![true; nv],
-        min_normal_cos: MIN_NORMAL_COS,
-    };
 
-    let initial: Vec<Candidate> = topo
-        .edges()
-        .par_iter()
-        .map(|&[u, v]| Candidate {
-            cost: st.cost(u, v),
-            u,
-            v,
-            stamp_u: 0,
-            stamp_v: 0,
-        })
-        .collect();
-    let mut heap = BinaryHeap::from(initial);
-
-    let mut levels_rev: Vec<Level> = Vec::with_capacity(targets.len());
-    let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
-    let mut pending: Vec<VertexSplit> = Vec::new();
-    levels_rev.push(st.snapshot());
-    let mut popped = 0u32;
-    for &target in targets.iter().rev().skip(1) {
-        while st.alive_count > target {
-            popped = popped.wrapping_add(1);
-            if popped % 4096 == 0 {
+    /// Collapses the cheapest valid edges until `target` triangles are left (or none
+    /// is); returns the splits in collapse order. `popped` counts heap pops across
+    /// levels, for the stop checks.
+    fn collapse_to(
+        &mut self,
+        target: usize,
+        heap: &mut BinaryHeap<Candidate>,
+        popped: &mut u32,
+        stop: &Stop,
+    ) -> Result<Vec<VertexSplit>, ExtractError> {
+        let mut splits = Vec::new();
+        while self.alive_count > target {
+            *popped = popped.wrapping_add(1);
+            if *popped % 4096 == 0 {
                 stop.check()?;
             }
             let Some(c) = heap.pop() else { break };
-            if !st.vert_alive[c.u as usize] || !st.vert_alive[c.v as usize] {
+            if !self.vert_alive[c.u as usize] || !self.vert_alive[c.v as usize] {
                 continue;
             }
-            if st.stamp[c.u as usize] != c.stamp_u || st.stamp[c.v as usize] != c.stamp_v {
+            if self.stamp[c.u as usize] != c.stamp_u || self.stamp[c.v as usize] != c.stamp_v {
                 // Summed quadrics only grow, so a stale cost is a lower bound of the
                 // current one: re-cost the edge only now that it reached the top.
-                heap.push(st.candidate(c.u, c.v));
+                heap.push(self.candidate(c.u, c.v));
                 continue;
             }
-            if let Some((split, inherited)) = st.try_collapse(c.u, c.v) {
-                pending.push(split);
+            if let Some((split, inherited)) = self.try_collapse(c.u, c.v) {
+                splits.push(split);
                 // Edges u–w that were v–w are new; u's old edges wait, stale, in the heap.
                 for w in inherited {
-                    heap.push(st.candidate(c.u, w));
+                    heap.push(self.candidate(c.u, w));
                 }
             }
         }
-        // Undoing goes in reverse collapse order.
-        pending.reverse();
-        splits_rev.push(std::mem::take(&mut pending));
-        levels_rev.push(st.snapshot());
-        if heap.is_empty() {
-            // Nothing left to collapse: the remaining levels are all this one.
-            for _ in levels_rev.len()..targets.len() {
-                splits_rev.push(Vec::new());
-                levels_rev.push(st.snapshot());
-            }
-            break;
-        }
+        Ok(splits)
     }
-    levels_rev.reverse();
-    splits_rev.reverse();
-    Ok(MeshHierarchy {
-        levels: levels_rev,
-        splits: splits_rev,
-    })
 }
 
 impl State {
@@ -430,10 +459,43 @@ impl State {
     }
 
     /// Collapses v into u when valid; returns the split that undoes it and the
-    /// neighbours u inherits from v (its new edges).
+    /// neighbours u inherits from v (its new edges). Valid: a manifold edge meeting
+    /// the link condition, no triangle flipped or degenerate in any pose at the new
+    /// positions, no duplicate triangle.
     fn try_collapse(&mut self, u: u32, v: u32) -> Option<(VertexSplit, Vec<u32>)> {
-        let (ui, vi) = (u as usize, v as usize);
-        let shared: Vec<u32> = self.vert_tris[ui]
+        let edge = self.collapsible_edge(u, v)?;
+        let new_pos = self.optimal_positions(u, v);
+        if self.collapse_folds(u, v, &edge.shared, &new_pos)
+            || self.collapse_duplicates(u, v, &edge.shared)
+        {
+            return None;
+        }
+        let restored = edge
+            .shared
+            .iter()
+            .zip(&edge.opposite)
+            .map(|(&t, &a)| (t, [u, v].map(|x| self.across(t, a, x))))
+            .collect();
+        self.collapse(u, v, &edge, new_pos);
+        let inherited = edge
+            .nv
+            .into_iter()
+            .filter(|&w| w != u && edge.nu.binary_search(&w).is_err())
+            .collect();
+        Some((
+            VertexSplit {
+                kept: u,
+                removed: v,
+                restored,
+            },
+            inherited,
+        ))
+    }
+
+    /// The edge (u, v) if its collapse keeps the surface a manifold: at most two
+    /// triangles on it, the link condition, and not the last tetrahedron of a piece.
+    fn collapsible_edge(&self, u: u32, v: u32) -> Option<CollapsedEdge> {
+        let shared: Vec<u32> = self.vert_tris[u as usize]
             .iter()
             .copied()
             .filter(|&t| self.corners[t as usize].contains(&v))
@@ -461,18 +523,34 @@ impl State {
         if nu.len() + nv.len() <= 6 {
             return None;
         }
-        // New positions per pose and the flip check on every triangle that moves.
-        let mut new_pos = Vec::with_capacity(self.poses);
-        for p in 0..self.poses {
-            let q = Quadric::sum(
-                &self.quadrics[ui * self.poses + p],
-                &self.quadrics[vi * self.poses + p],
-            );
-            new_pos.push(q.optimum(
-                &self.vpos[ui * self.poses + p],
-                &self.vpos[vi * self.poses + p],
-            ));
-        }
+        Some(CollapsedEdge {
+            shared,
+            opposite,
+            nu,
+            nv,
+        })
+    }
+
+    /// The merged vertex's position in every pose: the optimum of the summed quadrics.
+    fn optimal_positions(&self, u: u32, v: u32) -> Vec<Point> {
+        let (ui, vi) = (u as usize, v as usize);
+        (0..self.poses)
+            .map(|p| {
+                let q = Quadric::sum(
+                    &self.quadrics[ui * self.poses + p],
+                    &self.quadrics[vi * self.poses + p],
+                );
+                q.optimum(
+                    &self.vpos[ui * self.poses + p],
+                    &self.vpos[vi * self.poses + p],
+                )
+            })
+            .collect()
+    }
+
+    /// Whether a triangle that moves (around u or v, not on the edge) would flip or
+    /// degenerate in some pose.
+    fn collapse_folds(&self, u: u32, v: u32, shared: &[u32], new_pos: &[Point]) -> bool {
         for &w in [u, v].iter() {
             for &t in &self.vert_tris[w as usize] {
                 if shared.contains(&t) {
@@ -494,47 +572,49 @@ impl State {
                     if l1 <= 1e-14 * (after[1] - after[0]).norm_squared().max(1e-300)
                         || n0.dot(&n1) < self.min_normal_cos * l0 * l1
                     {
-                        return None;
+                        return true;
                     }
                 }
             }
         }
-        // No duplicate triangle may appear (two triangles on the same three vertices).
-        for &t in &self.vert_tris[vi] {
+        false
+    }
+
+    /// Whether the collapse would make two triangles on the same three vertices.
+    fn collapse_duplicates(&self, u: u32, v: u32, shared: &[u32]) -> bool {
+        for &t in &self.vert_tris[v as usize] {
             if shared.contains(&t) {
                 continue;
             }
             let mut c = self.corners[t as usize].map(|k| if k == v { u } else { k });
             c.sort_unstable();
-            for &s in &self.vert_tris[ui] {
+            for &s in &self.vert_tris[u as usize] {
                 if shared.contains(&s) {
                     continue;
                 }
                 let mut d = self.corners[s as usize];
                 d.sort_unstable();
                 if c == d {
-                    return None;
+                    return true;
                 }
             }
         }
+        false
+    }
 
-        // Neighbours of each removed triangle across its two other edges.
-        let restored = shared
-            .iter()
-            .zip(&opposite)
-            .map(|(&t, &a)| {
-                let across = |x: u32| -> Option<u32> {
-                    self.vert_tris[x as usize].iter().copied().find(|&s| {
-                        s != t
-                            && self.corners[s as usize].contains(&a)
-                            && self.corners[s as usize].contains(&x)
-                    })
-                };
-                (t, [across(u), across(v)])
-            })
-            .collect();
+    /// The neighbour of triangle t (corners x, a, …) across its edge (x, a).
+    fn across(&self, t: u32, a: u32, x: u32) -> Option<u32> {
+        self.vert_tris[x as usize].iter().copied().find(|&s| {
+            s != t && self.corners[s as usize].contains(&a) && self.corners[s as usize].contains(&x)
+        })
+    }
 
-        for &t in &shared {
+    /// Removes the edge's triangles, moves v's others to u, and gives u the new
+    /// positions and v's quadrics.
+    fn collapse(&mut self, u: u32, v: u32, edge: &CollapsedEdge, new_pos: Vec<Point>) {
+        let (ui, vi) = (u as usize, v as usize);
+        let shared = &edge.shared;
+        for &t in shared {
             self.alive[t as usize] = false;
             self.alive_count -= 1;
         }
@@ -550,7 +630,7 @@ impl State {
                 }
             }
         }
-        for &a in &opposite {
+        for &a in &edge.opposite {
             self.vert_tris[a as usize].retain(|t| !shared.contains(t));
         }
         self.vert_tris[ui].retain(|t| !shared.contains(t));
@@ -563,19 +643,16 @@ impl State {
             self.quadrics[ui * self.poses + p].add(&qv);
         }
         self.stamp[ui] += 1;
-        let inherited = nv
-            .into_iter()
-            .filter(|&w| w != u && nu.binary_search(&w).is_err())
-            .collect();
-        Some((
-            VertexSplit {
-                kept: u,
-                removed: v,
-                restored,
-            },
-            inherited,
-        ))
     }
+}
+
+/// An edge that may collapse: its triangles, their corners opposite it, and the
+/// sorted neighbours of its two ends.
+struct CollapsedEdge {
+    shared: Vec<u32>,
+    opposite: Vec<u32>,
+    nu: Vec<u32>,
+    nv: Vec<u32>,
 }
 
 #[cfg(test)]
