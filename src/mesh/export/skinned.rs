@@ -49,25 +49,7 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         .iter()
         .flat_map(|n| [n.x as f32, n.y as f32, n.z as f32])
         .collect();
-    let mut joints = Vec::with_capacity(rig.rest.len() * 4);
-    let mut weights = Vec::with_capacity(rig.rest.len() * 4);
-    for inf in rig.influences {
-        let mut top: Vec<(u32, f64)> = inf.clone();
-        top.sort_by(|a, b| b.1.total_cmp(&a.1));
-        top.truncate(4);
-        let sum: f64 = top.iter().map(|x| x.1).sum();
-        let mut w = [0f32; 4];
-        let mut j = [0u16; 4];
-        for (k, &(joint, weight)) in top.iter().enumerate() {
-            j[k] = joint as u16;
-            w[k] = (weight / sum) as f32;
-        }
-        // Put the f32 rounding on the largest weight so the sum is 1 as the validator checks.
-        let rest: f32 = w[1..].iter().sum();
-        w[0] = 1.0 - rest;
-        joints.extend_from_slice(&j);
-        weights.extend_from_slice(&w);
-    }
+    let (joints, weights) = four_influences(rig.influences);
     let a_pos = b.f32s(&pos, "VEC3", Some(ARRAY_BUFFER), true);
     let a_nrm = b.f32s(&nrm, "VEC3", Some(ARRAY_BUFFER), false);
     let a_j = b.u16x4(&joints);
@@ -84,57 +66,12 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         .collect();
     let a_ibm = b.f32s(&ibm, "MAT4", None, false);
 
-    let node_of = |j: usize| j + 1;
     let mut nodes = vec![json!({"name": "mesh", "mesh": 0, "skin": 0})];
-    for (j, joint) in rig.joints.iter().enumerate() {
-        let local = match joint.parent {
-            Some(p) => joint.rest_center - rig.joints[p].rest_center,
-            None => joint.rest_center.coords,
-        };
-        let children: Vec<usize> = (0..rig.joints.len())
-            .filter(|&c| rig.joints[c].parent == Some(j))
-            .map(node_of)
-            .collect();
-        let mut n = json!({"name": joint.name, "translation": [local.x as f32, local.y as f32, local.z as f32]});
-        if !children.is_empty() {
-            n["children"] = json!(children);
-        }
-        nodes.push(n);
-    }
+    nodes.extend(joint_nodes(rig));
     let roots: Vec<usize> = (0..rig.joints.len())
         .filter(|&j| rig.joints[j].parent.is_none())
         .collect();
-
-    let times: Vec<f32> = rig.keys.iter().map(|k| k.time as f32).collect();
-    let input = b.f32s(&times, "SCALAR", None, true);
-    let mut samplers = Vec::new();
-    let mut channels = Vec::new();
-    for j in 0..rig.joints.len() {
-        let q: Vec<f32> = rig
-            .keys
-            .iter()
-            .flat_map(|k| {
-                let q = k.local_rotations[j].quaternion();
-                [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
-            })
-            .collect();
-        let out = b.f32s(&q, "VEC4", None, false);
-        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
-        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(j), "path": "rotation"}}));
-    }
-    for &r in &roots {
-        let t: Vec<f32> = rig
-            .keys
-            .iter()
-            .flat_map(|k| {
-                let p = rig.joints[r].rest_center + k.root_offset;
-                [p.x as f32, p.y as f32, p.z as f32]
-            })
-            .collect();
-        let out = b.f32s(&t, "VEC3", None, false);
-        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
-        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(r), "path": "translation"}}));
-    }
+    let (samplers, channels) = pose_animation(&mut b, rig, &roots);
 
     let mut scene_nodes = vec![0];
     scene_nodes.extend(roots.iter().map(|&r| node_of(r)));
@@ -155,4 +92,92 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         json!([{"name": "pose", "samplers": samplers, "channels": channels}]),
     );
     b.finish(root)
+}
+
+/// Joint j is node j + 1 (node 0 is the mesh).
+fn node_of(j: usize) -> usize {
+    j + 1
+}
+
+/// Each vertex's four largest influences, normalized (JOINTS_0, WEIGHTS_0).
+fn four_influences(influences: &[Vec<(u32, f64)>]) -> (Vec<u16>, Vec<f32>) {
+    let mut joints = Vec::with_capacity(influences.len() * 4);
+    let mut weights = Vec::with_capacity(influences.len() * 4);
+    for inf in influences {
+        let mut top: Vec<(u32, f64)> = inf.clone();
+        top.sort_by(|a, b| b.1.total_cmp(&a.1));
+        top.truncate(4);
+        let sum: f64 = top.iter().map(|x| x.1).sum();
+        let mut w = [0f32; 4];
+        let mut j = [0u16; 4];
+        for (k, &(joint, weight)) in top.iter().enumerate() {
+            j[k] = joint as u16;
+            w[k] = (weight / sum) as f32;
+        }
+        // Put the f32 rounding on the largest weight so the sum is 1 as the validator checks.
+        let rest: f32 = w[1..].iter().sum();
+        w[0] = 1.0 - rest;
+        joints.extend_from_slice(&j);
+        weights.extend_from_slice(&w);
+    }
+    (joints, weights)
+}
+
+/// The joints' nodes: rest translation from the parent's joint centre, and children.
+fn joint_nodes(rig: &Rig) -> Vec<Value> {
+    rig.joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| {
+            let local = match joint.parent {
+                Some(p) => joint.rest_center - rig.joints[p].rest_center,
+                None => joint.rest_center.coords,
+            };
+            let children: Vec<usize> = (0..rig.joints.len())
+                .filter(|&c| rig.joints[c].parent == Some(j))
+                .map(node_of)
+                .collect();
+            let mut n = json!({"name": joint.name, "translation": [local.x as f32, local.y as f32, local.z as f32]});
+            if !children.is_empty() {
+                n["children"] = json!(children);
+            }
+            n
+        })
+        .collect()
+}
+
+/// The animation's samplers and channels: every joint's rotation, and the roots'
+/// translations, LINEAR at the keys' times.
+fn pose_animation(b: &mut GlbBuilder, rig: &Rig, roots: &[usize]) -> (Vec<Value>, Vec<Value>) {
+    let times: Vec<f32> = rig.keys.iter().map(|k| k.time as f32).collect();
+    let input = b.f32s(&times, "SCALAR", None, true);
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    for j in 0..rig.joints.len() {
+        let q: Vec<f32> = rig
+            .keys
+            .iter()
+            .flat_map(|k| {
+                let q = k.local_rotations[j].quaternion();
+                [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
+            })
+            .collect();
+        let out = b.f32s(&q, "VEC4", None, false);
+        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
+        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(j), "path": "rotation"}}));
+    }
+    for &r in roots {
+        let t: Vec<f32> = rig
+            .keys
+            .iter()
+            .flat_map(|k| {
+                let p = rig.joints[r].rest_center + k.root_offset;
+                [p.x as f32, p.y as f32, p.z as f32]
+            })
+            .collect();
+        let out = b.f32s(&t, "VEC3", None, false);
+        samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
+        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(r), "path": "translation"}}));
+    }
+    (samplers, channels)
 }

@@ -202,59 +202,80 @@ pub(crate) fn read_f64(
         }
     };
     if let Some(sparse) = acc.sparse() {
-        let sc = sparse.count();
-        let idx = sparse.indices();
-        let (itype, isize) = match idx.index_type() {
-            gltf::accessor::sparse::IndexType::U8 => (DataType::U8, 1),
-            gltf::accessor::sparse::IndexType::U16 => (DataType::U16, 2),
-            gltf::accessor::sparse::IndexType::U32 => (DataType::U32, 4),
-        };
-        let ispan = Span {
-            offset: idx.offset(),
-            count: sc,
-            elem: isize,
-            stride: isize,
-        };
-        let ibytes = strided(
-            file,
-            acc.index(),
-            data,
-            &idx.view(),
-            ispan,
-            "sparse indices",
-        )?;
-        let vals = sparse.values();
-        let vspan = Span {
-            offset: vals.offset(),
-            count: sc,
-            elem,
-            stride: elem,
-        };
-        let vbytes = strided(
-            file,
-            acc.index(),
-            data,
-            &vals.view(),
-            vspan,
-            "sparse values",
-        )?;
-        for k in 0..sc {
-            let i = read_component(&ibytes[k * isize..], itype, false) as usize;
-            if i >= count {
-                return Err(aerr(format!(
-                    "sparse index {i} is beyond the accessor's {count} elements"
-                )));
-            }
-            for c in 0..n {
-                out[i * n + c] = read_component(
-                    &vbytes[k * elem + c * csize..],
-                    acc.data_type(),
-                    acc.normalized(),
-                );
-            }
-        }
+        apply_sparse(file, data, acc, &sparse, &mut out)?;
     }
     Ok(out)
+}
+
+/// Overwrites the elements a sparse accessor lists with its values.
+fn apply_sparse(
+    file: &str,
+    data: &GltfData,
+    acc: &gltf::Accessor,
+    sparse: &gltf::accessor::sparse::Sparse,
+    out: &mut [f64],
+) -> Result<(), ImportError> {
+    let n = dims(acc.dimensions());
+    let csize = component_size(acc.data_type());
+    let elem = n * csize;
+    let count = acc.count();
+    let aerr = |w: String| ImportError::Accessor {
+        file: file.to_string(),
+        accessor: acc.index(),
+        what: w,
+    };
+    let sc = sparse.count();
+    let idx = sparse.indices();
+    let (itype, isize) = match idx.index_type() {
+        gltf::accessor::sparse::IndexType::U8 => (DataType::U8, 1),
+        gltf::accessor::sparse::IndexType::U16 => (DataType::U16, 2),
+        gltf::accessor::sparse::IndexType::U32 => (DataType::U32, 4),
+    };
+    let ispan = Span {
+        offset: idx.offset(),
+        count: sc,
+        elem: isize,
+        stride: isize,
+    };
+    let ibytes = strided(
+        file,
+        acc.index(),
+        data,
+        &idx.view(),
+        ispan,
+        "sparse indices",
+    )?;
+    let vals = sparse.values();
+    let vspan = Span {
+        offset: vals.offset(),
+        count: sc,
+        elem,
+        stride: elem,
+    };
+    let vbytes = strided(
+        file,
+        acc.index(),
+        data,
+        &vals.view(),
+        vspan,
+        "sparse values",
+    )?;
+    for k in 0..sc {
+        let i = read_component(&ibytes[k * isize..], itype, false) as usize;
+        if i >= count {
+            return Err(aerr(format!(
+                "sparse index {i} is beyond the accessor's {count} elements"
+            )));
+        }
+        for c in 0..n {
+            out[i * n + c] = read_component(
+                &vbytes[k * elem + c * csize..],
+                acc.data_type(),
+                acc.normalized(),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Reads an index accessor (unsigned SCALAR).

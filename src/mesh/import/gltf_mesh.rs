@@ -88,38 +88,14 @@ pub(crate) fn read_mesh(
             mode,
             Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
         ) {
-            return Err(ImportError::content(
-                file,
-                format!(
-                    "{pname} has mode {}; only triangles, strips and fans are supported",
-                    mode_name(mode)
-                ),
-            ));
+            let what = format!(
+                "{pname} has mode {}; only triangles, strips and fans are supported",
+                mode_name(mode)
+            );
+            return Err(ImportError::content(file, what));
         }
-        let pos_acc = prim.get(&Semantic::Positions).ok_or_else(|| {
-            ImportError::content(file, format!("{pname} has no POSITION attribute"))
-        })?;
-        let pos = read_f64(file, data, &pos_acc, &[Dimensions::Vec3], "POSITION")?;
-        let count = pos_acc.count();
         let base = out.positions.len();
-        if base + count > u32::MAX as usize {
-            return Err(ImportError::content(
-                file,
-                format!("{pname}: more than 2^32-1 vertices"),
-            ));
-        }
-        for (v, p) in pos.chunks_exact(3).enumerate() {
-            if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
-                return Err(ImportError::NonFinite {
-                    file: file.to_string(),
-                    pose: format!("{pname} POSITION"),
-                    vertex: base + v,
-                    value,
-                });
-            }
-            out.positions.push(Point::new(p[0], p[1], p[2]));
-        }
-
+        let count = read_positions(file, data, &prim, &pname, &mut out.positions)?;
         let indices: Vec<u32> = match prim.indices() {
             Some(acc) => read_indices(file, data, &acc)?,
             None => (0..count as u32).collect(),
@@ -136,39 +112,10 @@ pub(crate) fn read_mesh(
                 count,
             });
         }
-        let b = base as u32;
-        match mode {
-            Mode::Triangles => {
-                if indices.len() % 3 != 0 {
-                    return Err(ImportError::content(
-                        file,
-                        format!("{pname}: {} indices is not a multiple of 3", indices.len()),
-                    ));
-                }
-                out.triangles.extend(
-                    indices
-                        .chunks_exact(3)
-                        .map(|t| [t[0] + b, t[1] + b, t[2] + b]),
-                );
-            }
-            Mode::TriangleStrip => {
-                // Spec: triangle i is (p_i, p_{i+1+i%2}, p_{i+2-i%2}), keeping the winding.
-                for i in 0..indices.len().saturating_sub(2) {
-                    let o = i % 2;
-                    out.triangles.push([
-                        indices[i] + b,
-                        indices[i + 1 + o] + b,
-                        indices[i + 2 - o] + b,
-                    ]);
-                }
-            }
-            _ => {
-                for i in 1..indices.len().saturating_sub(1) {
-                    out.triangles
-                        .push([indices[i] + b, indices[i + 1] + b, indices[0] + b]);
-                }
-            }
-        }
+        out.triangles.extend(
+            triangulate(mode, &indices, base as u32)
+                .map_err(|what| ImportError::content(file, format!("{pname}: {what}")))?,
+        );
 
         let targets: Vec<_> = prim.morph_targets().collect();
         match target_count {
@@ -188,38 +135,8 @@ pub(crate) fn read_mesh(
             _ => {}
         }
         for (k, t) in targets.iter().enumerate() {
-            match t.positions() {
-                Some(acc) => {
-                    if acc.count() != count {
-                        return Err(ImportError::Accessor {
-                            file: file.to_string(),
-                            accessor: acc.index(),
-                            what: format!("morph target {k} POSITION has {} elements but the primitive has {count} vertices", acc.count()),
-                        });
-                    }
-                    let d = read_f64(
-                        file,
-                        data,
-                        &acc,
-                        &[Dimensions::Vec3],
-                        "morph target POSITION",
-                    )?;
-                    for (v, p) in d.chunks_exact(3).enumerate() {
-                        if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
-                            return Err(ImportError::NonFinite {
-                                file: file.to_string(),
-                                pose: format!("morph target {k}"),
-                                vertex: base + v,
-                                value,
-                            });
-                        }
-                        out.targets[k].push(Vector::new(p[0], p[1], p[2]));
-                    }
-                }
-                None => out.targets[k].extend(std::iter::repeat_n(Vector::zeros(), count)),
-            }
+            read_target(file, data, t, k, base, count, &mut out.targets[k])?;
         }
-
         if with_influences {
             read_influences(file, data, &prim, &pname, count, &mut out.influences)?;
         }
@@ -231,6 +148,116 @@ pub(crate) fn read_mesh(
         ));
     }
     Ok(out)
+}
+
+/// Appends a primitive's POSITIONs (finite, the total under 2^32); returns its count.
+fn read_positions(
+    file: &str,
+    data: &GltfData,
+    prim: &gltf::Primitive,
+    pname: &str,
+    positions: &mut Vec<Point>,
+) -> Result<usize, ImportError> {
+    let pos_acc = prim
+        .get(&Semantic::Positions)
+        .ok_or_else(|| ImportError::content(file, format!("{pname} has no POSITION attribute")))?;
+    let pos = read_f64(file, data, &pos_acc, &[Dimensions::Vec3], "POSITION")?;
+    let count = pos_acc.count();
+    let base = positions.len();
+    if base + count > u32::MAX as usize {
+        return Err(ImportError::content(
+            file,
+            format!("{pname}: more than 2^32-1 vertices"),
+        ));
+    }
+    for (v, p) in pos.chunks_exact(3).enumerate() {
+        if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
+            return Err(ImportError::NonFinite {
+                file: file.to_string(),
+                pose: format!("{pname} POSITION"),
+                vertex: base + v,
+                value,
+            });
+        }
+        positions.push(Point::new(p[0], p[1], p[2]));
+    }
+    Ok(count)
+}
+
+/// Triangles of a primitive's (checked) indices by its mode, offset by `base`.
+fn triangulate(mode: Mode, indices: &[u32], base: u32) -> Result<Vec<[u32; 3]>, String> {
+    let b = base;
+    Ok(match mode {
+        Mode::Triangles => {
+            if indices.len() % 3 != 0 {
+                return Err(format!("{} indices is not a multiple of 3", indices.len()));
+            }
+            indices
+                .chunks_exact(3)
+                .map(|t| [t[0] + b, t[1] + b, t[2] + b])
+                .collect()
+        }
+        // Spec: triangle i is (p_i, p_{i+1+i%2}, p_{i+2-i%2}), keeping the winding.
+        Mode::TriangleStrip => (0..indices.len().saturating_sub(2))
+            .map(|i| {
+                let o = i % 2;
+                [
+                    indices[i] + b,
+                    indices[i + 1 + o] + b,
+                    indices[i + 2 - o] + b,
+                ]
+            })
+            .collect(),
+        _ => (1..indices.len().saturating_sub(1))
+            .map(|i| [indices[i] + b, indices[i + 1] + b, indices[0] + b])
+            .collect(),
+    })
+}
+
+/// Appends morph target `k`'s POSITION displacements of a primitive of `count`
+/// vertices (zeros where the target has none).
+fn read_target(
+    file: &str,
+    data: &GltfData,
+    target: &gltf::mesh::MorphTarget,
+    k: usize,
+    base: usize,
+    count: usize,
+    out: &mut Vec<Vector>,
+) -> Result<(), ImportError> {
+    let Some(acc) = target.positions() else {
+        out.extend(std::iter::repeat_n(Vector::zeros(), count));
+        return Ok(());
+    };
+    if acc.count() != count {
+        return Err(ImportError::Accessor {
+            file: file.to_string(),
+            accessor: acc.index(),
+            what: format!(
+                "morph target {k} POSITION has {} elements but the primitive has {count} vertices",
+                acc.count()
+            ),
+        });
+    }
+    let d = read_f64(
+        file,
+        data,
+        &acc,
+        &[Dimensions::Vec3],
+        "morph target POSITION",
+    )?;
+    for (v, p) in d.chunks_exact(3).enumerate() {
+        if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
+            return Err(ImportError::NonFinite {
+                file: file.to_string(),
+                pose: format!("morph target {k}"),
+                vertex: base + v,
+                value,
+            });
+        }
+        out.push(Vector::new(p[0], p[1], p[2]));
+    }
+    Ok(())
 }
 
 fn read_influences(
