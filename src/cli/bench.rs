@@ -106,21 +106,7 @@ pub fn run(
             ms.components,
             mms.components
         );
-        let stages = |c: &PoseConfiguration| {
-            c.timings_ms
-                .iter()
-                .map(|(k, v)| format!("{k} {v:.1}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        stage_lines.push(format!("- {name}, MMS: {}", stages(&mms)));
-        stage_lines.push(format!("- {name}, MS: {}", stages(&ms)));
-        for l in &mms.levels {
-            stage_lines.push(format!(
-                "  - MMS level {}: {} triangles, {} mean-shift points, {} significant modes of {}, {} rigid clusters, mean shift {:.1} ms, splits {:.1} ms",
-                l.level, l.triangles, l.ms_points, l.significant_modes, l.modes, l.rigid_clusters, l.mean_shift_ms, l.split_ms
-            ));
-        }
+        stage_lines.extend(stage_report(&name, &ms, &mms));
         table1.push(table1_row(&name, &set, &mms)?);
         rows.push(json!({
             "dataset": name,
@@ -131,12 +117,47 @@ pub fn run(
             "speedup": t_ms / t_mms,
         }));
     }
+    print_table1(&table1);
+    println!("\n## Time per stage (ms)\n");
+    println!("{}", stage_lines.join("\n"));
+    if let Some(path) = json_out {
+        shapeshift::mesh::export::write_atomic(
+            path,
+            &serde_json::to_vec_pretty(&json!({"table3": rows}))?,
+        )?;
+    }
+    Ok(())
+}
+
+/// Lines of the time-per-stage report: every stage of both methods, MMS per level.
+fn stage_report(name: &str, ms: &PoseConfiguration, mms: &PoseConfiguration) -> Vec<String> {
+    let stages = |c: &PoseConfiguration| {
+        c.timings_ms
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.1}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut lines = vec![
+        format!("- {name}, MMS: {}", stages(mms)),
+        format!("- {name}, MS: {}", stages(ms)),
+    ];
+    for l in &mms.levels {
+        lines.push(format!(
+            "  - MMS level {}: {} triangles, {} mean-shift points, {} significant modes of {}, {} rigid clusters, mean shift {:.1} ms, splits {:.1} ms",
+            l.level, l.triangles, l.ms_points, l.significant_modes, l.modes, l.rigid_clusters, l.mean_shift_ms, l.split_ms
+        ));
+    }
+    lines
+}
+
+fn print_table1(table1: &[Value]) {
     println!(
         "\n## Table 1: timing of extraction and interpolation (seconds; Solve per frame in ms)\n"
     );
     println!("| dataset | #Tri | #Input | NRC | Extract | Interpolate | Factor | Solve/frame ms | Total |");
     println!("|---|---|---|---|---|---|---|---|---|");
-    for r in &table1 {
+    for r in table1 {
         println!(
             "| {} | {} | {} | {} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} |",
             r["dataset"].as_str().unwrap_or(""),
@@ -150,15 +171,6 @@ pub fn run(
             r["total_s"].as_f64().unwrap_or(0.0)
         );
     }
-    println!("\n## Time per stage (ms)\n");
-    println!("{}", stage_lines.join("\n"));
-    if let Some(path) = json_out {
-        shapeshift::mesh::export::write_atomic(
-            path,
-            &serde_json::to_vec_pretty(&json!({"table3": rows}))?,
-        )?;
-    }
-    Ok(())
 }
 
 /// Table 1 columns for one dataset: Extract (MMS), Interpolate (per-pose pose and detail

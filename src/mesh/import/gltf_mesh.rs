@@ -118,22 +118,16 @@ pub(crate) fn read_mesh(
         );
 
         let targets: Vec<_> = prim.morph_targets().collect();
-        match target_count {
-            None => {
-                target_count = Some(targets.len());
-                out.targets = vec![Vec::new(); targets.len()];
-            }
-            Some(n) if n != targets.len() => {
-                return Err(ImportError::content(
-                    file,
-                    format!(
-                        "{pname} has {} morph targets but primitive 0 has {n}",
-                        targets.len()
-                    ),
-                ))
-            }
-            _ => {}
+        // Every primitive has as many targets as the first.
+        let n = *target_count.get_or_insert(targets.len());
+        if n != targets.len() {
+            let what = format!(
+                "{pname} has {} morph targets but primitive 0 has {n}",
+                targets.len()
+            );
+            return Err(ImportError::content(file, what));
         }
+        out.targets.resize(n, Vec::new());
         for (k, t) in targets.iter().enumerate() {
             read_target(file, data, t, k, base, count, &mut out.targets[k])?;
         }

@@ -212,24 +212,7 @@ pub(crate) fn sample_skinned(
         }
     }
     let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
-    let ibm: Vec<Matrix4> = match skin.inverse_bind_matrices() {
-        Some(acc) => {
-            let m = read_f64(file, data, &acc, &[Dimensions::Mat4], "inverseBindMatrices")?;
-            if acc.count() < joints.len() {
-                return Err(ImportError::Accessor {
-                    file: file.to_string(),
-                    accessor: acc.index(),
-                    what: format!(
-                        "{} inverse bind matrices for {} joints",
-                        acc.count(),
-                        joints.len()
-                    ),
-                });
-            }
-            m.chunks_exact(16).map(Matrix4::from_column_slice).collect()
-        }
-        None => vec![Matrix4::identity(); joints.len()],
-    };
+    let ibm = inverse_bind_matrices(file, data, skin, joints.len())?;
     for (v, inf) in mesh.influences.iter().enumerate() {
         if let Some(&(j, _)) = inf.iter().find(|(j, _)| *j as usize >= joints.len()) {
             return Err(ImportError::content(
@@ -269,22 +252,46 @@ pub(crate) fn sample_skinned(
             .zip(&ibm)
             .map(|(&j, b)| world[j] * b)
             .collect();
-        let pose = mesh
-            .positions
-            .iter()
-            .zip(&mesh.influences)
-            .map(|(p, inf)| {
-                let h = p.to_homogeneous();
-                let mut acc = nalgebra::Vector4::zeros();
-                for &(j, w) in inf {
-                    acc += joint_mats[j as usize] * h * w;
-                }
-                Point::new(acc.x, acc.y, acc.z)
-            })
-            .collect();
-        poses.push(pose);
+        poses.push(skinned(mesh, &joint_mats));
     }
     Ok(poses)
+}
+
+/// The skin's inverse bind matrices (identity when it has none).
+fn inverse_bind_matrices(
+    file: &str,
+    data: &GltfData,
+    skin: &gltf::Skin,
+    joints: usize,
+) -> Result<Vec<Matrix4>, ImportError> {
+    let Some(acc) = skin.inverse_bind_matrices() else {
+        return Ok(vec![Matrix4::identity(); joints]);
+    };
+    let m = read_f64(file, data, &acc, &[Dimensions::Mat4], "inverseBindMatrices")?;
+    if acc.count() < joints {
+        return Err(ImportError::Accessor {
+            file: file.to_string(),
+            accessor: acc.index(),
+            what: format!("{} inverse bind matrices for {joints} joints", acc.count()),
+        });
+    }
+    Ok(m.chunks_exact(16).map(Matrix4::from_column_slice).collect())
+}
+
+/// Linear blend skinning of the mesh's rest positions by the joints' matrices.
+fn skinned(mesh: &RawMesh, joint_mats: &[Matrix4]) -> Vec<Point> {
+    mesh.positions
+        .iter()
+        .zip(&mesh.influences)
+        .map(|(p, inf)| {
+            let h = p.to_homogeneous();
+            let mut acc = nalgebra::Vector4::zeros();
+            for &(j, w) in inf {
+                acc += joint_mats[j as usize] * h * w;
+            }
+            Point::new(acc.x, acc.y, acc.z)
+        })
+        .collect()
 }
 
 fn apply(trs: &mut Trs, property: Property, v: &[f64]) {
