@@ -1,7 +1,9 @@
-//! Hostile requests against a running `shapeshift serve`: each is refused before the
-//! work it asks for is started (or stopped when asked), with a JSON error, and the
-//! server is alive and answering `/healthz` afterwards. One test per finding of the
-//! reliability review (F1–F7), plus the contract decisions that came with it.
+//! Hostile requests against a running service: each is refused before the work it asks
+//! for is started (or stopped when asked), with a JSON error, and the server is alive
+//! and answering `/healthz` afterwards. One test per finding of the reliability review
+//! (F1–F7), plus the contract decisions that came with it. The service runs in the test
+//! process (an abort there fails the test binary), and as a `shapeshift serve` process
+//! where a test reads its memory or its log.
 
 #[macro_use]
 mod common;
@@ -17,7 +19,7 @@ use serde_json::{json, Value};
 
 const READY: Duration = Duration::from_secs(120);
 
-/// The process still runs and `/healthz` answers 200.
+/// The server still runs and `/healthz` answers 200.
 fn alive(c: &reqwest::blocking::Client, s: &mut Server) {
     assert!(s.running(), "the server died; log: {}", s.log_text());
     let r = c.get(s.url("/healthz")).send().unwrap();
@@ -57,7 +59,7 @@ fn ready_demo_like(c: &reqwest::blocking::Client, s: &Server) -> String {
 #[test]
 fn a_job_asking_for_a_trillion_frames_is_refused_and_the_server_lives() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &[]);
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     for count in [1_000_000_000_000u64, 4_294_967_297, 1 << 62, 100_001] {
@@ -209,7 +211,7 @@ fn delete_stops_an_extraction_and_a_budget_ends_a_long_one() {
 #[test]
 fn piles_of_repeated_faces_and_huge_polygons_are_refused_at_upload() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &[]);
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let mut pile = b"v 0 0 0\nv 1 0 0\nv 0 1 0\n".to_vec();
     for _ in 0..1_000_000 {
@@ -346,7 +348,7 @@ fn a_long_job_streams_its_frames_to_the_store() {
 #[test]
 fn animations_with_endless_keys_or_over_the_budget_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &["--max-animation-mb", "8"]);
+    let mut s = Server::start(&tmp.path().join("data"), &["--max-animation-mb", "8"]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let keys: Vec<usize> = [0usize, 1, 2].repeat(33_334);
@@ -403,7 +405,7 @@ fn raw(s: &Server, request: &[u8]) -> (u16, String, String) {
 #[test]
 fn uri_too_long_and_header_floods_are_answered_with_json() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &[]);
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let long = format!(
         "GET /v1/sessions?x={} HTTP/1.1\r\nHost: x\r\n\r\n",
@@ -447,7 +449,7 @@ fn uri_too_long_and_header_floods_are_answered_with_json() {
 #[test]
 fn integral_numbers_null_fps_and_extrapolation_bounds() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &[]);
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let url = s.url(&format!("/v1/sessions/{id}/animation"));
@@ -538,7 +540,7 @@ fn integral_numbers_null_fps_and_extrapolation_bounds() {
 #[test]
 fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &["--max-job-mb", "2"]);
+    let mut s = Server::start(&tmp.path().join("data"), &["--max-job-mb", "2"]);
     let c = client();
     let id = ready_demo_like(&c, &s);
     let body = json!({"session": id, "requests": [
@@ -568,7 +570,7 @@ fn a_job_over_the_disk_budget_is_refused_and_names_the_limit() {
 #[test]
 fn a_session_deleted_right_after_its_upload_is_gone() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut s = Server::process(&tmp.path().join("data"), &[]);
+    let mut s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let files = biped_objs(2, 16);
     for _ in 0..40 {
