@@ -128,15 +128,18 @@ impl Api {
     }
 
     fn wait_session(&self, id: &str) -> Result<Value> {
-        self.poll(
-            &format!("/v1/sessions/{id}"),
-            &format!("session {id}"),
-            |v| match v["status"].as_str() {
-                Some("ready") => Ok(true),
-                Some("failed") => bail!("session {id} failed: {}", v["error"]),
+        self.wait_for("session", &format!("/v1/sessions/{id}"), id, "ready")
+    }
+
+    /// Polls `path` until its status is `done` (an error if `failed`).
+    fn wait_for(&self, kind: &str, path: &str, id: &str, done: &str) -> Result<Value> {
+        self.poll(path, &format!("{kind} {id}"), |v| {
+            match v["status"].as_str() {
+                Some(s) if s == done => Ok(true),
+                Some("failed") => bail!("{kind} {id} failed: {}", v["error"]),
                 _ => Ok(false),
-            },
-        )
+            }
+        })
     }
 }
 
@@ -275,15 +278,7 @@ fn job(api: &Api, session: &str, requests: &Path, out: &Path) -> Result<()> {
         .context("no job id in the answer")?
         .to_string();
     eprintln!("job {id} accepted");
-    api.poll(
-        &format!("/v1/jobs/{id}"),
-        &format!("job {id}"),
-        |v| match v["status"].as_str() {
-            Some("done") => Ok(true),
-            Some("failed") => bail!("job {id} failed: {}", v["error"]),
-            _ => Ok(false),
-        },
-    )?;
+    api.wait_for("job", &format!("/v1/jobs/{id}"), &id, "done")?;
     let r = api.req(api.http.get(format!("{}/v1/jobs/{id}/result", api.base)))?;
     let n = save(r, out)?;
     eprintln!("job {id} done: {n} bytes → {}", out.display());

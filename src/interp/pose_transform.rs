@@ -111,6 +111,7 @@ impl Hierarchy {
             .iter()
             .map(|l| l.capacity() * size_of::<JointMotion>())
             .sum::<usize>()
+            + std::mem::size_of_val(&self.local[..])
             + self.order.capacity() * size_of::<usize>()
             + self.parents.capacity() * size_of::<Option<u32>>()
             + self.joints.capacity() * size_of::<Point>()

@@ -306,9 +306,8 @@ pub(crate) fn multiresolution(
     let mut labels: Vec<Option<u32>> = vec![None; nt_full];
     let mut stats = Vec::with_capacity(n_levels);
     let mut deformations = LevelDeformations::new(full, full_deform, reference);
-    let mut deform_of = |level: &Level| deformations.of(level);
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
-    let mut deform = deform_of(mesh.level);
+    let mut deform = deformations.of(mesh.level);
     let mut clusters_local: Vec<Vec<u32>> = Vec::new();
     for i in 0..n_levels {
         progress("mean shift", i as f64 / n_levels as f64);
@@ -346,7 +345,7 @@ pub(crate) fn multiresolution(
             reference,
         );
         let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
-        let next_deform = deform_of(next.level);
+        let next_deform = deformations.of(next.level);
         split_to_next_level(
             &hier.splits[i],
             &mut labels,

@@ -94,6 +94,11 @@ impl Server {
         let c = Client::new();
         let t = Instant::now();
         while c.get(format!("{base}/healthz")).send().is_err() {
+            // A service that failed to start has said why on stderr and ended.
+            assert!(
+                done.try_recv().is_err(),
+                "the service stopped while starting"
+            );
             assert!(
                 t.elapsed() < Duration::from_secs(60),
                 "the service did not start"

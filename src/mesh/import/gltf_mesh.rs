@@ -164,16 +164,9 @@ fn read_positions(
             format!("{pname}: more than 2^32-1 vertices"),
         ));
     }
-    for (v, p) in pos.chunks_exact(3).enumerate() {
-        if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
-            return Err(ImportError::NonFinite {
-                file: file.to_string(),
-                pose: format!("{pname} POSITION"),
-                vertex: base + v,
-                value,
-            });
-        }
-        positions.push(Point::new(p[0], p[1], p[2]));
+    let pose = format!("{pname} POSITION");
+    for p in finite_triples(file, &pose, base, &pos)? {
+        positions.push(Point::from(p));
     }
     Ok(count)
 }
@@ -240,18 +233,34 @@ fn read_target(
         &[Dimensions::Vec3],
         "morph target POSITION",
     )?;
-    for (v, p) in d.chunks_exact(3).enumerate() {
-        if let Some(&value) = p.iter().find(|c| !c.is_finite()) {
-            return Err(ImportError::NonFinite {
-                file: file.to_string(),
-                pose: format!("morph target {k}"),
-                vertex: base + v,
-                value,
-            });
-        }
-        out.push(Vector::new(p[0], p[1], p[2]));
-    }
+    out.extend(finite_triples(
+        file,
+        &format!("morph target {k}"),
+        base,
+        &d,
+    )?);
     Ok(())
+}
+
+/// `values` as xyz triples, or the first non-finite one as an error naming `pose` and
+/// the vertex (numbered from `base`).
+fn finite_triples<'v>(
+    file: &str,
+    pose: &str,
+    base: usize,
+    values: &'v [f64],
+) -> Result<impl Iterator<Item = Vector> + 'v, ImportError> {
+    if let Some(i) = values.iter().position(|c| !c.is_finite()) {
+        return Err(ImportError::NonFinite {
+            file: file.to_string(),
+            pose: pose.to_string(),
+            vertex: base + i / 3,
+            value: values[i],
+        });
+    }
+    Ok(values
+        .chunks_exact(3)
+        .map(|p| Vector::new(p[0], p[1], p[2])))
 }
 
 fn read_influences(
