@@ -10,8 +10,8 @@ info:
     any two poses, blends of several, keyframe animations.
 
     Errors are always JSON `{"error": {"code", "message"}}`. With a token configured
-    (`--token` / `SHAPESHIFT_TOKEN`) every route but `/healthz` and `/readyz` needs
-    `Authorization: Bearer <token>` (else 401). Any route may answer 503 `timeout` when
+    (`--token` / `SHAPESHIFT_TOKEN`) every route but `/healthz`, `/readyz` and the web
+    viewer's page (`/`, `/viewer/…`) needs `Authorization: Bearer <token>` (else 401). Any route may answer 503 `timeout` when
     the response head takes longer than `--request-timeout`, and 413 when a body is over
     `--max-upload-mb`. A malformed id in a path is 400 `bad_id`. Every response carries
     `X-Shapeshift-Replica`, the name of the replica that answered (as in `/healthz`),
@@ -128,6 +128,16 @@ components:
         roots: {type: array, items: {type: integer}}
         joint_centres: {type: array, items: {type: array, items: {type: number}, minItems: 3, maxItems: 3}}
         timings_ms: {type: object, additionalProperties: {type: number}}
+    Mesh:
+      type: object
+      required: [vertices, triangles, parts, poses, reference]
+      additionalProperties: false
+      properties:
+        vertices: {type: integer, description: Vertices of every frame (the uploaded count).}
+        triangles: {type: array, items: {type: array, items: {type: integer}, minItems: 3, maxItems: 3}, description: 'The uploaded triangles, as vertex indices into a frame.'}
+        parts: {type: array, items: {type: [integer, 'null']}, description: 'Component of each uploaded triangle (`null` where welding collapsed it).'}
+        poses: {type: array, items: {type: string}, description: Pose names in session order.}
+        reference: {type: integer, description: The reference pose.}
     Job:
       type: object
       required: [id, session, status, error, progress, requests, outputs, attempts, runner, callback, created_ms, started_ms, finished_ms, result]
@@ -177,6 +187,32 @@ security:
   - bearer: []
   - {}
 paths:
+  /:
+    get:
+      summary: The web viewer, a page for people (upload, parts, scrub δ, compare, blend).
+      description: >-
+        Served from the binary; it calls this API from the browser (asking for the token
+        when the server has one). Its files are under `/viewer/`.
+      security: []
+      responses:
+        '200': {description: The page., content: {text/html: {schema: {type: string}}}}
+        '304': {description: Not modified (the `ETag` given in `If-None-Match`).}
+  /viewer/{path}:
+    get:
+      summary: A file of the web viewer (its scripts and style, three.js).
+      security: []
+      parameters:
+        - {name: path, in: path, required: true, description: 'The file, e.g. `app.js`, `vendor/three/three.module.js`.', schema: {type: string}}
+      responses:
+        '200':
+          description: The file.
+          content:
+            text/javascript: {schema: {type: string}}
+            text/css: {schema: {type: string}}
+            text/plain: {schema: {type: string}}
+            image/svg+xml: {schema: {type: string}}
+        '304': {description: Not modified (the `ETag` given in `If-None-Match`).}
+        '404': {$ref: '#/components/responses/Error'}
   /healthz:
     get:
       summary: Liveness, and this replica's name (the lease owner of the jobs it runs).
@@ -309,6 +345,15 @@ paths:
           content:
             application/json: {schema: {$ref: '#/components/schemas/Components'}}
             model/gltf-binary: {schema: {type: string, format: binary}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/mesh:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: What a client needs to draw frames — the uploaded triangles and each one's component.
+      responses:
+        '200': {description: The mesh., content: {application/json: {schema: {$ref: '#/components/schemas/Mesh'}}}}
         '400': {$ref: '#/components/responses/Error'}
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}

@@ -49,7 +49,21 @@ struct Flags {
 impl Server {
     /// Starts the service on `dir` with extra flags, in this process.
     pub fn start(dir: &Path, args: &[&str]) -> Server {
+        Self::in_process(dir, args, false)
+    }
+
+    /// As [`start`](Self::start), and an empty store gets the demo session (as `serve`
+    /// without `--no-demo`).
+    pub fn start_with_demo(dir: &Path, args: &[&str]) -> Server {
+        Self::in_process(dir, args, true)
+    }
+
+    fn in_process(dir: &Path, args: &[&str], demo: bool) -> Server {
         if test_bin().is_some() {
+            assert!(
+                !demo,
+                "a demo server under SHAPESHIFT_TEST_BIN is not supported"
+            );
             return Self::process(dir, args);
         }
         use clap::Parser;
@@ -64,7 +78,8 @@ impl Server {
         if !args.contains(&"--token") {
             flags.serve.token = None; // as the process is started without SHAPESHIFT_TOKEN
         }
-        let config = flags.serve.config().expect("flags a service runs with");
+        let mut config = flags.serve.config().expect("flags a service runs with");
+        config.demo = demo;
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let (addr_tx, addr_rx) = std::sync::mpsc::channel();
         let (done_tx, done) = std::sync::mpsc::channel();

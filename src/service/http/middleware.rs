@@ -13,14 +13,20 @@ use super::error::{InternalDetail, INTERNAL_MESSAGE};
 use super::{ApiError, AppState, REPLICA_HEADER};
 use crate::service::{metrics, Id};
 
-/// Paths open without the bearer token (probes).
-const OPEN_PATHS: [&str; 2] = ["/healthz", "/readyz"];
+/// Paths open without the bearer token: the probes and the web viewer's page (which
+/// holds no data; it asks for the token and sends it with its API calls).
+const OPEN_PATHS: [&str; 3] = ["/healthz", "/readyz", "/"];
+const OPEN_PREFIX: &str = "/viewer/";
 
 pub(super) async fn auth(State(st): State<AppState>, req: Request, next: Next) -> Response {
     let Some(token) = &st.token else {
         return next.run(req).await;
     };
-    if OPEN_PATHS.contains(&req.uri().path()) || req.method() == Method::OPTIONS {
+    let path = req.uri().path();
+    if OPEN_PATHS.contains(&path)
+        || path.starts_with(OPEN_PREFIX)
+        || req.method() == Method::OPTIONS
+    {
         return next.run(req).await;
     }
     let given = req

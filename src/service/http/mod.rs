@@ -12,6 +12,7 @@ mod request;
 mod sessions;
 mod stream;
 mod upload;
+mod viewer;
 mod views;
 
 use std::sync::atomic::AtomicBool;
@@ -58,6 +59,8 @@ fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
     use probes::*;
     use sessions::*;
     vec![
+        (Method::GET, "/", get(viewer::page)),
+        (Method::GET, "/viewer/{*path}", get(viewer::asset)),
         (Method::GET, "/healthz", get(healthz)),
         (Method::GET, "/readyz", get(readyz)),
         (Method::GET, "/metrics", get(metrics)),
@@ -67,6 +70,7 @@ fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
         (Method::GET, "/v1/sessions/{id}", get(get_session)),
         (Method::DELETE, "/v1/sessions/{id}", delete(delete_session)),
         (Method::GET, "/v1/sessions/{id}/components", get(components)),
+        (Method::GET, "/v1/sessions/{id}/mesh", get(mesh)),
         (Method::GET, "/v1/sessions/{id}/frames", get(frames)),
         (Method::POST, "/v1/sessions/{id}/blend", post(blend)),
         (Method::POST, "/v1/sessions/{id}/animation", post(animation)),
@@ -78,11 +82,12 @@ fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
     ]
 }
 
-/// The (method, path) pairs the router serves, as in `api/openapi.yaml`.
+/// The (method, path) pairs the router serves, as in `api/openapi.yaml` (which writes
+/// the router's catch-all `{*path}` as `{path}`).
 pub fn route_table() -> Vec<(String, String)> {
     endpoints()
         .into_iter()
-        .map(|(m, p, _)| (m.as_str().to_ascii_lowercase(), p.to_string()))
+        .map(|(m, p, _)| (m.as_str().to_ascii_lowercase(), p.replace("{*", "{")))
         .collect()
 }
 

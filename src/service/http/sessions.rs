@@ -1,4 +1,4 @@
-//! Session routes: create (an upload), list, get, delete, components.
+//! Session routes: create (an upload), list, get, delete, components, mesh.
 
 use std::collections::HashMap;
 
@@ -11,7 +11,7 @@ use serde::Deserialize;
 
 use super::request::{accepted, parse_id};
 use super::upload::{accept_upload, upload_parts};
-use super::views::{ComponentsView, SessionList};
+use super::views::{ComponentsView, MeshView, SessionList};
 use super::{ApiError, AppState};
 use crate::service::sessions::SessionView;
 
@@ -84,4 +84,15 @@ pub async fn components(
             "format '{other}': expected json or glb"
         ))),
     }
+}
+
+/// `GET /v1/sessions/{id}/mesh`: the uploaded connectivity and each triangle's part (the
+/// web viewer draws frames with it).
+pub async fn mesh(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response<Body>, ApiError> {
+    let s = st.sessions.get(parse_id(&id)?)?;
+    let p = st.sessions.prepared(&s).await?;
+    Ok(Json(MeshView::of(&p.set, &p.config)).into_response())
 }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
 use crate::service::jobs::JobView;
 use crate::service::sessions::SessionView;
@@ -58,6 +59,38 @@ impl<'a> ComponentsView<'a> {
             roots: &c.roots,
             joint_centres: &c.joint_centres,
             timings_ms: &c.timings_ms,
+        }
+    }
+}
+
+/// `GET /v1/sessions/{id}/mesh`: what a client needs to draw the frames — the uploaded
+/// index buffer (frames are in the uploaded vertex order) and each uploaded triangle's
+/// component.
+#[derive(Serialize)]
+pub struct MeshView<'a> {
+    /// Vertices of every frame.
+    pub vertices: usize,
+    pub triangles: &'a [[u32; 3]],
+    /// Component of each uploaded triangle; `null` where welding collapsed it.
+    pub parts: Vec<Option<u32>>,
+    /// Pose names, in session order.
+    pub poses: &'a [String],
+    pub reference: usize,
+}
+
+impl<'a> MeshView<'a> {
+    pub fn of(set: &'a PoseSet, c: &PoseConfiguration) -> MeshView<'a> {
+        let parts = set
+            .welded_triangle_of_uploaded()
+            .iter()
+            .map(|w| w.map(|w| c.labels[w as usize]))
+            .collect();
+        MeshView {
+            vertices: set.layout().vertex_count,
+            triangles: &set.layout().triangles,
+            parts,
+            poses: set.names(),
+            reference: set.reference(),
         }
     }
 }

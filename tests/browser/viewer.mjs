@@ -1,0 +1,244 @@
+// Drives the web viewer in Debian's Chromium (playwright-core) against a running
+// server, as a person would, and checks what the page shows against the API.
+//
+//   node viewer.mjs --url http://127.0.0.1:PORT --cat DIR/cat-poses --out DIR [--bench]
+//
+// Prints one JSON object per check; exits non-zero with the reason when one fails.
+// --bench adds the slider benchmark (input → frame drawn over 100 moves, then a fast
+// drag) and prints its figures.
+
+import { chromium } from 'playwright-core';
+import { mkdirSync, writeFileSync } from 'node:fs';
+import { join } from 'node:path';
+
+const args = Object.fromEntries(
+  process.argv.slice(2).reduce((acc, a, i, all) => {
+    if (a.startsWith('--')) acc.push([a.slice(2), all[i + 1] && !all[i + 1].startsWith('--') ? all[i + 1] : true]);
+    return acc;
+  }, []),
+);
+const base = args.url.replace(/\/$/, '');
+const out = args.out;
+mkdirSync(out, { recursive: true });
+
+function report(check, detail = {}) {
+  console.log(JSON.stringify({ check, ...detail }));
+}
+
+function fail(message) {
+  console.error(`FAILED: ${message}`);
+  process.exit(1);
+}
+
+function expect(ok, message) {
+  if (!ok) fail(message);
+}
+
+async function apiFrame(path, init) {
+  const r = await fetch(`${base}/${path}`, init);
+  expect(r.ok, `${path}: ${r.status} ${await r.clone().text()}`);
+  const b = await r.arrayBuffer();
+  const count = new DataView(b).getUint32(8, true);
+  return new Float32Array(b.slice(12, 12 + count * 12));
+}
+
+function maxDiff(a, b) {
+  expect(a.length === b.length, `lengths differ: ${a.length} vs ${b.length}`);
+  let m = 0;
+  for (let i = 0; i < a.length; i++) if (!Number.isNaN(a[i])) m = Math.max(m, Math.abs(a[i] - b[i]));
+  return m;
+}
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+  args: ['--headless', '--no-sandbox', '--enable-unsafe-swiftshader', '--disable-gpu', '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+});
+const timer = setTimeout(() => fail('the browser test ran over 5 minutes'), 300000);
+try {
+  const page = await browser.newPage({ viewport: { width: +(process.env.VW || 1280), height: +(process.env.VH || 800) } });
+  const pageErrors = [];
+  page.on('pageerror', (e) => pageErrors.push(String(e)));
+  // The broken upload's 422 is logged by Chromium as a failed resource: expected.
+  let expected422 = false;
+  page.on('console', (m) => {
+    if (m.type() !== 'error') return;
+    if (expected422 && /status of 422/.test(m.text())) return;
+    pageErrors.push(m.text());
+  });
+  page.on('crash', () => fail('the page crashed'));
+  await page.goto(`${base}/`);
+  const hook = (expr, arg) => page.evaluate(expr, arg);
+
+  // A first visit opens the demo session.
+  const { sessions } = await (await fetch(`${base}/v1/sessions`)).json();
+  expect(sessions.length === 1, `expected the demo session only, got ${sessions.length}`);
+  await page.waitForFunction((id) => window.__shapeshift?.session === id && window.__shapeshift.drawn(0), sessions[0].id, { timeout: 60000 });
+  report('the demo session opens on the first visit', { session: sessions[0].id });
+
+  // Upload three cat poses through the file picker; wait for ready.
+  const cat = ['cat-reference.obj', 'cat-01.obj', 'cat-02.obj'].map((f) => join(args.cat, f));
+  await page.setInputFiles('#files', cat);
+  await page.click('#upload');
+  await page.waitForFunction((demo) => {
+    const h = window.__shapeshift;
+    return (h.session && h.session !== demo && h.drawn(0)) || h.error();
+  }, sessions[0].id, { timeout: 120000 });
+  const error = await hook(() => window.__shapeshift.error());
+  expect(!error, `the upload failed: ${error}`);
+  const id = await hook(() => window.__shapeshift.session);
+  report('three cat poses uploaded and extracted', { session: id });
+
+  // The canvas shows the mesh.
+  const coverage = await hook(() => window.__shapeshift.coverage());
+  expect(coverage > 0.5, `the centre of the canvas is ${(100 * coverage).toFixed(0)} % mesh`);
+  report('the canvas shows the mesh', { centre_coverage: coverage });
+
+  // δ = 0.5 by the slider: the vertex buffer holds the API's frame.
+  const setDelta = (d) =>
+    page.evaluate((d) => {
+      const s = document.getElementById('delta');
+      s.value = d;
+      s.dispatchEvent(new Event('input', { bubbles: true }));
+    }, d);
+  const waitDrawn = (pred, arg) => page.waitForFunction(pred, arg, { timeout: 30000 });
+  await setDelta('0.5');
+  await waitDrawn(() => window.__shapeshift.drawn(0)?.delta === 0.5 && window.__shapeshift.drawn(0)?.method === 'mms');
+  const mms = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const mmsApi = await apiFrame(`v1/sessions/${id}/frames?from=0&to=1&deltas=0.5&format=f32`);
+  const dMms = maxDiff(mms, mmsApi);
+  expect(dMms <= 1e-6, `the page's δ = 0.5 differs from the API's by ${dMms}`);
+  report('δ = 0.5: the vertex buffer equals the API frame', { max_abs_diff: dMms });
+  await page.waitForTimeout(300);
+  await page.screenshot({ path: join(out, 'viewer-parts-mms-0.5.png') });
+
+  // Linear: the positions change, to the API's linear frame.
+  await page.selectOption('#method', 'linear');
+  await waitDrawn(() => window.__shapeshift.drawn(0)?.method === 'linear');
+  const linear = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const linearApi = await apiFrame(`v1/sessions/${id}/frames?from=0&to=1&deltas=0.5&method=linear&format=f32`);
+  const dLin = maxDiff(linear, linearApi);
+  const moved = maxDiff(linear, mms);
+  expect(dLin <= 1e-6, `the page's linear frame differs from the API's by ${dLin}`);
+  expect(moved > 1e-3, `switching to linear moved no vertex (${moved})`);
+  report('linear: the positions change to the API linear frame', { max_abs_diff: dLin, moved_from_mms: moved });
+
+  // Compare: shapeshift beside linear, with the edge measure.
+  await page.selectOption('#method', 'mms');
+  await page.check('#compare');
+  await waitDrawn(() => window.__shapeshift.drawn(0)?.method === 'mms' && window.__shapeshift.drawn(1)?.method === 'linear');
+  await page.waitForFunction(() => (document.getElementById('edge-stats').textContent.match(/%/g) || []).length === 2);
+  const stats = await page.textContent('#edge-stats');
+  await page.waitForTimeout(300);
+  await page.screenshot({ path: join(out, 'viewer-compare-mms-linear-0.5.png') });
+  report('compare view: shapeshift beside linear', { edge_stats: stats });
+  await page.uncheck('#compare');
+
+  // Blend: equal weights on the three poses.
+  await page.click('.tabs button[data-mode=blend]');
+  await page.evaluate(() => {
+    for (const s of document.querySelectorAll('#blend-sliders input')) {
+      s.value = '1';
+      s.dispatchEvent(new Event('input', { bubbles: true }));
+    }
+  });
+  await waitDrawn(() => {
+    const d = window.__shapeshift.drawn(0);
+    return d?.kind === 'blend' && d.weights.every((w) => w === 1);
+  });
+  const blend = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const blendApi = await apiFrame(`v1/sessions/${id}/blend`, {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ weights: [1, 1, 1], format: 'f32' }),
+  });
+  const dBlend = maxDiff(blend, blendApi);
+  expect(dBlend <= 1e-6, `the page's blend differs from the API's by ${dBlend}`);
+  report('blend: the vertex buffer equals the API blend', { max_abs_diff: dBlend });
+  await page.screenshot({ path: join(out, 'viewer-blend.png') });
+
+  // A broken file: the page says what is wrong.
+  expected422 = true;
+  await page.setInputFiles('#files', { name: 'broken.obj', mimeType: 'text/plain', buffer: Buffer.from('v 0 0 0\nv 1 0 0\nf 1 2 7\n') });
+  await page.click('#upload');
+  await page.waitForFunction(() => window.__shapeshift.error(), null, { timeout: 30000 });
+  const shown = await hook(() => window.__shapeshift.error());
+  expect(/broken\.obj/.test(shown), `the error shown does not name the file: ${shown}`);
+  report('a broken upload shows its error', { message: shown });
+  await page.screenshot({ path: join(out, 'viewer-error.png') });
+  await page.click('#error-close');
+
+  if (args.bench) await bench(page, id);
+
+  expect(pageErrors.length === 0, `the page logged errors: ${pageErrors.join('; ')}`);
+  const inflight = await hook(() => window.__shapeshift.inflight);
+  expect(inflight === 0, `${inflight} requests still running at the end`);
+  report('done');
+} finally {
+  clearTimeout(timer);
+  await browser.close();
+}
+
+/// Slider input → frame drawn: 100 moves one after the other (each waits for its
+/// frame), then a drag of 100 moves 8 ms apart that does not wait.
+async function bench(page, id) {
+  await page.click('.tabs button[data-mode=scrub]');
+  await page.selectOption('#method', 'mms');
+  const moves = await page.evaluate(async () => {
+    const h = window.__shapeshift;
+    const s = document.getElementById('delta');
+    const times = [];
+    for (let i = 0; i < 100; i++) {
+      const d = ((i * 37) % 100) / 100 + 0.005;
+      const text = d.toFixed(3);
+      const seq = h.drawn(0)?.seq ?? 0;
+      s.value = text;
+      s.dispatchEvent(new Event('input', { bubbles: true }));
+      const t0 = h.input().at;
+      await new Promise((resolve) => {
+        const check = () => {
+          const dr = h.drawn(0);
+          if (dr && dr.seq > seq && dr.delta === Number(text)) resolve();
+          else requestAnimationFrame(check);
+        };
+        check();
+      });
+      const dr = h.drawn(0);
+      times.push({ total: dr.at - t0, fetch: dr.fetchMs, draw: dr.drawMs });
+    }
+    return times;
+  });
+  const medianOf = (k) => moves.map((m) => m[k]).sort((a, b) => a - b)[49];
+  const sorted = moves.map((m) => m.total).sort((a, b) => a - b);
+  const median = sorted[49];
+  const p95 = sorted[94];
+  const drag = await page.evaluate(async () => {
+    const h = window.__shapeshift;
+    const s = document.getElementById('delta');
+    const sent0 = h.sent;
+    let maxInflight = 0;
+    for (let i = 0; i <= 100; i++) {
+      s.value = (i / 100).toFixed(3);
+      s.dispatchEvent(new Event('input', { bubbles: true }));
+      maxInflight = Math.max(maxInflight, h.inflight);
+      await new Promise((r) => setTimeout(r, 8));
+    }
+    const stop = performance.now();
+    // A range input keeps "1.000" as "1".
+    while (h.inflight > 0 || h.drawn(0).delta !== 1) await new Promise((r) => requestAnimationFrame(r));
+    return { requests: h.sent - sent0, maxInflight, settle_ms: performance.now() - stop };
+  });
+  report('benchmark: slider input to frame drawn (cat, 3 poses, mms)', {
+    moves: 100,
+    median_ms: median,
+    p95_ms: p95,
+    max_ms: sorted[99],
+    median_fetch_ms: medianOf('fetch'),
+    median_draw_ms: medianOf('draw'),
+    drag_inputs: 101,
+    drag_requests: drag.requests,
+    drag_max_inflight: drag.maxInflight,
+    drag_settle_ms: drag.settle_ms,
+  });
+  writeFileSync(join(out, 'viewer-bench.json'), JSON.stringify({ session: id, moves, median, p95, drag }, null, 1));
+  expect(drag.maxInflight <= 2, `a drag piled up ${drag.maxInflight} requests`);
+}

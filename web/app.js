@@ -1,0 +1,680 @@
+// The viewer page: sessions, upload, the view, scrub/compare, blend, keyframes,
+// downloads. Every request goes through api.js (token, time limit, readable errors);
+// frames come as f32 and are written into the vertex buffer in place.
+
+import { Api, describe, jsonBody } from './api.js';
+import { Channel, edgeChange, edgeLengths, edgesOf, parseFrames, readFrameStream } from './frames.js';
+import { View, partColour } from './scene.js';
+
+const $ = (id) => document.getElementById(id);
+const METHOD_NAMES = { mms: 'shapeshift (parts on arcs)', gradient: 'gradient domain', linear: 'linear vertex blend' };
+const POLL_MS = 300;
+const KEY_FPS = 24;
+
+const api = new Api(askToken);
+const view = new View($('canvas'));
+
+const state = {
+  session: null, // the open session's view
+  mesh: null, // its /mesh
+  components: null,
+  opening: 0, // bumps with every open: a stale load stops
+  poses: new Map(), // pose index → Promise of positions
+  edges: null,
+  mode: 'scrub',
+  drawn: [null, null], // what each copy of the view shows
+  input: { at: 0, delta: null }, // the last slider input (test hook, benchmark)
+  chosen: [], // files for the next upload
+  sticky: null, // clicked part
+  playing: null,
+  keysAbort: null,
+};
+
+// ---- errors and status ----
+
+function showError(err) {
+  $('error-text').textContent = describe(err);
+  $('error').hidden = false;
+}
+
+function clearError() {
+  $('error').hidden = true;
+}
+
+function status(text) {
+  $('status').textContent = text;
+}
+
+async function askToken() {
+  const dialog = $('token-dialog');
+  $('token').value = '';
+  dialog.showModal();
+  await new Promise((resolve) => dialog.addEventListener('close', resolve, { once: true }));
+  return $('token').value.trim();
+}
+
+/// Runs `f`, showing its error in the page instead of losing it.
+async function guarded(f) {
+  try {
+    return await f();
+  } catch (e) {
+    if (e.name !== 'AbortError') showError(e);
+    return undefined;
+  }
+}
+
+// ---- sessions ----
+
+function sessionName(s) {
+  const inputs = s.inputs.length > 3 ? `${s.inputs.slice(0, 2).join(', ')} … (${s.inputs.length} files)` : s.inputs.join(', ');
+  return inputs || s.id.slice(0, 8);
+}
+
+async function refreshSessions() {
+  const { sessions } = await api.json('v1/sessions');
+  const list = $('sessions');
+  list.replaceChildren();
+  for (const s of sessions) {
+    const li = document.createElement('li');
+    li.dataset.id = s.id;
+    li.classList.toggle('open', state.session?.id === s.id);
+    const name = document.createElement('span');
+    name.className = 'name';
+    name.textContent = sessionName(s);
+    name.title = `${s.id}\n${s.inputs.join('\n')}`;
+    const st = document.createElement('span');
+    st.className = 'state';
+    st.textContent = s.status === 'ready' ? `${s.stats.poses} poses · ${s.stats.components} parts` : s.status;
+    const del = document.createElement('button');
+    del.type = 'button';
+    del.textContent = 'Delete';
+    del.title = 'Delete this session from the server';
+    del.addEventListener('click', (ev) => {
+      ev.stopPropagation();
+      confirmThen(del, () => guarded(() => deleteSession(s.id)));
+    });
+    li.append(name, st, del);
+    li.addEventListener('click', () => guarded(() => openSession(s.id)));
+    list.append(li);
+  }
+  return sessions;
+}
+
+/// A second click within 3 s confirms (no blocking dialog).
+function confirmThen(button, action) {
+  if (button.dataset.armed) {
+    delete button.dataset.armed;
+    action();
+    return;
+  }
+  button.dataset.armed = '1';
+  const label = button.textContent;
+  button.textContent = 'Sure?';
+  setTimeout(() => {
+    delete button.dataset.armed;
+    button.textContent = label;
+  }, 3000);
+}
+
+async function deleteSession(id) {
+  await api.request(`v1/sessions/${id}`, { method: 'DELETE' });
+  if (state.session?.id === id) closeSession();
+  await refreshSessions();
+  status('Session deleted.');
+}
+
+function closeSession() {
+  state.opening++;
+  stopMotion();
+  state.session = null;
+  state.mesh = null;
+  for (const c of channels) c.reset();
+  $('session-panel').hidden = true;
+  $('empty').hidden = false;
+  history.replaceState(null, '', location.pathname + location.search);
+}
+
+async function openSession(id) {
+  clearError();
+  const ticket = ++state.opening;
+  stopMotion();
+  for (const c of channels) c.reset();
+  history.replaceState(null, '', `#session=${id}`);
+  for (const li of $('sessions').children) li.classList.toggle('open', li.dataset.id === id);
+  let s = await api.json(`v1/sessions/${id}`);
+  while (s.status === 'queued' || s.status === 'extracting') {
+    showProgress(s);
+    await new Promise((r) => setTimeout(r, POLL_MS));
+    if (ticket !== state.opening) return;
+    s = await api.json(`v1/sessions/${id}`);
+  }
+  showProgress(s);
+  if (s.status === 'failed') {
+    await refreshSessions();
+    throw new Error(`Extracting the parts failed: ${s.error}`);
+  }
+  await load(s, ticket);
+  await refreshSessions();
+}
+
+function showProgress(s) {
+  const box = $('progress');
+  if (s.status === 'ready' || s.status === 'failed') {
+    box.hidden = true;
+    return;
+  }
+  box.hidden = false;
+  $('progress-bar').value = s.progress.fraction;
+  $('progress-text').textContent =
+    s.status === 'queued' ? 'Queued: waiting for the extraction worker…' : `Extracting parts: ${s.progress.stage} (${Math.round(100 * s.progress.fraction)} %)`;
+  status(`${sessionName(s)}: ${s.status}`);
+}
+
+async function load(s, ticket) {
+  const [mesh, components] = await Promise.all([
+    api.json(`v1/sessions/${s.id}/mesh`, { timeoutMs: 120000 }),
+    api.json(`v1/sessions/${s.id}/components`),
+  ]);
+  if (ticket !== state.opening) return;
+  state.session = s;
+  state.mesh = mesh;
+  state.components = components;
+  state.poses = new Map();
+  state.edges = edgesOf(Uint32Array.from(mesh.triangles.flat()), mesh.vertices);
+  state.drawn = [null, null];
+  fillPoseControls(mesh);
+  fillPartsTree(mesh, components);
+  const from = Number($('from').value);
+  const reference = await pose(from);
+  if (ticket !== state.opening) return;
+  view.setMesh(mesh, reference);
+  $('delta').value = '0';
+  $('delta-out').textContent = '0.000';
+  $('session-title').textContent = sessionName(s);
+  $('session-panel').hidden = false;
+  $('empty').hidden = true;
+  setMode('scrub');
+  scrubChanged();
+  status(`${sessionName(s)}: ${mesh.poses.length} poses, ${components.components} parts, ${mesh.vertices} vertices`);
+}
+
+/// Pose `p`'s positions (a frame at δ = 0 from p to p), fetched once per session.
+function pose(p) {
+  if (!state.poses.has(p)) {
+    const id = state.session?.id ?? currentId();
+    const got = api
+      .bytes(`v1/sessions/${id}/frames?from=${p}&to=${p}&deltas=0&format=f32`)
+      .then((b) => parseFrames(b)[0].positions);
+    got.catch(() => state.poses.delete(p));
+    state.poses.set(p, got);
+  }
+  return state.poses.get(p);
+}
+
+function currentId() {
+  return new URLSearchParams(location.hash.slice(1)).get('session');
+}
+
+function fillPoseControls(mesh) {
+  const options = mesh.poses.map((name, i) => {
+    const o = document.createElement('option');
+    o.value = String(i);
+    o.textContent = `${i}: ${name}`;
+    return o;
+  });
+  $('from').replaceChildren(...options.map((o) => o.cloneNode(true)));
+  $('to').replaceChildren(...options);
+  $('from').value = '0';
+  $('to').value = String(Math.min(1, mesh.poses.length - 1));
+  const sliders = $('blend-sliders');
+  sliders.replaceChildren();
+  mesh.poses.forEach((name, i) => {
+    const label = document.createElement('label');
+    label.title = name;
+    label.append(`${i}`);
+    const input = document.createElement('input');
+    input.type = 'range';
+    input.min = '0';
+    input.max = '1';
+    input.step = '0.01';
+    input.value = i === 0 ? '1' : '0';
+    input.dataset.pose = String(i);
+    input.addEventListener('input', blendChanged);
+    const out = document.createElement('output');
+    label.append(input, out);
+    sliders.append(label);
+  });
+  showWeights();
+  const n = mesh.poses.length;
+  $('keys').value = n > 2 ? `0,1,2,0` : '0,1,0';
+}
+
+function fillPartsTree(mesh, components) {
+  const counts = new Array(components.components).fill(0);
+  for (const p of mesh.parts) if (p !== null) counts[p]++;
+  const children = components.parents.map(() => []);
+  const roots = [];
+  components.parents.forEach((parent, part) => (parent === null ? roots : children[parent]).push(part));
+  const item = (part) => {
+    const li = document.createElement('li');
+    const span = document.createElement('span');
+    span.dataset.part = String(part);
+    const swatch = document.createElement('i');
+    swatch.className = 'swatch';
+    swatch.style.background = `#${partColour(part).getHexString()}`;
+    span.append(swatch, `part ${part} · ${counts[part]} triangles`);
+    span.addEventListener('pointerenter', () => lightPart(part));
+    span.addEventListener('pointerleave', () => lightPart(state.sticky));
+    span.addEventListener('click', () => {
+      state.sticky = state.sticky === part ? null : part;
+      lightPart(state.sticky);
+    });
+    li.append(span);
+    if (children[part].length) {
+      const ul = document.createElement('ul');
+      ul.append(...children[part].map(item));
+      li.append(ul);
+    }
+    return li;
+  };
+  $('parts-tree').replaceChildren(...roots.map(item));
+}
+
+function lightPart(part) {
+  view.highlight(part);
+  for (const s of $('parts-tree').querySelectorAll('span[data-part]')) s.classList.toggle('lit', Number(s.dataset.part) === part);
+}
+
+// ---- frames: scrub, compare, blend ----
+
+function framesUrl(from, to, delta, method, format = 'f32') {
+  return `v1/sessions/${state.session.id}/frames?from=${from}&to=${to}&deltas=${delta}&method=${method}&format=${format}`;
+}
+
+async function fetchScrub(wish, signal) {
+  const b = await api.bytes(framesUrl(wish.from, wish.to, wish.deltaText, wish.method), { signal });
+  return parseFrames(b)[0].positions;
+}
+
+async function fetchBlend(wish, signal) {
+  const body = { weights: wish.weights, method: wish.method, format: 'f32' };
+  const b = await api.bytes(`v1/sessions/${state.session.id}/blend`, jsonBody(body, { signal }));
+  return parseFrames(b)[0].positions;
+}
+
+function drawInto(which) {
+  return (positions, wish) => {
+    const t = performance.now();
+    view.onDrawn.push((at) => {
+      state.drawn[which] = { ...wish, drawMs: at - t, seq: (state.drawn[which]?.seq ?? 0) + 1, at };
+      showEdgeStats();
+    });
+    view.setFrame(which, positions);
+  };
+}
+
+const channels = [
+  new Channel((w, s) => (w.kind === 'blend' ? fetchBlend(w, s) : fetchScrub(w, s)), drawInto(0), showError),
+  new Channel(fetchScrub, drawInto(1), showError),
+];
+
+function scrubWish(method) {
+  const deltaText = $('delta').value;
+  return { kind: 'scrub', from: Number($('from').value), to: Number($('to').value), deltaText, delta: Number(deltaText), method };
+}
+
+function scrubChanged() {
+  if (!state.session) return;
+  $('delta-out').textContent = Number($('delta').value).toFixed(3);
+  state.input = { at: performance.now(), delta: Number($('delta').value) };
+  channels[0].want(scrubWish($('method').value));
+  const compare = $('compare').checked;
+  view.setSplit(compare);
+  if (compare) channels[1].want(scrubWish($('compare-method').value));
+  $('label-left').textContent = compare ? METHOD_NAMES[$('method').value] : '';
+  $('label-right').textContent = compare ? METHOD_NAMES[$('compare-method').value] : '';
+  // The end poses' edge lengths, for the measure beside the view.
+  pose(Number($('from').value)).catch(() => {});
+  pose(Number($('to').value)).catch(() => {});
+}
+
+function weights() {
+  return [...$('blend-sliders').querySelectorAll('input')].map((i) => Number(i.value));
+}
+
+function showWeights() {
+  const w = weights();
+  const sum = w.reduce((a, b) => a + b, 0);
+  const outs = $('blend-sliders').querySelectorAll('output');
+  w.forEach((x, i) => (outs[i].textContent = sum > 0 ? (x / sum).toFixed(2) : '—'));
+  return sum;
+}
+
+function blendChanged() {
+  if (!state.session) return;
+  const sum = showWeights();
+  if (!(sum > 0)) {
+    status('Give at least one pose a weight.');
+    return;
+  }
+  state.input = { at: performance.now(), delta: null };
+  channels[0].want({ kind: 'blend', weights: weights(), method: $('method').value });
+  // Every pose's edge lengths: the blend's target is their weighted mean.
+  state.mesh.poses.forEach((_, p) => pose(p).catch(() => {}));
+}
+
+/// Mean edge-length change of what is drawn against its targets, where the poses it
+/// needs are already here.
+async function showEdgeStats() {
+  const parts = [];
+  for (const which of view.split ? [0, 1] : [0]) {
+    const d = state.drawn[which];
+    if (!d || d.kind === 'keys') continue;
+    const frame = view.positions(which);
+    let change;
+    if (d.kind === 'scrub') {
+      const [a, b] = await Promise.all([pose(d.from), pose(d.to)]);
+      change = edgeChange(state.edges, frame, lengthsOf(d.from, a), lengthsOf(d.to, b), d.delta);
+    } else {
+      const ps = await Promise.all(d.weights.map((_, p) => pose(p)));
+      const sum = d.weights.reduce((x, y) => x + y, 0);
+      const target = new Float64Array(state.edges.length / 2);
+      ps.forEach((p, i) => lengthsOf(i, p).forEach((l, e) => (target[e] += (d.weights[i] / sum) * l)));
+      change = edgeChange(state.edges, frame, target, target, 0);
+    }
+    parts.push(`${METHOD_NAMES[d.method]} ${(100 * change).toFixed(2)} %`);
+  }
+  $('edge-stats').textContent = parts.length ? `Mean edge-length change against the end poses: ${parts.join(' · ')}` : '';
+}
+
+const lengthCache = new WeakMap();
+function lengthsOf(_pose, positions) {
+  if (!lengthCache.has(positions)) lengthCache.set(positions, edgeLengths(state.edges, positions));
+  return lengthCache.get(positions);
+}
+
+// ---- motion: play δ, keyframes ----
+
+function stopMotion() {
+  if (state.playing) cancelAnimationFrame(state.playing);
+  state.playing = null;
+  $('play').textContent = 'Play';
+  state.keysAbort?.abort();
+  state.keysAbort = null;
+  $('keys-play').textContent = 'Play keys';
+}
+
+function togglePlay() {
+  if (state.playing) {
+    stopMotion();
+    return;
+  }
+  $('play').textContent = 'Pause';
+  const start = performance.now() - Number($('delta').value) * 2000;
+  const tick = (now) => {
+    const phase = ((now - start) / 2000) % 2; // 0→1→0 every 4 s
+    $('delta').value = (phase < 1 ? phase : 2 - phase).toFixed(3);
+    scrubChanged();
+    state.playing = requestAnimationFrame(tick);
+  };
+  state.playing = requestAnimationFrame(tick);
+}
+
+function parseKeys() {
+  const n = state.mesh.poses.length;
+  const keys = $('keys').value.split(',').map((k) => k.trim()).filter((k) => k !== '').map(Number);
+  if (keys.length < 2 || keys.some((k) => !Number.isInteger(k) || k < 0 || k >= n)) {
+    throw new Error(`Keys must be at least two pose numbers from 0 to ${n - 1}, comma separated.`);
+  }
+  return keys;
+}
+
+async function playKeys() {
+  if (state.keysAbort) {
+    stopMotion();
+    return;
+  }
+  const keys = parseKeys();
+  const per = Math.max(1, Math.min(500, Math.round(Number($('keys-frames').value)) || 24));
+  const abort = new AbortController();
+  state.keysAbort = abort;
+  $('keys-play').textContent = 'Stop';
+  const queue = [];
+  let streaming = true;
+  const method = $('method').value;
+  // Frames are shown at a steady rate while later segments still stream in.
+  const timer = setInterval(() => {
+    const f = queue.shift();
+    if (f) {
+      view.onDrawn.push((at) => (state.drawn[0] = { kind: 'keys', method, seq: (state.drawn[0]?.seq ?? 0) + 1, at }));
+      view.setFrame(0, f.positions);
+      showEdgeStats();
+    } else if (!streaming) {
+      clearInterval(timer);
+      if (state.keysAbort === abort) stopMotion();
+    }
+  }, 1000 / KEY_FPS);
+  abort.signal.addEventListener('abort', () => clearInterval(timer));
+  try {
+    for (let i = 0; i + 1 < keys.length && !abort.signal.aborted; i++) {
+      const url = `v1/sessions/${state.session.id}/frames?from=${keys[i]}&to=${keys[i + 1]}&count=${per + 1}&method=${method}&format=f32`;
+      await api.request(url, {
+        signal: abort.signal,
+        timeoutMs: 120000,
+        read: (r) => readFrameStream(r, (f) => (i > 0 && f.index === 0 ? null : queue.push(f))),
+      });
+    }
+  } finally {
+    streaming = false;
+  }
+}
+
+function setMode(mode) {
+  stopMotion();
+  state.mode = mode;
+  for (const b of document.querySelectorAll('.tabs button')) b.setAttribute('aria-selected', String(b.dataset.mode === mode));
+  $('scrub-panel').hidden = mode !== 'scrub';
+  $('blend-panel').hidden = mode !== 'blend';
+  $('keys-panel').hidden = mode !== 'keys';
+  for (const c of channels) c.reset();
+  if (mode !== 'scrub') {
+    view.setSplit(false);
+    $('label-left').textContent = '';
+    $('label-right').textContent = '';
+  }
+  if (mode === 'scrub') scrubChanged();
+  if (mode === 'blend') blendChanged();
+}
+
+// ---- upload ----
+
+function addFiles(files) {
+  const all = [...state.chosen, ...files];
+  all.sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
+  state.chosen = all;
+  showChosen();
+}
+
+function showChosen() {
+  const ol = $('chosen');
+  ol.replaceChildren();
+  state.chosen.forEach((f, i) => {
+    const li = document.createElement('li');
+    const name = document.createElement('span');
+    name.textContent = f.name;
+    const button = (text, title, action) => {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = text;
+      b.title = title;
+      b.addEventListener('click', () => {
+        action();
+        showChosen();
+      });
+      return b;
+    };
+    const swap = (j) => ([state.chosen[i], state.chosen[j]] = [state.chosen[j], state.chosen[i]]);
+    li.append(name);
+    if (i > 0) li.append(button('↑', 'Earlier pose', () => swap(i - 1)));
+    if (i + 1 < state.chosen.length) li.append(button('↓', 'Later pose', () => swap(i + 1)));
+    li.append(button('×', 'Leave out', () => state.chosen.splice(i, 1)));
+    ol.append(li);
+  });
+  $('upload').disabled = state.chosen.length === 0;
+  guarded(detectSkin);
+}
+
+/// A single glTF/glb with a skin and no morph targets needs animation times.
+async function detectSkin() {
+  const models = state.chosen.filter((f) => /\.(glb|gltf)$/i.test(f.name));
+  let skinned = false;
+  if (models.length === 1) {
+    const json = await gltfJson(models[0]).catch(() => null);
+    const morphs = json?.meshes?.some((m) => m.primitives?.some((p) => p.targets?.length));
+    skinned = Boolean(json?.skins?.length && json?.animations?.length && !morphs);
+  }
+  $('anim-times-row').hidden = !skinned;
+}
+
+async function gltfJson(file) {
+  const bytes = new Uint8Array(await file.arrayBuffer());
+  if (bytes.length >= 20 && new TextDecoder().decode(bytes.subarray(0, 4)) === 'glTF') {
+    const length = new DataView(bytes.buffer).getUint32(12, true);
+    return JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + length)));
+  }
+  return JSON.parse(new TextDecoder().decode(bytes));
+}
+
+async function upload() {
+  clearError();
+  const form = new FormData();
+  for (const f of state.chosen) form.append(/\.bin$/i.test(f.name) ? 'buffer' : 'pose', f, f.name);
+  form.append('method', $('opt-method').value);
+  form.append('levels', $('opt-levels').value);
+  form.append('epsilon', $('opt-epsilon').value);
+  form.append('reference', $('opt-reference').value);
+  if (!$('anim-times-row').hidden) form.append('anim_times', $('anim-times').value);
+  $('upload').disabled = true;
+  status('Uploading…');
+  try {
+    const s = await api.json('v1/sessions', { method: 'POST', body: form, timeoutMs: 300000 });
+    state.chosen = [];
+    showChosen();
+    await refreshSessions();
+    await openSession(s.id);
+  } finally {
+    $('upload').disabled = state.chosen.length === 0;
+  }
+}
+
+// ---- downloads ----
+
+async function download(name, path, options) {
+  const blob = await api.blob(path, { timeoutMs: 300000, ...options });
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function downloadFrame() {
+  const id = state.session.id;
+  const method = $('method').value;
+  if (state.mode === 'blend') {
+    return download(`blend-${method}.glb`, `v1/sessions/${id}/blend`, jsonBody({ weights: weights(), method, format: 'glb' }));
+  }
+  const w = scrubWish(method);
+  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, framesUrl(w.from, w.to, w.deltaText, method, 'glb'));
+}
+
+function downloadAnimation() {
+  const keys = parseKeys();
+  const per = Math.max(1, Math.round(Number($('keys-frames').value)) || 24);
+  const frames = Math.min(2000, (keys.length - 1) * per + 1);
+  const method = $('method').value;
+  return download(`animation-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/animation`, jsonBody({ keys, frames, method, fps: KEY_FPS }));
+}
+
+// ---- wiring ----
+
+function wire() {
+  $('error-close').addEventListener('click', clearError);
+  $('refresh').addEventListener('click', () => guarded(refreshSessions));
+  $('files').addEventListener('change', (e) => {
+    addFiles([...e.target.files]);
+    e.target.value = '';
+  });
+  const drop = $('drop');
+  drop.addEventListener('dragover', (e) => {
+    e.preventDefault();
+    drop.classList.add('over');
+  });
+  drop.addEventListener('dragleave', () => drop.classList.remove('over'));
+  drop.addEventListener('drop', (e) => {
+    e.preventDefault();
+    drop.classList.remove('over');
+    addFiles([...e.dataTransfer.files]);
+  });
+  $('upload').addEventListener('click', () => guarded(upload));
+  for (const id of ['delta', 'from', 'to', 'compare', 'compare-method']) $(id).addEventListener('input', scrubChanged);
+  $('method').addEventListener('input', () => (state.mode === 'blend' ? blendChanged() : scrubChanged()));
+  $('play').addEventListener('click', togglePlay);
+  $('keys-play').addEventListener('click', () => guarded(playKeys));
+  for (const b of document.querySelectorAll('.tabs button')) b.addEventListener('click', () => setMode(b.dataset.mode));
+  $('colours').addEventListener('input', () => view.setColoured($('colours').checked));
+  $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
+  $('dl-animation').addEventListener('click', () => guarded(downloadAnimation));
+  $('dl-components').addEventListener('click', () => guarded(() => download('parts.glb', `v1/sessions/${state.session.id}/components?format=glb`)));
+  let hover = null;
+  $('canvas').addEventListener('pointermove', (e) => {
+    if (hover !== null || !state.mesh) return;
+    hover = requestAnimationFrame(() => {
+      hover = null;
+      lightPart(view.partAt(e.clientX, e.clientY) ?? state.sticky);
+    });
+  });
+  $('canvas').addEventListener('pointerleave', () => lightPart(state.sticky));
+  $('canvas').addEventListener('dblclick', (e) => {
+    const part = view.partAt(e.clientX, e.clientY);
+    state.sticky = state.sticky === part ? null : part;
+    lightPart(state.sticky);
+  });
+}
+
+/// Read-only hook for the browser test and the benchmark.
+window.__shapeshift = Object.freeze({
+  get session() {
+    return state.session?.id ?? null;
+  },
+  get mode() {
+    return state.mode;
+  },
+  drawn: (which = 0) => (state.drawn[which] ? { ...state.drawn[which] } : null),
+  input: () => ({ ...state.input }),
+  positions: (which = 0) => Array.from(view.positions(which)),
+  coverage: () => view.centreCoverage(),
+  get inflight() {
+    return api.inflight;
+  },
+  get sent() {
+    return api.sent;
+  },
+  error: () => ($('error').hidden ? null : $('error-text').textContent),
+});
+
+async function start() {
+  wire();
+  const sessions = await guarded(refreshSessions);
+  if (!sessions) return;
+  // A link names its session; a first visit opens the oldest (in a fresh store, the
+  // demo session).
+  const named = currentId();
+  const first = sessions.find((s) => s.id === named) ?? sessions.find((s) => s.status !== 'failed');
+  if (first) await guarded(() => openSession(first.id));
+  else status('No sessions yet: upload poses to start.');
+}
+
+start();
