@@ -1188,3 +1188,111 @@ fn the_response_schemas_refuse_bodies_the_contract_does_not_describe() {
         &json!({"error": {"code": "timeout", "message": "m"}}),
     );
 }
+
+#[test]
+fn the_mesh_draws_frames_and_the_viewer_is_served_without_the_token() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &["--token", "s3cret"]);
+    let c = client();
+    let auth = |r: reqwest::blocking::RequestBuilder| r.bearer_auth("s3cret");
+
+    // The page and its files need no token; the API behind them does.
+    let page = c.get(s.url("/")).send().unwrap();
+    assert_eq!(page.status(), 200);
+    assert!(page.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/html"));
+    let csp = page.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    let tag = page.headers()["etag"].clone();
+    let html = page.text().unwrap();
+    assert!(
+        html.contains("viewer/app.js") && csp.contains("script-src 'self' 'sha256-"),
+        "{csp}"
+    );
+    let again = c
+        .get(s.url("/"))
+        .header("if-none-match", tag)
+        .send()
+        .unwrap();
+    assert_eq!(again.status(), 304);
+    for file in [
+        "app.js",
+        "vendor/three/three.module.js",
+        "vendor/three/OrbitControls.js",
+    ] {
+        let r = c.get(s.url(&format!("/viewer/{file}"))).send().unwrap();
+        assert_eq!(r.status(), 200, "{file}");
+        assert!(r.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/javascript"));
+    }
+    let (code, message) = error(c.get(s.url("/viewer/secrets.txt")).send().unwrap(), 404);
+    assert_eq!(code, "not_found");
+    assert!(message.contains("secrets.txt"), "{message}");
+    error(c.get(s.url("/v1/sessions")).send().unwrap(), 401);
+
+    // /mesh: the uploaded triangles and each one's part, as /components has them.
+    let files = biped_objs(2, 24);
+    let form = files
+        .iter()
+        .fold(reqwest::blocking::multipart::Form::new(), |f, (n, b)| {
+            f.part(
+                "pose",
+                reqwest::blocking::multipart::Part::bytes(b.clone()).file_name(n.clone()),
+            )
+        });
+    let v = json(
+        auth(c.post(s.url("/v1/sessions")))
+            .multipart(form)
+            .send()
+            .unwrap(),
+    );
+    let id = v["id"].as_str().unwrap().to_string();
+    let t = Instant::now();
+    loop {
+        let v = json(
+            auth(c.get(s.url(&format!("/v1/sessions/{id}"))))
+                .send()
+                .unwrap(),
+        );
+        if v["status"] == "ready" {
+            break;
+        }
+        assert!(t.elapsed() < READY, "{v}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mesh = json(
+        auth(c.get(s.url(&format!("/v1/sessions/{id}/mesh"))))
+            .send()
+            .unwrap(),
+    );
+    let comp = json(
+        auth(c.get(s.url(&format!("/v1/sessions/{id}/components"))))
+            .send()
+            .unwrap(),
+    );
+    let view = json(
+        auth(c.get(s.url(&format!("/v1/sessions/{id}"))))
+            .send()
+            .unwrap(),
+    );
+    assert_eq!(mesh["vertices"], view["stats"]["uploaded_vertices"]);
+    assert_eq!(mesh["poses"].as_array().unwrap().len(), 2);
+    let tris = mesh["triangles"].as_array().unwrap();
+    let parts = mesh["parts"].as_array().unwrap();
+    assert_eq!(tris.len(), parts.len());
+    let n = mesh["vertices"].as_u64().unwrap();
+    assert!(tris
+        .iter()
+        .flat_map(|t| t.as_array().unwrap())
+        .all(|i| i.as_u64().unwrap() < n));
+    // Every part a triangle names is a component, and every component has a triangle.
+    let k = comp["components"].as_u64().unwrap();
+    let named: BTreeSet<u64> = parts.iter().filter_map(Value::as_u64).collect();
+    assert_eq!(named, (0..k).collect::<BTreeSet<u64>>());
+}

@@ -1,0 +1,89 @@
+//! The web viewer in a real browser: Debian's Chromium driven by playwright-core
+//! (tests/browser/viewer.mjs) against a service in this process. The script opens `/`,
+//! sees the demo session open, uploads three shared cat poses through the file picker,
+//! checks the canvas shows the mesh, that the vertex buffer at δ = 0.5 equals the API's
+//! f32 frame, that linear moves it to the API's linear frame, the compare view, a blend,
+//! and the message of a broken upload; then the slider benchmark (figures printed, a
+//! drag must not pile up requests). Screenshots go to target/browser/.
+//!
+//! Skips with a notice when Chromium, node or playwright-core (`cd tests/browser && npm
+//! ci`) is missing, unless `SHAPESHIFT_REQUIRE_BROWSER` is set (CI), and when the shared
+//! meshes are absent.
+
+#[macro_use]
+mod common;
+#[path = "service/harness.rs"]
+mod harness;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use harness::Server;
+
+fn chromium() -> PathBuf {
+    std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"))
+}
+
+/// Why the browser cannot run here, if it cannot.
+fn missing(dir: &Path) -> Option<String> {
+    if !chromium().is_file() {
+        return Some(format!(
+            "{} not found (apt-get install chromium)",
+            chromium().display()
+        ));
+    }
+    if !dir.join("node_modules/playwright-core").is_dir() {
+        return Some("playwright-core not installed (cd tests/browser && npm ci)".into());
+    }
+    let node = Command::new("node").arg("--version").output();
+    if !node.is_ok_and(|o| o.status.success()) {
+        return Some("node not runnable".into());
+    }
+    None
+}
+
+#[test]
+fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
+    if let Some(why) = missing(&dir) {
+        assert!(
+            std::env::var_os("SHAPESHIFT_REQUIRE_BROWSER").is_none(),
+            "SHAPESHIFT_REQUIRE_BROWSER is set but {why}"
+        );
+        notice!("NOTICE: browser test skipped: {why}");
+        return;
+    }
+    let Some(data) = common::data_dir("browser test") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let server = Server::start_with_demo(&tmp.path().join("data"), &[]);
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/browser");
+    let out = Command::new("node")
+        .arg(dir.join("viewer.mjs"))
+        .args(["--url", &server.base])
+        .arg("--cat")
+        .arg(data.join("cat-poses"))
+        .arg("--out")
+        .arg(&shots)
+        .arg("--bench")
+        .env("CHROMIUM", chromium())
+        .output()
+        .expect("run node");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    notice!("{stdout}");
+    assert!(
+        out.status.success(),
+        "the browser test failed:\n{stdout}\n{stderr}"
+    );
+    assert!(stdout.contains(r#"{"check":"done"}"#), "{stdout}");
+    for shot in [
+        "viewer-parts-mms-0.5.png",
+        "viewer-compare-mms-linear-0.5.png",
+    ] {
+        assert!(shots.join(shot).is_file(), "no screenshot {shot}");
+    }
+}
