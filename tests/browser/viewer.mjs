@@ -156,6 +156,16 @@ try {
   report('blend: the vertex buffer equals the API blend', { max_abs_diff: dBlend });
   await page.screenshot({ path: join(out, 'viewer-blend.png') });
 
+  // Keyframes 0,1,2,0: frames stream in and play.
+  await page.click('.tabs button[data-mode=keys]');
+  await page.fill('#keys', '0,1,2,0');
+  await page.fill('#keys-frames', '12');
+  const seq0 = await hook(() => window.__shapeshift.drawn(0).seq);
+  await page.click('#keys-play');
+  await page.waitForFunction((s) => window.__shapeshift.drawn(0)?.kind === 'keys' && window.__shapeshift.drawn(0).seq >= s + 30, seq0, { timeout: 30000 });
+  report('keyframes 0,1,2,0 stream and play', { frames_drawn: (await hook(() => window.__shapeshift.drawn(0).seq)) - seq0 });
+  await page.click('.tabs button[data-mode=scrub]');
+
   // A broken file: the page says what is wrong.
   expected422 = true;
   await page.setInputFiles('#files', { name: 'broken.obj', mimeType: 'text/plain', buffer: Buffer.from('v 0 0 0\nv 1 0 0\nf 1 2 7\n') });
