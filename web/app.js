@@ -201,9 +201,8 @@ async function load(s, ticket) {
 /// Pose `p`'s positions (a frame at δ = 0 from p to p), fetched once per session.
 function pose(p) {
   if (!state.poses.has(p)) {
-    const id = state.session?.id ?? currentId();
     const got = api
-      .bytes(`v1/sessions/${id}/frames?from=${p}&to=${p}&deltas=0&format=f32`)
+      .bytes(`v1/sessions/${state.session.id}/frames?from=${p}&to=${p}&deltas=0&format=f32`)
       .then((b) => parseFrames(b)[0].positions);
     got.catch(() => state.poses.delete(p));
     state.poses.set(p, got);
@@ -374,12 +373,12 @@ async function showEdgeStats() {
     let change;
     if (d.kind === 'scrub') {
       const [a, b] = await Promise.all([pose(d.from), pose(d.to)]);
-      change = edgeChange(state.edges, frame, lengthsOf(d.from, a), lengthsOf(d.to, b), d.delta);
+      change = edgeChange(state.edges, frame, lengthsOf(a), lengthsOf(b), d.delta);
     } else {
       const ps = await Promise.all(d.weights.map((_, p) => pose(p)));
       const sum = d.weights.reduce((x, y) => x + y, 0);
       const target = new Float64Array(state.edges.length / 2);
-      ps.forEach((p, i) => lengthsOf(i, p).forEach((l, e) => (target[e] += (d.weights[i] / sum) * l)));
+      ps.forEach((p, i) => lengthsOf(p).forEach((l, e) => (target[e] += (d.weights[i] / sum) * l)));
       change = edgeChange(state.edges, frame, target, target, 0);
     }
     parts.push(`${METHOD_NAMES[d.method]} ${(100 * change).toFixed(2)} %`);
@@ -388,7 +387,7 @@ async function showEdgeStats() {
 }
 
 const lengthCache = new WeakMap();
-function lengthsOf(_pose, positions) {
+function lengthsOf(positions) {
   if (!lengthCache.has(positions)) lengthCache.set(positions, edgeLengths(state.edges, positions));
   return lengthCache.get(positions);
 }
