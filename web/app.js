@@ -180,14 +180,15 @@ async function load(s, ticket) {
   state.mesh = mesh;
   state.components = components;
   state.poses = new Map();
-  state.edges = edgesOf(Uint32Array.from(mesh.triangles.flat()), mesh.vertices);
+  const triangles = Uint32Array.from(mesh.triangles.flat());
+  state.edges = edgesOf(triangles, mesh.vertices);
   state.drawn = [null, null];
   fillPoseControls(mesh);
   fillPartsTree(mesh, components);
   const from = Number($('from').value);
   const reference = await pose(from);
   if (ticket !== state.opening) return;
-  view.setMesh(mesh, reference);
+  view.setMesh(mesh, triangles, reference);
   $('delta').value = '0';
   $('delta-out').textContent = '0.000';
   $('session-title').textContent = sessionName(s);

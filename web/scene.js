@@ -105,15 +105,15 @@ export class View {
     this.redraw();
   }
 
-  /// A new mesh: `mesh` as from /mesh (flat triangles, parts), `reference` positions.
-  setMesh(mesh, reference) {
+  /// A new mesh: `mesh` as from /mesh, its `triangles` flattened, `reference` positions.
+  setMesh(mesh, triangles, reference) {
     for (const c of this.copies) {
       c.mesh.removeFromParent();
       c.geometry.dispose();
       c.mesh.material.dispose();
     }
     this.vertexCount = mesh.vertices;
-    this.triangles = Uint32Array.from(mesh.triangles.flat());
+    this.triangles = triangles;
     this.parts = mesh.parts.map((p) => (p === null ? -1 : p));
     this.layout = drawnLayout(this.vertexCount, this.triangles, this.parts);
     this.normals = new Float32Array(this.vertexCount * 3);
