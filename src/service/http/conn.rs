@@ -26,6 +26,11 @@ impl axum::serve::Listener for Listener {
 
     async fn accept(&mut self) -> (Self::Io, Self::Addr) {
         let (io, addr) = axum::serve::Listener::accept(&mut self.inner).await;
+        // Without it Nagle holds a frame's last partial segment until the client's
+        // delayed ACK (up to 40 ms on Linux): most of a slider move's latency.
+        if let Err(e) = io.set_nodelay(true) {
+            tracing::debug!(error = %e, "TCP_NODELAY not set");
+        }
         (
             JsonParseErrors {
                 inner: io,
