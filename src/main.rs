@@ -124,8 +124,9 @@ enum Command {
         addr: String,
     },
     /// Build the embedded synthetic character, write its poses, known parts, a
-    /// ground-truth in-between animation and its rig as glb, read them back and
-    /// print the summary.
+    /// ground-truth in-between animation, its rig and a textured asset (UVs, a PNG
+    /// texture, a second mesh, the poses as morph targets) as glb, read the poses back
+    /// and print the summary.
     Demo {
         /// Where the glb files go.
         #[arg(long, default_value = "shapeshift-demo")]

@@ -4,8 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use shapeshift::interp::{InterpMethod, Interpolator};
-use shapeshift::mesh::export::{glb_animation, glb_frame, write_atomic};
-use shapeshift::mesh::import::import_files;
+use shapeshift::mesh::export::{write_atomic, Output};
 
 use super::extract::ExtractTuning;
 use super::interpolate::configuration;
@@ -54,7 +53,8 @@ pub fn animate(
     if args.frames < 2 {
         bail!("--frames must be at least 2");
     }
-    let set = import_files(inputs, &import.options())?;
+    let (set, asset) = import.import(inputs)?;
+    let output = Output::new(&set, Some(&asset));
     if let Some(&k) = args.keys.iter().find(|&&k| k >= set.pose_count()) {
         bail!(
             "key pose {k} does not exist: the inputs have {} poses",
@@ -76,7 +76,7 @@ pub fn animate(
         )?;
         frames.push(set.uploaded_positions(&welded));
     }
-    write_atomic(&args.out, &glb_animation(set.layout(), &frames, args.fps))?;
+    write_atomic(&args.out, &output.glb_animation(&frames, args.fps))?;
     eprintln!("{} frames over keys {:?}", frames.len(), args.keys);
     Ok(())
 }
@@ -87,7 +87,8 @@ pub fn blend(
     extract: &ExtractTuning,
     args: &BlendArgs,
 ) -> Result<()> {
-    let set = import_files(inputs, &import.options())?;
+    let (set, asset) = import.import(inputs)?;
+    let output = Output::new(&set, Some(&asset));
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let mut scratch = interp.scratch();
@@ -95,7 +96,7 @@ pub fn blend(
     interp.blend(&args.weights, InterpMethod::Mms, &mut scratch, &mut welded)?;
     write_atomic(
         &args.out,
-        &glb_frame(set.layout(), &set.uploaded_positions(&welded)),
+        &output.glb_frame(&set.uploaded_positions(&welded)),
     )?;
     Ok(())
 }

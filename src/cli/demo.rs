@@ -61,13 +61,18 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
         &c.skinned_glb(&keys, &[0.0, 1.0, 2.0]),
     )?;
 
+    write_atomic(
+        &out_dir.join("textured.glb"),
+        &shapeshift::synth::textured_glb(&c, &keys),
+    )?;
+
     // Read the written poses back through the importer, as a user's files would be.
     let back = import_files(&pose_files, &ImportOptions::default())?;
     let out = json!({
         "character": character,
         "parts": c.part_count(),
         "out_dir": out_dir.display().to_string(),
-        "files": ["pose-0.glb", "pose-1.glb", "pose-2.glb", "parts.glb", "ground-truth.glb", "rig.glb"],
+        "files": ["pose-0.glb", "pose-1.glb", "pose-2.glb", "parts.glb", "ground-truth.glb", "rig.glb", "textured.glb"],
         "pose_set": PoseSetStats::of(&back),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);

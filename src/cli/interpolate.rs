@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use shapeshift::interp::{InterpMethod, Interpolator};
 use shapeshift::math::Point;
-use shapeshift::mesh::export::{glb_animation, glb_frame, obj_frame, write_atomic};
-use shapeshift::mesh::import::import_files;
+use shapeshift::mesh::export::{write_atomic, Output};
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::PoseConfiguration;
 
@@ -96,7 +95,8 @@ pub fn run(
     if args.out_dir.is_some() && !matches!(args.format.as_str(), "obj" | "glb") {
         bail!("unknown --format '{}': expected obj or glb", args.format);
     }
-    let set = import_files(inputs, &import.options())?;
+    let (set, asset) = import.import(inputs)?;
+    let output = Output::new(&set, Some(&asset));
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let mut scratch = interp.scratch();
@@ -114,14 +114,14 @@ pub fn run(
         frames.push(set.uploaded_positions(&welded));
     }
     match (&args.out, &args.out_dir) {
-        (Some(out), _) => write_atomic(out, &glb_animation(set.layout(), &frames, args.fps))?,
+        (Some(out), _) => write_atomic(out, &output.glb_animation(&frames, args.fps))?,
         (None, Some(dir)) => {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("{}: cannot create", dir.display()))?;
             for (k, f) in frames.iter().enumerate() {
                 let (name, bytes) = match args.format.as_str() {
-                    "glb" => (format!("frame-{k:04}.glb"), glb_frame(set.layout(), f)),
-                    _ => (format!("frame-{k:04}.obj"), obj_frame(set.layout(), f)),
+                    "glb" => (format!("frame-{k:04}.glb"), output.glb_frame(f)),
+                    _ => (format!("frame-{k:04}.obj"), output.obj_frame(f)),
                 };
                 write_atomic(&dir.join(name), &bytes)?;
             }

@@ -43,4 +43,18 @@ impl ImportArgs {
             ..ImportOptions::default()
         }
     }
+
+    /// The pose set of `inputs` and the asset outputs are written back into; what the
+    /// asset cannot pass through is said on stderr.
+    pub fn import(
+        &self,
+        inputs: &[std::path::PathBuf],
+    ) -> anyhow::Result<(shapeshift::mesh::PoseSet, shapeshift::mesh::Asset)> {
+        let (set, asset) =
+            shapeshift::mesh::import::import_files_with_asset(inputs, &self.options())?;
+        for w in &asset.warnings {
+            eprintln!("warning: {w}");
+        }
+        Ok((set, asset))
+    }
 }

@@ -3,6 +3,7 @@
 //! `import` and `export` are the only modules of the library that touch files or
 //! glTF types.
 
+mod asset;
 pub mod export;
 pub mod import;
 mod pose_set;
@@ -12,6 +13,7 @@ mod topology;
 mod trimesh;
 mod weld;
 
+pub use asset::Asset;
 pub use pose_set::{NamedMesh, PoseSet, PoseSetError, UploadLayout};
 pub use stats::PoseSetStats;
 pub use subdivide::subdivide;

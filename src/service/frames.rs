@@ -12,7 +12,6 @@ use super::metrics::Metrics;
 use super::sessions::Prepared;
 use crate::interp::InterpMethod;
 use crate::math::Point;
-use crate::mesh::export::glb_frame;
 
 /// The wire format of streamed frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -294,11 +293,9 @@ impl AnimationPlan {
                 frames.push(p.set.uploaded_positions(welded));
             }
             metrics.frames_served.inc_by(self.frames as u64);
-            Ok(Some(crate::mesh::export::glb_animation(
-                p.set.layout(),
-                &frames,
-                self.fps.unwrap_or(24.0),
-            )))
+            Ok(Some(
+                p.output().glb_animation(&frames, self.fps.unwrap_or(24.0)),
+            ))
         })
     }
 }
@@ -338,10 +335,11 @@ pub fn encode(
             s.push_str("]}\n");
             buf.extend_from_slice(s.as_bytes());
         }
-        FrameFormat::Glb => buf.extend_from_slice(&glb_frame(
-            prep.set.layout(),
-            &prep.set.uploaded_positions(welded),
-        )),
+        FrameFormat::Glb => buf.extend_from_slice(
+            &prep
+                .output()
+                .glb_frame(&prep.set.uploaded_positions(welded)),
+        ),
     }
 }
 

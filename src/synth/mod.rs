@@ -7,10 +7,13 @@
 //! angles (slerp of each local rotation) gives ground-truth in-betweens.
 
 mod character;
+mod png;
 mod rng;
 mod skeleton;
 mod surface;
+mod textured;
 
 pub use character::{Character, CharacterParams, JointPose, PoseRange};
 pub use rng::SplitMix64;
 pub use skeleton::{CharacterKind, Part, Skeleton};
+pub use textured::{textured_glb, CHECKER, NODE_TRANSLATION, NODE_TURN_DEGREES};

@@ -66,19 +66,8 @@ pub fn glb_animation(layout: &UploadLayout, frames: &[Vec<Point>], fps: f64) -> 
         mesh["weights"] = json!(vec![0.0; t]);
         mesh["extras"] =
             json!({"targetNames": (1..=t).map(|k| format!("frame {k}")).collect::<Vec<_>>()});
-        // Key k shows frame k: weights are one-hot (all zero at frame 0).
-        let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 / fps) as f32).collect();
-        let mut weights = vec![0f32; frames.len() * t];
-        for k in 1..frames.len() {
-            weights[k * t + (k - 1)] = 1.0;
-        }
-        let input = b.f32s(&times, "SCALAR", None, true);
-        let output = b.f32s(&weights, "SCALAR", None, false);
-        root.insert(
-            "animations".into(),
-            json!([{"name": "frames", "samplers": [{"input": input, "output": output, "interpolation": "LINEAR"}],
-                    "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]),
-        );
+        let animation = b.frames_animation(frames.len(), fps, &[0]);
+        root.insert("animations".into(), json!([animation]));
     }
     mesh["primitives"] = json!([prim]);
     root.insert("meshes".into(), json!([mesh]));

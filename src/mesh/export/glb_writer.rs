@@ -8,6 +8,7 @@ pub(crate) const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
 const UNSIGNED_INT: u32 = 5125;
 const UNSIGNED_SHORT: u32 = 5123;
+pub(crate) const GENERATOR: &str = concat!("shapeshift ", env!("CARGO_PKG_VERSION"));
 
 #[derive(Default)]
 pub(crate) struct GlbBuilder {
@@ -28,6 +29,15 @@ fn components(kind: &str) -> usize {
 }
 
 impl GlbBuilder {
+    /// Appends to an existing document's buffer, views and accessors.
+    pub fn resume(bin: Vec<u8>, views: Vec<Value>, accessors: Vec<Value>) -> GlbBuilder {
+        GlbBuilder {
+            bin,
+            views,
+            accessors,
+        }
+    }
+
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
         while self.bin.len() % 4 != 0 {
             self.bin.push(0);
@@ -39,6 +49,11 @@ impl GlbBuilder {
         self.bin.extend_from_slice(bytes);
         self.views.push(v);
         self.views.len() - 1
+    }
+
+    /// A buffer view of `bytes` (an image), no accessor.
+    pub fn raw_view(&mut self, bytes: &[u8]) -> usize {
+        self.view(bytes, None)
     }
 
     /// f32 accessor of `kind` ("SCALAR", "VEC3", …); `min_max` adds the bounds.
@@ -82,13 +97,34 @@ impl GlbBuilder {
         self.accessors.len() - 1
     }
 
+    /// An animation "frames" showing frame k at time k / fps on the `nodes`' morph
+    /// weights (target k − 1 for frame k, none for frame 0), linear in between.
+    pub fn frames_animation(&mut self, frames: usize, fps: f64, nodes: &[usize]) -> Value {
+        let later = frames.saturating_sub(1);
+        let times: Vec<f32> = (0..frames).map(|k| (k as f64 / fps) as f32).collect();
+        let mut weights = vec![0f32; frames * later];
+        for k in 1..frames {
+            weights[k * later + (k - 1)] = 1.0;
+        }
+        let input = self.f32s(&times, "SCALAR", None, true);
+        let output = self.f32s(&weights, "SCALAR", None, false);
+        let channels: Vec<Value> = nodes
+            .iter()
+            .map(|&n| json!({"sampler": 0, "target": {"node": n, "path": "weights"}}))
+            .collect();
+        json!({"name": "frames", "samplers": [{"input": input, "output": output, "interpolation": "LINEAR"}], "channels": channels})
+    }
+
     /// The glb bytes of `root` (asset, scenes, nodes, meshes, …) plus the buffer.
     pub fn finish(mut self, root: Map<String, Value>) -> Vec<u8> {
         while self.bin.len() % 4 != 0 {
             self.bin.push(0);
         }
         let mut root = root;
-        root.insert("asset".into(), json!({"version": "2.0", "generator": concat!("shapeshift ", env!("CARGO_PKG_VERSION"))}));
+        root.entry("asset")
+            .or_insert_with(|| json!({"version": "2.0"}))
+            .as_object_mut()
+            .map(|a| a.insert("generator".into(), json!(GENERATOR)));
         root.insert("buffers".into(), json!([{"byteLength": self.bin.len()}]));
         root.insert("bufferViews".into(), Value::Array(self.views));
         root.insert("accessors".into(), Value::Array(self.accessors));

@@ -4,14 +4,20 @@
 mod frames;
 mod glb_writer;
 mod normals;
+mod obj_round_trip;
+mod round_trip;
 mod skinned;
+mod tangents;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub use frames::{glb_animation, glb_frame, glb_labels, label_color, obj_frame};
+pub(crate) use glb_writer::{GlbBuilder, ARRAY_BUFFER};
 pub use normals::vertex_normals;
+pub use round_trip::Output;
 pub use skinned::{glb_skinned, Rig, RigJoint, RigKey};
+pub(crate) use tangents::tangents;
 
 /// A file could not be written.
 #[derive(Debug, thiserror::Error)]

@@ -100,6 +100,15 @@ fn split_glb<'a>(file: &str, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u
     Ok((json, bin))
 }
 
+/// The JSON text of a glb or glTF input.
+pub(crate) fn json_chunk<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a [u8], ImportError> {
+    if bytes.starts_with(GLB_MAGIC) {
+        Ok(split_glb(file, bytes)?.0)
+    } else {
+        Ok(bytes)
+    }
+}
+
 /// Parses glb (`is_glb`, or the glb magic) or glTF-JSON bytes and loads every buffer.
 pub(crate) fn load_gltf(
     file: &str,
@@ -209,7 +218,7 @@ fn check_unvalidated_fields(file: &str, root: &gltf::json::Root) -> Result<(), I
 }
 
 /// URIs in glTF are percent-encoded (`my%20mesh.bin`).
-fn percent_decode(uri: &str) -> String {
+pub(crate) fn percent_decode(uri: &str) -> String {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;

@@ -3,6 +3,7 @@
 //! glTF types stay inside this module.
 
 mod accessor;
+mod asset;
 mod container;
 mod error;
 mod gltf_mesh;
@@ -12,6 +13,7 @@ mod skin;
 
 use std::path::{Path, PathBuf};
 
+pub use asset::read_asset;
 pub use container::{BufferResolver, NoExternalBuffers};
 pub use error::ImportError;
 pub use obj::{parse_obj, parse_obj_limited};
@@ -162,6 +164,27 @@ pub fn import_files<P: AsRef<Path>>(
     paths: &[P],
     opts: &ImportOptions,
 ) -> Result<PoseSet, ImportError> {
+    let (inputs, resolvers) = read_files(paths)?;
+    let refs: Vec<&dyn BufferResolver> =
+        resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
+    import_inputs(&inputs, &refs, opts)
+}
+
+/// [`import_files`] and the asset outputs are written back into ([`read_asset`]).
+pub fn import_files_with_asset<P: AsRef<Path>>(
+    paths: &[P],
+    opts: &ImportOptions,
+) -> Result<(PoseSet, crate::mesh::Asset), ImportError> {
+    let (inputs, resolvers) = read_files(paths)?;
+    let refs: Vec<&dyn BufferResolver> =
+        resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
+    let set = import_inputs(&inputs, &refs, opts)?;
+    let asset = read_asset(&inputs, &refs, opts, &set)?;
+    Ok((set, asset))
+}
+
+/// The files' bytes, each with a resolver of the files beside it.
+fn read_files<P: AsRef<Path>>(paths: &[P]) -> Result<(Vec<Input>, Vec<FileResolver>), ImportError> {
     let mut inputs = Vec::with_capacity(paths.len());
     let mut resolvers = Vec::with_capacity(paths.len());
     for p in paths {
@@ -178,9 +201,7 @@ pub fn import_files<P: AsRef<Path>>(
             dir: p.parent().map(Path::to_path_buf).unwrap_or_default(),
         });
     }
-    let refs: Vec<&dyn BufferResolver> =
-        resolvers.iter().map(|r| r as &dyn BufferResolver).collect();
-    import_inputs(&inputs, &refs, opts)
+    Ok((inputs, resolvers))
 }
 
 /// Reads in-memory inputs into a [`PoseSet`]; `resolvers[i]` finds the external

@@ -5,10 +5,11 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::now_ms;
+use crate::mesh::import::read_asset;
 use crate::mesh::import::{
     import_inputs, BufferResolver, Format, ImportError, ImportOptions, Input,
 };
-use crate::mesh::PoseSet;
+use crate::mesh::{Asset, PoseSet};
 use crate::mms::ExtractParams;
 use crate::service::error::ServiceError;
 use crate::service::storage::{SessionMeta, SessionStats, Status, StoredInput};
@@ -18,6 +19,8 @@ pub struct NewSession {
     pub files: Vec<(String, Vec<u8>)>,
     pub meta: SessionMeta,
     pub set: PoseSet,
+    /// What outputs are written back into.
+    pub asset: Asset,
 }
 
 /// An uploaded file: the client's name and its bytes.
@@ -93,15 +96,10 @@ pub fn accept(
         ImportError::Limit { .. } => ServiceError::TooLarge(e.to_string()),
         e => ServiceError::bad_input(e.to_string()),
     })?;
+    let asset = read_asset(&inputs, &resolvers, &import, &set)
+        .map_err(|e| ServiceError::bad_input(e.to_string()))?;
     let import_ms = t.elapsed().as_secs_f64() * 1e3;
-    if set.pose_count() < 2 {
-        let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
-        return Err(ServiceError::bad_input(format!(
-            "{}: {} pose: interpolation needs at least 2 (several files, or one glTF with morph targets or a skinned animation)",
-            names.join(", "),
-            set.pose_count()
-        )));
-    }
+    check_two_poses(&inputs, &set)?;
     let mut names: Vec<String> = resolver.0.keys().cloned().collect();
     names.sort();
     for n in &names {
@@ -126,12 +124,33 @@ pub fn accept(
         },
         timings_ms: [("import".to_string(), import_ms)].into(),
         requeued: 0,
-        warnings: repeated_poses(&set),
+        warnings: repeated_poses(&set)
+            .into_iter()
+            .chain(asset.warnings.clone())
+            .collect(),
     };
     for w in &meta.warnings {
         tracing::warn!(warning = %w, "upload");
     }
-    Ok(NewSession { files, meta, set })
+    Ok(NewSession {
+        files,
+        meta,
+        set,
+        asset,
+    })
+}
+
+/// Interpolation needs two poses at least.
+fn check_two_poses(inputs: &[Input], set: &PoseSet) -> Result<(), ServiceError> {
+    if set.pose_count() >= 2 {
+        return Ok(());
+    }
+    let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
+    Err(ServiceError::bad_input(format!(
+        "{}: {} pose: interpolation needs at least 2 (several files, or one glTF with morph targets or a skinned animation)",
+        names.join(", "),
+        set.pose_count()
+    )))
 }
 
 /// A warning per pose that repeats an earlier one exactly (Horse.glb's base is its

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use super::{Session, Sessions};
 use crate::interp::{FrameScratch, Interpolator};
-use crate::mesh::PoseSet;
+use crate::mesh::{Asset, PoseSet};
 use crate::mms::PoseConfiguration;
 use crate::service::error::ServiceError;
 use crate::service::storage::Status;
@@ -16,6 +16,8 @@ use crate::service::storage::Status;
 /// Everything a frame query needs, built once per session (or per cache miss).
 pub struct Prepared {
     pub set: PoseSet,
+    /// The input asset outputs are written back into.
+    pub asset: Asset,
     pub config: PoseConfiguration,
     pub interp: Interpolator,
     /// Heap bytes held (pose set + interpolator), the unit of the cache bound.
@@ -25,19 +27,30 @@ pub struct Prepared {
 }
 
 impl Prepared {
-    pub fn build(set: PoseSet, config: PoseConfiguration) -> Result<Prepared, String> {
+    pub fn build(
+        set: PoseSet,
+        asset: Asset,
+        config: PoseConfiguration,
+    ) -> Result<Prepared, String> {
         let interp = Interpolator::new(&set, &config).map_err(|e| e.to_string())?;
         let bytes = set.heap_bytes()
+            + asset.heap_bytes()
             + interp.heap_bytes()
             + config.labels.capacity() * 4
             + config.transforms.iter().map(Vec::len).sum::<usize>() * 96;
         Ok(Prepared {
             set,
+            asset,
             config,
             interp,
             bytes,
             scratch: Mutex::new(Vec::new()),
         })
+    }
+
+    /// Where frames are written: the uploaded layout and the input asset.
+    pub fn output(&self) -> crate::mesh::export::Output<'_> {
+        crate::mesh::export::Output::new(&self.set, Some(&self.asset))
     }
 
     /// Runs `f` with a frame workspace and a position buffer from the pool.
@@ -85,7 +98,7 @@ impl Sessions {
         let built = tokio::task::spawn_blocking(move || {
             let t = Instant::now();
             let meta = session.meta();
-            let set = this
+            let (set, asset) = this
                 .reimport(session.id, &meta)
                 .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
             let bytes = this
@@ -94,7 +107,7 @@ impl Sessions {
                 .map_err(|e| e.to_string())?;
             let config: PoseConfiguration = serde_json::from_slice(&bytes)
                 .map_err(|e| format!("stored pose configuration: {e}"))?;
-            let p = Prepared::build(set, config)?;
+            let p = Prepared::build(set, asset, config)?;
             tracing::info!(session = %session.id, ms = t.elapsed().as_secs_f64() * 1e3, "rebuilt from the store");
             Ok::<_, String>(p)
         })

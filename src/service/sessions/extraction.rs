@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::{now_ms, Prepared, Session, Sessions};
-use crate::mesh::import::{import_files, ImportOptions};
-use crate::mesh::PoseSet;
+use crate::mesh::import::{import_files_with_asset, ImportOptions};
+use crate::mesh::{Asset, PoseSet};
 use crate::mms::{extract_until, ExtractError, Stop};
 use crate::process::host_name;
 use crate::service::id::Id;
@@ -161,7 +161,11 @@ impl Sessions {
         }
     }
 
-    pub(super) fn spawn_extraction(self: &Arc<Self>, s: Arc<Session>, set: Option<PoseSet>) {
+    pub(super) fn spawn_extraction(
+        self: &Arc<Self>,
+        s: Arc<Session>,
+        set: Option<(PoseSet, Asset)>,
+    ) {
         s.extracting_here.store(true, Relaxed);
         let this = self.clone();
         tokio::spawn(async move {
@@ -186,7 +190,8 @@ impl Sessions {
     }
 
     /// The stored inputs of a session, imported again (under this server's limits).
-    pub(super) fn reimport(&self, id: Id, meta: &SessionMeta) -> Result<PoseSet, String> {
+    /// The pose set and asset of the stored inputs.
+    pub(super) fn reimport(&self, id: Id, meta: &SessionMeta) -> Result<(PoseSet, Asset), String> {
         let paths = self
             .store
             .input_paths(id, meta)
@@ -195,11 +200,11 @@ impl Sessions {
             limits: self.limits.import,
             ..meta.import.clone()
         };
-        import_files(&paths, &opts).map_err(|e| e.to_string())
+        import_files_with_asset(&paths, &opts).map_err(|e| e.to_string())
     }
 
     /// Imports (if not given), extracts, stores the configuration, prepares and caches.
-    fn extract_now(&self, s: &Arc<Session>, set: Option<PoseSet>) {
+    fn extract_now(&self, s: &Arc<Session>, set: Option<(PoseSet, Asset)>) {
         if s.deleted.load(Relaxed) {
             return;
         }
@@ -215,7 +220,7 @@ impl Sessions {
         self.update_meta(s, |m| m.status = Status::Extracting);
         let meta = s.meta();
         let t = Instant::now();
-        let (set, reimport_ms) = match set {
+        let ((set, asset), reimport_ms) = match set {
             Some(set) => (set, None),
             None => match self.reimport(s.id, &meta) {
                 Ok(set) => (set, Some(t.elapsed().as_secs_f64() * 1e3)),
@@ -255,7 +260,7 @@ impl Sessions {
         }
         let components = config.components;
         let t = Instant::now();
-        let prepared = match Prepared::build(set, config) {
+        let prepared = match Prepared::build(set, asset, config) {
             Ok(p) => p,
             Err(e) => return fail(format!("preparing the interpolation: {e}")),
         };
@@ -279,7 +284,7 @@ impl Sessions {
     }
 
     /// [`Sessions::extract_now`], then the extraction's transient memory back to the system.
-    fn extract_and_trim(&self, s: &Arc<Session>, set: Option<PoseSet>) {
+    fn extract_and_trim(&self, s: &Arc<Session>, set: Option<(PoseSet, Asset)>) {
         self.extract_now(s, set);
         crate::service::memory::trim();
     }

@@ -194,7 +194,7 @@ impl Sessions {
         s.extracting_here.store(true, Relaxed);
         self.map.insert(id, s.clone());
         tracing::info!(session = %id, poses = new.set.pose_count(), "session accepted");
-        self.spawn_extraction(s.clone(), Some(new.set));
+        self.spawn_extraction(s.clone(), Some((new.set, new.asset)));
         Ok(s)
     }
 
