@@ -15,39 +15,15 @@ mod common;
 #[path = "service/harness.rs"]
 mod harness;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use harness::Server;
 
-fn chromium() -> PathBuf {
-    std::env::var_os("CHROMIUM")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"))
-}
-
-/// Why the browser cannot run here, if it cannot.
-fn missing(dir: &Path) -> Option<String> {
-    if !chromium().is_file() {
-        return Some(format!(
-            "{} not found (apt-get install chromium)",
-            chromium().display()
-        ));
-    }
-    if !dir.join("node_modules/playwright-core").is_dir() {
-        return Some("playwright-core not installed (cd tests/browser && npm ci)".into());
-    }
-    let node = Command::new("node").arg("--version").output();
-    if !node.is_ok_and(|o| o.status.success()) {
-        return Some("node not runnable".into());
-    }
-    None
-}
-
 #[test]
 fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
-    if let Some(why) = missing(&dir) {
+    if let Some(why) = common::browser_missing(&dir) {
         assert!(
             std::env::var_os("SHAPESHIFT_REQUIRE_BROWSER").is_none(),
             "SHAPESHIFT_REQUIRE_BROWSER is set but {why}"
@@ -69,7 +45,7 @@ fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
         .arg("--out")
         .arg(&shots)
         .arg("--bench")
-        .env("CHROMIUM", chromium())
+        .env("CHROMIUM", common::chromium())
         .output()
         .expect("run node");
     let stdout = String::from_utf8_lossy(&out.stdout);

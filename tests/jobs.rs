@@ -6,28 +6,12 @@ mod common;
 #[path = "service/harness.rs"]
 mod harness;
 
-use std::collections::BTreeMap;
-use std::io::Read;
 use std::time::{Duration, Instant};
 
 use harness::*;
 use serde_json::{json, Value};
 
 const READY: Duration = Duration::from_secs(180);
-
-/// The files of a tar, by name.
-fn untar(bytes: &[u8]) -> BTreeMap<String, Vec<u8>> {
-    let mut a = tar::Archive::new(bytes);
-    let mut out = BTreeMap::new();
-    for e in a.entries().unwrap() {
-        let mut e = e.unwrap();
-        let name = e.path().unwrap().to_string_lossy().into_owned();
-        let mut b = Vec::new();
-        e.read_to_end(&mut b).unwrap();
-        out.insert(name, b);
-    }
-    out
-}
 
 fn submit(c: &reqwest::blocking::Client, s: &Server, body: &Value) -> reqwest::blocking::Response {
     c.post(s.url("/v1/jobs")).json(body).send().unwrap()

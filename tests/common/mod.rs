@@ -169,3 +169,69 @@ pub fn validate_glb(test: &str, files: &[PathBuf]) -> Option<Vec<Value>> {
     assert!(out.status.success(), "validator failed: {text}");
     Some(reports)
 }
+
+/// Debian's Chromium, or `$CHROMIUM`.
+pub fn chromium() -> PathBuf {
+    std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"))
+}
+
+/// Why the browser scripts in `dir` (tests/browser) cannot run here, if they cannot.
+pub fn browser_missing(dir: &Path) -> Option<String> {
+    if !chromium().is_file() {
+        return Some(format!(
+            "{} not found (apt-get install chromium)",
+            chromium().display()
+        ));
+    }
+    for package in ["playwright-core", "three"] {
+        if !dir.join("node_modules").join(package).is_dir() {
+            return Some(format!(
+                "{package} not installed (cd tests/browser && npm ci)"
+            ));
+        }
+    }
+    let node = Command::new("node").arg("--version").output();
+    if !node.is_ok_and(|o| o.status.success()) {
+        return Some("node not runnable".into());
+    }
+    None
+}
+
+/// Renders `files` with three.js in Chromium (tests/browser/render_glb.mjs), screenshots
+/// into `out`; one JSON result per file (red and blue pixel shares, drawn share). `None`
+/// with a notice when the browser cannot run (a failure when `SHAPESHIFT_REQUIRE_BROWSER`
+/// is set, as in CI).
+pub fn render_glb(test: &str, files: &[PathBuf], out: &Path) -> Option<Vec<Value>> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
+    if let Some(why) = browser_missing(&dir) {
+        assert!(
+            std::env::var_os("SHAPESHIFT_REQUIRE_BROWSER").is_none(),
+            "SHAPESHIFT_REQUIRE_BROWSER is set but {why}"
+        );
+        notice!("NOTICE: {test}: render skipped: {why}");
+        return None;
+    }
+    std::fs::create_dir_all(out).unwrap();
+    let run = Command::new("node")
+        .arg(dir.join("render_glb.mjs"))
+        .arg("--out")
+        .arg(out)
+        .args(files)
+        .env("CHROMIUM", chromium())
+        .output()
+        .expect("run node");
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "rendering failed:\n{text}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let results: Vec<Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(results.len(), files.len(), "{text}");
+    Some(results)
+}

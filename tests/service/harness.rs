@@ -537,3 +537,18 @@ pub fn job_outlives_its_runner(
     assert_eq!(files["001-frames.f32"], direct, "each frame once, in order");
     job
 }
+
+/// The files of a tar, by name.
+pub fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    use std::io::Read as _;
+    let mut a = tar::Archive::new(bytes);
+    let mut out = std::collections::BTreeMap::new();
+    for e in a.entries().unwrap() {
+        let mut e = e.unwrap();
+        let name = e.path().unwrap().to_string_lossy().into_owned();
+        let mut b = Vec::new();
+        e.read_to_end(&mut b).unwrap();
+        out.insert(name, b);
+    }
+    out
+}
