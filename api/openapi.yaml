@@ -22,7 +22,13 @@ info:
       vertices in the uploaded order. δ is 0 for blends.
     - `ndjson`: one JSON object per line, `{"index", "delta", "positions": [x0, y0, z0, x1, …]}`.
     - `glb`: one self-contained glb per frame, back to back (each glb header carries its
-      length).
+      length). Every glb (frames, blends, animations, job outputs) is the uploaded asset
+      written back: from a glTF, its nodes, other meshes, materials, textures, images,
+      samplers, cameras, extensions, extras and names pass through and the deformed
+      mesh's primitives keep their attributes (TEXCOORD_n, COLOR_n, indices) with
+      POSITION, NORMAL and TANGENT recomputed; its skin and morph targets are dropped
+      (the frames replace them). From an OBJ with `vt`, one vertex per distinct
+      (vertex, vt) corner with TEXCOORD_0.
     Several frames are streamed (chunked) as they are solved; a single frame is answered
     whole, with its Content-Length. Both carry `X-Frame-Count` and `X-Vertex-Count`.
 
