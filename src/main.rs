@@ -68,6 +68,19 @@ enum Command {
         #[command(flatten)]
         args: cli::animate::AnimateArgs,
     },
+    /// The pose configuration as a rig: a skinned glb with one joint per near-rigid
+    /// component (parented by the part hierarchy) animated over the key poses; between
+    /// keys a player's LINEAR interpolation is the paper's pose interpolation (§5.1).
+    Rig {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: cli::ImportArgs,
+        #[command(flatten)]
+        extract: cli::extract::ExtractTuning,
+        #[command(flatten)]
+        args: cli::animate::AnimateArgs,
+    },
     /// A weighted blend of all poses (multi-target blending), as a glb.
     Blend {
         #[arg(required = true)]
@@ -163,6 +176,12 @@ fn main() -> ExitCode {
             extract,
             args,
         } => cli::animate::animate(&inputs, &import, &extract, &args),
+        Command::Rig {
+            inputs,
+            import,
+            extract,
+            args,
+        } => cli::rig::run(&inputs, &import, &extract, &args),
         Command::Blend {
             inputs,
             import,

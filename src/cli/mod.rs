@@ -8,6 +8,7 @@ pub mod eval;
 pub mod extract;
 pub mod inspect;
 pub mod interpolate;
+pub mod rig;
 pub mod serve;
 
 use shapeshift::mesh::import::ImportOptions;

@@ -27,7 +27,7 @@ pub struct FrameScratch {
 pub struct Interpolator {
     poses: Vec<Vec<Point>>,
     labels: Vec<u32>,
-    hierarchy: Hierarchy,
+    pub(super) hierarchy: Hierarchy,
     /// detail[pose][triangle]: Q and S with G = R_component · Q · S (§5.2), packed in
     /// one record: a frame streams through two of these arrays.
     detail: Vec<Vec<Factors>>,

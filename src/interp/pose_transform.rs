@@ -100,6 +100,11 @@ impl Hierarchy {
         out
     }
 
+    /// Pose `p`'s motion of every component relative to its parent.
+    pub fn local_motions_of(&self, p: usize) -> &[JointMotion] {
+        &self.local[p]
+    }
+
     /// Each component's joint centre in the reference pose.
     pub fn joints(&self) -> &[Point] {
         &self.joints

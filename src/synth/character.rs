@@ -255,7 +255,15 @@ impl Character {
             .map(|(k, &time)| RigKey {
                 time,
                 local_rotations: k.local.clone(),
-                root_offset: k.root_offset,
+                residuals: self
+                    .skeleton
+                    .parts
+                    .iter()
+                    .map(|p| match p.parent {
+                        None => k.root_offset,
+                        Some(_) => Vector::zeros(),
+                    })
+                    .collect(),
             })
             .collect();
         glb_skinned(&Rig {

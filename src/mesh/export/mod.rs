@@ -5,6 +5,7 @@ mod frames;
 mod glb_writer;
 mod normals;
 mod obj_round_trip;
+mod rig_round_trip;
 mod round_trip;
 mod skinned;
 mod tangents;

@@ -41,6 +41,30 @@ impl<'a> Output<'a> {
         }
     }
 
+    /// The rig (skin over the welded vertices, keys) as a glb: the asset with the
+    /// deformed mesh skinned, or the bare mesh in the uploaded layout.
+    pub fn glb_rig(&self, skin: &crate::interp::Skin, keys: &[super::RigKey]) -> Vec<u8> {
+        let set = self.set;
+        let weld = &set.weld_map().welded_of_uploaded;
+        let influences: Vec<Vec<(u32, f64)>> = weld
+            .iter()
+            .map(|&w| skin.influences[w as usize].clone())
+            .collect();
+        let rest = set.uploaded_positions(set.pose(set.reference()));
+        match self.asset.map(|a| (a, &a.kind)) {
+            Some((a, AssetKind::Gltf(g))) => {
+                super::rig_round_trip::gltf_rig(g, a, set, &rest, &influences, skin, keys)
+            }
+            _ => super::glb_skinned(&super::Rig {
+                rest: &rest,
+                triangles: &set.layout().triangles,
+                influences: &influences,
+                joints: &skin.joints,
+                keys,
+            }),
+        }
+    }
+
     /// One frame as OBJ text: the input OBJ's statements with new `v` and `vn`, or the
     /// bare layout.
     pub fn obj_frame(&self, positions: &[Point]) -> Vec<u8> {
@@ -85,14 +109,14 @@ fn f32s3<'v>(v: impl Iterator<Item = &'v Vector>) -> Vec<f32> {
 }
 
 /// One frame's attributes of one primitive.
-struct PrimFrame {
-    positions: Vec<Point>,
-    normals: Vec<Vector>,
-    tangents: Option<Vec<[f32; 4]>>,
+pub(super) struct PrimFrame {
+    pub positions: Vec<Point>,
+    pub normals: Vec<Vector>,
+    pub tangents: Option<Vec<[f32; 4]>>,
 }
 
 /// Per primitive, the frame in the mesh's local space with its normals and tangents.
-fn prim_frames(
+pub(super) fn prim_frames(
     g: &GltfAsset,
     asset: &Asset,
     triangles: &[[u32; 3]],
@@ -139,14 +163,7 @@ fn gltf_frames(
     frames: &[Vec<Point>],
     fps: f64,
 ) -> Vec<u8> {
-    let mut root = g.root.clone();
-    let take = |root: &mut Map<String, Value>, key: &str| match root.remove(key) {
-        Some(Value::Array(a)) => a,
-        _ => Vec::new(),
-    };
-    let views = take(&mut root, "bufferViews");
-    let accessors = take(&mut root, "accessors");
-    let mut b = GlbBuilder::resume(g.bin.clone(), views, accessors);
+    let (mut root, mut b) = open_asset(g);
 
     let base = prim_frames(g, asset, triangles, &frames[0]);
     let attributes: Vec<Value> = base.iter().map(|p| base_attributes(&mut b, p)).collect();
@@ -162,6 +179,32 @@ fn gltf_frames(
     }
     let later = frames.len() - 1;
     set_mesh(&mut root, g, attributes, targets, later);
+    let mut animations = unskin_instances(&mut root, g);
+    if later > 0 {
+        animations.push(b.frames_animation(frames.len(), fps, &g.instances));
+    }
+    if !animations.is_empty() {
+        root.insert("animations".into(), Value::Array(animations));
+    }
+    b.finish(root)
+}
+
+/// The asset's JSON and a builder appending to its buffer.
+pub(super) fn open_asset(g: &GltfAsset) -> (Map<String, Value>, GlbBuilder) {
+    let mut root = g.root.clone();
+    let take = |root: &mut Map<String, Value>, key: &str| match root.remove(key) {
+        Some(Value::Array(a)) => a,
+        _ => Vec::new(),
+    };
+    let views = take(&mut root, "bufferViews");
+    let accessors = take(&mut root, "accessors");
+    let b = GlbBuilder::resume(g.bin.clone(), views, accessors);
+    (root, b)
+}
+
+/// The instancing nodes without their skin and morph weights; the input's animations
+/// that are kept (see [`kept_animations`]).
+pub(super) fn unskin_instances(root: &mut Map<String, Value>, g: &GltfAsset) -> Vec<Value> {
     for &n in &g.instances {
         if let Some(node) = root
             .get_mut("nodes")
@@ -172,18 +215,11 @@ fn gltf_frames(
             node.remove("weights");
         }
     }
-    let mut animations = kept_animations(&mut root, &g.frozen);
-    if later > 0 {
-        animations.push(b.frames_animation(frames.len(), fps, &g.instances));
-    }
-    if !animations.is_empty() {
-        root.insert("animations".into(), Value::Array(animations));
-    }
-    b.finish(root)
+    kept_animations(root, &g.frozen)
 }
 
 /// A primitive's frame-0 attributes.
-fn base_attributes(b: &mut GlbBuilder, p: &PrimFrame) -> Value {
+pub(super) fn base_attributes(b: &mut GlbBuilder, p: &PrimFrame) -> Value {
     let pos: Vec<f32> = p
         .positions
         .iter()
@@ -231,7 +267,7 @@ fn target_attributes(b: &mut GlbBuilder, p: &PrimFrame, q: &PrimFrame) -> Value 
 
 /// The deformed mesh's primitives get the written attributes (skin attributes and old
 /// targets removed) and the frames' targets; its weights and target names follow.
-fn set_mesh(
+pub(super) fn set_mesh(
     root: &mut Map<String, Value>,
     g: &GltfAsset,
     attributes: Vec<Value>,

@@ -1,6 +1,5 @@
-//! A skinned glb with a joint-rotation animation. shapeshift itself interpolates
-//! poses, not rigs; this writer exists so synthetic characters can be handed to any
-//! glTF tool (and to our own skinned importer) as a real rig.
+//! A skinned glb with a joint animation: the rig of a pose configuration (`shapeshift
+//! rig`, without an input asset) and the synthetic characters' rigs.
 
 use serde_json::{json, Map, Value};
 
@@ -17,13 +16,13 @@ pub struct RigJoint {
     pub rest_center: Point,
 }
 
-/// A key of the animation: the time, each joint's local rotation, and the root's
-/// translation away from its rest centre.
+/// A key of the animation: the time and each joint's local motion, a rotation about
+/// its centre and a residual translation (x ↦ q(x − J) + J + t in the parent's frame).
 #[derive(Clone, Debug)]
 pub struct RigKey {
     pub time: f64,
     pub local_rotations: Vec<Rotation>,
-    pub root_offset: Vector,
+    pub residuals: Vec<Vector>,
 }
 
 /// A rigged mesh: rest positions, triangles, up to four (joint, weight) influences
@@ -67,11 +66,11 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     let a_ibm = b.f32s(&ibm, "MAT4", None, false);
 
     let mut nodes = vec![json!({"name": "mesh", "mesh": 0, "skin": 0})];
-    nodes.extend(joint_nodes(rig));
+    nodes.extend(joint_nodes(rig.joints, node_of));
     let roots: Vec<usize> = (0..rig.joints.len())
         .filter(|&j| rig.joints[j].parent.is_none())
         .collect();
-    let (samplers, channels) = pose_animation(&mut b, rig, &roots);
+    let (samplers, channels) = joint_animation(&mut b, rig.joints, rig.keys, node_of);
 
     let mut scene_nodes = vec![0];
     scene_nodes.extend(roots.iter().map(|&r| node_of(r)));
@@ -100,7 +99,7 @@ fn node_of(j: usize) -> usize {
 }
 
 /// Each vertex's four largest influences, normalized (JOINTS_0, WEIGHTS_0).
-fn four_influences(influences: &[Vec<(u32, f64)>]) -> (Vec<u16>, Vec<f32>) {
+pub(crate) fn four_influences(influences: &[Vec<(u32, f64)>]) -> (Vec<u16>, Vec<f32>) {
     let mut joints = Vec::with_capacity(influences.len() * 4);
     let mut weights = Vec::with_capacity(influences.len() * 4);
     for inf in influences {
@@ -123,19 +122,17 @@ fn four_influences(influences: &[Vec<(u32, f64)>]) -> (Vec<u16>, Vec<f32>) {
     (joints, weights)
 }
 
-/// The joints' nodes: rest translation from the parent's joint centre, and children.
-fn joint_nodes(rig: &Rig) -> Vec<Value> {
-    rig.joints
+/// The joints' nodes (joint j is node `node_of(j)`): rest translation from the parent's
+/// joint centre, and children.
+pub(crate) fn joint_nodes(joints: &[RigJoint], node_of: impl Fn(usize) -> usize) -> Vec<Value> {
+    joints
         .iter()
         .enumerate()
         .map(|(j, joint)| {
-            let local = match joint.parent {
-                Some(p) => joint.rest_center - rig.joints[p].rest_center,
-                None => joint.rest_center.coords,
-            };
-            let children: Vec<usize> = (0..rig.joints.len())
-                .filter(|&c| rig.joints[c].parent == Some(j))
-                .map(node_of)
+            let local = rest_local(joints, j);
+            let children: Vec<usize> = (0..joints.len())
+                .filter(|&c| joints[c].parent == Some(j))
+                .map(&node_of)
                 .collect();
             let mut n = json!({"name": joint.name, "translation": [local.x as f32, local.y as f32, local.z as f32]});
             if !children.is_empty() {
@@ -146,38 +143,57 @@ fn joint_nodes(rig: &Rig) -> Vec<Value> {
         .collect()
 }
 
-/// The animation's samplers and channels: every joint's rotation, and the roots'
-/// translations, LINEAR at the keys' times.
-fn pose_animation(b: &mut GlbBuilder, rig: &Rig, roots: &[usize]) -> (Vec<Value>, Vec<Value>) {
-    let times: Vec<f32> = rig.keys.iter().map(|k| k.time as f32).collect();
+/// Joint j's rest translation in its parent's frame (a root's: from the origin).
+fn rest_local(joints: &[RigJoint], j: usize) -> Vector {
+    match joints[j].parent {
+        Some(p) => joints[j].rest_center - joints[p].rest_center,
+        None => joints[j].rest_center.coords,
+    }
+}
+
+/// The animation's samplers and channels, LINEAR at the keys' times: every joint's
+/// rotation (signs chosen so consecutive keys take the short way, as slerp does), and the
+/// translation of every joint whose residual is not zero throughout.
+pub(crate) fn joint_animation(
+    b: &mut GlbBuilder,
+    joints: &[RigJoint],
+    keys: &[RigKey],
+    node_of: impl Fn(usize) -> usize,
+) -> (Vec<Value>, Vec<Value>) {
+    let times: Vec<f32> = keys.iter().map(|k| k.time as f32).collect();
     let input = b.f32s(&times, "SCALAR", None, true);
     let mut samplers = Vec::new();
     let mut channels = Vec::new();
-    for j in 0..rig.joints.len() {
-        let q: Vec<f32> = rig
-            .keys
+    for j in 0..joints.len() {
+        let mut previous: Option<nalgebra::Quaternion<f64>> = None;
+        let q: Vec<f32> = keys
             .iter()
             .flat_map(|k| {
-                let q = k.local_rotations[j].quaternion();
+                let mut q = *k.local_rotations[j].quaternion();
+                if previous.is_some_and(|p| p.coords.dot(&q.coords) < 0.0) {
+                    q = -q;
+                }
+                previous = Some(q);
                 [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
             })
             .collect();
         let out = b.f32s(&q, "VEC4", None, false);
         samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
         channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(j), "path": "rotation"}}));
-    }
-    for &r in roots {
-        let t: Vec<f32> = rig
-            .keys
+        if keys.iter().all(|k| k.residuals[j] == Vector::zeros()) {
+            continue;
+        }
+        let rest = rest_local(joints, j);
+        let t: Vec<f32> = keys
             .iter()
             .flat_map(|k| {
-                let p = rig.joints[r].rest_center + k.root_offset;
+                let p = rest + k.residuals[j];
                 [p.x as f32, p.y as f32, p.z as f32]
             })
             .collect();
         let out = b.f32s(&t, "VEC3", None, false);
         samplers.push(json!({"input": input, "output": out, "interpolation": "LINEAR"}));
-        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(r), "path": "translation"}}));
+        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": node_of(j), "path": "translation"}}));
     }
     (samplers, channels)
 }

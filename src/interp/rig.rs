@@ -1,0 +1,305 @@
+//! The pose configuration as a skinned rig (`shapeshift rig`, `/rig`): one joint per
+//! near-rigid component at its joint centre, parented by the part hierarchy. A key per
+//! key pose holds each joint's local motion of §5.1 (rotation about the joint centre,
+//! residual translation), so a player's LINEAR keys — slerp of rotations, lerp of
+//! translations — reproduce the hierarchical pose interpolation between key poses.
+//! Skin weights are 1 inside a component; in the bands between components they are
+//! fitted (non-negative, summing to 1, the weight step of SSDR) to the input poses and
+//! to the product's own in-betweens.
+
+use crate::geom::RigidTransform;
+use crate::math::{Point, Vector};
+use crate::mesh::export::{RigJoint, RigKey};
+use crate::mesh::PoseSet;
+use crate::mms::PoseConfiguration;
+
+use super::{InterpError, InterpMethod, Interpolator};
+
+/// Rings of vertices on each side of a component boundary whose weights are fitted;
+/// each draws its candidate joints from as many rings around it, so neighbours share
+/// most candidates and samples and their weights vary smoothly across the band.
+const BAND_RINGS: usize = 6;
+/// Joints a vertex may follow (glTF's JOINTS_0: four).
+const MAX_INFLUENCES: usize = 4;
+/// In-betweens (reference → each pose) the band weights are fitted to, besides the poses.
+const FIT_DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
+/// Poses whose in-betweens join the fit (the first ones after the reference).
+const FIT_POSES: usize = 32;
+
+/// The skin of a rig: joints and per welded vertex its influences (≤ 4, summing to 1).
+#[derive(Clone, Debug)]
+pub struct Skin {
+    pub joints: Vec<RigJoint>,
+    pub influences: Vec<Vec<(u32, f64)>>,
+    /// Welded vertices whose weights were fitted (the bands between components).
+    pub band_vertices: usize,
+}
+
+impl Skin {
+    /// The skin of `interp`'s pose configuration on `set`.
+    pub fn fit(
+        interp: &Interpolator,
+        set: &PoseSet,
+        config: &PoseConfiguration,
+    ) -> Result<Skin, InterpError> {
+        let joints = (0..config.components)
+            .map(|c| RigJoint {
+                name: format!("component {c}"),
+                parent: config.parents[c].map(|p| p as usize),
+                rest_center: config.joint_centre(c),
+            })
+            .collect();
+        let samples = fit_samples(interp, set)?;
+        let (influences, band_vertices) = weights(set, &config.labels, &samples);
+        Ok(Skin {
+            joints,
+            influences,
+            band_vertices,
+        })
+    }
+
+    pub fn heap_bytes(&self) -> usize {
+        self.influences
+            .iter()
+            .map(|i| i.capacity() * 16 + 24)
+            .sum::<usize>()
+            + self.joints.len() * 64
+    }
+}
+
+/// The animation over `keys` (pose indices), key k at time k · `seconds` / (K − 1).
+pub fn rig_keys(
+    interp: &Interpolator,
+    keys: &[usize],
+    seconds: f64,
+) -> Result<Vec<RigKey>, InterpError> {
+    if keys.len() < 2 {
+        return Err(InterpError::BadKeys(format!(
+            "need at least 2 keys, got {}",
+            keys.len()
+        )));
+    }
+    let n = interp.pose_count();
+    if let Some(&p) = keys.iter().find(|&&p| p >= n) {
+        return Err(InterpError::NoSuchPose { pose: p, count: n });
+    }
+    let span = (keys.len() - 1) as f64;
+    Ok(keys
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| {
+            let local = interp.hierarchy.local_motions_of(p);
+            RigKey {
+                time: k as f64 * seconds / span,
+                local_rotations: local.iter().map(|m| m.rotation).collect(),
+                residuals: local.iter().map(|m| m.residual).collect(),
+            }
+        })
+        .collect())
+}
+
+/// One pose the weights are fitted to: every component's motion from the reference and
+/// the welded positions.
+struct Sample {
+    motions: Vec<RigidTransform>,
+    positions: Vec<Point>,
+}
+
+/// The input poses and the mms in-betweens reference → pose at [`FIT_DELTAS`].
+fn fit_samples(interp: &Interpolator, set: &PoseSet) -> Result<Vec<Sample>, InterpError> {
+    let r = set.reference();
+    let mut samples: Vec<Sample> = (0..set.pose_count())
+        .map(|p| Sample {
+            motions: interp.hierarchy.between(p, p, 0.0),
+            positions: set.pose(p).to_vec(),
+        })
+        .collect();
+    let mut scratch = interp.scratch();
+    for p in (0..set.pose_count()).filter(|&p| p != r).take(FIT_POSES) {
+        for d in FIT_DELTAS {
+            let mut out = Vec::new();
+            interp.frame(r, p, d, InterpMethod::Mms, &mut scratch, &mut out)?;
+            samples.push(Sample {
+                motions: interp.hierarchy.between(r, p, d),
+                positions: out,
+            });
+        }
+    }
+    Ok(samples)
+}
+
+/// Per welded vertex its influences, and how many were fitted.
+fn weights(set: &PoseSet, labels: &[u32], samples: &[Sample]) -> (Vec<Vec<(u32, f64)>>, usize) {
+    let topo = set.topology();
+    let n = topo.vertex_count();
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &[a, b] in topo.edges() {
+        neighbours[a as usize].push(b);
+        neighbours[b as usize].push(a);
+    }
+    // The labels around each vertex, most frequent first.
+    let mut around: Vec<Vec<(u32, usize)>> = vec![Vec::new(); n];
+    for (t, tri) in topo.triangles().iter().enumerate() {
+        for &v in tri {
+            let here = &mut around[v as usize];
+            match here.iter_mut().find(|(l, _)| *l == labels[t]) {
+                Some(e) => e.1 += 1,
+                None => here.push((labels[t], 1)),
+            }
+        }
+    }
+    // The band: vertices on a boundary between labels, grown by BAND_RINGS rings.
+    let mut ring: Vec<Option<usize>> = around.iter().map(|a| (a.len() > 1).then_some(0)).collect();
+    let mut front: Vec<usize> = (0..n).filter(|&v| ring[v].is_some()).collect();
+    let rings = BAND_RINGS;
+    for r in 1..=rings {
+        let mut next = Vec::new();
+        for &v in &front {
+            for &u in &neighbours[v] {
+                if ring[u as usize].is_none() {
+                    ring[u as usize] = Some(r);
+                    next.push(u as usize);
+                }
+            }
+        }
+        front = next;
+    }
+    let reference = set.pose(set.reference());
+    let mut influences: Vec<Vec<(u32, f64)>> = Vec::with_capacity(n);
+    let mut band = 0;
+    let mut stamp = vec![0usize; n];
+    for v in 0..n {
+        let Some(_) = ring[v] else {
+            let l = around[v].first().map_or(0, |x| x.0);
+            influences.push(vec![(l, 1.0)]);
+            continue;
+        };
+        band += 1;
+        let candidates = candidate_joints(v, rings, &around, &neighbours, &mut stamp);
+        influences.push(fit_vertex(reference[v], v, &candidates, samples));
+    }
+    (influences, band)
+}
+
+/// The components of the triangles within `rings` rings of `v`, most frequent first, ≤ 4.
+fn candidate_joints(
+    v: usize,
+    rings: usize,
+    around: &[Vec<(u32, usize)>],
+    neighbours: &[Vec<u32>],
+    stamp: &mut [usize],
+) -> Vec<u32> {
+    let mut count: Vec<(u32, usize)> = Vec::new();
+    let mut front = vec![v];
+    stamp[v] = v + 1;
+    for r in 0..=rings {
+        let mut next = Vec::new();
+        for &u in &front {
+            for &(l, c) in &around[u] {
+                match count.iter_mut().find(|(k, _)| *k == l) {
+                    Some(e) => e.1 += c,
+                    None => count.push((l, c)),
+                }
+            }
+            if r < rings {
+                for &w in &neighbours[u] {
+                    if stamp[w as usize] != v + 1 {
+                        stamp[w as usize] = v + 1;
+                        next.push(w as usize);
+                    }
+                }
+            }
+        }
+        front = next;
+    }
+    count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    count
+        .into_iter()
+        .take(MAX_INFLUENCES)
+        .map(|x| x.0)
+        .collect()
+}
+
+/// The weights over `joints` (non-negative, summing to 1) that best map the rest
+/// position `x` onto vertex `v` of every sample: least squares over each support set,
+/// the best feasible one kept (exact for ≤ 4 joints).
+fn fit_vertex(x: Point, v: usize, joints: &[u32], samples: &[Sample]) -> Vec<(u32, f64)> {
+    let k = joints.len();
+    if k <= 1 {
+        return joints.iter().map(|&j| (j, 1.0)).collect();
+    }
+    // Normal equations G w = h of ‖A w − b‖², A's column j the sample positions of x
+    // moved by joint j, b the sample positions of v.
+    let mut g = [[0.0f64; MAX_INFLUENCES]; MAX_INFLUENCES];
+    let mut h = [0.0f64; MAX_INFLUENCES];
+    let mut moved = [Vector::zeros(); MAX_INFLUENCES];
+    for s in samples {
+        for (a, &j) in joints.iter().enumerate() {
+            let m = &s.motions[j as usize];
+            moved[a] = m.rotation * x.coords + m.translation;
+        }
+        let b = s.positions[v].coords;
+        for a in 0..k {
+            h[a] += moved[a].dot(&b);
+            for c in 0..k {
+                g[a][c] += moved[a].dot(&moved[c]);
+            }
+        }
+    }
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for support in 1u32..(1 << k) {
+        let idx: Vec<usize> = (0..k).filter(|&a| support & (1 << a) != 0).collect();
+        let Some(w) = constrained_solve(&g, &h, &idx) else {
+            continue;
+        };
+        if w.iter().any(|&x| x < -1e-12) {
+            continue;
+        }
+        // ‖A w − b‖² up to the constant bᵀb.
+        let mut cost = 0.0;
+        for (p, &a) in idx.iter().enumerate() {
+            cost -= 2.0 * w[p] * h[a];
+            for (q, &c) in idx.iter().enumerate() {
+                cost += w[p] * w[q] * g[a][c];
+            }
+        }
+        if best.as_ref().is_none_or(|(b, _)| cost < *b) {
+            let mut full = vec![0.0; k];
+            for (p, &a) in idx.iter().enumerate() {
+                full[a] = w[p].max(0.0);
+            }
+            best = Some((cost, full));
+        }
+    }
+    let w = best.map_or_else(|| vec![1.0 / k as f64; k], |b| b.1);
+    joints
+        .iter()
+        .zip(w)
+        .filter(|(_, w)| *w > 1e-9)
+        .map(|(&j, w)| (j, w))
+        .collect()
+}
+
+/// min wᵀ G w − 2 hᵀ w over the joints `idx` with Σ w = 1 (KKT system), or `None`
+/// when it is singular.
+fn constrained_solve(
+    g: &[[f64; MAX_INFLUENCES]; MAX_INFLUENCES],
+    h: &[f64; MAX_INFLUENCES],
+    idx: &[usize],
+) -> Option<Vec<f64>> {
+    let m = idx.len();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(m + 1, m + 1);
+    let mut rhs = nalgebra::DVector::<f64>::zeros(m + 1);
+    for (p, &i) in idx.iter().enumerate() {
+        for (q, &j) in idx.iter().enumerate() {
+            a[(p, q)] = g[i][j];
+        }
+        a[(p, m)] = 1.0;
+        a[(m, p)] = 1.0;
+        rhs[p] = h[i];
+    }
+    rhs[m] = 1.0;
+    let x = a.lu().solve(&rhs)?;
+    let w: Vec<f64> = x.iter().take(m).copied().collect();
+    w.iter().all(|x| x.is_finite()).then_some(w)
+}

@@ -1,0 +1,116 @@
+//! The rig written back into a glTF asset: the deformed mesh at the reference pose with
+//! JOINTS_0/WEIGHTS_0, one joint node per component (appended, scene roots for the
+//! hierarchy's roots), a skin on the instancing nodes and the animation "rig".
+
+use serde_json::{json, Map, Value};
+
+use super::glb_writer::ARRAY_BUFFER;
+use super::round_trip::{base_attributes, open_asset, prim_frames, set_mesh, unskin_instances};
+use super::skinned::{four_influences, joint_animation, joint_nodes};
+use super::RigKey;
+use crate::interp::Skin;
+use crate::math::{Matrix4, Point};
+use crate::mesh::asset::GltfAsset;
+use crate::mesh::{Asset, PoseSet};
+
+pub(crate) fn gltf_rig(
+    g: &GltfAsset,
+    asset: &Asset,
+    set: &PoseSet,
+    rest: &[Point],
+    influences: &[Vec<(u32, f64)>],
+    skin: &Skin,
+    keys: &[RigKey],
+) -> Vec<u8> {
+    let (mut root, mut b) = open_asset(g);
+    let base = prim_frames(g, asset, &set.layout().triangles, rest);
+    let (joints, weights) = four_influences(influences);
+    let attributes: Vec<Value> = base
+        .iter()
+        .zip(&g.prims)
+        .map(|(p, prim)| {
+            let mut a = base_attributes(&mut b, p);
+            let r = prim.start..prim.start + prim.count;
+            a["JOINTS_0"] = json!(b.u16x4(&joints[4 * r.start..4 * r.end]));
+            a["WEIGHTS_0"] = json!(b.f32s(
+                &weights[4 * r.start..4 * r.end],
+                "VEC4",
+                Some(ARRAY_BUFFER),
+                false
+            ));
+            a
+        })
+        .collect();
+    set_mesh(&mut root, g, attributes, vec![Vec::new(); base.len()], 0);
+    let mut animations = unskin_instances(&mut root, g);
+
+    let nodes = root
+        .entry("nodes")
+        .or_insert_with(|| json!([]))
+        .as_array_mut()
+        .expect("nodes is an array");
+    let first = nodes.len();
+    let node_of = |j: usize| first + j;
+    nodes.extend(joint_nodes(&skin.joints, node_of));
+    let roots: Vec<usize> = (0..skin.joints.len())
+        .filter(|&j| skin.joints[j].parent.is_none())
+        .map(node_of)
+        .collect();
+    add_to_scene(&mut root, &roots);
+
+    // Joint j's rest world matrix is a translation to its centre; the mesh's positions
+    // are in its node's space, placed in the world by that node (DESIGN: poses are read
+    // placed), so the inverse bind matrix takes mesh space to the joint's.
+    let world = g.to_local.try_inverse().unwrap_or_else(Matrix4::identity);
+    let ibm: Vec<f32> = skin
+        .joints
+        .iter()
+        .flat_map(|j| {
+            let m = Matrix4::new_translation(&-j.rest_center.coords) * world;
+            m.as_slice().iter().map(|&x| x as f32).collect::<Vec<_>>()
+        })
+        .collect();
+    let a_ibm = b.f32s(&ibm, "MAT4", None, false);
+    let skins = root
+        .entry("skins")
+        .or_insert_with(|| json!([]))
+        .as_array_mut()
+        .expect("skins is an array");
+    skins.push(json!({"name": "shapeshift", "joints": (0..skin.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": roots.first().copied().unwrap_or(first)}));
+    let skin_index = skins.len() - 1;
+    for &n in &g.instances {
+        if let Some(node) = root
+            .get_mut("nodes")
+            .and_then(|v| v.get_mut(n))
+            .and_then(Value::as_object_mut)
+        {
+            node.insert("skin".into(), json!(skin_index));
+        }
+    }
+    let (samplers, channels) = joint_animation(&mut b, &skin.joints, keys, node_of);
+    animations.push(json!({"name": "rig", "samplers": samplers, "channels": channels}));
+    root.insert("animations".into(), Value::Array(animations));
+    b.finish(root)
+}
+
+/// The joints' roots join the default scene (or a new one).
+fn add_to_scene(root: &mut Map<String, Value>, roots: &[usize]) {
+    let empty = root
+        .get("scenes")
+        .and_then(Value::as_array)
+        .is_none_or(Vec::is_empty);
+    if empty {
+        root.insert("scenes".into(), json!([{"nodes": []}]));
+        root.insert("scene".into(), json!(0));
+    }
+    let scene = root.get("scene").and_then(Value::as_u64).unwrap_or(0) as usize;
+    let Some(Value::Object(s)) = root.get_mut("scenes").and_then(|s| s.get_mut(scene)) else {
+        return;
+    };
+    let list = s
+        .entry("nodes")
+        .or_insert_with(|| json!([]))
+        .as_array_mut()
+        .expect("scene nodes is an array");
+    list.extend(roots.iter().map(|&r| json!(r)));
+}

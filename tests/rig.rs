@@ -1,0 +1,234 @@
+//! The rig (`shapeshift rig`, `Output::glb_rig`): a skinned glb with one joint per
+//! near-rigid component. Read back by our own skinned importer at the key times it
+//! reproduces the input poses; between keys it stays near the product's in-betweens in
+//! edge-length distortion; it is far smaller than the same animation as morph targets;
+//! it passes the Khronos validator, also written back into a textured asset.
+
+#[macro_use]
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use shapeshift::eval::edge_length_distortion;
+use shapeshift::interp::{rig_keys, InterpMethod, Interpolator, Skin};
+use shapeshift::math::Point;
+use shapeshift::mesh::export::{write_atomic, Output};
+use shapeshift::mesh::import::{import_files, import_files_with_asset, ImportOptions};
+use shapeshift::mesh::{Asset, PoseSet};
+use shapeshift::mms::{extract, ExtractParams, PoseConfiguration};
+use shapeshift::synth::{
+    textured_glb, Character, CharacterKind, CharacterParams, JointPose, PoseRange,
+};
+
+/// What a rig of `keys` gives back: RMSE / bbox diagonal of each key pose as sampled by
+/// the skinned importer, and the edge distortion midway between keys 0 and 1 of the rig
+/// and of the mms in-between.
+struct RigCheck {
+    key_rmse: Vec<f64>,
+    rig_edge: f64,
+    mms_edge: f64,
+    rig_bytes: usize,
+    file: PathBuf,
+}
+
+fn check_rig(
+    set: &PoseSet,
+    asset: Option<&Asset>,
+    cfg: &PoseConfiguration,
+    keys: &[usize],
+    dir: &Path,
+) -> RigCheck {
+    let interp = Interpolator::new(set, cfg).unwrap();
+    let seconds = (keys.len() - 1) as f64;
+    let rk = rig_keys(&interp, keys, seconds).unwrap();
+    let skin = Skin::fit(&interp, set, cfg).unwrap();
+    let glb = Output::new(set, asset).glb_rig(&skin, &rk);
+    let file = dir.join("rig.glb");
+    write_atomic(&file, &glb).unwrap();
+    let mut times: Vec<f64> = (0..keys.len()).map(|k| k as f64).collect();
+    times.push(0.5);
+    let back = import_files(
+        &[&file],
+        &ImportOptions {
+            anim_times: Some(times),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let diag = diagonal(set.pose(set.reference()));
+    let key_rmse = keys
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| rmse(back.pose(k), set.pose(p)) / diag)
+        .collect();
+    let topo = set.topology();
+    let (a, b) = (set.pose(keys[0]), set.pose(keys[1]));
+    let rig_edge = edge_length_distortion(topo, a, b, back.pose(keys.len()), 0.5);
+    let mut scratch = interp.scratch();
+    let mut mid = Vec::new();
+    interp
+        .frame(
+            keys[0],
+            keys[1],
+            0.5,
+            InterpMethod::Mms,
+            &mut scratch,
+            &mut mid,
+        )
+        .unwrap();
+    let mms_edge = edge_length_distortion(topo, a, b, &mid, 0.5);
+    RigCheck {
+        key_rmse,
+        rig_edge,
+        mms_edge,
+        rig_bytes: glb.len(),
+        file,
+    }
+}
+
+fn rmse(a: &[Point], b: &[Point]) -> f64 {
+    (a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm_squared())
+        .sum::<f64>()
+        / a.len() as f64)
+        .sqrt()
+}
+
+fn diagonal(p: &[Point]) -> f64 {
+    let lo = p
+        .iter()
+        .fold(Point::new(f64::MAX, f64::MAX, f64::MAX), |a, q| a.inf(q));
+    let hi = p
+        .iter()
+        .fold(Point::new(f64::MIN, f64::MIN, f64::MIN), |a, q| a.sup(q));
+    (hi - lo).norm()
+}
+
+/// Prints the figures and checks the key poses within `key_max` of the diagonal and,
+/// where given, the in-between's edge distortion within `edge_ratio` of mms's.
+fn report(what: &str, r: &RigCheck, key_max: f64, edge_ratio: Option<f64>) {
+    let worst = r.key_rmse.iter().copied().fold(0.0, f64::max);
+    notice!(
+        "{what}: key poses RMSE/diagonal worst {:.3} % (mean {:.3} %), edge distortion at δ = 0.5 rig {:.3} % vs mms {:.3} %, {} bytes",
+        worst * 100.0,
+        r.key_rmse.iter().sum::<f64>() / r.key_rmse.len() as f64 * 100.0,
+        r.rig_edge * 100.0,
+        r.mms_edge * 100.0,
+        r.rig_bytes
+    );
+    assert!(
+        worst <= key_max,
+        "{what}: a key pose is off by {:.3} % of the diagonal",
+        worst * 100.0
+    );
+    if let Some(k) = edge_ratio {
+        assert!(
+            r.rig_edge <= k * r.mms_edge,
+            "{what}: the rig's in-between distorts edges {:.3} % against mms {:.3} %",
+            r.rig_edge * 100.0,
+            r.mms_edge * 100.0
+        );
+    }
+}
+
+#[test]
+fn the_rig_of_a_textured_biped_replays_its_poses_and_keeps_the_asset() {
+    let c = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution: 40,
+            ..Default::default()
+        },
+    );
+    let range = PoseRange::default();
+    let poses = [
+        JointPose::rest(c.part_count()),
+        c.random_pose(1, &range),
+        c.random_pose(2, &range),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("textured.glb");
+    std::fs::write(&src, textured_glb(&c, &poses)).unwrap();
+    let (set, asset) = import_files_with_asset(&[&src], &ImportOptions::default()).unwrap();
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    let r = check_rig(&set, Some(&asset), &cfg, &[0, 1, 2, 0], dir.path());
+    report("textured biped", &r, 0.01, Some(2.0));
+    // The asset is kept: its second mesh, materials, texture and image are there.
+    let bytes = std::fs::read(&r.file).unwrap();
+    let n = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let json: serde_json::Value = serde_json::from_slice(&bytes[20..20 + n]).unwrap();
+    assert_eq!(json["meshes"].as_array().unwrap().len(), 2);
+    assert_eq!(json["images"].as_array().unwrap().len(), 1);
+    assert_eq!(
+        json["skins"][0]["joints"].as_array().unwrap().len(),
+        cfg.components
+    );
+    assert!(json["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"].is_number());
+    common::validate_glb("rig of a textured biped", std::slice::from_ref(&r.file));
+}
+
+#[test]
+fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
+    let Some(data) = common::data_dir("rig of the cat") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let cat = common::cat_files(&data);
+    let (set, asset) = import_files_with_asset(&cat, &ImportOptions::default()).unwrap();
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    let keys: Vec<usize> = (0..set.pose_count()).collect();
+    let r = check_rig(&set, Some(&asset), &cfg, &keys, dir.path());
+    // The cat's poses are not isometric to its reference: a rig whose parts move
+    // rigidly keeps the reference's edge lengths, so its in-between's edge distortion is
+    // not compared with the Poisson in-between's (docs/decisions.md, "The rig").
+    report("cat (10 poses)", &r, 0.01, None);
+    let mut files = vec![r.file.clone()];
+
+    // 240 frames over the ten poses: the rig against the same animation as morph targets.
+    let interp = Interpolator::new(&set, &cfg).unwrap();
+    let skin = Skin::fit(&interp, &set, &cfg).unwrap();
+    let output = Output::new(&set, Some(&asset));
+    let rig = output.glb_rig(&skin, &rig_keys(&interp, &keys, 239.0 / 24.0).unwrap());
+    let mut scratch = interp.scratch();
+    let mut welded = Vec::new();
+    let frames: Vec<Vec<Point>> = (0..240)
+        .map(|f| {
+            interp
+                .keyframe(
+                    &keys,
+                    f as f64 / 239.0,
+                    InterpMethod::Mms,
+                    &mut scratch,
+                    &mut welded,
+                )
+                .unwrap();
+            set.uploaded_positions(&welded)
+        })
+        .collect();
+    let morph = output.glb_animation(&frames, 24.0);
+    notice!(
+        "cat, 240 frames: rig {} bytes, morph targets {} bytes",
+        rig.len(),
+        morph.len()
+    );
+    assert!(
+        rig.len() * 10 <= morph.len(),
+        "rig {} vs morph {}",
+        rig.len(),
+        morph.len()
+    );
+
+    let horse_dir = dir.path().join("horse");
+    std::fs::create_dir_all(&horse_dir).unwrap();
+    let horse = data.join("three-horse/Horse.glb");
+    let (set, asset) = import_files_with_asset(&[&horse], &ImportOptions::default()).unwrap();
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    // The horse's base equals its target 0: keys from target 0 on.
+    let keys: Vec<usize> = (1..set.pose_count()).collect();
+    let r = check_rig(&set, Some(&asset), &cfg, &keys, &horse_dir);
+    // Below the 1 %: the horse's parts bend where the rig has one joint.
+    report("Horse.glb", &r, 0.025, None);
+    files.push(r.file.clone());
+    common::validate_glb("rig of the cat and the horse", &files);
+}
