@@ -450,6 +450,31 @@ paths:
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+  /v1/sessions/{id}/rig:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      summary: The pose configuration as a rig — a skinned glb animated over key poses.
+      description: |
+        One joint per near-rigid component, at its joint centre, parented by the part
+        hierarchy, with inverse bind matrices; at most four influences per vertex
+        (weight 1 inside a component; in the bands between components fitted,
+        non-negative and summing to 1, to the poses and the service's own in-betweens).
+        The animation "rig" has a LINEAR rotation key per joint and key pose (and a
+        translation key where the joint's residual moves): a player's slerp between
+        keys is the hierarchical pose interpolation (§5.1). Key k is at time
+        k · (frames − 1) / fps / (keys − 1). From a glTF upload the rig is written into
+        the asset (as every glb): the deformed mesh skinned at the reference pose.
+      parameters:
+        - {name: keys, in: query, required: true, schema: {type: string}, description: 'Poses of the session, comma separated, at least 2 (at most --max-keys).'}
+        - {name: frames, in: query, required: true, schema: {type: integer, minimum: 2, maximum: 2000}, description: The animation's length in frames.}
+        - {name: fps, in: query, schema: {type: number, exclusiveMinimum: 0, default: 24}}
+      responses:
+        '200': {description: The rig., content: {model/gltf-binary: {schema: {type: string, format: binary}}}}
+        '400': {$ref: '#/components/responses/Error'}
+        '404': {$ref: '#/components/responses/Error'}
+        '409': {$ref: '#/components/responses/Error'}
+        '413': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
   /v1/jobs:
     get:
       summary: The jobs this server knows, oldest first.
@@ -471,7 +496,8 @@ paths:
       summary: Submit a render-farm job over a session — an existing one, or one made from input URLs or an upload (runs from a persistent queue).
       description: |
         Requests run in order; each writes one output: `frames` and `blend` in their
-        `format` (f32, ndjson or glb, as the streaming routes), `animation` a glb. A job
+        `format` (f32, ndjson or glb, as the streaming routes), `animation` and `rig` a
+        glb. A job
         accepted survives restarts and completes once (a lease in the store; outputs
         already written are kept). The result is a tar: `manifest.json` and one file per
         request (`000-frames.f32`, `001-animation.glb`, …). Outputs are written to the
@@ -541,6 +567,15 @@ paths:
                           keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000}
                           frames: {type: integer, minimum: 2, maximum: 2000}
                           method: {type: string, enum: [mms, linear, gradient]}
+                          fps: {type: number, exclusiveMinimum: 0}
+                      - type: object
+                        required: [type, keys, frames]
+                        additionalProperties: false
+                        description: A rig glb (as GET …/rig); counts as one frame of progress.
+                        properties:
+                          type: {const: rig}
+                          keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000}
+                          frames: {type: integer, minimum: 2, maximum: 2000}
                           fps: {type: number, exclusiveMinimum: 0}
           multipart/form-data:
             schema:

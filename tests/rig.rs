@@ -6,6 +6,8 @@
 
 #[macro_use]
 mod common;
+#[path = "service/harness.rs"]
+mod harness;
 
 use std::path::{Path, PathBuf};
 
@@ -231,4 +233,95 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     report("Horse.glb", &r, 0.025, None);
     files.push(r.file.clone());
     common::validate_glb("rig of the cat and the horse", &files);
+}
+
+#[test]
+fn the_service_answers_a_rig_and_a_job_makes_the_same() {
+    use serde_json::json;
+    let tmp = tempfile::tempdir().unwrap();
+    let s = harness::Server::start(&tmp.path().join("data"), &[]);
+    let c = harness::client();
+    let ch = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution: 32,
+            ..Default::default()
+        },
+    );
+    let range = PoseRange::default();
+    let poses = [
+        JointPose::rest(ch.part_count()),
+        ch.random_pose(3, &range),
+        ch.random_pose(4, &range),
+    ];
+    let id = harness::upload(
+        &c,
+        &s,
+        &[("textured.glb".into(), textured_glb(&ch, &poses))],
+    );
+    harness::wait_ready(&c, &s, &id, std::time::Duration::from_secs(120));
+    let rig = harness::get_bytes(
+        &c,
+        &s,
+        &format!("/v1/sessions/{id}/rig?keys=0,1,2,0&frames=48"),
+    );
+    let (status, code) = {
+        let r = c
+            .get(s.url(&format!("/v1/sessions/{id}/rig?keys=0,7&frames=48")))
+            .send()
+            .unwrap();
+        let st = r.status().as_u16();
+        (st, harness::json(r)["error"]["code"].clone())
+    };
+    assert_eq!(
+        (status, code.as_str()),
+        (400, Some("bad_request")),
+        "a key past the poses"
+    );
+    let r = c
+        .post(s.url("/v1/jobs"))
+        .json(&json!({"session": id, "requests": [{"type": "rig", "keys": [0, 1, 2, 0], "frames": 48}]}))
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 202, "{}", r.text().unwrap());
+    let job = harness::json(r)["id"].as_str().unwrap().to_string();
+    let t = std::time::Instant::now();
+    loop {
+        let v = harness::json(c.get(s.url(&format!("/v1/jobs/{job}"))).send().unwrap());
+        if v["status"] == "done" {
+            break;
+        }
+        assert!(v["status"] != "failed", "{v}");
+        assert!(t.elapsed().as_secs() < 120, "job not done: {v}");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let files = harness::untar(&harness::get_bytes(
+        &c,
+        &s,
+        &format!("/v1/jobs/{job}/result"),
+    ));
+    assert_eq!(
+        files["000-rig.glb"], rig,
+        "the job's rig is the route's, byte for byte"
+    );
+    let path = tmp.path().join("rig.glb");
+    std::fs::write(&path, &rig).unwrap();
+    // The rig replays its key poses through the skinned importer.
+    let back = import_files(
+        std::slice::from_ref(&path),
+        &ImportOptions {
+            anim_times: Some(vec![0.0, 47.0 / 24.0 / 3.0, 2.0 * 47.0 / 24.0 / 3.0]),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let src = tmp.path().join("textured.glb");
+    std::fs::write(&src, textured_glb(&ch, &poses)).unwrap();
+    let input = import_files(&[&src], &ImportOptions::default()).unwrap();
+    let diag = diagonal(input.pose(0));
+    for k in 0..3 {
+        let e = rmse(back.pose(k), input.pose(k)) / diag;
+        assert!(e < 0.01, "key {k}: {:.3} % of the diagonal", e * 100.0);
+    }
+    common::validate_glb("the_service_answers_a_rig", &[path]);
 }

@@ -300,6 +300,62 @@ impl AnimationPlan {
     }
 }
 
+/// A rig glb (`GET …/rig`, a job's `rig`): key poses, and the animation's length in
+/// frames at `fps` (the keys spread evenly over it, as an animation's).
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigPlan {
+    #[serde(deserialize_with = "super::integral::list")]
+    pub keys: Vec<usize>,
+    #[serde(deserialize_with = "super::integral::one")]
+    pub frames: usize,
+    /// Frames per second; absent or null: 24.
+    pub fps: Option<f64>,
+}
+
+impl RigPlan {
+    /// Checks what needs no session (the keys and timing, as an animation's).
+    pub fn check(&self, limits: &Limits) -> Result<(), ServiceError> {
+        AnimationPlan {
+            keys: self.keys.clone(),
+            frames: self.frames,
+            method: None,
+            fps: self.fps,
+        }
+        .check(limits)
+        .map(|_| ())
+    }
+
+    pub fn check_session(&self, poses: usize) -> Result<(), ServiceError> {
+        match self.keys.iter().find(|&&k| k >= poses) {
+            Some(k) => Err(ServiceError::bad_request(format!(
+                "key {k}: the session has poses 0..{}",
+                poses.saturating_sub(1)
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// Bytes of the glb at most: the mesh with four influences per vertex, and a
+    /// rotation and a translation per joint (at most one per triangle) and key.
+    pub fn bytes(&self, vertices: usize, indices: usize) -> u64 {
+        let (v, i, k) = (vertices as u64, indices as u64, self.keys.len() as u64);
+        v.saturating_mul(64)
+            .saturating_add(i.saturating_mul(4))
+            .saturating_add(k.saturating_mul(i / 3 + 1).saturating_mul(32))
+    }
+
+    /// The rig glb (blocking work: the skin is fitted to in-betweens).
+    pub fn render(&self, p: &Prepared) -> Result<Vec<u8>, ServiceError> {
+        let seconds = (self.frames.max(2) - 1) as f64 / self.fps.unwrap_or(24.0);
+        let keys = crate::interp::rig_keys(&p.interp, &self.keys, seconds)
+            .map_err(|e| ServiceError::bad_request(e.to_string()))?;
+        let skin = crate::interp::Skin::fit(&p.interp, &p.set, &p.config)
+            .map_err(|e| ServiceError::internal(format!("fitting the skin: {e}")))?;
+        Ok(p.output().glb_rig(&skin, &keys))
+    }
+}
+
 /// Appends frame `index` in `format` to `buf`, from welded positions (written in the
 /// uploaded vertex order).
 pub fn encode(

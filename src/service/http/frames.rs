@@ -8,7 +8,7 @@ use serde::Deserialize;
 
 use super::request::{json_body, list, number, parse_id};
 use super::{ApiError, AppState};
-use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan, RigPlan};
 
 #[derive(Deserialize)]
 pub struct FramesQuery {
@@ -123,5 +123,47 @@ pub async fn animation(
         .await
         .map_err(|e| ApiError::internal(format!("animation task: {e}")))??
         .unwrap_or_default();
+    Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
+}
+
+#[derive(Deserialize)]
+pub struct RigQuery {
+    keys: Option<String>,
+    frames: Option<String>,
+    fps: Option<String>,
+}
+
+/// `GET /v1/sessions/{id}/rig?keys=&frames=&fps=`: the rig glb.
+pub async fn rig(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<RigQuery>,
+) -> Result<Response<Body>, ApiError> {
+    let id = parse_id(&id)?;
+    let keys = q
+        .keys
+        .as_deref()
+        .filter(|k| !k.is_empty())
+        .ok_or_else(|| ApiError::bad_request("'keys' is required"))?;
+    let plan = RigPlan {
+        keys: list::<usize>("keys", keys)?,
+        frames: match q.frames.as_deref().filter(|f| !f.is_empty()) {
+            Some(f) => number::<usize>("frames", f)?,
+            None => return Err(ApiError::bad_request("'frames' is required")),
+        },
+        fps: q
+            .fps
+            .as_deref()
+            .filter(|f| !f.is_empty())
+            .map(|f| number::<f64>("fps", f))
+            .transpose()?,
+    };
+    plan.check(&st.limits)?;
+    let s = st.sessions.get(id)?;
+    let p = st.sessions.prepared(&s).await?;
+    plan.check_session(p.interp.pose_count())?;
+    let glb = tokio::task::spawn_blocking(move || plan.render(&p))
+        .await
+        .map_err(|e| ApiError::internal(format!("rig task: {e}")))??;
     Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
 }

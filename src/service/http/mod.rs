@@ -74,6 +74,7 @@ fn endpoints() -> Vec<(Method, &'static str, MethodRouter<AppState>)> {
         (Method::GET, "/v1/sessions/{id}/frames", get(frames)),
         (Method::POST, "/v1/sessions/{id}/blend", post(blend)),
         (Method::POST, "/v1/sessions/{id}/animation", post(animation)),
+        (Method::GET, "/v1/sessions/{id}/rig", get(rig)),
         (Method::GET, "/v1/jobs", get(list_jobs)),
         (Method::POST, "/v1/jobs", post(create_job)),
         (Method::GET, "/v1/jobs/{id}", get(get_job)),

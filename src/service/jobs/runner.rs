@@ -260,6 +260,17 @@ impl Jobs {
                     .write_animation(job, prep, k, a, method, &mut file)
                     .await?;
             }
+            Planned::Rig(rig) => {
+                rig.check_session(prep.interp.pose_count())
+                    .map_err(|e| failed(&e))?;
+                let p = prep.clone();
+                let glb = tokio::task::spawn_blocking(move || rig.render(&p))
+                    .await
+                    .map_err(|e| failed(&e))?
+                    .map_err(|e| failed(&e))?;
+                tokio::task::block_in_place(|| write_all(&mut file, &glb))?;
+                progress.frames += 1;
+            }
         }
         if job.cancelled.load(Relaxed) {
             return Err(Stopped::Cancelled);

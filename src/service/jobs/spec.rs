@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::{JobStatus, Jobs};
 
 use crate::service::error::ServiceError;
-use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
+use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan, RigPlan};
 use crate::service::integral;
 use crate::service::limits::Limits;
 use crate::service::storage::SessionStats;
@@ -35,6 +35,8 @@ pub enum JobRequest {
     },
     /// A keyframe animation glb (as `POST …/animation`).
     Animation(AnimationPlan),
+    /// A rig glb (as `GET …/rig`).
+    Rig(RigPlan),
 }
 
 /// What a client submits.
@@ -52,6 +54,7 @@ pub struct JobSpec {
 pub(super) enum Planned {
     Frames(FramePlan, crate::interp::InterpMethod, FrameFormat),
     Animation(AnimationPlan, crate::interp::InterpMethod),
+    Rig(RigPlan),
 }
 
 impl JobRequest {
@@ -93,6 +96,10 @@ impl JobRequest {
                 let m = a.check(limits)?;
                 Ok(Planned::Animation(a.clone(), m))
             }
+            JobRequest::Rig(r) => {
+                r.check(limits)?;
+                Ok(Planned::Rig(r.clone()))
+            }
         }
     }
 }
@@ -102,6 +109,8 @@ impl Planned {
         match self {
             Planned::Frames(p, ..) => p.len(),
             Planned::Animation(a, _) => a.frames,
+            // One output, no frames: it counts as one in the job's progress.
+            Planned::Rig(_) => 1,
         }
     }
 
@@ -112,6 +121,7 @@ impl Planned {
             Planned::Animation(a, _) => {
                 crate::service::limits::animation_bytes(a.frames, vertices, indices)
             }
+            Planned::Rig(r) => r.bytes(vertices, indices),
         }
     }
 
@@ -120,6 +130,7 @@ impl Planned {
             Planned::Frames(FramePlan::Pair { .. }, _, f) => format!("{k:03}-frames.{}", f.ext()),
             Planned::Frames(FramePlan::Blend { .. }, _, f) => format!("{k:03}-blend.{}", f.ext()),
             Planned::Animation(..) => format!("{k:03}-animation.glb"),
+            Planned::Rig(_) => format!("{k:03}-rig.glb"),
         }
     }
 }
