@@ -12,7 +12,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use shapeshift::interp::{rig_keys, Interpolator, Skin};
+use shapeshift::interp::{Interpolator, Skin};
 use shapeshift::math::Point;
 use shapeshift::mesh::export::Output;
 use shapeshift::mesh::import::{import_files, import_files_with_asset, ImportOptions};
@@ -56,8 +56,8 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
     let t = Instant::now();
     let interp = Interpolator::new(set, &cfg).expect("interpolator");
     let keys: Vec<usize> = (0..set.pose_count()).collect();
-    let rk = rig_keys(&interp, &keys, (keys.len() - 1) as f64).expect("keys");
     let skin = Skin::fit(&interp, set, &cfg).expect("skin");
+    let rk = skin.keys(&keys, (keys.len() - 1) as f64).expect("keys");
     let glb = Output::new(set, asset).glb_rig(&skin, &rk);
     let rig_s = t.elapsed().as_secs_f64();
     let file = out.join(format!("{name}-rig.glb"));

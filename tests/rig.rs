@@ -12,7 +12,7 @@ mod harness;
 use std::path::{Path, PathBuf};
 
 use shapeshift::eval::edge_length_distortion;
-use shapeshift::interp::{rig_keys, InterpMethod, Interpolator, Skin};
+use shapeshift::interp::{InterpMethod, Interpolator, Skin};
 use shapeshift::math::Point;
 use shapeshift::mesh::export::{write_atomic, Output};
 use shapeshift::mesh::import::{import_files, import_files_with_asset, ImportOptions};
@@ -30,6 +30,7 @@ struct RigCheck {
     rig_edge: f64,
     mms_edge: f64,
     rig_bytes: usize,
+    components: usize,
     file: PathBuf,
 }
 
@@ -42,8 +43,8 @@ fn check_rig(
 ) -> RigCheck {
     let interp = Interpolator::new(set, cfg).unwrap();
     let seconds = (keys.len() - 1) as f64;
-    let rk = rig_keys(&interp, keys, seconds).unwrap();
     let skin = Skin::fit(&interp, set, cfg).unwrap();
+    let rk = skin.keys(keys, seconds).unwrap();
     let glb = Output::new(set, asset).glb_rig(&skin, &rk);
     let file = dir.join("rig.glb");
     write_atomic(&file, &glb).unwrap();
@@ -84,6 +85,7 @@ fn check_rig(
         rig_edge,
         mms_edge,
         rig_bytes: glb.len(),
+        components: cfg.components,
         file,
     }
 }
@@ -112,7 +114,8 @@ fn diagonal(p: &[Point]) -> f64 {
 fn report(what: &str, r: &RigCheck, key_max: f64, edge_ratio: Option<f64>) {
     let worst = r.key_rmse.iter().copied().fold(0.0, f64::max);
     notice!(
-        "{what}: key poses RMSE/diagonal worst {:.3} % (mean {:.3} %), edge distortion at δ = 0.5 rig {:.3} % vs mms {:.3} %, {} bytes",
+        "{what}: {} components; key poses RMSE/diagonal worst {:.3} % (mean {:.3} %), edge distortion at δ = 0.5 rig {:.3} % vs mms {:.3} %, {} bytes",
+        r.components,
         worst * 100.0,
         r.key_rmse.iter().sum::<f64>() / r.key_rmse.len() as f64 * 100.0,
         r.rig_edge * 100.0,
@@ -191,7 +194,7 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     let interp = Interpolator::new(&set, &cfg).unwrap();
     let skin = Skin::fit(&interp, &set, &cfg).unwrap();
     let output = Output::new(&set, Some(&asset));
-    let rig = output.glb_rig(&skin, &rig_keys(&interp, &keys, 239.0 / 24.0).unwrap());
+    let rig = output.glb_rig(&skin, &skin.keys(&keys, 239.0 / 24.0).unwrap());
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
     let frames: Vec<Vec<Point>> = (0..240)
@@ -229,8 +232,8 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     // The horse's base equals its target 0: keys from target 0 on.
     let keys: Vec<usize> = (1..set.pose_count()).collect();
     let r = check_rig(&set, Some(&asset), &cfg, &keys, &horse_dir);
-    // Below the 1 %: the horse's parts bend where the rig has one joint.
-    report("Horse.glb", &r, 0.025, None);
+    // As the cat's: the in-between keeps the reference's lengths where mms interpolates.
+    report("Horse.glb", &r, 0.01, None);
     files.push(r.file.clone());
     common::validate_glb("rig of the cat and the horse", &files);
 }

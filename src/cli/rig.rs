@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use shapeshift::interp::{rig_keys, Interpolator, Skin};
+use shapeshift::interp::{Interpolator, Skin};
 use shapeshift::mesh::export::{write_atomic, Output};
 
 use super::animate::AnimateArgs;
@@ -27,8 +27,8 @@ pub fn run(
     let (set, asset) = import.import(inputs)?;
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
-    let keys = rig_keys(&interp, &args.keys, (args.frames - 1) as f64 / args.fps)?;
     let skin = Skin::fit(&interp, &set, &cfg)?;
+    let keys = skin.keys(&args.keys, (args.frames - 1) as f64 / args.fps)?;
     write_atomic(
         &args.out,
         &Output::new(&set, Some(&asset)).glb_rig(&skin, &keys),

@@ -100,6 +100,10 @@ impl Hierarchy {
         out
     }
 
+    pub fn pose_count(&self) -> usize {
+        self.local.len()
+    }
+
     /// Pose `p`'s motion of every component relative to its parent.
     pub fn local_motions_of(&self, p: usize) -> &[JointMotion] {
         &self.local[p]

@@ -5,14 +5,17 @@
 //! translations — reproduce the hierarchical pose interpolation between key poses.
 //! Skin weights are 1 inside a component; in the bands between components they are
 //! fitted (non-negative, summing to 1, the weight step of SSDR) to the input poses and
-//! to the product's own in-betweens.
+//! to the product's own in-betweens. As in SSDR the joints' motions in each pose are
+//! then refit to the weights, and the two steps alternate; the keys are the refit
+//! motions' local motions, so the rig interpolates the refit pose configuration.
 
-use crate::geom::RigidTransform;
+use crate::geom::{rigid_fit, RigidTransform};
 use crate::math::{Point, Vector};
 use crate::mesh::export::{RigJoint, RigKey};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
 
+use super::pose_transform::Hierarchy;
 use super::{InterpError, InterpMethod, Interpolator};
 
 /// Rings of vertices on each side of a component boundary whose weights are fitted;
@@ -25,14 +28,20 @@ const MAX_INFLUENCES: usize = 4;
 const FIT_DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
 /// Poses whose in-betweens join the fit (the first ones after the reference).
 const FIT_POSES: usize = 32;
+/// Rounds of SSDR's alternation: joint motions of each pose refit to the weights, then
+/// the weights to the motions.
+const ROUNDS: usize = 8;
+/// Gauss–Seidel sweeps over the joints per motion update.
+const SWEEPS: usize = 2;
 
 /// The skin of a rig: joints and per welded vertex its influences (≤ 4, summing to 1).
-#[derive(Clone, Debug)]
 pub struct Skin {
     pub joints: Vec<RigJoint>,
     pub influences: Vec<Vec<(u32, f64)>>,
     /// Welded vertices whose weights were fitted (the bands between components).
     pub band_vertices: usize,
+    /// The hierarchy of the joints' motions per pose, refit to the weights.
+    motions: Hierarchy,
 }
 
 impl Skin {
@@ -49,13 +58,62 @@ impl Skin {
                 rest_center: config.joint_centre(c),
             })
             .collect();
-        let samples = fit_samples(interp, set)?;
-        let (influences, band_vertices) = weights(set, &config.labels, &samples);
+        let mut samples = fit_samples(interp, set)?;
+        let (mut influences, band_vertices) = weights(set, &config.labels, &samples);
+        // SSDR alternates: each pose's joint motions refit to the weights (the poses are
+        // the first samples), then the weights to the motions.
+        for round in 0..ROUNDS {
+            for (p, sample) in samples.iter_mut().take(set.pose_count()).enumerate() {
+                refit_motions(
+                    set.pose(set.reference()),
+                    set.pose(p),
+                    &influences,
+                    &mut sample.motions,
+                );
+            }
+            if round + 1 < ROUNDS {
+                influences = weights(set, &config.labels, &samples).0;
+            }
+        }
+        let global: Vec<Vec<RigidTransform>> = samples
+            .iter()
+            .take(set.pose_count())
+            .map(|s| s.motions.clone())
+            .collect();
         Ok(Skin {
             joints,
             influences,
             band_vertices,
+            motions: Hierarchy::new(config, &global),
         })
+    }
+
+    /// The animation over `keys` (pose indices), key k at time k · `seconds` / (K − 1):
+    /// each joint's local motion of §5.1 in the key pose.
+    pub fn keys(&self, keys: &[usize], seconds: f64) -> Result<Vec<RigKey>, InterpError> {
+        if keys.len() < 2 {
+            return Err(InterpError::BadKeys(format!(
+                "need at least 2 keys, got {}",
+                keys.len()
+            )));
+        }
+        let n = self.motions.pose_count();
+        if let Some(&p) = keys.iter().find(|&&p| p >= n) {
+            return Err(InterpError::NoSuchPose { pose: p, count: n });
+        }
+        let span = (keys.len() - 1) as f64;
+        Ok(keys
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| {
+                let local = self.motions.local_motions_of(p);
+                RigKey {
+                    time: k as f64 * seconds / span,
+                    local_rotations: local.iter().map(|m| m.rotation).collect(),
+                    residuals: local.iter().map(|m| m.residual).collect(),
+                }
+            })
+            .collect())
     }
 
     pub fn heap_bytes(&self) -> usize {
@@ -65,37 +123,6 @@ impl Skin {
             .sum::<usize>()
             + self.joints.len() * 64
     }
-}
-
-/// The animation over `keys` (pose indices), key k at time k · `seconds` / (K − 1).
-pub fn rig_keys(
-    interp: &Interpolator,
-    keys: &[usize],
-    seconds: f64,
-) -> Result<Vec<RigKey>, InterpError> {
-    if keys.len() < 2 {
-        return Err(InterpError::BadKeys(format!(
-            "need at least 2 keys, got {}",
-            keys.len()
-        )));
-    }
-    let n = interp.pose_count();
-    if let Some(&p) = keys.iter().find(|&&p| p >= n) {
-        return Err(InterpError::NoSuchPose { pose: p, count: n });
-    }
-    let span = (keys.len() - 1) as f64;
-    Ok(keys
-        .iter()
-        .enumerate()
-        .map(|(k, &p)| {
-            let local = interp.hierarchy.local_motions_of(p);
-            RigKey {
-                time: k as f64 * seconds / span,
-                local_rotations: local.iter().map(|m| m.rotation).collect(),
-                residuals: local.iter().map(|m| m.residual).collect(),
-            }
-        })
-        .collect())
 }
 
 /// One pose the weights are fitted to: every component's motion from the reference and
@@ -302,4 +329,44 @@ fn constrained_solve(
     let x = a.lu().solve(&rhs)?;
     let w: Vec<f64> = x.iter().take(m).copied().collect();
     w.iter().all(|x| x.is_finite()).then_some(w)
+}
+
+/// One pose's joint motions refit to the weights (SSDR's transformation step): joint j's
+/// motion minimizes Σ_v ‖w_vj (M_j x_v) − (y_v − Σ_{k≠j} w_vk M_k x_v)‖² over its
+/// vertices, a rigid fit of x_v to the residual over w_vj with weight w_vj²; joints in
+/// turn, [`SWEEPS`] times.
+fn refit_motions(
+    rest: &[Point],
+    pose: &[Point],
+    influences: &[Vec<(u32, f64)>],
+    motions: &mut [RigidTransform],
+) {
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); motions.len()];
+    for (v, inf) in influences.iter().enumerate() {
+        for &(j, _) in inf {
+            members[j as usize].push(v);
+        }
+    }
+    for _ in 0..SWEEPS {
+        for j in 0..motions.len() {
+            if members[j].len() < 3 {
+                continue;
+            }
+            let pairs = members[j].iter().map(|&v| {
+                let x = rest[v];
+                let mut others = Vector::zeros();
+                let mut w = 0.0;
+                for &(k, wk) in &influences[v] {
+                    if k as usize == j {
+                        w = wk;
+                    } else {
+                        others += motions[k as usize].apply(&x).coords * wk;
+                    }
+                }
+                let target = Point::from((pose[v].coords - others) / w.max(1e-12));
+                (x, target, w * w)
+            });
+            motions[j] = rigid_fit(pairs.collect::<Vec<_>>().into_iter());
+        }
+    }
 }

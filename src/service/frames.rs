@@ -348,10 +348,11 @@ impl RigPlan {
     /// The rig glb (blocking work: the skin is fitted to in-betweens).
     pub fn render(&self, p: &Prepared) -> Result<Vec<u8>, ServiceError> {
         let seconds = (self.frames.max(2) - 1) as f64 / self.fps.unwrap_or(24.0);
-        let keys = crate::interp::rig_keys(&p.interp, &self.keys, seconds)
-            .map_err(|e| ServiceError::bad_request(e.to_string()))?;
         let skin = crate::interp::Skin::fit(&p.interp, &p.set, &p.config)
             .map_err(|e| ServiceError::internal(format!("fitting the skin: {e}")))?;
+        let keys = skin
+            .keys(&self.keys, seconds)
+            .map_err(|e| ServiceError::bad_request(e.to_string()))?;
         Ok(p.output().glb_rig(&skin, &keys))
     }
 }
