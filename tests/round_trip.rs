@@ -502,3 +502,78 @@ fn obj_frames_keep_uvs_faces_and_materials() {
         &[glb_dir.join("frame-0000.glb")],
     );
 }
+
+#[test]
+fn a_skinned_input_comes_back_with_the_frames_in_place_of_its_skin() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution: 32,
+            ..Default::default()
+        },
+    );
+    let range = PoseRange::default();
+    let keys = [
+        JointPose::rest(c.part_count()),
+        c.random_pose(5, &range),
+        c.random_pose(6, &range),
+    ];
+    let bytes = c.skinned_glb(&keys, &[0.0, 1.0, 2.0]);
+    let input = parse_glb(&bytes);
+    let src = write(dir.path(), "rig.glb", &bytes);
+    let out = dir.path().join("out.glb");
+    shapeshift(&[
+        "interpolate",
+        src.to_str().unwrap(),
+        "--anim-times",
+        "0,1,2",
+        "--from",
+        "0",
+        "--to",
+        "2",
+        "--frames",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let o = parse_glb(&std::fs::read(&out).unwrap()).json;
+    let i = &input.json;
+    assert_eq!(
+        o["nodes"].as_array().unwrap().len(),
+        i["nodes"].as_array().unwrap().len(),
+        "every joint node stays"
+    );
+    assert!(
+        o["nodes"][0].get("skin").is_none(),
+        "the mesh's node is no longer skinned"
+    );
+    let attrs = o["meshes"][0]["primitives"][0]["attributes"]
+        .as_object()
+        .unwrap();
+    assert!(
+        attrs
+            .keys()
+            .all(|k| !k.starts_with("JOINTS_") && !k.starts_with("WEIGHTS_")),
+        "{attrs:?}"
+    );
+    let names: Vec<&str> = o["animations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["frames"],
+        "the input's joint animation is replaced by the frames"
+    );
+    assert_eq!(
+        o["meshes"][0]["primitives"][0]["targets"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    common::validate_glb("a_skinned_input_comes_back", &[out]);
+}
