@@ -199,6 +199,19 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for JsonParseErrors<T> {
 mod tests {
     use super::rewrite;
 
+    #[tokio::test]
+    async fn accepted_connections_send_without_waiting_for_acks() {
+        let inner = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = inner.local_addr().unwrap();
+        let mut l = super::Listener {
+            inner,
+            replica: "r".into(),
+        };
+        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let (io, _) = axum::serve::Listener::accept(&mut l).await;
+        assert!(io.inner.nodelay().unwrap(), "TCP_NODELAY is set");
+    }
+
     #[test]
     fn hypers_bodiless_parse_errors_get_a_json_body_and_nothing_else_changes() {
         let head = b"HTTP/1.1 431 Request Header Fields Too Large\r\ncontent-length: 0\r\ndate: Mon, 14 Dec 2026 19:00:00 GMT\r\n\r\n";

@@ -64,24 +64,7 @@ pub fn accept(
     import: ImportOptions,
     extract: ExtractParams,
 ) -> Result<NewSession, ServiceError> {
-    let mut files = Vec::new();
-    let mut stored = Vec::new();
-    for (k, u) in poses.iter().enumerate() {
-        let format = Format::detect(&u.name, &u.bytes).ok_or_else(|| {
-            ServiceError::Unsupported(format!("{}: not an OBJ, glTF or glb file", u.name))
-        })?;
-        let ext = match format {
-            Format::Obj => "obj",
-            Format::Gltf => "gltf",
-            Format::Glb => "glb",
-        };
-        let file = format!("pose-{k:03}.{ext}");
-        stored.push(StoredInput {
-            file: file.clone(),
-            name: u.name.clone(),
-        });
-        files.push((file, u.bytes.clone()));
-    }
+    let (mut files, stored) = stored_files(&poses)?;
     let inputs: Vec<Input> = poses
         .into_iter()
         .map(|u| Input {
@@ -138,6 +121,32 @@ pub fn accept(
         set,
         asset,
     })
+}
+
+/// Files for the store: (name in the store, bytes).
+type StoreFiles = Vec<(String, Vec<u8>)>;
+
+/// The uploads as the store keeps them (`pose-000.obj`, …) with the client's names.
+fn stored_files(poses: &[Upload]) -> Result<(StoreFiles, Vec<StoredInput>), ServiceError> {
+    let mut files = Vec::new();
+    let mut stored = Vec::new();
+    for (k, u) in poses.iter().enumerate() {
+        let format = Format::detect(&u.name, &u.bytes).ok_or_else(|| {
+            ServiceError::Unsupported(format!("{}: not an OBJ, glTF or glb file", u.name))
+        })?;
+        let ext = match format {
+            Format::Obj => "obj",
+            Format::Gltf => "gltf",
+            Format::Glb => "glb",
+        };
+        let file = format!("pose-{k:03}.{ext}");
+        stored.push(StoredInput {
+            file: file.clone(),
+            name: u.name.clone(),
+        });
+        files.push((file, u.bytes.clone()));
+    }
+    Ok((files, stored))
 }
 
 /// Interpolation needs two poses at least.
