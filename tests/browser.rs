@@ -3,8 +3,9 @@
 //! sees the demo session open, uploads three shared cat poses through the file picker,
 //! checks the canvas shows the mesh, that the vertex buffer at δ = 0.5 equals the API's
 //! f32 frame, that linear moves it to the API's linear frame, the compare view, a blend,
-//! and the message of a broken upload; then the slider benchmark (figures printed, a
-//! drag must not pile up requests). Screenshots go to target/browser/.
+//! the keyframe player, the rig download and the message of a broken upload; then the
+//! slider benchmark (figures printed, a drag must not pile up requests). Screenshots go
+//! to target/browser/.
 //!
 //! Skips with a notice when Chromium, node or playwright-core (`cd tests/browser && npm
 //! ci`) is missing, unless `SHAPESHIFT_REQUIRE_BROWSER` is set (CI), and when the shared

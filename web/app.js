@@ -590,12 +590,23 @@ function downloadFrame() {
   return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, framesUrl(w.from, w.to, w.deltaText, method, 'glb'));
 }
 
-function downloadAnimation() {
+/// The key list and its frame count, as the keyframe player plays them.
+function keyTiming() {
   const keys = parseKeys();
   const per = Math.max(1, Math.round(Number($('keys-frames').value)) || 24);
-  const frames = Math.min(2000, (keys.length - 1) * per + 1);
+  return { keys, frames: Math.min(2000, (keys.length - 1) * per + 1) };
+}
+
+function downloadAnimation() {
+  const { keys, frames } = keyTiming();
   const method = $('method').value;
   return download(`animation-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/animation`, jsonBody({ keys, frames, method, fps: KEY_FPS }));
+}
+
+/// The parts as a skinned rig over the keys (one joint per part).
+function downloadRig() {
+  const { keys, frames } = keyTiming();
+  return download(`rig-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/rig?keys=${keys.join(',')}&frames=${frames}&fps=${KEY_FPS}`);
 }
 
 // ---- wiring ----
@@ -627,6 +638,7 @@ function wire() {
   $('colours').addEventListener('input', () => view.setColoured($('colours').checked));
   $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
   $('dl-animation').addEventListener('click', () => guarded(downloadAnimation));
+  $('dl-rig').addEventListener('click', () => guarded(downloadRig));
   $('dl-components').addEventListener('click', () => guarded(() => download('parts.glb', `v1/sessions/${state.session.id}/components?format=glb`)));
   let hover = null;
   $('canvas').addEventListener('pointermove', (e) => {

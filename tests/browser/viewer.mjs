@@ -8,7 +8,7 @@
 // drag) and prints its figures.
 
 import { chromium } from 'playwright-core';
-import { mkdirSync, writeFileSync } from 'node:fs';
+import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 
 const args = Object.fromEntries(
@@ -164,6 +164,13 @@ try {
   await page.click('#keys-play');
   await page.waitForFunction((s) => window.__shapeshift.drawn(0)?.kind === 'keys' && window.__shapeshift.drawn(0).seq >= s + 30, seq0, { timeout: 30000 });
   report('keyframes 0,1,2,0 stream and play', { frames_drawn: (await hook(() => window.__shapeshift.drawn(0).seq)) - seq0 });
+
+  // The rig of the same keys downloads as a skinned glb.
+  const [rig] = await Promise.all([page.waitForEvent('download', { timeout: 60000 }), page.click('#dl-rig')]);
+  const rigBytes = readFileSync(await rig.path());
+  const rigJson = JSON.parse(rigBytes.subarray(20, 20 + rigBytes.readUInt32LE(12)).toString());
+  expect(rigBytes.subarray(0, 4).toString() === 'glTF' && rigJson.skins?.[0]?.joints?.length > 0, 'the rig download is not a skinned glb');
+  report('the rig of the keys downloads', { file: rig.suggestedFilename(), bytes: rigBytes.length, joints: rigJson.skins[0].joints.length });
   await page.click('.tabs button[data-mode=scrub]');
 
   // A broken file: the page says what is wrong.
