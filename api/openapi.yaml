@@ -458,10 +458,11 @@ paths:
         One joint per near-rigid component, at its joint centre, parented by the part
         hierarchy, with inverse bind matrices; at most four influences per vertex
         (weight 1 inside a component; in the bands between components fitted,
-        non-negative and summing to 1, to the poses and the service's own in-betweens).
+        non-negative and summing to 1, to the poses and the service's own in-betweens,
+        alternating with a refit of the joints' motions in each pose, as SSDR does).
         The animation "rig" has a LINEAR rotation key per joint and key pose (and a
         translation key where the joint's residual moves): a player's slerp between
-        keys is the hierarchical pose interpolation (§5.1). Key k is at time
+        keys is the hierarchical pose interpolation (§5.1) of those refit motions. Key k is at time
         k · (frames − 1) / fps / (keys − 1). From a glTF upload the rig is written into
         the asset (as every glb): the deformed mesh skinned at the reference pose.
       parameters:

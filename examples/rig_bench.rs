@@ -113,11 +113,5 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
 }
 
 fn diagonal(p: &[Point]) -> f64 {
-    let lo = p
-        .iter()
-        .fold(Point::new(f64::MAX, f64::MAX, f64::MAX), |a, q| a.inf(q));
-    let hi = p
-        .iter()
-        .fold(Point::new(f64::MIN, f64::MIN, f64::MIN), |a, q| a.sup(q));
-    (hi - lo).norm()
+    shapeshift::math::Aabb::of(p).map_or(0.0, |b| b.diagonal())
 }

@@ -18,9 +18,7 @@ use shapeshift::mesh::export::{write_atomic, Output};
 use shapeshift::mesh::import::{import_files, import_files_with_asset, ImportOptions};
 use shapeshift::mesh::{Asset, PoseSet};
 use shapeshift::mms::{extract, ExtractParams, PoseConfiguration};
-use shapeshift::synth::{
-    textured_glb, Character, CharacterKind, CharacterParams, JointPose, PoseRange,
-};
+use shapeshift::synth::textured_glb;
 
 /// What a rig of `keys` gives back: RMSE / bbox diagonal of each key pose as sampled by
 /// the skinned importer, and the edge distortion midway between keys 0 and 1 of the rig
@@ -100,13 +98,7 @@ fn rmse(a: &[Point], b: &[Point]) -> f64 {
 }
 
 fn diagonal(p: &[Point]) -> f64 {
-    let lo = p
-        .iter()
-        .fold(Point::new(f64::MAX, f64::MAX, f64::MAX), |a, q| a.inf(q));
-    let hi = p
-        .iter()
-        .fold(Point::new(f64::MIN, f64::MIN, f64::MIN), |a, q| a.sup(q));
-    (hi - lo).norm()
+    shapeshift::math::Aabb::of(p).map_or(0.0, |b| b.diagonal())
 }
 
 /// Prints the figures and checks the key poses within `key_max` of the diagonal and,
@@ -139,19 +131,7 @@ fn report(what: &str, r: &RigCheck, key_max: f64, edge_ratio: Option<f64>) {
 
 #[test]
 fn the_rig_of_a_textured_biped_replays_its_poses_and_keeps_the_asset() {
-    let c = Character::new(
-        CharacterKind::Biped,
-        &CharacterParams {
-            resolution: 40,
-            ..Default::default()
-        },
-    );
-    let range = PoseRange::default();
-    let poses = [
-        JointPose::rest(c.part_count()),
-        c.random_pose(1, &range),
-        c.random_pose(2, &range),
-    ];
+    let (c, poses) = common::biped(40, &[1, 2]);
     let dir = tempfile::tempdir().unwrap();
     let src = dir.path().join("textured.glb");
     std::fs::write(&src, textured_glb(&c, &poses)).unwrap();
@@ -244,19 +224,7 @@ fn the_service_answers_a_rig_and_a_job_makes_the_same() {
     let tmp = tempfile::tempdir().unwrap();
     let s = harness::Server::start(&tmp.path().join("data"), &[]);
     let c = harness::client();
-    let ch = Character::new(
-        CharacterKind::Biped,
-        &CharacterParams {
-            resolution: 32,
-            ..Default::default()
-        },
-    );
-    let range = PoseRange::default();
-    let poses = [
-        JointPose::rest(ch.part_count()),
-        ch.random_pose(3, &range),
-        ch.random_pose(4, &range),
-    ];
+    let (ch, poses) = common::biped(32, &[3, 4]);
     let id = harness::upload(
         &c,
         &s,

@@ -17,9 +17,7 @@ use std::time::Duration;
 
 use harness::*;
 use serde_json::{json, Value};
-use shapeshift::synth::{
-    textured_glb, Character, CharacterKind, CharacterParams, JointPose, PoseRange,
-};
+use shapeshift::synth::textured_glb;
 
 /// A parsed glb: its JSON and BIN chunk.
 struct Glb {
@@ -82,19 +80,7 @@ impl Glb {
 }
 
 fn fixture() -> Vec<u8> {
-    let c = Character::new(
-        CharacterKind::Biped,
-        &CharacterParams {
-            resolution: 40,
-            ..Default::default()
-        },
-    );
-    let range = PoseRange::default();
-    let keys = [
-        JointPose::rest(c.part_count()),
-        c.random_pose(1, &range),
-        c.random_pose(2, &range),
-    ];
+    let (c, keys) = common::biped(40, &[1, 2]);
     textured_glb(&c, &keys)
 }
 
@@ -506,19 +492,7 @@ fn obj_frames_keep_uvs_faces_and_materials() {
 #[test]
 fn a_skinned_input_comes_back_with_the_frames_in_place_of_its_skin() {
     let dir = tempfile::tempdir().unwrap();
-    let c = Character::new(
-        CharacterKind::Biped,
-        &CharacterParams {
-            resolution: 32,
-            ..Default::default()
-        },
-    );
-    let range = PoseRange::default();
-    let keys = [
-        JointPose::rest(c.part_count()),
-        c.random_pose(5, &range),
-        c.random_pose(6, &range),
-    ];
+    let (c, keys) = common::biped(32, &[5, 6]);
     let bytes = c.skinned_glb(&keys, &[0.0, 1.0, 2.0]);
     let input = parse_glb(&bytes);
     let src = write(dir.path(), "rig.glb", &bytes);

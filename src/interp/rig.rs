@@ -115,14 +115,6 @@ impl Skin {
             })
             .collect())
     }
-
-    pub fn heap_bytes(&self) -> usize {
-        self.influences
-            .iter()
-            .map(|i| i.capacity() * 16 + 24)
-            .sum::<usize>()
-            + self.joints.len() * 64
-    }
 }
 
 /// One pose the weights are fitted to: every component's motion from the reference and

@@ -33,6 +33,8 @@ pub(crate) struct GltfAsset {
     /// images given beside it embedded.
     pub root: Map<String, Value>,
     pub bin: Vec<u8>,
+    /// Length of the input's JSON text (the document's size in memory is about 3×).
+    pub json_bytes: usize,
     /// The deformed mesh.
     pub mesh: usize,
     pub prims: Vec<GltfPrim>,
@@ -99,7 +101,7 @@ impl Asset {
         let kind = match &self.kind {
             AssetKind::Gltf(g) => {
                 g.bin.capacity()
-                    + serde_json::to_string(&g.root).map_or(0, |s| s.len() * 3)
+                    + g.json_bytes * 3
                     + g.prims
                         .iter()
                         .map(|p| p.tangent_uv.as_ref().map_or(0, |u| u.capacity() * 8))
@@ -113,14 +115,6 @@ impl Asset {
             }
         };
         kind + self.groups.capacity() * 4
-    }
-
-    /// "gltf" or "obj": what kind of file outputs are written back into.
-    pub fn format(&self) -> &'static str {
-        match self.kind {
-            AssetKind::Gltf(_) => "gltf",
-            AssetKind::Obj(_) => "obj",
-        }
     }
 }
 

@@ -226,31 +226,7 @@ impl AnimationPlan {
     /// Checks what needs no session; returns the method.
     pub fn check(&self, limits: &Limits) -> Result<InterpMethod, ServiceError> {
         let method = parse_method(self.method.as_deref())?;
-        let fps = self.fps.unwrap_or(24.0);
-        if !(fps.is_finite() && fps > 0.0) {
-            return Err(ServiceError::bad_request(format!(
-                "fps = {fps}: expected a positive number"
-            )));
-        }
-        if self.frames < 2 || self.frames > MAX_ANIMATION_FRAMES {
-            return Err(ServiceError::bad_request(format!(
-                "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
-                self.frames
-            )));
-        }
-        if self.keys.len() < 2 {
-            return Err(ServiceError::bad_request("keys: give at least 2 poses"));
-        }
-        if self.keys.len() > limits.max_keys {
-            return Err(too_large(
-                format!(
-                    "{} keys; at most {} per animation",
-                    self.keys.len(),
-                    limits.max_keys
-                ),
-                "--max-keys",
-            ));
-        }
+        check_timing(&self.keys, self.frames, self.fps, limits)?;
         Ok(method)
     }
 
@@ -263,12 +239,7 @@ impl AnimationPlan {
         indices: usize,
         limits: &Limits,
     ) -> Result<(), ServiceError> {
-        if let Some(k) = self.keys.iter().find(|&&k| k >= poses) {
-            return Err(ServiceError::bad_request(format!(
-                "key {k}: the session has poses 0..{}",
-                poses.saturating_sub(1)
-            )));
-        }
+        check_keys(&self.keys, poses)?;
         limits.check_animation(self.frames, vertices, indices)
     }
 
@@ -300,6 +271,54 @@ impl AnimationPlan {
     }
 }
 
+/// The timing of a key list (an animation's or a rig's): 2 to --max-keys keys over 2 to
+/// [`MAX_ANIMATION_FRAMES`] frames at a positive frame rate (absent: 24).
+fn check_timing(
+    keys: &[usize],
+    frames: usize,
+    fps: Option<f64>,
+    limits: &Limits,
+) -> Result<(), ServiceError> {
+    let fps = fps.unwrap_or(24.0);
+
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(ServiceError::bad_request(format!(
+            "fps = {fps}: expected a positive number"
+        )));
+    }
+    if !(2..=MAX_ANIMATION_FRAMES).contains(&frames) {
+        return Err(ServiceError::bad_request(format!(
+            "frames = {}: expected 2 to {MAX_ANIMATION_FRAMES}",
+            frames
+        )));
+    }
+    if keys.len() < 2 {
+        return Err(ServiceError::bad_request("keys: give at least 2 poses"));
+    }
+    if keys.len() > limits.max_keys {
+        return Err(too_large(
+            format!(
+                "{} keys; at most {} per animation",
+                keys.len(),
+                limits.max_keys
+            ),
+            "--max-keys",
+        ));
+    }
+    Ok(())
+}
+
+/// Keys within a session of `poses` poses.
+fn check_keys(keys: &[usize], poses: usize) -> Result<(), ServiceError> {
+    match keys.iter().find(|&&k| k >= poses) {
+        Some(k) => Err(ServiceError::bad_request(format!(
+            "key {k}: the session has poses 0..{}",
+            poses.saturating_sub(1)
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// A rig glb (`GET …/rig`, a job's `rig`): key poses, and the animation's length in
 /// frames at `fps` (the keys spread evenly over it, as an animation's).
 #[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
@@ -316,24 +335,11 @@ pub struct RigPlan {
 impl RigPlan {
     /// Checks what needs no session (the keys and timing, as an animation's).
     pub fn check(&self, limits: &Limits) -> Result<(), ServiceError> {
-        AnimationPlan {
-            keys: self.keys.clone(),
-            frames: self.frames,
-            method: None,
-            fps: self.fps,
-        }
-        .check(limits)
-        .map(|_| ())
+        check_timing(&self.keys, self.frames, self.fps, limits)
     }
 
     pub fn check_session(&self, poses: usize) -> Result<(), ServiceError> {
-        match self.keys.iter().find(|&&k| k >= poses) {
-            Some(k) => Err(ServiceError::bad_request(format!(
-                "key {k}: the session has poses 0..{}",
-                poses.saturating_sub(1)
-            ))),
-            None => Ok(()),
-        }
+        check_keys(&self.keys, poses)
     }
 
     /// Bytes of the glb at most: the mesh with four influences per vertex, and a

@@ -235,3 +235,26 @@ pub fn render_glb(test: &str, files: &[PathBuf], out: &Path) -> Option<Vec<Value
     assert_eq!(results.len(), files.len(), "{text}");
     Some(results)
 }
+
+/// The synthetic biped at `resolution` in its rest pose, then the random poses `seeds`.
+pub fn biped(
+    resolution: usize,
+    seeds: &[u64],
+) -> (
+    shapeshift::synth::Character,
+    Vec<shapeshift::synth::JointPose>,
+) {
+    use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+    let c = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution,
+            ..Default::default()
+        },
+    );
+    let range = PoseRange::default();
+    let poses = std::iter::once(JointPose::rest(c.part_count()))
+        .chain(seeds.iter().map(|&s| c.random_pose(s, &range)))
+        .collect();
+    (c, poses)
+}

@@ -109,6 +109,7 @@ fn read_gltf(
         GltfAsset {
             root,
             bin,
+            json_bytes: json.len(),
             mesh: mesh.index(),
             prims,
             instances,
