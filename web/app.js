@@ -674,6 +674,9 @@ window.__shapeshift = Object.freeze({
   get sent() {
     return api.sent;
   },
+  get renders() {
+    return view.renders;
+  },
   error: () => ($('error').hidden ? null : $('error-text').textContent),
 });
 

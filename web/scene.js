@@ -93,6 +93,7 @@ export class View {
     this.highlighted = null;
     this.coloured = true;
     this.pending = false;
+    this.renders = 0;
     this.onDrawn = [];
     this.raycaster = new THREE.Raycaster();
     new ResizeObserver(() => this.resize()).observe(canvas.parentElement);
@@ -235,6 +236,9 @@ export class View {
   }
 
   setSplit(on) {
+    // Every slider input lands here: redrawing the old frame would hold the renderer
+    // busy when the new frame arrives.
+    if (this.split === on) return;
     this.split = on;
     this.redraw();
   }
@@ -265,6 +269,7 @@ export class View {
   render() {
     const started = performance.now();
     this.pending = false;
+    this.renders++;
     const moving = started - (this.lastRender ?? -Infinity) < SETTLE_MS;
     this.lastRender = started;
     this.setScale(moving ? this.interactiveScale() : 1);

@@ -200,10 +200,11 @@ try {
 async function bench(page, id) {
   await page.click('.tabs button[data-mode=scrub]');
   await page.selectOption('#method', 'mms');
-  const moves = await page.evaluate(async () => {
+  const timed = await page.evaluate(async () => {
     const h = window.__shapeshift;
     const s = document.getElementById('delta');
     const times = [];
+    const renders0 = h.renders;
     for (let i = 0; i < 100; i++) {
       const d = ((i * 37) % 100) / 100 + 0.005;
       const text = d.toFixed(3);
@@ -222,8 +223,12 @@ async function bench(page, id) {
       const dr = h.drawn(0);
       times.push({ total: dr.at - t0, fetch: dr.fetchMs, draw: dr.drawMs });
     }
-    return times;
+    return { times, renders: h.renders - renders0 };
   });
+  // One render per move: a render of the old frame while the new one is on its way
+  // holds the software renderer busy when it arrives.
+  expect(timed.renders <= 102, `100 slider moves rendered ${timed.renders} times`);
+  const moves = timed.times;
   const medianOf = (k) => moves.map((m) => m[k]).sort((a, b) => a - b)[49];
   const sorted = moves.map((m) => m.total).sort((a, b) => a - b);
   const median = sorted[49];
@@ -246,6 +251,7 @@ async function bench(page, id) {
   });
   report('benchmark: slider input to frame drawn (cat, 3 poses, mms)', {
     moves: 100,
+    renders: timed.renders,
     median_ms: median,
     p95_ms: p95,
     max_ms: sorted[99],
