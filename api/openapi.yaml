@@ -463,8 +463,13 @@ paths:
         The animation "rig" has a LINEAR rotation key per joint and key pose (and a
         translation key where the joint's residual moves): a player's slerp between
         keys is the hierarchical pose interpolation (§5.1) of those refit motions. Key k is at time
-        k · (frames − 1) / fps / (keys − 1). From a glTF upload the rig is written into
-        the asset (as every glb): the deformed mesh skinned at the reference pose.
+        k · (frames − 1) / fps / (keys − 1). Corrective morph targets (applied before
+        skinning) make the rig exact: one per key pose (named `pose p`), fully on at its
+        keys, reproduces the pose; one per pair of different consecutive keys (`pose a
+        to b at 0.5`), weighted 4s(1 − s) between them, makes the rig midway equal the
+        service's mms in-between at δ = 0.5; a LINEAR "weights" channel drives them.
+        From a glTF upload the rig is written into the asset (as every glb): the
+        deformed mesh skinned at the reference pose.
       parameters:
         - {name: keys, in: query, required: true, schema: {type: string}, description: 'Poses of the session, comma separated, at least 2 (at most --max-keys).'}
         - {name: frames, in: query, required: true, schema: {type: integer, minimum: 2, maximum: 2000}, description: The animation's length in frames.}

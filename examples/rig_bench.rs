@@ -3,7 +3,8 @@
 //! For the shared cat (10 poses; DATA defaults to ../shared/data) and the synthetic
 //! biped: extracts the pose configuration, fits the rig (`Skin::fit`), samples it at the
 //! key poses and prints one JSON line each — joints, the time to fit the rig (extraction
-//! apart, and with it), and the reconstruction RMSE of the input poses. It also writes
+//! apart, and with it), and the reconstruction RMSE of the input poses, with the
+//! correctives and of the skin alone (as Dem Bones', linear blend skinning only). It also writes
 //! OUT_DIR/NAME.f32 (u32 poses, u32 vertices, poses × vertices × 3 f32 welded with the
 //! reference first, then u32 triangles and triangles × 3 u32) for `examples/dem_bones_bench.py`, which runs Dem Bones on the same
 //! poses with the same joint count.
@@ -57,29 +58,24 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
     let interp = Interpolator::new(set, &cfg).expect("interpolator");
     let keys: Vec<usize> = (0..set.pose_count()).collect();
     let skin = Skin::fit(&interp, set, &cfg).expect("skin");
-    let rk = skin.keys(&keys, (keys.len() - 1) as f64).expect("keys");
+    let rk = skin
+        .animation(&interp, set, &keys, (keys.len() - 1) as f64)
+        .expect("keys");
     let glb = Output::new(set, asset).glb_rig(&skin, &rk);
     let rig_s = t.elapsed().as_secs_f64();
-    let file = out.join(format!("{name}-rig.glb"));
-    std::fs::write(&file, &glb).expect("write the rig");
-    let back = import_files(
-        &[&file],
-        &ImportOptions {
-            anim_times: Some((0..keys.len()).map(|k| k as f64).collect()),
-            ..Default::default()
-        },
-    )
-    .expect("read the rig back");
-    // The rig read back welds as the inputs do (copies of a vertex share influences).
-    let mut sq = 0.0;
-    let mut n = 0usize;
-    for p in 0..set.pose_count() {
-        for (a, b) in back.pose(p).iter().zip(set.pose(p)) {
-            sq += (a - b).norm_squared();
-            n += 1;
-        }
-    }
-    let rmse = (sq / n as f64).sqrt();
+    let rmse = replay_rmse(set, &out.join(format!("{name}-rig.glb")), &glb, keys.len());
+    // The skin alone (no correctives): linear blend skinning as Dem Bones makes it.
+    let bare = shapeshift::interp::RigAnimation {
+        keys: rk.keys.clone(),
+        correctives: Default::default(),
+    };
+    let skin_glb = Output::new(set, asset).glb_rig(&skin, &bare);
+    let skin_rmse = replay_rmse(
+        set,
+        &out.join(format!("{name}-skin.glb")),
+        &skin_glb,
+        keys.len(),
+    );
     let diag = diagonal(set.pose(set.reference()));
     println!(
         "{}",
@@ -87,6 +83,8 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
             "data": name, "poses": set.pose_count(), "vertices": set.topology().vertex_count(),
             "joints": cfg.components, "extract_s": extract_s, "rig_s": rig_s,
             "total_s": extract_s + rig_s, "rmse": rmse, "rmse_over_diagonal": rmse / diag,
+            "skin_only_rmse": skin_rmse, "skin_only_rmse_over_diagonal": skin_rmse / diag,
+            "correctives": rk.correctives.shapes.len(),
         })
     );
     let mut f = std::fs::File::create(out.join(format!("{name}.f32"))).expect("poses file");
@@ -110,6 +108,29 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
             f.write_all(&v.to_le_bytes()).unwrap();
         }
     }
+}
+
+/// RMSE of the input poses against `glb` (written to `file`) read back at the key times.
+fn replay_rmse(set: &PoseSet, file: &Path, glb: &[u8], keys: usize) -> f64 {
+    std::fs::write(file, glb).expect("write the rig");
+    let back = import_files(
+        &[file],
+        &ImportOptions {
+            anim_times: Some((0..keys).map(|k| k as f64).collect()),
+            ..Default::default()
+        },
+    )
+    .expect("read the rig back");
+    // The rig read back welds as the inputs do (copies of a vertex share influences).
+    let mut sq = 0.0;
+    let mut n = 0usize;
+    for p in 0..set.pose_count() {
+        for (a, b) in back.pose(p).iter().zip(set.pose(p)) {
+            sq += (a - b).norm_squared();
+            n += 1;
+        }
+    }
+    (sq / n as f64).sqrt()
 }
 
 fn diagonal(p: &[Point]) -> f64 {

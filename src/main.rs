@@ -71,6 +71,7 @@ enum Command {
     /// The pose configuration as a rig: a skinned glb with one joint per near-rigid
     /// component (parented by the part hierarchy) animated over the key poses; between
     /// keys a player's LINEAR interpolation is the paper's pose interpolation (§5.1).
+    /// Corrective morph targets make it exact at the key poses and midway between keys.
     Rig {
         #[arg(required = true)]
         inputs: Vec<PathBuf>,

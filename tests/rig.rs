@@ -20,13 +20,19 @@ use shapeshift::mesh::{Asset, PoseSet};
 use shapeshift::mms::{extract, ExtractParams, PoseConfiguration};
 use shapeshift::synth::textured_glb;
 
+/// The key poses' correctives make the rig replay them to f32 precision (the issue
+/// asks for 1 % of the diagonal; the skin alone gives 0.2–0.9 %).
+const KEY_EXACT: f64 = 1e-6;
+/// In-betweens of keys 0 and 1 where the rig is compared with the product's.
+const DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
+
 /// What a rig of `keys` gives back: RMSE / bbox diagonal of each key pose as sampled by
-/// the skinned importer, and the edge distortion midway between keys 0 and 1 of the rig
-/// and of the mms in-between.
+/// the skinned importer, and the edge distortion between keys 0 and 1 at [`DELTAS`] of
+/// the rig and of the mms in-between.
 struct RigCheck {
     key_rmse: Vec<f64>,
-    rig_edge: f64,
-    mms_edge: f64,
+    rig_edge: Vec<f64>,
+    mms_edge: Vec<f64>,
     rig_bytes: usize,
     components: usize,
     file: PathBuf,
@@ -42,12 +48,12 @@ fn check_rig(
     let interp = Interpolator::new(set, cfg).unwrap();
     let seconds = (keys.len() - 1) as f64;
     let skin = Skin::fit(&interp, set, cfg).unwrap();
-    let rk = skin.keys(keys, seconds).unwrap();
-    let glb = Output::new(set, asset).glb_rig(&skin, &rk);
+    let anim = skin.animation(&interp, set, keys, seconds).unwrap();
+    let glb = Output::new(set, asset).glb_rig(&skin, &anim);
     let file = dir.join("rig.glb");
     write_atomic(&file, &glb).unwrap();
     let mut times: Vec<f64> = (0..keys.len()).map(|k| k as f64).collect();
-    times.push(0.5);
+    times.extend(DELTAS);
     let back = import_files(
         &[&file],
         &ImportOptions {
@@ -64,20 +70,29 @@ fn check_rig(
         .collect();
     let topo = set.topology();
     let (a, b) = (set.pose(keys[0]), set.pose(keys[1]));
-    let rig_edge = edge_length_distortion(topo, a, b, back.pose(keys.len()), 0.5);
     let mut scratch = interp.scratch();
     let mut mid = Vec::new();
-    interp
-        .frame(
-            keys[0],
-            keys[1],
-            0.5,
-            InterpMethod::Mms,
-            &mut scratch,
-            &mut mid,
-        )
-        .unwrap();
-    let mms_edge = edge_length_distortion(topo, a, b, &mid, 0.5);
+    let (mut rig_edge, mut mms_edge) = (Vec::new(), Vec::new());
+    for (i, d) in DELTAS.into_iter().enumerate() {
+        rig_edge.push(edge_length_distortion(
+            topo,
+            a,
+            b,
+            back.pose(keys.len() + i),
+            d,
+        ));
+        interp
+            .frame(
+                keys[0],
+                keys[1],
+                d,
+                InterpMethod::Mms,
+                &mut scratch,
+                &mut mid,
+            )
+            .unwrap();
+        mms_edge.push(edge_length_distortion(topo, a, b, &mid, d));
+    }
     RigCheck {
         key_rmse,
         rig_edge,
@@ -101,17 +116,27 @@ fn diagonal(p: &[Point]) -> f64 {
     shapeshift::math::Aabb::of(p).map_or(0.0, |b| b.diagonal())
 }
 
-/// Prints the figures and checks the key poses within `key_max` of the diagonal and,
-/// where given, the in-between's edge distortion within `edge_ratio` of mms's.
-fn report(what: &str, r: &RigCheck, key_max: f64, edge_ratio: Option<f64>) {
+/// Prints the figures and checks the key poses within `key_max` of the diagonal and the
+/// in-betweens' edge distortion within twice mms's.
+fn report(what: &str, r: &RigCheck, key_max: f64) {
     let worst = r.key_rmse.iter().copied().fold(0.0, f64::max);
+    let edges: Vec<String> = DELTAS
+        .iter()
+        .zip(r.rig_edge.iter().zip(&r.mms_edge))
+        .map(|(d, (rig, mms))| {
+            format!(
+                "δ = {d}: rig {:.3} % vs mms {:.3} %",
+                rig * 100.0,
+                mms * 100.0
+            )
+        })
+        .collect();
     notice!(
-        "{what}: {} components; key poses RMSE/diagonal worst {:.3} % (mean {:.3} %), edge distortion at δ = 0.5 rig {:.3} % vs mms {:.3} %, {} bytes",
+        "{what}: {} components; key poses RMSE/diagonal worst {:.4} % (mean {:.4} %); edge distortion {}; {} bytes",
         r.components,
         worst * 100.0,
         r.key_rmse.iter().sum::<f64>() / r.key_rmse.len() as f64 * 100.0,
-        r.rig_edge * 100.0,
-        r.mms_edge * 100.0,
+        edges.join(", "),
         r.rig_bytes
     );
     assert!(
@@ -119,12 +144,12 @@ fn report(what: &str, r: &RigCheck, key_max: f64, edge_ratio: Option<f64>) {
         "{what}: a key pose is off by {:.3} % of the diagonal",
         worst * 100.0
     );
-    if let Some(k) = edge_ratio {
+    for ((d, rig), mms) in DELTAS.iter().zip(&r.rig_edge).zip(&r.mms_edge) {
         assert!(
-            r.rig_edge <= k * r.mms_edge,
-            "{what}: the rig's in-between distorts edges {:.3} % against mms {:.3} %",
-            r.rig_edge * 100.0,
-            r.mms_edge * 100.0
+            *rig <= 2.0 * mms,
+            "{what}: at δ = {d} the rig's in-between distorts edges {:.3} % against mms {:.3} %",
+            rig * 100.0,
+            mms * 100.0
         );
     }
 }
@@ -138,7 +163,7 @@ fn the_rig_of_a_textured_biped_replays_its_poses_and_keeps_the_asset() {
     let (set, asset) = import_files_with_asset(&[&src], &ImportOptions::default()).unwrap();
     let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
     let r = check_rig(&set, Some(&asset), &cfg, &[0, 1, 2, 0], dir.path());
-    report("textured biped", &r, 0.01, Some(2.0));
+    report("textured biped", &r, KEY_EXACT);
     // The asset is kept: its second mesh, materials, texture and image are there.
     let bytes = std::fs::read(&r.file).unwrap();
     let n = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -164,17 +189,15 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
     let keys: Vec<usize> = (0..set.pose_count()).collect();
     let r = check_rig(&set, Some(&asset), &cfg, &keys, dir.path());
-    // The cat's poses are not isometric to its reference: a rig whose parts move
-    // rigidly keeps the reference's edge lengths, so its in-between's edge distortion is
-    // not compared with the Poisson in-between's (docs/decisions.md, "The rig").
-    report("cat (10 poses)", &r, 0.01, None);
+    report("cat (10 poses)", &r, KEY_EXACT);
     let mut files = vec![r.file.clone()];
 
     // 240 frames over the ten poses: the rig against the same animation as morph targets.
     let interp = Interpolator::new(&set, &cfg).unwrap();
     let skin = Skin::fit(&interp, &set, &cfg).unwrap();
     let output = Output::new(&set, Some(&asset));
-    let rig = output.glb_rig(&skin, &skin.keys(&keys, 239.0 / 24.0).unwrap());
+    let anim = skin.animation(&interp, &set, &keys, 239.0 / 24.0).unwrap();
+    let rig = output.glb_rig(&skin, &anim);
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
     let frames: Vec<Vec<Point>> = (0..240)
@@ -212,8 +235,7 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     // The horse's base equals its target 0: keys from target 0 on.
     let keys: Vec<usize> = (1..set.pose_count()).collect();
     let r = check_rig(&set, Some(&asset), &cfg, &keys, &horse_dir);
-    // As the cat's: the in-between keeps the reference's lengths where mms interpolates.
-    report("Horse.glb", &r, 0.01, None);
+    report("Horse.glb", &r, KEY_EXACT);
     files.push(r.file.clone());
     common::validate_glb("rig of the cat and the horse", &files);
 }

@@ -28,17 +28,23 @@ pub fn run(
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let skin = Skin::fit(&interp, &set, &cfg)?;
-    let keys = skin.keys(&args.keys, (args.frames - 1) as f64 / args.fps)?;
+    let anim = skin.animation(
+        &interp,
+        &set,
+        &args.keys,
+        (args.frames - 1) as f64 / args.fps,
+    )?;
     write_atomic(
         &args.out,
-        &Output::new(&set, Some(&asset)).glb_rig(&skin, &keys),
+        &Output::new(&set, Some(&asset)).glb_rig(&skin, &anim),
     )?;
     eprintln!(
-        "{} joints, {} of {} vertices in the bands between components, {} keys over {:.3} s",
+        "{} joints, {} of {} vertices in the bands between components, {} keys and {} correctives over {:.3} s",
         skin.joints.len(),
         skin.band_vertices,
         set.topology().vertex_count(),
-        keys.len(),
+        anim.keys.len(),
+        anim.correctives.shapes.len(),
         (args.frames - 1) as f64 / args.fps
     );
     Ok(())

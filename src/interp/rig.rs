@@ -8,10 +8,12 @@
 //! to the product's own in-betweens. As in SSDR the joints' motions in each pose are
 //! then refit to the weights, and the two steps alternate; the keys are the refit
 //! motions' local motions, so the rig interpolates the refit pose configuration.
+//! Corrective morph targets, applied before skinning, make the rig exact at the key
+//! poses and, midway between two keys, equal to the product's in-between.
 
 use crate::geom::{rigid_fit, RigidTransform};
-use crate::math::{Point, Vector};
-use crate::mesh::export::{RigJoint, RigKey};
+use crate::math::{Matrix3, Point, Vector};
+use crate::mesh::export::{Correctives, RigJoint, RigKey};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
 
@@ -33,6 +35,14 @@ const FIT_POSES: usize = 32;
 const ROUNDS: usize = 8;
 /// Gauss–Seidel sweeps over the joints per motion update.
 const SWEEPS: usize = 2;
+/// Steps of the weights' keys between two keys: the key poses' correctives blend
+/// linearly, an in-between corrective follows 4s(1 − s) (its share of the gap between
+/// the linear blend of the correctives and the product's in-between, which closes at
+/// either key), sampled at these steps for LINEAR keys.
+pub const IN_BETWEEN_STEPS: usize = 4;
+/// Singular values of a vertex's blended rotation below which its corrective ignores
+/// that direction (1 for a rigid vertex; near 0 only for joints rotated ~180° apart).
+const SINGULAR: f64 = 0.05;
 
 /// The skin of a rig: joints and per welded vertex its influences (≤ 4, summing to 1).
 pub struct Skin {
@@ -40,6 +50,9 @@ pub struct Skin {
     pub influences: Vec<Vec<(u32, f64)>>,
     /// Welded vertices whose weights were fitted (the bands between components).
     pub band_vertices: usize,
+    /// Per pose, per welded vertex, the bind-space displacement with which the skin
+    /// reproduces the pose exactly: the pose's corrective morph target.
+    pub correctives: Vec<Vec<Vector>>,
     /// The hierarchy of the joints' motions per pose, refit to the weights.
     motions: Hierarchy,
 }
@@ -80,17 +93,33 @@ impl Skin {
             .take(set.pose_count())
             .map(|s| s.motions.clone())
             .collect();
+        let rest = set.pose(set.reference());
+        let correctives = global
+            .iter()
+            .enumerate()
+            .map(|(p, m)| corrective(rest, set.pose(p), &influences, m))
+            .collect();
         Ok(Skin {
             joints,
             influences,
             band_vertices,
+            correctives,
             motions: Hierarchy::new(config, &global),
         })
     }
 
     /// The animation over `keys` (pose indices), key k at time k · `seconds` / (K − 1):
-    /// each joint's local motion of §5.1 in the key pose.
-    pub fn keys(&self, keys: &[usize], seconds: f64) -> Result<Vec<RigKey>, InterpError> {
+    /// each joint's local motion of §5.1 in the key pose, and the correctives — each key
+    /// pose's, fully on at its keys, and between two different consecutive keys an
+    /// in-between one, fully on midway, where it adds what makes the rig equal the
+    /// product's in-between (mms, δ = 0.5).
+    pub fn animation(
+        &self,
+        interp: &Interpolator,
+        set: &PoseSet,
+        keys: &[usize],
+        seconds: f64,
+    ) -> Result<RigAnimation, InterpError> {
         if keys.len() < 2 {
             return Err(InterpError::BadKeys(format!(
                 "need at least 2 keys, got {}",
@@ -102,19 +131,145 @@ impl Skin {
             return Err(InterpError::NoSuchPose { pose: p, count: n });
         }
         let span = (keys.len() - 1) as f64;
-        Ok(keys
+        let time = |k: usize| k as f64 * seconds / span;
+        let rig_keys = keys
             .iter()
             .enumerate()
             .map(|(k, &p)| {
                 let local = self.motions.local_motions_of(p);
                 RigKey {
-                    time: k as f64 * seconds / span,
+                    time: time(k),
                     local_rotations: local.iter().map(|m| m.rotation).collect(),
                     residuals: local.iter().map(|m| m.residual).collect(),
                 }
             })
-            .collect())
+            .collect();
+        Ok(RigAnimation {
+            keys: rig_keys,
+            correctives: self.correctives_of(interp, set, keys, &time)?,
+        })
     }
+
+    /// The correctives of [`Skin::animation`]: targets, and weights at every key and
+    /// midway between keys.
+    fn correctives_of(
+        &self,
+        interp: &Interpolator,
+        set: &PoseSet,
+        keys: &[usize],
+        time: &dyn Fn(usize) -> f64,
+    ) -> Result<Correctives, InterpError> {
+        let rest = set.pose(set.reference());
+        let shape =
+            |d: &[Vector]| -> Vec<Point> { rest.iter().zip(d).map(|(x, d)| x + d).collect() };
+        let mut names = Vec::new();
+        let mut shapes = Vec::new();
+        let mut poses: Vec<usize> = Vec::new();
+        for &p in keys {
+            if !poses.contains(&p) {
+                poses.push(p);
+                names.push(format!("pose {p}"));
+                shapes.push(shape(&self.correctives[p]));
+            }
+        }
+        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        let mut scratch = interp.scratch();
+        let mut mid = Vec::new();
+        for w in keys.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if a == b || pairs.contains(&(a, b)) {
+                continue;
+            }
+            pairs.push((a, b));
+            interp.frame(a, b, 0.5, InterpMethod::Mms, &mut scratch, &mut mid)?;
+            let whole = corrective(
+                rest,
+                &mid,
+                &self.influences,
+                &self.motions.between(a, b, 0.5),
+            );
+            let extra: Vec<Vector> = whole
+                .iter()
+                .zip(&self.correctives[a])
+                .zip(&self.correctives[b])
+                .map(|((m, da), db)| m - (da + db) * 0.5)
+                .collect();
+            names.push(format!("pose {a} to {b} at 0.5"));
+            shapes.push(shape(&extra));
+        }
+        let targets = shapes.len();
+        let on = |p: usize| {
+            poses
+                .iter()
+                .position(|&q| q == p)
+                .expect("every key pose has a target")
+        };
+        let mut times = Vec::new();
+        let mut weights = Vec::new();
+        for (k, &p) in keys.iter().enumerate() {
+            if k > 0 {
+                let a = keys[k - 1];
+                let extra = pairs.iter().position(|&x| x == (a, p));
+                for i in 1..IN_BETWEEN_STEPS {
+                    let s = i as f64 / IN_BETWEEN_STEPS as f64;
+                    let mut w = vec![0f32; targets];
+                    w[on(a)] += (1.0 - s) as f32;
+                    w[on(p)] += s as f32;
+                    if let Some(e) = extra {
+                        w[poses.len() + e] = (4.0 * s * (1.0 - s)) as f32;
+                    }
+                    times.push((1.0 - s) * time(k - 1) + s * time(k));
+                    weights.push(w);
+                }
+            }
+            let mut w = vec![0f32; targets];
+            w[on(p)] = 1.0;
+            times.push(time(k));
+            weights.push(w);
+        }
+        Ok(Correctives {
+            names,
+            shapes,
+            times,
+            weights,
+        })
+    }
+}
+
+/// A rig's animation: joint keys and the correctives (over the welded vertices).
+pub struct RigAnimation {
+    pub keys: Vec<RigKey>,
+    pub correctives: Correctives,
+}
+
+/// Per vertex the displacement d of its rest position x with Σ_j w_j M_j (x + d) = y,
+/// the pose's position: skinning is affine in d, with linear part L = Σ_j w_j R_j. L is
+/// a blend of rotations, near-singular only where they almost cancel; there its
+/// pseudo-inverse keeps d bounded.
+fn corrective(
+    rest: &[Point],
+    pose: &[Point],
+    influences: &[Vec<(u32, f64)>],
+    motions: &[RigidTransform],
+) -> Vec<Vector> {
+    rest.iter()
+        .zip(pose)
+        .zip(influences)
+        .map(|((x, y), inf)| {
+            let mut linear = Matrix3::zeros();
+            let mut moved = Vector::zeros();
+            for &(j, w) in inf {
+                let m = &motions[j as usize];
+                linear += m.rotation.to_rotation_matrix().matrix() * w;
+                moved += m.apply(x).coords * w;
+            }
+            let r = y.coords - moved;
+            linear
+                .svd(true, true)
+                .solve(&r, SINGULAR)
+                .unwrap_or_else(|_| Vector::zeros())
+        })
+        .collect()
 }
 
 /// One pose the weights are fitted to: every component's motion from the reference and

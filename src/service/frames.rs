@@ -342,13 +342,19 @@ impl RigPlan {
         check_keys(&self.keys, poses)
     }
 
-    /// Bytes of the glb at most: the mesh with four influences per vertex, and a
-    /// rotation and a translation per joint (at most one per triangle) and key.
+    /// Bytes of the glb at most: the mesh with four influences per vertex, a rotation
+    /// and a translation per joint (at most one per triangle) and key, and the
+    /// correctives (one per key and one between keys; position, normal and tangent
+    /// deltas per vertex, a weight per target at every weights key).
     pub fn bytes(&self, vertices: usize, indices: usize) -> u64 {
         let (v, i, k) = (vertices as u64, indices as u64, self.keys.len() as u64);
+        let targets = k.saturating_mul(2);
+        let weight_keys = k.saturating_mul(crate::interp::IN_BETWEEN_STEPS as u64);
         v.saturating_mul(64)
             .saturating_add(i.saturating_mul(4))
             .saturating_add(k.saturating_mul(i / 3 + 1).saturating_mul(32))
+            .saturating_add(targets.saturating_mul(v).saturating_mul(36))
+            .saturating_add(targets.saturating_mul(weight_keys).saturating_mul(4))
     }
 
     /// The rig glb (blocking work: the skin is fitted to in-betweens).
@@ -356,10 +362,10 @@ impl RigPlan {
         let seconds = (self.frames.max(2) - 1) as f64 / self.fps.unwrap_or(24.0);
         let skin = crate::interp::Skin::fit(&p.interp, &p.set, &p.config)
             .map_err(|e| ServiceError::internal(format!("fitting the skin: {e}")))?;
-        let keys = skin
-            .keys(&self.keys, seconds)
+        let anim = skin
+            .animation(&p.interp, &p.set, &self.keys, seconds)
             .map_err(|e| ServiceError::bad_request(e.to_string()))?;
-        Ok(p.output().glb_rig(&skin, &keys))
+        Ok(p.output().glb_rig(&skin, &anim))
     }
 }
 

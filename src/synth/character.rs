@@ -5,7 +5,7 @@ use super::rng::SplitMix64;
 use super::skeleton::{CharacterKind, Skeleton};
 use super::surface::polygonize;
 use crate::math::{Matrix4, Point, Rotation, Vector};
-use crate::mesh::export::{glb_skinned, Rig, RigJoint, RigKey};
+use crate::mesh::export::{glb_skinned, Correctives, Rig, RigJoint, RigKey};
 use crate::mesh::{NamedMesh, PoseSet, PoseSetError, TriMesh};
 
 /// Knobs of [`Character::new`].
@@ -268,6 +268,7 @@ impl Character {
             .collect();
         glb_skinned(&Rig {
             rest: &self.rest,
+            correctives: &Correctives::default(),
             triangles: &self.triangles,
             influences: &self.influences,
             joints: &joints,

@@ -17,7 +17,7 @@ pub use frames::{glb_animation, glb_frame, glb_labels, label_color, obj_frame};
 pub(crate) use glb_writer::{GlbBuilder, ARRAY_BUFFER};
 pub use normals::vertex_normals;
 pub use round_trip::Output;
-pub use skinned::{glb_skinned, Rig, RigJoint, RigKey};
+pub use skinned::{glb_skinned, Correctives, Rig, RigJoint, RigKey};
 pub(crate) use tangents::tangents;
 
 /// A file could not be written.

@@ -1,30 +1,25 @@
 //! The rig written back into a glTF asset: the deformed mesh at the reference pose with
-//! JOINTS_0/WEIGHTS_0, one joint node per component (appended, scene roots for the
-//! hierarchy's roots), a skin on the instancing nodes and the animation "rig".
+//! JOINTS_0/WEIGHTS_0 and the key poses' correctives as morph targets, one joint node
+//! per component (appended, scene roots for the hierarchy's roots), a skin on the
+//! instancing nodes and the animation "rig" (joints and corrective weights).
 
 use serde_json::{json, Map, Value};
 
 use super::glb_writer::ARRAY_BUFFER;
-use super::round_trip::{base_attributes, open_asset, prim_frames, set_mesh, unskin_instances};
-use super::skinned::{four_influences, joint_animation, joint_nodes};
-use super::RigKey;
-use crate::interp::Skin;
-use crate::math::{Matrix4, Point};
+use super::round_trip::{
+    base_attributes, open_asset, prim_frames, set_mesh, target_attributes, unskin_instances,
+};
+use super::skinned::{corrective_weights, four_influences, joint_animation, joint_nodes};
+use super::Rig;
+use crate::math::Matrix4;
 use crate::mesh::asset::GltfAsset;
 use crate::mesh::{Asset, PoseSet};
 
-pub(crate) fn gltf_rig(
-    g: &GltfAsset,
-    asset: &Asset,
-    set: &PoseSet,
-    rest: &[Point],
-    influences: &[Vec<(u32, f64)>],
-    skin: &Skin,
-    keys: &[RigKey],
-) -> Vec<u8> {
+pub(crate) fn gltf_rig(g: &GltfAsset, asset: &Asset, set: &PoseSet, rig: &Rig) -> Vec<u8> {
     let (mut root, mut b) = open_asset(g);
-    let base = prim_frames(g, asset, &set.layout().triangles, rest);
-    let (joints, weights) = four_influences(influences);
+    let triangles = &set.layout().triangles;
+    let base = prim_frames(g, asset, triangles, rig.rest);
+    let (joints, weights) = four_influences(rig.influences);
     let attributes: Vec<Value> = base
         .iter()
         .zip(&g.prims)
@@ -41,7 +36,24 @@ pub(crate) fn gltf_rig(
             a
         })
         .collect();
-    set_mesh(&mut root, g, attributes, vec![Vec::new(); base.len()], 0);
+    // The correctives as morph targets, in the mesh's local space like the frames'.
+    let mut targets: Vec<Vec<Value>> = vec![Vec::new(); base.len()];
+    for shape in &rig.correctives.shapes {
+        for (i, (p, q)) in prim_frames(g, asset, triangles, shape)
+            .iter()
+            .zip(&base)
+            .enumerate()
+        {
+            targets[i].push(target_attributes(&mut b, p, q));
+        }
+    }
+    set_mesh(
+        &mut root,
+        g,
+        attributes,
+        targets,
+        rig.correctives.names.clone(),
+    );
     let mut animations = unskin_instances(&mut root, g);
 
     let nodes = root
@@ -51,9 +63,9 @@ pub(crate) fn gltf_rig(
         .expect("nodes is an array");
     let first = nodes.len();
     let node_of = |j: usize| first + j;
-    nodes.extend(joint_nodes(&skin.joints, node_of));
-    let roots: Vec<usize> = (0..skin.joints.len())
-        .filter(|&j| skin.joints[j].parent.is_none())
+    nodes.extend(joint_nodes(rig.joints, node_of));
+    let roots: Vec<usize> = (0..rig.joints.len())
+        .filter(|&j| rig.joints[j].parent.is_none())
         .map(node_of)
         .collect();
     add_to_scene(&mut root, &roots);
@@ -62,7 +74,7 @@ pub(crate) fn gltf_rig(
     // are in its node's space, placed in the world by that node (DESIGN: poses are read
     // placed), so the inverse bind matrix takes mesh space to the joint's.
     let world = g.to_local.try_inverse().unwrap_or_else(Matrix4::identity);
-    let ibm: Vec<f32> = skin
+    let ibm: Vec<f32> = rig
         .joints
         .iter()
         .flat_map(|j| {
@@ -76,7 +88,7 @@ pub(crate) fn gltf_rig(
         .or_insert_with(|| json!([]))
         .as_array_mut()
         .expect("skins is an array");
-    skins.push(json!({"name": "shapeshift", "joints": (0..skin.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": roots.first().copied().unwrap_or(first)}));
+    skins.push(json!({"name": "shapeshift", "joints": (0..rig.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": roots.first().copied().unwrap_or(first)}));
     let skin_index = skins.len() - 1;
     for &n in &g.instances {
         if let Some(node) = root
@@ -87,7 +99,14 @@ pub(crate) fn gltf_rig(
             node.insert("skin".into(), json!(skin_index));
         }
     }
-    let (samplers, channels) = joint_animation(&mut b, &skin.joints, keys, node_of);
+    let (mut samplers, mut channels) = joint_animation(&mut b, rig.joints, rig.keys, node_of);
+    corrective_weights(
+        &mut b,
+        rig.correctives,
+        &g.instances,
+        &mut samplers,
+        &mut channels,
+    );
     animations.push(json!({"name": "rig", "samplers": samplers, "channels": channels}));
     root.insert("animations".into(), Value::Array(animations));
     b.finish(root)

@@ -41,9 +41,13 @@ impl<'a> Output<'a> {
         }
     }
 
-    /// The rig (skin over the welded vertices, keys) as a glb: the asset with the
-    /// deformed mesh skinned, or the bare mesh in the uploaded layout.
-    pub fn glb_rig(&self, skin: &crate::interp::Skin, keys: &[super::RigKey]) -> Vec<u8> {
+    /// The rig (skin and correctives over the welded vertices, keys) as a glb: the
+    /// asset with the deformed mesh skinned, or the bare mesh in the uploaded layout.
+    pub fn glb_rig(
+        &self,
+        skin: &crate::interp::Skin,
+        anim: &crate::interp::RigAnimation,
+    ) -> Vec<u8> {
         let set = self.set;
         let weld = &set.weld_map().welded_of_uploaded;
         let influences: Vec<Vec<(u32, f64)>> = weld
@@ -51,17 +55,24 @@ impl<'a> Output<'a> {
             .map(|&w| skin.influences[w as usize].clone())
             .collect();
         let rest = set.uploaded_positions(set.pose(set.reference()));
+        let c = &anim.correctives;
+        let correctives = super::Correctives {
+            names: c.names.clone(),
+            shapes: c.shapes.iter().map(|s| set.uploaded_positions(s)).collect(),
+            times: c.times.clone(),
+            weights: c.weights.clone(),
+        };
+        let rig = super::Rig {
+            rest: &rest,
+            correctives: &correctives,
+            triangles: &set.layout().triangles,
+            influences: &influences,
+            joints: &skin.joints,
+            keys: &anim.keys,
+        };
         match self.asset.map(|a| (a, &a.kind)) {
-            Some((a, AssetKind::Gltf(g))) => {
-                super::rig_round_trip::gltf_rig(g, a, set, &rest, &influences, skin, keys)
-            }
-            _ => super::glb_skinned(&super::Rig {
-                rest: &rest,
-                triangles: &set.layout().triangles,
-                influences: &influences,
-                joints: &skin.joints,
-                keys,
-            }),
+            Some((a, AssetKind::Gltf(g))) => super::rig_round_trip::gltf_rig(g, a, set, &rig),
+            _ => super::glb_skinned(&rig),
         }
     }
 
@@ -178,7 +189,8 @@ fn gltf_frames(
         }
     }
     let later = frames.len() - 1;
-    set_mesh(&mut root, g, attributes, targets, later);
+    let names = (1..=later).map(|k| format!("frame {k}")).collect();
+    set_mesh(&mut root, g, attributes, targets, names);
     let mut animations = unskin_instances(&mut root, g);
     if later > 0 {
         animations.push(b.frames_animation(frames.len(), fps, &g.instances));
@@ -237,7 +249,7 @@ pub(super) fn base_attributes(b: &mut GlbBuilder, p: &PrimFrame) -> Value {
 }
 
 /// A primitive's morph target: frame `p` less frame 0 `q`.
-fn target_attributes(b: &mut GlbBuilder, p: &PrimFrame, q: &PrimFrame) -> Value {
+pub(super) fn target_attributes(b: &mut GlbBuilder, p: &PrimFrame, q: &PrimFrame) -> Value {
     let dp: Vec<Vector> = p
         .positions
         .iter()
@@ -266,14 +278,15 @@ fn target_attributes(b: &mut GlbBuilder, p: &PrimFrame, q: &PrimFrame) -> Value 
 }
 
 /// The deformed mesh's primitives get the written attributes (skin attributes and old
-/// targets removed) and the frames' targets; its weights and target names follow.
+/// targets removed) and the new targets, named `names`; its weights follow.
 pub(super) fn set_mesh(
     root: &mut Map<String, Value>,
     g: &GltfAsset,
     attributes: Vec<Value>,
     targets: Vec<Vec<Value>>,
-    later: usize,
+    names: Vec<String>,
 ) {
+    let later = names.len();
     let Some(mesh) = root
         .get_mut("meshes")
         .and_then(|m| m.get_mut(g.mesh))
@@ -306,7 +319,6 @@ pub(super) fn set_mesh(
     }
     if later > 0 {
         mesh.insert("weights".into(), json!(vec![0.0; later]));
-        let names: Vec<String> = (1..=later).map(|k| format!("frame {k}")).collect();
         // Extras of another shape are the asset's own: left as they are.
         if let Value::Object(extras) = mesh.entry("extras").or_insert_with(|| json!({})) {
             extras.insert("targetNames".into(), json!(names));

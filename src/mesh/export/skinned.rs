@@ -25,10 +25,24 @@ pub struct RigKey {
     pub residuals: Vec<Vector>,
 }
 
+/// Corrective morph targets of a rig, applied before skinning, and their weights over
+/// time (LINEAR keys).
+#[derive(Clone, Debug, Default)]
+pub struct Correctives {
+    pub names: Vec<String>,
+    /// Per target, the rest positions plus its displacement.
+    pub shapes: Vec<Vec<Point>>,
+    pub times: Vec<f64>,
+    /// Per time, a weight per target.
+    pub weights: Vec<Vec<f32>>,
+}
+
 /// A rigged mesh: rest positions, triangles, up to four (joint, weight) influences
-/// per vertex (weights summing to 1), joints (parents before children) and keys.
+/// per vertex (weights summing to 1), joints (parents before children), keys and
+/// correctives (in the mesh's vertex order).
 pub struct Rig<'a> {
     pub rest: &'a [Point],
+    pub correctives: &'a Correctives,
     pub triangles: &'a [[u32; 3]],
     pub influences: &'a [Vec<(u32, f64)>],
     pub joints: &'a [RigJoint],
@@ -54,6 +68,27 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     let a_j = b.u16x4(&joints);
     let a_w = b.f32s(&weights, "VEC4", Some(ARRAY_BUFFER), false);
     let idx = b.indices(&rig.triangles.iter().flatten().copied().collect::<Vec<_>>());
+    let targets: Vec<Value> = rig
+        .correctives
+        .shapes
+        .iter()
+        .map(|shape| {
+            let dp: Vec<f32> = shape
+                .iter()
+                .zip(rig.rest)
+                .flat_map(|(a, r)| {
+                    let d = a - r;
+                    [d.x as f32, d.y as f32, d.z as f32]
+                })
+                .collect();
+            let dn: Vec<f32> = vertex_normals(shape, rig.triangles)
+                .iter()
+                .zip(nrm.chunks_exact(3))
+                .flat_map(|(n, r)| [n.x as f32 - r[0], n.y as f32 - r[1], n.z as f32 - r[2]])
+                .collect();
+            json!({"POSITION": b.f32s(&dp, "VEC3", Some(ARRAY_BUFFER), true), "NORMAL": b.f32s(&dn, "VEC3", Some(ARRAY_BUFFER), false)})
+        })
+        .collect();
 
     let ibm: Vec<f32> = rig
         .joints
@@ -70,7 +105,8 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     let roots: Vec<usize> = (0..rig.joints.len())
         .filter(|&j| rig.joints[j].parent.is_none())
         .collect();
-    let (samplers, channels) = joint_animation(&mut b, rig.joints, rig.keys, node_of);
+    let (mut samplers, mut channels) = joint_animation(&mut b, rig.joints, rig.keys, node_of);
+    corrective_weights(&mut b, rig.correctives, &[0], &mut samplers, &mut channels);
 
     let mut scene_nodes = vec![0];
     scene_nodes.extend(roots.iter().map(|&r| node_of(r)));
@@ -78,10 +114,15 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     root.insert("scene".into(), json!(0));
     root.insert("scenes".into(), json!([{"nodes": scene_nodes}]));
     root.insert("nodes".into(), Value::Array(nodes));
-    root.insert(
-        "meshes".into(),
-        json!([{"name": "character", "primitives": [{"attributes": {"POSITION": a_pos, "NORMAL": a_nrm, "JOINTS_0": a_j, "WEIGHTS_0": a_w}, "indices": idx, "mode": 4}]}]),
-    );
+    let mut prim = json!({"attributes": {"POSITION": a_pos, "NORMAL": a_nrm, "JOINTS_0": a_j, "WEIGHTS_0": a_w}, "indices": idx, "mode": 4});
+    let mut mesh = json!({"name": "character"});
+    if !targets.is_empty() {
+        mesh["weights"] = json!(vec![0.0; targets.len()]);
+        mesh["extras"] = json!({"targetNames": rig.correctives.names});
+        prim["targets"] = Value::Array(targets);
+    }
+    mesh["primitives"] = json!([prim]);
+    root.insert("meshes".into(), json!([mesh]));
     root.insert(
         "skins".into(),
         json!([{"joints": (0..rig.joints.len()).map(node_of).collect::<Vec<_>>(), "inverseBindMatrices": a_ibm, "skeleton": node_of(roots[0])}]),
@@ -91,6 +132,29 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         json!([{"name": "pose", "samplers": samplers, "channels": channels}]),
     );
     b.finish(root)
+}
+
+/// A LINEAR "weights" channel on each of `nodes` for the correctives; nothing when
+/// there are none.
+pub(crate) fn corrective_weights(
+    b: &mut GlbBuilder,
+    c: &Correctives,
+    nodes: &[usize],
+    samplers: &mut Vec<Value>,
+    channels: &mut Vec<Value>,
+) {
+    if c.shapes.is_empty() {
+        return;
+    }
+    let times: Vec<f32> = c.times.iter().map(|&t| t as f32).collect();
+    let weights: Vec<f32> = c.weights.iter().flatten().copied().collect();
+    let input = b.f32s(&times, "SCALAR", None, true);
+    let output = b.f32s(&weights, "SCALAR", None, false);
+    samplers.push(json!({"input": input, "output": output, "interpolation": "LINEAR"}));
+    for &n in nodes {
+        channels
+            .push(json!({"sampler": samplers.len() - 1, "target": {"node": n, "path": "weights"}}));
+    }
 }
 
 /// Joint j is node j + 1 (node 0 is the mesh).

@@ -354,7 +354,12 @@ fn read_animation_samples(
             what: "--anim-times must list finite times".into(),
         });
     }
-    let poses = skin::sample_skinned(file, data, &raw, &skin, opts.animation.as_deref(), times)?;
+    let skinned = skin::Skinned {
+        mesh: &raw,
+        skin: &skin,
+        node: &node,
+    };
+    let poses = skin::sample_skinned(file, data, &skinned, opts.animation.as_deref(), times)?;
     Ok(poses
         .into_iter()
         .zip(times)

@@ -1,7 +1,8 @@
 //! Sampling poses of a skinned glTF mesh from an animation: node TRS channels
 //! evaluated at given times (STEP, LINEAR with quaternion slerp, CUBICSPLINE), world
-//! matrices through the hierarchy, then linear-blend skinning with the inverse bind
-//! matrices. The skinned node's own transform is ignored, as the spec says.
+//! matrices through the hierarchy, the mesh's morph targets at the skinned node's
+//! weights, then linear-blend skinning with the inverse bind matrices. The skinned
+//! node's own transform is ignored, as the spec says.
 
 use gltf::accessor::Dimensions;
 use gltf::animation::{Interpolation, Property};
@@ -98,10 +99,13 @@ fn quat(v: &[f64]) -> Rotation {
     }
 }
 
+/// The animation's TRS tracks, and the morph weights of node `weights_of.0` (with
+/// `weights_of.1` targets); weights of other nodes do not move the skinned mesh.
 fn read_tracks(
     file: &str,
     data: &GltfData,
     anim: &gltf::Animation,
+    weights_of: (usize, usize),
 ) -> Result<Vec<Track>, ImportError> {
     let mut tracks = Vec::new();
     for ch in anim.channels() {
@@ -109,7 +113,12 @@ fn read_tracks(
         let width = match property {
             Property::Translation | Property::Scale => 3,
             Property::Rotation => 4,
-            Property::MorphTargetWeights => continue, // poses come from the skin alone
+            Property::MorphTargetWeights => {
+                if ch.target().node().index() != weights_of.0 || weights_of.1 == 0 {
+                    continue;
+                }
+                weights_of.1
+            }
         };
         let sampler = ch.sampler();
         let input = sampler.input();
@@ -125,10 +134,10 @@ fn read_tracks(
             });
         }
         let output = sampler.output();
-        let dims = if width == 3 {
-            Dimensions::Vec3
-        } else {
-            Dimensions::Vec4
+        let (dims, per_value) = match property {
+            Property::MorphTargetWeights => (Dimensions::Scalar, width),
+            _ if width == 3 => (Dimensions::Vec3, 1),
+            _ => (Dimensions::Vec4, 1),
         };
         let values = read_f64(file, data, &output, &[dims], "animation output")?;
         let interpolation = sampler.interpolation();
@@ -137,7 +146,9 @@ fn read_tracks(
         } else {
             1
         };
-        if output.count() != times.len() * per_key || values.iter().any(|v| !v.is_finite()) {
+        if output.count() != times.len() * per_key * per_value
+            || values.iter().any(|v| !v.is_finite())
+        {
             return Err(ImportError::Accessor {
                 file: file.to_string(),
                 accessor: output.index(),
@@ -145,7 +156,7 @@ fn read_tracks(
                     "animation output has {} finite-checked values for {} keys ({interpolation:?} needs {} per key)",
                     output.count(),
                     times.len(),
-                    per_key
+                    per_key * per_value
                 ),
             });
         }
@@ -189,28 +200,46 @@ fn choose_animation<'a>(
     }
 }
 
-/// Samples the skinned `mesh` (instanced by `node` with `skin`) at `times` (seconds,
-/// clamped to the animation's range). Returns world-space positions per time.
+/// A skinned mesh: its vertices (with influences and morph targets), the skin, and the
+/// node that instances it.
+pub(crate) struct Skinned<'a> {
+    pub mesh: &'a RawMesh,
+    pub skin: &'a gltf::Skin<'a>,
+    pub node: &'a gltf::Node<'a>,
+}
+
+/// Samples the skinned mesh at `times` (seconds, clamped to the animation's range).
+/// Returns world-space positions per time.
 pub(crate) fn sample_skinned(
     file: &str,
     data: &GltfData,
-    mesh: &RawMesh,
-    skin: &gltf::Skin,
+    skinned: &Skinned,
     animation: Option<&str>,
     times: &[f64],
 ) -> Result<Vec<Vec<Point>>, ImportError> {
+    let (mesh, skin) = (skinned.mesh, skinned.skin);
     let doc = &data.doc;
     let anim = choose_animation(file, doc, animation)?;
-    let tracks = read_tracks(file, data, &anim)?;
+    let node = skinned.node.index();
+    let tracks = read_tracks(file, data, &anim, (node, mesh.targets.len()))?;
     let rest: Vec<Local> = doc.nodes().map(|n| Local::of(&n)).collect();
     for tr in &tracks {
         if let Local::Matrix(_) = rest[tr.node] {
-            return Err(ImportError::content(
-                file,
-                format!("node {} has a matrix transform but animation '{}' animates it (the spec requires TRS)", tr.node, anim.name().unwrap_or("#0")),
-            ));
+            if tr.property != Property::MorphTargetWeights {
+                return Err(ImportError::content(
+                    file,
+                    format!("node {} has a matrix transform but animation '{}' animates it (the spec requires TRS)", tr.node, anim.name().unwrap_or("#0")),
+                ));
+            }
         }
     }
+    // The node's weights, else the mesh's, else 0 (the spec's defaults).
+    let default_weights: Vec<f64> = skinned
+        .node
+        .weights()
+        .or_else(|| skinned.node.mesh().and_then(|m| m.weights()))
+        .map(|w| w.iter().map(|&x| x as f64).collect())
+        .unwrap_or_default();
     let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
     let ibm = inverse_bind_matrices(file, data, skin, joints.len())?;
     for (v, inf) in mesh.influences.iter().enumerate() {
@@ -239,9 +268,12 @@ pub(crate) fn sample_skinned(
             t
         };
         let mut locals = rest.clone();
+        let mut weights = default_weights.clone();
         for tr in &tracks {
             let v = tr.sample(t);
-            if let Local::Trs(trs) = &mut locals[tr.node] {
+            if tr.property == Property::MorphTargetWeights {
+                weights = v;
+            } else if let Local::Trs(trs) = &mut locals[tr.node] {
                 apply(trs, tr.property, &v);
             }
         }
@@ -252,7 +284,11 @@ pub(crate) fn sample_skinned(
             .zip(&ibm)
             .map(|(&j, b)| world[j] * b)
             .collect();
-        poses.push(skinned(mesh, &joint_mats));
+        poses.push(skin_positions(
+            &morphed(mesh, &weights),
+            &mesh.influences,
+            &joint_mats,
+        ));
     }
     Ok(poses)
 }
@@ -278,11 +314,28 @@ fn inverse_bind_matrices(
     Ok(m.chunks_exact(16).map(Matrix4::from_column_slice).collect())
 }
 
-/// Linear blend skinning of the mesh's rest positions by the joints' matrices.
-fn skinned(mesh: &RawMesh, joint_mats: &[Matrix4]) -> Vec<Point> {
-    mesh.positions
+/// The mesh's positions with its morph targets added at `weights` (missing ones 0).
+fn morphed(mesh: &RawMesh, weights: &[f64]) -> Vec<Point> {
+    let mut out = mesh.positions.clone();
+    for (target, &w) in mesh.targets.iter().zip(weights) {
+        if w != 0.0 {
+            for (p, d) in out.iter_mut().zip(target) {
+                *p += d * w;
+            }
+        }
+    }
+    out
+}
+
+/// Linear blend skinning of `positions` by the joints' matrices.
+fn skin_positions(
+    positions: &[Point],
+    influences: &[Vec<(u32, f64)>],
+    joint_mats: &[Matrix4],
+) -> Vec<Point> {
+    positions
         .iter()
-        .zip(&mesh.influences)
+        .zip(influences)
         .map(|(p, inf)| {
             let h = p.to_homogeneous();
             let mut acc = nalgebra::Vector4::zeros();
