@@ -306,13 +306,45 @@ fn eval_reports_every_measure_for_every_method() {
         "eval", &truth, "--from", "0", "--to", "24", "--truth", "6,12,18",
     ]);
     assert!(ok, "{err}");
-    for m in ["mms", "linear", "gradient"] {
+    for m in ["mms", "linear", "gradient", "refined"] {
         let r = &json["methods"][m];
         assert!(r["boundary_error"].as_f64().unwrap() <= 1e-6, "{m}: {r}");
         assert_eq!(r["inbetween_error"]["frames"].as_array().unwrap().len(), 3);
         assert!(r["inbetween_error"]["mean"].as_f64().unwrap().is_finite());
-        assert!(r["distortion"]["0.5"]["edge_length"].as_f64().unwrap() >= 0.0);
+        let d = &r["distortion"]["0.5"];
+        for k in ["edge_length", "area", "bending_rad", "volume"] {
+            assert!(d[k].as_f64().unwrap() >= 0.0, "{m} {k}: {d}");
+        }
+        assert!(d["folded_triangles"].as_u64().is_some(), "{m}: {d}");
+        assert!(r["frame_ms"].as_f64().unwrap() > 0.0);
     }
+    let edge = |m: &str| {
+        json["methods"][m]["distortion"]["0.5"]["edge_length"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(
+        edge("refined") < edge("mms"),
+        "refinement keeps edges closer"
+    );
+    // Without --from/--to: the reference to every other pose, with a summary.
+    let poses = [d("pose-0.glb"), d("pose-1.glb"), d("pose-2.glb")];
+    let (ok, all, err) = shapeshift(&[
+        "eval",
+        &poses[0],
+        &poses[1],
+        &poses[2],
+        "--method",
+        "mms,refined",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(all["pairs"].as_array().unwrap().len(), 2);
+    assert!(
+        all["summary"]["refined"]["edge_length"]["worst"]
+            .as_f64()
+            .unwrap()
+            >= 0.0
+    );
     let mms = json["methods"]["mms"]["inbetween_error"]["mean"]
         .as_f64()
         .unwrap();

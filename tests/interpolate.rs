@@ -275,3 +275,65 @@ fn keyframe_sequences_pass_through_every_key() {
         .keyframe(&[2], 0.5, InterpMethod::Mms, &mut scratch, &mut out)
         .is_err());
 }
+
+#[test]
+fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
+    let (set, interp) = star_session(2);
+    let topo = set.topology();
+    let mut scratch = interp.scratch();
+    let (mut plain, mut refined, mut again) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, j) in [(0, 1), (2, 3), (4, 1)] {
+        let (a, b) = (set.pose(i), set.pose(j));
+        interp
+            .frame(i, j, 0.5, InterpMethod::Mms, &mut scratch, &mut plain)
+            .unwrap();
+        interp
+            .frame_refined(i, j, 0.5, InterpMethod::Mms, 8, &mut scratch, &mut refined)
+            .unwrap();
+        interp
+            .frame_refined(i, j, 0.5, InterpMethod::Mms, 8, &mut scratch, &mut again)
+            .unwrap();
+        assert_eq!(refined, again, "{i}→{j}: refinement is deterministic");
+        let before = edge_length_distortion(topo, a, b, &plain, 0.5);
+        let after = edge_length_distortion(topo, a, b, &refined, 0.5);
+        assert!(
+            after < 0.8 * before,
+            "{i}→{j}: edge distortion {:.3} % refined vs {:.3} %",
+            after * 100.0,
+            before * 100.0
+        );
+        for (delta, pose) in [(0.0, a), (1.0, b)] {
+            interp
+                .frame_refined(
+                    i,
+                    j,
+                    delta,
+                    InterpMethod::Mms,
+                    8,
+                    &mut scratch,
+                    &mut refined,
+                )
+                .unwrap();
+            interp
+                .frame(i, j, delta, InterpMethod::Mms, &mut scratch, &mut plain)
+                .unwrap();
+            assert_eq!(refined, plain, "{i}→{j} at δ = {delta}: the pose as solved");
+            assert!(boundary_error(&refined, pose) <= 1e-6);
+        }
+    }
+    // A blend of two poses is refined towards their weighted lengths; one pose alone stays.
+    let mut w = vec![0.0; set.pose_count()];
+    w[1] = 1.0;
+    w[3] = 1.0;
+    interp
+        .blend(&w, InterpMethod::Mms, &mut scratch, &mut plain)
+        .unwrap();
+    interp
+        .blend_refined(&w, InterpMethod::Mms, 8, &mut scratch, &mut refined)
+        .unwrap();
+    let (a, b) = (set.pose(1), set.pose(3));
+    assert!(
+        edge_length_distortion(topo, a, b, &refined, 0.5)
+            < edge_length_distortion(topo, a, b, &plain, 0.5)
+    );
+}

@@ -1,12 +1,20 @@
-//! `shapeshift eval`: DESIGN's quality measures for each method, as JSON.
+//! `shapeshift eval`: DESIGN's quality measures for each method, as JSON — for one pose
+//! pair (`--from`, `--to`, optionally against true in-betweens), or for the reference
+//! pose to every other pose with the mean and worst over the pairs.
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use anyhow::{bail, Result};
-use serde_json::{json, Value};
-use shapeshift::eval::{area_distortion, boundary_error, edge_length_distortion, inbetween_error};
-use shapeshift::interp::{InterpMethod, Interpolator};
+use serde_json::{json, Map, Value};
+use shapeshift::eval::{
+    area_distortion, bending_deviation, boundary_error, edge_length_distortion, folded_triangles,
+    inbetween_error, volume_change,
+};
+use shapeshift::interp::{FrameScratch, InterpMethod, Interpolator};
+use shapeshift::math::Point;
 use shapeshift::mesh::import::import_files;
+use shapeshift::mesh::PoseSet;
 
 use super::extract::ExtractTuning;
 use super::interpolate::configuration;
@@ -15,28 +23,50 @@ use super::ImportArgs;
 /// Flags of `eval`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct EvalArgs {
-    #[arg(long)]
-    pub from: usize,
-    #[arg(long)]
-    pub to: usize,
+    /// The pair's first pose (with --to); without both, every pair reference → pose.
+    #[arg(long, requires = "to")]
+    pub from: Option<usize>,
+    #[arg(long, requires = "from")]
+    pub to: Option<usize>,
     /// Input poses that are the true in-betweens; pose k stands at δ = (k − from)/(to − from)
     /// (frames of one animation between the two).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', requires = "from")]
     pub truth: Vec<usize>,
-    /// Methods to measure (default all three).
-    #[arg(long, value_delimiter = ',', default_value = "mms,linear,gradient")]
+    /// Methods to measure: mms, linear, gradient, and refined (mms with --refine
+    /// iterations of near-isometric refinement).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "mms,linear,gradient,refined"
+    )]
     pub method: Vec<String>,
+    /// Refinement iterations of the "refined" method (8: the fewest that bring the
+    /// cat's edge distortion within 0.4 % mean, 0.6 % worst).
+    #[arg(long, default_value_t = 8)]
+    pub refine: usize,
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
 
-fn method(s: &str) -> Result<InterpMethod> {
-    Ok(match s {
-        "mms" => InterpMethod::Mms,
-        "linear" => InterpMethod::Linear,
-        "gradient" => InterpMethod::Gradient,
-        _ => bail!("unknown method '{s}': expected mms, linear or gradient"),
-    })
+/// δ of the distortion measures.
+const DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
+
+/// A method as measured: the interpolation method and refinement iterations.
+#[derive(Clone, Copy)]
+struct Measured {
+    method: InterpMethod,
+    refine: usize,
+}
+
+fn measured(s: &str, refine: usize) -> Result<Measured> {
+    let (method, refine) = match s {
+        "mms" => (InterpMethod::Mms, 0),
+        "linear" => (InterpMethod::Linear, 0),
+        "gradient" => (InterpMethod::Gradient, 0),
+        "refined" => (InterpMethod::Mms, refine),
+        _ => bail!("unknown method '{s}': expected mms, linear, gradient or refined"),
+    };
+    Ok(Measured { method, refine })
 }
 
 pub fn run(
@@ -45,16 +75,27 @@ pub fn run(
     extract: &ExtractTuning,
     args: &EvalArgs,
 ) -> Result<()> {
-    if args.from == args.to {
-        bail!("--from and --to must differ");
-    }
-    let methods: Vec<(String, InterpMethod)> = args
+    let methods: Vec<(String, Measured)> = args
         .method
         .iter()
-        .map(|m| Ok((m.clone(), method(m)?)))
+        .map(|m| Ok((m.clone(), measured(m, args.refine)?)))
         .collect::<Result<_>>()?;
     let set = import_files(inputs, &import.options())?;
-    for &k in args.truth.iter().chain([&args.from, &args.to]) {
+    let pairs: Vec<(usize, usize)> = match (args.from, args.to) {
+        (Some(a), Some(b)) => vec![(a, b)],
+        _ => {
+            let r = set.reference();
+            (0..set.pose_count())
+                .filter(|&p| p != r)
+                .map(|p| (r, p))
+                .collect()
+        }
+    };
+    for &k in args
+        .truth
+        .iter()
+        .chain(pairs.iter().flat_map(|(a, b)| [a, b]))
+    {
         if k >= set.pose_count() {
             bail!(
                 "pose {k} does not exist: the inputs have {} poses",
@@ -62,33 +103,100 @@ pub fn run(
             );
         }
     }
+    if pairs.is_empty() || pairs.iter().any(|(a, b)| a == b) {
+        bail!("--from and --to must differ (or the inputs need two poses)");
+    }
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
-    let mut scratch = interp.scratch();
-    let mut out = Vec::new();
-    let (a, b) = (set.pose(args.from), set.pose(args.to));
-    let diag = set.bbox(args.from).diagonal();
-    let span = args.to as f64 - args.from as f64;
-    let topo = set.topology();
-    let mut report = serde_json::Map::new();
-    for (name, m) in methods {
+    let mut e = Evaluator {
+        set: &set,
+        interp: &interp,
+        scratch: interp.scratch(),
+        out: Vec::new(),
+    };
+    let mut reports = Vec::new();
+    for &(from, to) in &pairs {
+        let mut report = Map::new();
+        for (name, m) in &methods {
+            report.insert(name.clone(), e.pair(from, to, *m, &args.truth)?);
+        }
+        reports.push(json!({"from": from, "to": to, "methods": report}));
+    }
+    let diag = set.bbox(set.reference()).diagonal();
+    let out = if pairs.len() == 1 {
+        let mut single = reports.remove(0);
+        single["diagonal"] = json!(diag);
+        single["components"] = json!(cfg.components);
+        single["refine"] = json!(args.refine);
+        single
+    } else {
+        let summary: Map<String, Value> = methods
+            .iter()
+            .map(|(name, _)| (name.clone(), summarize(&reports, name)))
+            .collect();
+        json!({"diagonal": diag, "components": cfg.components, "refine": args.refine, "pairs": reports, "summary": summary})
+    };
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+struct Evaluator<'a> {
+    set: &'a PoseSet,
+    interp: &'a Interpolator,
+    scratch: FrameScratch,
+    out: Vec<Point>,
+}
+
+impl Evaluator<'_> {
+    fn frame(&mut self, from: usize, to: usize, delta: f64, m: Measured) -> Result<()> {
+        let (s, o) = (&mut self.scratch, &mut self.out);
+        self.interp
+            .frame_refined(from, to, delta, m.method, m.refine, s, o)?;
+        Ok(())
+    }
+
+    /// Every measure of method `m` between poses `from` and `to`.
+    fn pair(&mut self, from: usize, to: usize, m: Measured, truth: &[usize]) -> Result<Value> {
+        let set = self.set;
+        let (a, b) = (set.pose(from), set.pose(to));
+        let topo = set.topology();
+        let diag = set.bbox(from).diagonal();
+        let span = to as f64 - from as f64;
         let mut errors = Vec::new();
-        for &k in &args.truth {
-            let delta = (k as f64 - args.from as f64) / span;
-            interp.frame(args.from, args.to, delta, m, &mut scratch, &mut out)?;
-            errors.push(json!({"pose": k, "delta": delta, "error": inbetween_error(&out, set.pose(k), diag)}));
+        for &k in truth {
+            let delta = (k as f64 - from as f64) / span;
+            self.frame(from, to, delta, m)?;
+            errors.push(json!({"pose": k, "delta": delta, "error": inbetween_error(&self.out, set.pose(k), diag)}));
         }
         let values: Vec<f64> = errors.iter().filter_map(|e| e["error"].as_f64()).collect();
-        let mut distortion = serde_json::Map::new();
-        for delta in [0.25, 0.5, 0.75] {
-            interp.frame(args.from, args.to, delta, m, &mut scratch, &mut out)?;
-            distortion.insert(format!("{delta}"), json!({"edge_length": edge_length_distortion(topo, a, b, &out, delta), "area": area_distortion(topo, a, b, &out, delta)}));
+        let mut distortion = Map::new();
+        for delta in DELTAS {
+            self.frame(from, to, delta, m)?;
+            let x = &self.out;
+            distortion.insert(
+                format!("{delta}"),
+                json!({
+                    "edge_length": edge_length_distortion(topo, a, b, x, delta),
+                    "area": area_distortion(topo, a, b, x, delta),
+                    "bending_rad": bending_deviation(topo, a, b, x, delta),
+                    "volume": volume_change(topo, a, b, x, delta),
+                    "folded_triangles": folded_triangles(topo, a, b, x),
+                }),
+            );
         }
         let mut boundary = 0f64;
         for (delta, pose) in [(0.0, a), (1.0, b)] {
-            interp.frame(args.from, args.to, delta, m, &mut scratch, &mut out)?;
-            boundary = boundary.max(boundary_error(&out, pose));
+            self.frame(from, to, delta, m)?;
+            boundary = boundary.max(boundary_error(&self.out, pose));
         }
+        // One thread's time per frame at δ = 0.5 (the median of 11).
+        let mut times = Vec::new();
+        for _ in 0..11 {
+            let t = Instant::now();
+            self.frame(from, to, 0.5, m)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        times.sort_by(f64::total_cmp);
         let mean = if values.is_empty() {
             Value::Null
         } else {
@@ -97,9 +205,35 @@ pub fn run(
         let max = values.iter().copied().fold(None, |acc: Option<f64>, x| {
             Some(acc.map_or(x, |a| a.max(x)))
         });
-        report.insert(name, json!({"inbetween_error": {"mean": mean, "max": max, "frames": errors}, "distortion": distortion, "boundary_error": boundary}));
+        Ok(
+            json!({"inbetween_error": {"mean": mean, "max": max, "frames": errors}, "distortion": distortion, "boundary_error": boundary, "frame_ms": times[5]}),
+        )
     }
-    let out = json!({"from": args.from, "to": args.to, "diagonal": diag, "components": cfg.components, "methods": report});
-    println!("{}", serde_json::to_string_pretty(&out)?);
-    Ok(())
+}
+
+/// Mean and worst over the pairs of method `name`'s measures at δ = 0.5.
+fn summarize(reports: &[Value], name: &str) -> Value {
+    let at = |r: &Value, k: &str| r["methods"][name]["distortion"]["0.5"][k].as_f64();
+    let mut out = Map::new();
+    for k in [
+        "edge_length",
+        "area",
+        "bending_rad",
+        "volume",
+        "folded_triangles",
+    ] {
+        let v: Vec<f64> = reports.iter().filter_map(|r| at(r, k)).collect();
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let worst = v.iter().copied().fold(0.0, f64::max);
+        out.insert(k.into(), json!({"mean": mean, "worst": worst}));
+    }
+    let ms: Vec<f64> = reports
+        .iter()
+        .filter_map(|r| r["methods"][name]["frame_ms"].as_f64())
+        .collect();
+    out.insert(
+        "frame_ms".into(),
+        json!(ms.iter().sum::<f64>() / ms.len().max(1) as f64),
+    );
+    Value::Object(out)
 }

@@ -2,7 +2,7 @@
 //! truth, edge-length and area distortion, boundary error.
 
 use crate::geom::rigid_fit;
-use crate::math::{Aabb, Point};
+use crate::math::{Aabb, Point, Vector};
 use crate::mesh::Topology;
 
 /// Mean vertex distance between `frame` and `truth` after the best rigid alignment of
@@ -80,10 +80,94 @@ pub fn boundary_error(frame: &[Point], input: &[Point]) -> f64 {
         / diag
 }
 
+/// Unit normal of triangle `t` in `x` (zero for a degenerate one).
+fn normal(x: &[Point], t: &[u32; 3]) -> Vector {
+    let [a, b, c] = t.map(|v| x[v as usize]);
+    let n = (b - a).cross(&(c - a));
+    let len = n.norm();
+    if len > 0.0 {
+        n / len
+    } else {
+        Vector::zeros()
+    }
+}
+
+/// The angle between the normals of the two triangles of each interior manifold edge.
+fn dihedral_angles<'a>(topo: &'a Topology, x: &'a [Point]) -> impl Iterator<Item = f64> + 'a {
+    let tris = topo.triangles();
+    (0..topo.edges().len()).filter_map(move |e| match topo.edge_triangles(e) {
+        &[s, t] => {
+            let (m, n) = (normal(x, &tris[s as usize]), normal(x, &tris[t as usize]));
+            Some(m.cross(&n).norm().atan2(m.dot(&n)))
+        }
+        _ => None,
+    })
+}
+
+/// Bending deviation: mean over interior edges of |θ(δ) − lerp(θ(0), θ(1), δ)|, θ the
+/// dihedral angle (between the faces' normals, radians).
+pub fn bending_deviation(
+    topo: &Topology,
+    start: &[Point],
+    end: &[Point],
+    frame: &[Point],
+    delta: f64,
+) -> f64 {
+    let (sum, n) = dihedral_angles(topo, start)
+        .zip(dihedral_angles(topo, end))
+        .zip(dihedral_angles(topo, frame))
+        .fold((0.0, 0usize), |(sum, n), ((a, b), x)| {
+            (sum + (x - (a * (1.0 - delta) + b * delta)).abs(), n + 1)
+        });
+    sum / n.max(1) as f64
+}
+
+/// Signed volume enclosed by the triangles (for a closed, outward-oriented surface).
+pub fn volume(topo: &Topology, x: &[Point]) -> f64 {
+    topo.triangles()
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| x[v as usize].coords);
+            a.dot(&b.cross(&c)) / 6.0
+        })
+        .sum()
+}
+
+/// |V(δ) − lerp(V(0), V(1), δ)| / |lerp(V(0), V(1), δ)|.
+pub fn volume_change(
+    topo: &Topology,
+    start: &[Point],
+    end: &[Point],
+    frame: &[Point],
+    delta: f64,
+) -> f64 {
+    let expect = volume(topo, start) * (1.0 - delta) + volume(topo, end) * delta;
+    (volume(topo, frame) - expect).abs() / expect.abs().max(1e-300)
+}
+
+/// Triangles folded over in the frame: facing away from a neighbour (normals' dot < 0)
+/// across an edge where both end poses face the same way.
+pub fn folded_triangles(topo: &Topology, start: &[Point], end: &[Point], frame: &[Point]) -> usize {
+    let tris = topo.triangles();
+    let facing = |x: &[Point], s: u32, t: u32| {
+        normal(x, &tris[s as usize]).dot(&normal(x, &tris[t as usize]))
+    };
+    let mut folded = vec![false; tris.len()];
+    for e in 0..topo.edges().len() {
+        if let &[s, t] = topo.edge_triangles(e) {
+            if facing(frame, s, t) < 0.0 && facing(start, s, t) > 0.0 && facing(end, s, t) > 0.0 {
+                folded[s as usize] = true;
+                folded[t as usize] = true;
+            }
+        }
+    }
+    folded.iter().filter(|&&f| f).count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{Rotation, Vector};
+    use crate::math::Rotation;
 
     fn square() -> (Topology, Vec<Point>) {
         let x = vec![
@@ -114,5 +198,30 @@ mod tests {
         assert!((area_distortion(&topo, &x, &x, &half, 0.5) - 0.75).abs() < 1e-12);
         assert_eq!(boundary_error(&x, &x), 0.0);
         assert!((boundary_error(&half, &x) - (0.5 * 2f64.sqrt()) / 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_fold_bends_and_flips_and_a_tetrahedron_has_its_volume() {
+        let (topo, x) = square();
+        assert_eq!(bending_deviation(&topo, &x, &x, &x, 0.5), 0.0);
+        // Vertex 3 folded up by 90° about the diagonal 0–2, then folded right over.
+        let mut up = x.clone();
+        up[3] = Point::new(0.5, 0.5, std::f64::consts::FRAC_1_SQRT_2);
+        let b = bending_deviation(&topo, &x, &x, &up, 0.5);
+        assert!((b - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{b}");
+        assert_eq!(folded_triangles(&topo, &x, &x, &up), 0);
+        let mut over = x.clone();
+        over[3] = Point::new(1.0, 0.0, 0.0) + Vector::new(0.2, -0.5, 0.0);
+        assert_eq!(folded_triangles(&topo, &x, &x, &over), 2);
+        let tet = Topology::new(4, vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]);
+        let p = vec![
+            Point::origin(),
+            Point::new(1.0, 0.0, 0.0),
+            Point::new(0.0, 1.0, 0.0),
+            Point::new(0.0, 0.0, 1.0),
+        ];
+        assert!((volume(&tet, &p) - 1.0 / 6.0).abs() < 1e-12);
+        let big: Vec<Point> = p.iter().map(|q| Point::from(q.coords * 2.0)).collect();
+        assert!((volume_change(&tet, &p, &p, &big, 0.5) - 7.0).abs() < 1e-9);
     }
 }

@@ -4,4 +4,7 @@ mod ari;
 mod measures;
 
 pub use ari::adjusted_rand_index;
-pub use measures::{area_distortion, boundary_error, edge_length_distortion, inbetween_error};
+pub use measures::{
+    area_distortion, bending_deviation, boundary_error, edge_length_distortion, folded_triangles,
+    inbetween_error, volume, volume_change,
+};

@@ -10,6 +10,7 @@ use super::detail::{self, blend_rotations, Factors};
 use super::pins;
 use super::poisson::{pose_gradients, PoissonScratch, PoissonSystem};
 use super::pose_transform::Hierarchy;
+use super::refine::{self, RefineScratch};
 use super::{InterpError, InterpMethod};
 use crate::geom::{slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
@@ -21,6 +22,7 @@ use crate::mms::PoseConfiguration;
 pub struct FrameScratch {
     poisson: PoissonScratch,
     pinned: Vec<Point>,
+    refine: RefineScratch,
 }
 
 /// Precomputed state of one pose set (reference pose R) and its pose configuration.
@@ -39,6 +41,8 @@ pub struct Interpolator {
     pin_residual: Vec<Vec<Vector>>,
     system: PoissonSystem,
     reference: Vec<Point>,
+    /// The welded triangles (the refinement's local step reads their corners).
+    triangles: Vec<[u32; 3]>,
 }
 
 impl Interpolator {
@@ -98,6 +102,7 @@ impl Interpolator {
             pin_residual,
             system,
             reference,
+            triangles: topo.triangles().to_vec(),
         })
     }
 
@@ -123,6 +128,7 @@ impl Interpolator {
             + self.labels.capacity() * 4
             + self.pin_root.capacity() * size_of::<usize>()
             + self.reference.capacity() * size_of::<Point>()
+            + self.triangles.capacity() * size_of::<[u32; 3]>()
             + self.system.heap_bytes()
     }
 
@@ -131,7 +137,86 @@ impl Interpolator {
         FrameScratch {
             poisson: self.system.scratch(),
             pinned: Vec::new(),
+            refine: RefineScratch::default(),
         }
+    }
+
+    /// [`Self::frame`], then `iterations` steps of near-isometric refinement towards
+    /// the δ-blend of the end poses' edge lengths (`refine`). A frame that is an input
+    /// pose (δ = 0 or 1, or a pose to itself) is left as it is.
+    #[allow(clippy::too_many_arguments)]
+    pub fn frame_refined(
+        &self,
+        from: usize,
+        to: usize,
+        delta: f64,
+        method: InterpMethod,
+        iterations: usize,
+        scratch: &mut FrameScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        self.frame(from, to, delta, method, scratch, out)?;
+        if iterations == 0 || delta == 0.0 || delta == 1.0 || from == to {
+            return Ok(());
+        }
+        let poses = [
+            (self.poses[from].as_slice(), 1.0 - delta),
+            (self.poses[to].as_slice(), delta),
+        ];
+        self.refine(&poses, iterations, scratch, out);
+        Ok(())
+    }
+
+    /// [`Self::blend`], then `iterations` refinement steps towards the weighted mean of
+    /// the poses' edge lengths; a blend that is one pose is left as it is.
+    pub fn blend_refined(
+        &self,
+        weights: &[f64],
+        method: InterpMethod,
+        iterations: usize,
+        scratch: &mut FrameScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        self.blend(weights, method, scratch, out)?;
+        let w = normalized(weights, self.poses.len())?;
+        let nonzero: Vec<(&[Point], f64)> = w
+            .iter()
+            .filter(|x| x.1 != 0.0)
+            .map(|&(p, x)| (self.poses[p].as_slice(), x))
+            .collect();
+        if iterations == 0 || nonzero.len() < 2 {
+            return Ok(());
+        }
+        self.refine(&nonzero, iterations, scratch, out);
+        Ok(())
+    }
+
+    /// Refines the solved frame `out` towards the `poses`' weighted edge lengths, its
+    /// pinned vertices where the solve put them.
+    fn refine(
+        &self,
+        poses: &[(&[Point], f64)],
+        iterations: usize,
+        scratch: &mut FrameScratch,
+        out: &mut Vec<Point>,
+    ) {
+        let FrameScratch {
+            poisson,
+            pinned,
+            refine: r,
+        } = scratch;
+        pinned.clear();
+        pinned.extend(self.system.pins().iter().map(|&v| out[v as usize]));
+        refine::target_lengths(&self.triangles, poses, r);
+        refine::refine(
+            &self.system,
+            &self.triangles,
+            iterations,
+            pinned,
+            poisson,
+            r,
+            out,
+        );
     }
 
     /// The frame of keyframe sequence `keys` at `delta` ∈ [0, 1]: the keys are equally
@@ -177,7 +262,9 @@ impl Interpolator {
             .iter()
             .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()).then(b.0.cmp(&a.0)))
             .map_or(0, |x| x.0);
-        let FrameScratch { poisson, pinned } = scratch;
+        let FrameScratch {
+            poisson, pinned, ..
+        } = scratch;
         let mix_point = |v: u32| {
             Point::from(
                 w.iter()
@@ -260,7 +347,9 @@ impl Interpolator {
         if !delta.is_finite() {
             return Err(InterpError::BadDelta(delta));
         }
-        let FrameScratch { poisson, pinned } = scratch;
+        let FrameScratch {
+            poisson, pinned, ..
+        } = scratch;
         let (a, b) = (&self.poses[from], &self.poses[to]);
         let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
         match method {

@@ -7,6 +7,7 @@ mod method;
 mod pins;
 mod poisson;
 mod pose_transform;
+mod refine;
 mod rig;
 
 pub use interpolator::{FrameScratch, Interpolator};

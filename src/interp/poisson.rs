@@ -45,6 +45,9 @@ pub struct PoissonSystem {
     /// weighted gradients (apart: a caller with its own products never reads them).
     terms: Vec<RhsTerm>,
     term_grads: Vec<[Vector; 2]>,
+    /// Each term's A∇φᵢ·∇φⱼ for i, j ∈ {0, 1}: (00, 01, 11), for targets given as
+    /// corner positions ([`Self::solve_corners`]).
+    term_gram: Vec<[f64; 3]>,
     /// Row of each free vertex in the reduced system, `None` if pinned or unused.
     row: Vec<Option<u32>>,
     /// One pinned vertex per connected piece (of the non-degenerate triangles).
@@ -150,10 +153,23 @@ impl PoissonSystem {
         let (symbolic, values) = factorize(n, &triplets, supernodal)?;
         let factor = Factor::new(symbolic, values, n, &mut rows.row, &mut coupling);
         let (terms, term_grads) = rhs_terms(&triangles, &rows.row);
+        let term_gram = terms
+            .iter()
+            .filter_map(|t| triangles[t.triangle as usize].as_ref())
+            .map(|g| {
+                let a = g.area;
+                [
+                    a * g.grad[0].dot(&g.grad[0]),
+                    a * g.grad[0].dot(&g.grad[1]),
+                    a * g.grad[1].dot(&g.grad[1]),
+                ]
+            })
+            .collect();
         Ok(PoissonSystem {
             vertex_count: nv,
             terms,
             term_grads,
+            term_gram,
             row: rows.row,
             pins,
             floating,
@@ -179,6 +195,7 @@ impl PoissonSystem {
         use std::mem::size_of;
         self.terms.capacity() * size_of::<RhsTerm>()
             + self.term_grads.capacity() * size_of::<[Vector; 2]>()
+            + self.term_gram.capacity() * size_of::<[f64; 3]>()
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
@@ -231,6 +248,30 @@ impl PoissonSystem {
             |term, t| {
                 let m = target(t);
                 self.term_grads[term].map(|g| m * g)
+            },
+            pinned,
+            floating,
+            scratch,
+            out,
+        )
+    }
+
+    /// [`Self::solve`] with each triangle's target given by corner positions X₀, X₁, X₂
+    /// as `corners(t)` = [X₀ − X₂, X₁ − X₂] (where the triangle sits does not matter):
+    /// the target gradient Σ_k X_k ∇φ_kᵀ times A∇φⱼ is Σ_k X_k (A∇φ_k·∇φⱼ).
+    pub fn solve_corners(
+        &self,
+        corners: impl Fn(usize) -> [Vector; 2],
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
+        self.solve_products(
+            |term, t| {
+                let [d0, d1] = corners(t);
+                let g = &self.term_gram[term];
+                [d0 * g[0] + d1 * g[1], d0 * g[1] + d1 * g[2]]
             },
             pinned,
             floating,

@@ -197,36 +197,7 @@ impl Skin {
             names.push(format!("pose {a} to {b} at 0.5"));
             shapes.push(shape(&extra));
         }
-        let targets = shapes.len();
-        let on = |p: usize| {
-            poses
-                .iter()
-                .position(|&q| q == p)
-                .expect("every key pose has a target")
-        };
-        let mut times = Vec::new();
-        let mut weights = Vec::new();
-        for (k, &p) in keys.iter().enumerate() {
-            if k > 0 {
-                let a = keys[k - 1];
-                let extra = pairs.iter().position(|&x| x == (a, p));
-                for i in 1..IN_BETWEEN_STEPS {
-                    let s = i as f64 / IN_BETWEEN_STEPS as f64;
-                    let mut w = vec![0f32; targets];
-                    w[on(a)] += (1.0 - s) as f32;
-                    w[on(p)] += s as f32;
-                    if let Some(e) = extra {
-                        w[poses.len() + e] = (4.0 * s * (1.0 - s)) as f32;
-                    }
-                    times.push((1.0 - s) * time(k - 1) + s * time(k));
-                    weights.push(w);
-                }
-            }
-            let mut w = vec![0f32; targets];
-            w[on(p)] = 1.0;
-            times.push(time(k));
-            weights.push(w);
-        }
+        let (times, weights) = weight_keys(keys, &poses, &pairs, time);
         Ok(Correctives {
             names,
             shapes,
@@ -234,6 +205,49 @@ impl Skin {
             weights,
         })
     }
+}
+
+/// The correctives' LINEAR weight keys: at each key its pose's target at 1; between
+/// keys a and b, [`IN_BETWEEN_STEPS`] − 1 keys with the two poses' targets blended
+/// linearly and the in-between target of (a, b), if any, at 4s(1 − s). Targets are the
+/// `poses`' then the `pairs`'.
+fn weight_keys(
+    keys: &[usize],
+    poses: &[usize],
+    pairs: &[(usize, usize)],
+    time: &dyn Fn(usize) -> f64,
+) -> (Vec<f64>, Vec<Vec<f32>>) {
+    let targets = poses.len() + pairs.len();
+    let on = |p: usize| {
+        poses
+            .iter()
+            .position(|&q| q == p)
+            .expect("every key pose has a target")
+    };
+    let mut times = Vec::new();
+    let mut weights = Vec::new();
+    for (k, &p) in keys.iter().enumerate() {
+        if k > 0 {
+            let a = keys[k - 1];
+            let extra = pairs.iter().position(|&x| x == (a, p));
+            for i in 1..IN_BETWEEN_STEPS {
+                let s = i as f64 / IN_BETWEEN_STEPS as f64;
+                let mut w = vec![0f32; targets];
+                w[on(a)] += (1.0 - s) as f32;
+                w[on(p)] += s as f32;
+                if let Some(e) = extra {
+                    w[poses.len() + e] = (4.0 * s * (1.0 - s)) as f32;
+                }
+                times.push((1.0 - s) * time(k - 1) + s * time(k));
+                weights.push(w);
+            }
+        }
+        let mut w = vec![0f32; targets];
+        w[on(p)] = 1.0;
+        times.push(time(k));
+        weights.push(w);
+    }
+    (times, weights)
 }
 
 /// A rig's animation: joint keys and the correctives (over the welded vertices).

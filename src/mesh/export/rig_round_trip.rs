@@ -5,9 +5,10 @@
 
 use serde_json::{json, Map, Value};
 
-use super::glb_writer::ARRAY_BUFFER;
+use super::glb_writer::{GlbBuilder, ARRAY_BUFFER};
 use super::round_trip::{
     base_attributes, open_asset, prim_frames, set_mesh, target_attributes, unskin_instances,
+    PrimFrame,
 };
 use super::skinned::{corrective_weights, four_influences, joint_animation, joint_nodes};
 use super::Rig;
@@ -36,17 +37,7 @@ pub(crate) fn gltf_rig(g: &GltfAsset, asset: &Asset, set: &PoseSet, rig: &Rig) -
             a
         })
         .collect();
-    // The correctives as morph targets, in the mesh's local space like the frames'.
-    let mut targets: Vec<Vec<Value>> = vec![Vec::new(); base.len()];
-    for shape in &rig.correctives.shapes {
-        for (i, (p, q)) in prim_frames(g, asset, triangles, shape)
-            .iter()
-            .zip(&base)
-            .enumerate()
-        {
-            targets[i].push(target_attributes(&mut b, p, q));
-        }
-    }
+    let targets = corrective_targets(&mut b, g, asset, triangles, rig, &base);
     set_mesh(
         &mut root,
         g,
@@ -70,19 +61,7 @@ pub(crate) fn gltf_rig(g: &GltfAsset, asset: &Asset, set: &PoseSet, rig: &Rig) -
         .collect();
     add_to_scene(&mut root, &roots);
 
-    // Joint j's rest world matrix is a translation to its centre; the mesh's positions
-    // are in its node's space, placed in the world by that node (DESIGN: poses are read
-    // placed), so the inverse bind matrix takes mesh space to the joint's.
-    let world = g.to_local.try_inverse().unwrap_or_else(Matrix4::identity);
-    let ibm: Vec<f32> = rig
-        .joints
-        .iter()
-        .flat_map(|j| {
-            let m = Matrix4::new_translation(&-j.rest_center.coords) * world;
-            m.as_slice().iter().map(|&x| x as f32).collect::<Vec<_>>()
-        })
-        .collect();
-    let a_ibm = b.f32s(&ibm, "MAT4", None, false);
+    let a_ibm = inverse_binds(&mut b, g, rig);
     let skins = root
         .entry("skins")
         .or_insert_with(|| json!([]))
@@ -110,6 +89,46 @@ pub(crate) fn gltf_rig(g: &GltfAsset, asset: &Asset, set: &PoseSet, rig: &Rig) -
     animations.push(json!({"name": "rig", "samplers": samplers, "channels": channels}));
     root.insert("animations".into(), Value::Array(animations));
     b.finish(root)
+}
+
+/// The inverse bind matrices' accessor. Joint j's rest world matrix is a translation to
+/// its centre; the mesh's positions are in its node's space, placed in the world by
+/// that node (DESIGN: poses are read placed), so the inverse bind matrix takes mesh
+/// space to the joint's.
+fn inverse_binds(b: &mut GlbBuilder, g: &GltfAsset, rig: &Rig) -> usize {
+    let world = g.to_local.try_inverse().unwrap_or_else(Matrix4::identity);
+    let ibm: Vec<f32> = rig
+        .joints
+        .iter()
+        .flat_map(|j| {
+            let m = Matrix4::new_translation(&-j.rest_center.coords) * world;
+            m.as_slice().iter().map(|&x| x as f32).collect::<Vec<_>>()
+        })
+        .collect();
+    b.f32s(&ibm, "MAT4", None, false)
+}
+
+/// Per primitive, the correctives as morph targets, in the mesh's local space like
+/// the frames' (`base`: the primitives at rest).
+fn corrective_targets(
+    b: &mut GlbBuilder,
+    g: &GltfAsset,
+    asset: &Asset,
+    triangles: &[[u32; 3]],
+    rig: &Rig,
+    base: &[PrimFrame],
+) -> Vec<Vec<Value>> {
+    let mut targets: Vec<Vec<Value>> = vec![Vec::new(); base.len()];
+    for shape in &rig.correctives.shapes {
+        for (i, (p, q)) in prim_frames(g, asset, triangles, shape)
+            .iter()
+            .zip(base)
+            .enumerate()
+        {
+            targets[i].push(target_attributes(b, p, q));
+        }
+    }
+    targets
 }
 
 /// The joints' roots join the default scene (or a new one).

@@ -68,27 +68,7 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
     let a_j = b.u16x4(&joints);
     let a_w = b.f32s(&weights, "VEC4", Some(ARRAY_BUFFER), false);
     let idx = b.indices(&rig.triangles.iter().flatten().copied().collect::<Vec<_>>());
-    let targets: Vec<Value> = rig
-        .correctives
-        .shapes
-        .iter()
-        .map(|shape| {
-            let dp: Vec<f32> = shape
-                .iter()
-                .zip(rig.rest)
-                .flat_map(|(a, r)| {
-                    let d = a - r;
-                    [d.x as f32, d.y as f32, d.z as f32]
-                })
-                .collect();
-            let dn: Vec<f32> = vertex_normals(shape, rig.triangles)
-                .iter()
-                .zip(nrm.chunks_exact(3))
-                .flat_map(|(n, r)| [n.x as f32 - r[0], n.y as f32 - r[1], n.z as f32 - r[2]])
-                .collect();
-            json!({"POSITION": b.f32s(&dp, "VEC3", Some(ARRAY_BUFFER), true), "NORMAL": b.f32s(&dn, "VEC3", Some(ARRAY_BUFFER), false)})
-        })
-        .collect();
+    let targets = corrective_targets(&mut b, rig, &nrm);
 
     let ibm: Vec<f32> = rig
         .joints
@@ -132,6 +112,31 @@ pub fn glb_skinned(rig: &Rig) -> Vec<u8> {
         json!([{"name": "pose", "samplers": samplers, "channels": channels}]),
     );
     b.finish(root)
+}
+
+/// The correctives as morph targets: POSITION and NORMAL deltas from the rest
+/// positions and their normals `nrm` (flattened).
+fn corrective_targets(b: &mut GlbBuilder, rig: &Rig, nrm: &[f32]) -> Vec<Value> {
+    rig.correctives
+        .shapes
+        .iter()
+        .map(|shape| {
+            let dp: Vec<f32> = shape
+                .iter()
+                .zip(rig.rest)
+                .flat_map(|(a, r)| {
+                    let d = a - r;
+                    [d.x as f32, d.y as f32, d.z as f32]
+                })
+                .collect();
+            let dn: Vec<f32> = vertex_normals(shape, rig.triangles)
+                .iter()
+                .zip(nrm.chunks_exact(3))
+                .flat_map(|(n, r)| [n.x as f32 - r[0], n.y as f32 - r[1], n.z as f32 - r[2]])
+                .collect();
+            json!({"POSITION": b.f32s(&dp, "VEC3", Some(ARRAY_BUFFER), true), "NORMAL": b.f32s(&dn, "VEC3", Some(ARRAY_BUFFER), false)})
+        })
+        .collect()
 }
 
 /// A LINEAR "weights" channel on each of `nodes` for the correctives; nothing when

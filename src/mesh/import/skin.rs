@@ -242,19 +242,7 @@ pub(crate) fn sample_skinned(
         .unwrap_or_default();
     let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
     let ibm = inverse_bind_matrices(file, data, skin, joints.len())?;
-    for (v, inf) in mesh.influences.iter().enumerate() {
-        if let Some(&(j, _)) = inf.iter().find(|(j, _)| *j as usize >= joints.len()) {
-            return Err(ImportError::content(
-                file,
-                format!(
-                    "vertex {v} is bound to joint {j} but skin {} has {} joints",
-                    skin.index(),
-                    joints.len()
-                ),
-            ));
-        }
-    }
-
+    check_influences(file, mesh, skin, joints.len())?;
     let (start, end) = tracks
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
@@ -291,6 +279,27 @@ pub(crate) fn sample_skinned(
         ));
     }
     Ok(poses)
+}
+
+/// Refuses a vertex bound to a joint the skin does not have.
+fn check_influences(
+    file: &str,
+    mesh: &RawMesh,
+    skin: &gltf::Skin,
+    joints: usize,
+) -> Result<(), ImportError> {
+    for (v, inf) in mesh.influences.iter().enumerate() {
+        if let Some(&(j, _)) = inf.iter().find(|(j, _)| *j as usize >= joints) {
+            return Err(ImportError::content(
+                file,
+                format!(
+                    "vertex {v} is bound to joint {j} but skin {} has {joints} joints",
+                    skin.index()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The skin's inverse bind matrices (identity when it has none).
