@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use shapeshift::eval::edge_length_distortion;
+use shapeshift::eval::{edge_length_distortion, volume};
 use shapeshift::interp::{InterpMethod, Interpolator};
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{extract, ExtractParams};
@@ -27,10 +27,12 @@ fn main() {
     let mut out = Vec::new();
     for iterations in [0usize, 1, 2, 4, 8, 16, 32] {
         let mut edges = Vec::new();
+        let mut vols: Vec<f64> = Vec::new();
         let t = Instant::now();
         let mut frames = 0;
         for _ in 0..5 {
             edges.clear();
+            vols.clear();
             for p in 1..set.pose_count() {
                 interp
                     .frame_refined(
@@ -44,6 +46,8 @@ fn main() {
                     )
                     .expect("frame");
                 frames += 1;
+                let target = 0.5 * (volume(topo, set.pose(0)) + volume(topo, set.pose(p)));
+                vols.push((volume(topo, &out) - target) / target);
                 edges.push(edge_length_distortion(
                     topo,
                     set.pose(0),
@@ -56,6 +60,12 @@ fn main() {
         let ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
         let mean = edges.iter().sum::<f64>() / edges.len() as f64;
         let worst = edges.iter().copied().fold(0.0, f64::max);
+        let signed: Vec<String> = vols
+            .iter()
+            .take(9)
+            .map(|v| format!("{:+.2}", v * 100.0))
+            .collect();
+        println!("signed volume change % per pose: {}", signed.join(" "));
         println!(
             "{}",
             serde_json::json!({"iterations": iterations, "mean_edge_pct": mean * 100.0, "worst_edge_pct": worst * 100.0, "ms_per_frame": ms})

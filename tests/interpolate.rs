@@ -294,6 +294,15 @@ fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
             .frame_refined(i, j, 0.5, InterpMethod::Mms, 8, &mut scratch, &mut again)
             .unwrap();
         assert_eq!(refined, again, "{i}→{j}: refinement is deterministic");
+        // The star is closed: the refinement holds the δ-blend of the end volumes.
+        let v = |x: &[Point]| shapeshift::eval::volume(topo, x);
+        let target = 0.5 * (v(a) + v(b));
+        assert!(
+            (v(&refined) - target).abs() <= 1e-3 * target.abs(),
+            "{i}→{j}: volume {} against {target} (mms {})",
+            v(&refined),
+            v(&plain)
+        );
         let before = edge_length_distortion(topo, a, b, &plain, 0.5);
         let after = edge_length_distortion(topo, a, b, &refined, 0.5);
         assert!(

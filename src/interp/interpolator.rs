@@ -43,6 +43,8 @@ pub struct Interpolator {
     reference: Vec<Point>,
     /// The welded triangles (the refinement's local step reads their corners).
     triangles: Vec<[u32; 3]>,
+    /// No boundary edge: the refinement holds the frame's volume.
+    closed: bool,
 }
 
 impl Interpolator {
@@ -103,6 +105,7 @@ impl Interpolator {
             system,
             reference,
             triangles: topo.triangles().to_vec(),
+            closed: topo.boundary_edge_count() == 0 && topo.non_manifold_edge_count() == 0,
         })
     }
 
@@ -207,7 +210,7 @@ impl Interpolator {
         } = scratch;
         pinned.clear();
         pinned.extend(self.system.pins().iter().map(|&v| out[v as usize]));
-        refine::target_lengths(&self.triangles, poses, r);
+        refine::target_lengths(&self.triangles, poses, self.closed, r);
         refine::refine(
             &self.system,
             &self.triangles,

@@ -256,6 +256,65 @@ impl PoissonSystem {
         )
     }
 
+    /// K⁻¹ applied in place to the reduced right-hand side in `scratch.x`.
+    fn solve_in_place(&self, scratch: &mut PoissonScratch) {
+        match &self.factor {
+            Factor::Simplicial {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } => substitute(col_ptr, row_idx, values, diag_inv, &mut scratch.x),
+            Factor::Faer {
+                symbolic, values, ..
+            } if !scratch.x.is_empty() => {
+                let (x, mat) = (&mut scratch.x, &mut scratch.mat);
+                for (r, v) in x.iter().enumerate() {
+                    for c in 0..3 {
+                        mat[(r, c)] = v[c];
+                    }
+                }
+                LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    mat.as_mut(),
+                    Par::Seq,
+                    MemStack::new(&mut scratch.stack),
+                );
+                for (r, v) in x.iter_mut().enumerate() {
+                    for c in 0..3 {
+                        v[c] = mat[(r, c)];
+                    }
+                }
+            }
+            Factor::Faer { .. } => {}
+        }
+    }
+
+    /// Solves K u = g with g given per vertex (the gradient of a function of the
+    /// positions): u is 0 at pinned and floating vertices, which no step moves.
+    pub fn solve_vertex_rhs(
+        &self,
+        g: impl Fn(u32) -> Vector,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Vector>,
+    ) {
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let b = g(v as u32);
+                scratch.x[*r as usize] = [b.x, b.y, b.z];
+            }
+        }
+        self.solve_in_place(scratch);
+        out.clear();
+        out.resize(self.vertex_count, Vector::zeros());
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let [a, b, c] = scratch.x[*r as usize];
+                out[v] = Vector::new(a, b, c);
+            }
+        }
+    }
+
     /// [`Self::solve`] with each triangle's target given by corner positions X₀, X₁, X₂
     /// as `corners(t)` = [X₀ − X₂, X₁ − X₂] (where the triangle sits does not matter):
     /// the target gradient Σ_k X_k ∇φ_kᵀ times A∇φⱼ is Σ_k X_k (A∇φ_k·∇φⱼ).
@@ -341,36 +400,8 @@ impl PoissonSystem {
             xr[1] -= w * p.y;
             xr[2] -= w * p.z;
         }
-        match &self.factor {
-            Factor::Simplicial {
-                col_ptr,
-                row_idx,
-                values,
-                diag_inv,
-            } => substitute(col_ptr, row_idx, values, diag_inv, x),
-            Factor::Faer {
-                symbolic, values, ..
-            } if !x.is_empty() => {
-                let mat = &mut scratch.mat;
-                for (r, v) in x.iter().enumerate() {
-                    for c in 0..3 {
-                        mat[(r, c)] = v[c];
-                    }
-                }
-                LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
-                    Conj::No,
-                    mat.as_mut(),
-                    Par::Seq,
-                    MemStack::new(&mut scratch.stack),
-                );
-                for (r, v) in x.iter_mut().enumerate() {
-                    for c in 0..3 {
-                        v[c] = mat[(r, c)];
-                    }
-                }
-            }
-            Factor::Faer { .. } => {}
-        }
+        self.solve_in_place(scratch);
+        let x = &scratch.x;
         out.clear();
         out.resize(self.vertex_count, Point::origin());
         for (v, r) in self.row.iter().enumerate() {

@@ -5,7 +5,8 @@
 //! the weighted mean of all poses' for a blend), rotated within the current
 //! triangle's plane onto the current triangle (2-D Procrustes about the centroids).
 //! Global: one Poisson back-substitution with those corner targets and the frame's pins.
-//! An iteration costs one 3-column solve and a pass over the triangles.
+//! On a closed mesh a Newton step then holds the volume to the poses' blend. An
+//! iteration costs two 3-column solves and two passes over the triangles.
 
 use super::poisson::{PoissonScratch, PoissonSystem};
 use crate::math::{Point, Vector};
@@ -22,6 +23,10 @@ type TargetTriangle = Option<[[f64; 2]; 3]>;
 #[derive(Default)]
 pub struct RefineScratch {
     targets: Vec<TargetTriangle>,
+    /// The volume the frame is held to (closed meshes): Σ_p w_p V_p.
+    volume: Option<f64>,
+    grad: Vec<Vector>,
+    step: Vec<Vector>,
     current: Vec<Point>,
     previous_g: Vec<Point>,
     previous_f: Vec<Vector>,
@@ -36,8 +41,10 @@ pub struct RefineScratch {
 pub(super) fn target_lengths(
     triangles: &[[u32; 3]],
     poses: &[(&[Point], f64)],
+    closed: bool,
     scratch: &mut RefineScratch,
 ) {
+    scratch.volume = closed.then(|| poses.iter().map(|&(p, w)| w * volume(triangles, p)).sum());
     scratch.targets.clear();
     scratch.targets.extend(triangles.iter().map(|t| {
         let mut l = [0.0; 3];
@@ -71,6 +78,9 @@ pub(super) fn refine(
 ) {
     let RefineScratch {
         targets,
+        volume: target_volume,
+        grad,
+        step,
         current,
         previous_g,
         previous_f,
@@ -92,6 +102,9 @@ pub(super) fn refine(
             poisson,
             out,
         );
+        if let Some(v) = *target_volume {
+            hold_volume(system, triangles, v, poisson, grad, step, out);
+        }
         if k + 1 == iterations {
             break;
         }
@@ -135,6 +148,49 @@ pub(super) fn refine(
                 }
             }
         }
+    }
+}
+
+/// Signed volume of the closed surface `triangles` in `x`.
+fn volume(triangles: &[[u32; 3]], x: &[Point]) -> f64 {
+    triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| x[v as usize].coords);
+            a.dot(&b.cross(&c))
+        })
+        .sum::<f64>()
+        / 6.0
+}
+
+/// One Newton step of the volume towards `target` along K⁻¹∇V (the smoothest change of
+/// the frame that moves its volume, in the energy's own metric): x += λ K⁻¹∇V with
+/// λ = (target − V) / (∇V · K⁻¹∇V).
+fn hold_volume(
+    system: &PoissonSystem,
+    triangles: &[[u32; 3]],
+    target: f64,
+    poisson: &mut PoissonScratch,
+    grad: &mut Vec<Vector>,
+    step: &mut Vec<Vector>,
+    x: &mut [Point],
+) {
+    grad.clear();
+    grad.resize(x.len(), Vector::zeros());
+    for t in triangles {
+        let [a, b, c] = t.map(|v| x[v as usize].coords);
+        grad[t[0] as usize] += b.cross(&c) / 6.0;
+        grad[t[1] as usize] += c.cross(&a) / 6.0;
+        grad[t[2] as usize] += a.cross(&b) / 6.0;
+    }
+    system.solve_vertex_rhs(|v| grad[v as usize], poisson, step);
+    let along = dot(grad, step);
+    if along.is_nan() || along <= 0.0 {
+        return;
+    }
+    let lambda = (target - volume(triangles, x)) / along;
+    for (p, d) in x.iter_mut().zip(step.iter()) {
+        *p += d * lambda;
     }
 }
 
@@ -243,7 +299,7 @@ mod tests {
     /// The target of the triangle with the lengths of `p`.
     fn target_of(p: &[Point; 3]) -> TargetTriangle {
         let mut s = RefineScratch::default();
-        target_lengths(&[[0, 1, 2]], &[(p.as_slice(), 1.0)], &mut s);
+        target_lengths(&[[0, 1, 2]], &[(p.as_slice(), 1.0)], false, &mut s);
         s.targets[0]
     }
 
