@@ -1,7 +1,9 @@
 //! Near-isometric refinement on the shared cat: `cargo run --release --example
 //! refine_bench -- [DATA]`. For reference → each pose at δ = 0.5: mean edge-length
 //! distortion (against the δ-blend of the end poses' lengths) of mms and of mms with
-//! 1, 2, 4, 8, 16 refinement iterations, and the time per frame on one thread.
+//! 1, 2, 4, 8, 16, 32 refinement iterations, the time per frame on one thread (run it
+//! with RAYON_NUM_THREADS=1), and each pose's signed volume change against the blend of
+//! the end volumes.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
