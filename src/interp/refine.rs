@@ -128,24 +128,30 @@ pub(super) fn refine(
         if filled == 0 {
             continue;
         }
-        // θ = argmin ‖f − ΔF θ‖ (normal equations, lightly regularized); x ← G(x) − ΔG θ.
-        let mut gram = [[0.0f64; HISTORY]; HISTORY];
-        let mut rhs = [0.0f64; HISTORY];
-        for i in 0..filled {
-            rhs[i] = dot(&df[i], previous_f);
-            for j in 0..=i {
-                gram[i][j] = dot(&df[i], &df[j]);
-                gram[j][i] = gram[i][j];
-            }
+        anderson_mix(&df[..filled], &dg[..filled], previous_f, out);
+    }
+}
+
+/// Anderson's extrapolation over the `filled` history columns: θ = argmin ‖f − ΔF θ‖
+/// (normal equations, lightly regularized), then G(x) ← G(x) − ΔG θ in `out`.
+fn anderson_mix(df: &[Vec<Vector>], dg: &[Vec<Vector>], f: &[Vector], out: &mut [Point]) {
+    let filled = df.len();
+    let mut gram = [[0.0f64; HISTORY]; HISTORY];
+    let mut rhs = [0.0f64; HISTORY];
+    for i in 0..filled {
+        rhs[i] = dot(&df[i], f);
+        for j in 0..=i {
+            gram[i][j] = dot(&df[i], &df[j]);
+            gram[j][i] = gram[i][j];
         }
-        let Some(theta) = solve_small(&mut gram, &mut rhs, filled) else {
-            continue;
-        };
-        for (i, &th) in theta.iter().enumerate().take(filled) {
-            if th != 0.0 {
-                for (o, d) in out.iter_mut().zip(&dg[i]) {
-                    *o -= d * th;
-                }
+    }
+    let Some(theta) = solve_small(&mut gram, &mut rhs, filled) else {
+        return;
+    };
+    for (col, &th) in dg.iter().zip(&theta) {
+        if th != 0.0 {
+            for (o, d) in out.iter_mut().zip(col) {
+                *o -= d * th;
             }
         }
     }
