@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use shapeshift::eval::{edge_length_distortion, volume};
+use shapeshift::eval::{bending_deviation, edge_length_distortion, volume};
 use shapeshift::interp::{InterpMethod, Interpolator};
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{extract, ExtractParams};
@@ -30,12 +30,15 @@ fn main() {
     for iterations in [0usize, 1, 2, 4, 8, 16, 32] {
         let mut edges = Vec::new();
         let mut vols: Vec<f64> = Vec::new();
-        let t = Instant::now();
+        let mut bends: Vec<f64> = Vec::new();
+        let mut seconds = 0.0;
         let mut frames = 0;
         for _ in 0..5 {
             edges.clear();
             vols.clear();
+            bends.clear();
             for p in 1..set.pose_count() {
+                let t = Instant::now();
                 interp
                     .frame_refined(
                         0,
@@ -47,7 +50,9 @@ fn main() {
                         &mut out,
                     )
                     .expect("frame");
+                seconds += t.elapsed().as_secs_f64();
                 frames += 1;
+                bends.push(bending_deviation(topo, set.pose(0), set.pose(p), &out, 0.5));
                 let target = 0.5 * (volume(topo, set.pose(0)) + volume(topo, set.pose(p)));
                 vols.push((volume(topo, &out) - target) / target);
                 edges.push(edge_length_distortion(
@@ -59,7 +64,8 @@ fn main() {
                 ));
             }
         }
-        let ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
+        let ms = seconds * 1e3 / frames as f64;
+        let bending = bends.iter().sum::<f64>() / bends.len() as f64;
         let mean = edges.iter().sum::<f64>() / edges.len() as f64;
         let worst = edges.iter().copied().fold(0.0, f64::max);
         let signed: Vec<String> = vols
@@ -70,7 +76,7 @@ fn main() {
         println!("signed volume change % per pose: {}", signed.join(" "));
         println!(
             "{}",
-            serde_json::json!({"iterations": iterations, "mean_edge_pct": mean * 100.0, "worst_edge_pct": worst * 100.0, "ms_per_frame": ms})
+            serde_json::json!({"iterations": iterations, "mean_edge_pct": mean * 100.0, "worst_edge_pct": worst * 100.0, "bending_rad": bending, "ms_per_frame": ms})
         );
     }
 }

@@ -6,7 +6,7 @@
 //! triangle's plane onto the current triangle (2-D Procrustes about the centroids).
 //! Global: one Poisson back-substitution with those corner targets and the frame's pins.
 //! On a closed mesh a Newton step then holds the volume to the poses' blend. An
-//! iteration costs two 3-column solves and two passes over the triangles.
+//! iteration costs one 3-column solve and two passes over the triangles.
 
 use super::poisson::{PoissonScratch, PoissonSystem};
 use crate::math::{Point, Vector};
@@ -14,9 +14,20 @@ use crate::math::{Point, Vector};
 /// Iterates Anderson acceleration keeps (Peng et al. 2018 use 5–6 for ARAP).
 const HISTORY: usize = 5;
 
-/// A triangle with the target edge lengths in its own plane: corners about their
-/// centroid, P₀P₁ along the x axis (`None`: no target, the triangle keeps its shape).
-type TargetTriangle = Option<[[f64; 2]; 3]>;
+/// A triangle with the target edge lengths in its own plane, corners P₀, P₁, P₂ about
+/// their centroid with P₀P₁ along the x axis, in the form the local step reads
+/// (`None`: no target, the triangle keeps its shape).
+type TargetTriangle = Option<Target>;
+
+#[derive(Clone, Copy, Debug)]
+struct Target {
+    /// P₁ₓ, P₁ᵧ (= P₀ᵧ), P₂ₓ, P₂ᵧ: P₀ drops out of the Procrustes sums (ΣPₖ = 0).
+    p1: [f64; 2],
+    p2: [f64; 2],
+    /// P₀ − P₂ and P₁ − P₂: what the local step rotates into place.
+    d0: [f64; 2],
+    d1: [f64; 2],
+}
 
 /// Per-thread workspace: each triangle's target, the iterate, and Anderson
 /// acceleration's history.
@@ -60,7 +71,13 @@ pub(super) fn target_lengths(
         let px = (l[0] * l[0] + l[2] * l[2] - l[1] * l[1]) / (2.0 * l[0]);
         let py = (l[2] * l[2] - px * px).max(0.0).sqrt();
         let (cx, cy) = ((l[0] + px) / 3.0, py / 3.0);
-        Some([[-cx, -cy], [l[0] - cx, -cy], [px - cx, py - cy]])
+        let p = [[-cx, -cy], [l[0] - cx, -cy], [px - cx, py - cy]];
+        Some(Target {
+            p1: p[1],
+            p2: p[2],
+            d0: [p[0][0] - p[2][0], p[0][1] - p[2][1]],
+            d1: [p[1][0] - p[2][0], p[1][1] - p[2][1]],
+        })
     }));
 }
 
@@ -103,7 +120,10 @@ pub(super) fn refine(
             out,
         );
         if let Some(v) = *target_volume {
-            hold_volume(system, triangles, v, poisson, grad, step, out);
+            if k == 0 {
+                volume_direction(system, triangles, poisson, grad, step, out);
+            }
+            hold_volume(triangles, v, step, out);
         }
         if k + 1 == iterations {
             break;
@@ -169,17 +189,16 @@ fn volume(triangles: &[[u32; 3]], x: &[Point]) -> f64 {
         / 6.0
 }
 
-/// One Newton step of the volume towards `target` along K⁻¹∇V (the smoothest change of
-/// the frame that moves its volume, in the energy's own metric): x += λ K⁻¹∇V with
-/// λ = (target − V) / (∇V · K⁻¹∇V).
-fn hold_volume(
+/// K⁻¹∇V at `x`: the smoothest change of the frame that moves its volume, in the
+/// energy's own metric. Computed once per frame: the iterates move too little for a
+/// fresh one to pay its solve, and [`hold_volume`] measures V and ∇V each time.
+fn volume_direction(
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
-    target: f64,
     poisson: &mut PoissonScratch,
     grad: &mut Vec<Vector>,
     step: &mut Vec<Vector>,
-    x: &mut [Point],
+    x: &[Point],
 ) {
     grad.clear();
     grad.resize(x.len(), Vector::zeros());
@@ -190,12 +209,24 @@ fn hold_volume(
         grad[t[2] as usize] += a.cross(&b) / 6.0;
     }
     system.solve_vertex_rhs(|v| grad[v as usize], poisson, step);
-    let along = dot(grad, step);
-    if along.is_nan() || along <= 0.0 {
+}
+
+/// One Newton step of the volume towards `target` along `step`: x += λ step with
+/// λ = (target − V) / (∇V · step).
+fn hold_volume(triangles: &[[u32; 3]], target: f64, step: &[Vector], x: &mut [Point]) {
+    let (mut v, mut along) = (0.0, 0.0);
+    for t in triangles {
+        let [a, b, c] = t.map(|v| x[v as usize].coords);
+        let [da, db, dc] = t.map(|v| step[v as usize]);
+        let (bc, ca, ab) = (b.cross(&c), c.cross(&a), a.cross(&b));
+        v += a.dot(&bc);
+        along += bc.dot(&da) + ca.dot(&db) + ab.dot(&dc);
+    }
+    if along.is_nan() || along == 0.0 {
         return;
     }
-    let lambda = (target - volume(triangles, x)) / along;
-    for (p, d) in x.iter_mut().zip(step.iter()) {
+    let lambda = (target - v / 6.0) / (along / 6.0);
+    for (p, d) in x.iter_mut().zip(step) {
         *p += d * lambda;
     }
 }
@@ -259,43 +290,38 @@ fn solve_small(
 
 /// The `target` triangle placed best onto the current corners `c` within their plane
 /// (2-D Procrustes about the centroids), as [X₀ − X₂, X₁ − X₂]; the current triangle
-/// itself where it has no plane or no target.
+/// itself where it has no plane or no target. The plane's frame is u = e₁/|e₁|,
+/// v = n × e₁ / (|n| |e₁|), where the current corners sit at (0, 0), (|e₁|, 0) and
+/// (e₁·e₂/|e₁|, |n|/|e₁|); the 1/|e₁| is folded into the rotation.
 #[inline]
 fn local_target(c: [Point; 3], target: &TargetTriangle) -> [Vector; 2] {
     let keep = [c[0] - c[2], c[1] - c[2]];
-    let Some(tgt) = target else {
+    let Some(t) = target else {
         return keep;
     };
     let (e1, e2) = (c[1] - c[0], c[2] - c[0]);
     let n = e1.cross(&e2);
-    let (len1, nn) = (e1.norm(), n.norm());
-    if !(len1 > 0.0 && nn > 0.0) {
+    let (ll, nn) = (e1.norm_squared(), n.norm_squared());
+    if !(ll > 0.0 && nn > 0.0) {
         return keep;
     }
-    let u = e1 / len1;
-    let v = (n / nn).cross(&u);
-    // Current corners in the plane's frame (c₀ at the origin, c₁ on the x axis), centred.
-    let (x2, y2) = (e2.dot(&u), e2.dot(&v));
-    let (cx, cy) = ((len1 + x2) / 3.0, y2 / 3.0);
-    let cur = [[-cx, -cy], [len1 - cx, -cy], [x2 - cx, y2 - cy]];
-    // The rotation θ maximizing Σ (R pᵢ)·cᵢ.
-    let (mut dot, mut cross) = (0.0, 0.0);
-    for k in 0..3 {
-        let (p, q) = (tgt[k], cur[k]);
-        dot += p[0] * q[0] + p[1] * q[1];
-        cross += p[0] * q[1] - p[1] * q[0];
-    }
+    let nl = nn.sqrt();
+    // |e₁| times the plane coordinates of the current corners c₁, c₂ (c₀ at the origin).
+    let (x1, x2, y2) = (ll, e1.dot(&e2), nl);
+    // |e₁| Σ Pₖ·cₖ and |e₁| Σ Pₖ × cₖ (centring c drops out since ΣPₖ = 0).
+    let dot = t.p1[0] * x1 + t.p2[0] * x2 + t.p2[1] * y2;
+    let cross = t.p2[0] * y2 - t.p1[1] * x1 - t.p2[1] * x2;
     let r = (dot * dot + cross * cross).sqrt();
     let (cos, sin) = if r > 0.0 {
         (dot / r, cross / r)
     } else {
         (1.0, 0.0)
     };
-    // Differences of placed corners: the rotation applied to P₀ − P₂ and P₁ − P₂.
-    let rotate = |p: [f64; 2]| u * (cos * p[0] - sin * p[1]) + v * (sin * p[0] + cos * p[1]);
-    let d0 = [tgt[0][0] - tgt[2][0], tgt[0][1] - tgt[2][1]];
-    let d1 = [tgt[1][0] - tgt[2][0], tgt[1][1] - tgt[2][1]];
-    [rotate(d0), rotate(d1)]
+    let inv = 1.0 / ll.sqrt();
+    let u = e1 * inv;
+    let v = n.cross(&e1) * (inv / nl);
+    let rotate = |d: [f64; 2]| u * (cos * d[0] - sin * d[1]) + v * (sin * d[0] + cos * d[1]);
+    [rotate(t.d0), rotate(t.d1)]
 }
 
 #[cfg(test)]
