@@ -373,6 +373,7 @@ paths:
         - {name: deltas, in: query, description: 'δ values, comma separated, each from −1 to 2; exactly one of deltas or count (an empty value is an absent one).', schema: {type: string}}
         - {name: count, in: query, description: 'N frames at δ = k/(N−1); at most --max-frames.', schema: {type: integer, minimum: 1, maximum: 100000}}
         - {name: method, in: query, schema: {type: string, enum: [mms, linear, gradient], default: mms}}
+        - {name: refine, in: query, description: 'Near-isometric refinement iterations after each frame''s solve (0: none, the default for every method; docs/decisions.md, "Near-isometric refinement").', schema: {type: integer, minimum: 0, maximum: 64, default: 0}}
         - {name: format, in: query, schema: {type: string, enum: [f32, ndjson, glb], default: f32}}
       responses:
         '200':
@@ -410,6 +411,7 @@ paths:
                     - {type: array, items: {type: number}, minItems: 1}
                     - {type: array, items: {type: array, items: {type: number}, minItems: 1}, minItems: 1}
                 method: {type: string, enum: [mms, linear, gradient]}
+                refine: {type: integer, minimum: 0, maximum: 64, default: 0, description: Near-isometric refinement iterations after each frame's solve (0 none).}
                 format: {type: string, enum: [f32, ndjson, glb]}
       responses:
         '200':
@@ -442,6 +444,7 @@ paths:
                 keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000, description: 'Poses of the session, in order (at most --max-keys).'}
                 frames: {type: integer, minimum: 2, maximum: 2000, description: 'Also within --max-animation-mb (frames × vertices × 24 bytes).'}
                 method: {type: string, enum: [mms, linear, gradient]}
+                refine: {type: integer, minimum: 0, maximum: 64, default: 0, description: Near-isometric refinement iterations after each frame's solve (0 none).}
                 fps: {type: number, exclusiveMinimum: 0, default: 24}
       responses:
         '200': {description: The animation., content: {model/gltf-binary: {schema: {type: string, format: binary}}}}
@@ -556,6 +559,7 @@ paths:
                           count: {type: integer, minimum: 1, maximum: 100000}
                           deltas: {type: array, items: {type: number, minimum: -1, maximum: 2}, minItems: 1, maxItems: 100000}
                           method: {type: string, enum: [mms, linear, gradient]}
+                          refine: {type: integer, minimum: 0, maximum: 64, default: 0, description: Near-isometric refinement iterations after each frame's solve (0 none).}
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
                         required: [type, weights]
@@ -564,6 +568,7 @@ paths:
                           type: {const: blend}
                           weights: {type: array, items: {type: array, items: {type: number}, minItems: 1}, minItems: 1, maxItems: 100000, description: One vector per frame, one weight per pose (as POST …/blend).}
                           method: {type: string, enum: [mms, linear, gradient]}
+                          refine: {type: integer, minimum: 0, maximum: 64, default: 0, description: Near-isometric refinement iterations after each frame's solve (0 none).}
                           format: {type: string, enum: [f32, ndjson, glb]}
                       - type: object
                         required: [type, keys, frames]
@@ -573,6 +578,7 @@ paths:
                           keys: {type: array, items: {type: integer, minimum: 0, maximum: 255}, minItems: 2, maxItems: 1000}
                           frames: {type: integer, minimum: 2, maximum: 2000}
                           method: {type: string, enum: [mms, linear, gradient]}
+                          refine: {type: integer, minimum: 0, maximum: 64, default: 0, description: Near-isometric refinement iterations after each frame's solve (0 none).}
                           fps: {type: number, exclusiveMinimum: 0}
                       - type: object
                         required: [type, keys, frames]

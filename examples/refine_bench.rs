@@ -1,82 +1,202 @@
-//! Near-isometric refinement on the shared cat: `cargo run --release --example
-//! refine_bench -- [DATA]`. For reference → each pose at δ = 0.5: mean edge-length
-//! distortion (against the δ-blend of the end poses' lengths) of mms and of mms with
-//! 1, 2, 4, 8, 16, 32 refinement iterations, the time per frame on one thread (run it
-//! with RAYON_NUM_THREADS=1), and each pose's signed volume change against the blend of
-//! the end volumes.
+//! Near-isometric refinement against the baselines, in one run: `cargo run --release
+//! --example refine_bench -- [DATA] [ITERATIONS,…]` (run it with RAYON_NUM_THREADS=1:
+//! the times are one thread's). For the shared cat and Horse.glb (reference → each
+//! pose) and two synthetic characters (pose 1 → each later pose, ground truth known),
+//! at δ = 0.5: mean and worst over the pairs of the edge-length distortion, the
+//! bending (dihedral) deviation and the volume change against the blend of the ends,
+//! the inverted triangles, the time per frame, and for the synthetic characters the
+//! ground-truth error (mean over δ = 0.25, 0.5, 0.75). One JSON line per input and
+//! method: linear, gradient, mms and mms refined with each of ITERATIONS (default
+//! 2,4,8,16).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use shapeshift::eval::{bending_deviation, edge_length_distortion, volume};
-use shapeshift::interp::{InterpMethod, Interpolator};
+use serde_json::json;
+use shapeshift::eval::{
+    bending_deviation, edge_length_distortion, inbetween_error, inverted_triangles, volume_change,
+};
+use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
+use shapeshift::math::{Aabb, Point};
 use shapeshift::mesh::import::{import_files, ImportOptions};
+use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ExtractParams};
+use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+
+/// The true in-between of pair k at δ.
+type Truth = Box<dyn Fn(usize, f64) -> Vec<Point>>;
+
+/// One input: its poses, the pairs measured and, for synthetic ones, the true
+/// in-between of pair k at δ.
+struct Input {
+    name: String,
+    set: PoseSet,
+    pairs: Vec<(usize, usize)>,
+    truth: Option<Truth>,
+}
 
 fn main() {
-    let data = std::env::args()
-        .nth(1)
+    let mut args = std::env::args().skip(1);
+    let data = args
+        .next()
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let iterations: Vec<usize> = args
+        .next()
+        .map(|s| {
+            s.split(',')
+                .map(|n| n.parse().expect("iterations"))
+                .collect()
+        })
+        .unwrap_or_else(|| vec![2, 4, 8, 16]);
+    let mut methods: Vec<(String, Interpolation)> = [
+        ("linear", InterpMethod::Linear),
+        ("gradient", InterpMethod::Gradient),
+        ("mms", InterpMethod::Mms),
+    ]
+    .into_iter()
+    .map(|(n, m)| (n.to_string(), Interpolation::from(m)))
+    .collect();
+    for &n in &iterations {
+        let how = Interpolation::new(Some(InterpMethod::Mms), Some(n)).expect("iterations");
+        methods.push((format!("mms+{n}"), how));
+    }
+    for input in inputs(&data) {
+        measure(&input, &methods);
+    }
+}
+
+fn inputs(data: &Path) -> Vec<Input> {
+    let mut out = Vec::new();
     let cat = data.join("cat-poses");
-    let mut files = vec![cat.join("cat-reference.obj")];
-    files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
-    let set = import_files(&files, &ImportOptions::default()).expect("the cat's poses");
-    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).expect("extraction");
-    let interp = Interpolator::new(&set, &cfg).expect("interpolator");
+    if cat.is_dir() {
+        let mut files = vec![cat.join("cat-reference.obj")];
+        files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
+        let set = import_files(&files, &ImportOptions::default()).expect("the cat's poses");
+        out.push(reference_pairs("cat", set));
+    } else {
+        eprintln!("{}: absent, the cat is skipped", cat.display());
+    }
+    let horse = data.join("three-horse/Horse.glb");
+    if horse.is_file() {
+        let set = import_files(&[horse], &ImportOptions::default()).expect("the horse");
+        out.push(reference_pairs("horse", set));
+    } else {
+        eprintln!("{}: absent, the horse is skipped", horse.display());
+    }
+    for (name, kind) in [
+        ("biped", CharacterKind::Biped),
+        ("slender", CharacterKind::Slender { parts: 5 }),
+    ] {
+        let c = Character::new(kind, &CharacterParams::default());
+        let range = PoseRange {
+            max_bend: 120f64.to_radians(),
+            ..Default::default()
+        };
+        let mut keys = vec![JointPose::rest(c.part_count())];
+        keys.extend((1..6u64).map(|s| c.random_pose(s * 5 + 2, &range)));
+        let set = c.pose_set(&keys).expect("synthetic poses");
+        let pairs: Vec<(usize, usize)> = (2..keys.len()).map(|j| (1, j)).collect();
+        let truth_pairs = pairs.clone();
+        out.push(Input {
+            name: name.into(),
+            set,
+            pairs,
+            truth: Some(Box::new(move |k, d| {
+                let (i, j) = truth_pairs[k];
+                c.pose(&JointPose::interpolate(&keys[i], &keys[j], d))
+            })),
+        });
+    }
+    out
+}
+
+fn reference_pairs(name: &str, set: PoseSet) -> Input {
+    let r = set.reference();
+    let pairs = (0..set.pose_count())
+        .filter(|&p| p != r)
+        .map(|p| (r, p))
+        .collect();
+    Input {
+        name: name.into(),
+        set,
+        pairs,
+        truth: None,
+    }
+}
+
+fn measure(input: &Input, methods: &[(String, Interpolation)]) {
+    let set = &input.set;
+    let t = Instant::now();
+    let cfg = extract(set, &ExtractParams::default(), &|_, _| {}).expect("extraction");
+    let interp = Interpolator::new(set, &cfg).expect("interpolator");
+    eprintln!(
+        "{}: {} triangles, {} components, prepared in {:.2} s",
+        input.name,
+        set.topology().triangles().len(),
+        cfg.components,
+        t.elapsed().as_secs_f64()
+    );
     let topo = set.topology();
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
-    for iterations in [0usize, 1, 2, 4, 8, 16, 32] {
-        let mut edges = Vec::new();
-        let mut vols: Vec<f64> = Vec::new();
-        let mut bends: Vec<f64> = Vec::new();
-        let mut seconds = 0.0;
-        let mut frames = 0;
-        for _ in 0..5 {
-            edges.clear();
-            vols.clear();
-            bends.clear();
-            for p in 1..set.pose_count() {
-                let t = Instant::now();
-                interp
-                    .frame_refined(
-                        0,
-                        p,
-                        0.5,
-                        InterpMethod::Mms,
-                        iterations,
-                        &mut scratch,
-                        &mut out,
-                    )
-                    .expect("frame");
-                seconds += t.elapsed().as_secs_f64();
-                frames += 1;
-                bends.push(bending_deviation(topo, set.pose(0), set.pose(p), &out, 0.5));
-                let target = 0.5 * (volume(topo, set.pose(0)) + volume(topo, set.pose(p)));
-                vols.push((volume(topo, &out) - target) / target);
-                edges.push(edge_length_distortion(
-                    topo,
-                    set.pose(0),
-                    set.pose(p),
-                    &out,
-                    0.5,
-                ));
+    for (name, how) in methods {
+        let (mut edge, mut bend, mut vol, mut inv, mut gt, mut ms) =
+            (vec![], vec![], vec![], vec![], vec![], vec![]);
+        for (k, &(i, j)) in input.pairs.iter().enumerate() {
+            let (a, b) = (set.pose(i), set.pose(j));
+            // One thread's time per frame: the median of 5.
+            let mut times: Vec<f64> = (0..5)
+                .map(|_| {
+                    let t = Instant::now();
+                    interp
+                        .frame_refined(i, j, 0.5, *how, &mut scratch, &mut out)
+                        .expect("frame");
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .collect();
+            times.sort_by(f64::total_cmp);
+            ms.push(times[2]);
+            edge.push(edge_length_distortion(topo, a, b, &out, 0.5) * 100.0);
+            bend.push(bending_deviation(topo, a, b, &out, 0.5));
+            vol.push(volume_change(topo, a, b, &out, 0.5) * 100.0);
+            inv.push(inverted_triangles(topo, a, b, &out) as f64);
+            if let Some(truth) = &input.truth {
+                let diag = Aabb::of(a).expect("a pose").diagonal();
+                let mut e = 0.0;
+                for d in [0.25, 0.5, 0.75] {
+                    interp
+                        .frame_refined(i, j, d, *how, &mut scratch, &mut out)
+                        .expect("frame");
+                    e += inbetween_error(&out, &truth(k, d), diag) / 3.0;
+                }
+                gt.push(e * 100.0);
             }
         }
-        let ms = seconds * 1e3 / frames as f64;
-        let bending = bends.iter().sum::<f64>() / bends.len() as f64;
-        let mean = edges.iter().sum::<f64>() / edges.len() as f64;
-        let worst = edges.iter().copied().fold(0.0, f64::max);
-        let signed: Vec<String> = vols
-            .iter()
-            .take(9)
-            .map(|v| format!("{:+.2}", v * 100.0))
-            .collect();
-        println!("signed volume change % per pose: {}", signed.join(" "));
+        let stat = |v: &[f64]| {
+            if v.is_empty() {
+                return serde_json::Value::Null;
+            }
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let worst = v.iter().copied().fold(f64::MIN, f64::max);
+            json!([round(mean), round(worst)])
+        };
         println!(
             "{}",
-            serde_json::json!({"iterations": iterations, "mean_edge_pct": mean * 100.0, "worst_edge_pct": worst * 100.0, "bending_rad": bending, "ms_per_frame": ms})
+            json!({
+                "input": input.name, "method": name,
+                "edge_pct": stat(&edge), "bending_rad": stat(&bend), "volume_pct": stat(&vol),
+                "inverted": stat(&inv), "truth_error_pct": stat(&gt), "ms": stat(&ms),
+            })
         );
     }
+}
+
+/// Four significant digits, for a readable line.
+fn round(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(3 - x.abs().log10().floor() as i32);
+    (x * scale).round() / scale
 }

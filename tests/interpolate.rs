@@ -2,7 +2,7 @@
 //! in-between error against ground truth on synthetic characters.
 
 use shapeshift::eval::{boundary_error, edge_length_distortion, inbetween_error};
-use shapeshift::interp::{InterpMethod, Interpolator};
+use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
 use shapeshift::mms::{extract, ExtractParams};
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
@@ -276,6 +276,12 @@ fn keyframe_sequences_pass_through_every_key() {
         .is_err());
 }
 
+/// mms with 8 refinement iterations.
+const REFINED: Interpolation = Interpolation {
+    method: InterpMethod::Mms,
+    refine: 8,
+};
+
 #[test]
 fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
     let (set, interp) = star_session(2);
@@ -288,10 +294,10 @@ fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
             .frame(i, j, 0.5, InterpMethod::Mms, &mut scratch, &mut plain)
             .unwrap();
         interp
-            .frame_refined(i, j, 0.5, InterpMethod::Mms, 8, &mut scratch, &mut refined)
+            .frame_refined(i, j, 0.5, REFINED, &mut scratch, &mut refined)
             .unwrap();
         interp
-            .frame_refined(i, j, 0.5, InterpMethod::Mms, 8, &mut scratch, &mut again)
+            .frame_refined(i, j, 0.5, REFINED, &mut scratch, &mut again)
             .unwrap();
         assert_eq!(refined, again, "{i}→{j}: refinement is deterministic");
         // The star is closed: the refinement holds the δ-blend of the end volumes.
@@ -313,15 +319,7 @@ fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
         );
         for (delta, pose) in [(0.0, a), (1.0, b)] {
             interp
-                .frame_refined(
-                    i,
-                    j,
-                    delta,
-                    InterpMethod::Mms,
-                    8,
-                    &mut scratch,
-                    &mut refined,
-                )
+                .frame_refined(i, j, delta, REFINED, &mut scratch, &mut refined)
                 .unwrap();
             interp
                 .frame(i, j, delta, InterpMethod::Mms, &mut scratch, &mut plain)
@@ -338,7 +336,7 @@ fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
         .blend(&w, InterpMethod::Mms, &mut scratch, &mut plain)
         .unwrap();
     interp
-        .blend_refined(&w, InterpMethod::Mms, 8, &mut scratch, &mut refined)
+        .blend_refined(&w, REFINED, &mut scratch, &mut refined)
         .unwrap();
     let (a, b) = (set.pose(1), set.pose(3));
     assert!(

@@ -49,14 +49,15 @@ fn a_job_produces_the_same_frames_as_direct_queries() {
             {"type": "frames", "from": 1, "to": 2, "count": 9},
             {"type": "frames", "from": 0, "to": 2, "deltas": [0, 0.3, 1], "format": "ndjson", "method": "gradient"},
             {"type": "blend", "weights": [[0.2, 0.3, 0.5], [0, 1, 0]]},
-            {"type": "animation", "keys": [0, 2, 1], "frames": 12}
+            {"type": "animation", "keys": [0, 2, 1], "frames": 12},
+            {"type": "frames", "from": 1, "to": 2, "count": 5, "refine": 4}
         ]}),
     );
     assert_eq!(r.status(), 202, "{}", r.text().unwrap());
     let job = json(r)["id"].as_str().unwrap().to_string();
     wait_ready(&c, &s, &id, READY);
     let v = wait_job(&c, &s, &job, READY);
-    assert_eq!(v["progress"]["frames_done"], 9 + 3 + 2 + 12);
+    assert_eq!(v["progress"]["frames_done"], 9 + 3 + 2 + 12 + 5);
     assert_eq!(v["attempts"], 1);
     let tar = c
         .get(s.url(&format!("/v1/jobs/{job}/result")))
@@ -65,7 +66,7 @@ fn a_job_produces_the_same_frames_as_direct_queries() {
     assert_eq!(tar.headers()["content-type"], "application/x-tar");
     let files = untar(&tar.bytes().unwrap());
     let manifest: Value = serde_json::from_slice(&files["manifest.json"]).unwrap();
-    assert_eq!(manifest["outputs"].as_array().unwrap().len(), 4);
+    assert_eq!(manifest["outputs"].as_array().unwrap().len(), 5);
     let direct = |q: &str| {
         c.get(s.url(&format!("/v1/sessions/{id}/frames?{q}")))
             .send()
@@ -79,6 +80,24 @@ fn a_job_produces_the_same_frames_as_direct_queries() {
         files["001-frames.ndjson"],
         direct("from=0&to=2&deltas=0,0.3,1&format=ndjson&method=gradient")
     );
+    // Refined frames: as served directly, not the unrefined ones, and a refinement
+    // beyond the contract's 64 iterations is a JSON 400.
+    assert_eq!(
+        files["004-frames.f32"],
+        direct("from=1&to=2&count=5&refine=4")
+    );
+    assert_ne!(files["004-frames.f32"], direct("from=1&to=2&count=5"));
+    let r = c
+        .get(s.url(&format!(
+            "/v1/sessions/{id}/frames?from=1&to=2&count=5&refine=65"
+        )))
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 400);
+    assert!(json(r)["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains("at most 64"));
     let blend = c
         .post(s.url(&format!("/v1/sessions/{id}/blend")))
         .json(&json!({"weights": [[0.2, 0.3, 0.5], [0, 1, 0]]}))

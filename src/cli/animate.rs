@@ -25,6 +25,8 @@ pub struct AnimateArgs {
     pub config: Option<PathBuf>,
     #[arg(long, default_value_t = 24.0)]
     pub fps: f64,
+    #[command(flatten)]
+    pub refine: super::RefineArg,
 }
 
 /// Flags of `blend`.
@@ -42,6 +44,8 @@ pub struct BlendArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub refine: super::RefineArg,
 }
 
 pub fn animate(
@@ -53,6 +57,7 @@ pub fn animate(
     if args.frames < 2 {
         bail!("--frames must be at least 2");
     }
+    let how = args.refine.with(InterpMethod::Mms)?;
     let (set, asset) = import.import(inputs)?;
     let output = Output::new(&set, Some(&asset));
     if let Some(&k) = args.keys.iter().find(|&&k| k >= set.pose_count()) {
@@ -67,13 +72,8 @@ pub fn animate(
     let mut welded = Vec::new();
     let mut frames = Vec::with_capacity(args.frames);
     for f in 0..args.frames {
-        interp.keyframe(
-            &args.keys,
-            f as f64 / (args.frames - 1) as f64,
-            InterpMethod::Mms,
-            &mut scratch,
-            &mut welded,
-        )?;
+        let delta = f as f64 / (args.frames - 1) as f64;
+        interp.keyframe_refined(&args.keys, delta, how, &mut scratch, &mut welded)?;
         frames.push(set.uploaded_positions(&welded));
     }
     write_atomic(&args.out, &output.glb_animation(&frames, args.fps))?;
@@ -87,13 +87,14 @@ pub fn blend(
     extract: &ExtractTuning,
     args: &BlendArgs,
 ) -> Result<()> {
+    let how = args.refine.with(InterpMethod::Mms)?;
     let (set, asset) = import.import(inputs)?;
     let output = Output::new(&set, Some(&asset));
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
-    interp.blend(&args.weights, InterpMethod::Mms, &mut scratch, &mut welded)?;
+    interp.blend_refined(&args.weights, how, &mut scratch, &mut welded)?;
     write_atomic(
         &args.out,
         &output.glb_frame(&set.uploaded_positions(&welded)),

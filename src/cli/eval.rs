@@ -9,9 +9,9 @@ use anyhow::{bail, Result};
 use serde_json::{json, Map, Value};
 use shapeshift::eval::{
     area_distortion, bending_deviation, boundary_error, edge_length_distortion, folded_triangles,
-    inbetween_error, volume_change,
+    inbetween_error, inverted_triangles, volume_change,
 };
-use shapeshift::interp::{FrameScratch, InterpMethod, Interpolator};
+use shapeshift::interp::{FrameScratch, InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
 use shapeshift::mesh::import::import_files;
 use shapeshift::mesh::PoseSet;
@@ -52,11 +52,7 @@ pub struct EvalArgs {
 const DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
 
 /// A method as measured: the interpolation method and refinement iterations.
-#[derive(Clone, Copy)]
-struct Measured {
-    method: InterpMethod,
-    refine: usize,
-}
+type Measured = Interpolation;
 
 fn measured(s: &str, refine: usize) -> Result<Measured> {
     let (method, refine) = match s {
@@ -66,7 +62,7 @@ fn measured(s: &str, refine: usize) -> Result<Measured> {
         "refined" => (InterpMethod::Mms, refine),
         _ => bail!("unknown method '{s}': expected mms, linear, gradient or refined"),
     };
-    Ok(Measured { method, refine })
+    Interpolation::new(Some(method), Some(refine)).map_err(|e| anyhow::anyhow!("--{e}"))
 }
 
 pub fn run(
@@ -150,8 +146,7 @@ struct Evaluator<'a> {
 impl Evaluator<'_> {
     fn frame(&mut self, from: usize, to: usize, delta: f64, m: Measured) -> Result<()> {
         let (s, o) = (&mut self.scratch, &mut self.out);
-        self.interp
-            .frame_refined(from, to, delta, m.method, m.refine, s, o)?;
+        self.interp.frame_refined(from, to, delta, m, s, o)?;
         Ok(())
     }
 
@@ -181,6 +176,7 @@ impl Evaluator<'_> {
                     "bending_rad": bending_deviation(topo, a, b, x, delta),
                     "volume": volume_change(topo, a, b, x, delta),
                     "folded_triangles": folded_triangles(topo, a, b, x),
+                    "inverted_triangles": inverted_triangles(topo, a, b, x),
                 }),
             );
         }
@@ -221,6 +217,7 @@ fn summarize(reports: &[Value], name: &str) -> Value {
         "bending_rad",
         "volume",
         "folded_triangles",
+        "inverted_triangles",
     ] {
         let v: Vec<f64> = reports.iter().filter_map(|r| at(r, k)).collect();
         let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;

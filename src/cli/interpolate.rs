@@ -32,6 +32,8 @@ pub struct InterpolateArgs {
     /// mms (the paper), linear or gradient (Xu et al. 2005).
     #[arg(long, default_value = "mms", value_parser = str::parse::<InterpMethod>)]
     pub method: InterpMethod,
+    #[command(flatten)]
+    pub refine: super::RefineArg,
     /// A pose configuration from `shapeshift extract` (else it is extracted now).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -97,20 +99,14 @@ pub fn run(
     }
     let (set, asset) = import.import(inputs)?;
     let output = Output::new(&set, Some(&asset));
+    let how = args.refine.with(args.method)?;
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
     let mut frames: Vec<Vec<Point>> = Vec::with_capacity(deltas.len());
     for &d in &deltas {
-        interp.frame(
-            args.from,
-            args.to,
-            d,
-            args.method,
-            &mut scratch,
-            &mut welded,
-        )?;
+        interp.frame_refined(args.from, args.to, d, how, &mut scratch, &mut welded)?;
         frames.push(set.uploaded_positions(&welded));
     }
     match (&args.out, &args.out_dir) {

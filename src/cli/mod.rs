@@ -11,7 +11,24 @@ pub mod interpolate;
 pub mod rig;
 pub mod serve;
 
+use shapeshift::interp::{InterpMethod, Interpolation};
 use shapeshift::mesh::import::ImportOptions;
+
+/// `--refine`, on every command that makes frames.
+#[derive(clap::Args, Clone, Debug)]
+pub struct RefineArg {
+    /// Near-isometric refinement iterations after each frame's solve (default 0; at
+    /// most 64; docs/decisions.md, "Near-isometric refinement").
+    #[arg(long)]
+    pub refine: Option<usize>,
+}
+
+impl RefineArg {
+    /// `method` with these refinement iterations.
+    pub fn with(&self, method: InterpMethod) -> anyhow::Result<Interpolation> {
+        Interpolation::new(Some(method), self.refine).map_err(|e| anyhow::anyhow!("--{e}"))
+    }
+}
 
 /// Import flags shared by every command that reads poses.
 #[derive(clap::Args, Clone, Debug, Default)]

@@ -164,6 +164,24 @@ pub fn folded_triangles(topo: &Topology, start: &[Point], end: &[Point], frame: 
     folded.iter().filter(|&&f| f).count()
 }
 
+/// Triangles inverted in the frame: where the two end poses' normals of a triangle
+/// agree (less than 90° apart), its normal in the frame faces away from both. (Where
+/// they do not, a triangle's path between them is the method's to choose.)
+pub fn inverted_triangles(
+    topo: &Topology,
+    start: &[Point],
+    end: &[Point],
+    frame: &[Point],
+) -> usize {
+    topo.triangles()
+        .iter()
+        .filter(|t| {
+            let (a, b, n) = (normal(start, t), normal(end, t), normal(frame, t));
+            a.dot(&b) > 0.0 && n.dot(&a) < 0.0 && n.dot(&b) < 0.0
+        })
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -213,6 +231,21 @@ mod tests {
         let mut over = x.clone();
         over[3] = Point::new(1.0, 0.0, 0.0) + Vector::new(0.2, -0.5, 0.0);
         assert_eq!(folded_triangles(&topo, &x, &x, &over), 2);
+        // Folded right over, triangle 0–2–3 faces down: inverted against both ends.
+        assert_eq!(inverted_triangles(&topo, &x, &x, &over), 1);
+        assert_eq!(inverted_triangles(&topo, &x, &x, &up), 0);
+        // Ends 80° apart: upright midway is fine, facing down is inverted; ends 120°
+        // apart are not judged.
+        let tri = Topology::new(3, vec![[0, 1, 2]]);
+        let turn = |deg: f64| {
+            let r = Rotation::from_axis_angle(&Vector::x_axis(), deg.to_radians());
+            x[..3].iter().map(|p| r * p).collect::<Vec<_>>()
+        };
+        let inverted =
+            |end: f64, frame: f64| inverted_triangles(&tri, &x[..3], &turn(end), &turn(frame));
+        assert_eq!(inverted(80.0, 40.0), 0);
+        assert_eq!(inverted(80.0, 220.0), 1);
+        assert_eq!(inverted(120.0, 240.0), 0);
         let tet = Topology::new(4, vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]);
         let p = vec![
             Point::origin(),

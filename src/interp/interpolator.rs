@@ -11,7 +11,7 @@ use super::pins;
 use super::poisson::{pose_gradients, PoissonScratch, PoissonSystem};
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch};
-use super::{InterpError, InterpMethod};
+use super::{InterpError, InterpMethod, Interpolation};
 use crate::geom::{slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
@@ -144,54 +144,65 @@ impl Interpolator {
         }
     }
 
-    /// [`Self::frame`], then `iterations` steps of near-isometric refinement towards
-    /// the δ-blend of the end poses' edge lengths (`refine`). A frame that is an input
-    /// pose (δ = 0 or 1, or a pose to itself) is left as it is.
+    /// [`Self::frame`] with `how.method`, then `how.refine` steps of near-isometric
+    /// refinement towards the δ-blend of the end poses' edge lengths (`refine`). A
+    /// frame that is an input pose (δ = 0 or 1, or a pose to itself) is left as it is.
     #[allow(clippy::too_many_arguments)]
     pub fn frame_refined(
         &self,
         from: usize,
         to: usize,
         delta: f64,
-        method: InterpMethod,
-        iterations: usize,
+        how: Interpolation,
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
-        self.frame(from, to, delta, method, scratch, out)?;
-        if iterations == 0 || delta == 0.0 || delta == 1.0 || from == to {
+        self.frame(from, to, delta, how.method, scratch, out)?;
+        if how.refine == 0 || delta == 0.0 || delta == 1.0 || from == to {
             return Ok(());
         }
         let poses = [
             (self.poses[from].as_slice(), 1.0 - delta),
             (self.poses[to].as_slice(), delta),
         ];
-        self.refine(&poses, iterations, scratch, out);
+        self.refine(&poses, how.refine, scratch, out);
         Ok(())
     }
 
-    /// [`Self::blend`], then `iterations` refinement steps towards the weighted mean of
+    /// [`Self::blend`], then `how.refine` refinement steps towards the weighted mean of
     /// the poses' edge lengths; a blend that is one pose is left as it is.
     pub fn blend_refined(
         &self,
         weights: &[f64],
-        method: InterpMethod,
-        iterations: usize,
+        how: Interpolation,
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
-        self.blend(weights, method, scratch, out)?;
+        self.blend(weights, how.method, scratch, out)?;
         let w = normalized(weights, self.poses.len())?;
         let nonzero: Vec<(&[Point], f64)> = w
             .iter()
             .filter(|x| x.1 != 0.0)
             .map(|&(p, x)| (self.poses[p].as_slice(), x))
             .collect();
-        if iterations == 0 || nonzero.len() < 2 {
+        if how.refine == 0 || nonzero.len() < 2 {
             return Ok(());
         }
-        self.refine(&nonzero, iterations, scratch, out);
+        self.refine(&nonzero, how.refine, scratch, out);
         Ok(())
+    }
+
+    /// [`Self::keyframe`], each segment's frame refined as [`Self::frame_refined`].
+    pub fn keyframe_refined(
+        &self,
+        keys: &[usize],
+        delta: f64,
+        how: Interpolation,
+        scratch: &mut FrameScratch,
+        out: &mut Vec<Point>,
+    ) -> Result<(), InterpError> {
+        let (a, b, d) = segment(keys, delta)?;
+        self.frame_refined(a, b, d, how, scratch, out)
     }
 
     /// Refines the solved frame `out` towards the `poses`' weighted edge lengths, its
@@ -233,19 +244,8 @@ impl Interpolator {
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
-        if keys.len() < 2 {
-            return Err(InterpError::BadKeys(format!(
-                "need at least 2 keys, got {}",
-                keys.len()
-            )));
-        }
-        if !delta.is_finite() {
-            return Err(InterpError::BadDelta(delta));
-        }
-        let segments = (keys.len() - 1) as f64;
-        let x = delta.clamp(0.0, 1.0) * segments;
-        let s = (x.floor() as usize).min(keys.len() - 2);
-        self.frame(keys[s], keys[s + 1], x - s as f64, method, scratch, out)
+        let (a, b, d) = segment(keys, delta)?;
+        self.frame(a, b, d, method, scratch, out)
     }
 
     /// Multi-target blending (paper §6): one weight per pose, normalized to sum 1.
@@ -424,6 +424,24 @@ fn prefetch<T>(v: &[T], i: usize) {
         // SAFETY: SSE is part of x86_64; a prefetch is a hint and reads nothing.
         unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>()) };
     }
+}
+
+/// Keyframe sequence `keys` at `delta` ∈ [0, 1] as (from, to, δ) of its segment: the
+/// keys are equally spaced.
+fn segment(keys: &[usize], delta: f64) -> Result<(usize, usize, f64), InterpError> {
+    if keys.len() < 2 {
+        return Err(InterpError::BadKeys(format!(
+            "need at least 2 keys, got {}",
+            keys.len()
+        )));
+    }
+    if !delta.is_finite() {
+        return Err(InterpError::BadDelta(delta));
+    }
+    let segments = (keys.len() - 1) as f64;
+    let x = delta.clamp(0.0, 1.0) * segments;
+    let s = (x.floor() as usize).min(keys.len() - 2);
+    Ok((keys[s], keys[s + 1], x - s as f64))
 }
 
 /// The nonzero weights as (pose, weight / Σ weights), or why they cannot blend `poses`.

@@ -32,6 +32,49 @@ impl std::str::FromStr for InterpMethod {
     }
 }
 
+/// What a caller chooses for a frame: the method and how many near-isometric
+/// refinement iterations follow its solve (`interp::refine`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Interpolation {
+    pub method: InterpMethod,
+    pub refine: usize,
+}
+
+impl Interpolation {
+    /// Refinement iterations when the caller gives none: none. On the shared cat the
+    /// refinement's edge-length gain costs bending (dihedral deviation from the ends'
+    /// blend +28 % at 4 iterations, +66 % at 8) and 3–10× the frame time
+    /// (docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
+    pub const DEFAULT_REFINE: usize = 0;
+    /// Most refinement iterations a frame may ask for (32 run ~60 ms on the cat).
+    pub const MAX_REFINE: usize = 64;
+
+    /// `method` (absent: mms) with `refine` iterations (absent: [`Self::DEFAULT_REFINE`]
+    /// for mms; the baselines stay unrefined unless asked).
+    pub fn new(method: Option<InterpMethod>, refine: Option<usize>) -> Result<Self, String> {
+        let method = method.unwrap_or_default();
+        let refine = match (refine, method) {
+            (Some(n), _) => n,
+            (None, InterpMethod::Mms) => Self::DEFAULT_REFINE,
+            (None, _) => 0,
+        };
+        if refine > Self::MAX_REFINE {
+            return Err(format!(
+                "refine = {refine}: at most {} refinement iterations",
+                Self::MAX_REFINE
+            ));
+        }
+        Ok(Interpolation { method, refine })
+    }
+}
+
+impl From<InterpMethod> for Interpolation {
+    /// The method unrefined.
+    fn from(method: InterpMethod) -> Self {
+        Interpolation { method, refine: 0 }
+    }
+}
+
 /// Why an interpolator could not be built or a frame asked for is invalid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InterpError {

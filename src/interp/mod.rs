@@ -11,7 +11,7 @@ mod refine;
 mod rig;
 
 pub use interpolator::{FrameScratch, Interpolator};
-pub use method::{InterpError, InterpMethod};
+pub use method::{InterpError, InterpMethod, Interpolation};
 pub use poisson::{pose_gradients, PoissonError, PoissonScratch, PoissonSystem};
 pub use rig::{RigAnimation, Skin, IN_BETWEEN_STEPS};
 

@@ -10,7 +10,7 @@ use super::error::ServiceError;
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
-use crate::interp::InterpMethod;
+use crate::interp::{InterpMethod, Interpolation};
 use crate::math::Point;
 
 /// The wire format of streamed frames.
@@ -59,6 +59,16 @@ pub fn parse_method(s: Option<&str>) -> Result<InterpMethod, ServiceError> {
     s.unwrap_or("mms")
         .parse()
         .map_err(ServiceError::bad_request)
+}
+
+/// A request's `method` and `refine` (absent: mms with
+/// [`Interpolation::DEFAULT_REFINE`] iterations).
+pub fn parse_interpolation(
+    method: Option<&str>,
+    refine: Option<usize>,
+) -> Result<Interpolation, ServiceError> {
+    let method = parse_method(method)?;
+    Interpolation::new(Some(method), refine).map_err(ServiceError::bad_request)
 }
 
 /// What to solve, one entry per frame.
@@ -215,6 +225,13 @@ pub struct AnimationPlan {
     #[serde(deserialize_with = "super::integral::one")]
     pub frames: usize,
     pub method: Option<String>,
+    /// Refinement iterations per frame; absent or null: the default.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "super::integral::optional"
+    )]
+    pub refine: Option<usize>,
     /// Frames per second of the glb's timeline; absent or null: 24.
     pub fps: Option<f64>,
 }
@@ -223,9 +240,9 @@ pub struct AnimationPlan {
 pub const MAX_ANIMATION_FRAMES: usize = 2000;
 
 impl AnimationPlan {
-    /// Checks what needs no session; returns the method.
-    pub fn check(&self, limits: &Limits) -> Result<InterpMethod, ServiceError> {
-        let method = parse_method(self.method.as_deref())?;
+    /// Checks what needs no session; returns the method and refinement.
+    pub fn check(&self, limits: &Limits) -> Result<Interpolation, ServiceError> {
+        let method = parse_interpolation(self.method.as_deref(), self.refine)?;
         check_timing(&self.keys, self.frames, self.fps, limits)?;
         Ok(method)
     }
@@ -247,7 +264,7 @@ impl AnimationPlan {
     pub fn render(
         &self,
         p: &Prepared,
-        method: InterpMethod,
+        how: Interpolation,
         metrics: &Metrics,
         cancelled: &std::sync::atomic::AtomicBool,
     ) -> Result<Option<Vec<u8>>, ServiceError> {
@@ -259,7 +276,7 @@ impl AnimationPlan {
                 }
                 let d = k as f64 / (self.frames - 1) as f64;
                 p.interp
-                    .keyframe(&self.keys, d, method, scratch, welded)
+                    .keyframe_refined(&self.keys, d, how, scratch, welded)
                     .map_err(|e| ServiceError::bad_request(e.to_string()))?;
                 frames.push(p.set.uploaded_positions(welded));
             }
@@ -417,7 +434,7 @@ pub(crate) async fn solve_frame(
     prep: Arc<Prepared>,
     plan: Arc<FramePlan>,
     k: usize,
-    method: InterpMethod,
+    how: Interpolation,
     format: FrameFormat,
     metrics: Arc<Metrics>,
 ) -> Result<Vec<u8>, String> {
@@ -429,13 +446,19 @@ pub(crate) async fn solve_frame(
             let (delta, solved) = match &*plan {
                 FramePlan::Pair { from, to, deltas } => (
                     deltas[k],
-                    prep.interp
-                        .frame(*from, *to, deltas[k], method, &mut scratch.0, &mut welded),
+                    prep.interp.frame_refined(
+                        *from,
+                        *to,
+                        deltas[k],
+                        how,
+                        &mut scratch.0,
+                        &mut welded,
+                    ),
                 ),
                 FramePlan::Blend { weights } => (
                     0.0,
                     prep.interp
-                        .blend(&weights[k], method, &mut scratch.0, &mut welded),
+                        .blend_refined(&weights[k], how, &mut scratch.0, &mut welded),
                 ),
             };
             let r = solved.map_err(|e| e.to_string()).map(|()| {

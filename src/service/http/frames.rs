@@ -17,10 +17,11 @@ pub struct FramesQuery {
     deltas: Option<String>,
     count: Option<String>,
     method: Option<String>,
+    refine: Option<String>,
     format: Option<String>,
 }
 
-/// `GET /v1/sessions/{id}/frames?from=&to=&deltas=|count=&method=&format=`.
+/// `GET /v1/sessions/{id}/frames?from=&to=&deltas=|count=&method=&refine=&format=`.
 pub async fn frames(
     State(st): State<AppState>,
     Path(id): Path<String>,
@@ -35,9 +36,15 @@ pub async fn frames(
         deltas: given(q.deltas),
         count: given(q.count),
         method: given(q.method),
+        refine: given(q.refine),
         format: given(q.format),
     };
-    let method = frames::parse_method(q.method.as_deref())?;
+    let refine = q
+        .refine
+        .as_deref()
+        .map(|r| number::<usize>("refine", r))
+        .transpose()?;
+    let method = frames::parse_interpolation(q.method.as_deref(), refine)?;
     let format = FrameFormat::parse(q.format.as_deref())?;
     let need = |name: &str, v: &Option<String>| {
         v.as_deref()
@@ -76,6 +83,8 @@ pub enum Weights {
 pub struct BlendBody {
     weights: Weights,
     method: Option<String>,
+    #[serde(default, deserialize_with = "crate::service::integral::optional")]
+    refine: Option<usize>,
     format: Option<String>,
 }
 
@@ -86,7 +95,7 @@ pub async fn blend(
 ) -> Result<Response<Body>, ApiError> {
     let id = parse_id(&id)?;
     let b: BlendBody = json_body(&body)?;
-    let method = frames::parse_method(b.method.as_deref())?;
+    let method = frames::parse_interpolation(b.method.as_deref(), b.refine)?;
     let format = FrameFormat::parse(b.format.as_deref())?;
     let weights = match b.weights {
         Weights::One(w) => vec![w],

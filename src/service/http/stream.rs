@@ -9,7 +9,7 @@ use bytes::Bytes;
 use tokio_stream::wrappers::ReceiverStream;
 
 use super::ApiError;
-use crate::interp::InterpMethod;
+use crate::interp::Interpolation;
 use crate::service::frames::{solve_frame, FrameFormat, FramePlan};
 use crate::service::metrics::Metrics;
 use crate::service::sessions::Prepared;
@@ -20,7 +20,7 @@ pub async fn stream(
     prep: Arc<Prepared>,
     metrics: Arc<Metrics>,
     plan: FramePlan,
-    method: InterpMethod,
+    method: Interpolation,
     format: FrameFormat,
 ) -> Result<Response<Body>, ApiError> {
     let count = plan.len();

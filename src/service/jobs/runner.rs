@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::{Job, JobRequest, JobStatus, Jobs, Lease, Planned};
-use crate::interp::InterpMethod;
+use crate::interp::Interpolation;
 use crate::mesh::export::AtomicFile;
 use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use crate::service::id::Id;
@@ -332,7 +332,7 @@ impl Jobs {
         prep: &Arc<Prepared>,
         k: usize,
         a: AnimationPlan,
-        method: InterpMethod,
+        method: Interpolation,
         file: &mut AtomicFile,
     ) -> Result<usize, Stopped> {
         let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
@@ -391,7 +391,7 @@ struct Progress {
 struct FrameSolve<'a> {
     prep: &'a Arc<Prepared>,
     plan: Arc<FramePlan>,
-    method: InterpMethod,
+    method: Interpolation,
     format: FrameFormat,
 }
 

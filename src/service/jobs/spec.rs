@@ -25,12 +25,24 @@ pub enum JobRequest {
         count: Option<usize>,
         deltas: Option<Vec<f64>>,
         method: Option<String>,
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "integral::optional"
+        )]
+        refine: Option<usize>,
         format: Option<String>,
     },
     /// Blends, one weight vector per frame (as `POST …/blend`).
     Blend {
         weights: Vec<Vec<f64>>,
         method: Option<String>,
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "integral::optional"
+        )]
+        refine: Option<usize>,
         format: Option<String>,
     },
     /// A keyframe animation glb (as `POST …/animation`).
@@ -52,8 +64,8 @@ pub struct JobSpec {
 
 /// A request, checked and ready to run.
 pub(super) enum Planned {
-    Frames(FramePlan, crate::interp::InterpMethod, FrameFormat),
-    Animation(AnimationPlan, crate::interp::InterpMethod),
+    Frames(FramePlan, crate::interp::Interpolation, FrameFormat),
+    Animation(AnimationPlan, crate::interp::Interpolation),
     Rig(RigPlan),
 }
 
@@ -68,6 +80,7 @@ impl JobRequest {
                 count,
                 deltas,
                 method,
+                refine,
                 format,
             } => {
                 let deltas = frames::pair_deltas(*count, deltas.clone(), limits.max_frames)?;
@@ -77,19 +90,20 @@ impl JobRequest {
                         to: *to,
                         deltas,
                     },
-                    frames::parse_method(method.as_deref())?,
+                    frames::parse_interpolation(method.as_deref(), *refine)?,
                     FrameFormat::parse(format.as_deref())?,
                 ))
             }
             JobRequest::Blend {
                 weights,
                 method,
+                refine,
                 format,
             } => Ok(Planned::Frames(
                 FramePlan::Blend {
                     weights: weights.clone(),
                 },
-                frames::parse_method(method.as_deref())?,
+                frames::parse_interpolation(method.as_deref(), *refine)?,
                 FrameFormat::parse(format.as_deref())?,
             )),
             JobRequest::Animation(a) => {
