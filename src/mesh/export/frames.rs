@@ -95,12 +95,32 @@ pub fn label_color(l: u32) -> [f32; 3] {
 }
 
 /// Per-triangle colours (the component view): `labels[t]` for each uploaded triangle,
-/// `None` drawn grey. Corners are unshared so each triangle has its own colour.
+/// `None` drawn grey.
 pub fn glb_labels(layout: &UploadLayout, positions: &[Point], labels: &[Option<u32>]) -> Vec<u8> {
+    let colors: Vec<[f32; 3]> = (0..layout.triangles.len())
+        .map(|t| {
+            labels
+                .get(t)
+                .copied()
+                .flatten()
+                .map_or([0.5, 0.5, 0.5], label_color)
+        })
+        .collect();
+    glb_triangle_colors(layout, positions, &colors, "components")
+}
+
+/// One colour per uploaded triangle (COLOR_0), as a mesh named `name`. Corners are
+/// unshared so each triangle has its own colour.
+pub fn glb_triangle_colors(
+    layout: &UploadLayout,
+    positions: &[Point],
+    triangle_colors: &[[f32; 3]],
+    name: &str,
+) -> Vec<u8> {
     let mut corners = Vec::with_capacity(layout.triangles.len() * 3);
     let mut colors = Vec::with_capacity(layout.triangles.len() * 9);
     let mut normals = Vec::with_capacity(layout.triangles.len() * 3);
-    for (t, tri) in layout.triangles.iter().enumerate() {
+    for (tri, color) in layout.triangles.iter().zip(triangle_colors) {
         let [a, b, c] = tri.map(|v| positions[v as usize]);
         let n = (b - a).cross(&(c - a));
         let n = if n.norm() > 0.0 {
@@ -108,15 +128,10 @@ pub fn glb_labels(layout: &UploadLayout, positions: &[Point], labels: &[Option<u
         } else {
             Vector::z()
         };
-        let color = labels
-            .get(t)
-            .copied()
-            .flatten()
-            .map_or([0.5, 0.5, 0.5], label_color);
         for p in [a, b, c] {
             corners.push(p);
             normals.push(n);
-            colors.extend_from_slice(&color);
+            colors.extend_from_slice(color);
         }
     }
     let mut b = GlbBuilder::default();
@@ -127,13 +142,13 @@ pub fn glb_labels(layout: &UploadLayout, positions: &[Point], labels: &[Option<u
     let mut root = Map::new();
     root.insert(
         "meshes".into(),
-        json!([{"name": "components", "primitives": [{"attributes": {"POSITION": pos, "NORMAL": nrm, "COLOR_0": col}, "indices": idx, "material": 0, "mode": 4}]}]),
+        json!([{"name": name, "primitives": [{"attributes": {"POSITION": pos, "NORMAL": nrm, "COLOR_0": col}, "indices": idx, "material": 0, "mode": 4}]}]),
     );
     root.insert(
         "materials".into(),
-        json!([{"name": "components", "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.9}, "doubleSided": true}]),
+        json!([{"name": name, "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.9}, "doubleSided": true}]),
     );
-    scene_of_one_node(&mut root, json!({"name": "components", "mesh": 0}));
+    scene_of_one_node(&mut root, json!({"name": name, "mesh": 0}));
     b.finish(root)
 }
 

@@ -13,7 +13,9 @@ mod tangents;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub use frames::{glb_animation, glb_frame, glb_labels, label_color, obj_frame};
+pub use frames::{
+    glb_animation, glb_frame, glb_labels, glb_triangle_colors, label_color, obj_frame,
+};
 pub(crate) use glb_writer::{GlbBuilder, ARRAY_BUFFER};
 pub use normals::vertex_normals;
 pub use round_trip::Output;
