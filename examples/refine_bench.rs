@@ -5,9 +5,9 @@
 //! at δ = 0.5: mean and worst over the pairs of the edge-length distortion, the
 //! bending (dihedral) deviation and the volume change against the blend of the ends,
 //! the inverted triangles, the time per frame, and for the synthetic characters the
-//! ground-truth error (mean over δ = 0.25, 0.5, 0.75). One JSON line per input and
-//! method: linear, gradient, mms and mms refined with each of ITERATIONS (default
-//! 2,4,8,16).
+//! ground-truth error (mean over δ = 0.25, 0.5, 0.75); each also per pair (`per_pair`,
+//! in the order of `pairs`). One JSON line per input and method: linear, gradient,
+//! mms and mms refined with each of ITERATIONS (default 2,4,8,16).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -181,12 +181,17 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
             let worst = v.iter().copied().fold(f64::MIN, f64::max);
             json!([round(mean), round(worst)])
         };
+        let each = |v: &[f64]| v.iter().map(|&x| round(x)).collect::<Vec<_>>();
         println!(
             "{}",
             json!({
                 "input": input.name, "method": name,
                 "edge_pct": stat(&edge), "bending_rad": stat(&bend), "volume_pct": stat(&vol),
                 "inverted": stat(&inv), "truth_error_pct": stat(&gt), "ms": stat(&ms),
+                "pairs": input.pairs, "per_pair": {
+                    "edge_pct": each(&edge), "bending_rad": each(&bend), "volume_pct": each(&vol),
+                    "inverted": each(&inv), "truth_error_pct": each(&gt),
+                },
             })
         );
     }
