@@ -43,7 +43,7 @@ pub struct Interpolation {
 impl Interpolation {
     /// Refinement iterations when the caller gives none: none. On the shared cat the
     /// refinement's edge-length gain costs bending (dihedral deviation from the ends'
-    /// blend +28 % at 4 iterations, +66 % at 8) and 3–10× the frame time
+    /// blend +28 % at 4 iterations, +66 % at 8) and 4–11× the frame time
     /// (docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
     pub const DEFAULT_REFINE: usize = 0;
     /// Most refinement iterations a frame may ask for (32 run ~60 ms on the cat).
