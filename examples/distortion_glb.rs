@@ -4,7 +4,10 @@
 //! mean over its edges of |l − l*| / l* (l* the δ-blend of the end poses' lengths):
 //! white at 0, through yellow to red at 2 % and beyond.
 
-use std::path::{Path, PathBuf};
+#[path = "common/cat.rs"]
+mod cat;
+
+use std::path::Path;
 
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
@@ -17,16 +20,11 @@ const RED: f64 = 0.02;
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let data = args
-        .next()
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let data = cat::data_dir(args.next());
     let pose: usize = args.next().map_or(3, |s| s.parse().expect("pose"));
     let iterations: usize = args.next().map_or(8, |s| s.parse().expect("iterations"));
-    let cat = data.join("cat-poses");
-    let mut files = vec![cat.join("cat-reference.obj")];
-    files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
-    let set = import_files(&files, &ImportOptions::default()).expect("the cat's poses");
+    let set =
+        import_files(&cat::cat_files(&data), &ImportOptions::default()).expect("the cat's poses");
     let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).expect("extraction");
     let interp = Interpolator::new(&set, &cfg).expect("interpolator");
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pictures");

@@ -9,7 +9,10 @@
 //! in the order of `pairs`). One JSON line per input and method: linear, gradient,
 //! mms and mms refined with each of ITERATIONS (default 2,4,8,16).
 
-use std::path::{Path, PathBuf};
+#[path = "common/cat.rs"]
+mod cat;
+
+use std::path::Path;
 use std::time::Instant;
 
 use serde_json::json;
@@ -37,10 +40,7 @@ struct Input {
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let data = args
-        .next()
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let data = cat::data_dir(args.next());
     let iterations: Vec<usize> = args
         .next()
         .map(|s| {
@@ -70,8 +70,7 @@ fn inputs(data: &Path) -> Vec<Input> {
     let mut out = Vec::new();
     let cat = data.join("cat-poses");
     if cat.is_dir() {
-        let mut files = vec![cat.join("cat-reference.obj")];
-        files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
+        let files = cat::cat_files(data);
         let set = import_files(&files, &ImportOptions::default()).expect("the cat's poses");
         out.push(reference_pairs("cat", set));
     } else {

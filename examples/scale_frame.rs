@@ -3,6 +3,9 @@
 //! the minimum and median time of a frame between poses 1 and 9 (run it with
 //! RAYON_NUM_THREADS=1 for one thread's). INHERIT=1 skips the fine mesh's extraction:
 //! each fine triangle takes the label of the coarse triangle it was split from.
+#[path = "common/cat.rs"]
+mod cat;
+
 use shapeshift::interp::{InterpMethod, Interpolator};
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{extract, ExtractParams};
@@ -12,10 +15,9 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let k: usize = args.next().map_or(2, |s| s.parse().expect("K"));
     let frames: usize = args.next().map_or(200, |s| s.parse().expect("FRAMES"));
-    let d = std::env::var("SHAPESHIFT_DATA").unwrap_or_else(|_| "../shared/data".into());
-    let mut files = vec![format!("{d}/cat-poses/cat-reference.obj")];
-    files.extend((1..=9).map(|i| format!("{d}/cat-poses/cat-{i:02}.obj")));
-    let set = import_files(&files, &ImportOptions::default()).expect("the cat poses");
+    let data = cat::data_dir(std::env::var("SHAPESHIFT_DATA").ok());
+    let set =
+        import_files(&cat::cat_files(&data), &ImportOptions::default()).expect("the cat poses");
     let coarse = set;
     let set = shapeshift::mesh::subdivide(&coarse, k).expect("subdivision");
     let t = Instant::now();

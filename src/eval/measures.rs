@@ -124,13 +124,7 @@ pub fn bending_deviation(
 
 /// Signed volume enclosed by the triangles (for a closed, outward-oriented surface).
 pub fn volume(topo: &Topology, x: &[Point]) -> f64 {
-    topo.triangles()
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|v| x[v as usize].coords);
-            a.dot(&b.cross(&c)) / 6.0
-        })
-        .sum()
+    crate::geom::signed_volume(topo.triangles(), x)
 }
 
 /// |V(δ) − lerp(V(0), V(1), δ)| / |lerp(V(0), V(1), δ)|.

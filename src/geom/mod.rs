@@ -5,8 +5,10 @@ mod gradient;
 mod polar;
 mod rigid_fit;
 mod slerp;
+mod volume;
 
 pub use gradient::{deformation_gradient, triangle_area, triangle_frame};
 pub use polar::{polar, Polar};
 pub use rigid_fit::{rigid_fit, RigidTransform};
 pub use slerp::slerp;
+pub use volume::signed_volume;

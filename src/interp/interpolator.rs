@@ -12,7 +12,7 @@ use super::poisson::{pose_gradients, PoissonScratch, PoissonSystem};
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch};
 use super::{InterpError, InterpMethod, Interpolation};
-use crate::geom::{slerp, RigidTransform};
+use crate::geom::{signed_volume, slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
@@ -43,8 +43,9 @@ pub struct Interpolator {
     reference: Vec<Point>,
     /// The welded triangles (the refinement's local step reads their corners).
     triangles: Vec<[u32; 3]>,
-    /// No boundary edge: the refinement holds the frame's volume.
-    closed: bool,
+    /// Each pose's volume where the surface is closed (no boundary edge): the
+    /// refinement holds a frame's volume to their blend.
+    volumes: Option<Vec<f64>>,
 }
 
 impl Interpolator {
@@ -105,7 +106,14 @@ impl Interpolator {
             system,
             reference,
             triangles: topo.triangles().to_vec(),
-            closed: topo.boundary_edge_count() == 0 && topo.non_manifold_edge_count() == 0,
+            volumes: (topo.boundary_edge_count() == 0 && topo.non_manifold_edge_count() == 0).then(
+                || {
+                    set.poses()
+                        .iter()
+                        .map(|p| signed_volume(topo.triangles(), p))
+                        .collect()
+                },
+            ),
         })
     }
 
@@ -147,7 +155,6 @@ impl Interpolator {
     /// [`Self::frame`] with `how.method`, then `how.refine` steps of near-isometric
     /// refinement towards the δ-blend of the end poses' edge lengths (`refine`). A
     /// frame that is an input pose (δ = 0 or 1, or a pose to itself) is left as it is.
-    #[allow(clippy::too_many_arguments)]
     pub fn frame_refined(
         &self,
         from: usize,
@@ -161,11 +168,12 @@ impl Interpolator {
         if how.refine == 0 || delta == 0.0 || delta == 1.0 || from == to {
             return Ok(());
         }
-        let poses = [
-            (self.poses[from].as_slice(), 1.0 - delta),
-            (self.poses[to].as_slice(), delta),
-        ];
-        self.refine(&poses, how.refine, scratch, out);
+        self.refine(
+            &[(from, 1.0 - delta), (to, delta)],
+            how.refine,
+            scratch,
+            out,
+        );
         Ok(())
     }
 
@@ -180,15 +188,10 @@ impl Interpolator {
     ) -> Result<(), InterpError> {
         self.blend(weights, how.method, scratch, out)?;
         let w = normalized(weights, self.poses.len())?;
-        let nonzero: Vec<(&[Point], f64)> = w
-            .iter()
-            .filter(|x| x.1 != 0.0)
-            .map(|&(p, x)| (self.poses[p].as_slice(), x))
-            .collect();
-        if how.refine == 0 || nonzero.len() < 2 {
+        if how.refine == 0 || w.len() < 2 {
             return Ok(());
         }
-        self.refine(&nonzero, how.refine, scratch, out);
+        self.refine(&w, how.refine, scratch, out);
         Ok(())
     }
 
@@ -209,7 +212,7 @@ impl Interpolator {
     /// pinned vertices where the solve put them.
     fn refine(
         &self,
-        poses: &[(&[Point], f64)],
+        weights: &[(usize, f64)],
         iterations: usize,
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
@@ -221,7 +224,11 @@ impl Interpolator {
         } = scratch;
         pinned.clear();
         pinned.extend(self.system.pins().iter().map(|&v| out[v as usize]));
-        refine::target_lengths(&self.triangles, poses, self.closed, r);
+        let volume = self
+            .volumes
+            .as_ref()
+            .map(|v| weights.iter().map(|&(p, w)| w * v[p]).sum());
+        refine::target_lengths(&self.triangles, &self.poses, weights, volume, r);
         refine::refine(
             &self.system,
             &self.triangles,

@@ -46,7 +46,7 @@ impl Interpolation {
     /// blend +28 % at 4 iterations, +66 % at 8) and 4–11× the frame time
     /// (docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
     pub const DEFAULT_REFINE: usize = 0;
-    /// Most refinement iterations a frame may ask for (32 run ~60 ms on the cat).
+    /// Most refinement iterations a frame may ask for (16 take ~19 ms on the cat).
     pub const MAX_REFINE: usize = 64;
 
     /// `method` (absent: mms) with `refine` iterations (absent: [`Self::DEFAULT_REFINE`]

@@ -46,21 +46,23 @@ pub struct RefineScratch {
     dg: Vec<Vec<Vector>>,
 }
 
-/// The triangles' targets from edge lengths Σ_p w_p |edge in pose p| (weights summing
-/// to 1): P₀ at the origin, P₁ on the x axis, P₂ from its two distances (the triangle
-/// inequality clamped), then centred.
+/// The triangles' targets from edge lengths Σ_p w_p |edge in pose p| (`weights`:
+/// (pose, w_p) summing to 1): P₀ at the origin, P₁ on the x axis, P₂ from its two distances (the triangle
+/// inequality clamped), then centred; `volume` is the one the frame is held to (closed
+/// meshes).
 pub(super) fn target_lengths(
     triangles: &[[u32; 3]],
-    poses: &[(&[Point], f64)],
-    closed: bool,
+    poses: &[Vec<Point>],
+    weights: &[(usize, f64)],
+    volume: Option<f64>,
     scratch: &mut RefineScratch,
 ) {
-    scratch.volume = closed.then(|| poses.iter().map(|&(p, w)| w * volume(triangles, p)).sum());
+    scratch.volume = volume;
     scratch.targets.clear();
     scratch.targets.extend(triangles.iter().map(|t| {
         let mut l = [0.0; 3];
-        for &(p, w) in poses {
-            let [a, b, c] = t.map(|v| p[v as usize]);
+        for &(p, w) in weights {
+            let [a, b, c] = t.map(|v| poses[p][v as usize]);
             l[0] += w * (b - a).norm();
             l[1] += w * (c - b).norm();
             l[2] += w * (a - c).norm();
@@ -175,18 +177,6 @@ fn anderson_mix(df: &[Vec<Vector>], dg: &[Vec<Vector>], f: &[Vector], out: &mut 
             }
         }
     }
-}
-
-/// Signed volume of the closed surface `triangles` in `x`.
-fn volume(triangles: &[[u32; 3]], x: &[Point]) -> f64 {
-    triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|v| x[v as usize].coords);
-            a.dot(&b.cross(&c))
-        })
-        .sum::<f64>()
-        / 6.0
 }
 
 /// K⁻¹∇V at `x`: the smoothest change of the frame that moves its volume, in the
@@ -331,7 +321,7 @@ mod tests {
     /// The target of the triangle with the lengths of `p`.
     fn target_of(p: &[Point; 3]) -> TargetTriangle {
         let mut s = RefineScratch::default();
-        target_lengths(&[[0, 1, 2]], &[(p.as_slice(), 1.0)], false, &mut s);
+        target_lengths(&[[0, 1, 2]], &[p.to_vec()], &[(0, 1.0)], None, &mut s);
         s.targets[0]
     }
 
