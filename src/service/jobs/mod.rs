@@ -6,12 +6,17 @@
 //! jobs/{id}/job.json        the accepted spec (never rewritten)
 //! jobs/{id}/state.json      status, progress, attempts, outputs (atomic rewrites)
 //! jobs/{id}/lease           {"owner", "expires_ms"}: who runs it, until when
-//! jobs/{id}/outputs/…       000-frames.f32, 001-animation.glb, … (each atomic)
+//! jobs/{id}/outputs/…       001-animation.glb, 002-rig.glb, … (each atomic)
+//! jobs/{id}/parts/…         000-frames.f32.000000-000063, … (each atomic)
+//! jobs/{id}/leases/…        one per chunk being solved
 //! jobs/{id}/result.tar      manifest.json + the outputs, when done
 //! ```
-//! Exactly once: a runner takes the lease (a conditional write: one of two takers
-//! wins), renews it while working, and skips outputs an earlier attempt already
-//! finished; the `done` transition happens once, by the lease holder.
+//! Exactly once: a runner takes the job's lease (a conditional write: one of two
+//! takers wins) and renews it while working. The work is cut into chunks
+//! ([`chunks`]), each taken by its own lease, so idle replicas help: they solve the
+//! chunks nobody holds. A chunk whose file exists (an earlier attempt's, a helper's) is
+//! skipped; the runner waits for the chunks others hold, packs the result, and makes
+//! the `done` transition, once.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
@@ -29,6 +34,7 @@ use crate::service::sessions::{now_ms, Sessions};
 use crate::service::storage::{JobStore, Status as SessionStatus};
 
 mod callback;
+mod chunks;
 mod pack;
 mod runner;
 mod spec;
@@ -100,6 +106,8 @@ struct Job {
     cancelled: AtomicBool,
     /// This process holds its lease and runs it.
     running_here: AtomicBool,
+    /// This process has helped with it (another replica runs it): done once.
+    helped: AtomicBool,
 }
 
 impl Job {
@@ -110,6 +118,7 @@ impl Job {
             state: Mutex::new(state),
             cancelled: AtomicBool::new(false),
             running_here: AtomicBool::new(false),
+            helped: AtomicBool::new(false),
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The result: manifest and outputs in one tar, streamed file to file.
 
+use super::chunks::Work;
 use super::view::Manifest;
 
 use super::{Job, JobState, Jobs};
@@ -7,8 +8,9 @@ use crate::mesh::export::AtomicFile;
 use crate::service::sessions::now_ms;
 
 impl Jobs {
-    /// Packs manifest and outputs into `result.tar`, streamed file to file.
-    pub(super) fn pack(&self, job: &Job, st: &JobState) -> Result<(), String> {
+    /// Packs manifest and outputs into `result.tar`, streamed file to file (an output
+    /// of several parts: the parts in order, as one file).
+    pub(super) fn pack(&self, job: &Job, st: &JobState, work: &Work) -> Result<(), String> {
         let manifest = serde_json::to_vec_pretty(&Manifest {
             job: job.id.to_string(),
             session: &job.spec.session,
@@ -27,19 +29,22 @@ impl Jobs {
             manifest.len() as u64,
             &manifest[..],
         )?;
-        for name in &st.outputs {
-            let f = self
-                .store
-                .open_file(job.id, &format!("outputs/{name}"))
-                .map_err(|e| e.to_string())?;
-            let len = f.metadata().map_err(|e| e.to_string())?.len();
-            append_file(&mut b, name, len, f)?;
+        for o in &work.outputs {
+            let mut parts = Vec::new();
+            let mut len = 0;
+            for f in work.files(o) {
+                let f = self.store.open_file(job.id, f).map_err(|e| e.to_string())?;
+                len += f.metadata().map_err(|e| e.to_string())?.len();
+                parts.push(f);
+            }
+            append_file(&mut b, &o.name, len, Concat(parts.into_iter().peekable()))?;
         }
         let file = b.into_inner().map_err(|e| e.to_string())?;
         self.store
             .publish(job.id, "result.tar", file)
             .map_err(|e| e.to_string())?;
         self.store.drop_local_outputs(job.id);
+        self.store.remove_parts(job.id);
         Ok(())
     }
 }
@@ -58,4 +63,21 @@ fn append_file(
     h.set_cksum();
     b.append_data(&mut h, name, data)
         .map_err(|e| format!("result.tar: {name}: {e}"))
+}
+
+/// Files read one after the other.
+struct Concat<I: Iterator<Item = std::fs::File>>(std::iter::Peekable<I>);
+
+impl<I: Iterator<Item = std::fs::File>> std::io::Read for Concat<I> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        while let Some(f) = self.0.peek_mut() {
+            match f.read(buf)? {
+                0 if !buf.is_empty() => {
+                    self.0.next();
+                }
+                n => return Ok(n),
+            }
+        }
+        Ok(0)
+    }
 }

@@ -6,7 +6,8 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::{Job, JobRequest, JobStatus, Jobs, Lease, Planned};
+use super::chunks::{Chunk, Work};
+use super::{Job, JobStatus, Jobs, Lease, Planned};
 use crate::interp::Interpolation;
 use crate::mesh::export::AtomicFile;
 use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
@@ -65,12 +66,15 @@ impl Jobs {
                             job.running_here.store(false, Relaxed);
                         }
                     }
-                    None => {
-                        let _ = tokio::time::timeout(IDLE_POLL, this.wake.notified()).await;
-                        // Jobs other replicas accepted (shared store).
-                        let scan = this.clone();
-                        let _ = tokio::task::spawn_blocking(move || scan.rescan()).await;
-                    }
+                    None => match this.next_helpable() {
+                        Some(job) => this.help(&job).await,
+                        None => {
+                            let _ = tokio::time::timeout(IDLE_POLL, this.wake.notified()).await;
+                            // Jobs other replicas accepted (shared store).
+                            let scan = this.clone();
+                            let _ = tokio::task::spawn_blocking(move || scan.rescan()).await;
+                        }
+                    },
                 }
                 // Leases held elsewhere expire with time: look again soon.
                 tokio::task::yield_now().await;
@@ -91,6 +95,84 @@ impl Jobs {
             .filter(|e| !self.lease_held_elsewhere(e.value().id, now))
             .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
             .map(|e| e.value().clone())
+    }
+
+    /// A job another replica runs that this one has not helped with yet.
+    fn next_helpable(&self) -> Option<Arc<Job>> {
+        let now = now_ms();
+        self.map
+            .iter()
+            .filter(|e| {
+                let j = e.value();
+                let st = j.state.lock().expect("job state").status;
+                matches!(st, JobStatus::Queued | JobStatus::Running)
+                    && !j.running_here.load(Relaxed)
+                    && !j.helped.load(Relaxed)
+            })
+            .filter(|e| self.lease_held_elsewhere(e.value().id, now))
+            .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
+            .map(|e| e.value().clone())
+    }
+
+    /// Lends this idle replica to a job another replica runs: solves the chunks nobody
+    /// holds, from the last one back (the runner goes from the first), until none is
+    /// left or a job of its own turns up. The runner alone records the job's state and
+    /// packs its result.
+    async fn help(&self, job: &Arc<Job>) {
+        use tracing::Instrument;
+        let span = tracing::info_span!("job", job = %job.id, role = "helper");
+        let r = self.help_steps(job).instrument(span).await;
+        match r {
+            // The session is not ready here yet: look again later.
+            Ok(None) => tokio::time::sleep(IDLE_POLL).await,
+            Ok(Some(frames)) => {
+                job.helped.store(true, Relaxed);
+                tracing::info!(job = %job.id, frames, "helped with the job");
+            }
+            Err(Stopped::Failed(why)) => {
+                job.helped.store(true, Relaxed);
+                tracing::warn!(job = %job.id, error = %why, "cannot help with the job");
+            }
+            Err(_) => job.helped.store(true, Relaxed),
+        }
+    }
+
+    /// The frames this helper solved (`None`: the job's session is not ready here).
+    async fn help_steps(&self, job: &Arc<Job>) -> Result<Option<usize>, Stopped> {
+        self.refresh(job, false);
+        if job.state.lock().expect("job state").status != JobStatus::Running {
+            return Ok(None);
+        }
+        let Ok(session) = Id::parse(&job.spec.session) else {
+            return Err(Stopped::Failed("bad session id".into()));
+        };
+        let s = self
+            .sessions
+            .get(session)
+            .map_err(|e| Stopped::Failed(e.to_string()))?;
+        if s.status() != SessionStatus::Ready {
+            return Ok(None);
+        }
+        let prep = self
+            .sessions
+            .prepared(&s)
+            .await
+            .map_err(|e| Stopped::Failed(e.to_string()))?;
+        let planned = self.plan_checked(job, &prep)?;
+        let work = Work::of(&planned);
+        let mut progress = Progress::new(Role::Helper);
+        let mut solved = 0;
+        for c in work.chunks.iter().rev() {
+            let own_work = self.next_job().is_some();
+            if job.cancelled.load(Relaxed) || own_work || !self.still_running(job, Role::Helper) {
+                break;
+            }
+            let before = self.store.exists(job.id, &c.file).unwrap_or(false);
+            if !before && self.run_chunk(job, &prep, &planned, c, &mut progress).await? {
+                solved += c.frames.len();
+            }
+        }
+        Ok(Some(solved))
     }
 
     fn lease_held_elsewhere(&self, id: Id, now: u64) -> bool {
@@ -129,6 +211,24 @@ impl Jobs {
         self.store.lease(job.id).release();
     }
 
+    /// Takes a chunk's lease: if there is none, or the current one expired.
+    fn take_chunk(&self, job: &Job, c: &Chunk) -> bool {
+        let now = now_ms();
+        self.store
+            .lease_at(job.id, &c.lease)
+            .take(&self.lease_bytes(), |current| {
+                serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
+            })
+    }
+
+    fn renew_chunk(&self, job: &Job, c: &Chunk) -> bool {
+        self.store
+            .lease_at(job.id, &c.lease)
+            .renew(&self.lease_bytes(), |current| {
+                serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
+            })
+    }
+
     fn fail(&self, job: &Job, why: String) {
         tracing::warn!(job = %job.id, error = %why, "job failed");
         self.update(job, |s| {
@@ -164,25 +264,286 @@ impl Jobs {
             }
             Err(Stopped::Cancelled) => self.finish_cancel(job),
             Err(Stopped::Failed(why)) => self.fail(job, why),
-            Err(Stopped::LeaseLost) => tracing::warn!("lease lost; another runner has the job"),
+            Err(Stopped::LeaseLost | Stopped::ChunkLost) => {
+                tracing::warn!("lease lost; another runner has the job")
+            }
         }
     }
 
-    /// The session, then every request's output, then the result; the frames done.
+    /// The session; then every chunk no other replica holds, in order; then the chunks
+    /// others hold, as their parts appear (or their leases expire, and this replica
+    /// solves them); then the result. Returns the frames done.
     async fn run_steps(&self, job: &Arc<Job>) -> Result<usize, Stopped> {
         let prep = self.wait_for_session(job).await?;
-        let mut progress = Progress {
-            frames: 0,
-            renewed: Instant::now(),
-        };
-        for (k, r) in job.spec.requests.iter().enumerate() {
-            self.run_request(job, &prep, k, r, &mut progress).await?;
+        let planned = self.plan_checked(job, &prep)?;
+        let work = Work::of(&planned);
+        let mut progress = Progress::new(Role::Runner);
+        let mut done = vec![false; work.chunks.len()];
+        let mut recorded = 0;
+        let mut held = Vec::new();
+        for (c, chunk) in work.chunks.iter().enumerate() {
+            if self.run_chunk(job, &prep, &planned, chunk, &mut progress).await? {
+                done[c] = true;
+                self.record_finished(job, &work, &done, &mut recorded, progress.frames);
+            } else {
+                held.push(c);
+            }
+        }
+        while !held.is_empty() {
+            self.keep_leases(job, None, &mut progress)?;
+            tokio::time::sleep(CHUNK_POLL).await;
+            let mut still = Vec::new();
+            for c in held {
+                if job.cancelled.load(Relaxed) {
+                    return Err(Stopped::Cancelled);
+                }
+                if self
+                    .run_chunk(job, &prep, &planned, &work.chunks[c], &mut progress)
+                    .await?
+                {
+                    done[c] = true;
+                } else {
+                    still.push(c);
+                }
+            }
+            held = still;
+            self.record_finished(job, &work, &done, &mut recorded, progress.frames);
         }
         // The result: manifest + outputs in one tar, written atomically.
         let st = job.state.lock().expect("job state").clone();
-        tokio::task::block_in_place(|| self.pack(job, &st))
+        tokio::task::block_in_place(|| self.pack(job, &st, &work))
             .map_err(|e| Stopped::Failed(format!("packing the result: {e}")))?;
         Ok(progress.frames)
+    }
+
+    /// The job's requests planned and checked against its session, all before any is
+    /// solved.
+    fn plan_checked(&self, job: &Job, prep: &Prepared) -> Result<Vec<Planned>, Stopped> {
+        let layout = prep.set.layout();
+        let (poses, v, i) = (
+            prep.interp.pose_count(),
+            layout.vertex_count,
+            layout.triangles.len() * 3,
+        );
+        let budget = &self.limits.budget;
+        let mut planned = Vec::with_capacity(job.spec.requests.len());
+        for (k, r) in job.spec.requests.iter().enumerate() {
+            let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
+            let p = r.plan(budget).map_err(|e| failed(&e))?;
+            match &p {
+                Planned::Frames(plan, ..) => plan.check(poses, usize::MAX),
+                Planned::Animation(a, _) => a.check_session(poses, v, i, budget),
+                Planned::Rig(rig) => rig.check_session(poses),
+            }
+            .map_err(|e| failed(&e))?;
+            planned.push(p);
+        }
+        Ok(planned)
+    }
+
+    /// Chunk `c`: `true` once its file is in the store (an earlier attempt's or another
+    /// replica's, or solved here now), `false` while another replica holds its lease.
+    async fn run_chunk(
+        &self,
+        job: &Arc<Job>,
+        prep: &Arc<Prepared>,
+        planned: &[Planned],
+        c: &Chunk,
+        progress: &mut Progress,
+    ) -> Result<bool, Stopped> {
+        let finished = |p: &mut Progress| {
+            p.frames += c.frames.len();
+            Ok(true)
+        };
+        if self.store.exists(job.id, &c.file).unwrap_or(false) {
+            return finished(progress);
+        }
+        if !self.take_chunk(job, c) {
+            return Ok(false);
+        }
+        // Its writer may have published and released between the look and the take.
+        if self.store.exists(job.id, &c.file).unwrap_or(false) {
+            self.store.lease_at(job.id, &c.lease).release();
+            return finished(progress);
+        }
+        match self.solve_chunk(job, prep, &planned[c.request], c, progress).await {
+            Ok(()) => {
+                self.store.lease_at(job.id, &c.lease).release();
+                finished(progress)
+            }
+            // Another replica took it over (this one stalled past its lease).
+            Err(Stopped::ChunkLost) => Ok(false),
+            Err(e) => {
+                self.store.lease_at(job.id, &c.lease).release();
+                Err(e)
+            }
+        }
+    }
+
+    /// Solves a chunk into its file (streamed to the store frame by frame: a job's
+    /// memory does not grow with its frame count) and publishes it.
+    async fn solve_chunk(
+        &self,
+        job: &Arc<Job>,
+        prep: &Arc<Prepared>,
+        planned: &Planned,
+        c: &Chunk,
+        progress: &mut Progress,
+    ) -> Result<(), Stopped> {
+        let k = c.request;
+        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
+        let mut file = self
+            .store
+            .create_file(job.id, &c.file)
+            .map_err(|e| Stopped::Failed(e.to_string()))?;
+        match planned {
+            Planned::Frames(plan, method, format) => {
+                let solve = FrameSolve {
+                    prep,
+                    plan: Arc::new(plan.clone()),
+                    method: *method,
+                    format: *format,
+                };
+                self.write_frames(job, c, solve, &mut file, progress)
+                    .await?;
+            }
+            Planned::Animation(a, method) => {
+                self.write_animation(job, prep, k, a.clone(), *method, &mut file)
+                    .await?;
+            }
+            Planned::Rig(rig) => {
+                let (p, rig) = (prep.clone(), rig.clone());
+                let glb = tokio::task::spawn_blocking(move || rig.render(&p))
+                    .await
+                    .map_err(|e| failed(&e))?
+                    .map_err(|e| failed(&e))?;
+                tokio::task::block_in_place(|| write_all(&mut file, &glb))?;
+            }
+        }
+        if job.cancelled.load(Relaxed) || !self.still_running(job, progress.role) {
+            return Err(Stopped::Cancelled);
+        }
+        // An object-store upload of megabytes must not hold up the async worker that
+        // answers queries meanwhile.
+        tokio::task::block_in_place(|| self.store.publish(job.id, &c.file, file))
+            .map_err(|e| Stopped::Failed(e.to_string()))
+    }
+
+    /// Whether the job is still there to work for: its runner knows; a helper reads
+    /// its state (the job may have been deleted, or have ended, through another
+    /// replica).
+    fn still_running(&self, job: &Job, role: Role) -> bool {
+        role == Role::Runner
+            || self
+                .read_state(job.id)
+                .is_some_and(|s| s.status == JobStatus::Running)
+    }
+
+    /// Solves the frames of a chunk one by one into `file`, keeping the leases.
+    async fn write_frames(
+        &self,
+        job: &Job,
+        c: &Chunk,
+        solve: FrameSolve<'_>,
+        file: &mut AtomicFile,
+        progress: &mut Progress,
+    ) -> Result<(), Stopped> {
+        for f in c.frames.clone() {
+            if job.cancelled.load(Relaxed) {
+                return Err(Stopped::Cancelled);
+            }
+            let frame = frames::solve_frame(
+                solve.prep.clone(),
+                solve.plan.clone(),
+                f,
+                solve.method,
+                solve.format,
+                self.metrics.clone(),
+            )
+            .await
+            .map_err(|e| Stopped::Failed(format!("request {}: {e}", c.request)))?;
+            tokio::task::block_in_place(|| write_all(file, &frame))?;
+            self.keep_leases(job, Some(c), progress)?;
+        }
+        self.metrics.frames_served.inc_by(c.frames.len() as u64);
+        Ok(())
+    }
+
+    /// Renews the leases this task holds every third of their term: the job's (its
+    /// runner: then it also records the progress) and the chunk's it is solving.
+    fn keep_leases(
+        &self,
+        job: &Job,
+        chunk: Option<&Chunk>,
+        progress: &mut Progress,
+    ) -> Result<(), Stopped> {
+        if progress.renewed.elapsed() < self.limits.lease / 3 {
+            return Ok(());
+        }
+        if progress.role == Role::Runner {
+            if !self.renew_lease(job) {
+                return Err(Stopped::LeaseLost);
+            }
+            let d = progress.frames;
+            self.update(job, |s| s.frames_done = d);
+        }
+        if let Some(c) = chunk {
+            if !self.renew_chunk(job, c) {
+                return Err(Stopped::ChunkLost);
+            }
+        }
+        progress.renewed = Instant::now();
+        Ok(())
+    }
+
+    /// Renders an animation glb whole (its size was checked against
+    /// --max-animation-mb) and writes it.
+    async fn write_animation(
+        &self,
+        job: &Arc<Job>,
+        prep: &Arc<Prepared>,
+        k: usize,
+        a: AnimationPlan,
+        method: Interpolation,
+        file: &mut AtomicFile,
+    ) -> Result<(), Stopped> {
+        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
+        let (p, metrics, j) = (prep.clone(), self.metrics.clone(), job.clone());
+        let glb = tokio::task::spawn_blocking(move || a.render(&p, method, &metrics, &j.cancelled))
+            .await
+            .map_err(|e| failed(&e))?
+            .map_err(|e| failed(&e))?
+            .ok_or(Stopped::Cancelled)?;
+        tokio::task::block_in_place(|| write_all(file, &glb))
+    }
+
+    /// Records the outputs whose chunks are all done (in request order: the state lists
+    /// them so) and the frames done so far.
+    fn record_finished(
+        &self,
+        job: &Job,
+        work: &Work,
+        done: &[bool],
+        recorded: &mut usize,
+        frames: usize,
+    ) {
+        let first = *recorded;
+        while work
+            .outputs
+            .get(*recorded)
+            .is_some_and(|o| done[o.chunks.clone()].iter().all(|&d| d))
+        {
+            *recorded += 1;
+        }
+        let names = &work.outputs[first..*recorded];
+        self.update(job, |s| {
+            s.frames_done = frames;
+            for o in names {
+                if !s.outputs.iter().any(|n| *n == o.name) {
+                    s.outputs.push(o.name.clone());
+                }
+            }
+        });
     }
 
     /// The job's session once it is ready (a job may be submitted right after it).
@@ -217,154 +578,6 @@ impl Jobs {
         }
     }
 
-    /// Request `k`: skipped if an earlier attempt finished it (outputs are written
-    /// atomically), else solved into its output file and published.
-    async fn run_request(
-        &self,
-        job: &Arc<Job>,
-        prep: &Arc<Prepared>,
-        k: usize,
-        r: &JobRequest,
-        progress: &mut Progress,
-    ) -> Result<(), Stopped> {
-        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
-        let planned = r.plan(&self.limits.budget).map_err(|e| failed(&e))?;
-        let name = planned.file_name(k);
-        let output = format!("outputs/{name}");
-        if self.store.exists(job.id, &output).unwrap_or(false) {
-            progress.frames += planned.frames();
-            self.record_output(job, progress.frames, &name);
-            return Ok(());
-        }
-        // Each output is written to the store as it is solved: a job's memory does not
-        // grow with its frame count.
-        let mut file = self
-            .store
-            .create_file(job.id, &output)
-            .map_err(|e| Stopped::Failed(e.to_string()))?;
-        match planned {
-            Planned::Frames(plan, method, format) => {
-                plan.check(prep.interp.pose_count(), usize::MAX)
-                    .map_err(|e| failed(&e))?;
-                let solve = FrameSolve {
-                    prep,
-                    plan: Arc::new(plan),
-                    method,
-                    format,
-                };
-                self.write_frames(job, k, solve, &mut file, progress)
-                    .await?;
-            }
-            Planned::Animation(a, method) => {
-                progress.frames += self
-                    .write_animation(job, prep, k, a, method, &mut file)
-                    .await?;
-            }
-            Planned::Rig(rig) => {
-                rig.check_session(prep.interp.pose_count())
-                    .map_err(|e| failed(&e))?;
-                let p = prep.clone();
-                let glb = tokio::task::spawn_blocking(move || rig.render(&p))
-                    .await
-                    .map_err(|e| failed(&e))?
-                    .map_err(|e| failed(&e))?;
-                tokio::task::block_in_place(|| write_all(&mut file, &glb))?;
-                progress.frames += 1;
-            }
-        }
-        if job.cancelled.load(Relaxed) {
-            return Err(Stopped::Cancelled);
-        }
-        // An object-store upload of megabytes must not hold up the async worker that
-        // answers queries meanwhile.
-        tokio::task::block_in_place(|| self.store.publish(job.id, &output, file))
-            .map_err(|e| Stopped::Failed(e.to_string()))?;
-        self.record_output(job, progress.frames, &name);
-        Ok(())
-    }
-
-    /// Solves the frames of a plan one by one into `file`, renewing the lease and
-    /// recording progress every third of it.
-    async fn write_frames(
-        &self,
-        job: &Job,
-        k: usize,
-        solve: FrameSolve<'_>,
-        file: &mut AtomicFile,
-        progress: &mut Progress,
-    ) -> Result<(), Stopped> {
-        let renew_every = self.limits.lease / 3;
-        let n = solve.plan.len();
-        for f in 0..n {
-            if job.cancelled.load(Relaxed) {
-                return Err(Stopped::Cancelled);
-            }
-            let frame = frames::solve_frame(
-                solve.prep.clone(),
-                solve.plan.clone(),
-                f,
-                solve.method,
-                solve.format,
-                self.metrics.clone(),
-            )
-            .await
-            .map_err(|e| Stopped::Failed(format!("request {k}: {e}")))?;
-            tokio::task::block_in_place(|| write_all(file, &frame))?;
-            progress.frames += 1;
-            if progress.renewed.elapsed() >= renew_every {
-                if !self.renew_lease(job) {
-                    return Err(Stopped::LeaseLost);
-                }
-                progress.renewed = Instant::now();
-                let d = progress.frames;
-                self.update(job, |s| s.frames_done = d);
-            }
-        }
-        self.metrics.frames_served.inc_by(n as u64);
-        Ok(())
-    }
-
-    /// Renders an animation glb whole (its size was checked against
-    /// --max-animation-mb) and writes it; its frame count.
-    async fn write_animation(
-        &self,
-        job: &Arc<Job>,
-        prep: &Arc<Prepared>,
-        k: usize,
-        a: AnimationPlan,
-        method: Interpolation,
-        file: &mut AtomicFile,
-    ) -> Result<usize, Stopped> {
-        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
-        let layout = prep.set.layout();
-        let (poses, v, i) = (
-            prep.interp.pose_count(),
-            layout.vertex_count,
-            layout.triangles.len() * 3,
-        );
-        a.check_session(poses, v, i, &self.limits.budget)
-            .map_err(|e| failed(&e))?;
-        let (p, metrics, j) = (prep.clone(), self.metrics.clone(), job.clone());
-        let frames = a.frames;
-        let glb = tokio::task::spawn_blocking(move || a.render(&p, method, &metrics, &j.cancelled))
-            .await
-            .map_err(|e| failed(&e))?
-            .map_err(|e| failed(&e))?
-            .ok_or(Stopped::Cancelled)?;
-        tokio::task::block_in_place(|| write_all(file, &glb))?;
-        Ok(frames)
-    }
-
-    /// Records a finished output and the frames done so far.
-    fn record_output(&self, job: &Job, frames: usize, name: &str) {
-        self.update(job, |s| {
-            s.frames_done = frames;
-            if !s.outputs.iter().any(|o| o == name) {
-                s.outputs.push(name.to_string());
-            }
-        });
-    }
-
     fn finish_cancel(&self, job: &Job) {
         self.release_lease(job);
         self.store.remove(job.id);
@@ -377,14 +590,34 @@ enum Stopped {
     /// The job was deleted.
     Cancelled,
     Failed(String),
-    /// Another runner took the lease (this one stalled past it).
+    /// Another runner took the job's lease (this one stalled past it).
     LeaseLost,
+    /// Another replica took the chunk's lease (this one stalled past it).
+    ChunkLost,
 }
 
-/// Frames done so far and when the lease was last renewed.
+/// Whether a task runs the job (holds its lease, records its state) or helps with it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    Runner,
+    Helper,
+}
+
+/// Frames done so far and when the leases were last renewed.
 struct Progress {
+    role: Role,
     frames: usize,
     renewed: Instant,
+}
+
+impl Progress {
+    fn new(role: Role) -> Progress {
+        Progress {
+            role,
+            frames: 0,
+            renewed: Instant::now(),
+        }
+    }
 }
 
 /// What solving a frames request needs.
@@ -401,6 +634,9 @@ const IDLE_POLL: Duration = Duration::from_millis(500);
 
 /// How often a job waiting for its session looks again.
 const SESSION_POLL: Duration = Duration::from_millis(100);
+
+/// How often a runner waiting for chunks other replicas hold looks again.
+const CHUNK_POLL: Duration = Duration::from_millis(50);
 
 fn write_all(file: &mut AtomicFile, bytes: &[u8]) -> Result<(), Stopped> {
     std::io::Write::write_all(file, bytes).map_err(|e| Stopped::Failed(file.error(e).to_string()))

@@ -6,11 +6,13 @@
 //! jobs/{id}/state.json     status, progress, outputs (whole rewrites; written last at
 //!                          submission, so a job without it is not one yet)
 //! jobs/{id}/lease          the runner's lease: {"owner", "expires_ms"}
-//! jobs/{id}/outputs/NAME   one file per finished request
+//! jobs/{id}/outputs/NAME   an animation or rig request's output
+//! jobs/{id}/parts/NAME.A-B frames A..B of a frames request's output (see jobs::chunks)
+//! jobs/{id}/leases/K-A     the lease of the chunk of request K from frame A
 //! jobs/{id}/result.tar     manifest + outputs, once done
 //! ```
 //!
-//! The lease is the one place two replicas race ([`Lease`]). Outputs and the result are
+//! The leases are the one place replicas race ([`Lease`]). Outputs and the result are
 //! written as local files first (in place in a directory, in `cache/jobs/` for object
 //! storage, then uploaded in parts).
 
@@ -77,7 +79,7 @@ impl JobStore {
     /// the object-store cache — only where the writer is gone (another replica's may be
     /// in progress).
     pub fn clean_leftovers(&self) {
-        let _ = leftovers::remove(&self.local(), "outputs");
+        let _ = leftovers::remove(&self.local(), &["outputs", "parts"]);
     }
 
     /// The ids of the stored jobs (complete or not: [`JobStore::read`] tells).
@@ -164,7 +166,21 @@ impl JobStore {
 
     /// The job's lease record (see [`Lease`]).
     pub fn lease(&self, id: Id) -> Lease<'_> {
-        Lease::new(&*self.backend, key(id, "lease"))
+        self.lease_at(id, "lease")
+    }
+
+    /// A lease record among the job's files (a chunk's: see `jobs::chunks`).
+    pub fn lease_at(&self, id: Id, name: &str) -> Lease<'_> {
+        Lease::new(&*self.backend, key(id, name))
+    }
+
+    /// Removes the job's part files once the result holds them (and, on object
+    /// storage, this replica's copies).
+    pub fn remove_parts(&self, id: Id) {
+        let _ = self.backend.delete_all(&key(id, "parts"));
+        if !self.in_place() {
+            let _ = std::fs::remove_dir_all(self.cache.join(id.to_string()).join("parts"));
+        }
     }
 
     /// The finished result as a local file (object storage: downloaded once into the

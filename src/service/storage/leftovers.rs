@@ -6,8 +6,8 @@
 use std::path::Path;
 
 /// Removes the leftovers in `dir` (a store's `sessions/` or `jobs/`): `.incoming-*`
-/// folders, and temporary files in each entry's folder and its `sub` folder.
-pub fn remove(dir: &Path, sub: &str) -> std::io::Result<()> {
+/// folders, and temporary files in each entry's folder and its `subs` folders.
+pub fn remove(dir: &Path, subs: &[&str]) -> std::io::Result<()> {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -21,7 +21,9 @@ pub fn remove(dir: &Path, sub: &str) -> std::io::Result<()> {
             }
         } else if e.path().is_dir() {
             remove_temps(&e.path());
-            remove_temps(&e.path().join(sub));
+            for sub in subs {
+                remove_temps(&e.path().join(sub));
+            }
         }
     }
     Ok(())

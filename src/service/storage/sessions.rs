@@ -128,7 +128,7 @@ impl SessionStore {
                 path: dir.clone(),
                 source,
             })?;
-            leftovers::remove(&dir, "inputs").map_err(|source| StoreError::Io {
+            leftovers::remove(&dir, &["inputs"]).map_err(|source| StoreError::Io {
                 path: dir.clone(),
                 source,
             })?;
