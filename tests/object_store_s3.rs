@@ -157,16 +157,15 @@ fn jobs_in_an_s3_bucket_outlive_their_runner() {
     let job = job_outlives_its_runner(&c, a, b, &id, Duration::from_secs(180));
     let url = format!("{endpoint}/frames-bucket?list-type=2&prefix=shapeshift/jobs/{job}/");
     let listing = c.get(url).send().unwrap().text().unwrap();
-    for key in [
-        "job.json",
-        "state.json",
-        "outputs/001-frames.f32",
-        "result.tar",
-    ] {
+    for key in ["job.json", "state.json", "result.tar"] {
         assert!(
             listing.contains(&format!("shapeshift/jobs/{job}/{key}")),
             "{key}: {listing}"
         );
+    }
+    // The frames' parts and their chunks' leases went once the result held them.
+    for gone in ["/parts/", "/leases/"] {
+        assert!(!listing.contains(gone), "{gone}: {listing}");
     }
     assert!(!tmp.path().join(format!("a/jobs/{job}")).exists());
 }

@@ -10,6 +10,7 @@ mod harness;
 use std::time::{Duration, Instant};
 
 use harness::*;
+use serde_json::json;
 
 const READY: Duration = Duration::from_secs(180);
 
@@ -47,6 +48,67 @@ fn two_servers_on_one_store_share_sessions_and_take_over_jobs() {
 
     job_outlives_its_runner(&c, a, b, &id, READY);
 }
+
+/// A job on two replicas is shared: the one that accepted it runs it, the other helps
+/// with its chunks; every frame is solved once, and the result is the frames the
+/// direct queries give.
+#[test]
+fn two_replicas_share_one_job_and_solve_each_frame_once() {
+    let (_tmp, a, b) = two_replicas();
+    let c = client();
+    let (id, _, _) = shared_session(&c, &a, &b);
+    let before = [frames_served(&c, &a), frames_served(&c, &b)];
+    let body = json!({"session": id, "requests": [
+        {"type": "frames", "from": 0, "to": 1, "count": FRAMES},
+        {"type": "animation", "keys": [0, 1, 2], "frames": 12},
+        {"type": "frames", "from": 1, "to": 2, "count": 40, "format": "ndjson"}
+    ]});
+    let r = c.post(a.url("/v1/jobs")).json(&body).send().unwrap();
+    assert_eq!(r.status(), 202);
+    let job = json(r)["id"].as_str().unwrap().to_string();
+    let t = Instant::now();
+    let v = loop {
+        let v = json(c.get(b.url(&format!("/v1/jobs/{job}"))).send().unwrap());
+        if v["status"] == "done" {
+            break v;
+        }
+        assert_ne!(v["status"], "failed", "{v}");
+        assert!(t.elapsed() < READY, "not done: {v}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let wall = t.elapsed();
+    assert_eq!(v["attempts"], 1, "{v}");
+    assert_eq!(v["progress"]["frames_done"], FRAMES + 12 + 40, "{v}");
+    let solved = [
+        frames_served(&c, &a) - before[0],
+        frames_served(&c, &b) - before[1],
+    ];
+    notice!("NOTICE: {FRAMES}-frame job in {wall:?}; frames solved by A, B: {solved:?}");
+    assert_eq!(solved[0] + solved[1], (FRAMES + 12 + 40) as f64, "each frame once");
+    assert!(solved[0] > 0.0 && solved[1] > 0.0, "both replicas worked: {solved:?}");
+    assert!(b.log_text().contains("helped with the job"), "{}", b.log_text());
+
+    let files = untar(&get_bytes(&c, &a, &format!("/v1/jobs/{job}/result")));
+    let direct = |q: &str| get_bytes(&c, &a, &format!("/v1/sessions/{id}/{q}"));
+    assert_eq!(
+        files["000-frames.f32"],
+        direct(&format!("frames?from=0&to=1&count={FRAMES}")),
+        "the parts, in order"
+    );
+    let ndjson = direct("frames?from=1&to=2&count=40&format=ndjson");
+    assert_eq!(files["002-frames.ndjson"], ndjson);
+    assert!(files["001-animation.glb"].starts_with(b"glTF"));
+    // The parts and their leases are gone once the result holds them.
+    let left = walk(&_tmp.path().join(format!("shared/jobs/{job}")));
+    assert!(
+        left.iter().all(|p| !p.to_string_lossy().contains("/parts/")
+            && !p.to_string_lossy().contains("/leases/")),
+        "{left:?}"
+    );
+}
+
+/// Frames of the shared job: long enough (a few seconds) for the idle replica to join.
+const FRAMES: usize = 6000;
 
 /// Replicas without a shared directory: sessions in an object store (`file://`, the
 /// same object_store code path as S3), each process with a data dir of its own.

@@ -446,6 +446,21 @@ pub fn get_bytes(c: &Client, s: &Server, path: &str) -> Vec<u8> {
     c.get(s.url(path)).send().unwrap().bytes().unwrap().to_vec()
 }
 
+/// The value of an unlabelled metric in a `/metrics` text.
+pub fn metric(text: &str, name: &str) -> f64 {
+    text.lines()
+        .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("metric {name} missing"))
+}
+
+/// Frames a server has solved and sent (streams and jobs).
+pub fn frames_served(c: &Client, s: &Server) -> f64 {
+    let m = c.get(s.url("/metrics")).send().unwrap().text().unwrap();
+    metric(&m, "shapeshift_frames_served_total")
+}
+
 /// The replica name a server gives in `/healthz`.
 pub fn replica(c: &Client, s: &Server) -> String {
     json(c.get(s.url("/healthz")).send().unwrap())["replica"]

@@ -44,7 +44,7 @@ impl Jobs {
             .publish(job.id, "result.tar", file)
             .map_err(|e| e.to_string())?;
         self.store.drop_local_outputs(job.id);
-        self.store.remove_parts(job.id);
+        self.store.remove_chunks(job.id);
         Ok(())
     }
 }

@@ -175,9 +175,10 @@ impl JobStore {
     }
 
     /// Removes the job's part files once the result holds them (and, on object
-    /// storage, this replica's copies).
-    pub fn remove_parts(&self, id: Id) {
+    /// storage, this replica's copies), and what its chunks' leases left.
+    pub fn remove_chunks(&self, id: Id) {
         let _ = self.backend.delete_all(&key(id, "parts"));
+        let _ = self.backend.delete_all(&key(id, "leases"));
         if !self.in_place() {
             let _ = std::fs::remove_dir_all(self.cache.join(id.to_string()).join("parts"));
         }
