@@ -5,7 +5,8 @@
 //! processes on one shared data dir; a job of FRAMES in-betweens (poses 1 → 9, f32) runs
 //! on one replica, then on two. Each replica is pinned to a core of its own (as if each
 //! were a machine with one core), so the two-replica run has twice the cores, not
-//! twice the threads on the same ones. Prints the wall times (submission to `done`),
+//! twice the threads on the same ones. Each replica has the session prepared before
+//! the job (one frame queried). Prints the wall times (submission to `done`),
 //! their ratio and the frames each replica solved.
 #[path = "common/cat.rs"]
 mod cat;
@@ -36,8 +37,16 @@ impl Drop for Replica {
 fn binary() -> PathBuf {
     // target/release/examples/replica_bench → target/release/shapeshift
     let exe = std::env::current_exe().expect("this example's path");
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("shapeshift");
-    assert!(bin.is_file(), "{} missing: cargo build --release first", bin.display());
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join("shapeshift");
+    assert!(
+        bin.is_file(),
+        "{} missing: cargo build --release first",
+        bin.display()
+    );
     bin
 }
 
@@ -106,7 +115,10 @@ fn upload(c: &Client, r: &Replica, objs: &[(String, Vec<u8>)]) -> String {
         .send()
         .and_then(|r| r.json())
         .unwrap();
-    let id = v["id"].as_str().unwrap_or_else(|| panic!("{v}")).to_string();
+    let id = v["id"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{v}"))
+        .to_string();
     loop {
         let s = get(c, r, &format!("/v1/sessions/{id}"));
         match s["status"].as_str() {
@@ -114,6 +126,19 @@ fn upload(c: &Client, r: &Replica, objs: &[(String, Vec<u8>)]) -> String {
             Some("failed") => panic!("extraction failed: {s}"),
             _ => std::thread::sleep(Duration::from_millis(100)),
         }
+    }
+}
+
+/// One frame from each replica, so that each has the session prepared (as replicas
+/// serving a session for a while have): the times are of the job alone.
+fn warm(c: &Client, replicas: &[Replica], session: &str) {
+    for r in replicas {
+        let q = format!(
+            "{}/v1/sessions/{session}/frames?from=1&to=9&count=1",
+            r.base
+        );
+        let ok = c.get(q).send().is_ok_and(|r| r.status().is_success());
+        assert!(ok, "a frame from {}", r.base);
     }
 }
 
@@ -131,7 +156,10 @@ fn run_job(c: &Client, replicas: &[Replica], session: &str, frames: usize) -> (f
         .send()
         .and_then(|r| r.json())
         .unwrap();
-    let job = v["id"].as_str().unwrap_or_else(|| panic!("{v}")).to_string();
+    let job = v["id"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{v}"))
+        .to_string();
     loop {
         let v = get(c, &replicas[0], &format!("/v1/jobs/{job}"));
         match v["status"].as_str() {
@@ -163,7 +191,10 @@ fn main() {
         .map(|p| {
             let welded = set.pose(p);
             let uploaded = set.uploaded_positions(welded);
-            (format!("pose-{p:02}.obj"), obj_frame(set.layout(), &uploaded))
+            (
+                format!("pose-{p:02}.obj"),
+                obj_frame(set.layout(), &uploaded),
+            )
         })
         .collect();
     let c = Client::builder().timeout(None).build().unwrap();
@@ -172,6 +203,7 @@ fn main() {
     let one_dir = tmp.path().join("one");
     let one = start(&one_dir, 0);
     let session = upload(&c, &one, &objs);
+    warm(&c, std::slice::from_ref(&one), &session);
     let (one_s, one_solved) = run_job(&c, std::slice::from_ref(&one), &session, frames);
     drop(one);
     let _ = std::fs::remove_dir_all(&one_dir);
@@ -181,6 +213,7 @@ fn main() {
     let b = start(&shared, 1);
     let session = upload(&c, &a, &objs);
     let pair = [a, b];
+    warm(&c, &pair, &session);
     let (two_s, two_solved) = run_job(&c, &pair, &session, frames);
 
     println!(

@@ -118,7 +118,9 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
         /// Also the cat (10 poses) midpoint-subdivided 1..=K rounds (4^k times the
-        /// triangles): how MS and MMS scale. K = 2 adds ~3 min.
+        /// triangles): how MS and MMS scale (rounds 1 and 2), and the scale table
+        /// (extraction, peak RSS, factorization, frame on one thread and all, session
+        /// memory) for every round. K = 2 adds ~3 min, K = 3 several more.
         #[arg(long, default_value_t = 1)]
         subdivide: usize,
     },

@@ -84,9 +84,20 @@ fn two_replicas_share_one_job_and_solve_each_frame_once() {
         frames_served(&c, &b) - before[1],
     ];
     notice!("NOTICE: {FRAMES}-frame job in {wall:?}; frames solved by A, B: {solved:?}");
-    assert_eq!(solved[0] + solved[1], (FRAMES + 12 + 40) as f64, "each frame once");
-    assert!(solved[0] > 0.0 && solved[1] > 0.0, "both replicas worked: {solved:?}");
-    assert!(b.log_text().contains("helped with the job"), "{}", b.log_text());
+    assert_eq!(
+        solved[0] + solved[1],
+        (FRAMES + 12 + 40) as f64,
+        "each frame once"
+    );
+    assert!(
+        solved[0] > 0.0 && solved[1] > 0.0,
+        "both replicas worked: {solved:?}"
+    );
+    assert!(
+        b.log_text().contains("helped with the job"),
+        "{}",
+        b.log_text()
+    );
 
     let files = untar(&get_bytes(&c, &a, &format!("/v1/jobs/{job}/result")));
     let direct = |q: &str| get_bytes(&c, &a, &format!("/v1/sessions/{id}/{q}"));

@@ -17,10 +17,8 @@ use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, Po
 /// synthetic biped (8 poses).
 fn datasets(data: &Path, subdivide: usize) -> Result<Vec<(String, PoseSet)>> {
     let mut out = Vec::new();
-    let cat = data.join("cat-poses");
-    if cat.is_dir() {
-        let mut files = vec![cat.join("cat-reference.obj")];
-        files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
+    let files = cat_files(data);
+    if files.iter().all(|f| f.is_file()) {
         let cat10 = import_files(&files, &ImportOptions::default())?;
         let finer = (1..=subdivide)
             .map(|k| {
@@ -50,6 +48,14 @@ fn datasets(data: &Path, subdivide: usize) -> Result<Vec<(String, PoseSet)>> {
     keys.extend((1..8u64).map(|s| c.random_pose(s * 7 + 1, &PoseRange::default())));
     out.push(("synthetic biped (8 poses)".to_string(), c.pose_set(&keys)?));
     Ok(out)
+}
+
+/// The cat's reference pose and its nine poses, in that order.
+fn cat_files(data: &Path) -> Vec<PathBuf> {
+    let cat = data.join("cat-poses");
+    let mut files = vec![cat.join("cat-reference.obj")];
+    files.extend((1..=9).map(|i| cat.join(format!("cat-{i:02}.obj"))));
+    files
 }
 
 /// The run with the median total time of `repeat`.
@@ -90,7 +96,9 @@ pub fn run(
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stage_lines = Vec::new();
     let mut table1 = Vec::new();
-    for (name, set) in datasets(&dir, subdivide)? {
+    // MS at ×64 alone would take many minutes: the tables stop at ×16, the scale
+    // table (MMS only) goes on.
+    for (name, set) in datasets(&dir, subdivide.min(2))? {
         let ms = median_run(&set, Method::Ms, repeat)?;
         let mms = median_run(&set, Method::Mms, repeat)?;
         let (t_ms, t_mms) = (ms.timings_ms["total"] / 1e3, mms.timings_ms["total"] / 1e3);
@@ -120,10 +128,18 @@ pub fn run(
     print_table1(&table1);
     println!("\n## Time per stage (ms)\n");
     println!("{}", stage_lines.join("\n"));
+    let cat = cat_files(&dir);
+    let scale = if subdivide > 0 && cat.iter().all(|f| f.is_file()) {
+        let rows = super::scale::rows(&import_files(&cat, &ImportOptions::default())?, subdivide)?;
+        super::scale::print(&rows);
+        rows
+    } else {
+        Vec::new()
+    };
     if let Some(path) = json_out {
         shapeshift::mesh::export::write_atomic(
             path,
-            &serde_json::to_vec_pretty(&json!({"table3": rows}))?,
+            &serde_json::to_vec_pretty(&json!({"table3": rows, "table1": table1, "scale": scale}))?,
         )?;
     }
     Ok(())

@@ -9,6 +9,7 @@ pub mod extract;
 pub mod inspect;
 pub mod interpolate;
 pub mod rig;
+pub mod scale;
 pub mod serve;
 
 use shapeshift::interp::{InterpMethod, Interpolation};

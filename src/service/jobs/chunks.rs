@@ -94,7 +94,9 @@ impl Work {
 
     /// The files of output `o`, in order.
     pub fn files(&self, o: &Output) -> impl Iterator<Item = &str> {
-        self.chunks[o.chunks.clone()].iter().map(|c| c.file.as_str())
+        self.chunks[o.chunks.clone()]
+            .iter()
+            .map(|c| c.file.as_str())
     }
 }
 

@@ -168,7 +168,11 @@ impl Jobs {
                 break;
             }
             let before = self.store.exists(job.id, &c.file).unwrap_or(false);
-            if !before && self.run_chunk(job, &prep, &planned, c, &mut progress).await? {
+            if !before
+                && self
+                    .run_chunk(job, &prep, &planned, c, &mut progress)
+                    .await?
+            {
                 solved += c.frames.len();
             }
         }
@@ -282,7 +286,10 @@ impl Jobs {
         let mut recorded = 0;
         let mut held = Vec::new();
         for (c, chunk) in work.chunks.iter().enumerate() {
-            if self.run_chunk(job, &prep, &planned, chunk, &mut progress).await? {
+            if self
+                .run_chunk(job, &prep, &planned, chunk, &mut progress)
+                .await?
+            {
                 done[c] = true;
                 self.record_finished(job, &work, &done, &mut recorded, progress.frames);
             } else {
@@ -366,7 +373,10 @@ impl Jobs {
             self.store.lease_at(job.id, &c.lease).release();
             return finished(progress);
         }
-        match self.solve_chunk(job, prep, &planned[c.request], c, progress).await {
+        match self
+            .solve_chunk(job, prep, &planned[c.request], c, progress)
+            .await
+        {
             Ok(()) => {
                 self.store.lease_at(job.id, &c.lease).release();
                 finished(progress)

@@ -1,0 +1,109 @@
+//! `shapeshift bench --subdivide K`'s scale table: the cat midpoint-subdivided 0..=K
+//! rounds (×4ᴷ triangles), each built and measured alone: MMS extraction (time and the
+//! process's peak resident set while it runs), the Poisson factorization, a frame on
+//! one thread and on all, and the heap bytes of a prepared session (what the service's
+//! cache holds for it).
+
+use std::time::Instant;
+
+use anyhow::Result;
+use serde_json::{json, Value};
+use shapeshift::interp::{InterpMethod, Interpolator, PoissonSystem};
+use shapeshift::mesh::PoseSet;
+use shapeshift::mms::{extract, ExtractParams};
+
+/// Frames timed per setting (the median is reported).
+const FRAMES: usize = 21;
+
+/// One row per subdivision round of `cat`, 0..=`rounds`.
+pub fn rows(cat: &PoseSet, rounds: usize) -> Result<Vec<Value>> {
+    (0..=rounds).map(|k| row(cat, k)).collect()
+}
+
+fn row(cat: &PoseSet, k: usize) -> Result<Value> {
+    let set = shapeshift::mesh::subdivide(cat, k)?;
+    reset_peak_rss();
+    let t = Instant::now();
+    let config = extract(&set, &ExtractParams::default(), &|_, _| {})?;
+    let extract_s = t.elapsed().as_secs_f64();
+    let extract_peak = peak_rss_bytes();
+    let t = Instant::now();
+    let _factored = PoissonSystem::new(set.topology(), set.pose(set.reference()), &[])?;
+    let factor_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let interp = Interpolator::new(&set, &config)?;
+    let prepare_s = t.elapsed().as_secs_f64();
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let frame_1 = one.install(|| median_frame_ms(&set, &interp))?;
+    let frame_all = median_frame_ms(&set, &interp)?;
+    Ok(json!({
+        "dataset": format!("cat ×{}", 1usize << (2 * k)),
+        "triangles": set.topology().triangles().len(),
+        "vertices": set.topology().vertex_count(),
+        "components": config.components,
+        "extract_s": extract_s,
+        "extract_peak_rss_mb": extract_peak.map(|b| b as f64 / (1 << 20) as f64),
+        "factor_s": factor_s,
+        "prepare_s": prepare_s,
+        "frame_ms_1_thread": frame_1,
+        "frame_ms_all_threads": frame_all,
+        "threads": rayon::current_num_threads(),
+        "session_mb": (set.heap_bytes() + interp.heap_bytes()) as f64 / (1 << 20) as f64,
+    }))
+}
+
+/// The median time of a frame between poses 1 and the last, over δ in [0, 1].
+fn median_frame_ms(set: &PoseSet, interp: &Interpolator) -> Result<f64> {
+    let (from, to) = (1.min(set.pose_count() - 1), set.pose_count() - 1);
+    let mut scratch = interp.scratch();
+    let mut out = Vec::new();
+    let mut ms = Vec::with_capacity(FRAMES);
+    for f in 0..FRAMES {
+        let delta = f as f64 / (FRAMES - 1) as f64;
+        let t = Instant::now();
+        interp.frame(from, to, delta, InterpMethod::Mms, &mut scratch, &mut out)?;
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    Ok(ms[FRAMES / 2])
+}
+
+pub fn print(rows: &[Value]) {
+    println!("\n## Scale: the cat subdivided (MMS; frame = median of {FRAMES})\n");
+    println!("| dataset | #Tri | Extract s | Extract peak RSS MB | Factor s | Prepare s | Frame ms (1 thread) | Frame ms (all) | Session MB |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "| {} | {} | {:.2} | {:.0} | {:.3} | {:.2} | {:.2} | {:.2} | {:.0} |",
+            r["dataset"].as_str().unwrap_or(""),
+            r["triangles"],
+            f("extract_s"),
+            f("extract_peak_rss_mb"),
+            f("factor_s"),
+            f("prepare_s"),
+            f("frame_ms_1_thread"),
+            f("frame_ms_all_threads"),
+            f("session_mb"),
+        );
+    }
+}
+
+/// Resets the kernel's peak-RSS mark of this process (Linux: `5` to clear_refs).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The process's peak resident set since the last reset (`VmHWM`), where the kernel
+/// tells it.
+fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = s
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .split_whitespace()
+        .next()?
+        .parse::<u64>()
+        .ok()?;
+    Some(kb << 10)
+}
