@@ -5,9 +5,9 @@
 //! processes on one shared data dir; a job of FRAMES in-betweens (poses 1 → 9, f32) runs
 //! on one replica, then on two. Each replica is pinned to a core of its own (as if each
 //! were a machine with one core), so the two-replica run has twice the cores, not
-//! twice the threads on the same ones. Each replica has the session prepared before
-//! the job (one frame queried). Prints the wall times (submission to `done`),
-//! their ratio and the frames each replica solved.
+//! twice the threads on the same ones; a first run has one replica on every core. Each
+//! replica has the session prepared before the job (one frame queried). Prints the wall
+//! times (submission to `done`), their ratio and the frames each replica solved.
 #[path = "common/cat.rs"]
 mod cat;
 
@@ -50,7 +50,8 @@ fn binary() -> PathBuf {
     bin
 }
 
-fn start(dir: &Path, core: usize) -> Replica {
+/// A replica on `core` (`None`: on every core).
+fn start(dir: &Path, core: Option<usize>) -> Replica {
     use std::os::unix::process::CommandExt as _;
     let mut cmd = Command::new(binary());
     cmd.args(["serve", "--addr", "127.0.0.1:0", "--no-demo", "--data-dir"])
@@ -58,15 +59,17 @@ fn start(dir: &Path, core: usize) -> Replica {
         .stdout(Stdio::piped())
         .stderr(Stdio::null());
     // SAFETY: between fork and exec only the async-signal-safe sched_setaffinity runs.
-    unsafe {
-        cmd.pre_exec(move || {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(core, &mut set);
-            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
+    if let Some(core) = core {
+        unsafe {
+            cmd.pre_exec(move || {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(core, &mut set);
+                if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
     }
     let mut child = cmd.spawn().expect("start shapeshift serve");
     let mut line = String::new();
@@ -201,7 +204,14 @@ fn main() {
     let tmp = tempfile::tempdir().expect("a temporary dir");
 
     let one_dir = tmp.path().join("one");
-    let one = start(&one_dir, 0);
+    let all = start(&tmp.path().join("all"), None);
+    let session = upload(&c, &all, &objs);
+    warm(&c, std::slice::from_ref(&all), &session);
+    let (all_s, _) = run_job(&c, std::slice::from_ref(&all), &session, frames);
+    drop(all);
+    let _ = std::fs::remove_dir_all(tmp.path().join("all"));
+
+    let one = start(&one_dir, Some(0));
     let session = upload(&c, &one, &objs);
     warm(&c, std::slice::from_ref(&one), &session);
     let (one_s, one_solved) = run_job(&c, std::slice::from_ref(&one), &session, frames);
@@ -209,8 +219,8 @@ fn main() {
     let _ = std::fs::remove_dir_all(&one_dir);
 
     let shared = tmp.path().join("two");
-    let a = start(&shared, 0);
-    let b = start(&shared, 1);
+    let a = start(&shared, Some(0));
+    let b = start(&shared, Some(1));
     let session = upload(&c, &a, &objs);
     let pair = [a, b];
     warm(&c, &pair, &session);
@@ -222,7 +232,7 @@ fn main() {
             "triangles": set.topology().triangles().len(), "frames": frames,
             "one_replica_s": one_s, "one_solved": one_solved,
             "two_replicas_s": two_s, "two_solved": two_solved,
-            "ratio": two_s / one_s,
+            "ratio": two_s / one_s, "one_replica_all_cores_s": all_s,
         })
     );
 }

@@ -108,6 +108,8 @@ struct Job {
     running_here: AtomicBool,
     /// This process has helped with it (another replica runs it): done once.
     helped: AtomicBool,
+    /// This process ran it and another took its lease over (set by the lease keeper).
+    lease_lost: AtomicBool,
 }
 
 impl Job {
@@ -119,6 +121,7 @@ impl Job {
             cancelled: AtomicBool::new(false),
             running_here: AtomicBool::new(false),
             helped: AtomicBool::new(false),
+            lease_lost: AtomicBool::new(false),
         }
     }
 }

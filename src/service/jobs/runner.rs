@@ -2,7 +2,7 @@
 //! request's output streamed to the store frame by frame; cancellation at the next
 //! frame.
 
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -122,6 +122,11 @@ impl Jobs {
         use tracing::Instrument;
         let span = tracing::info_span!("job", job = %job.id, role = "helper");
         let r = self.help_steps(job).instrument(span).await;
+        // Deleted meanwhile (its state goes first): what this helper's chunk may have
+        // put back in the store goes too.
+        if matches!(self.store.exists(job.id, "state.json"), Ok(false)) {
+            self.store.remove(job.id);
+        }
         match r {
             // The session is not ready here yet: look again later.
             Ok(None) => tokio::time::sleep(IDLE_POLL).await,
@@ -160,23 +165,47 @@ impl Jobs {
             .map_err(|e| Stopped::Failed(e.to_string()))?;
         let planned = self.plan_checked(job, &prep)?;
         let work = Work::of(&planned);
+        // One pass per solver thread.
+        let stop = AtomicBool::new(false);
+        let passes = frames::solvers()
+            .current_num_threads()
+            .min(work.chunks.len());
+        let passes = (0..passes.max(1)).map(|_| self.help_with(job, &prep, &planned, &work, &stop));
+        let mut solved = 0;
+        for r in futures_util::future::join_all(passes).await {
+            solved += r?;
+        }
+        Ok(Some(solved))
+    }
+
+    /// A helper's pass: the chunks nobody holds, from the last back, until the job
+    /// leaves `running`, `stop` is set, or this replica has a job of its own to run.
+    /// The frames it solved.
+    async fn help_with(
+        &self,
+        job: &Arc<Job>,
+        prep: &Arc<Prepared>,
+        planned: &[Planned],
+        work: &Work,
+        stop: &AtomicBool,
+    ) -> Result<usize, Stopped> {
         let mut progress = Progress::new(Role::Helper);
         let mut solved = 0;
         for c in work.chunks.iter().rev() {
-            let own_work = self.next_job().is_some();
-            if job.cancelled.load(Relaxed) || own_work || !self.still_running(job, Role::Helper) {
+            let own_work = || self.next_job().is_some();
+            if job.cancelled.load(Relaxed)
+                || stop.load(Relaxed)
+                || own_work()
+                || !self.still_running(job, Role::Helper)
+            {
                 break;
             }
             let before = self.store.exists(job.id, &c.file).unwrap_or(false);
-            if !before
-                && self
-                    .run_chunk(job, &prep, &planned, c, &mut progress)
-                    .await?
-            {
+            if !before && self.run_chunk(job, prep, planned, c, &mut progress).await? {
                 solved += c.frames.len();
             }
         }
-        Ok(Some(solved))
+        Ok(solved)
     }
 
     fn lease_held_elsewhere(&self, id: Id, now: u64) -> bool {
@@ -245,10 +274,28 @@ impl Jobs {
 
     /// Runs the job in its tracing span (entered per poll: a guard held across an
     /// `.await` would mark other tasks on this thread as inside the job).
-    async fn run(&self, job: &Arc<Job>) {
+    async fn run(self: &Arc<Self>, job: &Arc<Job>) {
         use tracing::Instrument;
         let span = tracing::info_span!("job", job = %job.id);
-        self.run_in_span(job).instrument(span).await
+        // The job's lease is renewed beside the run, every third of its term, so that
+        // no long step (an animation rendered whole, the result packed) lets it expire
+        // under a live runner: a second runner would then pack beside the first, and
+        // the first's clean-up would take the parts from under it.
+        job.lease_lost.store(false, Relaxed);
+        let keeper = {
+            let (this, job) = (self.clone(), job.clone());
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(this.limits.lease / 3).await;
+                    if !this.renew_lease(&job) {
+                        job.lease_lost.store(true, Relaxed);
+                        return;
+                    }
+                }
+            })
+        };
+        self.run_in_span(job).instrument(span).await;
+        keeper.abort();
     }
 
     async fn run_in_span(&self, job: &Arc<Job>) {
@@ -281,17 +328,55 @@ impl Jobs {
         let prep = self.wait_for_session(job).await?;
         let planned = self.plan_checked(job, &prep)?;
         let work = Work::of(&planned);
+        // This replica's other solver threads help too (from the last chunk back), so a
+        // job keeps every core busy, as a replica elsewhere would.
+        let extra = frames::solvers().current_num_threads().saturating_sub(1);
+        let extra = extra.min(work.chunks.len().saturating_sub(1));
+        let stop = AtomicBool::new(false);
+        let runner = async {
+            let r = self.run_chunks(job, &prep, &planned, &work).await;
+            stop.store(true, Relaxed);
+            r
+        };
+        let helpers = (0..extra).map(|_| self.help_with(job, &prep, &planned, &work, &stop));
+        let (frames, helped) =
+            futures_util::future::join(runner, futures_util::future::join_all(helpers)).await;
+        let frames = frames?;
+        for h in helped {
+            if let Err(Stopped::Failed(why)) = h {
+                // The runner solved the chunk itself (or failed on it), after the helper
+                // released it.
+                tracing::warn!(error = %why, "a local helper stopped");
+            }
+        }
+        // The result: manifest + outputs in one tar, written atomically.
+        let st = job.state.lock().expect("job state").clone();
+        tokio::task::block_in_place(|| self.pack(job, &st, &work))
+            .map_err(|e| Stopped::Failed(format!("packing the result: {e}")))?;
+        Ok(frames)
+    }
+
+    /// The runner's pass: every chunk nobody holds, in order; then the chunks others
+    /// hold, as their files appear (or their leases expire: then it solves them). The
+    /// frames done.
+    async fn run_chunks(
+        &self,
+        job: &Arc<Job>,
+        prep: &Arc<Prepared>,
+        planned: &[Planned],
+        work: &Work,
+    ) -> Result<usize, Stopped> {
         let mut progress = Progress::new(Role::Runner);
         let mut done = vec![false; work.chunks.len()];
         let mut recorded = 0;
         let mut held = Vec::new();
         for (c, chunk) in work.chunks.iter().enumerate() {
             if self
-                .run_chunk(job, &prep, &planned, chunk, &mut progress)
+                .run_chunk(job, prep, planned, chunk, &mut progress)
                 .await?
             {
                 done[c] = true;
-                self.record_finished(job, &work, &done, &mut recorded, progress.frames);
+                self.record_finished(job, work, &done, &mut recorded, progress.frames);
             } else {
                 held.push(c);
             }
@@ -305,7 +390,7 @@ impl Jobs {
                     return Err(Stopped::Cancelled);
                 }
                 if self
-                    .run_chunk(job, &prep, &planned, &work.chunks[c], &mut progress)
+                    .run_chunk(job, prep, planned, &work.chunks[c], &mut progress)
                     .await?
                 {
                     done[c] = true;
@@ -314,12 +399,8 @@ impl Jobs {
                 }
             }
             held = still;
-            self.record_finished(job, &work, &done, &mut recorded, progress.frames);
+            self.record_finished(job, work, &done, &mut recorded, progress.frames);
         }
-        // The result: manifest + outputs in one tar, written atomically.
-        let st = job.state.lock().expect("job state").clone();
-        tokio::task::block_in_place(|| self.pack(job, &st, &work))
-            .map_err(|e| Stopped::Failed(format!("packing the result: {e}")))?;
         Ok(progress.frames)
     }
 
@@ -479,8 +560,9 @@ impl Jobs {
         Ok(())
     }
 
-    /// Renews the leases this task holds every third of their term: the job's (its
-    /// runner: then it also records the progress) and the chunk's it is solving.
+    /// Every third of the lease term: the runner checks that it still holds the job's
+    /// lease (renewed beside the run) and records the progress; a chunk's solver renews
+    /// the chunk's lease.
     fn keep_leases(
         &self,
         job: &Job,
@@ -491,7 +573,7 @@ impl Jobs {
             return Ok(());
         }
         if progress.role == Role::Runner {
-            if !self.renew_lease(job) {
+            if job.lease_lost.load(Relaxed) {
                 return Err(Stopped::LeaseLost);
             }
             let d = progress.frames;
@@ -581,7 +663,6 @@ impl Jobs {
                     return Err(Stopped::Failed(format!("session {session} failed")))
                 }
                 _ => {
-                    let _ = self.renew_lease(job);
                     tokio::time::sleep(SESSION_POLL).await;
                 }
             }
