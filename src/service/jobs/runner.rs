@@ -631,7 +631,7 @@ impl Jobs {
         self.update(job, |s| {
             s.frames_done = frames;
             for o in names {
-                if !s.outputs.iter().any(|n| *n == o.name) {
+                if !s.outputs.contains(&o.name) {
                     s.outputs.push(o.name.clone());
                 }
             }
