@@ -56,6 +56,7 @@ fn main() {
         "{}",
         serde_json::json!({
             "triangles": set.topology().triangles().len(), "extract_s": extract_s,
+            "components": cfg.components,
             "prepare_s": prepare_s, "frame_ms_min": ms[0], "frame_ms_median": ms[ms.len() / 2],
         })
     );

@@ -129,9 +129,27 @@ fn shift(
 }
 
 /// Mean shift over `points` with per-point kernel `weights` (areas) and `counts`
-/// (triangles represented, for the significance test).
+/// (triangles represented, for the significance test); coinciding points are shifted
+/// once, as one ([`bins`](super::bins)).
 /// Gives up when `stop` says so (checked between batches of seeds).
 pub fn mean_shift(
+    points: &RotationSequences,
+    weights: &[f64],
+    counts: &[f64],
+    params: &MeanShiftParams,
+    stop: &Stop,
+) -> Result<MeanShiftResult, ExtractError> {
+    let Some(b) = super::bins::bin(points, weights, counts) else {
+        return mean_shift_points(points, weights, counts, params, stop);
+    };
+    let r = mean_shift_points(&b.points, &b.weights, &b.counts, params, stop)?;
+    Ok(MeanShiftResult {
+        assignment: b.bin_of.iter().map(|&k| r.assignment[k as usize]).collect(),
+        ..r
+    })
+}
+
+fn mean_shift_points(
     points: &RotationSequences,
     weights: &[f64],
     counts: &[f64],

@@ -13,6 +13,7 @@
 //! ```
 
 mod baseline;
+mod bins;
 mod clusters;
 mod config;
 mod erode;
