@@ -95,6 +95,8 @@ enum Factor {
 pub struct PoissonScratch {
     /// Right-hand side, then solution, per reduced row (x, y, z).
     x: Vec<[f64; 3]>,
+    /// The second half's right-hand side, on large systems ([`SPLIT_TERMS`]).
+    half: Vec<[f64; 3]>,
     /// faer's layout and workspace (supernodal factors only).
     mat: Mat<f64>,
     stack: MemBuffer,
@@ -226,8 +228,10 @@ impl PoissonSystem {
             ),
             Factor::Simplicial { .. } => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
         };
+        let split = self.terms.len() >= SPLIT_TERMS;
         PoissonScratch {
             x: vec![[0.0; 3]; self.free_count],
+            half: vec![[0.0; 3]; if split { self.free_count } else { 0 }],
             mat,
             stack,
         }
@@ -238,7 +242,7 @@ impl PoissonSystem {
     /// `pins()[k]` and `floating(v)` the position of each floating vertex.
     pub fn solve(
         &self,
-        target: impl Fn(usize) -> Matrix3,
+        target: impl Fn(usize) -> Matrix3 + Sync,
         pinned: &[Point],
         floating: impl Fn(u32) -> Point,
         scratch: &mut PoissonScratch,
@@ -320,7 +324,7 @@ impl PoissonSystem {
     /// the target gradient Σ_k X_k ∇φ_kᵀ times A∇φⱼ is Σ_k X_k (A∇φ_k·∇φⱼ).
     pub fn solve_corners(
         &self,
-        corners: impl Fn(usize) -> [Vector; 2],
+        corners: impl Fn(usize) -> [Vector; 2] + Sync,
         pinned: &[Point],
         floating: impl Fn(u32) -> Point,
         scratch: &mut PoissonScratch,
@@ -363,7 +367,7 @@ impl PoissonSystem {
     /// keeps its scratch and loop state in registers across the steps.
     pub fn solve_products(
         &self,
-        products: impl Fn(usize, usize) -> [Vector; 2],
+        products: impl Fn(usize, usize) -> [Vector; 2] + Sync,
         pinned: &[Point],
         floating: impl Fn(u32) -> Point,
         scratch: &mut PoissonScratch,
@@ -371,28 +375,26 @@ impl PoissonSystem {
     ) {
         let x = &mut scratch.x;
         x.fill([0.0; 3]);
-        // Products are built a block at a time into a small buffer that stays in L1,
-        // then scattered: one pass over the triangle data, and two tight loops rather
-        // than one that runs out of registers.
-        const BLOCK: usize = 64;
-        let mut buf = [[Vector::zeros(); 2]; BLOCK];
-        for (b, block) in self.terms.chunks(BLOCK).enumerate() {
-            for (j, term) in block.iter().enumerate() {
-                buf[j] = products(b * BLOCK + j, term.triangle as usize);
-            }
-            for (j, term) in block.iter().enumerate() {
-                let [b0, b1] = buf[j];
-                let b2 = -(b0 + b1);
-                for (r, b) in term.rows.iter().zip([b0, b1, b2]) {
-                    if *r != u32::MAX {
-                        let xr = &mut x[*r as usize];
-                        xr[0] += b.x;
-                        xr[1] += b.y;
-                        xr[2] += b.z;
-                    }
+        if self.terms.len() >= SPLIT_TERMS {
+            // Two halves into two buffers (on two threads when there are), then summed:
+            // the same sums whatever the thread count.
+            let half = &mut scratch.half;
+            half.fill([0.0; 3]);
+            let mid = self.terms.len() / 2 / RHS_BLOCK * RHS_BLOCK;
+            let (first, second) = self.terms.split_at(mid);
+            rayon::join(
+                || accumulate(first, 0, &products, x),
+                || accumulate(second, mid, &products, half),
+            );
+            for (a, b) in x.iter_mut().zip(half.iter()) {
+                for c in 0..3 {
+                    a[c] += b[c];
                 }
             }
+        } else {
+            accumulate(&self.terms, 0, &products, x);
         }
+        let x = &mut scratch.x;
         for &(r, k, w) in &self.coupling {
             let p = pinned[k as usize];
             let xr = &mut x[r as usize];
@@ -415,6 +417,42 @@ impl PoissonSystem {
         }
         for &v in &self.floating {
             out[v as usize] = floating(v);
+        }
+    }
+}
+
+/// Right-hand sides of systems with at least this many terms (triangles) are built in
+/// two halves (one per thread): ~×8 the cat, where a frame takes ~5 ms.
+const SPLIT_TERMS: usize = 100_000;
+
+/// Products are built a block at a time into a small buffer that stays in L1, then
+/// scattered: one pass over the triangle data, and two tight loops rather than one that
+/// runs out of registers.
+const RHS_BLOCK: usize = 64;
+
+/// Adds the products of `terms` (the first is term `first`) into the rows of `x`.
+fn accumulate(
+    terms: &[RhsTerm],
+    first: usize,
+    products: &(impl Fn(usize, usize) -> [Vector; 2] + Sync),
+    x: &mut [[f64; 3]],
+) {
+    let mut buf = [[Vector::zeros(); 2]; RHS_BLOCK];
+    for (b, block) in terms.chunks(RHS_BLOCK).enumerate() {
+        for (j, term) in block.iter().enumerate() {
+            buf[j] = products(first + b * RHS_BLOCK + j, term.triangle as usize);
+        }
+        for (j, term) in block.iter().enumerate() {
+            let [b0, b1] = buf[j];
+            let b2 = -(b0 + b1);
+            for (r, b) in term.rows.iter().zip([b0, b1, b2]) {
+                if *r != u32::MAX {
+                    let xr = &mut x[*r as usize];
+                    xr[0] += b.x;
+                    xr[1] += b.y;
+                    xr[2] += b.z;
+                }
+            }
         }
     }
 }
@@ -774,18 +812,34 @@ mod tests {
     use super::*;
     use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
 
+    /// Also on a system large enough that its right-hand side is built in two halves.
     #[test]
     fn exact_gradients_reproduce_every_pose_with_one_factorization() {
+        for (resolution, split) in [(30, false), (RESOLUTION_SPLIT, true)] {
+            reproduces_poses(resolution, split);
+        }
+    }
+
+    /// A star of this resolution has over [`SPLIT_TERMS`] triangles.
+    const RESOLUTION_SPLIT: usize = 160;
+
+    fn reproduces_poses(resolution: usize, split: bool) {
         let c = Character::new(
             CharacterKind::Star { arms: 3 },
             &CharacterParams {
-                resolution: 30,
+                resolution,
                 ..Default::default()
             },
         );
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
         let sys = PoissonSystem::new(&topo, &c.rest, &[]).unwrap();
         assert_eq!(sys.pins().len(), 1);
+        assert_eq!(
+            sys.terms.len() >= SPLIT_TERMS,
+            split,
+            "{} terms",
+            sys.terms.len()
+        );
         let mut scratch = sys.scratch();
         let mut out = Vec::new();
         for seed in 0..3 {
