@@ -316,7 +316,8 @@ fn a_long_job_streams_its_frames_to_the_store() {
     let r = c.post(s.url("/v1/jobs")).json(&body).send().unwrap();
     let job = json(r)["id"].as_str().unwrap().to_string();
     let t = Instant::now();
-    let folder = s.dir.join("jobs").join(&job).join("outputs");
+    // Its frames go to part files as they are solved.
+    let folder = s.dir.join("jobs").join(&job).join("parts");
     while std::fs::read_dir(&folder).map_or(0, |d| d.count()) == 0 {
         assert!(
             t.elapsed() < Duration::from_secs(60),
