@@ -122,12 +122,18 @@ fn upload(c: &Client, r: &Replica, objs: &[(String, Vec<u8>)]) -> String {
         .as_str()
         .unwrap_or_else(|| panic!("{v}"))
         .to_string();
+    wait(c, r, &format!("/v1/sessions/{id}"), "ready");
+    id
+}
+
+/// Polls `path` (a session or a job) every 20 ms until its status is `end`.
+fn wait(c: &Client, r: &Replica, path: &str, end: &str) {
     loop {
-        let s = get(c, r, &format!("/v1/sessions/{id}"));
-        match s["status"].as_str() {
-            Some("ready") => return id,
-            Some("failed") => panic!("extraction failed: {s}"),
-            _ => std::thread::sleep(Duration::from_millis(100)),
+        let v = get(c, r, path);
+        match v["status"].as_str() {
+            Some(s) if s == end => return,
+            Some("failed") => panic!("{path} failed: {v}"),
+            _ => std::thread::sleep(Duration::from_millis(20)),
         }
     }
 }
@@ -163,14 +169,7 @@ fn run_job(c: &Client, replicas: &[Replica], session: &str, frames: usize) -> (f
         .as_str()
         .unwrap_or_else(|| panic!("{v}"))
         .to_string();
-    loop {
-        let v = get(c, &replicas[0], &format!("/v1/jobs/{job}"));
-        match v["status"].as_str() {
-            Some("done") => break,
-            Some("failed") => panic!("job failed: {v}"),
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
-    }
+    wait(c, &replicas[0], &format!("/v1/jobs/{job}"), "done");
     let wall = t.elapsed().as_secs_f64();
     let solved = replicas
         .iter()

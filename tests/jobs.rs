@@ -17,24 +17,6 @@ fn submit(c: &reqwest::blocking::Client, s: &Server, body: &Value) -> reqwest::b
     c.post(s.url("/v1/jobs")).json(body).send().unwrap()
 }
 
-fn wait_job(c: &reqwest::blocking::Client, s: &Server, id: &str, limit: Duration) -> Value {
-    let t = Instant::now();
-    loop {
-        let v = json(c.get(s.url(&format!("/v1/jobs/{id}"))).send().unwrap());
-        match v["status"].as_str().unwrap() {
-            "done" => return v,
-            "failed" => panic!("job failed: {v}"),
-            _ => {}
-        }
-        assert!(
-            t.elapsed() < limit,
-            "job not done after {limit:?}: {v}; log {}",
-            s.log_text()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 #[test]
 fn a_job_produces_the_same_frames_as_direct_queries() {
     let tmp = tempfile::tempdir().unwrap();

@@ -63,19 +63,9 @@ fn two_replicas_share_one_job_and_solve_each_frame_once() {
         {"type": "animation", "keys": [0, 1, 2], "frames": 12},
         {"type": "frames", "from": 1, "to": 2, "count": 40, "format": "ndjson"}
     ]});
-    let r = c.post(a.url("/v1/jobs")).json(&body).send().unwrap();
-    assert_eq!(r.status(), 202);
-    let job = json(r)["id"].as_str().unwrap().to_string();
+    let job = submit_job(&c, &a, &body);
     let t = Instant::now();
-    let v = loop {
-        let v = json(c.get(b.url(&format!("/v1/jobs/{job}"))).send().unwrap());
-        if v["status"] == "done" {
-            break v;
-        }
-        assert_ne!(v["status"], "failed", "{v}");
-        assert!(t.elapsed() < READY, "not done: {v}");
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let v = wait_job(&c, &b, &job, READY);
     let wall = t.elapsed();
     assert_eq!(v["attempts"], 1, "{v}");
     assert_eq!(v["progress"]["frames_done"], FRAMES + 12 + 40, "{v}");

@@ -469,6 +469,32 @@ pub fn replica(c: &Client, s: &Server) -> String {
         .to_string()
 }
 
+/// Submits a job to `s` (202 expected); its id.
+pub fn submit_job(c: &Client, s: &Server, body: &Value) -> String {
+    let r = c.post(s.url("/v1/jobs")).json(body).send().unwrap();
+    assert_eq!(r.status(), 202);
+    json(r)["id"].as_str().unwrap().to_string()
+}
+
+/// The job's view once it is done, asked of `s` (a failed job or `limit` passed panics).
+pub fn wait_job(c: &Client, s: &Server, id: &str, limit: Duration) -> Value {
+    let t = Instant::now();
+    loop {
+        let v = json(c.get(s.url(&format!("/v1/jobs/{id}"))).send().unwrap());
+        match v["status"].as_str().unwrap() {
+            "done" => return v,
+            "failed" => panic!("job failed: {v}"),
+            _ => {}
+        }
+        assert!(
+            t.elapsed() < limit,
+            "job not done after {limit:?}: {v}; log {}",
+            s.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// Two replicas on one store (leases of 1 s) and a ready session `id`: a job accepted
 /// by `a` has whichever replica holds its lease killed (SIGKILL) mid-run; the other
 /// takes it over, and the result holds every frame once, equal to direct queries.
@@ -485,9 +511,7 @@ pub fn job_outlives_its_runner(
         {"type": "frames", "from": 1, "to": 2, "count": 30},
         {"type": "frames", "from": 0, "to": 1, "count": 1500}
     ]});
-    let r = c.post(a.url("/v1/jobs")).json(&body).send().unwrap();
-    assert_eq!(r.status(), 202);
-    let job = json(r)["id"].as_str().unwrap().to_string();
+    let job = submit_job(c, &a, &body);
     let t = Instant::now();
     let runner = loop {
         let v = json(c.get(b.url(&format!("/v1/jobs/{job}"))).send().unwrap());

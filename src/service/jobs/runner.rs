@@ -14,7 +14,7 @@ use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan};
 use crate::service::id::Id;
 use crate::service::sessions::now_ms;
 use crate::service::sessions::Prepared;
-use crate::service::storage::Status as SessionStatus;
+use crate::service::storage::{Lease as StoreLease, Status as SessionStatus};
 
 impl Jobs {
     /// Starts the runner (one job at a time; its frames use the solver pool), and
@@ -85,33 +85,36 @@ impl Jobs {
     /// The next job to run: queued, or running elsewhere under a lease that expired.
     fn next_job(&self) -> Option<Arc<Job>> {
         let now = now_ms();
-        self.map
-            .iter()
-            .filter(|e| {
-                let st = e.value().state.lock().expect("job state");
-                st.status == JobStatus::Queued
-                    || (st.status == JobStatus::Running && !e.value().running_here.load(Relaxed))
-            })
-            .filter(|e| !self.lease_held_elsewhere(e.value().id, now))
-            .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
-            .map(|e| e.value().clone())
+        self.oldest(|j, st| {
+            (st == JobStatus::Queued || (st == JobStatus::Running && !j.running_here.load(Relaxed)))
+                && !self.lease_held_elsewhere(j.id, now)
+        })
     }
 
     /// A job another replica runs that this one has not helped with yet.
     fn next_helpable(&self) -> Option<Arc<Job>> {
         let now = now_ms();
+        self.oldest(|j, st| {
+            matches!(st, JobStatus::Queued | JobStatus::Running)
+                && !j.running_here.load(Relaxed)
+                && !j.helped.load(Relaxed)
+                && self.lease_held_elsewhere(j.id, now)
+        })
+    }
+
+    /// The oldest job (by creation) that `pick` takes, given it and its status.
+    fn oldest(&self, pick: impl Fn(&Job, JobStatus) -> bool) -> Option<Arc<Job>> {
         self.map
             .iter()
-            .filter(|e| {
-                let j = e.value();
-                let st = j.state.lock().expect("job state").status;
-                matches!(st, JobStatus::Queued | JobStatus::Running)
-                    && !j.running_here.load(Relaxed)
-                    && !j.helped.load(Relaxed)
+            .filter_map(|e| {
+                let (status, created) = {
+                    let st = e.value().state.lock().expect("job state");
+                    (st.status, st.created_ms)
+                };
+                pick(e.value(), status).then(|| (created, e.value().clone()))
             })
-            .filter(|e| self.lease_held_elsewhere(e.value().id, now))
-            .min_by_key(|e| e.value().state.lock().map(|s| s.created_ms).unwrap_or(0))
-            .map(|e| e.value().clone())
+            .min_by_key(|(created, _)| *created)
+            .map(|(_, j)| j)
     }
 
     /// Lends this idle replica to a job another replica runs: solves the chunks nobody
@@ -127,18 +130,18 @@ impl Jobs {
         if matches!(self.store.exists(job.id, "state.json"), Ok(false)) {
             self.store.remove(job.id);
         }
+        // Once is enough, unless the session was not ready here yet: then look again
+        // later.
+        if matches!(r, Ok(None)) {
+            return tokio::time::sleep(IDLE_POLL).await;
+        }
+        job.helped.store(true, Relaxed);
         match r {
-            // The session is not ready here yet: look again later.
-            Ok(None) => tokio::time::sleep(IDLE_POLL).await,
-            Ok(Some(frames)) => {
-                job.helped.store(true, Relaxed);
-                tracing::info!(job = %job.id, frames, "helped with the job");
-            }
+            Ok(frames) => tracing::info!(job = %job.id, frames, "helped with the job"),
             Err(Stopped::Failed(why)) => {
-                job.helped.store(true, Relaxed);
-                tracing::warn!(job = %job.id, error = %why, "cannot help with the job");
+                tracing::warn!(job = %job.id, error = %why, "cannot help with the job")
             }
-            Err(_) => job.helped.store(true, Relaxed),
+            Err(_) => {}
         }
     }
 
@@ -200,8 +203,7 @@ impl Jobs {
             {
                 break;
             }
-            let before = self.store.exists(job.id, &c.file).unwrap_or(false);
-            if !before && self.run_chunk(job, prep, planned, c, &mut progress).await? {
+            if self.run_chunk(job, prep, planned, c, &mut progress).await? == ChunkRun::Solved {
                 solved += c.frames.len();
             }
         }
@@ -224,20 +226,11 @@ impl Jobs {
     /// Takes the job's lease: if there is none, or the current one expired (of two
     /// takers, one wins).
     fn take_lease(&self, job: &Job) -> bool {
-        let now = now_ms();
-        self.store
-            .lease(job.id)
-            .take(&self.lease_bytes(), |current| {
-                serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
-            })
+        self.take(&self.store.lease(job.id))
     }
 
     fn renew_lease(&self, job: &Job) -> bool {
-        self.store
-            .lease(job.id)
-            .renew(&self.lease_bytes(), |current| {
-                serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
-            })
+        self.renew(&self.store.lease(job.id))
     }
 
     fn release_lease(&self, job: &Job) {
@@ -246,20 +239,26 @@ impl Jobs {
 
     /// Takes a chunk's lease: if there is none, or the current one expired.
     fn take_chunk(&self, job: &Job, c: &Chunk) -> bool {
-        let now = now_ms();
-        self.store
-            .lease_at(job.id, &c.lease)
-            .take(&self.lease_bytes(), |current| {
-                serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
-            })
+        self.take(&self.store.lease_at(job.id, &c.lease))
     }
 
     fn renew_chunk(&self, job: &Job, c: &Chunk) -> bool {
-        self.store
-            .lease_at(job.id, &c.lease)
-            .renew(&self.lease_bytes(), |current| {
-                serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
-            })
+        self.renew(&self.store.lease_at(job.id, &c.lease))
+    }
+
+    /// Takes a lease record for this replica if it is free or expired.
+    fn take(&self, place: &StoreLease<'_>) -> bool {
+        let now = now_ms();
+        place.take(&self.lease_bytes(), |current| {
+            serde_json::from_slice::<Lease>(current).map_or(true, |l| l.expires_ms <= now)
+        })
+    }
+
+    /// Renews a lease record this replica holds.
+    fn renew(&self, place: &StoreLease<'_>) -> bool {
+        place.renew(&self.lease_bytes(), |current| {
+            serde_json::from_slice::<Lease>(current).is_ok_and(|l| l.owner == self.owner)
+        })
     }
 
     fn fail(&self, job: &Job, why: String) {
@@ -369,39 +368,28 @@ impl Jobs {
         let mut progress = Progress::new(Role::Runner);
         let mut done = vec![false; work.chunks.len()];
         let mut recorded = 0;
-        let mut held = Vec::new();
-        for (c, chunk) in work.chunks.iter().enumerate() {
-            if self
-                .run_chunk(job, prep, planned, chunk, &mut progress)
-                .await?
-            {
-                done[c] = true;
-                self.record_finished(job, work, &done, &mut recorded, progress.frames);
-            } else {
-                held.push(c);
-            }
-        }
-        while !held.is_empty() {
-            self.keep_leases(job, None, &mut progress)?;
-            tokio::time::sleep(CHUNK_POLL).await;
-            let mut still = Vec::new();
-            for c in held {
+        let mut pending: Vec<usize> = (0..work.chunks.len()).collect();
+        loop {
+            let mut held = Vec::new();
+            for c in pending {
                 if job.cancelled.load(Relaxed) {
                     return Err(Stopped::Cancelled);
                 }
-                if self
-                    .run_chunk(job, prep, planned, &work.chunks[c], &mut progress)
-                    .await?
-                {
-                    done[c] = true;
+                let run = self.run_chunk(job, prep, planned, &work.chunks[c], &mut progress);
+                if run.await? == ChunkRun::Held {
+                    held.push(c);
                 } else {
-                    still.push(c);
+                    done[c] = true;
+                    self.record_finished(job, work, &done, &mut recorded, progress.frames);
                 }
             }
-            held = still;
-            self.record_finished(job, work, &done, &mut recorded, progress.frames);
+            if held.is_empty() {
+                return Ok(progress.frames);
+            }
+            pending = held;
+            self.keep_leases(job, None, &mut progress)?;
+            tokio::time::sleep(CHUNK_POLL).await;
         }
-        Ok(progress.frames)
     }
 
     /// The job's requests planned and checked against its session, all before any is
@@ -429,8 +417,8 @@ impl Jobs {
         Ok(planned)
     }
 
-    /// Chunk `c`: `true` once its file is in the store (an earlier attempt's or another
-    /// replica's, or solved here now), `false` while another replica holds its lease.
+    /// Chunk `c`: solved here now, or found in the store (an earlier attempt's or
+    /// another replica's), or held by another replica.
     async fn run_chunk(
         &self,
         job: &Arc<Job>,
@@ -438,21 +426,21 @@ impl Jobs {
         planned: &[Planned],
         c: &Chunk,
         progress: &mut Progress,
-    ) -> Result<bool, Stopped> {
-        let finished = |p: &mut Progress| {
+    ) -> Result<ChunkRun, Stopped> {
+        let finished = |p: &mut Progress, how| {
             p.frames += c.frames.len();
-            Ok(true)
+            Ok(how)
         };
         if self.store.exists(job.id, &c.file).unwrap_or(false) {
-            return finished(progress);
+            return finished(progress, ChunkRun::Found);
         }
         if !self.take_chunk(job, c) {
-            return Ok(false);
+            return Ok(ChunkRun::Held);
         }
         // Its writer may have published and released between the look and the take.
         if self.store.exists(job.id, &c.file).unwrap_or(false) {
             self.store.lease_at(job.id, &c.lease).release();
-            return finished(progress);
+            return finished(progress, ChunkRun::Found);
         }
         match self
             .solve_chunk(job, prep, &planned[c.request], c, progress)
@@ -460,10 +448,10 @@ impl Jobs {
         {
             Ok(()) => {
                 self.store.lease_at(job.id, &c.lease).release();
-                finished(progress)
+                finished(progress, ChunkRun::Solved)
             }
             // Another replica took it over (this one stalled past its lease).
-            Err(Stopped::ChunkLost) => Ok(false),
+            Err(Stopped::ChunkLost) => Ok(ChunkRun::Held),
             Err(e) => {
                 self.store.lease_at(job.id, &c.lease).release();
                 Err(e)
@@ -685,6 +673,16 @@ enum Stopped {
     LeaseLost,
     /// Another replica took the chunk's lease (this one stalled past it).
     ChunkLost,
+}
+
+/// What became of a chunk a task looked at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ChunkRun {
+    Solved,
+    /// Its file was in the store already.
+    Found,
+    /// Another replica holds its lease.
+    Held,
 }
 
 /// Whether a task runs the job (holds its lease, records its state) or helps with it.
