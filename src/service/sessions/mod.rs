@@ -198,17 +198,18 @@ impl Sessions {
         Ok(s)
     }
 
+    /// Persists the change before queries see it (under the lock): a client told
+    /// `ready` finds it so after a kill -9 too.
     fn update_meta(&self, s: &Session, f: impl FnOnce(&mut SessionMeta)) {
-        let meta = {
-            let mut m = s.meta.lock().expect("meta lock");
-            f(&mut m);
-            m.clone()
-        };
+        let mut m = s.meta.lock().expect("meta lock");
+        let mut meta = m.clone();
+        f(&mut meta);
         if !s.deleted.load(Relaxed) {
             if let Err(e) = self.store.write_meta(s.id, &meta) {
                 tracing::error!(session = %s.id, error = %e, "cannot persist session meta");
             }
         }
+        *m = meta;
     }
 
     /// The session, from memory or else from the store: with a shared store another
