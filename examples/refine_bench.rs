@@ -4,8 +4,8 @@
 //! pose) and two synthetic characters (pose 1 → each later pose, ground truth known),
 //! at δ = 0.5: mean and worst over the pairs of the edge-length distortion, the
 //! bending (dihedral) deviation and the volume change against the blend of the ends,
-//! the inverted triangles, the time per frame, and for the synthetic characters the
-//! ground-truth error (mean over δ = 0.25, 0.5, 0.75); each also per pair (`per_pair`,
+//! the inverted and the folded triangles, the time per frame, and for the synthetic
+//! characters the ground-truth error (mean over δ = 0.25, 0.5, 0.75); each also per pair (`per_pair`,
 //! in the order of `pairs`). One JSON line per input and method: linear, gradient,
 //! mms and mms refined with each of ITERATIONS (default 2,4,8,16).
 
@@ -17,7 +17,8 @@ use std::time::Instant;
 
 use serde_json::json;
 use shapeshift::eval::{
-    bending_deviation, edge_length_distortion, inbetween_error, inverted_triangles, volume_change,
+    bending_deviation, edge_length_distortion, folded_triangles, inbetween_error,
+    inverted_triangles, volume_change,
 };
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::{Aabb, Point};
@@ -140,8 +141,8 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
     for (name, how) in methods {
-        let (mut edge, mut bend, mut vol, mut inv, mut gt, mut ms) =
-            (vec![], vec![], vec![], vec![], vec![], vec![]);
+        let (mut edge, mut bend, mut vol, mut inv, mut fold, mut gt, mut ms) =
+            (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
         for (k, &(i, j)) in input.pairs.iter().enumerate() {
             let (a, b) = (set.pose(i), set.pose(j));
             // One thread's time per frame: the median of 5.
@@ -160,6 +161,7 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
             bend.push(bending_deviation(topo, a, b, &out, 0.5));
             vol.push(volume_change(topo, a, b, &out, 0.5) * 100.0);
             inv.push(inverted_triangles(topo, a, b, &out) as f64);
+            fold.push(folded_triangles(topo, a, b, &out) as f64);
             if let Some(truth) = &input.truth {
                 let diag = Aabb::of(a).expect("a pose").diagonal();
                 let mut e = 0.0;
@@ -186,10 +188,10 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
             json!({
                 "input": input.name, "method": name,
                 "edge_pct": stat(&edge), "bending_rad": stat(&bend), "volume_pct": stat(&vol),
-                "inverted": stat(&inv), "truth_error_pct": stat(&gt), "ms": stat(&ms),
+                "inverted": stat(&inv), "folded": stat(&fold), "truth_error_pct": stat(&gt), "ms": stat(&ms),
                 "pairs": input.pairs, "per_pair": {
                     "edge_pct": each(&edge), "bending_rad": each(&bend), "volume_pct": each(&vol),
-                    "inverted": each(&inv), "truth_error_pct": each(&gt),
+                    "inverted": each(&inv), "folded": each(&fold), "truth_error_pct": each(&gt),
                 },
             })
         );
