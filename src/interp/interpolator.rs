@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::detail::{self, blend_rotations, Factors};
 use super::pins;
-use super::poisson::{pose_gradients, PoissonScratch, PoissonSystem};
+use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem};
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch};
 use super::{InterpError, InterpMethod, Interpolation};
@@ -346,6 +346,97 @@ impl Interpolator {
         scratch: &mut FrameScratch,
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
+        self.check_pair(from, to, delta)?;
+        let FrameScratch {
+            poisson, pinned, ..
+        } = scratch;
+        let (a, b) = (&self.poses[from], &self.poses[to]);
+        let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
+        if method == InterpMethod::Linear {
+            out.clear();
+            out.extend((0..a.len() as u32).map(lerp));
+            return Ok(());
+        }
+        self.pair_products(
+            from,
+            to,
+            delta,
+            method,
+            pinned,
+            SolveNow {
+                system: &self.system,
+                floating: lerp,
+                scratch: poisson,
+                out,
+            },
+        );
+        Ok(())
+    }
+
+    /// A workspace for [`Self::frames_batch`] of up to `frames` frames, and whether
+    /// batching pays on this mesh ([`PoissonSystem::batches`]).
+    pub fn batch_scratch(&self, frames: usize) -> (BatchScratch, bool) {
+        (self.system.batch_scratch(frames), self.system.batches())
+    }
+
+    /// Whether [`Self::frames_batch`] is faster per frame than one frame at a time.
+    pub fn batches(&self) -> bool {
+        self.system.batches()
+    }
+
+    /// Frames between `from` and `to` at each of `deltas` (at most
+    /// `batch.frames()`) into `out`, with one pass of the solve for all of them
+    /// ([`PoissonSystem::solve_columns`]): the same positions as
+    /// [`Self::frame_refined`] one by one, to rounding, faster per frame on large
+    /// meshes (each frame refined on its own).
+    #[allow(clippy::too_many_arguments)]
+    pub fn frames_batch(
+        &self,
+        from: usize,
+        to: usize,
+        deltas: &[f64],
+        how: Interpolation,
+        batch: &mut BatchScratch,
+        scratch: &mut FrameScratch,
+        out: &mut [Vec<Point>],
+    ) -> Result<(), InterpError> {
+        assert!(deltas.len() <= batch.frames() && deltas.len() <= out.len());
+        if how.method == InterpMethod::Linear {
+            for (d, o) in deltas.iter().zip(out.iter_mut()) {
+                self.frame_refined(from, to, *d, how, scratch, o)?;
+            }
+            return Ok(());
+        }
+        for &d in deltas {
+            self.check_pair(from, to, d)?;
+        }
+        for (k, &d) in deltas.iter().enumerate() {
+            self.pair_products(
+                from,
+                to,
+                d,
+                how.method,
+                &mut scratch.pinned,
+                BatchColumn {
+                    system: &self.system,
+                    k,
+                    batch,
+                },
+            );
+        }
+        self.system.solve_columns(deltas.len(), batch);
+        let (a, b) = (&self.poses[from], &self.poses[to]);
+        for (k, (&d, o)) in deltas.iter().zip(out.iter_mut()).enumerate() {
+            let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, d));
+            self.system.batch_positions(k, lerp, batch, o);
+            if how.refine > 0 && d != 0.0 && d != 1.0 && from != to {
+                self.refine(&[(from, 1.0 - d), (to, d)], how.refine, scratch, o);
+            }
+        }
+        Ok(())
+    }
+
+    fn check_pair(&self, from: usize, to: usize, delta: f64) -> Result<(), InterpError> {
         for p in [from, to] {
             if p >= self.poses.len() {
                 return Err(InterpError::NoSuchPose {
@@ -357,16 +448,22 @@ impl Interpolator {
         if !delta.is_finite() {
             return Err(InterpError::BadDelta(delta));
         }
-        let FrameScratch {
-            poisson, pinned, ..
-        } = scratch;
-        let (a, b) = (&self.poses[from], &self.poses[to]);
-        let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta));
+        Ok(())
+    }
+
+    /// The right-hand side products and the pins of the frame at `delta` between
+    /// `from` and `to` (gradient or mms), handed to `sink`.
+    fn pair_products(
+        &self,
+        from: usize,
+        to: usize,
+        delta: f64,
+        method: InterpMethod,
+        pinned: &mut Vec<Point>,
+        sink: impl ProductSink,
+    ) {
         match method {
-            InterpMethod::Linear => {
-                out.clear();
-                out.extend((0..a.len() as u32).map(lerp));
-            }
+            InterpMethod::Linear => unreachable!("no solve"),
             InterpMethod::Gradient => {
                 let (ra, rb) = (&self.polar[from], &self.polar[to]);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
@@ -381,10 +478,12 @@ impl Interpolator {
                         .into_inner();
                     da[t].stretched_lerp(&db[t], delta).map(|s| r * s)
                 };
+                let (a, b) = (&self.poses[from], &self.poses[to]);
                 pinned.clear();
-                pinned.extend(self.system.pins().iter().map(|&v| lerp(v)));
-                self.system
-                    .solve_products(products, pinned, lerp, poisson, out);
+                pinned.extend(self.system.pins().iter().map(|&v| {
+                    Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta))
+                }));
+                sink.take(products, pinned);
             }
             InterpMethod::Mms => {
                 let motions = self.hierarchy.between(from, to, delta);
@@ -410,11 +509,40 @@ impl Interpolator {
                     motions[self.pin_root[k]].apply(&self.reference[v as usize])
                         + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
                 }));
-                self.system
-                    .solve_products(products, pinned, lerp, poisson, out);
+                sink.take(products, pinned);
             }
         }
-        Ok(())
+    }
+}
+
+/// Where a frame's right-hand side goes: solved at once, or into a batch's column.
+trait ProductSink {
+    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]);
+}
+
+struct SolveNow<'a, F> {
+    system: &'a PoissonSystem,
+    floating: F,
+    scratch: &'a mut PoissonScratch,
+    out: &'a mut Vec<Point>,
+}
+
+impl<F: Fn(u32) -> Point> ProductSink for SolveNow<'_, F> {
+    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]) {
+        self.system
+            .solve_products(products, pinned, self.floating, self.scratch, self.out);
+    }
+}
+
+struct BatchColumn<'a> {
+    system: &'a PoissonSystem,
+    k: usize,
+    batch: &'a mut BatchScratch,
+}
+
+impl ProductSink for BatchColumn<'_> {
+    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]) {
+        self.system.batch_rhs(self.k, products, pinned, self.batch);
     }
 }
 
@@ -541,6 +669,65 @@ mod tests {
         let set = c.pose_set(&keys).unwrap();
         let config = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
         (set, config)
+    }
+
+    #[test]
+    fn frames_in_a_batch_are_the_frames_one_at_a_time() {
+        let (set, config) = session();
+        let interp = Interpolator::new(&set, &config).unwrap();
+        let (mut batch, _) = interp.batch_scratch(4);
+        let mut scratch = interp.scratch();
+        let deltas = [0.0, 0.3, 0.7, 1.0];
+        let mut outs = vec![Vec::new(); 4];
+        let mut one = Vec::new();
+        for method in [
+            InterpMethod::Linear,
+            InterpMethod::Gradient,
+            InterpMethod::Mms,
+        ] {
+            for refine in [0, 2] {
+                let how = Interpolation::new(Some(method), Some(refine)).unwrap();
+                interp
+                    .frames_batch(1, 2, &deltas, how, &mut batch, &mut scratch, &mut outs)
+                    .unwrap();
+                for (d, o) in deltas.iter().zip(&outs) {
+                    interp
+                        .frame_refined(1, 2, *d, how, &mut scratch, &mut one)
+                        .unwrap();
+                    assert_eq!(o, &one, "{method:?} + {refine} at {d}");
+                }
+            }
+        }
+        // The ends are the poses themselves.
+        interp
+            .frames_batch(
+                1,
+                2,
+                &deltas,
+                Interpolation::from(InterpMethod::Mms),
+                &mut batch,
+                &mut scratch,
+                &mut outs,
+            )
+            .unwrap();
+        let err = outs[3]
+            .iter()
+            .zip(set.pose(2))
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "pose 2 off by {err}");
+        assert!(matches!(
+            interp.frames_batch(
+                1,
+                7,
+                &[0.5],
+                Interpolation::from(InterpMethod::Mms),
+                &mut batch,
+                &mut scratch,
+                &mut outs
+            ),
+            Err(InterpError::NoSuchPose { pose: 7, .. })
+        ));
     }
 
     #[test]

@@ -362,9 +362,7 @@ impl PoissonSystem {
     /// [`Self::solve`] given `products(term, t)`: T·(A∇φ₀), T·(A∇φ₁) for triangle t's
     /// target T and weighted gradients (`term` numbers the calls): a caller that keeps
     /// the stretch part of T already multiplied by them saves a matrix product per
-    /// triangle, and the gradients are not read. One piece on purpose: it is the
-    /// per-frame hot loop (right-hand side, pinned coupling, both solve paths) and
-    /// keeps its scratch and loop state in registers across the steps.
+    /// triangle, and the gradients are not read.
     pub fn solve_products(
         &self,
         products: impl Fn(usize, usize) -> [Vector; 2] + Sync,
@@ -373,18 +371,137 @@ impl PoissonSystem {
         scratch: &mut PoissonScratch,
         out: &mut Vec<Point>,
     ) {
-        let x = &mut scratch.x;
+        self.rhs_into(&products, pinned, &mut scratch.x, &mut scratch.half);
+        self.solve_in_place(scratch);
+        self.positions(&scratch.x, pinned, floating, out);
+    }
+
+    /// Whether [`Self::solve_batch`] pays: a supernodal factor, which one pass over
+    /// for many columns reads once instead of once per frame (measured: 8 frames at once
+    /// cost ~⅓ each of the solve at ×16 the cat). Our simplicial one stays in cache.
+    pub fn batches(&self) -> bool {
+        matches!(self.factor, Factor::Faer { .. })
+    }
+
+    /// A workspace for [`Self::solve_batch`] of up to `frames` frames.
+    pub fn batch_scratch(&self, frames: usize) -> BatchScratch {
+        let frames = frames.max(1);
+        let solve = match &self.factor {
+            Factor::Faer { symbolic, .. } => {
+                symbolic.solve_in_place_scratch::<f64>(3 * frames, Par::Seq)
+            }
+            Factor::Simplicial { .. } => StackReq::EMPTY,
+        };
+        BatchScratch {
+            columns: vec![vec![[0.0; 3]; self.free_count]; frames],
+            half: vec![
+                [0.0; 3];
+                if self.terms.len() >= SPLIT_TERMS {
+                    self.free_count
+                } else {
+                    0
+                }
+            ],
+            pinned: vec![Vec::new(); frames],
+            mat: Mat::zeros(self.free_count, 3 * frames),
+            stack: MemBuffer::new(solve),
+        }
+    }
+
+    /// Frame `k` of a batch ([`Self::solve_columns`]): its right-hand side, as
+    /// [`Self::solve_products`] takes it.
+    pub fn batch_rhs(
+        &self,
+        k: usize,
+        products: impl Fn(usize, usize) -> [Vector; 2] + Sync,
+        pinned: &[Point],
+        scratch: &mut BatchScratch,
+    ) {
+        self.rhs_into(
+            &products,
+            pinned,
+            &mut scratch.columns[k],
+            &mut scratch.half,
+        );
+        scratch.pinned[k].clear();
+        scratch.pinned[k].extend_from_slice(pinned);
+    }
+
+    /// Solves the first `count` frames of a batch in one pass over the factor.
+    pub fn solve_columns(&self, count: usize, scratch: &mut BatchScratch) {
+        let columns = &mut scratch.columns[..count];
+        match &self.factor {
+            Factor::Simplicial {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } => {
+                for x in columns {
+                    substitute(col_ptr, row_idx, values, diag_inv, x);
+                }
+            }
+            Factor::Faer {
+                symbolic, values, ..
+            } if self.free_count > 0 => {
+                let mat = &mut scratch.mat;
+                for (k, x) in columns.iter().enumerate() {
+                    for c in 0..3 {
+                        let mut col = mat.col_mut(3 * k + c);
+                        for (r, v) in x.iter().enumerate() {
+                            col[r] = v[c];
+                        }
+                    }
+                }
+                LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    mat.as_mut().subcols_mut(0, 3 * count),
+                    Par::Seq,
+                    MemStack::new(&mut scratch.stack),
+                );
+                for (k, x) in columns.iter_mut().enumerate() {
+                    for c in 0..3 {
+                        let col = mat.col(3 * k + c);
+                        for (r, v) in x.iter_mut().enumerate() {
+                            v[c] = col[r];
+                        }
+                    }
+                }
+            }
+            Factor::Faer { .. } => {}
+        }
+    }
+
+    /// Frame `k`'s positions after [`Self::solve_columns`].
+    pub fn batch_positions(
+        &self,
+        k: usize,
+        floating: impl Fn(u32) -> Point,
+        scratch: &BatchScratch,
+        out: &mut Vec<Point>,
+    ) {
+        self.positions(&scratch.columns[k], &scratch.pinned[k], floating, out);
+    }
+
+    /// The reduced right-hand side of `products` with the pins `pinned` into `x`
+    /// (`half`: the second half's buffer on large systems).
+    fn rhs_into(
+        &self,
+        products: &(impl Fn(usize, usize) -> [Vector; 2] + Sync),
+        pinned: &[Point],
+        x: &mut [[f64; 3]],
+        half: &mut [[f64; 3]],
+    ) {
         x.fill([0.0; 3]);
         if self.terms.len() >= SPLIT_TERMS {
             // Two halves into two buffers (on two threads when there are), then summed:
             // the same sums whatever the thread count.
-            let half = &mut scratch.half;
             half.fill([0.0; 3]);
             let mid = self.terms.len() / 2 / RHS_BLOCK * RHS_BLOCK;
             let (first, second) = self.terms.split_at(mid);
             rayon::join(
-                || accumulate(first, 0, &products, x),
-                || accumulate(second, mid, &products, half),
+                || accumulate(first, 0, products, x),
+                || accumulate(second, mid, products, half),
             );
             for (a, b) in x.iter_mut().zip(half.iter()) {
                 for c in 0..3 {
@@ -392,9 +509,8 @@ impl PoissonSystem {
                 }
             }
         } else {
-            accumulate(&self.terms, 0, &products, x);
+            accumulate(&self.terms, 0, products, x);
         }
-        let x = &mut scratch.x;
         for &(r, k, w) in &self.coupling {
             let p = pinned[k as usize];
             let xr = &mut x[r as usize];
@@ -402,8 +518,17 @@ impl PoissonSystem {
             xr[1] -= w * p.y;
             xr[2] -= w * p.z;
         }
-        self.solve_in_place(scratch);
-        let x = &scratch.x;
+    }
+
+    /// Every vertex's position from the solved reduced rows `x`, the pins and the
+    /// floating vertices.
+    fn positions(
+        &self,
+        x: &[[f64; 3]],
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        out: &mut Vec<Point>,
+    ) {
         out.clear();
         out.resize(self.vertex_count, Point::origin());
         for (v, r) in self.row.iter().enumerate() {
@@ -418,6 +543,23 @@ impl PoissonSystem {
         for &v in &self.floating {
             out[v as usize] = floating(v);
         }
+    }
+}
+
+/// Per-thread workspace of [`PoissonSystem::solve_batch`]: each frame's reduced rows
+/// and pins, and faer's many-column layout and workspace.
+pub struct BatchScratch {
+    columns: Vec<Vec<[f64; 3]>>,
+    half: Vec<[f64; 3]>,
+    pinned: Vec<Vec<Point>>,
+    mat: Mat<f64>,
+    stack: MemBuffer,
+}
+
+impl BatchScratch {
+    /// How many frames one batch takes.
+    pub fn frames(&self) -> usize {
+        self.columns.len()
     }
 }
 
@@ -859,6 +1001,65 @@ mod tests {
                 .map(|(a, b)| (a - b).norm())
                 .fold(0.0, f64::max);
             assert!(err < 1e-9, "pose {seed}: max error {err}");
+        }
+    }
+
+    #[test]
+    fn a_batch_solves_each_frame_as_alone_on_both_factors() {
+        let c = Character::new(
+            CharacterKind::Biped,
+            &CharacterParams {
+                resolution: 20,
+                ..Default::default()
+            },
+        );
+        let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        for (supernodal, batches) in [
+            (SupernodalThreshold::FORCE_SIMPLICIAL, false),
+            (SupernodalThreshold::FORCE_SUPERNODAL, true),
+        ] {
+            let sys = PoissonSystem::build(&topo, &c.rest, &[], None, supernodal).unwrap();
+            assert_eq!(sys.batches(), batches);
+            let poses: Vec<Vec<Point>> = (0..3)
+                .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
+                .collect();
+            let grads: Vec<Vec<Matrix3>> = poses
+                .iter()
+                .map(|p| pose_gradients(&topo, &c.rest, p))
+                .collect();
+            let mut batch = sys.batch_scratch(3);
+            for (k, (p, g)) in poses.iter().zip(&grads).enumerate() {
+                let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
+                let products = |term: usize, t: usize| sys.term_grads[term].map(|w| g[t] * w);
+                sys.batch_rhs(k, products, &pinned, &mut batch);
+            }
+            sys.solve_columns(3, &mut batch);
+            let (mut alone, mut batched) = (Vec::new(), Vec::new());
+            for (k, (p, g)) in poses.iter().zip(&grads).enumerate() {
+                let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
+                sys.solve(
+                    |t| g[t],
+                    &pinned,
+                    |v| p[v as usize],
+                    &mut sys.scratch(),
+                    &mut alone,
+                );
+                sys.batch_positions(k, |v| p[v as usize], &batch, &mut batched);
+                let diff = alone
+                    .iter()
+                    .zip(&batched)
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                let err = batched
+                    .iter()
+                    .zip(p)
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                assert!(
+                    diff < 1e-12 && err < 1e-9,
+                    "pose {k}: {diff} from alone, {err} from the pose"
+                );
+            }
         }
     }
 

@@ -476,6 +476,49 @@ pub(crate) async fn solve_frame(
         .map_err(|_| "the solver dropped the frame".to_string())?
 }
 
+/// Solves and encodes frames `ks` of a pair plan on the solver pool in one batch
+/// ([`Interpolator::frames_batch`]; at most [`Prepared::batch_frames`] of them).
+pub(crate) async fn solve_frames(
+    prep: Arc<Prepared>,
+    plan: Arc<FramePlan>,
+    ks: std::ops::Range<usize>,
+    how: Interpolation,
+    format: FrameFormat,
+    metrics: Arc<Metrics>,
+) -> Result<Vec<Vec<u8>>, String> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    solvers().spawn(move || {
+        let FramePlan::Pair { from, to, deltas } = &*plan else {
+            let _ = tx.send(Err("a blend plan is solved a frame at a time".into()));
+            return;
+        };
+        let ds = &deltas[ks.clone()];
+        let r = prep.with_scratch(|scratch| {
+            prep.with_batch(|(batch, outs)| {
+                let t = Instant::now();
+                prep.interp
+                    .frames_batch(*from, *to, ds, how, batch, &mut scratch.0, outs)
+                    .map_err(|e| e.to_string())?;
+                let each = t.elapsed().as_secs_f64() / ds.len().max(1) as f64;
+                Ok(ks
+                    .clone()
+                    .zip(ds)
+                    .zip(outs.iter())
+                    .map(|((k, &d), welded)| {
+                        metrics.solve_seconds(each);
+                        let mut buf = Vec::new();
+                        encode(format, &prep, k, d, welded, &mut buf);
+                        buf
+                    })
+                    .collect())
+            })
+        });
+        let _ = tx.send(r);
+    });
+    rx.await
+        .map_err(|_| "the solver dropped the frames".to_string())?
+}
+
 /// The pool that solves frames: one thread per core.
 pub fn solvers() -> &'static rayon::ThreadPool {
     static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();

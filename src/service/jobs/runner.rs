@@ -527,21 +527,32 @@ impl Jobs {
         file: &mut AtomicFile,
         progress: &mut Progress,
     ) -> Result<(), Stopped> {
-        for f in c.frames.clone() {
+        // Several frames of a pair at once where one pass of the solve serves them all.
+        let step = match *solve.plan {
+            FramePlan::Pair { .. } => solve.prep.batch_frames().unwrap_or(1),
+            FramePlan::Blend { .. } => 1,
+        };
+        let failed = |e: String| Stopped::Failed(format!("request {}: {e}", c.request));
+        let mut f = c.frames.start;
+        while f < c.frames.end {
             if job.cancelled.load(Relaxed) {
                 return Err(Stopped::Cancelled);
             }
-            let frame = frames::solve_frame(
-                solve.prep.clone(),
-                solve.plan.clone(),
-                f,
-                solve.method,
-                solve.format,
-                self.metrics.clone(),
-            )
-            .await
-            .map_err(|e| Stopped::Failed(format!("request {}: {e}", c.request)))?;
-            tokio::task::block_in_place(|| write_all(file, &frame))?;
+            let ks = f..(f + step).min(c.frames.end);
+            f = ks.end;
+            let (prep, plan, metrics) =
+                (solve.prep.clone(), solve.plan.clone(), self.metrics.clone());
+            let frames = if ks.len() > 1 {
+                frames::solve_frames(prep, plan, ks, solve.method, solve.format, metrics).await
+            } else {
+                frames::solve_frame(prep, plan, ks.start, solve.method, solve.format, metrics)
+                    .await
+                    .map(|b| vec![b])
+            }
+            .map_err(failed)?;
+            for frame in &frames {
+                tokio::task::block_in_place(|| write_all(file, frame))?;
+            }
             self.keep_leases(job, Some(c), progress)?;
         }
         self.metrics.frames_served.inc_by(c.frames.len() as u64);

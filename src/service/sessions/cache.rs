@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use super::{Session, Sessions};
-use crate::interp::{FrameScratch, Interpolator};
+use crate::interp::{BatchScratch, FrameScratch, Interpolator};
 use crate::mesh::{Asset, PoseSet};
 use crate::mms::PoseConfiguration;
 use crate::service::error::ServiceError;
@@ -24,6 +24,8 @@ pub struct Prepared {
     pub bytes: usize,
     /// Frame workspaces and welded-position buffers, reused across requests.
     scratch: Mutex<Vec<(FrameScratch, Vec<crate::math::Point>)>>,
+    /// Batch workspaces (jobs' frames on large meshes), reused likewise.
+    batches: Mutex<Vec<(BatchScratch, Vec<Vec<crate::math::Point>>)>>,
 }
 
 impl Prepared {
@@ -45,6 +47,7 @@ impl Prepared {
             interp,
             bytes,
             scratch: Mutex::new(Vec::new()),
+            batches: Mutex::new(Vec::new()),
         })
     }
 
@@ -68,7 +71,39 @@ impl Prepared {
         }
         r
     }
+
+    /// Frames a batch of [`Prepared::batch_frames`] holds when batching pays on this
+    /// mesh ([`Interpolator::batch_scratch`]), else `None`.
+    pub fn batch_frames(&self) -> Option<usize> {
+        self.interp.batches().then_some(BATCH_FRAMES)
+    }
+
+    /// Runs `f` with a batch workspace of [`BATCH_FRAMES`] frames and their position
+    /// buffers from the pool (one per solver thread at most is kept).
+    pub fn with_batch<R>(
+        &self,
+        f: impl FnOnce(&mut (BatchScratch, Vec<Vec<crate::math::Point>>)) -> R,
+    ) -> R {
+        let taken = self.batches.lock().map(|mut v| v.pop()).unwrap_or(None);
+        let mut b = taken.unwrap_or_else(|| {
+            (
+                self.interp.batch_scratch(BATCH_FRAMES).0,
+                vec![Vec::new(); BATCH_FRAMES],
+            )
+        });
+        let r = f(&mut b);
+        if let Ok(mut v) = self.batches.lock() {
+            if v.len() < crate::service::frames::solvers().current_num_threads() {
+                v.push(b);
+            }
+        }
+        r
+    }
 }
+
+/// Frames solved together by a job on a large mesh: ×16 the cat, one thread, 43.8 ms
+/// a frame alone, 30.6 in fours, 26.7 in eights, 27.1 in sixteens (`batch_frames`).
+pub const BATCH_FRAMES: usize = 8;
 
 impl Sessions {
     /// The prepared session, from the cache or rebuilt from the store (inputs and the
