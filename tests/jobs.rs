@@ -412,21 +412,9 @@ fn the_client_uploads_waits_fetches_frames_and_runs_a_job() {
     );
 }
 
-/// Frame `i` of an f32 frames stream: its header (index, δ, vertex count) and positions.
-fn f32_frame(bytes: &[u8], i: usize) -> (Vec<u8>, Vec<f32>) {
-    let n = u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize;
-    let size = 12 + 12 * n;
-    let frame = &bytes[i * size..(i + 1) * size];
-    let positions = frame[12..]
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-        .collect();
-    (frame[..12].to_vec(), positions)
-}
-
-/// On a mesh large enough that one pass of the solve serves several frames (a
-/// supernodal factor: 55,012 triangles), a job solves its frames eight at a time; they
-/// are the frames direct queries give, to the last bits of f32.
+/// On a mesh large enough that one pass of the solve serves several frames (55,012
+/// triangles), a job solves its frames eight at a time; they are the frames direct
+/// queries give, byte for byte.
 #[test]
 fn a_job_on_a_large_mesh_solves_frames_in_batches_as_direct_queries() {
     let tmp = tempfile::tempdir().unwrap();
@@ -448,29 +436,13 @@ fn a_job_on_a_large_mesh_solves_frames_in_batches_as_direct_queries() {
     let v = wait_job(&c, &s, &job, READY);
     assert_eq!(v["progress"]["frames_done"], count + 9, "{v}");
     let files = untar(&get_bytes(&c, &s, &format!("/v1/jobs/{job}/result")));
-    for (name, q, n) in [
-        (
-            "000-frames.f32",
-            format!("from=1&to=2&count={count}"),
-            count,
-        ),
-        (
-            "001-frames.f32",
-            "from=0&to=1&count=9&refine=2&method=gradient".into(),
-            9,
-        ),
-    ] {
-        let direct = get_bytes(&c, &s, &format!("/v1/sessions/{id}/frames?{q}"));
-        assert_eq!(files[name].len(), direct.len(), "{name}");
-        let mut worst = 0.0f32;
-        for i in 0..n {
-            let (h, p) = f32_frame(&files[name], i);
-            let (hd, pd) = f32_frame(&direct, i);
-            assert_eq!(h, hd, "{name}: frame {i}'s header");
-            for (a, b) in p.iter().zip(&pd) {
-                worst = worst.max((a - b).abs() / b.abs().max(1.0));
-            }
-        }
-        assert!(worst < 1e-6, "{name}: frames differ by {worst} (relative)");
-    }
+    let direct = |q: &str| get_bytes(&c, &s, &format!("/v1/sessions/{id}/frames?{q}"));
+    assert_eq!(
+        files["000-frames.f32"],
+        direct(&format!("from=1&to=2&count={count}"))
+    );
+    assert_eq!(
+        files["001-frames.f32"],
+        direct("from=0&to=1&count=9&refine=2&method=gradient")
+    );
 }

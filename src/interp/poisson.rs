@@ -72,18 +72,20 @@ struct RhsTerm {
 
 /// The Cholesky factor of the reduced system.
 enum Factor {
-    /// A simplicial factor (the usual case at these sizes), solved by our own 3-column
-    /// substitution: rows renumbered to the factor's order (no permutation copies),
-    /// the three columns interleaved (one cache line per row update), 32-bit indices,
-    /// reciprocal diagonal. Measured faster than faer's generic solve on the cat.
-    Simplicial {
+    /// The factor by columns (simplicial, or a supernodal one's dense blocks copied
+    /// out column by column), solved by our own substitution: rows renumbered to the
+    /// factor's order (no permutation copies), a frame's three columns interleaved (one
+    /// cache line per row update), 32-bit indices, reciprocal diagonal. Measured
+    /// faster than faer's solves: its generic simplicial one on the cat, its
+    /// supernodal one (dense blocks, three right-hand sides) 1.8× at ×16 the cat.
+    Columns {
         /// Column pointers and row indices of the strictly lower part of L.
         col_ptr: Vec<u32>,
         row_idx: Vec<u32>,
         values: Vec<f64>,
         diag_inv: Vec<f64>,
     },
-    /// A supernodal factor (large meshes): faer's solve.
+    /// A factor with 2³² entries or more (beyond 32-bit indices): faer's solve.
     Faer {
         symbolic: Box<SymbolicCholesky<usize>>,
         values: Vec<f64>,
@@ -97,6 +99,9 @@ pub struct PoissonScratch {
     x: Vec<[f64; 3]>,
     /// The second half's right-hand side, on large systems ([`SPLIT_TERMS`]).
     half: Vec<[f64; 3]>,
+    /// The columns split between two threads' substitutions, on large systems.
+    xy: Vec<[f64; 2]>,
+    z: Vec<[f64; 1]>,
     /// faer's layout and workspace (supernodal factors only).
     mat: Mat<f64>,
     stack: MemBuffer,
@@ -128,11 +133,13 @@ impl PoissonSystem {
             preferred,
             weights,
             SupernodalThreshold::AUTO,
+            false,
         )
     }
 
     /// [`weighted`](Self::weighted) with faer's choice of simplicial or supernodal
-    /// factorization overridden (tests of both solve paths). The steps: each
+    /// factorization overridden, and `faer_solve` keeping faer's own solve (tests of
+    /// every solve path). The steps: each
     /// triangle's geometry, one pin per connected piece, the numbering of the free
     /// vertices, assembly, factorization, and the right-hand side's terms.
     fn build(
@@ -141,6 +148,7 @@ impl PoissonSystem {
         preferred: &[u32],
         weights: Option<&[f64]>,
         supernodal: SupernodalThreshold,
+        faer_solve: bool,
     ) -> Result<PoissonSystem, PoissonError> {
         let nv = topo.vertex_count();
         let triangles = triangle_geometry(topo, reference, weights);
@@ -153,7 +161,11 @@ impl PoissonSystem {
         let (triplets, mut coupling) = assemble(&triangles, &rows);
         let n = rows.free as usize;
         let (symbolic, values) = factorize(n, &triplets, supernodal)?;
-        let factor = Factor::new(symbolic, values, n, &mut rows.row, &mut coupling);
+        let factor = if faer_solve {
+            Factor::faer(symbolic, values)
+        } else {
+            Factor::new(symbolic, values, n, &mut rows.row, &mut coupling)
+        };
         let (terms, term_grads) = rhs_terms(&triangles, &rows.row);
         let term_gram = terms
             .iter()
@@ -202,7 +214,7 @@ impl PoissonSystem {
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
             + match &self.factor {
-                Factor::Simplicial {
+                Factor::Columns {
                     col_ptr,
                     row_idx,
                     values,
@@ -226,12 +238,14 @@ impl PoissonSystem {
                 Mat::zeros(self.free_count, 3),
                 MemBuffer::new(*solve_scratch),
             ),
-            Factor::Simplicial { .. } => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
+            Factor::Columns { .. } => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
         };
         let split = self.terms.len() >= SPLIT_TERMS;
         PoissonScratch {
             x: vec![[0.0; 3]; self.free_count],
             half: vec![[0.0; 3]; if split { self.free_count } else { 0 }],
+            xy: Vec::with_capacity(if split { self.free_count } else { 0 }),
+            z: Vec::with_capacity(if split { self.free_count } else { 0 }),
             mat,
             stack,
         }
@@ -263,7 +277,28 @@ impl PoissonSystem {
     /// K⁻¹ applied in place to the reduced right-hand side in `scratch.x`.
     fn solve_in_place(&self, scratch: &mut PoissonScratch) {
         match &self.factor {
-            Factor::Simplicial {
+            Factor::Columns {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } if self.terms.len() >= SPLIT_TERMS => {
+                // x and y on one thread, z on the other (when there are two): each
+                // column's arithmetic is the same as in one pass, so are the results.
+                let PoissonScratch { x, xy, z, .. } = scratch;
+                xy.clear();
+                xy.extend(x.iter().map(|v| [v[0], v[1]]));
+                z.clear();
+                z.extend(x.iter().map(|v| [v[2]]));
+                rayon::join(
+                    || substitute(col_ptr, row_idx, values, diag_inv, xy),
+                    || substitute(col_ptr, row_idx, values, diag_inv, z),
+                );
+                for ((v, a), b) in x.iter_mut().zip(xy.iter()).zip(z.iter()) {
+                    *v = [a[0], a[1], b[0]];
+                }
+            }
+            Factor::Columns {
                 col_ptr,
                 row_idx,
                 values,
@@ -376,24 +411,26 @@ impl PoissonSystem {
         self.positions(&scratch.x, pinned, floating, out);
     }
 
-    /// Whether [`Self::solve_batch`] pays: a supernodal factor, which one pass over
-    /// for many columns reads once instead of once per frame (measured: 8 frames at once
-    /// cost ~⅓ each of the solve at ×16 the cat). Our simplicial one stays in cache.
+    /// Whether [`Self::solve_columns`] of several frames is faster per frame than one
+    /// at a time: on systems too large for the factor to stay in cache, where one pass
+    /// over it for eight frames saves reading it seven times (measured in
+    /// docs/decisions.md, "Frames in batches").
     pub fn batches(&self) -> bool {
-        matches!(self.factor, Factor::Faer { .. })
+        self.free_count >= BATCH_MIN_ROWS
     }
 
-    /// A workspace for [`Self::solve_batch`] of up to `frames` frames.
+    /// A workspace for [`Self::solve_columns`] of up to `frames` frames.
     pub fn batch_scratch(&self, frames: usize) -> BatchScratch {
         let frames = frames.max(1);
         let solve = match &self.factor {
             Factor::Faer { symbolic, .. } => {
                 symbolic.solve_in_place_scratch::<f64>(3 * frames, Par::Seq)
             }
-            Factor::Simplicial { .. } => StackReq::EMPTY,
+            Factor::Columns { .. } => StackReq::EMPTY,
         };
         BatchScratch {
             columns: vec![vec![[0.0; 3]; self.free_count]; frames],
+            wide: Vec::new(),
             half: vec![
                 [0.0; 3];
                 if self.terms.len() >= SPLIT_TERMS {
@@ -431,14 +468,32 @@ impl PoissonSystem {
     pub fn solve_columns(&self, count: usize, scratch: &mut BatchScratch) {
         let columns = &mut scratch.columns[..count];
         match &self.factor {
-            Factor::Simplicial {
+            Factor::Columns {
                 col_ptr,
                 row_idx,
                 values,
                 diag_inv,
             } => {
-                for x in columns {
+                if let [x] = columns {
                     substitute(col_ptr, row_idx, values, diag_inv, x);
+                    return;
+                }
+                // Eight frames at a time, interleaved: one pass over the factor.
+                let wide = &mut scratch.wide;
+                for group in columns.chunks_mut(WIDE_FRAMES) {
+                    wide.clear();
+                    wide.resize(self.free_count, [0.0; 3 * WIDE_FRAMES]);
+                    for (k, x) in group.iter().enumerate() {
+                        for (w, v) in wide.iter_mut().zip(x.iter()) {
+                            w[3 * k..3 * k + 3].copy_from_slice(v);
+                        }
+                    }
+                    substitute(col_ptr, row_idx, values, diag_inv, wide);
+                    for (k, x) in group.iter_mut().enumerate() {
+                        for (w, v) in wide.iter().zip(x.iter_mut()) {
+                            v.copy_from_slice(&w[3 * k..3 * k + 3]);
+                        }
+                    }
                 }
             }
             Factor::Faer {
@@ -546,10 +601,12 @@ impl PoissonSystem {
     }
 }
 
-/// Per-thread workspace of [`PoissonSystem::solve_batch`]: each frame's reduced rows
+/// Per-thread workspace of [`PoissonSystem::solve_columns`]: each frame's reduced rows
 /// and pins, and faer's many-column layout and workspace.
 pub struct BatchScratch {
     columns: Vec<Vec<[f64; 3]>>,
+    /// Eight frames' rows interleaved, for the simplicial substitution.
+    wide: Vec<[f64; 3 * WIDE_FRAMES]>,
     half: Vec<[f64; 3]>,
     pinned: Vec<Vec<Point>>,
     mat: Mat<f64>,
@@ -640,27 +697,33 @@ fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> 
     )
 }
 
-/// Solves L Lᵀ x = b in place for three interleaved columns (L: reciprocal diagonal
-/// and strictly lower part by columns).
-fn substitute(
+/// Systems with at least this many free rows batch ([`PoissonSystem::batches`]).
+const BATCH_MIN_ROWS: usize = 20_000;
+
+/// Frames a batch's substitution interleaves (3 columns each).
+const WIDE_FRAMES: usize = 8;
+
+/// Solves L Lᵀ x = b in place for W interleaved columns (L: reciprocal diagonal and
+/// strictly lower part by columns): three for a frame, 3·[`WIDE_FRAMES`] for a batch.
+fn substitute<const W: usize>(
     col_ptr: &[u32],
     row_idx: &[u32],
     values: &[f64],
     diag_inv: &[f64],
-    x: &mut [[f64; 3]],
+    x: &mut [[f64; W]],
 ) {
     let n = diag_inv.len();
     // L y = b, column by column.
     for j in 0..n {
         let d = diag_inv[j];
-        let y = [x[j][0] * d, x[j][1] * d, x[j][2] * d];
+        let y = x[j].map(|v| v * d);
         x[j] = y;
         let (a, b) = (col_ptr[j] as usize, col_ptr[j + 1] as usize);
         for (&i, &l) in row_idx[a..b].iter().zip(&values[a..b]) {
             let xi = &mut x[i as usize];
-            xi[0] -= l * y[0];
-            xi[1] -= l * y[1];
-            xi[2] -= l * y[2];
+            for c in 0..W {
+                xi[c] -= l * y[c];
+            }
         }
     }
     // Lᵀ x = y, backwards: x_j = (y_j − Σ_i L_ij x_i) / L_jj.
@@ -668,13 +731,13 @@ fn substitute(
         let (a, b) = (col_ptr[j] as usize, col_ptr[j + 1] as usize);
         let mut s = x[j];
         for (&i, &l) in row_idx[a..b].iter().zip(&values[a..b]) {
-            let xi = x[i as usize];
-            s[0] -= l * xi[0];
-            s[1] -= l * xi[1];
-            s[2] -= l * xi[2];
+            let xi = &x[i as usize];
+            for c in 0..W {
+                s[c] -= l * xi[c];
+            }
         }
         let d = diag_inv[j];
-        x[j] = [s[0] * d, s[1] * d, s[2] * d];
+        x[j] = s.map(|v| v * d);
     }
 }
 
@@ -866,9 +929,9 @@ fn factorize(
 }
 
 impl Factor {
-    /// The factor in the form the solves use: a simplicial one copied out (its rows,
-    /// and the coupling's, renumbered to the factor's order), a supernodal one kept in
-    /// faer's.
+    /// The factor in the form the solves use: copied out by columns, its rows (and the
+    /// coupling's) renumbered to the factor's order; kept in faer's form only beyond
+    /// 32-bit indices.
     fn new(
         symbolic: SymbolicCholesky<usize>,
         values: Vec<f64>,
@@ -876,23 +939,27 @@ impl Factor {
         row: &mut [Option<u32>],
         coupling: &mut [(u32, u32, f64)],
     ) -> Factor {
-        let SymbolicCholeskyRaw::Simplicial(sim) = symbolic.raw() else {
-            return Factor::faer(symbolic, values);
-        };
         if n == 0 || n >= u32::MAX as usize {
             return Factor::faer(symbolic, values);
         }
-        // Renumber rows to the factor's order: faer solves P K Pᵀ with (P b)_i =
-        // b_fwd(i), so original row r sits at inv(r).
-        if let Some(perm) = symbolic.perm() {
-            let inv = perm.arrays().1;
-            for r in row.iter_mut().flatten() {
-                *r = inv[*r as usize] as u32;
+        let sim = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(sim) if sim.row_idx().len() < u32::MAX as usize => sim,
+            // Our substitution over the supernodes' columns: a frame's solve at ×16 the
+            // cat took 81 ms in faer's supernodal solve and 46 ms in ours (one
+            // thread, a loaded machine; the same factor, the same values).
+            SymbolicCholeskyRaw::Supernodal(sup) if sup.len_val() < u32::MAX as usize => {
+                let (col_ptr, row_idx, off, diag_inv) = columns_of_supernodes(sup, &values, n);
+                renumber(&symbolic, row, coupling);
+                return Factor::Columns {
+                    col_ptr,
+                    row_idx,
+                    values: off,
+                    diag_inv,
+                };
             }
-            for c in coupling.iter_mut() {
-                c.0 = inv[c.0 as usize] as u32;
-            }
-        }
+            _ => return Factor::faer(symbolic, values),
+        };
+        renumber(&symbolic, row, coupling);
         let (cp, ri) = (sim.col_ptr(), sim.row_idx());
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::with_capacity(ri.len().saturating_sub(n));
@@ -910,7 +977,7 @@ impl Factor {
             }
             col_ptr.push(row_idx.len() as u32);
         }
-        Factor::Simplicial {
+        Factor::Columns {
             col_ptr,
             row_idx,
             values: off,
@@ -925,6 +992,60 @@ impl Factor {
             values,
         }
     }
+}
+
+/// Renumbers rows to the factor's order: faer solves P K Pᵀ with (P b)_i = b_fwd(i),
+/// so original row r sits at inv(r).
+fn renumber(
+    symbolic: &SymbolicCholesky<usize>,
+    row: &mut [Option<u32>],
+    coupling: &mut [(u32, u32, f64)],
+) {
+    if let Some(perm) = symbolic.perm() {
+        let inv = perm.arrays().1;
+        for r in row.iter_mut().flatten() {
+            *r = inv[*r as usize] as u32;
+        }
+        for c in coupling.iter_mut() {
+            c.0 = inv[c.0 as usize] as u32;
+        }
+    }
+}
+
+/// A supernodal factor as columns (strictly lower part, reciprocal diagonal): each
+/// supernode's dense block holds its columns' entries, the diagonal block's rows first.
+#[allow(clippy::type_complexity)]
+fn columns_of_supernodes(
+    sup: &faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky<usize>,
+    values: &[f64],
+    n: usize,
+) -> (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>) {
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::new();
+    let mut off = Vec::new();
+    let mut diag_inv = Vec::with_capacity(n);
+    col_ptr.push(0u32);
+    for s in 0..sup.n_supernodes() {
+        let (start, end) = (sup.supernode_begin()[s], sup.supernode_end()[s]);
+        let pattern = sup.supernode(s).pattern();
+        let ncols = end - start;
+        let nrows = ncols + pattern.len();
+        let block = &values[sup.col_ptr_for_val()[s]..sup.col_ptr_for_val()[s + 1]];
+        for c in 0..ncols {
+            let col = &block[c * nrows..(c + 1) * nrows];
+            diag_inv.push(1.0 / col[c]);
+            for (r, &v) in col.iter().enumerate().take(ncols).skip(c + 1) {
+                row_idx.push((start + r) as u32);
+                off.push(v);
+            }
+            for (i, &p) in pattern.iter().enumerate() {
+                row_idx.push(p as u32);
+                off.push(col[ncols + i]);
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    (col_ptr, row_idx, off, diag_inv)
 }
 
 /// Per non-degenerate triangle: its rows and its area-weighted gradients (the third is
@@ -1005,7 +1126,7 @@ mod tests {
     }
 
     #[test]
-    fn a_batch_solves_each_frame_as_alone_on_both_factors() {
+    fn a_batch_solves_each_frame_as_alone_on_every_factor() {
         let c = Character::new(
             CharacterKind::Biped,
             &CharacterParams {
@@ -1014,12 +1135,14 @@ mod tests {
             },
         );
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
-        for (supernodal, batches) in [
+        for (supernodal, faer_solve) in [
             (SupernodalThreshold::FORCE_SIMPLICIAL, false),
+            (SupernodalThreshold::FORCE_SUPERNODAL, false),
             (SupernodalThreshold::FORCE_SUPERNODAL, true),
         ] {
-            let sys = PoissonSystem::build(&topo, &c.rest, &[], None, supernodal).unwrap();
-            assert_eq!(sys.batches(), batches);
+            let sys =
+                PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap();
+            assert!(!sys.batches(), "too small to pay");
             let poses: Vec<Vec<Point>> = (0..3)
                 .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
                 .collect();
@@ -1055,8 +1178,10 @@ mod tests {
                     .zip(p)
                     .map(|(a, b)| (a - b).norm())
                     .fold(0.0, f64::max);
+                // Our substitution does each column's arithmetic alike whatever the width.
+                let same = if faer_solve { 1e-12 } else { 0.0 };
                 assert!(
-                    diff < 1e-12 && err < 1e-9,
+                    diff <= same && err < 1e-9,
                     "pose {k}: {diff} from alone, {err} from the pose"
                 );
             }
@@ -1064,7 +1189,7 @@ mod tests {
     }
 
     #[test]
-    fn our_simplicial_solve_matches_faers_supernodal_one() {
+    fn our_solve_of_either_factorization_matches_faers() {
         let c = Character::new(
             CharacterKind::Biped,
             &CharacterParams {
@@ -1073,24 +1198,17 @@ mod tests {
             },
         );
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
-        let ours = PoissonSystem::build(
-            &topo,
-            &c.rest,
-            &[],
-            None,
-            SupernodalThreshold::FORCE_SIMPLICIAL,
-        )
-        .unwrap();
-        let faers = PoissonSystem::build(
-            &topo,
-            &c.rest,
-            &[],
-            None,
-            SupernodalThreshold::FORCE_SUPERNODAL,
-        )
-        .unwrap();
-        assert!(matches!(ours.factor, Factor::Simplicial { .. }));
-        assert!(matches!(faers.factor, Factor::Faer { .. }));
+        let build = |supernodal, faer_solve| {
+            PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap()
+        };
+        let systems = [
+            build(SupernodalThreshold::FORCE_SIMPLICIAL, false),
+            build(SupernodalThreshold::FORCE_SUPERNODAL, false),
+            build(SupernodalThreshold::FORCE_SUPERNODAL, true),
+        ];
+        assert!(matches!(systems[0].factor, Factor::Columns { .. }));
+        assert!(matches!(systems[1].factor, Factor::Columns { .. }));
+        assert!(matches!(systems[2].factor, Factor::Faer { .. }));
         let pose = c.pose(&c.random_pose(7, &PoseRange::default()));
         // Gradients of a pose, perturbed so the solution is a least-squares compromise.
         let g: Vec<Matrix3> = pose_gradients(&topo, &c.rest, &pose)
@@ -1098,27 +1216,28 @@ mod tests {
             .enumerate()
             .map(|(t, m)| m * (1.0 + 0.1 * ((t as f64) * 0.7).sin()))
             .collect();
-        let pinned: Vec<Point> = ours.pins().iter().map(|&p| pose[p as usize]).collect();
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        ours.solve(
-            |t| g[t],
-            &pinned,
-            |v| pose[v as usize],
-            &mut ours.scratch(),
-            &mut a,
-        );
-        faers.solve(
-            |t| g[t],
-            &pinned,
-            |v| pose[v as usize],
-            &mut faers.scratch(),
-            &mut b,
-        );
-        let diff = a
+        let solutions: Vec<Vec<Point>> = systems
             .iter()
-            .zip(&b)
-            .map(|(p, q)| (p - q).norm())
-            .fold(0.0, f64::max);
-        assert!(diff < 1e-10, "solutions differ by {diff}");
+            .map(|sys| {
+                let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+                let mut out = Vec::new();
+                sys.solve(
+                    |t| g[t],
+                    &pinned,
+                    |v| pose[v as usize],
+                    &mut sys.scratch(),
+                    &mut out,
+                );
+                out
+            })
+            .collect();
+        for other in &solutions[1..] {
+            let diff = solutions[0]
+                .iter()
+                .zip(other)
+                .map(|(p, q)| (p - q).norm())
+                .fold(0.0, f64::max);
+            assert!(diff < 1e-10, "solutions differ by {diff}");
+        }
     }
 }
