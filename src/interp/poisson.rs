@@ -72,24 +72,41 @@ struct RhsTerm {
 
 /// The Cholesky factor of the reduced system.
 enum Factor {
-    /// The factor by columns (simplicial, or a supernodal one's dense blocks copied
-    /// out column by column), solved by our own substitution: rows renumbered to the
-    /// factor's order (no permutation copies), a frame's three columns interleaved (one
-    /// cache line per row update), 32-bit indices, reciprocal diagonal. Measured
-    /// faster than faer's solves: its generic simplicial one on the cat, its
-    /// supernodal one (dense blocks, three right-hand sides) 1.8× at ×16 the cat.
+    /// Solved by our own substitution ([`Own`]).
+    Own(Own),
+    /// A factor beyond 32-bit indices (and tests): faer's solve.
+    Faer {
+        symbolic: Box<SymbolicCholesky<usize>>,
+        values: Vec<f64>,
+        solve_scratch: faer::dyn_stack::StackReq,
+    },
+}
+
+/// The factor in the form our substitution reads: rows renumbered to the factor's
+/// order (no permutation copies), a frame's three columns interleaved (one cache line
+/// per row update), 32-bit indices, reciprocal diagonal. Measured faster than faer's
+/// solves of three right-hand sides: its generic simplicial one on the cat, its
+/// supernodal one at ×16 the cat on two threads and in batches.
+enum Own {
+    /// A simplicial factor by columns (strictly lower part).
     Columns {
-        /// Column pointers and row indices of the strictly lower part of L.
         col_ptr: Vec<u32>,
         row_idx: Vec<u32>,
         values: Vec<f64>,
         diag_inv: Vec<f64>,
     },
-    /// A factor with 2³² entries or more (beyond 32-bit indices): faer's solve.
-    Faer {
-        symbolic: Box<SymbolicCholesky<usize>>,
+    /// A supernodal factor: per supernode (columns `start[s]..start[s + 1]`), its
+    /// diagonal block (dense, row-major, strictly lower part used) and the rows below
+    /// it (`pattern`, each row's entries for the supernode's columns contiguous), so
+    /// each such row of x is read and written once per supernode.
+    Supernodes {
+        start: Vec<u32>,
+        pattern_ptr: Vec<u32>,
+        pattern: Vec<u32>,
+        /// Offsets of each supernode's diagonal block, then its rows below.
+        val_ptr: Vec<usize>,
         values: Vec<f64>,
-        solve_scratch: faer::dyn_stack::StackReq,
+        diag_inv: Vec<f64>,
     },
 }
 
@@ -214,15 +231,7 @@ impl PoissonSystem {
             + (self.pins.capacity() + self.floating.capacity()) * 4
             + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
             + match &self.factor {
-                Factor::Columns {
-                    col_ptr,
-                    row_idx,
-                    values,
-                    diag_inv,
-                } => {
-                    (col_ptr.capacity() + row_idx.capacity()) * 4
-                        + (values.capacity() + diag_inv.capacity()) * 8
-                }
+                Factor::Own(own) => own.heap_bytes(),
                 // Values, their row indices, column pointers and permutations.
                 Factor::Faer { values, .. } => {
                     values.capacity() * (8 + size_of::<usize>())
@@ -238,7 +247,7 @@ impl PoissonSystem {
                 Mat::zeros(self.free_count, 3),
                 MemBuffer::new(*solve_scratch),
             ),
-            Factor::Columns { .. } => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
+            Factor::Own(_) => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
         };
         let split = self.terms.len() >= SPLIT_TERMS;
         PoissonScratch {
@@ -277,12 +286,9 @@ impl PoissonSystem {
     /// K⁻¹ applied in place to the reduced right-hand side in `scratch.x`.
     fn solve_in_place(&self, scratch: &mut PoissonScratch) {
         match &self.factor {
-            Factor::Columns {
-                col_ptr,
-                row_idx,
-                values,
-                diag_inv,
-            } if self.terms.len() >= SPLIT_TERMS => {
+            Factor::Own(own)
+                if self.terms.len() >= SPLIT_TERMS && rayon::current_num_threads() > 1 =>
+            {
                 // x and y on one thread, z on the other (when there are two): each
                 // column's arithmetic is the same as in one pass, so are the results.
                 let PoissonScratch { x, xy, z, .. } = scratch;
@@ -290,20 +296,12 @@ impl PoissonSystem {
                 xy.extend(x.iter().map(|v| [v[0], v[1]]));
                 z.clear();
                 z.extend(x.iter().map(|v| [v[2]]));
-                rayon::join(
-                    || substitute(col_ptr, row_idx, values, diag_inv, xy),
-                    || substitute(col_ptr, row_idx, values, diag_inv, z),
-                );
+                rayon::join(|| own.substitute(xy), || own.substitute(z));
                 for ((v, a), b) in x.iter_mut().zip(xy.iter()).zip(z.iter()) {
                     *v = [a[0], a[1], b[0]];
                 }
             }
-            Factor::Columns {
-                col_ptr,
-                row_idx,
-                values,
-                diag_inv,
-            } => substitute(col_ptr, row_idx, values, diag_inv, &mut scratch.x),
+            Factor::Own(own) => own.substitute(&mut scratch.x),
             Factor::Faer {
                 symbolic, values, ..
             } if !scratch.x.is_empty() => {
@@ -426,7 +424,7 @@ impl PoissonSystem {
             Factor::Faer { symbolic, .. } => {
                 symbolic.solve_in_place_scratch::<f64>(3 * frames, Par::Seq)
             }
-            Factor::Columns { .. } => StackReq::EMPTY,
+            Factor::Own(_) => StackReq::EMPTY,
         };
         BatchScratch {
             columns: vec![vec![[0.0; 3]; self.free_count]; frames],
@@ -468,14 +466,9 @@ impl PoissonSystem {
     pub fn solve_columns(&self, count: usize, scratch: &mut BatchScratch) {
         let columns = &mut scratch.columns[..count];
         match &self.factor {
-            Factor::Columns {
-                col_ptr,
-                row_idx,
-                values,
-                diag_inv,
-            } => {
+            Factor::Own(own) => {
                 if let [x] = columns {
-                    substitute(col_ptr, row_idx, values, diag_inv, x);
+                    own.substitute(x);
                     return;
                 }
                 // Eight frames at a time, interleaved: one pass over the factor.
@@ -488,7 +481,7 @@ impl PoissonSystem {
                             w[3 * k..3 * k + 3].copy_from_slice(v);
                         }
                     }
-                    substitute(col_ptr, row_idx, values, diag_inv, wide);
+                    own.substitute(wide);
                     for (k, x) in group.iter_mut().enumerate() {
                         for (w, v) in wide.iter().zip(x.iter_mut()) {
                             v.copy_from_slice(&w[3 * k..3 * k + 3]);
@@ -703,9 +696,117 @@ const BATCH_MIN_ROWS: usize = 20_000;
 /// Frames a batch's substitution interleaves (3 columns each).
 const WIDE_FRAMES: usize = 8;
 
-/// Solves L Lᵀ x = b in place for W interleaved columns (L: reciprocal diagonal and
-/// strictly lower part by columns): three for a frame, 3·[`WIDE_FRAMES`] for a batch.
-fn substitute<const W: usize>(
+impl Own {
+    /// Solves L Lᵀ x = b in place for W interleaved columns: three for a frame,
+    /// 3·[`WIDE_FRAMES`] for a batch. Each column's arithmetic is the same whatever W.
+    fn substitute<const W: usize>(&self, x: &mut [[f64; W]]) {
+        match self {
+            Own::Columns {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } => substitute_columns(col_ptr, row_idx, values, diag_inv, x),
+            Own::Supernodes {
+                start,
+                pattern_ptr,
+                pattern,
+                val_ptr,
+                values,
+                diag_inv,
+            } => {
+                let ns = start.len() - 1;
+                let block = |s: usize| {
+                    let (a, b) = (start[s] as usize, start[s + 1] as usize);
+                    let rows = &pattern[pattern_ptr[s] as usize..pattern_ptr[s + 1] as usize];
+                    (a, b - a, rows, &values[val_ptr[s]..val_ptr[s + 1]])
+                };
+                // L y = b: each supernode's diagonal block, then the rows below it.
+                for s in 0..ns {
+                    let (a, nc, rows, v) = block(s);
+                    for c in 0..nc {
+                        let mut y = x[a + c];
+                        for (k, &l) in v[c * nc..c * nc + c].iter().enumerate() {
+                            let xk = &x[a + k];
+                            for w in 0..W {
+                                y[w] -= l * xk[w];
+                            }
+                        }
+                        let d = diag_inv[a + c];
+                        x[a + c] = y.map(|t| t * d);
+                    }
+                    for (i, &r) in rows.iter().enumerate() {
+                        let l = &v[(nc + i) * nc..(nc + i + 1) * nc];
+                        let mut acc = x[r as usize];
+                        for (k, &lk) in l.iter().enumerate() {
+                            let yk = &x[a + k];
+                            for w in 0..W {
+                                acc[w] -= lk * yk[w];
+                            }
+                        }
+                        x[r as usize] = acc;
+                    }
+                }
+                // Lᵀ x = y, backwards: the rows below first, then the diagonal block.
+                for s in (0..ns).rev() {
+                    let (a, nc, rows, v) = block(s);
+                    for (i, &r) in rows.iter().enumerate() {
+                        let l = &v[(nc + i) * nc..(nc + i + 1) * nc];
+                        let xr = x[r as usize];
+                        for (k, &lk) in l.iter().enumerate() {
+                            let xk = &mut x[a + k];
+                            for w in 0..W {
+                                xk[w] -= lk * xr[w];
+                            }
+                        }
+                    }
+                    for c in (0..nc).rev() {
+                        let mut t = x[a + c];
+                        for k in c + 1..nc {
+                            let l = v[k * nc + c];
+                            let xk = &x[a + k];
+                            for w in 0..W {
+                                t[w] -= l * xk[w];
+                            }
+                        }
+                        let d = diag_inv[a + c];
+                        x[a + c] = t.map(|u| u * d);
+                    }
+                }
+            }
+        }
+    }
+
+    fn heap_bytes(&self) -> usize {
+        match self {
+            Own::Columns {
+                col_ptr,
+                row_idx,
+                values,
+                diag_inv,
+            } => {
+                (col_ptr.capacity() + row_idx.capacity()) * 4
+                    + (values.capacity() + diag_inv.capacity()) * 8
+            }
+            Own::Supernodes {
+                start,
+                pattern_ptr,
+                pattern,
+                val_ptr,
+                values,
+                diag_inv,
+            } => {
+                (start.capacity() + pattern_ptr.capacity() + pattern.capacity()) * 4
+                    + val_ptr.capacity() * std::mem::size_of::<usize>()
+                    + (values.capacity() + diag_inv.capacity()) * 8
+            }
+        }
+    }
+}
+
+/// [`Own::substitute`] of a factor by columns (reciprocal diagonal, strictly lower
+/// part).
+fn substitute_columns<const W: usize>(
     col_ptr: &[u32],
     row_idx: &[u32],
     values: &[f64],
@@ -929,9 +1030,9 @@ fn factorize(
 }
 
 impl Factor {
-    /// The factor in the form the solves use: copied out by columns, its rows (and the
-    /// coupling's) renumbered to the factor's order; kept in faer's form only beyond
-    /// 32-bit indices.
+    /// The factor in the form our solves use ([`Own`]), its rows (and the coupling's)
+    /// renumbered to the factor's order; kept in faer's form only beyond 32-bit
+    /// indices.
     fn new(
         symbolic: SymbolicCholesky<usize>,
         values: Vec<f64>,
@@ -944,18 +1045,10 @@ impl Factor {
         }
         let sim = match symbolic.raw() {
             SymbolicCholeskyRaw::Simplicial(sim) if sim.row_idx().len() < u32::MAX as usize => sim,
-            // Our substitution over the supernodes' columns: a frame's solve at ×16 the
-            // cat took 81 ms in faer's supernodal solve and 46 ms in ours (one
-            // thread, a loaded machine; the same factor, the same values).
             SymbolicCholeskyRaw::Supernodal(sup) if sup.len_val() < u32::MAX as usize => {
-                let (col_ptr, row_idx, off, diag_inv) = columns_of_supernodes(sup, &values, n);
+                let own = supernode_blocks(sup, &values, n);
                 renumber(&symbolic, row, coupling);
-                return Factor::Columns {
-                    col_ptr,
-                    row_idx,
-                    values: off,
-                    diag_inv,
-                };
+                return Factor::Own(own);
             }
             _ => return Factor::faer(symbolic, values),
         };
@@ -977,12 +1070,12 @@ impl Factor {
             }
             col_ptr.push(row_idx.len() as u32);
         }
-        Factor::Columns {
+        Factor::Own(Own::Columns {
             col_ptr,
             row_idx,
             values: off,
             diag_inv,
-        }
+        })
     }
 
     fn faer(symbolic: SymbolicCholesky<usize>, values: Vec<f64>) -> Factor {
@@ -1012,40 +1105,47 @@ fn renumber(
     }
 }
 
-/// A supernodal factor as columns (strictly lower part, reciprocal diagonal): each
-/// supernode's dense block holds its columns' entries, the diagonal block's rows first.
-#[allow(clippy::type_complexity)]
-fn columns_of_supernodes(
+/// A supernodal factor in [`Own::Supernodes`] form: faer keeps each supernode's
+/// columns as one column-major block (the diagonal block's rows first, then the rows
+/// below); we keep them row-major.
+fn supernode_blocks(
     sup: &faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky<usize>,
     values: &[f64],
     n: usize,
-) -> (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>) {
-    let mut col_ptr = Vec::with_capacity(n + 1);
-    let mut row_idx = Vec::new();
-    let mut off = Vec::new();
+) -> Own {
+    let ns = sup.n_supernodes();
+    let mut start = Vec::with_capacity(ns + 1);
+    let mut pattern_ptr = Vec::with_capacity(ns + 1);
+    let mut pattern = Vec::new();
+    let mut val_ptr = Vec::with_capacity(ns + 1);
+    let mut out = Vec::with_capacity(values.len());
     let mut diag_inv = Vec::with_capacity(n);
-    col_ptr.push(0u32);
-    for s in 0..sup.n_supernodes() {
-        let (start, end) = (sup.supernode_begin()[s], sup.supernode_end()[s]);
-        let pattern = sup.supernode(s).pattern();
-        let ncols = end - start;
-        let nrows = ncols + pattern.len();
+    pattern_ptr.push(0u32);
+    for s in 0..ns {
+        let (begin, end) = (sup.supernode_begin()[s], sup.supernode_end()[s]);
+        let rows = sup.supernode(s).pattern();
+        let ncols = end - begin;
+        let nrows = ncols + rows.len();
         let block = &values[sup.col_ptr_for_val()[s]..sup.col_ptr_for_val()[s + 1]];
-        for c in 0..ncols {
-            let col = &block[c * nrows..(c + 1) * nrows];
-            diag_inv.push(1.0 / col[c]);
-            for (r, &v) in col.iter().enumerate().take(ncols).skip(c + 1) {
-                row_idx.push((start + r) as u32);
-                off.push(v);
-            }
-            for (i, &p) in pattern.iter().enumerate() {
-                row_idx.push(p as u32);
-                off.push(col[ncols + i]);
-            }
-            col_ptr.push(row_idx.len() as u32);
+        start.push(begin as u32);
+        val_ptr.push(out.len());
+        for r in 0..nrows {
+            out.extend((0..ncols).map(|c| block[c * nrows + r]));
         }
+        diag_inv.extend((0..ncols).map(|c| 1.0 / block[c * nrows + c]));
+        pattern.extend(rows.iter().map(|&p| p as u32));
+        pattern_ptr.push(pattern.len() as u32);
     }
-    (col_ptr, row_idx, off, diag_inv)
+    start.push(n as u32);
+    val_ptr.push(out.len());
+    Own::Supernodes {
+        start,
+        pattern_ptr,
+        pattern,
+        val_ptr,
+        values: out,
+        diag_inv,
+    }
 }
 
 /// Per non-degenerate triangle: its rows and its area-weighted gradients (the third is
@@ -1206,8 +1306,14 @@ mod tests {
             build(SupernodalThreshold::FORCE_SUPERNODAL, false),
             build(SupernodalThreshold::FORCE_SUPERNODAL, true),
         ];
-        assert!(matches!(systems[0].factor, Factor::Columns { .. }));
-        assert!(matches!(systems[1].factor, Factor::Columns { .. }));
+        assert!(matches!(
+            systems[0].factor,
+            Factor::Own(Own::Columns { .. })
+        ));
+        assert!(matches!(
+            systems[1].factor,
+            Factor::Own(Own::Supernodes { .. })
+        ));
         assert!(matches!(systems[2].factor, Factor::Faer { .. }));
         let pose = c.pose(&c.random_pose(7, &PoseRange::default()));
         // Gradients of a pose, perturbed so the solution is a least-squares compromise.
