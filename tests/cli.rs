@@ -398,3 +398,52 @@ fn animate_and_blend_write_valid_glb() {
     );
     assert!(!ok && err.contains("key pose 5"), "{err}");
 }
+
+/// On a mesh large enough that frames are solved eight to a pass (55,012 triangles),
+/// a frame of a run is the frame asked for alone, byte for byte.
+#[test]
+fn interpolate_on_a_large_mesh_batches_frames_without_changing_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).display().to_string();
+    let (ok, _, err) = shapeshift(&[
+        "demo",
+        "--out-dir",
+        dir.path().to_str().unwrap(),
+        "--character",
+        "biped",
+        "--resolution",
+        "100",
+    ]);
+    assert!(ok, "{err}");
+    let run = |deltas: &str, out: &str| {
+        let (ok, _, err) = shapeshift(&[
+            "interpolate",
+            &d("pose-0.glb"),
+            &d("pose-1.glb"),
+            &d("pose-2.glb"),
+            "--from",
+            "1",
+            "--to",
+            "2",
+            "--deltas",
+            deltas,
+            "--out-dir",
+            out,
+        ]);
+        assert!(ok, "{err}");
+    };
+    let all = d("all");
+    run("0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1", &all);
+    let alone = d("alone");
+    run("0.9", &alone);
+    let read = |p: String| std::fs::read(&p).unwrap();
+    assert_eq!(
+        read(format!("{all}/frame-0009.obj")),
+        read(format!("{alone}/frame-0000.obj")),
+        "the second batch's second frame"
+    );
+    assert_ne!(
+        read(format!("{all}/frame-0008.obj")),
+        read(format!("{alone}/frame-0000.obj"))
+    );
+}

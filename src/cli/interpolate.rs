@@ -103,11 +103,22 @@ pub fn run(
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
     let mut scratch = interp.scratch();
-    let mut welded = Vec::new();
     let mut frames: Vec<Vec<Point>> = Vec::with_capacity(deltas.len());
-    for &d in &deltas {
-        interp.frame_refined(args.from, args.to, d, how, &mut scratch, &mut welded)?;
-        frames.push(set.uploaded_positions(&welded));
+    // Several frames per pass of the solve where that pays (large meshes).
+    let step = if interp.batches() { 8 } else { 1 };
+    let (mut batch, _) = interp.batch_scratch(step);
+    let mut welded = vec![Vec::new(); step];
+    for ds in deltas.chunks(step) {
+        interp.frames_batch(
+            args.from,
+            args.to,
+            ds,
+            how,
+            &mut batch,
+            &mut scratch,
+            &mut welded,
+        )?;
+        frames.extend(welded[..ds.len()].iter().map(|w| set.uploaded_positions(w)));
     }
     match (&args.out, &args.out_dir) {
         (Some(out), _) => write_atomic(out, &output.glb_animation(&frames, args.fps))?,
