@@ -386,9 +386,9 @@ impl Interpolator {
 
     /// Frames between `from` and `to` at each of `deltas` (at most
     /// `batch.frames()`) into `out`, with one pass of the solve for all of them
-    /// ([`PoissonSystem::solve_columns`]): the same positions as
-    /// [`Self::frame_refined`] one by one, to rounding, faster per frame on large
-    /// meshes (each frame refined on its own).
+    /// ([`PoissonSystem::solve_columns`]): the positions [`Self::frame_refined`] gives
+    /// one by one, bit for bit (each frame refined on its own), faster per frame on
+    /// large meshes ([`Self::batches`]).
     #[allow(clippy::too_many_arguments)]
     pub fn frames_batch(
         &self,
