@@ -49,7 +49,7 @@ fn main() {
     let one_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
     let mut rows = vec![serde_json::json!({"batch": 1, "ms_per_frame": one_ms})];
     for b in batches {
-        let (mut batch, pays) = interp.batch_scratch(b);
+        let (mut batch, pays) = (interp.batch_scratch(b), interp.batches());
         let mut outs = vec![Vec::new(); b];
         let mut worst = 0.0f64;
         let t = Instant::now();

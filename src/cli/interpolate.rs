@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use shapeshift::interp::{InterpMethod, Interpolator};
+use shapeshift::interp::{InterpMethod, Interpolator, BATCH_FRAMES};
 use shapeshift::math::Point;
 use shapeshift::mesh::export::{write_atomic, Output};
 use shapeshift::mesh::PoseSet;
@@ -105,8 +105,8 @@ pub fn run(
     let mut scratch = interp.scratch();
     let mut frames: Vec<Vec<Point>> = Vec::with_capacity(deltas.len());
     // Several frames per pass of the solve where that pays (large meshes).
-    let step = if interp.batches() { 8 } else { 1 };
-    let (mut batch, _) = interp.batch_scratch(step);
+    let step = if interp.batches() { BATCH_FRAMES } else { 1 };
+    let mut batch = interp.batch_scratch(step);
     let mut welded = vec![Vec::new(); step];
     for ds in deltas.chunks(step) {
         interp.frames_batch(

@@ -165,7 +165,7 @@ impl Interpolator {
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
         self.frame(from, to, delta, how.method, scratch, out)?;
-        if how.refine == 0 || delta == 0.0 || delta == 1.0 || from == to {
+        if !refines(how, from, to, delta) {
             return Ok(());
         }
         self.refine(
@@ -373,10 +373,9 @@ impl Interpolator {
         Ok(())
     }
 
-    /// A workspace for [`Self::frames_batch`] of up to `frames` frames, and whether
-    /// batching pays on this mesh ([`PoissonSystem::batches`]).
-    pub fn batch_scratch(&self, frames: usize) -> (BatchScratch, bool) {
-        (self.system.batch_scratch(frames), self.system.batches())
+    /// A workspace for [`Self::frames_batch`] of up to `frames` frames.
+    pub fn batch_scratch(&self, frames: usize) -> BatchScratch {
+        self.system.batch_scratch(frames)
     }
 
     /// Whether [`Self::frames_batch`] is faster per frame than one frame at a time.
@@ -429,7 +428,7 @@ impl Interpolator {
         for (k, (&d, o)) in deltas.iter().zip(out.iter_mut()).enumerate() {
             let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, d));
             self.system.batch_positions(k, lerp, batch, o);
-            if how.refine > 0 && d != 0.0 && d != 1.0 && from != to {
+            if refines(how, from, to, d) {
                 self.refine(&[(from, 1.0 - d), (to, d)], how.refine, scratch, o);
             }
         }
@@ -513,6 +512,12 @@ impl Interpolator {
             }
         }
     }
+}
+
+/// Whether a pair's frame at `delta` is refined: not when it is an input pose (δ = 0
+/// or 1, or a pose to itself).
+fn refines(how: Interpolation, from: usize, to: usize, delta: f64) -> bool {
+    how.refine > 0 && delta != 0.0 && delta != 1.0 && from != to
 }
 
 /// Where a frame's right-hand side goes: solved at once, or into a batch's column.
@@ -675,7 +680,7 @@ mod tests {
     fn frames_in_a_batch_are_the_frames_one_at_a_time() {
         let (set, config) = session();
         let interp = Interpolator::new(&set, &config).unwrap();
-        let (mut batch, _) = interp.batch_scratch(4);
+        let mut batch = interp.batch_scratch(4);
         let mut scratch = interp.scratch();
         let deltas = [0.0, 0.3, 0.7, 1.0];
         let mut outs = vec![Vec::new(); 4];

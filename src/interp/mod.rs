@@ -12,7 +12,9 @@ mod rig;
 
 pub use interpolator::{FrameScratch, Interpolator};
 pub use method::{InterpError, InterpMethod, Interpolation};
-pub use poisson::{pose_gradients, BatchScratch, PoissonError, PoissonScratch, PoissonSystem};
+pub use poisson::{
+    pose_gradients, BatchScratch, PoissonError, PoissonScratch, PoissonSystem, BATCH_FRAMES,
+};
 pub use rig::{RigAnimation, Skin, IN_BETWEEN_STEPS};
 
 /// N frames evenly spaced from δ = 0 to δ = 1, both included (one frame: δ = 0); the

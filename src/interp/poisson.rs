@@ -420,11 +420,13 @@ impl PoissonSystem {
     /// A workspace for [`Self::solve_columns`] of up to `frames` frames.
     pub fn batch_scratch(&self, frames: usize) -> BatchScratch {
         let frames = frames.max(1);
-        let solve = match &self.factor {
-            Factor::Faer { symbolic, .. } => {
-                symbolic.solve_in_place_scratch::<f64>(3 * frames, Par::Seq)
-            }
-            Factor::Own(_) => StackReq::EMPTY,
+        // faer's many-column layout only where faer solves.
+        let (mat, solve) = match &self.factor {
+            Factor::Faer { symbolic, .. } => (
+                Mat::zeros(self.free_count, 3 * frames),
+                symbolic.solve_in_place_scratch::<f64>(3 * frames, Par::Seq),
+            ),
+            Factor::Own(_) => (Mat::zeros(0, 0), StackReq::EMPTY),
         };
         BatchScratch {
             columns: vec![vec![[0.0; 3]; self.free_count]; frames],
@@ -438,7 +440,7 @@ impl PoissonSystem {
                 }
             ],
             pinned: vec![Vec::new(); frames],
-            mat: Mat::zeros(self.free_count, 3 * frames),
+            mat,
             stack: MemBuffer::new(solve),
         }
     }
@@ -467,15 +469,15 @@ impl PoissonSystem {
         let columns = &mut scratch.columns[..count];
         match &self.factor {
             Factor::Own(own) => {
-                if let [x] = columns {
-                    own.substitute(x);
-                    return;
-                }
                 // Eight frames at a time, interleaved: one pass over the factor.
                 let wide = &mut scratch.wide;
-                for group in columns.chunks_mut(WIDE_FRAMES) {
+                for group in columns.chunks_mut(BATCH_FRAMES) {
+                    if let [x] = group {
+                        own.substitute(x);
+                        continue;
+                    }
                     wide.clear();
-                    wide.resize(self.free_count, [0.0; 3 * WIDE_FRAMES]);
+                    wide.resize(self.free_count, [0.0; 3 * BATCH_FRAMES]);
                     for (k, x) in group.iter().enumerate() {
                         for (w, v) in wide.iter_mut().zip(x.iter()) {
                             w[3 * k..3 * k + 3].copy_from_slice(v);
@@ -599,7 +601,7 @@ impl PoissonSystem {
 pub struct BatchScratch {
     columns: Vec<Vec<[f64; 3]>>,
     /// Eight frames' rows interleaved, for the simplicial substitution.
-    wide: Vec<[f64; 3 * WIDE_FRAMES]>,
+    wide: Vec<[f64; 3 * BATCH_FRAMES]>,
     half: Vec<[f64; 3]>,
     pinned: Vec<Vec<Point>>,
     mat: Mat<f64>,
@@ -693,12 +695,14 @@ fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> 
 /// Systems with at least this many free rows batch ([`PoissonSystem::batches`]).
 const BATCH_MIN_ROWS: usize = 20_000;
 
-/// Frames a batch's substitution interleaves (3 columns each).
-const WIDE_FRAMES: usize = 8;
+/// Frames a batch's substitution interleaves (3 columns each), and so the batch
+/// callers use: ×16 the cat, one thread, 35.4 ms a frame alone, 21.8 in eights
+/// (`examples/batch_frames`).
+pub const BATCH_FRAMES: usize = 8;
 
 impl Own {
     /// Solves L Lᵀ x = b in place for W interleaved columns: three for a frame,
-    /// 3·[`WIDE_FRAMES`] for a batch. Each column's arithmetic is the same whatever W.
+    /// 3·[`BATCH_FRAMES`] for a batch. Each column's arithmetic is the same whatever W.
     fn substitute<const W: usize>(&self, x: &mut [[f64; W]]) {
         match self {
             Own::Columns {

@@ -438,9 +438,8 @@ pub(crate) async fn solve_frame(
     format: FrameFormat,
     metrics: Arc<Metrics>,
 ) -> Result<Vec<u8>, String> {
-    let (tx, rx) = tokio::sync::oneshot::channel();
-    solvers().spawn(move || {
-        let r = prep.with_scratch(|scratch| {
+    on_solvers(move || {
+        prep.with_scratch(|scratch| {
             let t = Instant::now();
             let mut welded = std::mem::take(&mut scratch.1);
             let (delta, solved) = match &*plan {
@@ -469,8 +468,18 @@ pub(crate) async fn solve_frame(
             });
             scratch.1 = welded;
             r
-        });
-        let _ = tx.send(r);
+        })
+    })
+    .await
+}
+
+/// Runs `f` on the solver pool and awaits its result.
+async fn on_solvers<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, String> + Send + 'static,
+) -> Result<T, String> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    solvers().spawn(move || {
+        let _ = tx.send(f());
     });
     rx.await
         .map_err(|_| "the solver dropped the frame".to_string())?
@@ -486,14 +495,12 @@ pub(crate) async fn solve_frames(
     format: FrameFormat,
     metrics: Arc<Metrics>,
 ) -> Result<Vec<Vec<u8>>, String> {
-    let (tx, rx) = tokio::sync::oneshot::channel();
-    solvers().spawn(move || {
+    on_solvers(move || {
         let FramePlan::Pair { from, to, deltas } = &*plan else {
-            let _ = tx.send(Err("a blend plan is solved a frame at a time".into()));
-            return;
+            return Err("a blend plan is solved a frame at a time".into());
         };
         let ds = &deltas[ks.clone()];
-        let r = prep.with_scratch(|scratch| {
+        prep.with_scratch(|scratch| {
             prep.with_batch(|(batch, outs)| {
                 let t = Instant::now();
                 prep.interp
@@ -512,11 +519,9 @@ pub(crate) async fn solve_frames(
                     })
                     .collect())
             })
-        });
-        let _ = tx.send(r);
-    });
-    rx.await
-        .map_err(|_| "the solver dropped the frames".to_string())?
+        })
+    })
+    .await
 }
 
 /// The pool that solves frames: one thread per core.

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use super::{Session, Sessions};
-use crate::interp::{BatchScratch, FrameScratch, Interpolator};
+use crate::interp::{BatchScratch, FrameScratch, Interpolator, BATCH_FRAMES};
 use crate::mesh::{Asset, PoseSet};
 use crate::mms::PoseConfiguration;
 use crate::service::error::ServiceError;
@@ -73,7 +73,7 @@ impl Prepared {
     }
 
     /// Frames a batch of [`Prepared::batch_frames`] holds when batching pays on this
-    /// mesh ([`Interpolator::batch_scratch`]), else `None`.
+    /// mesh ([`Interpolator::batches`]), else `None`.
     pub fn batch_frames(&self) -> Option<usize> {
         self.interp.batches().then_some(BATCH_FRAMES)
     }
@@ -87,7 +87,7 @@ impl Prepared {
         let taken = self.batches.lock().map(|mut v| v.pop()).unwrap_or(None);
         let mut b = taken.unwrap_or_else(|| {
             (
-                self.interp.batch_scratch(BATCH_FRAMES).0,
+                self.interp.batch_scratch(BATCH_FRAMES),
                 vec![Vec::new(); BATCH_FRAMES],
             )
         });
@@ -100,10 +100,6 @@ impl Prepared {
         r
     }
 }
-
-/// Frames solved together by a job on a large mesh: ×16 the cat, one thread, 43.8 ms
-/// a frame alone, 30.6 in fours, 26.7 in eights, 27.1 in sixteens (`batch_frames`).
-pub const BATCH_FRAMES: usize = 8;
 
 impl Sessions {
     /// The prepared session, from the cache or rebuilt from the store (inputs and the
