@@ -1229,16 +1229,22 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_batch_solves_each_frame_as_alone_on_every_factor() {
+    /// The synthetic biped at `resolution` and its topology.
+    fn biped(resolution: usize) -> (Character, Topology) {
         let c = Character::new(
             CharacterKind::Biped,
             &CharacterParams {
-                resolution: 20,
+                resolution,
                 ..Default::default()
             },
         );
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        (c, topo)
+    }
+
+    #[test]
+    fn a_batch_solves_each_frame_as_alone_on_every_factor() {
+        let (c, topo) = biped(20);
         for (supernodal, faer_solve) in [
             (SupernodalThreshold::FORCE_SIMPLICIAL, false),
             (SupernodalThreshold::FORCE_SUPERNODAL, false),
@@ -1294,14 +1300,7 @@ mod tests {
 
     #[test]
     fn our_solve_of_either_factorization_matches_faers() {
-        let c = Character::new(
-            CharacterKind::Biped,
-            &CharacterParams {
-                resolution: 28,
-                ..Default::default()
-            },
-        );
-        let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        let (c, topo) = biped(28);
         let build = |supernodal, faer_solve| {
             PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap()
         };

@@ -61,15 +61,7 @@ impl Prepared {
         &self,
         f: impl FnOnce(&mut (FrameScratch, Vec<crate::math::Point>)) -> R,
     ) -> R {
-        let taken = self.scratch.lock().map(|mut v| v.pop()).unwrap_or(None);
-        let mut s = taken.unwrap_or_else(|| (self.interp.scratch(), Vec::new()));
-        let r = f(&mut s);
-        if let Ok(mut v) = self.scratch.lock() {
-            if v.len() < 64 {
-                v.push(s);
-            }
-        }
-        r
+        pooled(&self.scratch, 64, || (self.interp.scratch(), Vec::new()), f)
     }
 
     /// Frames a batch of [`Prepared::batch_frames`] holds when batching pays on this
@@ -84,21 +76,34 @@ impl Prepared {
         &self,
         f: impl FnOnce(&mut (BatchScratch, Vec<Vec<crate::math::Point>>)) -> R,
     ) -> R {
-        let taken = self.batches.lock().map(|mut v| v.pop()).unwrap_or(None);
-        let mut b = taken.unwrap_or_else(|| {
+        let keep = crate::service::frames::solvers().current_num_threads();
+        let make = || {
             (
                 self.interp.batch_scratch(BATCH_FRAMES),
                 vec![Vec::new(); BATCH_FRAMES],
             )
-        });
-        let r = f(&mut b);
-        if let Ok(mut v) = self.batches.lock() {
-            if v.len() < crate::service::frames::solvers().current_num_threads() {
-                v.push(b);
-            }
-        }
-        r
+        };
+        pooled(&self.batches, keep, make, f)
     }
+}
+
+/// Runs `f` with a workspace from `pool` (or a new one from `make`), then returns it to
+/// the pool unless the pool already keeps `keep`.
+fn pooled<T, R>(
+    pool: &Mutex<Vec<T>>,
+    keep: usize,
+    make: impl FnOnce() -> T,
+    f: impl FnOnce(&mut T) -> R,
+) -> R {
+    let taken = pool.lock().map(|mut v| v.pop()).unwrap_or(None);
+    let mut w = taken.unwrap_or_else(make);
+    let r = f(&mut w);
+    if let Ok(mut v) = pool.lock() {
+        if v.len() < keep {
+            v.push(w);
+        }
+    }
+    r
 }
 
 impl Sessions {
