@@ -10,5 +10,5 @@ mod volume;
 pub use gradient::{deformation_gradient, triangle_area, triangle_frame};
 pub use polar::{polar, Polar};
 pub use rigid_fit::{rigid_fit, RigidTransform};
-pub use slerp::slerp;
+pub use slerp::{slerp, slerp_lanes};
 pub use volume::signed_volume;

@@ -42,14 +42,7 @@ pub fn slerp(a: &Rotation, b: &Rotation, t: f64) -> Rotation {
 #[inline]
 fn weights_series(x: f64, t: f64) -> (f64, f64) {
     let xm1 = x - 1.0;
-    // Truncation after n terms is about ((1 − x)/2)ⁿ⁺¹: under 1e-10 with these.
-    let terms = if xm1 > -1e-3 {
-        3
-    } else if xm1 > -0.05 {
-        6
-    } else {
-        TERMS
-    };
+    let terms = series_terms(xm1);
     let d = 1.0 - t;
     let (tt, dd) = (t * t, d * d);
     let (mut ct, mut cd) = (1.0, 1.0);
@@ -59,6 +52,94 @@ fn weights_series(x: f64, t: f64) -> (f64, f64) {
         cd = 1.0 + (u * dd - v) * cd;
     }
     (d * cd, t * ct)
+}
+
+/// [`slerp`] from `a` to `b` at `F` values of t at once, as lanes (a batch's frames
+/// side by side, vectorized): the quaternions' coordinates (i, j, k, w), each
+/// `[lane]`. Each lane is [`slerp`] at its t, bit for bit (the same operations in the
+/// same order).
+#[inline(always)]
+pub fn slerp_lanes<const F: usize>(a: &Rotation, b: &Rotation, t: &[f64; F]) -> [[f64; F]; 4] {
+    let (qa, mut qb) = (a.into_inner().coords, b.into_inner().coords);
+    let mut x = qa.dot(&qb);
+    if x < 0.0 {
+        qb = -qb;
+        x = -x;
+    }
+    let (wa, wb) = if x >= 0.5 {
+        weights_series_lanes(x.min(1.0), t)
+    } else {
+        let theta = x.acos();
+        let sin = theta.sin();
+        (
+            t.map(|t| ((1.0 - t) * theta).sin() / sin),
+            t.map(|t| (t * theta).sin() / sin),
+        )
+    };
+    let mut q = [[0.0; F]; 4];
+    for (c, q) in q.iter_mut().enumerate() {
+        for l in 0..F {
+            q[l] = qa[c] * wa[l] + qb[c] * wb[l];
+        }
+    }
+    // |q|² summed as nalgebra's 4-vector dot product sums it, so that one lane is
+    // [`slerp`] bit for bit.
+    let mut n = [0.0; F];
+    for l in 0..F {
+        n[l] = (q[0][l] * q[0][l] + q[2][l] * q[2][l]) + (q[1][l] * q[1][l] + q[3][l] * q[3][l]);
+    }
+    if x >= 0.5 {
+        // The series' weights are unit to ~1e-8: one Newton step of 1/√n.
+        let scale = n.map(|n| 1.5 - 0.5 * n);
+        for q in q.iter_mut() {
+            for l in 0..F {
+                q[l] *= scale[l];
+            }
+        }
+    } else {
+        let norm = n.map(f64::sqrt);
+        for q in q.iter_mut() {
+            for l in 0..F {
+                q[l] /= norm[l];
+            }
+        }
+    }
+    q
+}
+
+/// [`weights_series`] at `F` values of t (one number of terms: it depends on x only).
+#[inline(always)]
+fn weights_series_lanes<const F: usize>(x: f64, t: &[f64; F]) -> ([f64; F], [f64; F]) {
+    let xm1 = x - 1.0;
+    let terms = series_terms(xm1);
+    let d = t.map(|t| 1.0 - t);
+    let (tt, dd) = (t.map(|t| t * t), d.map(|d| d * d));
+    let (mut ct, mut cd) = ([1.0; F], [1.0; F]);
+    for i in (0..terms).rev() {
+        let (u, v) = (U[i] * xm1, V[i] * xm1);
+        for l in 0..F {
+            ct[l] = 1.0 + (u * tt[l] - v) * ct[l];
+            cd[l] = 1.0 + (u * dd[l] - v) * cd[l];
+        }
+    }
+    let mut w = ([0.0; F], [0.0; F]);
+    for l in 0..F {
+        w.0[l] = d[l] * cd[l];
+        w.1[l] = t[l] * ct[l];
+    }
+    w
+}
+
+/// Terms of the series for cos θ − 1 = `xm1`: truncation after n terms is about
+/// ((1 − x)/2)ⁿ⁺¹, under 1e-10 with these.
+fn series_terms(xm1: f64) -> usize {
+    if xm1 > -1e-3 {
+        3
+    } else if xm1 > -0.05 {
+        6
+    } else {
+        TERMS
+    }
 }
 
 /// 1/(i(2i+1)) and i/(2i+1) for i = 1..=TERMS.
@@ -113,6 +194,28 @@ mod tests {
             let b = a * rot([0.2, 1.0, 0.1], k as f64 * 0.06);
             let q = slerp(&a, &b, 0.37);
             assert!((q.into_inner().norm() - 1.0).abs() < 1e-12, "not unit");
+        }
+    }
+
+    #[test]
+    fn lanes_are_the_slerp_at_each_t() {
+        let a = rot([0.3, -1.0, 0.2], 0.7);
+        for angle in [0.01, 0.3, 1.5, 2.9] {
+            let b = a * rot([1.0, 0.5, -0.3], angle);
+            let t = [0.0, 0.1, 0.37, 0.5, 0.9, 1.0, -0.2, 1.3];
+            let lanes = slerp_lanes(&a, &b, &t);
+            let one = slerp_lanes(&a, &b, &[t[2]]);
+            for (l, &t) in t.iter().enumerate() {
+                let q =
+                    nalgebra::Quaternion::new(lanes[3][l], lanes[0][l], lanes[1][l], lanes[2][l]);
+                let q = Rotation::new_unchecked(q);
+                assert!(q.angle_to(&slerp(&a, &b, t)) < 1e-7, "angle {angle}, t {t}");
+                assert!((q.into_inner().norm() - 1.0).abs() < 1e-12, "not unit");
+            }
+            // A lane is the slerp alone, bit for bit.
+            assert_eq!(one.map(|c| c[0]), lanes.map(|c| c[2]));
+            let alone = slerp(&a, &b, t[2]).into_inner().coords;
+            assert_eq!(one.map(|c| c[0]), [alone[0], alone[1], alone[2], alone[3]]);
         }
     }
 

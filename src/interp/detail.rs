@@ -41,6 +41,116 @@ impl Factors {
     }
 }
 
+/// [`mms_products`] for a batch's lanes, compiled for AVX2 where the CPU has it (`avx2`,
+/// from [`has_avx2`]): four lanes at a time, no fused multiply-add, the same bits.
+#[inline]
+pub(super) fn mms_products_batch<const F: usize>(
+    avx2: bool,
+    a: &Factors,
+    b: &Factors,
+    t: &[f64; F],
+    rc: &[[f64; F]; 9],
+    out: &mut [Lanes3<F>; 2],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        #[target_feature(enable = "avx2")]
+        unsafe fn wide<const F: usize>(
+            a: &Factors,
+            b: &Factors,
+            t: &[f64; F],
+            rc: &[[f64; F]; 9],
+            out: &mut [Lanes3<F>; 2],
+        ) {
+            mms_products(a, b, t, rc, out)
+        }
+        // SAFETY: `avx2` says the CPU has AVX2.
+        return unsafe { wide(a, b, t, rc, out) };
+    }
+    let _ = avx2;
+    mms_products(a, b, t, rc, out)
+}
+
+/// Whether this CPU runs AVX2 code ([`mms_products_batch`]).
+pub(super) fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// A 3-vector for `F` lanes: `[coordinate][lane]`.
+pub(super) type Lanes3<const F: usize> = [[f64; F]; 3];
+
+/// One triangle's right-hand-side products R_c·Q·S·(A∇φ₀), R_c·Q·S·(A∇φ₁) in `F`
+/// frames between poses with factors `a` and `b` (frame l at `t[l]`, its component's
+/// rotation `rc[row * 3 + col][l]`): Q slerped, S's products lerped, the frames side
+/// by side as lanes (vectorized). Each lane does the operations nalgebra's products
+/// do, in the same order, so a batch's frame is the frame alone bit for bit; one lane
+/// takes nalgebra's own, which packs each vector's coordinates instead.
+#[inline(always)]
+pub(super) fn mms_products<const F: usize>(
+    a: &Factors,
+    b: &Factors,
+    t: &[f64; F],
+    rc: &[[f64; F]; 9],
+    out: &mut [Lanes3<F>; 2],
+) {
+    if F == 1 {
+        let q = crate::geom::slerp(&a.rotation, &b.rotation, t[0])
+            .to_rotation_matrix()
+            .into_inner();
+        let m = Matrix3::from_fn(|r, c| rc[3 * r + c][0]);
+        let p = a.stretched_lerp(b, t[0]).map(|s| m * (q * s));
+        for (out, p) in out.iter_mut().zip(p) {
+            for c in 0..3 {
+                out[c][0] = p[c];
+            }
+        }
+        return;
+    }
+    let [i, j, k, w] = crate::geom::slerp_lanes(&a.rotation, &b.rotation, t);
+    // Q as a matrix, row-major.
+    let mut q = [[0.0; F]; 9];
+    for l in 0..F {
+        let (ii, jj, kk, ww) = (i[l] * i[l], j[l] * j[l], k[l] * k[l], w[l] * w[l]);
+        let (ij, ik, jk) = (2.0 * i[l] * j[l], 2.0 * i[l] * k[l], 2.0 * j[l] * k[l]);
+        let (wi, wj, wk) = (2.0 * w[l] * i[l], 2.0 * w[l] * j[l], 2.0 * w[l] * k[l]);
+        q[0][l] = ww + ii - jj - kk;
+        q[1][l] = ij - wk;
+        q[2][l] = ik + wj;
+        q[3][l] = ij + wk;
+        q[4][l] = ww - ii + jj - kk;
+        q[5][l] = jk - wi;
+        q[6][l] = ik - wj;
+        q[7][l] = jk + wi;
+        q[8][l] = ww - ii - jj + kk;
+    }
+    for (g, out) in out.iter_mut().enumerate() {
+        let (sa, sb) = (a.stretched[g], b.stretched[g]);
+        let mut s = [[0.0; F]; 3];
+        for (c, s) in s.iter_mut().enumerate() {
+            for l in 0..F {
+                s[l] = sa[c] * (1.0 - t[l]) + sb[c] * t[l];
+            }
+        }
+        let mut u = [[0.0; F]; 3];
+        for (r, u) in u.iter_mut().enumerate() {
+            for l in 0..F {
+                u[l] =
+                    q[3 * r][l] * s[0][l] + q[3 * r + 1][l] * s[1][l] + q[3 * r + 2][l] * s[2][l];
+            }
+        }
+        for (r, out) in out.iter_mut().enumerate() {
+            for l in 0..F {
+                out[l] = rc[3 * r][l] * u[0][l]
+                    + rc[3 * r + 1][l] * u[1][l]
+                    + rc[3 * r + 2][l] * u[2][l];
+            }
+        }
+    }
+}
+
 /// The quaternion of a rotation matrix (`m` is already orthonormal: it comes from a
 /// polar decomposition, so no iterative re-orthogonalization).
 fn quat(m: &Matrix3) -> Rotation {
@@ -152,6 +262,52 @@ mod tests {
 
     fn rotation(axis: Vector, angle: f64) -> Rotation {
         Rotation::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle)
+    }
+
+    #[test]
+    fn a_batchs_lanes_are_each_frame_alone_bit_for_bit() {
+        let factors = |angle: f64, s: f64| Factors {
+            rotation: rotation(Vector::new(0.3, -1.0, 0.5), angle),
+            stretched: [
+                Vector::new(1.0 + s, -0.2, 0.1),
+                Vector::new(0.3, 0.9 - s, 0.4),
+            ],
+        };
+        let t = [0.0, 0.125, 0.3, 0.5, 0.61, 0.875, 1.0, 1.2];
+        let rc: [[f64; 8]; 9] = std::array::from_fn(|e| {
+            std::array::from_fn(|l| {
+                let r = rotation(Vector::new(1.0, 0.2, l as f64), 0.1 * l as f64);
+                r.to_rotation_matrix().into_inner()[(e / 3, e % 3)]
+            })
+        });
+        // Detail rotations apart by 0 to 170°: both sides of the slerp's series.
+        for (angle, s) in [
+            (0.0, 0.0),
+            (0.02, 0.1),
+            (0.4, -0.05),
+            (1.9, 0.2),
+            (2.97, 0.3),
+        ] {
+            let (a, b) = (factors(0.1, 0.0), factors(0.1 + angle, s));
+            for avx2 in [false, has_avx2()] {
+                let mut lanes = [[[0.0; 8]; 3]; 2];
+                mms_products_batch(avx2, &a, &b, &t, &rc, &mut lanes);
+                for l in 0..8 {
+                    let mut one = [[[0.0; 1]; 3]; 2];
+                    let rc1 = rc.map(|e| [e[l]]);
+                    mms_products(&a, &b, &[t[l]], &rc1, &mut one);
+                    for g in 0..2 {
+                        for c in 0..3 {
+                            assert_eq!(
+                                lanes[g][c][l].to_bits(),
+                                one[g][c][0].to_bits(),
+                                "{angle} rad apart, lane {l}, avx2 {avx2}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -6,9 +6,9 @@
 
 use rayon::prelude::*;
 
-use super::detail::{self, blend_rotations, Factors};
+use super::detail::{self, blend_rotations, Factors, Lanes3};
 use super::pins;
-use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem};
+use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem, BATCH_FRAMES};
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch};
 use super::{InterpError, InterpMethod, Interpolation};
@@ -22,6 +22,8 @@ use crate::mms::PoseConfiguration;
 pub struct FrameScratch {
     poisson: PoissonScratch,
     pinned: Vec<Point>,
+    /// A batch's frames' pins.
+    batch_pinned: Vec<Vec<Point>>,
     refine: RefineScratch,
 }
 
@@ -148,6 +150,7 @@ impl Interpolator {
         FrameScratch {
             poisson: self.system.scratch(),
             pinned: Vec::new(),
+            batch_pinned: Vec::new(),
             refine: RefineScratch::default(),
         }
     }
@@ -221,6 +224,7 @@ impl Interpolator {
             poisson,
             pinned,
             refine: r,
+            ..
         } = scratch;
         pinned.clear();
         pinned.extend(self.system.pins().iter().map(|&v| out[v as usize]));
@@ -360,9 +364,9 @@ impl Interpolator {
         self.pair_products(
             from,
             to,
-            delta,
+            &[delta],
             method,
-            pinned,
+            std::slice::from_mut(pinned),
             SolveNow {
                 system: &self.system,
                 floating: lerp,
@@ -409,25 +413,32 @@ impl Interpolator {
         for &d in deltas {
             self.check_pair(from, to, d)?;
         }
-        for (k, &d) in deltas.iter().enumerate() {
-            self.pair_products(
-                from,
-                to,
-                d,
-                how.method,
-                &mut scratch.pinned,
-                BatchColumn {
-                    system: &self.system,
-                    k,
-                    batch,
-                },
-            );
+        if deltas.is_empty() {
+            return Ok(());
         }
-        self.system.solve_columns(deltas.len(), batch);
+        // Lanes past the batch's frames repeat its last (any finite delta would do).
+        let last = *deltas.last().expect("a frame");
+        let lanes: [f64; BATCH_FRAMES] = std::array::from_fn(|l| *deltas.get(l).unwrap_or(&last));
+        scratch.batch_pinned.resize(BATCH_FRAMES, Vec::new());
+        self.pair_products(
+            from,
+            to,
+            &lanes,
+            how.method,
+            &mut scratch.batch_pinned,
+            BatchColumns {
+                system: &self.system,
+                count: deltas.len(),
+                batch,
+            },
+        );
+        self.system.solve_columns(batch);
         let (a, b) = (&self.poses[from], &self.poses[to]);
-        for (k, (&d, o)) in deltas.iter().zip(out.iter_mut()).enumerate() {
-            let lerp = |v: u32| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, d));
-            self.system.batch_positions(k, lerp, batch, o);
+        let lerp = |k: usize, v: u32| {
+            Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, deltas[k]))
+        };
+        self.system.batch_positions(lerp, batch, out);
+        for (&d, o) in deltas.iter().zip(out.iter_mut()) {
             if refines(how, from, to, d) {
                 self.refine(&[(from, 1.0 - d), (to, d)], how.refine, scratch, o);
             }
@@ -450,64 +461,85 @@ impl Interpolator {
         Ok(())
     }
 
-    /// The right-hand side products and the pins of the frame at `delta` between
-    /// `from` and `to` (gradient or mms), handed to `sink`.
-    fn pair_products(
+    /// The right-hand side products (`products(term, t, out)`, frame l in lane l) and the
+    /// pins (`pinned[l]`) of the frames at `deltas` between `from` and `to` (gradient
+    /// or mms), handed to `sink`.
+    fn pair_products<const F: usize>(
         &self,
         from: usize,
         to: usize,
-        delta: f64,
+        deltas: &[f64; F],
         method: InterpMethod,
-        pinned: &mut Vec<Point>,
-        sink: impl ProductSink,
+        pinned: &mut [Vec<Point>],
+        sink: impl ProductSink<F>,
     ) {
+        let pinned = &mut pinned[..F];
         match method {
             InterpMethod::Linear => unreachable!("no solve"),
             InterpMethod::Gradient => {
                 let (ra, rb) = (&self.polar[from], &self.polar[to]);
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let products = |_, t: usize| {
+                let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
                     for v in [ra, rb] {
                         prefetch(v, t + PREFETCH_AHEAD);
                     }
                     prefetch(da, t + PREFETCH_AHEAD);
                     prefetch(db, t + PREFETCH_AHEAD);
-                    let r = slerp(&ra[t], &rb[t], delta)
-                        .to_rotation_matrix()
-                        .into_inner();
-                    da[t].stretched_lerp(&db[t], delta).map(|s| r * s)
+                    for (l, &delta) in deltas.iter().enumerate() {
+                        let r = slerp(&ra[t], &rb[t], delta)
+                            .to_rotation_matrix()
+                            .into_inner();
+                        let p = da[t].stretched_lerp(&db[t], delta).map(|s| r * s);
+                        for (out, p) in out.iter_mut().zip(p) {
+                            for c in 0..3 {
+                                out[c][l] = p[c];
+                            }
+                        }
+                    }
                 };
                 let (a, b) = (&self.poses[from], &self.poses[to]);
-                pinned.clear();
-                pinned.extend(self.system.pins().iter().map(|&v| {
-                    Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta))
-                }));
+                for (pins, &delta) in pinned.iter_mut().zip(deltas) {
+                    pins.clear();
+                    pins.extend(self.system.pins().iter().map(|&v| {
+                        Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta))
+                    }));
+                }
                 sink.take(products, pinned);
             }
             InterpMethod::Mms => {
-                let motions = self.hierarchy.between(from, to, delta);
-                // R_c·(Q·u) as two matrix-vector products with R_c as a matrix (once per
-                // component) costs less than composing the quaternions and converting.
-                let motion_mats: Vec<Matrix3> = motions
+                let motions: Vec<_> = deltas
                     .iter()
-                    .map(|m| m.rotation.to_rotation_matrix().into_inner())
+                    .map(|&d| self.hierarchy.between(from, to, d))
+                    .collect();
+                // Each component's rotation R_c as a matrix, the frames as lanes: R_c·(Q·u)
+                // costs less than composing the quaternions and converting per triangle.
+                let rc: Vec<[[f64; F]; 9]> = (0..motions[0].len())
+                    .map(|c| {
+                        let mut m = [[0.0; F]; 9];
+                        for (l, frame) in motions.iter().enumerate() {
+                            let r = frame[c].rotation.to_rotation_matrix().into_inner();
+                            for e in 0..9 {
+                                m[e][l] = r[(e / 3, e % 3)];
+                            }
+                        }
+                        m
+                    })
                     .collect();
                 let (da, db) = (&self.detail[from], &self.detail[to]);
-                let products = |_, t: usize| {
+                let avx2 = F > 1 && detail::has_avx2();
+                let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
                     prefetch(da, t + PREFETCH_AHEAD);
                     prefetch(db, t + PREFETCH_AHEAD);
-                    let (a, b) = (&da[t], &db[t]);
-                    let q = slerp(&a.rotation, &b.rotation, delta)
-                        .to_rotation_matrix()
-                        .into_inner();
-                    let m = &motion_mats[self.labels[t] as usize];
-                    a.stretched_lerp(b, delta).map(|s| m * (q * s))
+                    let rc = &rc[self.labels[t] as usize];
+                    detail::mms_products_batch(avx2, &da[t], &db[t], deltas, rc, out)
                 };
-                pinned.clear();
-                pinned.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
-                    motions[self.pin_root[k]].apply(&self.reference[v as usize])
-                        + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
-                }));
+                for ((pins, motions), &delta) in pinned.iter_mut().zip(&motions).zip(deltas) {
+                    pins.clear();
+                    pins.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
+                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                            + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
+                    }));
+                }
                 sink.take(products, pinned);
             }
         }
@@ -520,9 +552,14 @@ fn refines(how: Interpolation, from: usize, to: usize, delta: f64) -> bool {
     how.refine > 0 && delta != 0.0 && delta != 1.0 && from != to
 }
 
-/// Where a frame's right-hand side goes: solved at once, or into a batch's column.
-trait ProductSink {
-    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]);
+/// Where frames' right-hand sides go (`F` frames as lanes): one frame solved at once,
+/// or a batch's.
+trait ProductSink<const F: usize> {
+    fn take(
+        self,
+        products: impl Fn(usize, usize, &mut [Lanes3<F>; 2]) + Sync,
+        pinned: &[Vec<Point>],
+    );
 }
 
 struct SolveNow<'a, F> {
@@ -532,22 +569,41 @@ struct SolveNow<'a, F> {
     out: &'a mut Vec<Point>,
 }
 
-impl<F: Fn(u32) -> Point> ProductSink for SolveNow<'_, F> {
-    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]) {
-        self.system
-            .solve_products(products, pinned, self.floating, self.scratch, self.out);
+impl<F: Fn(u32) -> Point> ProductSink<1> for SolveNow<'_, F> {
+    fn take(
+        self,
+        products: impl Fn(usize, usize, &mut [Lanes3<1>; 2]) + Sync,
+        pinned: &[Vec<Point>],
+    ) {
+        self.system.solve_products(
+            |term, t| {
+                let mut p = [[[0.0; 1]; 3]; 2];
+                products(term, t, &mut p);
+                p.map(|p| Vector::new(p[0][0], p[1][0], p[2][0]))
+            },
+            &pinned[0],
+            self.floating,
+            self.scratch,
+            self.out,
+        );
     }
 }
 
-struct BatchColumn<'a> {
+/// The first `count` frames of a batch (the lanes after them are padding).
+struct BatchColumns<'a> {
     system: &'a PoissonSystem,
-    k: usize,
+    count: usize,
     batch: &'a mut BatchScratch,
 }
 
-impl ProductSink for BatchColumn<'_> {
-    fn take(self, products: impl Fn(usize, usize) -> [Vector; 2] + Sync, pinned: &[Point]) {
-        self.system.batch_rhs(self.k, products, pinned, self.batch);
+impl ProductSink<BATCH_FRAMES> for BatchColumns<'_> {
+    fn take(
+        self,
+        products: impl Fn(usize, usize, &mut [Lanes3<BATCH_FRAMES>; 2]) + Sync,
+        pinned: &[Vec<Point>],
+    ) {
+        self.system
+            .batch_rhs(products, &pinned[..self.count], self.batch);
     }
 }
 

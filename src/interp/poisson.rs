@@ -406,7 +406,7 @@ impl PoissonSystem {
     ) {
         self.rhs_into(&products, pinned, &mut scratch.x, &mut scratch.half);
         self.solve_in_place(scratch);
-        self.positions(&scratch.x, pinned, floating, out);
+        self.positions(|r| scratch.x[r], pinned, floating, out);
     }
 
     /// Whether [`Self::solve_columns`] of several frames is faster per frame than one
@@ -417,9 +417,10 @@ impl PoissonSystem {
         self.free_count >= BATCH_MIN_ROWS
     }
 
-    /// A workspace for [`Self::solve_columns`] of up to `frames` frames.
+    /// A workspace for [`Self::solve_columns`] of up to `frames` (at most
+    /// [`BATCH_FRAMES`]) frames.
     pub fn batch_scratch(&self, frames: usize) -> BatchScratch {
-        let frames = frames.max(1);
+        let frames = frames.clamp(1, BATCH_FRAMES);
         // faer's many-column layout only where faer solves.
         let (mat, solve) = match &self.factor {
             Factor::Faer { symbolic, .. } => (
@@ -428,79 +429,95 @@ impl PoissonSystem {
             ),
             Factor::Own(_) => (Mat::zeros(0, 0), StackReq::EMPTY),
         };
+        let split = self.terms.len() >= SPLIT_TERMS;
         BatchScratch {
-            columns: vec![vec![[0.0; 3]; self.free_count]; frames],
-            wide: Vec::new(),
-            half: vec![
-                [0.0; 3];
-                if self.terms.len() >= SPLIT_TERMS {
-                    self.free_count
-                } else {
-                    0
-                }
-            ],
+            frames,
+            count: 0,
+            wide: vec![[0.0; WIDE]; self.free_count],
+            half: vec![[0.0; WIDE]; if split { self.free_count } else { 0 }],
+            lone: Vec::new(),
             pinned: vec![Vec::new(); frames],
             mat,
             stack: MemBuffer::new(solve),
         }
     }
 
-    /// Frame `k` of a batch ([`Self::solve_columns`]): its right-hand side, as
-    /// [`Self::solve_products`] takes it.
+    /// The right-hand sides of a batch's `pinned.len()` frames in one pass over the
+    /// triangles: `products(term, t, out)` gives every frame's (frame k in lane k) as
+    /// [`Self::solve_products`] takes one frame's, and each frame's sums are the ones
+    /// it gets alone.
     pub fn batch_rhs(
         &self,
-        k: usize,
-        products: impl Fn(usize, usize) -> [Vector; 2] + Sync,
-        pinned: &[Point],
+        products: impl Fn(usize, usize, &mut [[[f64; BATCH_FRAMES]; 3]; 2]) + Sync,
+        pinned: &[Vec<Point>],
         scratch: &mut BatchScratch,
     ) {
-        self.rhs_into(
-            &products,
-            pinned,
-            &mut scratch.columns[k],
-            &mut scratch.half,
+        let count = pinned.len();
+        assert!(
+            count <= scratch.frames,
+            "{count} frames in a batch of {}",
+            scratch.frames
         );
-        scratch.pinned[k].clear();
-        scratch.pinned[k].extend_from_slice(pinned);
+        let (x, half) = (&mut scratch.wide, &mut scratch.half);
+        x.fill([0.0; WIDE]);
+        if self.terms.len() >= SPLIT_TERMS {
+            half.fill([0.0; WIDE]);
+            let mid = self.split_point();
+            let (first, second) = self.terms.split_at(mid);
+            rayon::join(
+                || accumulate_wide(first, 0, &products, x),
+                || accumulate_wide(second, mid, &products, half),
+            );
+            for (a, b) in x.iter_mut().zip(half.iter()) {
+                for c in 0..WIDE {
+                    a[c] += b[c];
+                }
+            }
+        } else {
+            accumulate_wide(&self.terms, 0, &products, x);
+        }
+        for &(r, k, w) in &self.coupling {
+            let xr = &mut x[r as usize];
+            for (f, pins) in pinned.iter().enumerate() {
+                let p = pins[k as usize];
+                xr[f] -= w * p.x;
+                xr[BATCH_FRAMES + f] -= w * p.y;
+                xr[2 * BATCH_FRAMES + f] -= w * p.z;
+            }
+        }
+        for (mine, theirs) in scratch.pinned.iter_mut().zip(pinned) {
+            mine.clear();
+            mine.extend_from_slice(theirs);
+        }
+        scratch.count = count;
     }
 
-    /// Solves the first `count` frames of a batch in one pass over the factor.
-    pub fn solve_columns(&self, count: usize, scratch: &mut BatchScratch) {
-        let columns = &mut scratch.columns[..count];
+    /// Solves the batch's frames (from [`Self::batch_rhs`]) in one pass over the
+    /// factor, their columns interleaved; a lone frame's three columns alone.
+    pub fn solve_columns(&self, scratch: &mut BatchScratch) {
+        let count = scratch.count;
+        let wide = &mut scratch.wide;
         match &self.factor {
-            Factor::Own(own) => {
-                // Eight frames at a time, interleaved: one pass over the factor.
-                let wide = &mut scratch.wide;
-                for group in columns.chunks_mut(BATCH_FRAMES) {
-                    if let [x] = group {
-                        own.substitute(x);
-                        continue;
-                    }
-                    wide.clear();
-                    wide.resize(self.free_count, [0.0; 3 * BATCH_FRAMES]);
-                    for (k, x) in group.iter().enumerate() {
-                        for (w, v) in wide.iter_mut().zip(x.iter()) {
-                            w[3 * k..3 * k + 3].copy_from_slice(v);
-                        }
-                    }
-                    own.substitute(wide);
-                    for (k, x) in group.iter_mut().enumerate() {
-                        for (w, v) in wide.iter().zip(x.iter_mut()) {
-                            v.copy_from_slice(&w[3 * k..3 * k + 3]);
-                        }
+            Factor::Own(own) if count == 1 => {
+                let lone = &mut scratch.lone;
+                lone.clear();
+                lone.extend(wide.iter().map(|w| lane(w, 0)));
+                own.substitute(lone);
+                for (w, v) in wide.iter_mut().zip(lone.iter()) {
+                    for c in 0..3 {
+                        w[c * BATCH_FRAMES] = v[c];
                     }
                 }
             }
+            Factor::Own(own) => own.substitute(wide),
             Factor::Faer {
                 symbolic, values, ..
             } if self.free_count > 0 => {
                 let mat = &mut scratch.mat;
-                for (k, x) in columns.iter().enumerate() {
-                    for c in 0..3 {
-                        let mut col = mat.col_mut(3 * k + c);
-                        for (r, v) in x.iter().enumerate() {
-                            col[r] = v[c];
-                        }
+                for c in 0..3 * count {
+                    let mut col = mat.col_mut(c);
+                    for (r, v) in wide.iter().enumerate() {
+                        col[r] = v[c % 3 * BATCH_FRAMES + c / 3];
                     }
                 }
                 LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
@@ -509,12 +526,10 @@ impl PoissonSystem {
                     Par::Seq,
                     MemStack::new(&mut scratch.stack),
                 );
-                for (k, x) in columns.iter_mut().enumerate() {
-                    for c in 0..3 {
-                        let col = mat.col(3 * k + c);
-                        for (r, v) in x.iter_mut().enumerate() {
-                            v[c] = col[r];
-                        }
+                for c in 0..3 * count {
+                    let col = mat.col(c);
+                    for (r, v) in wide.iter_mut().enumerate() {
+                        v[c % 3 * BATCH_FRAMES + c / 3] = col[r];
                     }
                 }
             }
@@ -522,15 +537,42 @@ impl PoissonSystem {
         }
     }
 
-    /// Frame `k`'s positions after [`Self::solve_columns`].
+    /// The batch's positions after [`Self::solve_columns`], frame k's into `outs[k]`
+    /// (`floating(k, v)`: its floating vertices'), in one pass over the rows.
     pub fn batch_positions(
         &self,
-        k: usize,
-        floating: impl Fn(u32) -> Point,
+        floating: impl Fn(usize, u32) -> Point,
         scratch: &BatchScratch,
-        out: &mut Vec<Point>,
+        outs: &mut [Vec<Point>],
     ) {
-        self.positions(&scratch.columns[k], &scratch.pinned[k], floating, out);
+        let outs = &mut outs[..scratch.count];
+        for out in outs.iter_mut() {
+            out.clear();
+            out.resize(self.vertex_count, Point::origin());
+        }
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let row = &scratch.wide[*r as usize];
+                for (k, out) in outs.iter_mut().enumerate() {
+                    let [a, b, c] = lane(row, k);
+                    out[v] = Point::new(a, b, c);
+                }
+            }
+        }
+        for (k, out) in outs.iter_mut().enumerate() {
+            for (i, &p) in self.pins.iter().enumerate() {
+                out[p as usize] = scratch.pinned[k][i];
+            }
+            for &v in &self.floating {
+                out[v as usize] = floating(k, v);
+            }
+        }
+    }
+
+    /// Where a large system's right-hand side is cut in two (a whole number of
+    /// blocks), the same for one frame and a batch.
+    fn split_point(&self) -> usize {
+        self.terms.len() / 2 / RHS_BLOCK * RHS_BLOCK
     }
 
     /// The reduced right-hand side of `products` with the pins `pinned` into `x`
@@ -547,7 +589,7 @@ impl PoissonSystem {
             // Two halves into two buffers (on two threads when there are), then summed:
             // the same sums whatever the thread count.
             half.fill([0.0; 3]);
-            let mid = self.terms.len() / 2 / RHS_BLOCK * RHS_BLOCK;
+            let mid = self.split_point();
             let (first, second) = self.terms.split_at(mid);
             rayon::join(
                 || accumulate(first, 0, products, x),
@@ -570,11 +612,11 @@ impl PoissonSystem {
         }
     }
 
-    /// Every vertex's position from the solved reduced rows `x`, the pins and the
+    /// Every vertex's position from the solved reduced rows (`x(r)`), the pins and the
     /// floating vertices.
     fn positions(
         &self,
-        x: &[[f64; 3]],
+        x: impl Fn(usize) -> [f64; 3],
         pinned: &[Point],
         floating: impl Fn(u32) -> Point,
         out: &mut Vec<Point>,
@@ -583,7 +625,7 @@ impl PoissonSystem {
         out.resize(self.vertex_count, Point::origin());
         for (v, r) in self.row.iter().enumerate() {
             if let Some(r) = r {
-                let [a, b, c] = x[*r as usize];
+                let [a, b, c] = x(*r as usize);
                 out[v] = Point::new(a, b, c);
             }
         }
@@ -596,13 +638,18 @@ impl PoissonSystem {
     }
 }
 
-/// Per-thread workspace of [`PoissonSystem::solve_columns`]: each frame's reduced rows
-/// and pins, and faer's many-column layout and workspace.
+/// Per-thread workspace of [`PoissonSystem::solve_columns`]: the batch's rows with
+/// its frames' columns interleaved, their pins, and faer's many-column layout and
+/// workspace.
 pub struct BatchScratch {
-    columns: Vec<Vec<[f64; 3]>>,
-    /// Eight frames' rows interleaved, for the simplicial substitution.
-    wide: Vec<[f64; 3 * BATCH_FRAMES]>,
-    half: Vec<[f64; 3]>,
+    frames: usize,
+    /// Frames in the batch now ([`PoissonSystem::batch_rhs`]).
+    count: usize,
+    wide: Vec<[f64; WIDE]>,
+    /// The second half's right-hand sides, on large systems ([`SPLIT_TERMS`]).
+    half: Vec<[f64; WIDE]>,
+    /// A lone frame's rows, substituted three columns wide.
+    lone: Vec<[f64; 3]>,
     pinned: Vec<Vec<Point>>,
     mat: Mat<f64>,
     stack: MemBuffer,
@@ -611,8 +658,16 @@ pub struct BatchScratch {
 impl BatchScratch {
     /// How many frames one batch takes.
     pub fn frames(&self) -> usize {
-        self.columns.len()
+        self.frames
     }
+}
+
+/// A batch's row: [`BATCH_FRAMES`] frames' x, then their y, then their z.
+const WIDE: usize = 3 * BATCH_FRAMES;
+
+/// Frame `k`'s x, y, z in a batch's row.
+fn lane(row: &[f64; WIDE], k: usize) -> [f64; 3] {
+    [row[k], row[BATCH_FRAMES + k], row[2 * BATCH_FRAMES + k]]
 }
 
 /// Right-hand sides of systems with at least this many terms (triangles) are built in
@@ -650,6 +705,48 @@ fn accumulate(
         }
     }
 }
+
+/// [`accumulate`] for a batch's frames at once (lanes of `products`) into its rows:
+/// one pass over the triangles, each frame's sums in the same order as alone.
+fn accumulate_wide(
+    terms: &[RhsTerm],
+    first: usize,
+    products: &(impl Fn(usize, usize, &mut [[[f64; BATCH_FRAMES]; 3]; 2]) + Sync),
+    x: &mut [[f64; WIDE]],
+) {
+    let mut buf = [[[[0.0; BATCH_FRAMES]; 3]; 2]; WIDE_BLOCK];
+    for (b, block) in terms.chunks(WIDE_BLOCK).enumerate() {
+        for (j, term) in block.iter().enumerate() {
+            products(
+                first + b * WIDE_BLOCK + j,
+                term.triangle as usize,
+                &mut buf[j],
+            );
+        }
+        for (j, term) in block.iter().enumerate() {
+            let [b0, b1] = &buf[j];
+            let mut b2 = [[0.0; BATCH_FRAMES]; 3];
+            for c in 0..3 {
+                for l in 0..BATCH_FRAMES {
+                    b2[c][l] = -(b0[c][l] + b1[c][l]);
+                }
+            }
+            for (r, b) in term.rows.iter().zip([b0, b1, &b2]) {
+                if *r != u32::MAX {
+                    let xr = &mut x[*r as usize];
+                    for c in 0..3 {
+                        for l in 0..BATCH_FRAMES {
+                            xr[c * BATCH_FRAMES + l] += b[c][l];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// [`RHS_BLOCK`] for a batch: its buffer holds every frame's products (6 KB).
+const WIDE_BLOCK: usize = 16;
 
 /// The lower triangle of K in compressed columns from (row, column, value) entries,
 /// duplicates summed: a counting sort by column, then each short column sorted and
@@ -704,6 +801,38 @@ impl Own {
     /// Solves L Lᵀ x = b in place for W interleaved columns: three for a frame,
     /// 3·[`BATCH_FRAMES`] for a batch. Each column's arithmetic is the same whatever W.
     fn substitute<const W: usize>(&self, x: &mut [[f64; W]]) {
+        #[cfg(target_arch = "x86_64")]
+        if W > 3 {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F (checked just above).
+                return unsafe { self.substitute_avx512(x) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { self.substitute_avx2(x) };
+            }
+        }
+        self.substitute_any(x)
+    }
+
+    /// [`Self::substitute`] compiled for AVX-512 and AVX2: a batch's rows are long
+    /// enough to fill eight lanes or four (×16 the cat: 5.8 ms a batched frame's
+    /// substitution with AVX2, 4.7 with AVX-512). No fused multiply-add (not enabled),
+    /// so the same bits as without.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn substitute_avx512<const W: usize>(&self, x: &mut [[f64; W]]) {
+        self.substitute_any(x)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn substitute_avx2<const W: usize>(&self, x: &mut [[f64; W]]) {
+        self.substitute_any(x)
+    }
+
+    #[inline(always)]
+    fn substitute_any<const W: usize>(&self, x: &mut [[f64; W]]) {
         match self {
             Own::Columns {
                 col_ptr,
@@ -722,60 +851,19 @@ impl Own {
                 let ns = start.len() - 1;
                 let block = |s: usize| {
                     let (a, b) = (start[s] as usize, start[s + 1] as usize);
-                    let rows = &pattern[pattern_ptr[s] as usize..pattern_ptr[s + 1] as usize];
-                    (a, b - a, rows, &values[val_ptr[s]..val_ptr[s + 1]])
+                    Block {
+                        a,
+                        nc: b - a,
+                        rows: &pattern[pattern_ptr[s] as usize..pattern_ptr[s + 1] as usize],
+                        v: &values[val_ptr[s]..val_ptr[s + 1]],
+                        diag_inv: &diag_inv[a..b],
+                    }
                 };
-                // L y = b: each supernode's diagonal block, then the rows below it.
                 for s in 0..ns {
-                    let (a, nc, rows, v) = block(s);
-                    for c in 0..nc {
-                        let mut y = x[a + c];
-                        for (k, &l) in v[c * nc..c * nc + c].iter().enumerate() {
-                            let xk = &x[a + k];
-                            for w in 0..W {
-                                y[w] -= l * xk[w];
-                            }
-                        }
-                        let d = diag_inv[a + c];
-                        x[a + c] = y.map(|t| t * d);
-                    }
-                    for (i, &r) in rows.iter().enumerate() {
-                        let l = &v[(nc + i) * nc..(nc + i + 1) * nc];
-                        let mut acc = x[r as usize];
-                        for (k, &lk) in l.iter().enumerate() {
-                            let yk = &x[a + k];
-                            for w in 0..W {
-                                acc[w] -= lk * yk[w];
-                            }
-                        }
-                        x[r as usize] = acc;
-                    }
+                    forward_block(&block(s), x);
                 }
-                // Lᵀ x = y, backwards: the rows below first, then the diagonal block.
                 for s in (0..ns).rev() {
-                    let (a, nc, rows, v) = block(s);
-                    for (i, &r) in rows.iter().enumerate() {
-                        let l = &v[(nc + i) * nc..(nc + i + 1) * nc];
-                        let xr = x[r as usize];
-                        for (k, &lk) in l.iter().enumerate() {
-                            let xk = &mut x[a + k];
-                            for w in 0..W {
-                                xk[w] -= lk * xr[w];
-                            }
-                        }
-                    }
-                    for c in (0..nc).rev() {
-                        let mut t = x[a + c];
-                        for k in c + 1..nc {
-                            let l = v[k * nc + c];
-                            let xk = &x[a + k];
-                            for w in 0..W {
-                                t[w] -= l * xk[w];
-                            }
-                        }
-                        let d = diag_inv[a + c];
-                        x[a + c] = t.map(|u| u * d);
-                    }
+                    backward_block(&block(s), x);
                 }
             }
         }
@@ -808,8 +896,169 @@ impl Own {
     }
 }
 
+/// Rows of a supernode's block that the substitution sums together: each row's sum is
+/// a chain of dependent subtractions, so one row at a time waits on their latency;
+/// four chains side by side keep the floating-point units busy.
+const GROUP: usize = 4;
+
+/// `acc[j] −= Σₖ l[j][k] · y[k]` for each of `G` rows, k ascending (each row's
+/// arithmetic is the one it gets alone).
+#[inline(always)]
+fn sub_dots<const W: usize, const G: usize>(
+    acc: &mut [[f64; W]; G],
+    l: [&[f64]; G],
+    y: &[[f64; W]],
+) {
+    let l = l.map(|row| &row[..y.len()]);
+    for (k, yk) in y.iter().enumerate() {
+        for j in 0..G {
+            let ljk = l[j][k];
+            for w in 0..W {
+                acc[j][w] -= ljk * yk[w];
+            }
+        }
+    }
+}
+
+/// One supernode: columns `a..a + nc`, its diagonal block (`v`'s first `nc` rows,
+/// row-major), the rows below it (`rows`, `v`'s next rows) and the reciprocals of its
+/// diagonal.
+struct Block<'a> {
+    a: usize,
+    nc: usize,
+    rows: &'a [u32],
+    v: &'a [f64],
+    diag_inv: &'a [f64],
+}
+
+impl Block<'_> {
+    /// Row `i` of the block's entries: the diagonal block's first, then those below.
+    #[inline(always)]
+    fn row(&self, i: usize) -> &[f64] {
+        &self.v[i * self.nc..(i + 1) * self.nc]
+    }
+}
+
+/// L y = b for one supernode: its diagonal block, then the rows below it.
+#[inline(always)]
+fn forward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
+    let (a, nc, diag_inv) = (block.a, block.nc, block.diag_inv);
+    let row = |i: usize| block.row(i);
+    // The diagonal block, four rows at a time: the columns solved before them, then
+    // the small triangle among them.
+    let mut c = 0;
+    while c < nc {
+        let g = GROUP.min(nc - c);
+        let mut acc = [[0.0; W]; GROUP];
+        acc[..g].copy_from_slice(&x[a + c..a + c + g]);
+        if g == GROUP {
+            let l = std::array::from_fn(|j| &row(c + j)[..c]);
+            sub_dots(&mut acc, l, &x[a..a + c]);
+        } else {
+            for (j, acc) in acc[..g].iter_mut().enumerate() {
+                sub_dots(std::array::from_mut(acc), [&row(c + j)[..c]], &x[a..a + c]);
+            }
+        }
+        for j in 0..g {
+            let mut y = acc[j];
+            for k in 0..j {
+                let l = row(c + j)[c + k];
+                let xk = &x[a + c + k];
+                for w in 0..W {
+                    y[w] -= l * xk[w];
+                }
+            }
+            let d = diag_inv[c + j];
+            x[a + c + j] = y.map(|t| t * d);
+        }
+        c += g;
+    }
+    // The rows below, four at a time (distinct rows beyond the supernode's columns).
+    let mut groups = block.rows.chunks_exact(GROUP);
+    let mut i = nc;
+    for r in groups.by_ref() {
+        let mut acc: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize]);
+        let l = std::array::from_fn(|j| row(i + j));
+        sub_dots(&mut acc, l, &x[a..a + nc]);
+        for j in 0..GROUP {
+            x[r[j] as usize] = acc[j];
+        }
+        i += GROUP;
+    }
+    for &r in groups.remainder() {
+        let mut acc = [x[r as usize]];
+        sub_dots(&mut acc, [row(i)], &x[a..a + nc]);
+        x[r as usize] = acc[0];
+        i += 1;
+    }
+}
+
+/// Lᵀ x = y for one supernode: the rows below first, then the diagonal block bottom
+/// up.
+#[inline(always)]
+fn backward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
+    let (a, nc, diag_inv) = (block.a, block.nc, block.diag_inv);
+    let row = |i: usize| block.row(i);
+    // x_k −= Σᵢ L_ik x_i over the rows below: four rows' products summed apart from
+    // x_k, so its chain of subtractions is a quarter as long.
+    let mut groups = block.rows.chunks_exact(GROUP);
+    let mut i = nc;
+    for r in groups.by_ref() {
+        let xr: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize]);
+        let l: [&[f64]; GROUP] = std::array::from_fn(|j| row(i + j));
+        for (k, xk) in x[a..a + nc].iter_mut().enumerate() {
+            let m = [l[0][k], l[1][k], l[2][k], l[3][k]];
+            for w in 0..W {
+                xk[w] -= (m[0] * xr[0][w] + m[1] * xr[1][w]) + (m[2] * xr[2][w] + m[3] * xr[3][w]);
+            }
+        }
+        i += GROUP;
+    }
+    for &r in groups.remainder() {
+        let xr = x[r as usize];
+        for (xk, &l) in x[a..a + nc].iter_mut().zip(row(i)) {
+            for w in 0..W {
+                xk[w] -= l * xr[w];
+            }
+        }
+        i += 1;
+    }
+    // The diagonal block bottom up, four rows at a time: the columns solved after
+    // them (entries L_kc, k > c, four adjacent in a row), then the triangle among them.
+    let mut hi = nc;
+    while hi > 0 {
+        let g = GROUP.min(hi);
+        let lo = hi - g;
+        let mut acc = [[0.0; W]; GROUP];
+        acc[..g].copy_from_slice(&x[a + lo..a + hi]);
+        for k in hi..nc {
+            let l = &row(k)[lo..hi];
+            let xk = x[a + k];
+            for (acc, &l) in acc[..g].iter_mut().zip(l) {
+                for w in 0..W {
+                    acc[w] -= l * xk[w];
+                }
+            }
+        }
+        for j in (0..g).rev() {
+            let mut t = acc[j];
+            for k in j + 1..g {
+                let l = row(lo + k)[lo + j];
+                let xk = &x[a + lo + k];
+                for w in 0..W {
+                    t[w] -= l * xk[w];
+                }
+            }
+            let d = diag_inv[lo + j];
+            x[a + lo + j] = t.map(|u| u * d);
+        }
+        hi = lo;
+    }
+}
+
 /// [`Own::substitute`] of a factor by columns (reciprocal diagonal, strictly lower
 /// part).
+#[inline(always)]
 fn substitute_columns<const W: usize>(
     col_ptr: &[u32],
     row_idx: &[u32],
@@ -1261,14 +1510,26 @@ mod tests {
                 .map(|p| pose_gradients(&topo, &c.rest, p))
                 .collect();
             let mut batch = sys.batch_scratch(3);
-            for (k, (p, g)) in poses.iter().zip(&grads).enumerate() {
-                let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
-                let products = |term: usize, t: usize| sys.term_grads[term].map(|w| g[t] * w);
-                sys.batch_rhs(k, products, &pinned, &mut batch);
-            }
-            sys.solve_columns(3, &mut batch);
-            let (mut alone, mut batched) = (Vec::new(), Vec::new());
-            for (k, (p, g)) in poses.iter().zip(&grads).enumerate() {
+            let pinned: Vec<Vec<Point>> = poses
+                .iter()
+                .map(|p| sys.pins().iter().map(|&v| p[v as usize]).collect())
+                .collect();
+            let products = |term: usize, t: usize, lanes: &mut [[[f64; BATCH_FRAMES]; 3]; 2]| {
+                for (k, g) in grads.iter().enumerate() {
+                    for (lane, w) in lanes.iter_mut().zip(sys.term_grads[term]) {
+                        let p = g[t] * w;
+                        for c in 0..3 {
+                            lane[c][k] = p[c];
+                        }
+                    }
+                }
+            };
+            sys.batch_rhs(products, &pinned, &mut batch);
+            sys.solve_columns(&mut batch);
+            let mut outs = vec![Vec::new(); 3];
+            sys.batch_positions(|k, v| poses[k][v as usize], &batch, &mut outs);
+            let mut alone = Vec::new();
+            for (k, ((p, g), batched)) in poses.iter().zip(&grads).zip(&outs).enumerate() {
                 let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
                 sys.solve(
                     |t| g[t],
@@ -1277,10 +1538,9 @@ mod tests {
                     &mut sys.scratch(),
                     &mut alone,
                 );
-                sys.batch_positions(k, |v| p[v as usize], &batch, &mut batched);
                 let diff = alone
                     .iter()
-                    .zip(&batched)
+                    .zip(batched)
                     .map(|(a, b)| (a - b).norm())
                     .fold(0.0, f64::max);
                 let err = batched
