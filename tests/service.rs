@@ -56,6 +56,19 @@ fn a_synthetic_session_from_upload_to_frames_blends_and_animation() {
     }
     assert!(max_diff(&frames[0].2, &pose(1)) < 1e-5 * diag);
     assert!(max_diff(&frames[4].2, &pose(2)) < 1e-5 * diag);
+    // The stream solves its frames after the first in a batch: each is the frame a
+    // query for its δ alone gets, to the bit.
+    for (k, (_, d, p)) in frames.iter().enumerate() {
+        let one = c
+            .get(s.url(&format!("/v1/sessions/{id}/frames?from=1&to=2&deltas={d}")))
+            .send()
+            .unwrap()
+            .bytes()
+            .unwrap();
+        let alone = parse_f32(&one);
+        assert_eq!(alone.len(), 1);
+        assert_eq!(&alone[0].2, p, "frame {k} streamed differs from frame {k} alone");
+    }
 
     // ndjson: the same frames as f32 (both are f32 values).
     let text = c

@@ -1,19 +1,24 @@
 //! `shapeshift bench --subdivide K`'s scale table: the cat midpoint-subdivided 0..=K
 //! rounds (×4ᴷ triangles), each built and measured alone: MMS extraction (time and the
 //! process's peak resident set while it runs), the Poisson factorization, a frame on
-//! one thread and on all, and the heap bytes of a prepared session (what the service's
-//! cache holds for it).
+//! one thread and on all (alone, as a query gets it, and in batches of eight, as a job
+//! or `shapeshift interpolate` gets it), and the heap bytes of a prepared session (what
+//! the service's cache holds for it).
 
 use std::time::Instant;
 
 use anyhow::Result;
+use rayon::prelude::*;
 use serde_json::{json, Value};
-use shapeshift::interp::{InterpMethod, Interpolator, PoissonSystem};
+use shapeshift::interp::{InterpMethod, Interpolation, Interpolator, PoissonSystem, BATCH_FRAMES};
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ExtractParams};
 
 /// Frames timed per setting (the median is reported).
 const FRAMES: usize = 21;
+
+/// Frames timed in batches (four batches; the mean is reported).
+const BATCHED: usize = 4 * BATCH_FRAMES;
 
 /// One row per subdivision round of `cat`, 0..=`rounds`.
 pub fn rows(cat: &PoseSet, rounds: usize) -> Result<Vec<Value>> {
@@ -36,6 +41,8 @@ fn row(cat: &PoseSet, k: usize) -> Result<Value> {
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let frame_1 = one.install(|| median_frame_ms(&set, &interp))?;
     let frame_all = median_frame_ms(&set, &interp)?;
+    let batched_1 = one.install(|| batched_frame_ms(&set, &interp))?;
+    let batched_all = batched_frame_ms(&set, &interp)?;
     Ok(json!({
         "dataset": format!("cat ×{}", 1usize << (2 * k)),
         "triangles": set.topology().triangles().len(),
@@ -47,6 +54,8 @@ fn row(cat: &PoseSet, k: usize) -> Result<Value> {
         "prepare_s": prepare_s,
         "frame_ms_1_thread": frame_1,
         "frame_ms_all_threads": frame_all,
+        "batched_frame_ms_1_thread": batched_1,
+        "batched_frame_ms_all_threads": batched_all,
         "threads": rayon::current_num_threads(),
         "session_mb": (set.heap_bytes() + interp.heap_bytes()) as f64 / (1 << 20) as f64,
     }))
@@ -68,14 +77,33 @@ fn median_frame_ms(set: &PoseSet, interp: &Interpolator) -> Result<f64> {
     Ok(ms[FRAMES / 2])
 }
 
+/// The time per frame of [`BATCHED`] frames between poses 1 and the last solved in
+/// batches, as many at once as the pool has threads (a job's chunks run so).
+fn batched_frame_ms(set: &PoseSet, interp: &Interpolator) -> Result<f64> {
+    let (from, to) = (1.min(set.pose_count() - 1), set.pose_count() - 1);
+    let how = Interpolation::from(InterpMethod::Mms);
+    let deltas: Vec<f64> = (0..BATCHED)
+        .map(|f| (f as f64 + 0.5) / BATCHED as f64)
+        .collect();
+    let t = Instant::now();
+    deltas.par_chunks(BATCH_FRAMES).try_for_each_init(
+        || {
+            let outs = vec![Vec::new(); BATCH_FRAMES];
+            (interp.batch_scratch(BATCH_FRAMES), interp.scratch(), outs)
+        },
+        |(batch, scratch, outs), ds| interp.frames_batch(from, to, ds, how, batch, scratch, outs),
+    )?;
+    Ok(t.elapsed().as_secs_f64() * 1e3 / BATCHED as f64)
+}
+
 pub fn print(rows: &[Value]) {
-    println!("\n## Scale: the cat subdivided (MMS; frame = median of {FRAMES})\n");
-    println!("| dataset | #Tri | Extract s | Extract peak RSS MB | Factor s | Prepare s | Frame ms (1 thread) | Frame ms (all) | Session MB |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("\n## Scale: the cat subdivided (MMS; frame alone = median of {FRAMES}, in batches = mean of {BATCHED})\n");
+    println!("| dataset | #Tri | Extract s | Extract peak RSS MB | Factor s | Prepare s | Frame ms (1 thread) | Frame ms (all) | Batched ms (1 thread) | Batched ms (all) | Session MB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
         println!(
-            "| {} | {} | {:.2} | {:.0} | {:.3} | {:.2} | {:.2} | {:.2} | {:.0} |",
+            "| {} | {} | {:.2} | {:.0} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} |",
             r["dataset"].as_str().unwrap_or(""),
             r["triangles"],
             f("extract_s"),
@@ -84,6 +112,8 @@ pub fn print(rows: &[Value]) {
             f("prepare_s"),
             f("frame_ms_1_thread"),
             f("frame_ms_all_threads"),
+            f("batched_frame_ms_1_thread"),
+            f("batched_frame_ms_all_threads"),
             f("session_mb"),
         );
     }

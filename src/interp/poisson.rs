@@ -410,11 +410,12 @@ impl PoissonSystem {
     }
 
     /// Whether [`Self::solve_columns`] of several frames is faster per frame than one
-    /// at a time: on systems too large for the factor to stay in cache, where one pass
-    /// over it for eight frames saves reading it seven times (measured in
-    /// docs/decisions.md, "Frames in batches").
+    /// at a time: whenever there is a row to solve. A batch's right-hand sides are
+    /// built with its frames as SIMD lanes and its substitution reads the factor once
+    /// for eight frames (the cat: 0.42 ms a frame in eights against 1.1 alone; measured
+    /// in docs/decisions.md, "Frames in batches").
     pub fn batches(&self) -> bool {
-        self.free_count >= BATCH_MIN_ROWS
+        self.free_count > 0
     }
 
     /// A workspace for [`Self::solve_columns`] of up to `frames` (at most
@@ -789,12 +790,8 @@ fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> 
     )
 }
 
-/// Systems with at least this many free rows batch ([`PoissonSystem::batches`]).
-const BATCH_MIN_ROWS: usize = 20_000;
-
-/// Frames a batch's substitution interleaves (3 columns each), and so the batch
-/// callers use: ×16 the cat, one thread, 35.4 ms a frame alone, 21.8 in eights
-/// (`examples/batch_frames`).
+/// Frames a batch holds (its lanes; 3 columns each in the substitution), and so the
+/// batch callers use: eight f64 lanes fill an AVX-512 register, two AVX2 ones.
 pub const BATCH_FRAMES: usize = 8;
 
 impl Own {
@@ -1501,7 +1498,7 @@ mod tests {
         ] {
             let sys =
                 PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap();
-            assert!(!sys.batches(), "too small to pay");
+            assert!(sys.batches());
             let poses: Vec<Vec<Point>> = (0..3)
                 .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
                 .collect();

@@ -485,9 +485,38 @@ async fn on_solvers<T: Send + 'static>(
         .map_err(|_| "the solver dropped the frame".to_string())?
 }
 
+/// Frames of `plan` solved in one solver job where a batch serves them
+/// ([`Prepared::batch_frames`]; pair plans): the lengths of the runs to cut a request's
+/// frames into, else 1.
+pub(crate) fn run_length(prep: &Prepared, plan: &FramePlan) -> usize {
+    match plan {
+        FramePlan::Pair { .. } => prep.batch_frames().unwrap_or(1),
+        FramePlan::Blend { .. } => 1,
+    }
+}
+
+/// Solves and encodes frames `ks` of `plan` (at most [`run_length`] of them): one
+/// frame alone, several in one batch.
+pub(crate) async fn solve_run(
+    prep: Arc<Prepared>,
+    plan: Arc<FramePlan>,
+    ks: std::ops::Range<usize>,
+    how: Interpolation,
+    format: FrameFormat,
+    metrics: Arc<Metrics>,
+) -> Result<Vec<Vec<u8>>, String> {
+    if ks.len() > 1 {
+        solve_frames(prep, plan, ks, how, format, metrics).await
+    } else {
+        solve_frame(prep, plan, ks.start, how, format, metrics)
+            .await
+            .map(|b| vec![b])
+    }
+}
+
 /// Solves and encodes frames `ks` of a pair plan on the solver pool in one batch
 /// ([`Interpolator::frames_batch`]; at most [`Prepared::batch_frames`] of them).
-pub(crate) async fn solve_frames(
+async fn solve_frames(
     prep: Arc<Prepared>,
     plan: Arc<FramePlan>,
     ks: std::ops::Range<usize>,

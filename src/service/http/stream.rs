@@ -1,5 +1,6 @@
-//! Frame responses: each frame solved on the solver pool and streamed when done (the
-//! request was checked first, so errors are 4xx before the first byte).
+//! Frame responses: frames solved on the solver pool (alone or in batches) and
+//! streamed when done (the request was checked first, so errors are 4xx before the
+//! first byte).
 
 use std::sync::Arc;
 
@@ -10,7 +11,7 @@ use tokio_stream::wrappers::ReceiverStream;
 
 use super::ApiError;
 use crate::interp::Interpolation;
-use crate::service::frames::{solve_frame, FrameFormat, FramePlan};
+use crate::service::frames::{run_length, solve_frame, solve_run, FrameFormat, FramePlan};
 use crate::service::metrics::Metrics;
 use crate::service::sessions::Prepared;
 
@@ -51,20 +52,18 @@ pub async fn stream(
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
     let solving = prep.clone();
     tokio::spawn(async move {
-        // One solver job per frame, one frame in flight per request: frames of all
-        // requests queue FIFO for the cores (a long stream does not starve single
-        // frames), no thread blocks, and a slow client only slows its own stream.
-        for k in 0..count {
-            let frame = solve_frame(
-                solving.clone(),
-                plan.clone(),
-                k,
-                method,
-                format,
-                metrics.clone(),
-            )
-            .await;
-            let buf = match frame {
+        // One solver job in flight per request, FIFO with all requests' jobs for the
+        // cores (a long stream does not starve single frames), no thread blocks, and a
+        // slow client only slows its own stream. A job is a batch where batches serve
+        // (eight frames for about the cost of three), after the first frame alone (the
+        // first bytes come at one frame's latency).
+        let step = run_length(&solving, &plan);
+        let mut k = 0;
+        while k < count {
+            let ks = k..(k + if k == 0 { 1 } else { step }).min(count);
+            k = ks.end;
+            let (prep, plan, metrics) = (solving.clone(), plan.clone(), metrics.clone());
+            let bufs = match solve_run(prep, plan, ks, method, format, metrics.clone()).await {
                 Ok(b) => b,
                 Err(e) => {
                     // Checked up front; a failure here is a bug: end the stream broken.
@@ -73,10 +72,12 @@ pub async fn stream(
                     return;
                 }
             };
-            if tx.send(Ok(Bytes::from(buf))).await.is_err() {
-                return; // the client went away
+            for buf in bufs {
+                if tx.send(Ok(Bytes::from(buf))).await.is_err() {
+                    return; // the client went away
+                }
+                metrics.frames_served.inc_by(1);
             }
-            metrics.frames_served.inc_by(1);
         }
     });
     let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));

@@ -527,11 +527,8 @@ impl Jobs {
         file: &mut AtomicFile,
         progress: &mut Progress,
     ) -> Result<(), Stopped> {
-        // Several frames of a pair at once where one pass of the solve serves them all.
-        let step = match *solve.plan {
-            FramePlan::Pair { .. } => solve.prep.batch_frames().unwrap_or(1),
-            FramePlan::Blend { .. } => 1,
-        };
+        // Several frames of a pair at once where one batch serves them all.
+        let step = frames::run_length(solve.prep, &solve.plan);
         let failed = |e: String| Stopped::Failed(format!("request {}: {e}", c.request));
         let mut f = c.frames.start;
         while f < c.frames.end {
@@ -542,14 +539,9 @@ impl Jobs {
             f = ks.end;
             let (prep, plan, metrics) =
                 (solve.prep.clone(), solve.plan.clone(), self.metrics.clone());
-            let frames = if ks.len() > 1 {
-                frames::solve_frames(prep, plan, ks, solve.method, solve.format, metrics).await
-            } else {
-                frames::solve_frame(prep, plan, ks.start, solve.method, solve.format, metrics)
-                    .await
-                    .map(|b| vec![b])
-            }
-            .map_err(failed)?;
+            let frames = frames::solve_run(prep, plan, ks, solve.method, solve.format, metrics)
+                .await
+                .map_err(failed)?;
             for frame in &frames {
                 tokio::task::block_in_place(|| write_all(file, frame))?;
             }
