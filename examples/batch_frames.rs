@@ -1,10 +1,11 @@
 //! Frames one at a time against frames in batches, on the cat subdivided K times:
 //! `cargo run --release --example batch_frames -- [K] [FRAMES] [BATCH,…]` (default 2,
-//! 64, 4,8; at most 8 a batch; run with RAYON_NUM_THREADS=1 for one thread's times). Each fine
-//! triangle takes the label of the coarse triangle it was split from (as
-//! `scale_frame` with INHERIT=1): the frames, not the extraction, are measured. Prints
-//! the time per frame of each and the largest difference from the one-at-a-time
-//! frames (relative to the bounding-box diagonal).
+//! 64, 4,8; at most 8 a batch; RAYON_NUM_THREADS=1 for one thread's times). Each fine
+//! triangle takes the label of the coarse triangle it was split from (as `scale_frame`
+//! with INHERIT=1): the frames, not the extraction, are measured. Prints the time per
+//! frame of each and the largest difference from the one-at-a-time frames (relative to
+//! the bounding-box diagonal), then the time per frame of the last batch size with one
+//! batch on each thread at once.
 #[path = "common/cat.rs"]
 mod cat;
 

@@ -67,7 +67,10 @@ fn a_synthetic_session_from_upload_to_frames_blends_and_animation() {
             .unwrap();
         let alone = parse_f32(&one);
         assert_eq!(alone.len(), 1);
-        assert_eq!(&alone[0].2, p, "frame {k} streamed differs from frame {k} alone");
+        assert_eq!(
+            &alone[0].2, p,
+            "frame {k} streamed differs from frame {k} alone"
+        );
     }
 
     // ndjson: the same frames as f32 (both are f32 values).
