@@ -36,14 +36,29 @@ pub(super) struct Factors {
 }
 
 impl Factors {
+    #[inline(always)]
     pub fn stretched_lerp(&self, b: &Factors, t: f64) -> [Vector; 2] {
-        [0, 1].map(|k| self.stretched[k].lerp(&b.stretched[k], t))
+        [
+            self.stretched[0].lerp(&b.stretched[0], t),
+            self.stretched[1].lerp(&b.stretched[1], t),
+        ]
     }
+}
+
+/// One frame's [`mms_products`] at `t` with its component's rotation `rc`, through
+/// nalgebra (faster for one frame: it packs each vector's coordinates).
+#[inline(always)]
+pub(super) fn mms_products_one(a: &Factors, b: &Factors, t: f64, rc: &Matrix3) -> [Vector; 2] {
+    let q = crate::geom::slerp(&a.rotation, &b.rotation, t)
+        .to_rotation_matrix()
+        .into_inner();
+    let [s0, s1] = a.stretched_lerp(b, t);
+    [rc * (q * s0), rc * (q * s1)]
 }
 
 /// [`mms_products`] for a batch's lanes, compiled for AVX2 where the CPU has it (`avx2`,
 /// from [`has_avx2`]): four lanes at a time, no fused multiply-add, the same bits.
-#[inline]
+#[inline(always)]
 pub(super) fn mms_products_batch<const F: usize>(
     avx2: bool,
     a: &Factors,
@@ -85,9 +100,8 @@ pub(super) type Lanes3<const F: usize> = [[f64; F]; 3];
 /// One triangle's right-hand-side products R_c·Q·S·(A∇φ₀), R_c·Q·S·(A∇φ₁) in `F`
 /// frames between poses with factors `a` and `b` (frame l at `t[l]`, its component's
 /// rotation `rc[row * 3 + col][l]`): Q slerped, S's products lerped, the frames side
-/// by side as lanes (vectorized). Each lane does the operations nalgebra's products
-/// do, in the same order, so a batch's frame is the frame alone bit for bit; one lane
-/// takes nalgebra's own, which packs each vector's coordinates instead.
+/// by side as lanes (vectorized). Each lane does the operations of [`mms_products_one`]
+/// (nalgebra's), in the same order, so a batch's frame is the frame alone bit for bit.
 #[inline(always)]
 pub(super) fn mms_products<const F: usize>(
     a: &Factors,
@@ -96,19 +110,6 @@ pub(super) fn mms_products<const F: usize>(
     rc: &[[f64; F]; 9],
     out: &mut [Lanes3<F>; 2],
 ) {
-    if F == 1 {
-        let q = crate::geom::slerp(&a.rotation, &b.rotation, t[0])
-            .to_rotation_matrix()
-            .into_inner();
-        let m = Matrix3::from_fn(|r, c| rc[3 * r + c][0]);
-        let p = a.stretched_lerp(b, t[0]).map(|s| m * (q * s));
-        for (out, p) in out.iter_mut().zip(p) {
-            for c in 0..3 {
-                out[c][0] = p[c];
-            }
-        }
-        return;
-    }
     let [i, j, k, w] = crate::geom::slerp_lanes(&a.rotation, &b.rotation, t);
     // Q as a matrix, row-major.
     let mut q = [[0.0; F]; 9];
@@ -293,14 +294,13 @@ mod tests {
                 let mut lanes = [[[0.0; 8]; 3]; 2];
                 mms_products_batch(avx2, &a, &b, &t, &rc, &mut lanes);
                 for l in 0..8 {
-                    let mut one = [[[0.0; 1]; 3]; 2];
-                    let rc1 = rc.map(|e| [e[l]]);
-                    mms_products(&a, &b, &[t[l]], &rc1, &mut one);
+                    let m = Matrix3::from_fn(|r, c| rc[3 * r + c][l]);
+                    let one = mms_products_one(&a, &b, t[l], &m);
                     for g in 0..2 {
                         for c in 0..3 {
                             assert_eq!(
                                 lanes[g][c][l].to_bits(),
-                                one[g][c][0].to_bits(),
+                                one[g][c].to_bits(),
                                 "{angle} rad apart, lane {l}, avx2 {avx2}"
                             );
                         }

@@ -513,25 +513,43 @@ impl Interpolator {
                     .collect();
                 // Each component's rotation R_c as a matrix, the frames as lanes: R_c·(Q·u)
                 // costs less than composing the quaternions and converting per triangle.
-                let rc: Vec<[[f64; F]; 9]> = (0..motions[0].len())
-                    .map(|c| {
-                        let mut m = [[0.0; F]; 9];
-                        for (l, frame) in motions.iter().enumerate() {
-                            let r = frame[c].rotation.to_rotation_matrix().into_inner();
-                            for e in 0..9 {
-                                m[e][l] = r[(e / 3, e % 3)];
-                            }
-                        }
-                        m
+                let mats: Vec<Vec<Matrix3>> = motions
+                    .iter()
+                    .map(|frame| {
+                        frame
+                            .iter()
+                            .map(|m| m.rotation.to_rotation_matrix().into_inner())
+                            .collect()
                     })
                     .collect();
+                // A batch's lanes: each component's R_c entries, frame by frame.
+                let rc: Vec<[[f64; F]; 9]> = if F == 1 {
+                    Vec::new()
+                } else {
+                    (0..motions[0].len())
+                        .map(|c| {
+                            std::array::from_fn(|e| {
+                                std::array::from_fn(|l| mats[l][c][(e / 3, e % 3)])
+                            })
+                        })
+                        .collect()
+                };
                 let (da, db) = (&self.detail[from], &self.detail[to]);
                 let avx2 = F > 1 && detail::has_avx2();
                 let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
                     prefetch(da, t + PREFETCH_AHEAD);
                     prefetch(db, t + PREFETCH_AHEAD);
-                    let rc = &rc[self.labels[t] as usize];
-                    detail::mms_products_batch(avx2, &da[t], &db[t], deltas, rc, out)
+                    let label = self.labels[t] as usize;
+                    if F == 1 {
+                        let p =
+                            detail::mms_products_one(&da[t], &db[t], deltas[0], &mats[0][label]);
+                        for c in 0..3 {
+                            out[0][c][0] = p[0][c];
+                            out[1][c][0] = p[1][c];
+                        }
+                    } else {
+                        detail::mms_products_batch(avx2, &da[t], &db[t], deltas, &rc[label], out)
+                    }
                 };
                 for ((pins, motions), &delta) in pinned.iter_mut().zip(&motions).zip(deltas) {
                     pins.clear();
@@ -579,7 +597,11 @@ impl<F: Fn(u32) -> Point> ProductSink<1> for SolveNow<'_, F> {
             |term, t| {
                 let mut p = [[[0.0; 1]; 3]; 2];
                 products(term, t, &mut p);
-                p.map(|p| Vector::new(p[0][0], p[1][0], p[2][0]))
+                let [a, b] = p;
+                [
+                    Vector::new(a[0][0], a[1][0], a[2][0]),
+                    Vector::new(b[0][0], b[1][0], b[2][0]),
+                ]
             },
             &pinned[0],
             self.floating,
