@@ -29,7 +29,9 @@ info:
       POSITION, NORMAL and TANGENT recomputed; its skin and morph targets are dropped
       (the frames replace them). From an OBJ with `vt`, one vertex per distinct
       (vertex, vt) corner with TEXCOORD_0.
-    Several frames are streamed (chunked) as they are solved; a single frame is answered
+    Several frames are streamed (chunked) as they are solved, in order: the first alone,
+    then frames between two poses up to eight at a time (solved together, each the same
+    bytes as the frame asked alone), blends one at a time. A single frame is answered
     whole, with its Content-Length. Both carry `X-Frame-Count` and `X-Vertex-Count`.
 
     Limits (each a `serve` flag; defaults in brackets). Every request and upload is sized

@@ -390,8 +390,8 @@ impl Interpolator {
     /// Frames between `from` and `to` at each of `deltas` (at most
     /// `batch.frames()`) into `out`, with one pass of the solve for all of them
     /// ([`PoissonSystem::solve_columns`]): the positions [`Self::frame_refined`] gives
-    /// one by one, bit for bit (each frame refined on its own), faster per frame on
-    /// large meshes ([`Self::batches`]).
+    /// one by one, bit for bit (each frame refined on its own), faster per frame
+    /// ([`Self::batches`]).
     #[allow(clippy::too_many_arguments)]
     pub fn frames_batch(
         &self,
@@ -476,92 +476,119 @@ impl Interpolator {
         let pinned = &mut pinned[..F];
         match method {
             InterpMethod::Linear => unreachable!("no solve"),
-            InterpMethod::Gradient => {
-                let (ra, rb) = (&self.polar[from], &self.polar[to]);
-                let (da, db) = (&self.detail[from], &self.detail[to]);
-                let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
-                    for v in [ra, rb] {
-                        prefetch(v, t + PREFETCH_AHEAD);
-                    }
-                    prefetch(da, t + PREFETCH_AHEAD);
-                    prefetch(db, t + PREFETCH_AHEAD);
-                    for (l, &delta) in deltas.iter().enumerate() {
-                        let r = slerp(&ra[t], &rb[t], delta)
-                            .to_rotation_matrix()
-                            .into_inner();
-                        let p = da[t].stretched_lerp(&db[t], delta).map(|s| r * s);
-                        for (out, p) in out.iter_mut().zip(p) {
-                            for c in 0..3 {
-                                out[c][l] = p[c];
-                            }
-                        }
-                    }
-                };
-                let (a, b) = (&self.poses[from], &self.poses[to]);
-                for (pins, &delta) in pinned.iter_mut().zip(deltas) {
-                    pins.clear();
-                    pins.extend(self.system.pins().iter().map(|&v| {
-                        Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta))
-                    }));
-                }
-                sink.take(products, pinned);
-            }
-            InterpMethod::Mms => {
-                let motions: Vec<_> = deltas
-                    .iter()
-                    .map(|&d| self.hierarchy.between(from, to, d))
-                    .collect();
-                // Each component's rotation R_c as a matrix, the frames as lanes: R_c·(Q·u)
-                // costs less than composing the quaternions and converting per triangle.
-                let mats: Vec<Vec<Matrix3>> = motions
-                    .iter()
-                    .map(|frame| {
-                        frame
-                            .iter()
-                            .map(|m| m.rotation.to_rotation_matrix().into_inner())
-                            .collect()
-                    })
-                    .collect();
-                // A batch's lanes: each component's R_c entries, frame by frame.
-                let rc: Vec<[[f64; F]; 9]> = if F == 1 {
-                    Vec::new()
-                } else {
-                    (0..motions[0].len())
-                        .map(|c| {
-                            std::array::from_fn(|e| {
-                                std::array::from_fn(|l| mats[l][c][(e / 3, e % 3)])
-                            })
-                        })
-                        .collect()
-                };
-                let (da, db) = (&self.detail[from], &self.detail[to]);
-                let avx2 = F > 1 && detail::has_avx2();
-                let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
-                    prefetch(da, t + PREFETCH_AHEAD);
-                    prefetch(db, t + PREFETCH_AHEAD);
-                    let label = self.labels[t] as usize;
-                    if F == 1 {
-                        let p =
-                            detail::mms_products_one(&da[t], &db[t], deltas[0], &mats[0][label]);
-                        for c in 0..3 {
-                            out[0][c][0] = p[0][c];
-                            out[1][c][0] = p[1][c];
-                        }
-                    } else {
-                        detail::mms_products_batch(avx2, &da[t], &db[t], deltas, &rc[label], out)
-                    }
-                };
-                for ((pins, motions), &delta) in pinned.iter_mut().zip(&motions).zip(deltas) {
-                    pins.clear();
-                    pins.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
-                        motions[self.pin_root[k]].apply(&self.reference[v as usize])
-                            + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
-                    }));
-                }
-                sink.take(products, pinned);
-            }
+            InterpMethod::Gradient => self.gradient_products(from, to, deltas, pinned, sink),
+            InterpMethod::Mms => self.mms_products(from, to, deltas, pinned, sink),
         }
     }
+
+    /// [`Self::pair_products`] of the gradient baseline: each triangle's polar rotation
+    /// slerped, its stretch lerped, the pins lerped.
+    fn gradient_products<const F: usize>(
+        &self,
+        from: usize,
+        to: usize,
+        deltas: &[f64; F],
+        pinned: &mut [Vec<Point>],
+        sink: impl ProductSink<F>,
+    ) {
+        let (ra, rb) = (&self.polar[from], &self.polar[to]);
+        let (da, db) = (&self.detail[from], &self.detail[to]);
+        let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
+            for v in [ra, rb] {
+                prefetch(v, t + PREFETCH_AHEAD);
+            }
+            prefetch(da, t + PREFETCH_AHEAD);
+            prefetch(db, t + PREFETCH_AHEAD);
+            for (l, &delta) in deltas.iter().enumerate() {
+                let r = slerp(&ra[t], &rb[t], delta)
+                    .to_rotation_matrix()
+                    .into_inner();
+                let p = da[t].stretched_lerp(&db[t], delta).map(|s| r * s);
+                for (out, p) in out.iter_mut().zip(p) {
+                    for c in 0..3 {
+                        out[c][l] = p[c];
+                    }
+                }
+            }
+        };
+        let (a, b) = (&self.poses[from], &self.poses[to]);
+        for (pins, &delta) in pinned.iter_mut().zip(deltas) {
+            pins.clear();
+            pins.extend(
+                self.system
+                    .pins()
+                    .iter()
+                    .map(|&v| Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, delta))),
+            );
+        }
+        sink.take(products, pinned);
+    }
+
+    /// [`Self::pair_products`] of the product's method (§5): the hierarchy's motions at
+    /// each δ, each triangle's detail slerped and lerped under its component's rotation,
+    /// the pins moved with their roots.
+    fn mms_products<const F: usize>(
+        &self,
+        from: usize,
+        to: usize,
+        deltas: &[f64; F],
+        pinned: &mut [Vec<Point>],
+        sink: impl ProductSink<F>,
+    ) {
+        let motions: Vec<_> = deltas
+            .iter()
+            .map(|&d| self.hierarchy.between(from, to, d))
+            .collect();
+        // Each component's rotation R_c as a matrix: R_c·(Q·u) costs less than composing
+        // the quaternions and converting per triangle.
+        let mats: Vec<Vec<Matrix3>> = motions
+            .iter()
+            .map(|frame| {
+                frame
+                    .iter()
+                    .map(|m| m.rotation.to_rotation_matrix().into_inner())
+                    .collect()
+            })
+            .collect();
+        let rc = if F == 1 {
+            Vec::new()
+        } else {
+            component_lanes(&mats)
+        };
+        let (da, db) = (&self.detail[from], &self.detail[to]);
+        let avx2 = F > 1 && detail::has_avx2();
+        let products = |_, t: usize, out: &mut [Lanes3<F>; 2]| {
+            prefetch(da, t + PREFETCH_AHEAD);
+            prefetch(db, t + PREFETCH_AHEAD);
+            let label = self.labels[t] as usize;
+            if F == 1 {
+                // nalgebra's packed arithmetic for one frame (the same bits as a lane).
+                let p = detail::mms_products_one(&da[t], &db[t], deltas[0], &mats[0][label]);
+                for c in 0..3 {
+                    out[0][c][0] = p[0][c];
+                    out[1][c][0] = p[1][c];
+                }
+            } else {
+                detail::mms_products_batch(avx2, &da[t], &db[t], deltas, &rc[label], out)
+            }
+        };
+        for ((pins, motions), &delta) in pinned.iter_mut().zip(&motions).zip(deltas) {
+            pins.clear();
+            pins.extend(self.system.pins().iter().enumerate().map(|(k, &v)| {
+                motions[self.pin_root[k]].apply(&self.reference[v as usize])
+                    + self.pin_residual[from][k].lerp(&self.pin_residual[to][k], delta)
+            }));
+        }
+        sink.take(products, pinned);
+    }
+}
+
+/// A batch's component rotations as lanes: `out[c][row * 3 + col][l]` is entry (row,
+/// col) of component c's rotation in frame l (`mats[l][c]`).
+fn component_lanes<const F: usize>(mats: &[Vec<Matrix3>]) -> Vec<[[f64; F]; 9]> {
+    (0..mats[0].len())
+        .map(|c| std::array::from_fn(|e| std::array::from_fn(|l| mats[l][c][(e / 3, e % 3)])))
+        .collect()
 }
 
 /// Whether a pair's frame at `delta` is refined: not when it is an input pose (δ = 0

@@ -62,8 +62,15 @@ pub async fn stream(
         while k < count {
             let ks = k..(k + if k == 0 { 1 } else { step }).min(count);
             k = ks.end;
-            let (prep, plan, metrics) = (solving.clone(), plan.clone(), metrics.clone());
-            let bufs = match solve_run(prep, plan, ks, method, format, metrics.clone()).await {
+            let run = solve_run(
+                solving.clone(),
+                plan.clone(),
+                ks,
+                method,
+                format,
+                metrics.clone(),
+            );
+            let bufs = match run.await {
                 Ok(b) => b,
                 Err(e) => {
                     // Checked up front; a failure here is a bug: end the stream broken.
