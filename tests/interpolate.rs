@@ -1,7 +1,9 @@
 //! Shape interpolation (paper §5): boundary conditions for every method, and the
 //! in-between error against ground truth on synthetic characters.
 
-use shapeshift::eval::{boundary_error, edge_length_distortion, inbetween_error};
+use shapeshift::eval::{
+    bending_deviation, boundary_error, edge_length_distortion, inbetween_error,
+};
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
 use shapeshift::mms::{extract, ExtractParams};
@@ -276,14 +278,14 @@ fn keyframe_sequences_pass_through_every_key() {
         .is_err());
 }
 
-/// mms with 8 refinement iterations.
+/// mms with 16 refinement iterations.
 const REFINED: Interpolation = Interpolation {
     method: InterpMethod::Mms,
-    refine: 8,
+    refine: 16,
 };
 
 #[test]
-fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
+fn refinement_brings_edge_lengths_closer_bends_little_more_and_leaves_the_end_poses_alone() {
     let (set, interp) = star_session(2);
     let topo = set.topology();
     let mut scratch = interp.scratch();
@@ -316,6 +318,13 @@ fn refinement_brings_edge_lengths_closer_and_leaves_the_end_poses_alone() {
             "{i}→{j}: edge distortion {:.3} % refined vs {:.3} %",
             after * 100.0,
             before * 100.0
+        );
+        let bent = bending_deviation(topo, a, b, &plain, 0.5);
+        let bent_refined = bending_deviation(topo, a, b, &refined, 0.5);
+        // The shell's bending term keeps the dihedral angles within a fifth of the solve's.
+        assert!(
+            bent_refined <= 1.2 * bent,
+            "{i}→{j}: bending {bent_refined:.5} rad refined vs {bent:.5} rad"
         );
         for (delta, pose) in [(0.0, a), (1.0, b)] {
             interp

@@ -10,7 +10,7 @@ use super::detail::{self, blend_rotations, Factors, Lanes3};
 use super::pins;
 use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem, BATCH_FRAMES};
 use super::pose_transform::Hierarchy;
-use super::refine::{self, RefineScratch};
+use super::refine::{self, RefineScratch, Shell};
 use super::{InterpError, InterpMethod, Interpolation};
 use crate::geom::{signed_volume, slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
@@ -48,6 +48,9 @@ pub struct Interpolator {
     /// Each pose's volume where the surface is closed (no boundary edge): the
     /// refinement holds a frame's volume to their blend.
     volumes: Option<Vec<f64>>,
+    /// The refinement's edges, hinges and the poses' lengths and angles, built on the
+    /// first refined frame.
+    shell: Shell,
 }
 
 impl Interpolator {
@@ -116,6 +119,7 @@ impl Interpolator {
                         .collect()
                 },
             ),
+            shell: Shell::default(),
         })
     }
 
@@ -143,6 +147,7 @@ impl Interpolator {
             + self.reference.capacity() * size_of::<Point>()
             + self.triangles.capacity() * size_of::<[u32; 3]>()
             + self.system.heap_bytes()
+            + Shell::heap_bytes(self.triangles.len(), self.poses.len())
     }
 
     /// A workspace for frames (one per thread).
@@ -218,26 +223,24 @@ impl Interpolator {
         weights: &[(usize, f64)],
         iterations: usize,
         scratch: &mut FrameScratch,
-        out: &mut Vec<Point>,
+        out: &mut [Point],
     ) {
         let FrameScratch {
-            poisson,
-            pinned,
-            refine: r,
-            ..
+            poisson, refine: r, ..
         } = scratch;
-        pinned.clear();
-        pinned.extend(self.system.pins().iter().map(|&v| out[v as usize]));
         let volume = self
             .volumes
             .as_ref()
             .map(|v| weights.iter().map(|&(p, w)| w * v[p]).sum());
-        refine::target_lengths(&self.triangles, &self.poses, weights, volume, r);
         refine::refine(
+            &self.shell,
             &self.system,
             &self.triangles,
+            &self.poses,
+            &self.reference,
+            weights,
+            volume,
             iterations,
-            pinned,
             poisson,
             r,
             out,

@@ -1,187 +1,482 @@
-//! Near-isometric refinement of a solved frame (beyond the paper): local/global
-//! iterations in the manner of ARAP and projective dynamics, reusing the session's
-//! factored Poisson system. Local: each triangle's target is the triangle whose edge
-//! lengths are the frame's target lengths (the δ-blend of the end poses' lengths, or
-//! the weighted mean of all poses' for a blend), rotated within the current
-//! triangle's plane onto the current triangle (2-D Procrustes about the centroids).
-//! Global: one Poisson back-substitution with those corner targets and the frame's pins.
-//! On a closed mesh a Newton step then holds the volume to the poses' blend. An
-//! iteration costs one 3-column solve and two passes over the triangles.
+//! Near-isometric refinement of a solved frame (beyond the paper). The frame is moved
+//! towards a discrete shell's rest state: each edge's target length and each interior
+//! edge's target dihedral angle are the δ-blend of the end poses' (the weighted mean of
+//! all poses' for a blend). The energy is L1-like (Charbonnier) in both, so the errors
+//! the shapes' conflict leaves gather on few edges instead of spreading as bends over
+//! the surface, and it is minimised by L-BFGS whose initial Hessian is the session's
+//! factored Poisson matrix: an iteration costs one 3-column solve and one or two
+//! passes over the edges. On a closed mesh a volume term, then one Newton step, holds
+//! the volume to the poses' blend.
+
+use std::sync::OnceLock;
 
 use super::poisson::{PoissonScratch, PoissonSystem};
 use crate::math::{Point, Vector};
+use crate::mesh::Topology;
 
-/// Iterates Anderson acceleration keeps (Peng et al. 2018 use 5–6 for ARAP).
+/// Secant pairs L-BFGS keeps.
 const HISTORY: usize = 5;
+/// Weight of the bending term against the edge term (per edge, both relative).
+const BENDING: f64 = 0.035;
+/// Charbonnier widths: residuals below them are penalised quadratically, above
+/// linearly (relative edge strain 0.1 %, dihedral angle 0.003 rad).
+const EPS_EDGE: f64 = 2e-3;
+const EPS_ANGLE: f64 = 6e-3;
+/// Weight of the squared relative volume change (closed meshes).
+const VOLUME: f64 = 100.0;
+/// Armijo's sufficient-decrease constant and the smallest step tried.
+const ARMIJO: f64 = 1e-4;
+const MIN_STEP: f64 = 1.0 / 1024.0;
 
-/// A triangle with the target edge lengths in its own plane, corners P₀, P₁, P₂ about
-/// their centroid with P₀P₁ along the x axis, in the form the local step reads
-/// (`None`: no target, the triangle keeps its shape).
-type TargetTriangle = Option<Target>;
-
-#[derive(Clone, Copy, Debug)]
-struct Target {
-    /// P₁ₓ, P₁ᵧ (= P₀ᵧ), P₂ₓ, P₂ᵧ: P₀ drops out of the Procrustes sums (ΣPₖ = 0).
-    p1: [f64; 2],
-    p2: [f64; 2],
-    /// P₀ − P₂ and P₁ − P₂: what the local step rotates into place.
-    d0: [f64; 2],
-    d1: [f64; 2],
+/// What a session's refinement reads, built the first time a frame is refined:
+/// the edges, the hinges (interior edges with their two wings), each pose's edge
+/// lengths and signed dihedral angles, and the Poisson matrix's edge weights.
+#[derive(Default)]
+pub struct Shell {
+    built: OnceLock<ShellData>,
 }
 
-/// Per-thread workspace: each triangle's target, the iterate, and Anderson
-/// acceleration's history.
+struct ShellData {
+    edges: Vec<[u32; 2]>,
+    /// [i, j, a, b]: the edge i→j as face A = (i, j, a) runs it, B = (j, i, b).
+    hinges: Vec<[u32; 4]>,
+    lengths: Vec<Vec<f64>>,
+    angles: Vec<Vec<f64>>,
+    /// ½ Σ cot of the reference pose's angles opposite each edge: sᵀKs for the
+    /// L-BFGS scaling without a product with the factor.
+    cotan: Vec<f64>,
+}
+
+impl Shell {
+    fn data(
+        &self,
+        triangles: &[[u32; 3]],
+        poses: &[Vec<Point>],
+        reference: &[Point],
+    ) -> &ShellData {
+        self.built
+            .get_or_init(|| ShellData::new(triangles, poses, reference))
+    }
+
+    /// Heap bytes it holds once built, counted before it is (so a session's size
+    /// does not grow under the cache): 3/2 edges and as many hinges per triangle.
+    pub fn heap_bytes(triangles: usize, poses: usize) -> usize {
+        let edges = triangles * 3 / 2;
+        edges * (16 + 16 + 8) + 2 * edges * 8 * poses
+    }
+}
+
+impl ShellData {
+    fn new(triangles: &[[u32; 3]], poses: &[Vec<Point>], reference: &[Point]) -> ShellData {
+        let topo = Topology::new(reference.len(), triangles.to_vec());
+        let edges = topo.edges().to_vec();
+        let mut hinges = Vec::new();
+        let mut cotan = vec![0.0; edges.len()];
+        for (e, &[i, j]) in edges.iter().enumerate() {
+            let faces = topo.edge_triangles(e);
+            for &t in faces {
+                let o = third(triangles[t as usize], i, j);
+                let (u, v) = (
+                    reference[i as usize] - reference[o as usize],
+                    reference[j as usize] - reference[o as usize],
+                );
+                let area2 = u.cross(&v).norm();
+                if area2 > 0.0 {
+                    cotan[e] += 0.5 * u.dot(&v) / area2;
+                }
+            }
+            if let &[s, t] = faces {
+                let ts = triangles[s as usize];
+                let k = ts.iter().position(|&v| v == i).unwrap_or(0);
+                let (i, j) = if ts[(k + 1) % 3] == j { (i, j) } else { (j, i) };
+                hinges.push([i, j, third(ts, i, j), third(triangles[t as usize], i, j)]);
+            }
+        }
+        let lengths = poses
+            .iter()
+            .map(|x| {
+                edges
+                    .iter()
+                    .map(|&[i, j]| (x[j as usize] - x[i as usize]).norm())
+                    .collect()
+            })
+            .collect();
+        let angles = poses
+            .iter()
+            .map(|x| hinges.iter().map(|&h| signed_angle(x, h)).collect())
+            .collect();
+        ShellData {
+            edges,
+            hinges,
+            lengths,
+            angles,
+            cotan,
+        }
+    }
+}
+
+/// The corner of `t` that is neither `i` nor `j`.
+fn third(t: [u32; 3], i: u32, j: u32) -> u32 {
+    t.into_iter().find(|&v| v != i && v != j).unwrap_or(t[0])
+}
+
+/// `a` brought into (−π, π].
+fn wrap(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w == -PI {
+        PI
+    } else {
+        w
+    }
+}
+
+/// The angle from face A's normal to face B's about the edge i→j.
+fn signed_angle(x: &[Point], h: [u32; 4]) -> f64 {
+    let [i, j, a, b] = h.map(|v| x[v as usize]);
+    let e = j - i;
+    let (na, nb) = (e.cross(&(a - i)), (i - j).cross(&(b - j)));
+    (na.cross(&nb).dot(&e) / e.norm()).atan2(na.dot(&nb))
+}
+
+/// Charbonnier's 2ε(√(r² + ε²) − ε) (r² near 0, 2ε|r| far) and its derivative.
+#[inline]
+fn charbonnier(r: f64, eps: f64) -> (f64, f64) {
+    let s = (r * r + eps * eps).sqrt();
+    (2.0 * eps * (s - eps), 2.0 * eps * r / s)
+}
+
+/// Per-thread workspace: the frame's targets, gradients, the trial point and the
+/// secant pairs.
 #[derive(Default)]
 pub struct RefineScratch {
-    targets: Vec<TargetTriangle>,
+    length: Vec<f64>,
+    angle: Vec<f64>,
+    /// cos Θ, sin Θ of each hinge's target angle.
+    turn: Vec<[f64; 2]>,
     /// The volume the frame is held to (closed meshes): Σ_p w_p V_p.
     volume: Option<f64>,
-    grad: Vec<Vector>,
-    step: Vec<Vector>,
-    current: Vec<Point>,
-    previous_g: Vec<Point>,
-    previous_f: Vec<Vector>,
-    /// Ring of differences of successive residuals f = G(x) − x and of images G(x).
-    df: Vec<Vec<Vector>>,
-    dg: Vec<Vec<Vector>>,
+    g: Vec<Vector>,
+    trial_g: Vec<Vector>,
+    trial: Vec<Point>,
+    dir: Vec<Vector>,
+    solved: Vec<Vector>,
+    s: Vec<Vec<Vector>>,
+    y: Vec<Vec<Vector>>,
 }
 
-/// The triangles' targets from edge lengths Σ_p w_p |edge in pose p| (`weights`:
-/// (pose, w_p) summing to 1): P₀ at the origin, P₁ on the x axis, P₂ from its two distances (the triangle
-/// inequality clamped), then centred; `volume` is the one the frame is held to (closed
-/// meshes).
-pub(super) fn target_lengths(
+/// The frame's targets from the poses weighted by `weights` ((pose, w_p) summing
+/// to 1): lengths Σ w_p l_p, angles θ_first + Σ w_p wrap(θ_p − θ_first) (the blend
+/// the short way round), and the `volume` held on a closed mesh.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn refine(
+    shell: &Shell,
+    system: &PoissonSystem,
     triangles: &[[u32; 3]],
     poses: &[Vec<Point>],
+    reference: &[Point],
     weights: &[(usize, f64)],
     volume: Option<f64>,
+    iterations: usize,
+    poisson: &mut PoissonScratch,
     scratch: &mut RefineScratch,
+    out: &mut [Point],
 ) {
-    scratch.volume = volume;
-    scratch.targets.clear();
-    scratch.targets.extend(triangles.iter().map(|t| {
-        let mut l = [0.0; 3];
-        for &(p, w) in weights {
-            let [a, b, c] = t.map(|v| poses[p][v as usize]);
-            l[0] += w * (b - a).norm();
-            l[1] += w * (c - b).norm();
-            l[2] += w * (a - c).norm();
-        }
-        if l[0].is_nan() || l[0] <= 0.0 {
-            return None;
-        }
-        let px = (l[0] * l[0] + l[2] * l[2] - l[1] * l[1]) / (2.0 * l[0]);
-        let py = (l[2] * l[2] - px * px).max(0.0).sqrt();
-        let (cx, cy) = ((l[0] + px) / 3.0, py / 3.0);
-        let p = [[-cx, -cy], [l[0] - cx, -cy], [px - cx, py - cy]];
-        Some(Target {
-            p1: p[1],
-            p2: p[2],
-            d0: [p[0][0] - p[2][0], p[0][1] - p[2][1]],
-            d1: [p[1][0] - p[2][0], p[1][1] - p[2][1]],
-        })
-    }));
+    let data = shell.data(triangles, poses, reference);
+    targets(data, weights, volume, scratch);
+    minimise(data, system, triangles, iterations, poisson, scratch, out);
+    if let Some(v) = scratch.volume {
+        let RefineScratch { trial_g, dir, .. } = scratch;
+        volume_direction(system, triangles, poisson, trial_g, dir, out);
+        hold_volume(triangles, v, dir, out);
+    }
 }
 
-/// `iterations` local/global steps on `out` (a solved frame) towards the lengths of
-/// [`target_lengths`], Anderson-accelerated; the pinned vertices stay at `pinned`,
-/// floating ones where they are (both are fixed points of every step).
-pub(super) fn refine(
+fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &mut RefineScratch) {
+    s.volume = volume;
+    s.length.clear();
+    s.length.resize(data.edges.len(), 0.0);
+    for &(p, w) in weights {
+        for (l, &lp) in s.length.iter_mut().zip(&data.lengths[p]) {
+            *l += w * lp;
+        }
+    }
+    let first = &data.angles[weights[0].0];
+    s.angle.clear();
+    s.angle.extend_from_slice(first);
+    for &(p, w) in &weights[1..] {
+        for ((a, &ap), &a0) in s.angle.iter_mut().zip(&data.angles[p]).zip(first) {
+            *a += w * wrap(ap - a0);
+        }
+    }
+    s.turn.clear();
+    s.turn.extend(s.angle.iter().map(|a| [a.cos(), a.sin()]));
+}
+
+/// `iterations` L-BFGS steps on `x` with H₀ = c K (c from the newest secant pair,
+/// sᵀy / sᵀKs), each step's length by Armijo backtracking from 1.
+fn minimise(
+    data: &ShellData,
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
     iterations: usize,
-    pinned: &[Point],
     poisson: &mut PoissonScratch,
-    scratch: &mut RefineScratch,
-    out: &mut Vec<Point>,
+    sc: &mut RefineScratch,
+    x: &mut [Point],
 ) {
+    let n = x.len();
     let RefineScratch {
-        targets,
-        volume: target_volume,
-        grad,
-        step,
-        current,
-        previous_g,
-        previous_f,
-        df,
-        dg,
-    } = scratch;
-    let n = out.len();
-    df.resize_with(HISTORY, Vec::new);
-    dg.resize_with(HISTORY, Vec::new);
-    let mut filled = 0;
-    for k in 0..iterations {
-        // x ← out; out ← G(x), one local/global step.
-        std::mem::swap(current, out);
-        let x: &[Point] = current;
-        system.solve_corners(
-            |t| local_target(triangles[t].map(|v| x[v as usize]), &targets[t]),
-            pinned,
-            |v| x[v as usize],
-            poisson,
-            out,
-        );
-        if let Some(v) = *target_volume {
-            if k == 0 {
-                volume_direction(system, triangles, poisson, grad, step, out);
+        length,
+        turn,
+        volume,
+        g,
+        trial_g,
+        trial,
+        dir,
+        solved,
+        s,
+        y,
+        ..
+    } = sc;
+    let targets = Targets {
+        length,
+        turn,
+        volume: *volume,
+    };
+    g.resize(n, Vector::zeros());
+    trial_g.resize(n, Vector::zeros());
+    trial.resize(n, Point::origin());
+    dir.resize(n, Vector::zeros());
+    s.resize_with(HISTORY, Vec::new);
+    y.resize_with(HISTORY, Vec::new);
+    let mut history = History {
+        s,
+        y,
+        newest: 0,
+        filled: 0,
+    };
+    let mut f = energy(data, &targets, triangles, x, g);
+    let mean = length.iter().sum::<f64>() / length.len().max(1) as f64;
+    // Before any secant pair: c = 1 / (mean edge length)², the edge term's own scale.
+    let mut inv_c = mean * mean;
+    for _ in 0..iterations {
+        dir.copy_from_slice(g);
+        history.direction(dir, |q| {
+            system.solve_vertex_rhs(|v| q[v as usize], poisson, solved);
+            for (d, r) in q.iter_mut().zip(solved.iter()) {
+                *d = r * inv_c;
             }
-            hold_volume(triangles, v, step, out);
-        }
-        if k + 1 == iterations {
-            break;
-        }
-        // Residual f = G(x) − x; the history's newest column the change since last step.
-        if k > 0 {
-            let slot = (k - 1) % HISTORY;
-            let (f_col, g_col) = (&mut df[slot], &mut dg[slot]);
-            f_col.clear();
-            g_col.clear();
-            for v in 0..n {
-                let f = out[v] - x[v];
-                f_col.push(f - previous_f[v]);
-                g_col.push(out[v] - previous_g[v]);
+        });
+        let slope = -dot(g, dir);
+        if slope.is_nan() || slope >= 0.0 {
+            // Not a descent direction: start the history afresh (H₀ alone is one).
+            if history.filled == 0 {
+                return;
             }
-            filled = (filled + 1).min(HISTORY);
-        }
-        previous_f.clear();
-        previous_f.extend((0..n).map(|v| out[v] - x[v]));
-        previous_g.clear();
-        previous_g.extend_from_slice(out);
-        if filled == 0 {
+            history.filled = 0;
             continue;
         }
-        anderson_mix(&df[..filled], &dg[..filled], previous_f, out);
+        let Some(f_new) = backtrack(f, slope, x, dir, trial, |t| {
+            energy(data, &targets, triangles, t, trial_g)
+        }) else {
+            return;
+        };
+        if let Some(sy) = history.push(trial, x, trial_g, g) {
+            inv_c = dirichlet(data, &history.s[history.newest]) / sy;
+        }
+        x.copy_from_slice(trial);
+        std::mem::swap(g, trial_g);
+        f = f_new;
     }
 }
 
-/// Anderson's extrapolation over the `filled` history columns: θ = argmin ‖f − ΔF θ‖
-/// (normal equations, lightly regularized), then G(x) ← G(x) − ΔG θ in `out`.
-fn anderson_mix(df: &[Vec<Vector>], dg: &[Vec<Vector>], f: &[Vector], out: &mut [Point]) {
-    let filled = df.len();
-    let mut gram = [[0.0f64; HISTORY]; HISTORY];
-    let mut rhs = [0.0f64; HISTORY];
-    for i in 0..filled {
-        rhs[i] = dot(&df[i], f);
-        for j in 0..=i {
-            gram[i][j] = dot(&df[i], &df[j]);
-            gram[j][i] = gram[i][j];
+/// Armijo backtracking from step 1 along −`dir`: the energy at the accepted `trial`
+/// point (`None` when no step down to [`MIN_STEP`] decreases it enough).
+fn backtrack(
+    f: f64,
+    slope: f64,
+    x: &[Point],
+    dir: &[Vector],
+    trial: &mut [Point],
+    mut energy_at: impl FnMut(&[Point]) -> f64,
+) -> Option<f64> {
+    let mut step = 1.0;
+    loop {
+        for ((t, p), d) in trial.iter_mut().zip(x).zip(dir) {
+            *t = p - d * step;
+        }
+        let f_new = energy_at(trial);
+        if f_new <= f + ARMIJO * step * slope {
+            return Some(f_new);
+        }
+        if step <= MIN_STEP {
+            return None;
+        }
+        step *= 0.5;
+    }
+}
+
+/// L-BFGS's ring of secant pairs s = x₊ − x, y = g₊ − g.
+struct History<'a> {
+    s: &'a mut [Vec<Vector>],
+    y: &'a mut [Vec<Vector>],
+    newest: usize,
+    filled: usize,
+}
+
+impl History<'_> {
+    /// The two-loop recursion: `dir` (holding g) becomes H⁻¹ g, `initial(q)` turning
+    /// q into H₀⁻¹ q in place.
+    fn direction(&self, dir: &mut [Vector], initial: impl FnOnce(&mut [Vector])) {
+        let mut alpha = [0.0; HISTORY];
+        for k in 0..self.filled {
+            let slot = (self.newest + HISTORY - k) % HISTORY;
+            alpha[slot] = dot(&self.s[slot], dir) / dot(&self.y[slot], &self.s[slot]);
+            axpy(-alpha[slot], &self.y[slot], dir);
+        }
+        initial(dir);
+        for k in (0..self.filled).rev() {
+            let slot = (self.newest + HISTORY - k) % HISTORY;
+            let b = dot(&self.y[slot], dir) / dot(&self.y[slot], &self.s[slot]);
+            axpy(alpha[slot] - b, &self.s[slot], dir);
         }
     }
-    let Some(theta) = solve_small(&mut gram, &mut rhs, filled) else {
-        return;
-    };
-    for (col, &th) in dg.iter().zip(&theta) {
-        if th != 0.0 {
-            for (o, d) in out.iter_mut().zip(col) {
-                *o -= d * th;
-            }
+
+    /// Keeps the pair of the step from `x` to `next` when its curvature sᵀy is
+    /// positive (returned); a pair without is dropped and its slot no longer counted.
+    fn push(
+        &mut self,
+        next: &[Point],
+        x: &[Point],
+        next_g: &[Vector],
+        g: &[Vector],
+    ) -> Option<f64> {
+        let slot = (self.newest + 1) % HISTORY;
+        let (s, y) = (&mut self.s[slot], &mut self.y[slot]);
+        s.clear();
+        s.extend(next.iter().zip(x).map(|(a, b)| a - b));
+        y.clear();
+        y.extend(next_g.iter().zip(g).map(|(a, b)| a - b));
+        let sy = dot(s, y);
+        if sy > 0.0 {
+            self.newest = slot;
+            self.filled = (self.filled + 1).min(HISTORY);
+            Some(sy)
+        } else {
+            // The slot held the oldest pair, now overwritten.
+            self.filled = self.filled.min(HISTORY - 1);
+            None
         }
     }
+}
+
+/// The frame's targets as the energy reads them.
+struct Targets<'a> {
+    length: &'a [f64],
+    turn: &'a [[f64; 2]],
+    volume: Option<f64>,
+}
+
+/// The shell energy at `x` and its gradient in `g`: Σ_e ρ_ε((l − L)/L) +
+/// β Σ_h ρ_ε(θ − Θ) + w ((V − V*)/V*)².
+fn energy(
+    data: &ShellData,
+    t: &Targets,
+    triangles: &[[u32; 3]],
+    x: &[Point],
+    g: &mut [Vector],
+) -> f64 {
+    g.iter_mut().for_each(|v| *v = Vector::zeros());
+    let mut f = 0.0;
+    for (&[i, j], &l) in data.edges.iter().zip(t.length) {
+        let (i, j) = (i as usize, j as usize);
+        let e = x[j] - x[i];
+        let len = e.norm();
+        if !(len > 0.0 && l > 0.0) {
+            continue;
+        }
+        let (fv, dv) = charbonnier((len - l) / l, EPS_EDGE);
+        f += fv;
+        let de = e * (dv / (l * len));
+        g[j] += de;
+        g[i] -= de;
+    }
+    for (&h, &target) in data.hinges.iter().zip(t.turn) {
+        f += hinge(x, h, target, g);
+    }
+    if let Some(v0) = t.volume {
+        f += volume_term(triangles, v0, x, g);
+    }
+    f
+}
+
+/// One hinge's bending term, its gradient added to `g`. The residual θ − Θ comes
+/// from θ's sine and cosine against the target's (`target` = (cos Θ, sin Θ)): one
+/// arctangent, already in (−π, π]. ∂θ/∂x_a = −N_A |e| / |N_A|² (N_A face A's unnormalised normal), the
+/// edge's corners by the wings' projections onto the edge (Bridson et al. 2003).
+#[inline]
+fn hinge(x: &[Point], h: [u32; 4], target: [f64; 2], g: &mut [Vector]) -> f64 {
+    let [i, j, a, b] = h.map(|v| v as usize);
+    let (xi, xj, xa, xb) = (x[i], x[j], x[a], x[b]);
+    let e = xj - xi;
+    let el = e.norm();
+    let na = e.cross(&(xa - xi));
+    let nb = (xi - xj).cross(&(xb - xj));
+    let (la, lb) = (na.norm_squared(), nb.norm_squared());
+    if !(el > 0.0 && la > 0.0 && lb > 0.0) {
+        return 0.0;
+    }
+    let en = e / el;
+    let norms = (la * lb).sqrt();
+    let (sin, cos) = (na.cross(&nb).dot(&en) / norms, na.dot(&nb) / norms);
+    let (s, c) = (
+        sin * target[0] - cos * target[1],
+        cos * target[0] + sin * target[1],
+    );
+    let (fv, dv) = charbonnier(s.atan2(c), EPS_ANGLE);
+    let k = -BENDING * dv;
+    let (ca, cb) = (na * (k / la), nb * (k / lb));
+    g[a] += ca * el;
+    g[i] += ca * (xa - xj).dot(&en);
+    g[j] += ca * (xi - xa).dot(&en);
+    g[b] += cb * el;
+    g[j] -= cb * (xb - xi).dot(&en);
+    g[i] -= cb * (xj - xb).dot(&en);
+    BENDING * fv
+}
+
+/// w ((V − V*)/V*)² and its gradient (∂V/∂x_a = (x_b × x_c)/6 per triangle).
+fn volume_term(triangles: &[[u32; 3]], target: f64, x: &[Point], g: &mut [Vector]) -> f64 {
+    let v: f64 = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|k| x[k as usize].coords);
+            a.dot(&b.cross(&c))
+        })
+        .sum::<f64>()
+        / 6.0;
+    let r = (v - target) / target;
+    let c = VOLUME * 2.0 * r / (6.0 * target);
+    for t in triangles {
+        let [a, b, cc] = t.map(|k| x[k as usize].coords);
+        g[t[0] as usize] += b.cross(&cc) * c;
+        g[t[1] as usize] += cc.cross(&a) * c;
+        g[t[2] as usize] += a.cross(&b) * c;
+    }
+    VOLUME * r * r
+}
+
+/// sᵀ K s from the cotangent weights (the Dirichlet energy of s).
+fn dirichlet(data: &ShellData, s: &[Vector]) -> f64 {
+    data.edges
+        .iter()
+        .zip(&data.cotan)
+        .map(|(&[i, j], &w)| w * (s[i as usize] - s[j as usize]).norm_squared())
+        .sum()
 }
 
 /// K⁻¹∇V at `x`: the smoothest change of the frame that moves its volume, in the
-/// energy's own metric. Computed once per frame: the iterates move too little for a
-/// fresh one to pay its solve, and [`hold_volume`] measures V and ∇V each time.
+/// Poisson energy's own metric.
 fn volume_direction(
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
@@ -225,138 +520,88 @@ fn dot(a: &[Vector], b: &[Vector]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
 }
 
-/// Solves the k × k symmetric system by Cholesky with a relative ridge; `None` when
-/// it is not positive definite (the history is then not used this step).
-// Index loops read as the textbook's triangular factor and substitutions.
-#[allow(clippy::needless_range_loop)]
-fn solve_small(
-    a: &mut [[f64; HISTORY]; HISTORY],
-    b: &mut [f64; HISTORY],
-    k: usize,
-) -> Option<[f64; HISTORY]> {
-    let scale = (0..k).map(|i| a[i][i]).fold(0.0, f64::max);
-    if !(scale > 0.0 && scale.is_finite()) {
-        return None;
+fn axpy(a: f64, x: &[Vector], y: &mut [Vector]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += x * a;
     }
-    for (i, row) in a.iter_mut().enumerate().take(k) {
-        row[i] += 1e-10 * scale;
-    }
-    for j in 0..k {
-        let mut d = a[j][j];
-        for p in 0..j {
-            d -= a[j][p] * a[j][p];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..k {
-            let mut s = a[i][j];
-            for p in 0..j {
-                s -= a[i][p] * a[j][p];
-            }
-            a[i][j] = s / d;
-        }
-    }
-    let mut y = [0.0; HISTORY];
-    for i in 0..k {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= a[i][p] * y[p];
-        }
-        y[i] = s / a[i][i];
-    }
-    let mut x = [0.0; HISTORY];
-    for i in (0..k).rev() {
-        let mut s = y[i];
-        for p in i + 1..k {
-            s -= a[p][i] * x[p];
-        }
-        x[i] = s / a[i][i];
-    }
-    Some(x)
-}
-
-/// The `target` triangle placed best onto the current corners `c` within their plane
-/// (2-D Procrustes about the centroids), as [X₀ − X₂, X₁ − X₂]; the current triangle
-/// itself where it has no plane or no target. The plane's frame is u = e₁/|e₁|,
-/// v = n × e₁ / (|n| |e₁|), where the current corners sit at (0, 0), (|e₁|, 0) and
-/// (e₁·e₂/|e₁|, |n|/|e₁|); the 1/|e₁| is folded into the rotation.
-#[inline]
-fn local_target(c: [Point; 3], target: &TargetTriangle) -> [Vector; 2] {
-    let keep = [c[0] - c[2], c[1] - c[2]];
-    let Some(t) = target else {
-        return keep;
-    };
-    let (e1, e2) = (c[1] - c[0], c[2] - c[0]);
-    let n = e1.cross(&e2);
-    let (ll, nn) = (e1.norm_squared(), n.norm_squared());
-    if !(ll > 0.0 && nn > 0.0) {
-        return keep;
-    }
-    let nl = nn.sqrt();
-    // |e₁| times the plane coordinates of the current corners c₁, c₂ (c₀ at the origin).
-    let (x1, x2, y2) = (ll, e1.dot(&e2), nl);
-    // |e₁| Σ Pₖ·cₖ and |e₁| Σ Pₖ × cₖ (centring c drops out since ΣPₖ = 0).
-    let dot = t.p1[0] * x1 + t.p2[0] * x2 + t.p2[1] * y2;
-    let cross = t.p2[0] * y2 - t.p1[1] * x1 - t.p2[1] * x2;
-    let r = (dot * dot + cross * cross).sqrt();
-    let (cos, sin) = if r > 0.0 {
-        (dot / r, cross / r)
-    } else {
-        (1.0, 0.0)
-    };
-    let inv = 1.0 / ll.sqrt();
-    let u = e1 * inv;
-    let v = n.cross(&e1) * (inv / nl);
-    let rotate = |d: [f64; 2]| u * (cos * d[0] - sin * d[1]) + v * (sin * d[0] + cos * d[1]);
-    [rotate(t.d0), rotate(t.d1)]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The target of the triangle with the lengths of `p`.
-    fn target_of(p: &[Point; 3]) -> TargetTriangle {
-        let mut s = RefineScratch::default();
-        target_lengths(&[[0, 1, 2]], &[p.to_vec()], &[(0, 1.0)], None, &mut s);
-        s.targets[0]
+    /// A bent strip of four triangles around vertex 0 with a hinge at each interior
+    /// edge, and a closed tetrahedron for the volume.
+    fn strip() -> (Vec<[u32; 3]>, Vec<Point>) {
+        let x = vec![
+            Point::new(0.0, 0.0, 0.0),
+            Point::new(1.0, 0.0, 0.1),
+            Point::new(0.6, 0.9, -0.2),
+            Point::new(-0.5, 0.8, 0.3),
+            Point::new(-0.9, -0.3, -0.1),
+            Point::new(0.2, -1.0, 0.25),
+        ];
+        let tris = vec![[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]];
+        (tris, x)
     }
 
     #[test]
-    fn a_triangle_with_its_own_lengths_is_its_own_target() {
-        let c = [
-            Point::new(0.1, 0.2, 0.3),
-            Point::new(1.0, 0.4, -0.2),
-            Point::new(0.3, 1.2, 0.5),
-        ];
-        let [d0, d1] = local_target(c, &target_of(&c));
-        assert!((d0 - (c[0] - c[2])).norm() < 1e-12);
-        assert!((d1 - (c[1] - c[2])).norm() < 1e-12);
+    fn the_energys_gradient_is_its_derivative() {
+        let (tris, x) = strip();
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), &x);
+        assert_eq!(data.hinges.len(), 3, "the strip's interior edges");
+        // Targets away from the current shape so every term is off its minimum.
+        let length: Vec<f64> = data.lengths[0].iter().map(|l| l * 1.01).collect();
+        let turn: Vec<[f64; 2]> = data.angles[0]
+            .iter()
+            .map(|a| [(a + 0.05).cos(), (a + 0.05).sin()])
+            .collect();
+        let volume = Some(0.5);
+        let t = Targets {
+            length: &length,
+            turn: &turn,
+            volume,
+        };
+        let mut g = vec![Vector::zeros(); x.len()];
+        energy(&data, &t, &tris, &x, &mut g);
+        let mut scratch = g.clone();
+        for v in 0..x.len() {
+            for c in 0..3 {
+                let h = 1e-6;
+                let (mut up, mut down) = (x.clone(), x.clone());
+                up[v][c] += h;
+                down[v][c] -= h;
+                let fd = (energy(&data, &t, &tris, &up, &mut scratch)
+                    - energy(&data, &t, &tris, &down, &mut scratch))
+                    / (2.0 * h);
+                assert!(
+                    (fd - g[v][c]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "vertex {v}, axis {c}: {} against the difference quotient {fd}",
+                    g[v][c]
+                );
+            }
+        }
     }
 
     #[test]
-    fn a_stretched_triangle_gets_its_target_lengths_in_its_plane() {
-        let c = [
-            Point::new(0.0, 0.0, 0.0),
-            Point::new(2.0, 0.0, 0.0),
-            Point::new(0.0, 1.0, 0.0),
-        ];
-        let goal = [
-            Point::new(0.0, 0.0, 0.0),
-            Point::new(0.0, 1.0, 0.0),
-            Point::new(-1.0, 0.0, 0.0),
-        ];
-        let [d0, d1] = local_target(c, &target_of(&goal));
-        // Edges 20, 21 and 01 of the target.
-        assert!((d0.norm() - 1.0).abs() < 1e-12);
-        assert!(((d1).norm() - 2f64.sqrt()).abs() < 1e-12);
-        assert!(((d1 - d0).norm() - 1.0).abs() < 1e-12);
-        assert!(
-            d0.z.abs() < 1e-12 && d1.z.abs() < 1e-12,
-            "stays in the plane"
-        );
+    fn a_pose_is_the_minimum_of_its_own_shell() {
+        let (tris, x) = strip();
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), &x);
+        let turn: Vec<[f64; 2]> = data.angles[0].iter().map(|a| [a.cos(), a.sin()]).collect();
+        let t = Targets {
+            length: &data.lengths[0],
+            turn: &turn,
+            volume: None,
+        };
+        let mut g = vec![Vector::new(1.0, 1.0, 1.0); x.len()];
+        assert_eq!(energy(&data, &t, &tris, &x, &mut g), 0.0);
+        assert!(g.iter().all(|v| v.norm() < 1e-12));
+    }
+
+    #[test]
+    fn angles_blend_the_short_way_round() {
+        assert!((wrap(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap(-0.25) + 0.25).abs() < 1e-15);
+        assert!((wrap(2.0 * std::f64::consts::PI - 0.1) + 0.1).abs() < 1e-12);
     }
 }
