@@ -19,7 +19,7 @@ const HISTORY: usize = 5;
 /// Weight of the bending term against the edge term (per edge, both relative).
 const BENDING: f64 = 0.035;
 /// Charbonnier widths: residuals below them are penalised quadratically, above
-/// linearly (relative edge strain 0.1 %, dihedral angle 0.003 rad).
+/// linearly (relative edge strain 0.2 %, dihedral angle 0.006 rad).
 const EPS_EDGE: f64 = 2e-3;
 const EPS_ANGLE: f64 = 6e-3;
 /// Weight of the squared relative volume change (closed meshes).
