@@ -165,9 +165,9 @@ pub struct RefineScratch {
     y: Vec<Vec<Vector>>,
 }
 
-/// The frame's targets from the poses weighted by `weights` ((pose, w_p) summing
-/// to 1): lengths Σ w_p l_p, angles θ_first + Σ w_p wrap(θ_p − θ_first) (the blend
-/// the short way round), and the `volume` held on a closed mesh.
+/// `iterations` L-BFGS steps on the solved frame `out` towards the shell of the poses
+/// weighted by `weights`, then one Newton step of the volume (closed meshes: `volume`
+/// is the one held). The pinned and floating vertices stay where they are.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn refine(
     shell: &Shell,
@@ -192,6 +192,9 @@ pub(super) fn refine(
     }
 }
 
+/// The frame's targets from the poses weighted by `weights` ((pose, w_p) summing
+/// to 1): lengths Σ w_p l_p, angles θ_first + Σ w_p wrap(θ_p − θ_first) (the blend
+/// the short way round) as their cosine and sine, and the `volume` held.
 fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &mut RefineScratch) {
     s.volume = volume;
     s.length.clear();
