@@ -3,10 +3,11 @@
 //! the minimum and median time of a frame between poses 1 and 9 (run it with
 //! RAYON_NUM_THREADS=1 for one thread's). INHERIT=1 skips the fine mesh's extraction:
 //! each fine triangle takes the label of the coarse triangle it was split from.
+//! REFINE=N refines each frame with N iterations (`Interpolation::refine`).
 #[path = "common/cat.rs"]
 mod cat;
 
-use shapeshift::interp::{InterpMethod, Interpolator};
+use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{extract, ExtractParams};
 use std::time::Instant;
@@ -39,6 +40,10 @@ fn main() {
     let t = Instant::now();
     let interp = Interpolator::new(&set, &cfg).expect("interpolator");
     let prepare_s = t.elapsed().as_secs_f64();
+    let refine = std::env::var("REFINE")
+        .ok()
+        .map(|n| n.parse().expect("REFINE"));
+    let how = Interpolation::new(Some(InterpMethod::Mms), refine).expect("REFINE at most 64");
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
     let mut ms: Vec<f64> = (0..frames)
@@ -46,7 +51,7 @@ fn main() {
             let t = Instant::now();
             let delta = f as f64 / (frames - 1).max(1) as f64;
             interp
-                .frame(1, 9, delta, InterpMethod::Mms, &mut scratch, &mut out)
+                .frame_refined(1, 9, delta, how, &mut scratch, &mut out)
                 .expect("frame");
             t.elapsed().as_secs_f64() * 1e3
         })
@@ -56,7 +61,7 @@ fn main() {
         "{}",
         serde_json::json!({
             "triangles": set.topology().triangles().len(), "extract_s": extract_s,
-            "components": cfg.components,
+            "components": cfg.components, "refine": how.refine,
             "prepare_s": prepare_s, "frame_ms_min": ms[0], "frame_ms_median": ms[ms.len() / 2],
         })
     );

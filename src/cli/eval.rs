@@ -40,9 +40,9 @@ pub struct EvalArgs {
         default_value = "mms,linear,gradient,refined"
     )]
     pub method: Vec<String>,
-    /// Refinement iterations of the "refined" method (64, the most allowed: the cat's
-    /// edge distortion within 0.4 % mean, 0.6 % worst, bending no more than mms's).
-    #[arg(long, default_value_t = 64)]
+    /// Refinement iterations of the "refined" method (16: the cat's edge distortion
+    /// within 0.4 % mean, 0.6 % worst, bending no more than mms's).
+    #[arg(long, default_value_t = 16)]
     pub refine: usize,
     #[arg(long)]
     pub config: Option<PathBuf>,

@@ -147,7 +147,12 @@ impl Interpolator {
             + self.reference.capacity() * size_of::<Point>()
             + self.triangles.capacity() * size_of::<[u32; 3]>()
             + self.system.heap_bytes()
-            + Shell::heap_bytes(self.triangles.len(), self.poses.len())
+            + Shell::heap_bytes(
+                self.triangles.len(),
+                self.poses.len(),
+                self.reference.len(),
+                self.system.factor_len(),
+            )
     }
 
     /// A workspace for frames (one per thread).
@@ -237,7 +242,6 @@ impl Interpolator {
             &self.system,
             &self.triangles,
             &self.poses,
-            &self.reference,
             weights,
             volume,
             iterations,

@@ -2,6 +2,7 @@
 //! interpolation and the Poisson solve of the reference pose.
 
 mod detail;
+mod edge_system;
 mod interpolator;
 mod method;
 mod pins;

@@ -240,6 +240,17 @@ impl PoissonSystem {
             }
     }
 
+    /// Entries of the Cholesky factor (its values, with a supernodal factor's dense
+    /// blocks whole): the size of another factor with this pattern.
+    pub fn factor_len(&self) -> usize {
+        match &self.factor {
+            Factor::Own(Own::Columns { values, .. } | Own::Supernodes { values, .. }) => {
+                values.len()
+            }
+            Factor::Faer { values, .. } => values.len(),
+        }
+    }
+
     /// A workspace for [`solve`](Self::solve) (one per thread).
     pub fn scratch(&self) -> PoissonScratch {
         let (mat, stack) = match &self.factor {
@@ -752,7 +763,7 @@ const WIDE_BLOCK: usize = 16;
 /// The lower triangle of K in compressed columns from (row, column, value) entries,
 /// duplicates summed: a counting sort by column, then each short column sorted and
 /// merged (faster than faer's general triplet constructor, which sorts globally).
-fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> {
+pub(super) fn lower_csc(n: usize, entries: &[(u32, u32, f64)]) -> SparseColMat<usize, f64> {
     let mut start = vec![0usize; n + 1];
     for &(_, c, _) in entries {
         start[c as usize + 1] += 1;

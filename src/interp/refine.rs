@@ -3,13 +3,16 @@
 //! edge's target dihedral angle are the δ-blend of the end poses' (the weighted mean of
 //! all poses' for a blend). The energy is L1-like (Charbonnier) in both, so the errors
 //! the shapes' conflict leaves gather on few edges instead of spreading as bends over
-//! the surface, and it is minimised by L-BFGS whose initial Hessian is the session's
-//! factored Poisson matrix: an iteration costs one 3-column solve and one or two
-//! passes over the edges. On a closed mesh a volume term, then one Newton step, holds
-//! the volume to the poses' blend.
+//! the surface, and it is minimised by L-BFGS whose initial Hessian is the edge term's
+//! stiffness as a graph Laplacian: each edge weighted by its robust weight at the
+//! solved frame over its target length squared, factored once per frame
+//! (`edge_system`). An iteration costs one 3-column solve and one or two passes over
+//! the edges. On a closed mesh a volume term, then one Newton step, holds the volume
+//! to the poses' blend.
 
 use std::sync::OnceLock;
 
+use super::edge_system::{EdgeFactor, EdgeSystem};
 use super::poisson::{PoissonScratch, PoissonSystem};
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
@@ -17,7 +20,7 @@ use crate::mesh::Topology;
 /// Secant pairs L-BFGS keeps.
 const HISTORY: usize = 5;
 /// Weight of the bending term against the edge term (per edge, both relative).
-const BENDING: f64 = 0.035;
+const BENDING: f64 = 0.07;
 /// Charbonnier widths: residuals below them are penalised quadratically, above
 /// linearly (relative edge strain 0.2 %, dihedral angle 0.006 rad).
 const EPS_EDGE: f64 = 2e-3;
@@ -30,7 +33,7 @@ const MIN_STEP: f64 = 1.0 / 1024.0;
 
 /// What a session's refinement reads, built the first time a frame is refined:
 /// the edges, the hinges (interior edges with their two wings), each pose's edge
-/// lengths and signed dihedral angles, and the Poisson matrix's edge weights.
+/// lengths and signed dihedral angles, and the preconditioner's pattern.
 #[derive(Default)]
 pub struct Shell {
     built: OnceLock<ShellData>,
@@ -42,9 +45,8 @@ struct ShellData {
     hinges: Vec<[u32; 4]>,
     lengths: Vec<Vec<f64>>,
     angles: Vec<Vec<f64>>,
-    /// ½ Σ cot of the reference pose's angles opposite each edge: sᵀKs for the
-    /// L-BFGS scaling without a product with the factor.
-    cotan: Vec<f64>,
+    /// `None` when faer cannot analyse the pattern (then frames are not refined).
+    stiffness: Option<EdgeSystem>,
 }
 
 impl Shell {
@@ -52,46 +54,57 @@ impl Shell {
         &self,
         triangles: &[[u32; 3]],
         poses: &[Vec<Point>],
-        reference: &[Point],
+        system: &PoissonSystem,
     ) -> &ShellData {
         self.built
-            .get_or_init(|| ShellData::new(triangles, poses, reference))
+            .get_or_init(|| ShellData::new(triangles, poses, &fixed(system)))
     }
 
     /// Heap bytes it holds once built, counted before it is (so a session's size
-    /// does not grow under the cache): 3/2 edges and as many hinges per triangle.
-    pub fn heap_bytes(triangles: usize, poses: usize) -> usize {
+    /// does not grow under the cache): 3/2 edges and as many hinges per triangle,
+    /// and the preconditioner's symbolic factor, whose pattern is the Poisson
+    /// matrix's (`factor_values` entries).
+    pub fn heap_bytes(
+        triangles: usize,
+        poses: usize,
+        vertices: usize,
+        factor_values: usize,
+    ) -> usize {
         let edges = triangles * 3 / 2;
-        edges * (16 + 16 + 8) + 2 * edges * 8 * poses
+        // Per edge: itself, its hinge, its slots and pattern entry; per vertex: its
+        // row, column pointer and diagonal entry; per factor entry one index.
+        edges * (8 + 16 + 12 + 8)
+            + 2 * edges * 8 * poses
+            + vertices * 24
+            + (factor_values + vertices) * 8
     }
 }
 
 impl ShellData {
-    fn new(triangles: &[[u32; 3]], poses: &[Vec<Point>], reference: &[Point]) -> ShellData {
-        let topo = Topology::new(reference.len(), triangles.to_vec());
+    #[cfg(test)]
+    fn heap_bytes(&self) -> usize {
+        let nested = |v: &[Vec<f64>]| v.iter().map(|x| x.capacity() * 8).sum::<usize>();
+        self.edges.capacity() * 8
+            + self.hinges.capacity() * 16
+            + nested(&self.lengths)
+            + nested(&self.angles)
+            + self.stiffness.as_ref().map_or(0, EdgeSystem::heap_bytes)
+    }
+
+    fn new(triangles: &[[u32; 3]], poses: &[Vec<Point>], fixed: &[u32]) -> ShellData {
+        let vertices = poses.first().map_or(0, Vec::len);
+        let topo = Topology::new(vertices, triangles.to_vec());
         let edges = topo.edges().to_vec();
-        let mut hinges = Vec::new();
-        let mut cotan = vec![0.0; edges.len()];
+        let mut hinges = Vec::with_capacity(edges.len());
         for (e, &[i, j]) in edges.iter().enumerate() {
-            let faces = topo.edge_triangles(e);
-            for &t in faces {
-                let o = third(triangles[t as usize], i, j);
-                let (u, v) = (
-                    reference[i as usize] - reference[o as usize],
-                    reference[j as usize] - reference[o as usize],
-                );
-                let area2 = u.cross(&v).norm();
-                if area2 > 0.0 {
-                    cotan[e] += 0.5 * u.dot(&v) / area2;
-                }
-            }
-            if let &[s, t] = faces {
+            if let &[s, t] = topo.edge_triangles(e) {
                 let ts = triangles[s as usize];
                 let k = ts.iter().position(|&v| v == i).unwrap_or(0);
                 let (i, j) = if ts[(k + 1) % 3] == j { (i, j) } else { (j, i) };
                 hinges.push([i, j, third(ts, i, j), third(triangles[t as usize], i, j)]);
             }
         }
+        hinges.shrink_to_fit();
         let lengths = poses
             .iter()
             .map(|x| {
@@ -106,11 +119,11 @@ impl ShellData {
             .map(|x| hinges.iter().map(|&h| signed_angle(x, h)).collect())
             .collect();
         ShellData {
+            stiffness: EdgeSystem::new(vertices, &edges, fixed),
             edges,
             hinges,
             lengths,
             angles,
-            cotan,
         }
     }
 }
@@ -154,13 +167,15 @@ pub struct RefineScratch {
     angle: Vec<f64>,
     /// cos Θ, sin Θ of each hinge's target angle.
     turn: Vec<[f64; 2]>,
+    /// The preconditioner's edge weights and factor.
+    weights: Vec<f64>,
+    factor: EdgeFactor,
     /// The volume the frame is held to (closed meshes): Σ_p w_p V_p.
     volume: Option<f64>,
     g: Vec<Vector>,
     trial_g: Vec<Vector>,
     trial: Vec<Point>,
     dir: Vec<Vector>,
-    solved: Vec<Vector>,
     s: Vec<Vec<Vector>>,
     y: Vec<Vec<Vector>>,
 }
@@ -174,7 +189,6 @@ pub(super) fn refine(
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
     poses: &[Vec<Point>],
-    reference: &[Point],
     weights: &[(usize, f64)],
     volume: Option<f64>,
     iterations: usize,
@@ -182,13 +196,48 @@ pub(super) fn refine(
     scratch: &mut RefineScratch,
     out: &mut [Point],
 ) {
-    let data = shell.data(triangles, poses, reference);
+    let data = shell.data(triangles, poses, system);
+    let Some(stiffness) = &data.stiffness else {
+        return;
+    };
     targets(data, weights, volume, scratch);
-    minimise(data, system, triangles, iterations, poisson, scratch, out);
+    edge_weights(data, &scratch.length, out, &mut scratch.weights);
+    if !stiffness.factor(&scratch.weights, &mut scratch.factor) {
+        tracing::warn!("the refinement's preconditioner did not factor: frame left as solved");
+        return;
+    }
+    minimise(data, stiffness, triangles, iterations, scratch, out);
     if let Some(v) = scratch.volume {
         let RefineScratch { trial_g, dir, .. } = scratch;
         volume_direction(system, triangles, poisson, trial_g, dir, out);
         hold_volume(triangles, v, dir, out);
+    }
+}
+
+/// The vertices no step moves: the Poisson system's pins and floating vertices.
+fn fixed(system: &PoissonSystem) -> Vec<u32> {
+    let mut v = system.pins().to_vec();
+    v.extend_from_slice(system.floating());
+    v
+}
+
+/// The preconditioner's weight of each edge at the solved frame `x`: the edge term's
+/// curvature along the edge, ρ'(r)/r / L² (its Gauss–Newton weight, with the robust
+/// energy's reweighting: an edge far from its target is softer), not below a
+/// millionth of the mean so every piece stays connected to its pin.
+fn edge_weights(data: &ShellData, length: &[f64], x: &[Point], w: &mut Vec<f64>) {
+    w.clear();
+    w.extend(data.edges.iter().zip(length).map(|(&[i, j], &l)| {
+        let r = ((x[j as usize] - x[i as usize]).norm() - l) / l;
+        2.0 * EPS_EDGE / ((r * r + EPS_EDGE * EPS_EDGE).sqrt() * l * l)
+    }));
+    let finite = w.iter().filter(|v| v.is_finite());
+    let mean = finite.clone().sum::<f64>() / finite.count().max(1) as f64;
+    let floor = if mean > 0.0 { mean * 1e-6 } else { 1.0 };
+    for v in w.iter_mut() {
+        if !(v.is_finite() && *v >= floor) {
+            *v = floor;
+        }
     }
 }
 
@@ -216,14 +265,14 @@ fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &
     s.turn.extend(s.angle.iter().map(|a| [a.cos(), a.sin()]));
 }
 
-/// `iterations` L-BFGS steps on `x` with H₀ = c K (c from the newest secant pair,
-/// sᵀy / sᵀKs), each step's length by Armijo backtracking from 1.
+/// `iterations` L-BFGS steps on `x` with H₀ = c K_w (K_w the factored edge
+/// Laplacian, c = 1 and then from the newest secant pair, sᵀy / sᵀK_w s), each
+/// step's length by Armijo backtracking from 1.
 fn minimise(
     data: &ShellData,
-    system: &PoissonSystem,
+    stiffness: &EdgeSystem,
     triangles: &[[u32; 3]],
     iterations: usize,
-    poisson: &mut PoissonScratch,
     sc: &mut RefineScratch,
     x: &mut [Point],
 ) {
@@ -236,9 +285,10 @@ fn minimise(
         trial_g,
         trial,
         dir,
-        solved,
         s,
         y,
+        weights,
+        factor,
         ..
     } = sc;
     let targets = Targets {
@@ -259,16 +309,12 @@ fn minimise(
         filled: 0,
     };
     let mut f = energy(data, &targets, triangles, x, g);
-    let mean = length.iter().sum::<f64>() / length.len().max(1) as f64;
-    // Before any secant pair: c = 1 / (mean edge length)², the edge term's own scale.
-    let mut inv_c = mean * mean;
+    let mut inv_c = 1.0;
     for _ in 0..iterations {
         dir.copy_from_slice(g);
         history.direction(dir, |q| {
-            system.solve_vertex_rhs(|v| q[v as usize], poisson, solved);
-            for (d, r) in q.iter_mut().zip(solved.iter()) {
-                *d = r * inv_c;
-            }
+            stiffness.solve(factor, q);
+            q.iter_mut().for_each(|d| *d *= inv_c);
         });
         let slope = -dot(g, dir);
         if slope.is_nan() || slope >= 0.0 {
@@ -285,7 +331,7 @@ fn minimise(
             return;
         };
         if let Some(sy) = history.push(trial, x, trial_g, g) {
-            inv_c = dirichlet(data, &history.s[history.newest]) / sy;
+            inv_c = laplacian_form(data, weights, &history.s[history.newest]) / sy;
         }
         x.copy_from_slice(trial);
         std::mem::swap(g, trial_g);
@@ -469,11 +515,11 @@ fn volume_term(triangles: &[[u32; 3]], target: f64, x: &[Point], g: &mut [Vector
     VOLUME * r * r
 }
 
-/// sᵀ K s from the cotangent weights (the Dirichlet energy of s).
-fn dirichlet(data: &ShellData, s: &[Vector]) -> f64 {
+/// sᵀ K_w s = Σ_e w_e |s_i − s_j|² (s is 0 where no step moves).
+fn laplacian_form(data: &ShellData, weights: &[f64], s: &[Vector]) -> f64 {
     data.edges
         .iter()
-        .zip(&data.cotan)
+        .zip(weights)
         .map(|(&[i, j], &w)| w * (s[i as usize] - s[j as usize]).norm_squared())
         .sum()
 }
@@ -551,7 +597,7 @@ mod tests {
     #[test]
     fn the_energys_gradient_is_its_derivative() {
         let (tris, x) = strip();
-        let data = ShellData::new(&tris, std::slice::from_ref(&x), &x);
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), &[0]);
         assert_eq!(data.hinges.len(), 3, "the strip's interior edges");
         // Targets away from the current shape so every term is off its minimum.
         let length: Vec<f64> = data.lengths[0].iter().map(|l| l * 1.01).collect();
@@ -589,7 +635,7 @@ mod tests {
     #[test]
     fn a_pose_is_the_minimum_of_its_own_shell() {
         let (tris, x) = strip();
-        let data = ShellData::new(&tris, std::slice::from_ref(&x), &x);
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), &[0]);
         let turn: Vec<[f64; 2]> = data.angles[0].iter().map(|a| [a.cos(), a.sin()]).collect();
         let t = Targets {
             length: &data.lengths[0],
@@ -599,6 +645,37 @@ mod tests {
         let mut g = vec![Vector::new(1.0, 1.0, 1.0); x.len()];
         assert_eq!(energy(&data, &t, &tris, &x, &mut g), 0.0);
         assert!(g.iter().all(|v| v.norm() < 1e-12));
+    }
+
+    #[test]
+    fn a_sessions_estimate_covers_the_shell_it_builds() {
+        use crate::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+        let c = Character::new(
+            CharacterKind::Star { arms: 4 },
+            &CharacterParams {
+                resolution: 20,
+                ..Default::default()
+            },
+        );
+        let keys = [
+            JointPose::rest(c.part_count()),
+            c.random_pose(3, &PoseRange::default()),
+        ];
+        let set = c.pose_set(&keys).unwrap();
+        let topo = set.topology();
+        let system = PoissonSystem::new(topo, set.pose(0), &[]).unwrap();
+        let data = ShellData::new(topo.triangles(), set.poses(), &fixed(&system));
+        let built = data.heap_bytes();
+        let estimate = Shell::heap_bytes(
+            topo.triangles().len(),
+            set.pose_count(),
+            topo.vertex_count(),
+            system.factor_len(),
+        );
+        assert!(
+            built <= estimate && estimate <= 2 * built,
+            "estimated {estimate} bytes, built {built}"
+        );
     }
 
     #[test]
