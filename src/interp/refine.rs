@@ -475,16 +475,16 @@ fn hinge(x: &[Point], h: [u32; 4], target: [f64; 2], g: &mut [Vector]) -> f64 {
     if !(el > 0.0 && la > 0.0 && lb > 0.0) {
         return 0.0;
     }
-    let en = e / el;
-    let norms = (la * lb).sqrt();
-    let (sin, cos) = (na.cross(&nb).dot(&en) / norms, na.dot(&nb) / norms);
+    let en = e * (1.0 / el);
+    // atan2 is blind to a common positive scale: |N_A||N_B| need not be divided out.
+    let (sin, cos) = (na.cross(&nb).dot(&en), na.dot(&nb));
     let (s, c) = (
         sin * target[0] - cos * target[1],
         cos * target[0] + sin * target[1],
     );
-    let (fv, dv) = charbonnier(s.atan2(c), EPS_ANGLE);
-    let k = -BENDING * dv;
-    let (ca, cb) = (na * (k / la), nb * (k / lb));
+    let (fv, dv) = charbonnier(angle(s, c), EPS_ANGLE);
+    let k = -BENDING * dv / (la * lb);
+    let (ca, cb) = (na * (k * lb), nb * (k * la));
     g[a] += ca * el;
     g[i] += ca * (xa - xj).dot(&en);
     g[j] += ca * (xi - xa).dot(&en);
@@ -492,6 +492,24 @@ fn hinge(x: &[Point], h: [u32; 4], target: [f64; 2], g: &mut [Vector]) -> f64 {
     g[j] -= cb * (xb - xi).dot(&en);
     g[i] -= cb * (xj - xb).dot(&en);
     BENDING * fv
+}
+
+/// atan2(s, c): near 0 (|s| ≤ c/4, most hinges once solved) by its odd series to
+/// t¹⁵ (the rest below 4·10⁻¹²), cheaper than the library's.
+#[inline]
+fn angle(s: f64, c: f64) -> f64 {
+    if !(c > 0.0 && s.abs() <= 0.25 * c) {
+        return s.atan2(c);
+    }
+    let t = s / c;
+    let u = t * t;
+    let series = 1.0 / 13.0 - u / 15.0;
+    let series = -1.0 / 11.0 + u * series;
+    let series = 1.0 / 9.0 + u * series;
+    let series = -1.0 / 7.0 + u * series;
+    let series = 1.0 / 5.0 + u * series;
+    let series = -1.0 / 3.0 + u * series;
+    t * (1.0 + u * series)
 }
 
 /// w ((V − V*)/V*)² and its gradient (∂V/∂x_a = (x_b × x_c)/6 per triangle).
@@ -676,6 +694,18 @@ mod tests {
             built <= estimate && estimate <= 2 * built,
             "estimated {estimate} bytes, built {built}"
         );
+    }
+
+    #[test]
+    fn the_series_arctangent_is_the_librarys() {
+        for k in -400..=400 {
+            let a = k as f64 * 0.004; // −1.6 … 1.6 rad: both branches
+            for r in [0.5, 1.0, 3.0] {
+                let (s, c) = (r * a.sin(), r * a.cos());
+                let e = (angle(s, c) - s.atan2(c)).abs();
+                assert!(e < 1e-11, "{a} rad at radius {r}: off by {e:e}");
+            }
+        }
     }
 
     #[test]
