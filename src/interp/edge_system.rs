@@ -25,6 +25,8 @@ pub(super) struct EdgeSystem {
     /// ([`NONE`] where an end does not move).
     slots: Vec<[u32; 3]>,
     symbolic: SymbolicCholesky<usize>,
+    /// faer's workspace for a numeric factorization and a 3-column solve.
+    work: StackReq,
 }
 
 const NONE: u32 = u32::MAX;
@@ -54,32 +56,11 @@ impl Default for EdgeFactor {
 }
 
 impl EdgeSystem {
-    /// The system of `edges` over `vertex_count` vertices, `fixed` ones excluded.
+    /// The system of `edges` over the movable vertices, numbered by `row` (the
+    /// Poisson system's reduced rows, 0..`rows`; `None`: pinned or floating).
     /// `None` when faer cannot analyse the pattern (beyond its index range).
-    pub(super) fn new(
-        vertex_count: usize,
-        edges: &[[u32; 2]],
-        fixed: &[u32],
-    ) -> Option<EdgeSystem> {
-        let mut movable = vec![false; vertex_count];
-        for &[i, j] in edges {
-            movable[i as usize] = true;
-            movable[j as usize] = true;
-        }
-        for &v in fixed {
-            movable[v as usize] = false;
-        }
-        let mut rows = 0u32;
-        let row: Vec<Option<u32>> = movable
-            .iter()
-            .map(|&m| {
-                m.then(|| {
-                    rows += 1;
-                    rows - 1
-                })
-            })
-            .collect();
-        let rows = rows as usize;
+    pub(super) fn new(row: &[Option<u32>], rows: usize, edges: &[[u32; 2]]) -> Option<EdgeSystem> {
+        let row = row.to_vec();
         let mut entries = Vec::with_capacity(rows + edges.len());
         entries.extend((0..rows as u32).map(|r| (r, r, 0.0)));
         for &[i, j] in edges {
@@ -113,12 +94,16 @@ impl EdgeSystem {
             CholeskySymbolicParams::default(),
         )
         .ok()?;
+        let work = symbolic
+            .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())
+            .or(symbolic.solve_in_place_scratch::<f64>(3, Par::Seq));
         Some(EdgeSystem {
             row,
             rows,
             pattern,
             slots,
             symbolic,
+            work,
         })
     }
 
@@ -148,12 +133,8 @@ impl EdgeSystem {
         }
         f.factor.clear();
         f.factor.resize(self.symbolic.len_val(), 0.0);
-        let req = self
-            .symbolic
-            .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())
-            .or(self.symbolic.solve_in_place_scratch::<f64>(3, Par::Seq));
-        if f.work.as_ref().is_none_or(|(r, _)| *r != req) {
-            f.work = Some((req, MemBuffer::new(req)));
+        if f.work.as_ref().is_none_or(|(r, _)| *r != self.work) {
+            f.work = Some((self.work, MemBuffer::new(self.work)));
         }
         let work = &mut f.work.as_mut().expect("made above").1;
         let a = SparseColMatRef::new(self.pattern.as_ref(), &f.matrix);
@@ -224,10 +205,26 @@ mod tests {
         ]
     }
 
+    /// Reduced rows of `n` vertices without `fixed` and those on no edge.
+    fn rows(n: usize, edges: &[[u32; 2]], fixed: &[u32]) -> (Vec<Option<u32>>, usize) {
+        let mut next = 0;
+        let row = (0..n as u32)
+            .map(|v| {
+                let on_edge = edges.iter().any(|e| e.contains(&v));
+                (on_edge && !fixed.contains(&v)).then(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect();
+        (row, next as usize)
+    }
+
     #[test]
     fn a_solve_inverts_the_weighted_laplacian_and_leaves_fixed_vertices_still() {
         let edges = fan();
-        let system = EdgeSystem::new(7, &edges, &[3]).expect("pattern");
+        let (row, n) = rows(7, &edges, &[3]);
+        let system = EdgeSystem::new(&row, n, &edges).expect("pattern");
         let weights: Vec<f64> = (0..edges.len()).map(|e| 0.5 + e as f64 * 0.7).collect();
         let mut f = EdgeFactor::default();
         assert!(system.factor(&weights, &mut f));
@@ -259,7 +256,8 @@ mod tests {
     #[test]
     fn new_weights_refactor_the_same_pattern() {
         let edges = fan();
-        let system = EdgeSystem::new(6, &edges, &[0]).expect("pattern");
+        let (row, n) = rows(6, &edges, &[0]);
+        let system = EdgeSystem::new(&row, n, &edges).expect("pattern");
         let mut f = EdgeFactor::default();
         let g = vec![Vector::new(1.0, 2.0, 3.0); 6];
         let mut solved = Vec::new();

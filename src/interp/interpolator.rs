@@ -48,8 +48,8 @@ pub struct Interpolator {
     /// Each pose's volume where the surface is closed (no boundary edge): the
     /// refinement holds a frame's volume to their blend.
     volumes: Option<Vec<f64>>,
-    /// The refinement's edges, hinges and the poses' lengths and angles, built on the
-    /// first refined frame.
+    /// The refinement's edges, hinges, the poses' lengths and angles and its
+    /// preconditioner's pattern, built on the first refined frame.
     shell: Shell,
 }
 

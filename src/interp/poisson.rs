@@ -240,6 +240,12 @@ impl PoissonSystem {
             }
     }
 
+    /// Each vertex's row in the reduced system (`None`: pinned or floating) and the
+    /// number of rows: the vertices a step of the positions may move.
+    pub(super) fn reduced_rows(&self) -> (&[Option<u32>], usize) {
+        (&self.row, self.free_count)
+    }
+
     /// Entries of the Cholesky factor (its values, with a supernodal factor's dense
     /// blocks whole): the size of another factor with this pattern.
     pub fn factor_len(&self) -> usize {

@@ -57,7 +57,7 @@ impl Shell {
         system: &PoissonSystem,
     ) -> &ShellData {
         self.built
-            .get_or_init(|| ShellData::new(triangles, poses, &fixed(system)))
+            .get_or_init(|| ShellData::new(triangles, poses, system.reduced_rows()))
     }
 
     /// Heap bytes it holds once built, counted before it is (so a session's size
@@ -91,7 +91,11 @@ impl ShellData {
             + self.stiffness.as_ref().map_or(0, EdgeSystem::heap_bytes)
     }
 
-    fn new(triangles: &[[u32; 3]], poses: &[Vec<Point>], fixed: &[u32]) -> ShellData {
+    fn new(
+        triangles: &[[u32; 3]],
+        poses: &[Vec<Point>],
+        (row, rows): (&[Option<u32>], usize),
+    ) -> ShellData {
         let vertices = poses.first().map_or(0, Vec::len);
         let topo = Topology::new(vertices, triangles.to_vec());
         let edges = topo.edges().to_vec();
@@ -119,7 +123,7 @@ impl ShellData {
             .map(|x| hinges.iter().map(|&h| signed_angle(x, h)).collect())
             .collect();
         ShellData {
-            stiffness: EdgeSystem::new(vertices, &edges, fixed),
+            stiffness: EdgeSystem::new(row, rows, &edges),
             edges,
             hinges,
             lengths,
@@ -212,13 +216,6 @@ pub(super) fn refine(
         volume_direction(system, triangles, poisson, trial_g, dir, out);
         hold_volume(triangles, v, dir, out);
     }
-}
-
-/// The vertices no step moves: the Poisson system's pins and floating vertices.
-fn fixed(system: &PoissonSystem) -> Vec<u32> {
-    let mut v = system.pins().to_vec();
-    v.extend_from_slice(system.floating());
-    v
 }
 
 /// The preconditioner's weight of each edge at the solved frame `x`: the edge term's
@@ -597,6 +594,9 @@ fn axpy(a: f64, x: &[Vector], y: &mut [Vector]) {
 mod tests {
     use super::*;
 
+    /// The strip's reduced rows: vertex 0 fixed.
+    const ROWS: [Option<u32>; 6] = [None, Some(0), Some(1), Some(2), Some(3), Some(4)];
+
     /// A bent strip of four triangles around vertex 0 with a hinge at each interior
     /// edge, and a closed tetrahedron for the volume.
     fn strip() -> (Vec<[u32; 3]>, Vec<Point>) {
@@ -615,7 +615,7 @@ mod tests {
     #[test]
     fn the_energys_gradient_is_its_derivative() {
         let (tris, x) = strip();
-        let data = ShellData::new(&tris, std::slice::from_ref(&x), &[0]);
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), (&ROWS, 5));
         assert_eq!(data.hinges.len(), 3, "the strip's interior edges");
         // Targets away from the current shape so every term is off its minimum.
         let length: Vec<f64> = data.lengths[0].iter().map(|l| l * 1.01).collect();
@@ -653,7 +653,7 @@ mod tests {
     #[test]
     fn a_pose_is_the_minimum_of_its_own_shell() {
         let (tris, x) = strip();
-        let data = ShellData::new(&tris, std::slice::from_ref(&x), &[0]);
+        let data = ShellData::new(&tris, std::slice::from_ref(&x), (&ROWS, 5));
         let turn: Vec<[f64; 2]> = data.angles[0].iter().map(|a| [a.cos(), a.sin()]).collect();
         let t = Targets {
             length: &data.lengths[0],
@@ -682,7 +682,7 @@ mod tests {
         let set = c.pose_set(&keys).unwrap();
         let topo = set.topology();
         let system = PoissonSystem::new(topo, set.pose(0), &[]).unwrap();
-        let data = ShellData::new(topo.triangles(), set.poses(), &fixed(&system));
+        let data = ShellData::new(topo.triangles(), set.poses(), system.reduced_rows());
         let built = data.heap_bytes();
         let estimate = Shell::heap_bytes(
             topo.triangles().len(),
