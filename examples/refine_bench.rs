@@ -1,11 +1,14 @@
 //! Near-isometric refinement against the baselines, in one run: `cargo run --release
 //! --example refine_bench -- [DATA] [ITERATIONS,…]` (run it with RAYON_NUM_THREADS=1:
 //! the times are one thread's). For the shared cat and Horse.glb (reference → each
-//! pose) and two synthetic characters (pose 1 → each later pose, ground truth known),
-//! at δ = 0.5: mean and worst over the pairs of the edge-length distortion, the
-//! bending (dihedral) deviation and the volume change against the blend of the ends,
-//! the inverted and the folded triangles, the time per frame, and for the synthetic
-//! characters the ground-truth error (mean over δ = 0.25, 0.5, 0.75); each also per pair (`per_pair`,
+//! pose) and two synthetic characters (pose 1 → each later pose, ground truth known):
+//! mean and worst over the pairs of the edge-length distortion, the bending (dihedral)
+//! deviation and the volume change against the blend of the ends, the inverted and
+//! the folded triangles, and for the synthetic characters the ground-truth error (mean
+//! over δ = 0.25, 0.5, 0.75); at δ = 0.5 (a node of the refinement's grid) and at
+//! δ = 7/16 (`mid_cell`, halfway between two). Times per frame at 7/16: `ms_first` the
+//! pair's first frame (it builds two nodes), `ms` once they are built, `ms_sweep` a
+//! 61-frame sweep of a pair from none built. Each measure also per pair (`per_pair`,
 //! in the order of `pairs`). One JSON line per input and method: linear, gradient,
 //! mms and mms refined with each of ITERATIONS (default 2,4,8,16).
 
@@ -20,10 +23,10 @@ use shapeshift::eval::{
     bending_deviation, edge_length_distortion, folded_triangles, inbetween_error,
     inverted_triangles, volume_change,
 };
-use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
+use shapeshift::interp::{even_deltas, InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::{Aabb, Point};
 use shapeshift::mesh::import::{import_files, ImportOptions};
-use shapeshift::mesh::PoseSet;
+use shapeshift::mesh::{PoseSet, Topology};
 use shapeshift::mms::{extract, ExtractParams};
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
@@ -125,6 +128,25 @@ fn reference_pairs(name: &str, set: PoseSet) -> Input {
     }
 }
 
+/// δ between two of the refinement's grid nodes (3/8 and 1/2): the frames a slider
+/// shows most, and the grid's worst case.
+const MID_CELL: f64 = 7.0 / 16.0;
+
+/// Frames in the slider sweep (δ = 0, 1/60, …, 1).
+const SWEEP: usize = 61;
+
+/// Edge, bending, volume, inverted and folded of frame `x` against the blend of `a`
+/// and `b` at `d`.
+fn measures(topo: &Topology, a: &[Point], b: &[Point], x: &[Point], d: f64) -> [f64; 5] {
+    [
+        edge_length_distortion(topo, a, b, x, d) * 100.0,
+        bending_deviation(topo, a, b, x, d),
+        volume_change(topo, a, b, x, d) * 100.0,
+        inverted_triangles(topo, a, b, x) as f64,
+        folded_triangles(topo, a, b, x) as f64,
+    ]
+}
+
 fn measure(input: &Input, methods: &[(String, Interpolation)]) {
     let set = &input.set;
     let t = Instant::now();
@@ -140,40 +162,65 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
     let topo = set.topology();
     let mut scratch = interp.scratch();
     let mut out = Vec::new();
+    let mut frame = |i, j, d, how: &Interpolation, out: &mut Vec<Point>| {
+        let t = Instant::now();
+        interp
+            .frame_refined(i, j, d, *how, &mut scratch, out)
+            .expect("frame");
+        t.elapsed().as_secs_f64() * 1e3
+    };
     for (name, how) in methods {
-        let (mut edge, mut bend, mut vol, mut inv, mut fold, mut gt, mut ms) =
-            (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+        let mut rows = Rows::default();
         for (k, &(i, j)) in input.pairs.iter().enumerate() {
             let (a, b) = (set.pose(i), set.pose(j));
-            // One thread's time per frame: the median of 5.
+            // The pair's first frame builds the two grid nodes around it.
+            rows.first.push(frame(i, j, MID_CELL, how, &mut out));
+            rows.mid.push(measures(topo, a, b, &out, MID_CELL));
+            // One thread's time per frame once they are built: the median of 5.
             let mut times: Vec<f64> = (0..5)
-                .map(|_| {
-                    let t = Instant::now();
-                    interp
-                        .frame_refined(i, j, 0.5, *how, &mut scratch, &mut out)
-                        .expect("frame");
-                    t.elapsed().as_secs_f64() * 1e3
-                })
+                .map(|_| frame(i, j, MID_CELL, how, &mut out))
                 .collect();
             times.sort_by(f64::total_cmp);
-            ms.push(times[2]);
-            edge.push(edge_length_distortion(topo, a, b, &out, 0.5) * 100.0);
-            bend.push(bending_deviation(topo, a, b, &out, 0.5));
-            vol.push(volume_change(topo, a, b, &out, 0.5) * 100.0);
-            inv.push(inverted_triangles(topo, a, b, &out) as f64);
-            fold.push(folded_triangles(topo, a, b, &out) as f64);
+            rows.ms.push(times[2]);
+            frame(i, j, 0.5, how, &mut out);
+            rows.half.push(measures(topo, a, b, &out, 0.5));
+            // A slider's sweep from no node built: the pair the other way round.
+            let total: f64 = even_deltas(SWEEP)
+                .into_iter()
+                .map(|d| frame(j, i, d, how, &mut out))
+                .sum();
+            rows.sweep.push(total / SWEEP as f64);
             if let Some(truth) = &input.truth {
                 let diag = Aabb::of(a).expect("a pose").diagonal();
-                let mut e = 0.0;
-                for d in [0.25, 0.5, 0.75] {
-                    interp
-                        .frame_refined(i, j, d, *how, &mut scratch, &mut out)
-                        .expect("frame");
-                    e += inbetween_error(&out, &truth(k, d), diag) / 3.0;
-                }
-                gt.push(e * 100.0);
+                let mut error = |d| {
+                    frame(i, j, d, how, &mut out);
+                    inbetween_error(&out, &truth(k, d), diag) * 100.0
+                };
+                let at = [0.25, 0.5, 0.75].map(&mut error);
+                rows.truth.push(at.iter().sum::<f64>() / 3.0);
+                rows.truth_mid.push(error(MID_CELL));
             }
         }
+        rows.print(input, name);
+    }
+}
+
+/// One method's measures per pair: at δ = 0.5 and [`MID_CELL`], the ground-truth
+/// errors, and the times.
+#[derive(Default)]
+struct Rows {
+    half: Vec<[f64; 5]>,
+    mid: Vec<[f64; 5]>,
+    truth: Vec<f64>,
+    truth_mid: Vec<f64>,
+    first: Vec<f64>,
+    ms: Vec<f64>,
+    sweep: Vec<f64>,
+}
+
+impl Rows {
+    fn print(&self, input: &Input, name: &str) {
+        let column = |v: &[[f64; 5]], m: usize| v.iter().map(|x| x[m]).collect::<Vec<_>>();
         let stat = |v: &[f64]| {
             if v.is_empty() {
                 return serde_json::Value::Null;
@@ -183,15 +230,26 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
             json!([round(mean), round(worst)])
         };
         let each = |v: &[f64]| v.iter().map(|&x| round(x)).collect::<Vec<_>>();
+        let (half, mid) = (&self.half, &self.mid);
         println!(
             "{}",
             json!({
                 "input": input.name, "method": name,
-                "edge_pct": stat(&edge), "bending_rad": stat(&bend), "volume_pct": stat(&vol),
-                "inverted": stat(&inv), "folded": stat(&fold), "truth_error_pct": stat(&gt), "ms": stat(&ms),
+                "edge_pct": stat(&column(half, 0)), "bending_rad": stat(&column(half, 1)),
+                "volume_pct": stat(&column(half, 2)), "inverted": stat(&column(half, 3)),
+                "folded": stat(&column(half, 4)), "truth_error_pct": stat(&self.truth),
+                "mid_cell": {
+                    "delta": MID_CELL,
+                    "edge_pct": stat(&column(mid, 0)), "bending_rad": stat(&column(mid, 1)),
+                    "volume_pct": stat(&column(mid, 2)), "inverted": stat(&column(mid, 3)),
+                    "folded": stat(&column(mid, 4)), "truth_error_pct": stat(&self.truth_mid),
+                },
+                "ms": stat(&self.ms), "ms_first": stat(&self.first), "ms_sweep": stat(&self.sweep),
                 "pairs": input.pairs, "per_pair": {
-                    "edge_pct": each(&edge), "bending_rad": each(&bend), "volume_pct": each(&vol),
-                    "inverted": each(&inv), "folded": each(&fold), "truth_error_pct": each(&gt),
+                    "edge_pct": each(&column(half, 0)), "bending_rad": each(&column(half, 1)),
+                    "volume_pct": each(&column(half, 2)), "inverted": each(&column(half, 3)),
+                    "folded": each(&column(half, 4)), "truth_error_pct": each(&self.truth),
+                    "mid_cell_edge_pct": each(&column(mid, 0)),
                 },
             })
         );

@@ -353,3 +353,65 @@ fn refinement_brings_edge_lengths_closer_bends_little_more_and_leaves_the_end_po
             < edge_length_distortion(topo, a, b, &plain, 0.5)
     );
 }
+
+#[test]
+fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
+    let (set, interp) = star_session(2);
+    let topo = set.topology();
+    let (i, j) = (0, 1);
+    let (a, b) = (set.pose(i), set.pose(j));
+    let mid = 7.0 / 16.0;
+    let mut scratch = interp.scratch();
+    let mut cold = Vec::new();
+    interp
+        .frame_refined(i, j, mid, REFINED, &mut scratch, &mut cold)
+        .unwrap();
+    let mut x = Vec::new();
+    let mut edge = |d: f64, how: Interpolation| {
+        interp
+            .frame_refined(i, j, d, how, &mut scratch, &mut x)
+            .unwrap();
+        edge_length_distortion(topo, a, b, &x, d)
+    };
+    // Midway between the nodes δ = 3/8 and 1/2: about as close as the nodes themselves.
+    let (low, high) = (edge(0.375, REFINED), edge(0.5, REFINED));
+    let between = edge(mid, REFINED);
+    let plain = edge(mid, Interpolation::from(InterpMethod::Mms));
+    assert!(
+        between <= 1.15 * low.max(high),
+        "between the nodes {:.3} %, at them {:.3} % and {:.3} %",
+        between * 100.0,
+        low * 100.0,
+        high * 100.0
+    );
+    assert!(
+        between < 0.8 * plain,
+        "{:.3} % refined, {:.3} % solved",
+        between * 100.0,
+        plain * 100.0
+    );
+    let v = |x: &[Point]| shapeshift::eval::volume(topo, x);
+    let target = (1.0 - mid) * v(a) + mid * v(b);
+    assert!((v(&cold) - target).abs() <= 1e-3 * target.abs());
+    // More pairs' nodes than a session keeps, then the first frame again: the same bits.
+    let mut other = Vec::new();
+    for (p, q) in [(1, 2), (2, 3), (3, 4), (4, 0), (2, 0)] {
+        for k in 1..8 {
+            let d = k as f64 / 8.0 - 1.0 / 32.0;
+            interp
+                .frame_refined(p, q, d, REFINED, &mut scratch, &mut other)
+                .unwrap();
+        }
+    }
+    let mut again = Vec::new();
+    interp
+        .frame_refined(i, j, mid, REFINED, &mut scratch, &mut again)
+        .unwrap();
+    assert_eq!(again, cold, "a frame does not depend on the nodes kept");
+    let (_, fresh) = star_session(2);
+    let mut first = Vec::new();
+    fresh
+        .frame_refined(i, j, mid, REFINED, &mut fresh.scratch(), &mut first)
+        .unwrap();
+    assert_eq!(first, cold, "nor on the session");
+}

@@ -6,6 +6,7 @@
 
 use rayon::prelude::*;
 
+use super::correction::{self, Correction, Corrections, NodeKey};
 use super::detail::{self, blend_rotations, Factors, Lanes3};
 use super::pins;
 use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem, BATCH_FRAMES};
@@ -25,6 +26,9 @@ pub struct FrameScratch {
     /// A batch's frames' pins.
     batch_pinned: Vec<Vec<Point>>,
     refine: RefineScratch,
+    /// A grid node's solved and refined frame while it is built.
+    node_solved: Vec<Point>,
+    node_refined: Vec<Point>,
 }
 
 /// Precomputed state of one pose set (reference pose R) and its pose configuration.
@@ -51,6 +55,8 @@ pub struct Interpolator {
     /// The refinement's edges, hinges, the poses' lengths and angles and its
     /// preconditioner's pattern, built on the first refined frame.
     shell: Shell,
+    /// The refinement's corrections at the δ grid's nodes of the pairs last refined.
+    corrections: Corrections,
 }
 
 impl Interpolator {
@@ -120,6 +126,7 @@ impl Interpolator {
                 },
             ),
             shell: Shell::default(),
+            corrections: Corrections::default(),
         })
     }
 
@@ -153,6 +160,7 @@ impl Interpolator {
                 self.reference.len(),
                 self.system.factor_len(),
             )
+            + Corrections::heap_bytes(self.reference.len())
     }
 
     /// A workspace for frames (one per thread).
@@ -162,12 +170,17 @@ impl Interpolator {
             pinned: Vec::new(),
             batch_pinned: Vec::new(),
             refine: RefineScratch::default(),
+            node_solved: Vec::new(),
+            node_refined: Vec::new(),
         }
     }
 
-    /// [`Self::frame`] with `how.method`, then `how.refine` steps of near-isometric
-    /// refinement towards the δ-blend of the end poses' edge lengths (`refine`). A
-    /// frame that is an input pose (δ = 0 or 1, or a pose to itself) is left as it is.
+    /// [`Self::frame`] with `how.method`, then refined towards the δ-blend of the end
+    /// poses' edge lengths and angles (`refine`) with `how.refine` iterations: for
+    /// 0 < δ < 1 by the corrections of the δ grid's nodes around it, each node a frame
+    /// refined on its own (`correction`; built the first time they are needed), else
+    /// on its own. A frame that is an input pose (δ = 0 or 1, or a pose to itself) is
+    /// left as it is.
     pub fn frame_refined(
         &self,
         from: usize,
@@ -178,15 +191,9 @@ impl Interpolator {
         out: &mut Vec<Point>,
     ) -> Result<(), InterpError> {
         self.frame(from, to, delta, how.method, scratch, out)?;
-        if !refines(how, from, to, delta) {
-            return Ok(());
+        if refines(how, from, to, delta) {
+            self.refine_pair(from, to, delta, how, scratch, out)?;
         }
-        self.refine(
-            &[(from, 1.0 - delta), (to, delta)],
-            how.refine,
-            scratch,
-            out,
-        );
         Ok(())
     }
 
@@ -221,6 +228,83 @@ impl Interpolator {
         self.frame_refined(a, b, d, how, scratch, out)
     }
 
+    /// Refines the solved pair frame `out` at `delta` (0 < δ < 1: by the grid's nodes,
+    /// built first where missing; else on its own).
+    fn refine_pair(
+        &self,
+        from: usize,
+        to: usize,
+        delta: f64,
+        how: Interpolation,
+        scratch: &mut FrameScratch,
+        out: &mut [Point],
+    ) -> Result<(), InterpError> {
+        let weights = [(from, 1.0 - delta), (to, delta)];
+        let Some(stencil) = correction::stencil(delta) else {
+            self.refine(&weights, how.refine, scratch, out);
+            return Ok(());
+        };
+        let keys: Vec<NodeKey> = stencil
+            .iter()
+            .map(|&(n, _)| NodeKey::new(from, to, how, n))
+            .collect();
+        self.build_nodes(&keys)?;
+        for (k, &(_, w)) in keys.iter().zip(&stencil) {
+            let c = self.node(k, scratch)?;
+            correction::apply(&c, w, out);
+        }
+        let FrameScratch {
+            poisson, refine: r, ..
+        } = scratch;
+        let volume = self.blended_volume(&weights);
+        refine::hold(&self.system, &self.triangles, volume, poisson, r, out);
+        Ok(())
+    }
+
+    /// Builds those of the nodes `keys` not kept, in parallel when there are several.
+    fn build_nodes(&self, keys: &[NodeKey]) -> Result<(), InterpError> {
+        let missing: Vec<&NodeKey> = keys
+            .iter()
+            .filter(|k| self.corrections.get(k).is_none())
+            .collect();
+        if missing.len() < 2 {
+            return Ok(());
+        }
+        missing
+            .into_par_iter()
+            .try_for_each_init(|| self.scratch(), |s, k| self.node(k, s).map(|_| ()))
+    }
+
+    /// The correction of node `key`, kept or built (the pair frame at its δ refined on
+    /// its own, minus the frame solved).
+    fn node(&self, key: &NodeKey, scratch: &mut FrameScratch) -> Result<Correction, InterpError> {
+        if let Some(c) = self.corrections.get(key) {
+            return Ok(c);
+        }
+        let d = key.delta();
+        let mut solved = std::mem::take(&mut scratch.node_solved);
+        let mut refined = std::mem::take(&mut scratch.node_refined);
+        let built = self.frame(key.from, key.to, d, key.method, scratch, &mut solved);
+        if built.is_ok() {
+            refined.clone_from(&solved);
+            let weights = [(key.from, 1.0 - d), (key.to, d)];
+            self.refine(&weights, key.refine, scratch, &mut refined);
+        }
+        let c = built.map(|()| correction::correction(&refined, &solved));
+        scratch.node_solved = solved;
+        scratch.node_refined = refined;
+        let c = c?;
+        self.corrections.insert(*key, c.clone());
+        Ok(c)
+    }
+
+    /// The volume a frame of the `weights`' poses is held to (closed meshes).
+    fn blended_volume(&self, weights: &[(usize, f64)]) -> Option<f64> {
+        self.volumes
+            .as_ref()
+            .map(|v| weights.iter().map(|&(p, w)| w * v[p]).sum())
+    }
+
     /// Refines the solved frame `out` towards the `poses`' weighted edge lengths, its
     /// pinned vertices where the solve put them.
     fn refine(
@@ -233,10 +317,7 @@ impl Interpolator {
         let FrameScratch {
             poisson, refine: r, ..
         } = scratch;
-        let volume = self
-            .volumes
-            .as_ref()
-            .map(|v| weights.iter().map(|&(p, w)| w * v[p]).sum());
+        let volume = self.blended_volume(weights);
         refine::refine(
             &self.shell,
             &self.system,
@@ -445,9 +526,19 @@ impl Interpolator {
             Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, deltas[k]))
         };
         self.system.batch_positions(lerp, batch, out);
+        let mut nodes: Vec<NodeKey> = Vec::new();
+        for &d in deltas.iter().filter(|&&d| refines(how, from, to, d)) {
+            for (node, _) in correction::stencil(d).unwrap_or_default() {
+                let key = NodeKey::new(from, to, how, node);
+                if !nodes.contains(&key) {
+                    nodes.push(key);
+                }
+            }
+        }
+        self.build_nodes(&nodes)?;
         for (&d, o) in deltas.iter().zip(out.iter_mut()) {
             if refines(how, from, to, d) {
-                self.refine(&[(from, 1.0 - d), (to, d)], how.refine, scratch, o);
+                self.refine_pair(from, to, d, how, scratch, o)?;
             }
         }
         Ok(())
@@ -845,6 +936,41 @@ mod tests {
             ),
             Err(InterpError::NoSuchPose { pose: 7, .. })
         ));
+    }
+
+    #[test]
+    fn a_frame_on_a_grid_node_is_the_frame_refined_on_its_own() {
+        let (set, config) = session();
+        let interp = Interpolator::new(&set, &config).unwrap();
+        let mut scratch = interp.scratch();
+        let how = Interpolation::new(None, Some(8)).unwrap();
+        let (mut by_node, mut own) = (Vec::new(), Vec::new());
+        for d in [0.125, 0.5, 0.875] {
+            interp
+                .frame_refined(1, 2, d, how, &mut scratch, &mut by_node)
+                .unwrap();
+            interp
+                .frame(1, 2, d, how.method, &mut scratch, &mut own)
+                .unwrap();
+            let solved = own.clone();
+            interp.refine(&[(1, 1.0 - d), (2, d)], 8, &mut scratch, &mut own);
+            let moved = own
+                .iter()
+                .zip(&solved)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let off = own
+                .iter()
+                .zip(&by_node)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            // The correction is kept in single precision, and the volume's Newton step
+            // is taken once more (its residue is ~5·10⁻⁵ of the refinement's moves).
+            assert!(
+                moved > 0.0 && off <= 2e-4 * moved,
+                "δ {d}: {off:e} of {moved:e}"
+            );
+        }
     }
 
     #[test]

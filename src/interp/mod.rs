@@ -1,6 +1,7 @@
 //! Shape interpolation (paper §5): pose transformation, local detail, nonlinear
 //! interpolation and the Poisson solve of the reference pose.
 
+mod correction;
 mod detail;
 mod edge_system;
 mod interpolator;

@@ -211,7 +211,20 @@ pub(super) fn refine(
         return;
     }
     minimise(data, stiffness, triangles, iterations, scratch, out);
-    if let Some(v) = scratch.volume {
+    hold(system, triangles, volume, poisson, scratch, out);
+}
+
+/// One Newton step of the frame `out`'s volume towards `volume` (closed meshes) along
+/// K⁻¹∇V.
+pub(super) fn hold(
+    system: &PoissonSystem,
+    triangles: &[[u32; 3]],
+    volume: Option<f64>,
+    poisson: &mut PoissonScratch,
+    scratch: &mut RefineScratch,
+    out: &mut [Point],
+) {
+    if let Some(v) = volume {
         let RefineScratch { trial_g, dir, .. } = scratch;
         volume_direction(system, triangles, poisson, trial_g, dir, out);
         hold_volume(triangles, v, dir, out);
