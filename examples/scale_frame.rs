@@ -3,7 +3,9 @@
 //! the minimum and median time of a frame between poses 1 and 9 (run it with
 //! RAYON_NUM_THREADS=1 for one thread's). INHERIT=1 skips the fine mesh's extraction:
 //! each fine triangle takes the label of the coarse triangle it was split from.
-//! REFINE=N refines each frame with N iterations (`Interpolation::refine`).
+//! REFINE=N refines each frame with N iterations (`Interpolation::refine`): the frames
+//! sweep δ from 0 to 1, so the mean counts building the refinement's grid nodes and
+//! the median is a frame's once they are built.
 #[path = "common/cat.rs"]
 mod cat;
 
@@ -56,6 +58,7 @@ fn main() {
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
     ms.sort_by(f64::total_cmp);
     println!(
         "{}",
@@ -63,6 +66,7 @@ fn main() {
             "triangles": set.topology().triangles().len(), "extract_s": extract_s,
             "components": cfg.components, "refine": how.refine,
             "prepare_s": prepare_s, "frame_ms_min": ms[0], "frame_ms_median": ms[ms.len() / 2],
+            "frame_ms_mean": mean, "frame_ms_max": ms[ms.len() - 1],
         })
     );
 }

@@ -253,11 +253,8 @@ impl Interpolator {
             let c = self.node(k, scratch)?;
             correction::apply(&c, w, out);
         }
-        let FrameScratch {
-            poisson, refine: r, ..
-        } = scratch;
         let volume = self.blended_volume(&weights);
-        refine::hold(&self.system, &self.triangles, volume, poisson, r, out);
+        refine::hold_along_normals(&self.triangles, volume, &mut scratch.refine, out);
         Ok(())
     }
 

@@ -552,6 +552,34 @@ fn laplacian_form(data: &ShellData, weights: &[f64], s: &[Vector]) -> f64 {
         .sum()
 }
 
+/// One Newton step of the frame `out`'s volume towards `volume` (closed meshes) along
+/// ∇V itself (each vertex along its area-weighted normal): no solve, for the small
+/// changes a blend of refined frames leaves.
+pub(super) fn hold_along_normals(
+    triangles: &[[u32; 3]],
+    volume: Option<f64>,
+    scratch: &mut RefineScratch,
+    out: &mut [Point],
+) {
+    if let Some(v) = volume {
+        volume_gradient(triangles, out, &mut scratch.dir);
+        hold_volume(triangles, v, &scratch.dir, out);
+    }
+}
+
+/// ∇V at `x` (times 6): Σ over each vertex's triangles of the opposite edge's cross
+/// product.
+fn volume_gradient(triangles: &[[u32; 3]], x: &[Point], grad: &mut Vec<Vector>) {
+    grad.clear();
+    grad.resize(x.len(), Vector::zeros());
+    for t in triangles {
+        let [a, b, c] = t.map(|v| x[v as usize].coords);
+        grad[t[0] as usize] += b.cross(&c);
+        grad[t[1] as usize] += c.cross(&a);
+        grad[t[2] as usize] += a.cross(&b);
+    }
+}
+
 /// K⁻¹∇V at `x`: the smoothest change of the frame that moves its volume, in the
 /// Poisson energy's own metric.
 fn volume_direction(
@@ -562,14 +590,7 @@ fn volume_direction(
     step: &mut Vec<Vector>,
     x: &[Point],
 ) {
-    grad.clear();
-    grad.resize(x.len(), Vector::zeros());
-    for t in triangles {
-        let [a, b, c] = t.map(|v| x[v as usize].coords);
-        grad[t[0] as usize] += b.cross(&c) / 6.0;
-        grad[t[1] as usize] += c.cross(&a) / 6.0;
-        grad[t[2] as usize] += a.cross(&b) / 6.0;
-    }
+    volume_gradient(triangles, x, grad);
     system.solve_vertex_rhs(|v| grad[v as usize], poisson, step);
 }
 
