@@ -2,7 +2,8 @@
 //! (tests/browser/viewer.mjs) against a service in this process. The script opens `/`,
 //! sees the demo session open, uploads three shared cat poses through the file picker,
 //! checks the canvas shows the mesh, that the vertex buffer at δ = 0.5 equals the API's
-//! f32 frame, that linear moves it to the API's linear frame, the compare view, a blend,
+//! f32 frame, that linear moves it to the API's linear frame, the compare view, that
+//! Refine shows the API's refined frame with a smaller edge-length change, a blend,
 //! the keyframe player, the rig download and the message of a broken upload; then the
 //! slider benchmark (figures printed, a drag must not pile up requests). Screenshots go
 //! to target/browser/.

@@ -8,6 +8,19 @@ import { View, partColour } from './scene.js';
 
 const $ = (id) => document.getElementById(id);
 const METHOD_NAMES = { mms: 'shapeshift (parts on arcs)', gradient: 'gradient domain', linear: 'linear vertex blend' };
+/// Refinement iterations asked for when "Refine" is on (docs/decisions.md, "Near-isometric
+/// refinement": a pair's frames cost about one unrefined frame's once its grid nodes are built).
+const REFINE = 16;
+
+/// The iterations the main view asks for.
+function refineWanted() {
+  return $('refine').checked ? REFINE : 0;
+}
+
+/// A drawn frame's method as the page names it.
+function methodName(d) {
+  return METHOD_NAMES[d.method] + (d.refine ? ', refined' : '');
+}
 const POLL_MS = 300;
 const KEY_FPS = 24;
 
@@ -287,17 +300,17 @@ function lightPart(part) {
 
 // ---- frames: scrub, compare, blend ----
 
-function framesUrl(from, to, delta, method, format = 'f32') {
-  return `v1/sessions/${state.session.id}/frames?from=${from}&to=${to}&deltas=${delta}&method=${method}&format=${format}`;
+function framesUrl(from, to, delta, method, format = 'f32', refine = 0) {
+  return `v1/sessions/${state.session.id}/frames?from=${from}&to=${to}&deltas=${delta}&method=${method}&refine=${refine}&format=${format}`;
 }
 
 async function fetchScrub(wish, signal) {
-  const b = await api.bytes(framesUrl(wish.from, wish.to, wish.deltaText, wish.method), { signal });
+  const b = await api.bytes(framesUrl(wish.from, wish.to, wish.deltaText, wish.method, 'f32', wish.refine), { signal });
   return parseFrames(b)[0].positions;
 }
 
 async function fetchBlend(wish, signal) {
-  const body = { weights: wish.weights, method: wish.method, format: 'f32' };
+  const body = { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'f32' };
   const b = await api.bytes(`v1/sessions/${state.session.id}/blend`, jsonBody(body, { signal }));
   return parseFrames(b)[0].positions;
 }
@@ -318,20 +331,20 @@ const channels = [
   new Channel(fetchScrub, drawInto(1), showError),
 ];
 
-function scrubWish(method) {
+function scrubWish(method, refine = 0) {
   const deltaText = $('delta').value;
-  return { kind: 'scrub', from: Number($('from').value), to: Number($('to').value), deltaText, delta: Number(deltaText), method };
+  return { kind: 'scrub', from: Number($('from').value), to: Number($('to').value), deltaText, delta: Number(deltaText), method, refine };
 }
 
 function scrubChanged() {
   if (!state.session) return;
   $('delta-out').textContent = Number($('delta').value).toFixed(3);
   state.input = { at: performance.now(), delta: Number($('delta').value) };
-  channels[0].want(scrubWish($('method').value));
+  channels[0].want(scrubWish($('method').value, refineWanted()));
   const compare = $('compare').checked;
   view.setSplit(compare);
   if (compare) channels[1].want(scrubWish($('compare-method').value));
-  $('label-left').textContent = compare ? METHOD_NAMES[$('method').value] : '';
+  $('label-left').textContent = compare ? methodName({ method: $('method').value, refine: refineWanted() }) : '';
   $('label-right').textContent = compare ? METHOD_NAMES[$('compare-method').value] : '';
   // The end poses' edge lengths, for the measure beside the view.
   pose(Number($('from').value)).catch(() => {});
@@ -358,7 +371,7 @@ function blendChanged() {
     return;
   }
   state.input = { at: performance.now(), delta: null };
-  channels[0].want({ kind: 'blend', weights: weights(), method: $('method').value });
+  channels[0].want({ kind: 'blend', weights: weights(), method: $('method').value, refine: refineWanted() });
   // Every pose's edge lengths: the blend's target is their weighted mean.
   state.mesh.poses.forEach((_, p) => pose(p).catch(() => {}));
 }
@@ -382,7 +395,7 @@ async function showEdgeStats() {
       ps.forEach((p, i) => lengthsOf(p).forEach((l, e) => (target[e] += (d.weights[i] / sum) * l)));
       change = edgeChange(state.edges, frame, target, target, 0);
     }
-    parts.push(`${METHOD_NAMES[d.method]} ${(100 * change).toFixed(2)} %`);
+    parts.push(`${methodName(d)} ${(100 * change).toFixed(2)} %`);
   }
   $('edge-stats').textContent = parts.length ? `Mean edge-length change against the end poses: ${parts.join(' · ')}` : '';
 }
@@ -442,6 +455,7 @@ async function playKeys() {
   const queue = [];
   let streaming = true;
   const method = $('method').value;
+  const refine = refineWanted();
   // Frames are shown at a steady rate while later segments still stream in.
   const timer = setInterval(() => {
     const f = queue.shift();
@@ -457,7 +471,7 @@ async function playKeys() {
   abort.signal.addEventListener('abort', () => clearInterval(timer));
   try {
     for (let i = 0; i + 1 < keys.length && !abort.signal.aborted; i++) {
-      const url = `v1/sessions/${state.session.id}/frames?from=${keys[i]}&to=${keys[i + 1]}&count=${per + 1}&method=${method}&format=f32`;
+      const url = `v1/sessions/${state.session.id}/frames?from=${keys[i]}&to=${keys[i + 1]}&count=${per + 1}&method=${method}&refine=${refine}&format=f32`;
       await api.request(url, {
         signal: abort.signal,
         timeoutMs: 120000,
@@ -583,11 +597,12 @@ async function download(name, path, options) {
 function downloadFrame() {
   const id = state.session.id;
   const method = $('method').value;
+  const refine = refineWanted();
   if (state.mode === 'blend') {
-    return download(`blend-${method}.glb`, `v1/sessions/${id}/blend`, jsonBody({ weights: weights(), method, format: 'glb' }));
+    return download(`blend-${method}.glb`, `v1/sessions/${id}/blend`, jsonBody({ weights: weights(), method, refine, format: 'glb' }));
   }
   const w = scrubWish(method);
-  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, framesUrl(w.from, w.to, w.deltaText, method, 'glb'));
+  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, framesUrl(w.from, w.to, w.deltaText, method, 'glb', refine));
 }
 
 /// The key list and its frame count, as the keyframe player plays them.
@@ -600,7 +615,8 @@ function keyTiming() {
 function downloadAnimation() {
   const { keys, frames } = keyTiming();
   const method = $('method').value;
-  return download(`animation-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/animation`, jsonBody({ keys, frames, method, fps: KEY_FPS }));
+  const refine = refineWanted();
+  return download(`animation-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/animation`, jsonBody({ keys, frames, method, refine, fps: KEY_FPS }));
 }
 
 /// The parts as a skinned rig over the keys (one joint per part).
@@ -631,7 +647,7 @@ function wire() {
   });
   $('upload').addEventListener('click', () => guarded(upload));
   for (const id of ['delta', 'from', 'to', 'compare', 'compare-method']) $(id).addEventListener('input', scrubChanged);
-  $('method').addEventListener('input', () => (state.mode === 'blend' ? blendChanged() : scrubChanged()));
+  for (const id of ['method', 'refine']) $(id).addEventListener('input', () => (state.mode === 'blend' ? blendChanged() : scrubChanged()));
   $('play').addEventListener('click', togglePlay);
   $('keys-play').addEventListener('click', () => guarded(playKeys));
   for (const b of document.querySelectorAll('.tabs button')) b.addEventListener('click', () => setMode(b.dataset.mode));

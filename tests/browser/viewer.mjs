@@ -133,6 +133,24 @@ try {
   report('compare view: shapeshift beside linear', { edge_stats: stats });
   await page.uncheck('#compare');
 
+  // Refine: the API's refined frame, its edge lengths closer to the ends' than mms's.
+  const percent = (text) => Number(text.match(/([0-9.]+) %/)[1]);
+  const oneStat = () => (document.getElementById('edge-stats').textContent.match(/%/g) || []).length === 1;
+  await page.waitForFunction(oneStat);
+  const mmsChange = percent(await page.textContent('#edge-stats'));
+  await page.check('#refine');
+  await waitDrawn(() => window.__shapeshift.drawn(0)?.refine === 16 && window.__shapeshift.drawn(0)?.delta === 0.5);
+  await page.waitForFunction(() => document.getElementById('edge-stats').textContent.includes('refined'));
+  const refinedChange = percent(await page.textContent('#edge-stats'));
+  const refined = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const refinedApi = await apiFrame(`v1/sessions/${id}/frames?from=0&to=1&deltas=0.5&refine=16&format=f32`);
+  const dRef = maxDiff(refined, refinedApi);
+  expect(dRef <= 1e-6, `the page's refined frame differs from the API's by ${dRef}`);
+  expect(maxDiff(refined, mms) > 1e-4, 'refining moved no vertex');
+  expect(refinedChange < mmsChange, `refined edge change ${refinedChange} % is not below mms's ${mmsChange} %`);
+  report('refine: the API refined frame, edge lengths kept closer', { max_abs_diff: dRef, mms_pct: mmsChange, refined_pct: refinedChange });
+  await page.uncheck('#refine');
+
   // Blend: equal weights on the three poses.
   await page.click('.tabs button[data-mode=blend]');
   await page.evaluate(() => {
@@ -195,11 +213,9 @@ try {
   await browser.close();
 }
 
-/// Slider input → frame drawn: 100 moves one after the other (each waits for its
-/// frame), then a drag of 100 moves 8 ms apart that does not wait.
-async function bench(page, id) {
-  await page.click('.tabs button[data-mode=scrub]');
-  await page.selectOption('#method', 'mms');
+/// 100 slider moves one after the other, each waiting for its frame: the times and
+/// their order statistics.
+async function timedMoves(page) {
   const timed = await page.evaluate(async () => {
     const h = window.__shapeshift;
     const s = document.getElementById('delta');
@@ -231,8 +247,16 @@ async function bench(page, id) {
   const moves = timed.times;
   const medianOf = (k) => moves.map((m) => m[k]).sort((a, b) => a - b)[49];
   const sorted = moves.map((m) => m.total).sort((a, b) => a - b);
-  const median = sorted[49];
-  const p95 = sorted[94];
+  return { timed, moves, medianOf, sorted, median: sorted[49], p95: sorted[94] };
+}
+
+/// Slider input → frame drawn: 100 moves one after the other (each waits for its
+/// frame), then a drag of 100 moves 8 ms apart that does not wait; then the 100
+/// moves again with Refine on.
+async function bench(page, id) {
+  await page.click('.tabs button[data-mode=scrub]');
+  await page.selectOption('#method', 'mms');
+  const { timed, moves, medianOf, sorted, median, p95 } = await timedMoves(page);
   const drag = await page.evaluate(async () => {
     const h = window.__shapeshift;
     const s = document.getElementById('delta');
@@ -262,6 +286,20 @@ async function bench(page, id) {
     drag_max_inflight: drag.maxInflight,
     drag_settle_ms: drag.settle_ms,
   });
-  writeFileSync(join(out, 'viewer-bench.json'), JSON.stringify({ session: id, moves, median, p95, drag }, null, 1));
   expect(drag.maxInflight <= 2, `a drag piled up ${drag.maxInflight} requests`);
+  // The same moves refined: the first move into each grid cell builds its nodes.
+  await page.check('#refine');
+  const refined = await timedMoves(page);
+  await page.uncheck('#refine');
+  await page.waitForFunction(() => window.__shapeshift.drawn(0)?.refine === 0 && window.__shapeshift.inflight === 0);
+  report('benchmark: slider input to frame drawn, Refine on (16 iterations)', {
+    moves: 100,
+    renders: refined.timed.renders,
+    median_ms: refined.median,
+    p95_ms: refined.p95,
+    max_ms: refined.sorted[99],
+    median_fetch_ms: refined.medianOf('fetch'),
+  });
+  const summary = { session: id, moves, median, p95, drag, refined: { moves: refined.moves, median: refined.median, p95: refined.p95 } };
+  writeFileSync(join(out, 'viewer-bench.json'), JSON.stringify(summary, null, 1));
 }
