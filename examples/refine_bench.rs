@@ -6,7 +6,7 @@
 //! deviation and the volume change against the blend of the ends, the inverted and
 //! the folded triangles, and for the synthetic characters the ground-truth error (mean
 //! over δ = 0.25, 0.5, 0.75); at δ = 0.5 (a node of the refinement's grid) and at
-//! δ = 7/16 (`mid_cell`, halfway between two). Times per frame at 7/16: `ms_first` the
+//! δ = 5/12 (`mid_cell`, halfway between two). Times per frame at 5/12: `ms_first` the
 //! pair's first frame (it builds two nodes), `ms` once they are built, `ms_sweep` a
 //! 61-frame sweep of a pair from none built. Each measure also per pair (`per_pair`,
 //! in the order of `pairs`). One JSON line per input and method: linear, gradient,
@@ -128,9 +128,9 @@ fn reference_pairs(name: &str, set: PoseSet) -> Input {
     }
 }
 
-/// δ between two of the refinement's grid nodes (3/8 and 1/2): the frames a slider
-/// shows most, and the grid's worst case.
-const MID_CELL: f64 = 7.0 / 16.0;
+/// δ halfway between two of the refinement's grid nodes (1/3 and 1/2): the grid's
+/// worst case.
+const MID_CELL: f64 = 5.0 / 12.0;
 
 /// Frames in the slider sweep (δ = 0, 1/60, …, 1).
 const SWEEP: usize = 61;

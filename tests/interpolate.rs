@@ -360,7 +360,7 @@ fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
     let topo = set.topology();
     let (i, j) = (0, 1);
     let (a, b) = (set.pose(i), set.pose(j));
-    let mid = 7.0 / 16.0;
+    let mid = 5.0 / 12.0;
     let mut scratch = interp.scratch();
     let mut cold = Vec::new();
     interp
@@ -373,8 +373,8 @@ fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
             .unwrap();
         edge_length_distortion(topo, a, b, &x, d)
     };
-    // Midway between the nodes δ = 3/8 and 1/2: about as close as the nodes themselves.
-    let (low, high) = (edge(0.375, REFINED), edge(0.5, REFINED));
+    // Midway between the nodes δ = 1/3 and 1/2: about as close as the nodes themselves.
+    let (low, high) = (edge(1.0 / 3.0, REFINED), edge(0.5, REFINED));
     let between = edge(mid, REFINED);
     let plain = edge(mid, Interpolation::from(InterpMethod::Mms));
     assert!(
@@ -395,9 +395,9 @@ fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
     assert!((v(&cold) - target).abs() <= 1e-3 * target.abs());
     // More pairs' nodes than a session keeps, then the first frame again: the same bits.
     let mut other = Vec::new();
-    for (p, q) in [(1, 2), (2, 3), (3, 4), (4, 0), (2, 0)] {
-        for k in 1..8 {
-            let d = k as f64 / 8.0 - 1.0 / 32.0;
+    for (p, q) in [(1, 2), (2, 3), (3, 4), (4, 0), (2, 0), (3, 1), (4, 2)] {
+        for k in 1..7 {
+            let d = k as f64 / 6.0 - 1.0 / 24.0;
             interp
                 .frame_refined(p, q, d, REFINED, &mut scratch, &mut other)
                 .unwrap();

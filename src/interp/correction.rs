@@ -1,5 +1,5 @@
 //! Refined pair frames at a slider's pace (beyond the paper). A pair's refinement is
-//! computed at the nodes of a grid in δ, δ = k/8, and kept as a correction: the
+//! computed at the nodes of a grid in δ, δ = k/6, and kept as a correction: the
 //! refined frame minus the solved one. A frame between two nodes is solved, then moved
 //! by its two nodes' corrections blended linearly in δ (then its volume is held). The
 //! corrections change slowly along δ (they vanish at both ends), so the blend is
@@ -16,9 +16,9 @@ use super::{InterpMethod, Interpolation};
 use crate::math::{Point, Vector};
 
 /// Cells of the δ grid: the nodes are δ = k / CELLS.
-pub(super) const CELLS: usize = 8;
+pub(super) const CELLS: usize = 6;
 
-/// Nodes a session keeps (four pairs' interiors and some).
+/// Nodes a session keeps (six pairs' interior nodes and two).
 pub(super) const CAPACITY: usize = 32;
 
 /// Which refined frame a node is.
@@ -155,10 +155,10 @@ mod tests {
 
     #[test]
     fn a_frame_blends_the_two_nodes_of_its_cell_and_the_ends_are_left_out() {
-        assert_eq!(stencil(0.5), Some(vec![(4, 1.0)]));
-        assert_eq!(stencil(7.0 / 16.0), Some(vec![(3, 0.5), (4, 0.5)]));
-        assert_eq!(stencil(1.0 / 32.0), Some(vec![(1, 0.25)]));
-        assert_eq!(stencil(31.0 / 32.0), Some(vec![(7, 0.25)]));
+        assert_eq!(stencil(0.5), Some(vec![(3, 1.0)]));
+        assert_eq!(stencil(5.0 / 12.0), Some(vec![(2, 0.5), (3, 0.5)]));
+        assert_eq!(stencil(1.0 / 24.0), Some(vec![(1, 0.25)]));
+        assert_eq!(stencil(23.0 / 24.0), Some(vec![(5, 0.25)]));
         for outside in [0.0, 1.0, -0.5, 1.5, f64::NAN] {
             assert_eq!(stencil(outside), None, "{outside}");
         }

@@ -942,7 +942,7 @@ mod tests {
         let mut scratch = interp.scratch();
         let how = Interpolation::new(None, Some(8)).unwrap();
         let (mut by_node, mut own) = (Vec::new(), Vec::new());
-        for d in [0.125, 0.5, 0.875] {
+        for d in [1.0 / 6.0, 0.5, 5.0 / 6.0] {
             interp
                 .frame_refined(1, 2, d, how, &mut scratch, &mut by_node)
                 .unwrap();
