@@ -375,7 +375,7 @@ paths:
         - {name: deltas, in: query, description: 'δ values, comma separated, each from −1 to 2; exactly one of deltas or count (an empty value is an absent one).', schema: {type: string}}
         - {name: count, in: query, description: 'N frames at δ = k/(N−1); at most --max-frames.', schema: {type: integer, minimum: 1, maximum: 100000}}
         - {name: method, in: query, schema: {type: string, enum: [mms, linear, gradient], default: mms}}
-        - {name: refine, in: query, description: 'Near-isometric refinement iterations after each frame''s solve (0: none, the default for every method; docs/decisions.md, "Near-isometric refinement").', schema: {type: integer, minimum: 0, maximum: 64, default: 0}}
+        - {name: refine, in: query, description: 'Near-isometric refinement iterations after each frame''s solve (0: none, the default for every method). A frame between two poses (0 < δ < 1) takes the corrections of the refinement grid''s nodes δ = k/6 around it, each refined with this many iterations and kept by the session, so a pair''s first refined frames cost the most (docs/decisions.md, "Near-isometric refinement").', schema: {type: integer, minimum: 0, maximum: 64, default: 0}}
         - {name: format, in: query, schema: {type: string, enum: [f32, ndjson, glb], default: f32}}
       responses:
         '200':

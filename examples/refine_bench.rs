@@ -5,7 +5,7 @@
 //! mean and worst over the pairs of the edge-length distortion, the bending (dihedral)
 //! deviation and the volume change against the blend of the ends, the inverted and
 //! the folded triangles, and for the synthetic characters the ground-truth error (mean
-//! over δ = 0.25, 0.5, 0.75); at δ = 0.5 (a node of the refinement's grid) and at
+//! over δ = 0.25, 0.5, 0.75) and the true in-between's inverted triangles; at δ = 0.5 (a node of the refinement's grid) and at
 //! δ = 5/12 (`mid_cell`, halfway between two). Times per frame at 5/12: `ms_first` the
 //! pair's first frame (it builds two nodes), `ms` once they are built, `ms_sweep` a
 //! 61-frame sweep of a pair from none built. Each measure also per pair (`per_pair`,
@@ -199,6 +199,10 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
                 let at = [0.25, 0.5, 0.75].map(&mut error);
                 rows.truth.push(at.iter().sum::<f64>() / 3.0);
                 rows.truth_mid.push(error(MID_CELL));
+                // The true in-between's own count: articulated motion turns some
+                // triangles away from both ends' normals.
+                let inverted = inverted_triangles(topo, a, b, &truth(k, 0.5));
+                rows.truth_inverted.push(inverted as f64);
             }
         }
         rows.print(input, name);
@@ -213,6 +217,7 @@ struct Rows {
     mid: Vec<[f64; 5]>,
     truth: Vec<f64>,
     truth_mid: Vec<f64>,
+    truth_inverted: Vec<f64>,
     first: Vec<f64>,
     ms: Vec<f64>,
     sweep: Vec<f64>,
@@ -238,6 +243,7 @@ impl Rows {
                 "edge_pct": stat(&column(half, 0)), "bending_rad": stat(&column(half, 1)),
                 "volume_pct": stat(&column(half, 2)), "inverted": stat(&column(half, 3)),
                 "folded": stat(&column(half, 4)), "truth_error_pct": stat(&self.truth),
+                "truth_inverted": stat(&self.truth_inverted),
                 "mid_cell": {
                     "delta": MID_CELL,
                     "edge_pct": stat(&column(mid, 0)), "bending_rad": stat(&column(mid, 1)),

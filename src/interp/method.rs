@@ -41,12 +41,13 @@ pub struct Interpolation {
 }
 
 impl Interpolation {
-    /// Refinement iterations when the caller gives none: none. On the shared cat the
-    /// refinement's edge-length gain costs bending (dihedral deviation from the ends'
-    /// blend +28 % at 4 iterations, +66 % at 8) and 4–11× the frame time
-    /// (docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
+    /// Refinement iterations when the caller gives none: none, so a caller who does
+    /// not ask gets the paper's frames. A pair's first refined frame builds two grid
+    /// nodes (~100 ms on the cat at 16 iterations, seconds at a million triangles;
+    /// docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
     pub const DEFAULT_REFINE: usize = 0;
-    /// Most refinement iterations a frame may ask for (16 take ~19 ms on the cat).
+    /// Most refinement iterations a frame may ask for (a node of 64 takes ~190 ms on
+    /// the cat, one thread).
     pub const MAX_REFINE: usize = 64;
 
     /// `method` (absent: mms) with `refine` iterations (absent: [`Self::DEFAULT_REFINE`]
