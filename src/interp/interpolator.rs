@@ -475,8 +475,8 @@ impl Interpolator {
     /// Frames between `from` and `to` at each of `deltas` (at most
     /// `batch.frames()`) into `out`, with one pass of the solve for all of them
     /// ([`PoissonSystem::solve_columns`]): the positions [`Self::frame_refined`] gives
-    /// one by one, bit for bit (each frame refined on its own), faster per frame
-    /// ([`Self::batches`]).
+    /// one by one, bit for bit (the grid nodes the refined frames need are built first,
+    /// in parallel), faster per frame ([`Self::batches`]).
     #[allow(clippy::too_many_arguments)]
     pub fn frames_batch(
         &self,
