@@ -156,11 +156,12 @@ fn signed_angle(x: &[Point], h: [u32; 4]) -> f64 {
     (na.cross(&nb).dot(&e) / e.norm()).atan2(na.dot(&nb))
 }
 
-/// Charbonnier's 2ε(√(r² + ε²) − ε) (r² near 0, 2ε|r| far) and its derivative.
+/// Charbonnier's ρ = 2ε(√(r² + ε²) − ε) (r² near 0, 2ε|r| far) and √(r² + ε²): its
+/// derivative is 2εr / √(r² + ε²), a division each caller folds into its own.
 #[inline]
 fn charbonnier(r: f64, eps: f64) -> (f64, f64) {
-    let s = (r * r + eps * eps).sqrt();
-    (2.0 * eps * (s - eps), 2.0 * eps * r / s)
+    let root = (r * r + eps * eps).sqrt();
+    (2.0 * eps * (root - eps), root)
 }
 
 /// Per-thread workspace: the frame's targets, gradients, the trial point and the
@@ -454,9 +455,11 @@ fn energy(
         if !(len > 0.0 && l > 0.0) {
             continue;
         }
-        let (fv, dv) = charbonnier((len - l) / l, EPS_EDGE);
+        let r = (len - l) / l;
+        let (fv, root) = charbonnier(r, EPS_EDGE);
         f += fv;
-        let de = e * (dv / (l * len));
+        // ρ'(r) / (L |e|), one division.
+        let de = e * (2.0 * EPS_EDGE * r / (root * l * len));
         g[j] += de;
         g[i] -= de;
     }
@@ -492,8 +495,10 @@ fn hinge(x: &[Point], h: [u32; 4], target: [f64; 2], g: &mut [Vector]) -> f64 {
         sin * target[0] - cos * target[1],
         cos * target[0] + sin * target[1],
     );
-    let (fv, dv) = charbonnier(angle(s, c), EPS_ANGLE);
-    let k = -BENDING * dv / (la * lb);
+    let r = angle(s, c);
+    let (fv, root) = charbonnier(r, EPS_ANGLE);
+    // −β ρ'(r) / (|N_A|² |N_B|²), one division.
+    let k = -BENDING * 2.0 * EPS_ANGLE * r / (root * la * lb);
     let (ca, cb) = (na * (k * lb), nb * (k * la));
     g[a] += ca * el;
     g[i] += ca * (xa - xj).dot(&en);
@@ -504,8 +509,9 @@ fn hinge(x: &[Point], h: [u32; 4], target: [f64; 2], g: &mut [Vector]) -> f64 {
     BENDING * fv
 }
 
-/// atan2(s, c): near 0 (|s| ≤ c/4, most hinges once solved) by its odd series to
-/// t¹⁵ (the rest below 4·10⁻¹²), cheaper than the library's.
+/// atan2(s, c): near 0 (|s| ≤ c/4, most hinges once solved) by its odd series, to
+/// t⁷ for |t| ≤ 1/16 and to t¹⁵ beyond (the rest below 4·10⁻¹² either way), cheaper
+/// than the library's.
 #[inline]
 fn angle(s: f64, c: f64) -> f64 {
     if !(c > 0.0 && s.abs() <= 0.25 * c) {
@@ -513,6 +519,9 @@ fn angle(s: f64, c: f64) -> f64 {
     }
     let t = s / c;
     let u = t * t;
+    if u <= 1.0 / 256.0 {
+        return t * (1.0 + u * (-1.0 / 3.0 + u * (1.0 / 5.0 - u / 7.0)));
+    }
     let series = 1.0 / 13.0 - u / 15.0;
     let series = -1.0 / 11.0 + u * series;
     let series = 1.0 / 9.0 + u * series;
@@ -733,7 +742,7 @@ mod tests {
     #[test]
     fn the_series_arctangent_is_the_librarys() {
         for k in -400..=400 {
-            let a = k as f64 * 0.004; // −1.6 … 1.6 rad: both branches
+            let a = k as f64 * 0.004; // −1.6 … 1.6 rad: both series and the library
             for r in [0.5, 1.0, 3.0] {
                 let (s, c) = (r * a.sin(), r * a.cos());
                 let e = (angle(s, c) - s.atan2(c)).abs();
