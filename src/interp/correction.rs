@@ -43,6 +43,19 @@ impl NodeKey {
         }
     }
 
+    /// The keys of a [`stencil`]'s nodes.
+    pub fn of(
+        from: usize,
+        to: usize,
+        how: Interpolation,
+        stencil: &[(usize, f64)],
+    ) -> Vec<NodeKey> {
+        stencil
+            .iter()
+            .map(|&(node, _)| NodeKey::new(from, to, how, node))
+            .collect()
+    }
+
     pub fn delta(&self) -> f64 {
         self.node as f64 / CELLS as f64
     }

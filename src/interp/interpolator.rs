@@ -244,10 +244,7 @@ impl Interpolator {
             self.refine(&weights, how.refine, scratch, out);
             return Ok(());
         };
-        let keys: Vec<NodeKey> = stencil
-            .iter()
-            .map(|&(n, _)| NodeKey::new(from, to, how, n))
-            .collect();
+        let keys = NodeKey::of(from, to, how, &stencil);
         self.build_nodes(&keys)?;
         for (k, &(_, w)) in keys.iter().zip(&stencil) {
             let c = self.node(k, scratch)?;
@@ -525,8 +522,8 @@ impl Interpolator {
         self.system.batch_positions(lerp, batch, out);
         let mut nodes: Vec<NodeKey> = Vec::new();
         for &d in deltas.iter().filter(|&&d| refines(how, from, to, d)) {
-            for (node, _) in correction::stencil(d).unwrap_or_default() {
-                let key = NodeKey::new(from, to, how, node);
+            let stencil = correction::stencil(d).unwrap_or_default();
+            for key in NodeKey::of(from, to, how, &stencil) {
                 if !nodes.contains(&key) {
                     nodes.push(key);
                 }

@@ -217,7 +217,7 @@ pub(super) fn refine(
 
 /// One Newton step of the frame `out`'s volume towards `volume` (closed meshes) along
 /// K⁻¹∇V.
-pub(super) fn hold(
+fn hold(
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
     volume: Option<f64>,
@@ -240,7 +240,8 @@ fn edge_weights(data: &ShellData, length: &[f64], x: &[Point], w: &mut Vec<f64>)
     w.clear();
     w.extend(data.edges.iter().zip(length).map(|(&[i, j], &l)| {
         let r = ((x[j as usize] - x[i as usize]).norm() - l) / l;
-        2.0 * EPS_EDGE / ((r * r + EPS_EDGE * EPS_EDGE).sqrt() * l * l)
+        let (_, root) = charbonnier(r, EPS_EDGE);
+        2.0 * EPS_EDGE / (root * l * l)
     }));
     let finite = w.iter().filter(|v| v.is_finite());
     let mean = finite.clone().sum::<f64>() / finite.count().max(1) as f64;
