@@ -20,8 +20,8 @@ use std::time::Instant;
 
 use serde_json::json;
 use shapeshift::eval::{
-    bending_deviation, edge_length_distortion, folded_triangles, inbetween_error,
-    inverted_triangles, volume_change,
+    bending_deviation, edge_length_distortion, flipped_triangles, folded_triangles,
+    inbetween_error, inverted_triangles, volume_change,
 };
 use shapeshift::interp::{even_deltas, InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::{Aabb, Point};
@@ -137,13 +137,14 @@ const SWEEP: usize = 61;
 
 /// Edge, bending, volume, inverted and folded of frame `x` against the blend of `a`
 /// and `b` at `d`.
-fn measures(topo: &Topology, a: &[Point], b: &[Point], x: &[Point], d: f64) -> [f64; 5] {
+fn measures(topo: &Topology, a: &[Point], b: &[Point], x: &[Point], d: f64) -> [f64; 6] {
     [
         edge_length_distortion(topo, a, b, x, d) * 100.0,
         bending_deviation(topo, a, b, x, d),
         volume_change(topo, a, b, x, d) * 100.0,
         inverted_triangles(topo, a, b, x) as f64,
         folded_triangles(topo, a, b, x) as f64,
+        flipped_triangles(topo, a, b, x) as f64,
     ]
 }
 
@@ -203,6 +204,8 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
                 // triangles away from both ends' normals.
                 let inverted = inverted_triangles(topo, a, b, &truth(k, 0.5));
                 rows.truth_inverted.push(inverted as f64);
+                let flipped = flipped_triangles(topo, a, b, &truth(k, 0.5));
+                rows.truth_flipped.push(flipped as f64);
             }
         }
         rows.print(input, name);
@@ -213,11 +216,12 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
 /// errors, and the times.
 #[derive(Default)]
 struct Rows {
-    half: Vec<[f64; 5]>,
-    mid: Vec<[f64; 5]>,
+    half: Vec<[f64; 6]>,
+    mid: Vec<[f64; 6]>,
     truth: Vec<f64>,
     truth_mid: Vec<f64>,
     truth_inverted: Vec<f64>,
+    truth_flipped: Vec<f64>,
     first: Vec<f64>,
     ms: Vec<f64>,
     sweep: Vec<f64>,
@@ -225,7 +229,7 @@ struct Rows {
 
 impl Rows {
     fn print(&self, input: &Input, name: &str) {
-        let column = |v: &[[f64; 5]], m: usize| v.iter().map(|x| x[m]).collect::<Vec<_>>();
+        let column = |v: &[[f64; 6]], m: usize| v.iter().map(|x| x[m]).collect::<Vec<_>>();
         let stat = |v: &[f64]| {
             if v.is_empty() {
                 return serde_json::Value::Null;
@@ -243,18 +247,21 @@ impl Rows {
                 "edge_pct": stat(&column(half, 0)), "bending_rad": stat(&column(half, 1)),
                 "volume_pct": stat(&column(half, 2)), "inverted": stat(&column(half, 3)),
                 "folded": stat(&column(half, 4)), "truth_error_pct": stat(&self.truth),
-                "truth_inverted": stat(&self.truth_inverted),
+                "flipped": stat(&column(half, 5)), "truth_inverted": stat(&self.truth_inverted),
+                "truth_flipped": stat(&self.truth_flipped),
                 "mid_cell": {
                     "delta": MID_CELL,
                     "edge_pct": stat(&column(mid, 0)), "bending_rad": stat(&column(mid, 1)),
                     "volume_pct": stat(&column(mid, 2)), "inverted": stat(&column(mid, 3)),
-                    "folded": stat(&column(mid, 4)), "truth_error_pct": stat(&self.truth_mid),
+                    "folded": stat(&column(mid, 4)), "flipped": stat(&column(mid, 5)),
+                    "truth_error_pct": stat(&self.truth_mid),
                 },
                 "ms": stat(&self.ms), "ms_first": stat(&self.first), "ms_sweep": stat(&self.sweep),
                 "pairs": input.pairs, "per_pair": {
                     "edge_pct": each(&column(half, 0)), "bending_rad": each(&column(half, 1)),
                     "volume_pct": each(&column(half, 2)), "inverted": each(&column(half, 3)),
-                    "folded": each(&column(half, 4)), "truth_error_pct": each(&self.truth),
+                    "folded": each(&column(half, 4)), "flipped": each(&column(half, 5)),
+                    "truth_error_pct": each(&self.truth),
                     "mid_cell_edge_pct": each(&column(mid, 0)),
                 },
             })

@@ -316,6 +316,7 @@ fn eval_reports_every_measure_for_every_method() {
             assert!(d[k].as_f64().unwrap() >= 0.0, "{m} {k}: {d}");
         }
         assert!(d["folded_triangles"].as_u64().is_some(), "{m}: {d}");
+        assert!(d["flipped_triangles"].as_u64().is_some(), "{m}: {d}");
         assert!(r["frame_ms"].as_f64().unwrap() > 0.0);
     }
     let edge = |m: &str| {

@@ -8,8 +8,8 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use serde_json::{json, Map, Value};
 use shapeshift::eval::{
-    area_distortion, bending_deviation, boundary_error, edge_length_distortion, folded_triangles,
-    inbetween_error, inverted_triangles, volume_change,
+    area_distortion, bending_deviation, boundary_error, edge_length_distortion, flipped_triangles,
+    folded_triangles, inbetween_error, inverted_triangles, volume_change,
 };
 use shapeshift::interp::{FrameScratch, InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
@@ -177,6 +177,7 @@ impl Evaluator<'_> {
                     "volume": volume_change(topo, a, b, x, delta),
                     "folded_triangles": folded_triangles(topo, a, b, x),
                     "inverted_triangles": inverted_triangles(topo, a, b, x),
+                    "flipped_triangles": flipped_triangles(topo, a, b, x),
                 }),
             );
         }
@@ -218,6 +219,7 @@ fn summarize(reports: &[Value], name: &str) -> Value {
         "volume",
         "folded_triangles",
         "inverted_triangles",
+        "flipped_triangles",
     ] {
         let v: Vec<f64> = reports.iter().filter_map(|r| at(r, k)).collect();
         let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;

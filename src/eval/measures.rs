@@ -1,6 +1,8 @@
 //! Quality measures of DESIGN ("Quality measures"): in-between error against ground
 //! truth, edge-length and area distortion, boundary error.
 
+use rayon::prelude::*;
+
 use crate::geom::rigid_fit;
 use crate::math::{Aabb, Point, Vector};
 use crate::mesh::Topology;
@@ -176,6 +178,71 @@ pub fn inverted_triangles(
         .count()
 }
 
+/// Triangles turned over against their surroundings. The rotation that best carries
+/// a triangle's ring (the vertices of every triangle sharing a vertex with it) from
+/// one shape onto another turns its normal there; where the end poses agree so (the
+/// start's normal turned onto the end faces the end's, less than 90° apart), the
+/// triangle is flipped when its frame normal faces away from both end normals turned
+/// onto the frame. A rigid motion of the ring flips nothing, so articulated motion
+/// counts only where a triangle folds over its neighbours.
+pub fn flipped_triangles(
+    topo: &Topology,
+    start: &[Point],
+    end: &[Point],
+    frame: &[Point],
+) -> usize {
+    let rings = TriangleRings::new(topo);
+    let tris = topo.triangles();
+    (0..tris.len())
+        .into_par_iter()
+        .filter(|&t| {
+            let ring = rings.of(t);
+            // The cosine between x's normal turned onto y and y's own.
+            let facing = |x: &[Point], y: &[Point]| {
+                let fit = rigid_fit(ring.iter().map(|&v| (x[v as usize], y[v as usize], 1.0)));
+                (fit.rotation * normal(x, &tris[t])).dot(&normal(y, &tris[t]))
+            };
+            facing(start, end) > 0.0 && facing(start, frame) < 0.0 && facing(end, frame) < 0.0
+        })
+        .count()
+}
+
+/// Each triangle's ring: the vertices of the triangles that share a vertex with it.
+struct TriangleRings {
+    start: Vec<usize>,
+    vertices: Vec<u32>,
+}
+
+impl TriangleRings {
+    fn new(topo: &Topology) -> TriangleRings {
+        let tris = topo.triangles();
+        let mut around = vec![Vec::new(); topo.vertex_count()];
+        for (t, tri) in tris.iter().enumerate() {
+            for &v in tri {
+                around[v as usize].push(t as u32);
+            }
+        }
+        let mut start = vec![0];
+        let mut vertices = Vec::new();
+        let mut ring = Vec::new();
+        for tri in tris {
+            ring.clear();
+            for &v in tri {
+                ring.extend(around[v as usize].iter().flat_map(|&s| tris[s as usize]));
+            }
+            ring.sort_unstable();
+            ring.dedup();
+            vertices.extend_from_slice(&ring);
+            start.push(vertices.len());
+        }
+        TriangleRings { start, vertices }
+    }
+
+    fn of(&self, t: usize) -> &[u32] {
+        &self.vertices[self.start[t]..self.start[t + 1]]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,6 +277,50 @@ mod tests {
         assert!((area_distortion(&topo, &x, &x, &half, 0.5) - 0.75).abs() < 1e-12);
         assert_eq!(boundary_error(&x, &x), 0.0);
         assert!((boundary_error(&half, &x) - (0.5 * 2f64.sqrt()) / 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    /// A 5 × 5 grid of unit squares' vertices, two triangles a square, facing +z.
+    fn grid() -> (Topology, Vec<Point>) {
+        let x = (0..25)
+            .map(|i| Point::new((i % 5) as f64, (i / 5) as f64, 0.0))
+            .collect();
+        let mut tris = Vec::new();
+        for r in 0..4u32 {
+            for c in 0..4u32 {
+                let v = r * 5 + c;
+                tris.extend([[v, v + 1, v + 6], [v, v + 6, v + 5]]);
+            }
+        }
+        (Topology::new(25, tris), x)
+    }
+
+    #[test]
+    fn a_flip_is_a_triangle_turned_over_its_neighbours_not_a_turn_of_the_whole() {
+        let (topo, x) = grid();
+        let turn = |deg: f64| {
+            let r = Rotation::from_axis_angle(&Vector::x_axis(), deg.to_radians());
+            x.iter().map(|p| r * p).collect::<Vec<_>>()
+        };
+        // The whole sheet turned past both ends faces away from their normals, but no
+        // triangle turns against its neighbours.
+        let (end, past) = (turn(80.0), turn(220.0));
+        assert_eq!(inverted_triangles(&topo, &x, &end, &past), 32);
+        assert_eq!(flipped_triangles(&topo, &x, &end, &past), 0);
+        assert_eq!(flipped_triangles(&topo, &x, &end, &turn(40.0)), 0);
+        // Vertex 12 (the centre) pushed in the plane across its ring's right side: the
+        // triangles it drags over face down among neighbours facing up.
+        let mut over = x.clone();
+        over[12] = Point::new(3.4, 2.3, 0.0);
+        let flipped = flipped_triangles(&topo, &x, &x, &over);
+        let down = topo
+            .triangles()
+            .iter()
+            .filter(|t| normal(&over, t).z < 0.0)
+            .count();
+        assert!(
+            down > 0 && flipped == down,
+            "{flipped} flipped, {down} facing down"
+        );
     }
 
     #[test]
