@@ -2,7 +2,7 @@
 //! in-between error against ground truth on synthetic characters.
 
 use shapeshift::eval::{
-    bending_deviation, boundary_error, edge_length_distortion, inbetween_error,
+    bending_deviation, boundary_error, edge_length_distortion, flipped_triangles, inbetween_error,
 };
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
@@ -351,6 +351,44 @@ fn refinement_brings_edge_lengths_closer_bends_little_more_and_leaves_the_end_po
     assert!(
         edge_length_distortion(topo, a, b, &refined, 0.5)
             < edge_length_distortion(topo, a, b, &plain, 0.5)
+    );
+}
+
+#[test]
+fn refinement_turns_no_more_triangles_over_than_the_solve() {
+    // The refinement bench's slender chain: five parts bent up to 120°, pose 1 to each
+    // later pose, where its true in-betweens flip 3 triangles in all (refine_bench).
+    let c = Character::new(
+        CharacterKind::Slender { parts: 5 },
+        &CharacterParams::default(),
+    );
+    let range = PoseRange {
+        max_bend: 120f64.to_radians(),
+        ..Default::default()
+    };
+    let mut keys = vec![JointPose::rest(c.part_count())];
+    keys.extend((1..6u64).map(|s| c.random_pose(s * 5 + 2, &range)));
+    let set = c.pose_set(&keys).unwrap();
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    let interp = Interpolator::new(&set, &cfg).unwrap();
+    let topo = set.topology();
+    let mut scratch = interp.scratch();
+    let (mut plain, mut refined) = (Vec::new(), Vec::new());
+    let (mut solved, mut after) = (0, 0);
+    for j in 2..keys.len() {
+        let (a, b) = (set.pose(1), set.pose(j));
+        interp
+            .frame(1, j, 0.5, InterpMethod::Mms, &mut scratch, &mut plain)
+            .unwrap();
+        interp
+            .frame_refined(1, j, 0.5, REFINED, &mut scratch, &mut refined)
+            .unwrap();
+        solved += flipped_triangles(topo, a, b, &plain);
+        after += flipped_triangles(topo, a, b, &refined);
+    }
+    assert!(
+        after <= solved,
+        "{after} triangles flipped in the refined frames, {solved} as solved"
     );
 }
 

@@ -27,6 +27,10 @@ const EPS_EDGE: f64 = 2e-3;
 const EPS_ANGLE: f64 = 6e-3;
 /// Weight of the squared relative volume change (closed meshes).
 const VOLUME: f64 = 100.0;
+/// Weight of the term that keeps triangles from turning over against the solved
+/// frame, and the cosine (73°) past which it acts (measured in docs/decisions.md).
+const KEEP_FACING: f64 = 0.01;
+const FACING: f64 = 0.3;
 /// Armijo's sufficient-decrease constant and the smallest step tried.
 const ARMIJO: f64 = 1e-4;
 const MIN_STEP: f64 = 1.0 / 1024.0;
@@ -177,6 +181,8 @@ pub struct RefineScratch {
     factor: EdgeFactor,
     /// The volume the frame is held to (closed meshes): Σ_p w_p V_p.
     volume: Option<f64>,
+    /// Each triangle's unit normal in the solved frame.
+    solved_normals: Vec<Vector>,
     g: Vec<Vector>,
     trial_g: Vec<Vector>,
     trial: Vec<Point>,
@@ -206,6 +212,7 @@ pub(super) fn refine(
         return;
     };
     targets(data, weights, volume, scratch);
+    unit_normals(triangles, out, &mut scratch.solved_normals);
     edge_weights(data, &scratch.length, out, &mut scratch.weights);
     if !stiffness.factor(&scratch.weights, &mut scratch.factor) {
         tracing::warn!("the refinement's preconditioner did not factor: frame left as solved");
@@ -293,6 +300,7 @@ fn minimise(
         length,
         turn,
         volume,
+        solved_normals,
         g,
         trial_g,
         trial,
@@ -307,6 +315,7 @@ fn minimise(
         length,
         turn,
         volume: *volume,
+        normals: solved_normals,
     };
     g.resize(n, Vector::zeros());
     trial_g.resize(n, Vector::zeros());
@@ -436,6 +445,8 @@ struct Targets<'a> {
     length: &'a [f64],
     turn: &'a [[f64; 2]],
     volume: Option<f64>,
+    /// The solved frame's unit normals, which the refinement must not turn over.
+    normals: &'a [Vector],
 }
 
 /// The shell energy at `x` and its gradient in `g`: Σ_e ρ_ε((l − L)/L) +
@@ -470,7 +481,52 @@ fn energy(
     if let Some(v0) = t.volume {
         f += volume_term(triangles, v0, x, g);
     }
+    f + keep_facing(triangles, t.normals, x, g)
+}
+
+/// γ Σ_t (c₀ − n_t·m_t)² over the triangles whose unit normal n_t has turned more
+/// than arccos c₀ from m_t, their normal in the solved frame ([`KEEP_FACING`],
+/// [`FACING`]); its gradient added to `g`. The edge and bending terms are robust, so
+/// without it a step may fold a small triangle over to straighten its neighbours.
+fn keep_facing(triangles: &[[u32; 3]], m: &[Vector], x: &[Point], g: &mut [Vector]) -> f64 {
+    let (gamma, c0) = (KEEP_FACING, FACING);
+    let mut f = 0.0;
+    for (t, m) in triangles.iter().zip(m) {
+        let [a, b, c] = t.map(|v| v as usize);
+        let (e1, e2) = (x[b] - x[a], x[c] - x[a]);
+        let n = e1.cross(&e2);
+        let d = n.dot(m);
+        // n̂·m ≥ c₀ without a square root in the common case.
+        if d > 0.0 && d * d >= c0 * c0 * n.norm_squared() {
+            continue;
+        }
+        let len = n.norm();
+        if len == 0.0 {
+            continue;
+        }
+        let nh = n / len;
+        let u = c0 - nh.dot(m);
+        f += gamma * u * u;
+        // ∂(n̂·m)/∂N = (m − n̂(n̂·m))/|N|, N = e1 × e2.
+        let w = (m - nh * nh.dot(m)) * (-2.0 * gamma * u / len);
+        let (gb, gc) = (e2.cross(&w), w.cross(&e1));
+        g[b] += gb;
+        g[c] += gc;
+        g[a] -= gb + gc;
+    }
     f
+}
+
+/// Each triangle's unit normal (zero for a degenerate one).
+fn unit_normals(triangles: &[[u32; 3]], x: &[Point], out: &mut Vec<Vector>) {
+    out.clear();
+    out.extend(triangles.iter().map(|t| {
+        let [a, b, c] = t.map(|v| x[v as usize]);
+        (b - a)
+            .cross(&(c - a))
+            .try_normalize(0.0)
+            .unwrap_or_else(Vector::zeros)
+    }));
 }
 
 /// One hinge's bending term, its gradient added to `g`. The residual θ − Θ comes
@@ -637,6 +693,7 @@ fn axpy(a: f64, x: &[Vector], y: &mut [Vector]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::Rotation;
 
     /// The strip's reduced rows: vertex 0 fixed.
     const ROWS: [Option<u32>; 6] = [None, Some(0), Some(1), Some(2), Some(3), Some(4)];
@@ -668,11 +725,20 @@ mod tests {
             .map(|a| [(a + 0.05).cos(), (a + 0.05).sin()])
             .collect();
         let volume = Some(0.5);
+        // Half the triangles' solved normals turned 120° from where they face now, so
+        // the facing term acts on them.
+        let mut normals = Vec::new();
+        unit_normals(&tris, &x, &mut normals);
+        let away = Rotation::from_axis_angle(&Vector::x_axis(), 2.1);
+        normals.iter_mut().step_by(2).for_each(|n| *n = away * *n);
         let t = Targets {
             length: &length,
             turn: &turn,
             volume,
+            normals: &normals,
         };
+        let mut g = vec![Vector::zeros(); x.len()];
+        assert!(keep_facing(&tris, &normals, &x, &mut g) > 0.0);
         let mut g = vec![Vector::zeros(); x.len()];
         energy(&data, &t, &tris, &x, &mut g);
         let mut scratch = g.clone();
@@ -699,10 +765,13 @@ mod tests {
         let (tris, x) = strip();
         let data = ShellData::new(&tris, std::slice::from_ref(&x), (&ROWS, 5));
         let turn: Vec<[f64; 2]> = data.angles[0].iter().map(|a| [a.cos(), a.sin()]).collect();
+        let mut normals = Vec::new();
+        unit_normals(&tris, &x, &mut normals);
         let t = Targets {
             length: &data.lengths[0],
             turn: &turn,
             volume: None,
+            normals: &normals,
         };
         let mut g = vec![Vector::new(1.0, 1.0, 1.0); x.len()];
         assert_eq!(energy(&data, &t, &tris, &x, &mut g), 0.0);
