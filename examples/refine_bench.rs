@@ -153,6 +153,16 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
     let t = Instant::now();
     let cfg = extract(set, &ExtractParams::default(), &|_, _| {}).expect("extraction");
     let interp = Interpolator::new(set, &cfg).expect("interpolator");
+    // The sweeps' own session, so that no node of theirs is built before them (a pair
+    // and its reverse share nodes); its shell built up front by one refined blend.
+    let sweeper = Interpolator::new(set, &cfg).expect("interpolator");
+    let mut sweep_scratch = sweeper.scratch();
+    let warm = Interpolation::new(Some(InterpMethod::Mms), Some(1)).expect("one iteration");
+    let mut blend = Vec::new();
+    let half = vec![1.0; set.pose_count()];
+    sweeper
+        .blend_refined(&half, warm, &mut sweep_scratch, &mut blend)
+        .expect("blend");
     eprintln!(
         "{}: {} triangles, {} components, prepared in {:.2} s",
         input.name,
@@ -185,10 +195,16 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
             rows.ms.push(times[2]);
             frame(i, j, 0.5, how, &mut out);
             rows.half.push(measures(topo, a, b, &out, 0.5));
-            // A slider's sweep from no node built: the pair the other way round.
+            // A slider's sweep from no node built.
             let total: f64 = even_deltas(SWEEP)
                 .into_iter()
-                .map(|d| frame(j, i, d, how, &mut out))
+                .map(|d| {
+                    let t = Instant::now();
+                    sweeper
+                        .frame_refined(i, j, d, *how, &mut sweep_scratch, &mut blend)
+                        .expect("frame");
+                    t.elapsed().as_secs_f64() * 1e3
+                })
                 .sum();
             rows.sweep.push(total / SWEEP as f64);
             if let Some(truth) = &input.truth {

@@ -43,7 +43,9 @@ impl NodeKey {
         }
     }
 
-    /// The keys of a [`stencil`]'s nodes.
+    /// The keys of a [`stencil`]'s nodes. A pair and its reverse share their nodes (the
+    /// frame from a to b at δ is the frame from b to a at 1 − δ): the keys name the
+    /// pair from its lower pose, so a node is built in that direction whichever asks.
     pub fn of(
         from: usize,
         to: usize,
@@ -52,7 +54,13 @@ impl NodeKey {
     ) -> Vec<NodeKey> {
         stencil
             .iter()
-            .map(|&(node, _)| NodeKey::new(from, to, how, node))
+            .map(|&(node, _)| {
+                if from <= to {
+                    NodeKey::new(from, to, how, node)
+                } else {
+                    NodeKey::new(to, from, how, CELLS - node)
+                }
+            })
             .collect()
     }
 

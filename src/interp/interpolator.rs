@@ -968,6 +968,36 @@ mod tests {
     }
 
     #[test]
+    fn a_pair_and_its_reverse_share_their_nodes() {
+        let (set, config) = session();
+        let interp = Interpolator::new(&set, &config).unwrap();
+        let mut scratch = interp.scratch();
+        let how = Interpolation::new(None, Some(8)).unwrap();
+        let (mut forth, mut back) = (Vec::new(), Vec::new());
+        interp
+            .frame_refined(1, 2, 0.3, how, &mut scratch, &mut forth)
+            .unwrap();
+        let built = interp.corrections.len();
+        assert_eq!(built, 2, "δ = 0.3 lies between the nodes 1/6 and 1/3");
+        interp
+            .frame_refined(2, 1, 0.7, how, &mut scratch, &mut back)
+            .unwrap();
+        assert_eq!(
+            interp.corrections.len(),
+            built,
+            "the reverse builds no node"
+        );
+        // The same frame up to the solve's rounding either way.
+        let size = crate::math::Aabb::of(set.pose(1)).unwrap().diagonal();
+        let off = forth
+            .iter()
+            .zip(&back)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        assert!(off <= 1e-9 * size, "{off:e} apart");
+    }
+
+    #[test]
     fn a_configuration_that_contradicts_itself_is_refused_with_the_reason() {
         let (set, good) = session();
         let refused = |edit: &dyn Fn(&mut PoseConfiguration), says: &str| {
