@@ -8,7 +8,8 @@
 //! solved frame over its target length squared, factored once per frame
 //! (`edge_system`). An iteration costs one 3-column solve and one or two passes over
 //! the edges. On a closed mesh a volume term, then one Newton step, holds the volume
-//! to the poses' blend.
+//! to the poses' blend; a facing term keeps each triangle from turning over against
+//! the solved frame.
 
 use std::sync::OnceLock;
 
@@ -450,7 +451,7 @@ struct Targets<'a> {
 }
 
 /// The shell energy at `x` and its gradient in `g`: Σ_e ρ_ε((l − L)/L) +
-/// β Σ_h ρ_ε(θ − Θ) + w ((V − V*)/V*)².
+/// β Σ_h ρ_ε(θ − Θ) + w ((V − V*)/V*)² + the facing term ([`keep_facing`]).
 fn energy(
     data: &ShellData,
     t: &Targets,
@@ -501,7 +502,8 @@ fn keep_facing(triangles: &[[u32; 3]], m: &[Vector], x: &[Point], g: &mut [Vecto
             continue;
         }
         let len = n.norm();
-        if len == 0.0 {
+        // A triangle degenerate now or as solved (m = 0) has no facing to keep.
+        if len == 0.0 || *m == Vector::zeros() {
             continue;
         }
         let nh = n / len;
