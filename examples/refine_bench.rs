@@ -158,10 +158,10 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
     let sweeper = Interpolator::new(set, &cfg).expect("interpolator");
     let mut sweep_scratch = sweeper.scratch();
     let warm = Interpolation::new(Some(InterpMethod::Mms), Some(1)).expect("one iteration");
-    let mut blend = Vec::new();
-    let half = vec![1.0; set.pose_count()];
+    let mut swept = Vec::new();
+    let even = vec![1.0; set.pose_count()];
     sweeper
-        .blend_refined(&half, warm, &mut sweep_scratch, &mut blend)
+        .blend_refined(&even, warm, &mut sweep_scratch, &mut swept)
         .expect("blend");
     eprintln!(
         "{}: {} triangles, {} components, prepared in {:.2} s",
@@ -201,7 +201,7 @@ fn measure(input: &Input, methods: &[(String, Interpolation)]) {
                 .map(|d| {
                     let t = Instant::now();
                     sweeper
-                        .frame_refined(i, j, d, *how, &mut sweep_scratch, &mut blend)
+                        .frame_refined(i, j, d, *how, &mut sweep_scratch, &mut swept)
                         .expect("frame");
                     t.elapsed().as_secs_f64() * 1e3
                 })

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::geom::rigid_fit;
+use crate::geom::{rigid_fit, triangle_normal};
 use crate::math::{Aabb, Point, Vector};
 use crate::mesh::Topology;
 
@@ -85,13 +85,7 @@ pub fn boundary_error(frame: &[Point], input: &[Point]) -> f64 {
 /// Unit normal of triangle `t` in `x` (zero for a degenerate one).
 fn normal(x: &[Point], t: &[u32; 3]) -> Vector {
     let [a, b, c] = t.map(|v| x[v as usize]);
-    let n = (b - a).cross(&(c - a));
-    let len = n.norm();
-    if len > 0.0 {
-        n / len
-    } else {
-        Vector::zeros()
-    }
+    triangle_normal(&a, &b, &c)
 }
 
 /// The angle between the normals of the two triangles of each interior manifold edge.
@@ -197,12 +191,16 @@ pub fn flipped_triangles(
         .into_par_iter()
         .filter(|&t| {
             let ring = rings.of(t);
-            // The cosine between x's normal turned onto y and y's own.
-            let facing = |x: &[Point], y: &[Point]| {
+            let [ns, ne, nf] = [start, end, frame].map(|x| normal(x, &tris[t]));
+            // The cosine between x's normal n turned onto y and y's own, ny.
+            let facing = |x: &[Point], n: Vector, y: &[Point], ny: Vector| {
                 let fit = rigid_fit(ring.iter().map(|&v| (x[v as usize], y[v as usize], 1.0)));
-                (fit.rotation * normal(x, &tris[t])).dot(&normal(y, &tris[t]))
+                (fit.rotation * n).dot(&ny)
             };
-            facing(start, end) > 0.0 && facing(start, frame) < 0.0 && facing(end, frame) < 0.0
+            // Most triangles face their start: one fit decides them.
+            facing(start, ns, frame, nf) < 0.0
+                && facing(end, ne, frame, nf) < 0.0
+                && facing(start, ns, end, ne) > 0.0
         })
         .count()
 }

@@ -1,6 +1,6 @@
 //! Per-triangle deformation gradient (DESIGN "Deformation gradient", paper §4.2).
 
-use crate::math::{Matrix3, Point};
+use crate::math::{Matrix3, Point, Vector};
 
 /// The frame [x1−x3, x2−x3, n] of a triangle, n its unit normal (zero if degenerate).
 pub fn triangle_frame(a: &Point, b: &Point, c: &Point) -> Matrix3 {
@@ -10,6 +10,17 @@ pub fn triangle_frame(a: &Point, b: &Point, c: &Point) -> Matrix3 {
     let len = n.norm();
     let n = if len > 0.0 { n / len } else { n };
     Matrix3::from_columns(&[e1, e2, n])
+}
+
+/// The unit normal of triangle abc, (b − a) × (c − a) normalised (zero if degenerate).
+pub fn triangle_normal(a: &Point, b: &Point, c: &Point) -> Vector {
+    let n = (b - a).cross(&(c - a));
+    let len = n.norm();
+    if len > 0.0 {
+        n / len
+    } else {
+        Vector::zeros()
+    }
 }
 
 /// The area of triangle abc.

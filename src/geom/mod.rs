@@ -7,7 +7,7 @@ mod rigid_fit;
 mod slerp;
 mod volume;
 
-pub use gradient::{deformation_gradient, triangle_area, triangle_frame};
+pub use gradient::{deformation_gradient, triangle_area, triangle_frame, triangle_normal};
 pub use polar::{polar, Polar};
 pub use rigid_fit::{rigid_fit, RigidTransform};
 pub use slerp::{slerp, slerp_lanes};

@@ -33,7 +33,7 @@ pub(super) struct NodeKey {
 }
 
 impl NodeKey {
-    pub fn new(from: usize, to: usize, how: Interpolation, node: usize) -> NodeKey {
+    fn new(from: usize, to: usize, how: Interpolation, node: usize) -> NodeKey {
         NodeKey {
             from,
             to,

@@ -43,7 +43,7 @@ pub struct Interpolation {
 impl Interpolation {
     /// Refinement iterations when the caller gives none: none, so a caller who does
     /// not ask gets the paper's frames. A pair's first refined frame builds two grid
-    /// nodes (~80 ms on the cat at 16 iterations, seconds at a million triangles;
+    /// nodes (~90 ms on the cat at 16 iterations, seconds at a million triangles;
     /// docs/decisions.md, "Near-isometric refinement"); it is the caller's choice.
     pub const DEFAULT_REFINE: usize = 0;
     /// Most refinement iterations a frame may ask for (a node of 64 takes ~190 ms on

@@ -15,6 +15,7 @@ use std::sync::OnceLock;
 
 use super::edge_system::{EdgeFactor, EdgeSystem};
 use super::poisson::{PoissonScratch, PoissonSystem};
+use crate::geom::triangle_normal;
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
 
@@ -507,10 +508,11 @@ fn keep_facing(triangles: &[[u32; 3]], m: &[Vector], x: &[Point], g: &mut [Vecto
             continue;
         }
         let nh = n / len;
-        let u = c0 - nh.dot(m);
+        let cos = nh.dot(m);
+        let u = c0 - cos;
         f += gamma * u * u;
         // ∂(n̂·m)/∂N = (m − n̂(n̂·m))/|N|, N = e1 × e2.
-        let w = (m - nh * nh.dot(m)) * (-2.0 * gamma * u / len);
+        let w = (m - nh * cos) * (-2.0 * gamma * u / len);
         let (gb, gc) = (e2.cross(&w), w.cross(&e1));
         g[b] += gb;
         g[c] += gc;
@@ -524,10 +526,7 @@ fn unit_normals(triangles: &[[u32; 3]], x: &[Point], out: &mut Vec<Vector>) {
     out.clear();
     out.extend(triangles.iter().map(|t| {
         let [a, b, c] = t.map(|v| x[v as usize]);
-        (b - a)
-            .cross(&(c - a))
-            .try_normalize(0.0)
-            .unwrap_or_else(Vector::zeros)
+        triangle_normal(&a, &b, &c)
     }));
 }
 
