@@ -57,7 +57,7 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
     let t = Instant::now();
     let interp = Interpolator::new(set, &cfg).expect("interpolator");
     let keys: Vec<usize> = (0..set.pose_count()).collect();
-    let skin = Skin::fit(&interp, set, &cfg).expect("skin");
+    let skin = Skin::fit(&interp, set, &cfg, &shapeshift::interp::Cancel::never()).expect("skin");
     let rk = skin
         .animation(&interp, set, &keys, (keys.len() - 1) as f64)
         .expect("keys");

@@ -287,3 +287,35 @@ fn references_the_gltf_crate_does_not_check_are_refused() {
         &["path.glb", "target.path"],
     );
 }
+
+#[test]
+fn coordinates_past_f32_and_node_cycles_are_refused() {
+    // Issue 33 F5: 1e39 is finite as f64 but infinite as the f32 frames are written in.
+    assert_mentions(
+        &err_of(
+            "big.obj",
+            b"v 0 0 0\nv 1e39 1e39 1e39\nv 0 1 0\nf 1 2 3\n".to_vec(),
+        ),
+        &["big.obj", "line 2", "vertex 1", "1e39", "32-bit float"],
+    );
+    // F7: a node graph with a cycle (outputs would copy it) or a node with two parents.
+    let (mut j, b) = quad();
+    j["nodes"] = json!([{"children": [1]}, {"children": [0], "mesh": 0}]);
+    j["scenes"] = json!([{"nodes": [0]}]);
+    assert_mentions(
+        &err_of("cycle.glb", glb(&j, &b)),
+        &["cycle.glb", "cycle", "forest"],
+    );
+    let (mut j, b) = quad();
+    j["nodes"] = json!([{"children": [2]}, {"children": [2]}, {"mesh": 0}]);
+    j["scenes"] = json!([{"nodes": [0, 1]}]);
+    assert_mentions(
+        &err_of("dag.glb", glb(&j, &b)),
+        &["dag.glb", "node 2 is a child of both node 0 and node 1"],
+    );
+    // A forest still imports.
+    let (mut j, b) = quad();
+    j["nodes"] = json!([{"children": [1]}, {"mesh": 0}]);
+    j["scenes"] = json!([{"nodes": [0]}]);
+    import_one("tree.glb", glb(&j, &b), &ImportOptions::default()).unwrap();
+}

@@ -12,7 +12,7 @@ mod harness;
 use std::path::{Path, PathBuf};
 
 use shapeshift::eval::edge_length_distortion;
-use shapeshift::interp::{InterpMethod, Interpolator, Skin};
+use shapeshift::interp::{Cancel, InterpMethod, Interpolator, Skin};
 use shapeshift::math::Point;
 use shapeshift::mesh::export::{write_atomic, Output};
 use shapeshift::mesh::import::{import_files, import_files_with_asset, ImportOptions};
@@ -47,7 +47,7 @@ fn check_rig(
 ) -> RigCheck {
     let interp = Interpolator::new(set, cfg).unwrap();
     let seconds = (keys.len() - 1) as f64;
-    let skin = Skin::fit(&interp, set, cfg).unwrap();
+    let skin = Skin::fit(&interp, set, cfg, &Cancel::never()).unwrap();
     let anim = skin.animation(&interp, set, keys, seconds).unwrap();
     let glb = Output::new(set, asset).glb_rig(&skin, &anim);
     let file = dir.join("rig.glb");
@@ -194,7 +194,7 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
 
     // 240 frames over the ten poses: the rig against the same animation as morph targets.
     let interp = Interpolator::new(&set, &cfg).unwrap();
-    let skin = Skin::fit(&interp, &set, &cfg).unwrap();
+    let skin = Skin::fit(&interp, &set, &cfg, &Cancel::never()).unwrap();
     let output = Output::new(&set, Some(&asset));
     let anim = skin.animation(&interp, &set, &keys, 239.0 / 24.0).unwrap();
     let rig = output.glb_rig(&skin, &anim);

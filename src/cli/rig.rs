@@ -27,7 +27,7 @@ pub fn run(
     let (set, asset) = import.import(inputs)?;
     let cfg = configuration(&set, args.config.as_deref(), extract)?;
     let interp = Interpolator::new(&set, &cfg)?;
-    let skin = Skin::fit(&interp, &set, &cfg)?;
+    let skin = Skin::fit(&interp, &set, &cfg, &shapeshift::interp::Cancel::never())?;
     let anim = skin.animation(
         &interp,
         &set,

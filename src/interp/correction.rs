@@ -137,6 +137,11 @@ impl Corrections {
         Some(c.clone())
     }
 
+    /// Whether `key`'s node is kept (without counting as a use).
+    pub(super) fn contains(&self, key: &NodeKey) -> bool {
+        self.lock().nodes.iter().any(|(k, ..)| k == key)
+    }
+
     /// Keeps `c` as `key`'s node (a node another thread kept first stays: it is the
     /// same), dropping the least recently used beyond the capacity.
     pub(super) fn insert(&self, key: NodeKey, c: Correction) {

@@ -12,7 +12,7 @@ use super::pins;
 use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem, BATCH_FRAMES};
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch, Shell};
-use super::{InterpError, InterpMethod, Interpolation};
+use super::{Cancel, InterpError, InterpMethod, Interpolation};
 use crate::geom::{signed_volume, slerp, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
@@ -29,6 +29,16 @@ pub struct FrameScratch {
     /// A grid node's solved and refined frame while it is built.
     node_solved: Vec<Point>,
     node_refined: Vec<Point>,
+    /// Checked between refinement steps (the service raises it for abandoned work).
+    cancel: Cancel,
+}
+
+impl FrameScratch {
+    /// The token this workspace's refinements stop at (grid nodes built in parallel
+    /// take it too); [`Cancel::never`] by default.
+    pub fn set_cancel(&mut self, cancel: Cancel) {
+        self.cancel = cancel;
+    }
 }
 
 /// Precomputed state of one pose set (reference pose R) and its pose configuration.
@@ -134,6 +144,11 @@ impl Interpolator {
         self.poses.len()
     }
 
+    /// Welded vertices of a frame.
+    pub fn vertex_count(&self) -> usize {
+        self.reference.len()
+    }
+
     /// Bytes held on the heap (poses, detail, polar factors, the factored system), for
     /// cache accounting.
     pub fn heap_bytes(&self) -> usize {
@@ -172,6 +187,7 @@ impl Interpolator {
             refine: RefineScratch::default(),
             node_solved: Vec::new(),
             node_refined: Vec::new(),
+            cancel: Cancel::never(),
         }
     }
 
@@ -211,7 +227,7 @@ impl Interpolator {
         if how.refine == 0 || w.len() < 2 {
             return Ok(());
         }
-        self.refine(&w, how.refine, scratch, out);
+        self.refine(&w, how.refine, scratch, out)?;
         Ok(())
     }
 
@@ -241,11 +257,11 @@ impl Interpolator {
     ) -> Result<(), InterpError> {
         let weights = [(from, 1.0 - delta), (to, delta)];
         let Some(stencil) = correction::stencil(delta) else {
-            self.refine(&weights, how.refine, scratch, out);
+            self.refine(&weights, how.refine, scratch, out)?;
             return Ok(());
         };
         let keys = NodeKey::of(from, to, how, &stencil);
-        self.build_nodes(&keys)?;
+        self.build_nodes(&keys, &scratch.cancel)?;
         for (k, &(_, w)) in keys.iter().zip(&stencil) {
             let c = self.node(k, scratch)?;
             correction::apply(&c, w, out);
@@ -256,7 +272,7 @@ impl Interpolator {
     }
 
     /// Builds those of the nodes `keys` not kept, in parallel when there are several.
-    fn build_nodes(&self, keys: &[NodeKey]) -> Result<(), InterpError> {
+    fn build_nodes(&self, keys: &[NodeKey], cancel: &Cancel) -> Result<(), InterpError> {
         let missing: Vec<&NodeKey> = keys
             .iter()
             .filter(|k| self.corrections.get(k).is_none())
@@ -264,9 +280,14 @@ impl Interpolator {
         if missing.len() < 2 {
             return Ok(());
         }
-        missing
-            .into_par_iter()
-            .try_for_each_init(|| self.scratch(), |s, k| self.node(k, s).map(|_| ()))
+        missing.into_par_iter().try_for_each_init(
+            || {
+                let mut s = self.scratch();
+                s.cancel = cancel.clone();
+                s
+            },
+            |s, k| self.node(k, s).map(|_| ()),
+        )
     }
 
     /// The correction of node `key`, kept or built (the pair frame at its δ refined on
@@ -278,11 +299,12 @@ impl Interpolator {
         let d = key.delta();
         let mut solved = std::mem::take(&mut scratch.node_solved);
         let mut refined = std::mem::take(&mut scratch.node_refined);
-        let built = self.frame(key.from, key.to, d, key.method, scratch, &mut solved);
+        let mut built = self.frame(key.from, key.to, d, key.method, scratch, &mut solved);
         if built.is_ok() {
             refined.clone_from(&solved);
             let weights = [(key.from, 1.0 - d), (key.to, d)];
-            self.refine(&weights, key.refine, scratch, &mut refined);
+            // A node stopped half way is not kept.
+            built = self.refine(&weights, key.refine, scratch, &mut refined);
         }
         let c = built.map(|()| correction::correction(&refined, &solved));
         scratch.node_solved = solved;
@@ -307,9 +329,12 @@ impl Interpolator {
         iterations: usize,
         scratch: &mut FrameScratch,
         out: &mut [Point],
-    ) {
+    ) -> Result<(), InterpError> {
         let FrameScratch {
-            poisson, refine: r, ..
+            poisson,
+            refine: r,
+            cancel,
+            ..
         } = scratch;
         let volume = self.blended_volume(weights);
         refine::refine(
@@ -320,10 +345,12 @@ impl Interpolator {
             weights,
             volume,
             iterations,
+            cancel,
             poisson,
             r,
             out,
-        );
+        )?;
+        Ok(())
     }
 
     /// The frame of keyframe sequence `keys` at `delta` ∈ [0, 1]: the keys are equally
@@ -529,13 +556,34 @@ impl Interpolator {
                 }
             }
         }
-        self.build_nodes(&nodes)?;
+        self.build_nodes(&nodes, &scratch.cancel)?;
         for (&d, o) in deltas.iter().zip(out.iter_mut()) {
             if refines(how, from, to, d) {
                 self.refine_pair(from, to, d, how, scratch, o)?;
             }
         }
         Ok(())
+    }
+
+    /// The refinements (each `how.refine` L-BFGS steps over the mesh) the pair frames at
+    /// `deltas` cost now: the grid nodes they need that are not kept, and the frames
+    /// outside the grid, refined on their own. What a request is priced by.
+    pub fn pair_refinements(
+        &self,
+        from: usize,
+        to: usize,
+        deltas: &[f64],
+        how: Interpolation,
+    ) -> usize {
+        let frames = deltas.iter().map(|&d| (from, to, d));
+        count_refinements(frames, how, &|k| self.corrections.contains(k))
+    }
+
+    /// [`Self::pair_refinements`] of a keyframe animation's `frames` frames over `keys`.
+    pub fn keyframe_refinements(&self, keys: &[usize], frames: usize, how: Interpolation) -> usize {
+        count_refinements(keyframe_pairs(keys, frames), how, &|k| {
+            self.corrections.contains(k)
+        })
     }
 
     fn check_pair(&self, from: usize, to: usize, delta: f64) -> Result<(), InterpError> {
@@ -685,6 +733,49 @@ fn component_lanes<const F: usize>(mats: &[Vec<Matrix3>]) -> Vec<[[f64; F]; 9]> 
 
 /// Whether a pair's frame at `delta` is refined: not when it is an input pose (δ = 0
 /// or 1, or a pose to itself).
+/// The refinements of pair frames `(from, to, δ)` none of whose nodes is kept yet
+/// (a job priced before its session is in memory): [`Interpolator::pair_refinements`]
+/// at most.
+pub fn refinements_at_most(
+    frames: impl Iterator<Item = (usize, usize, f64)>,
+    how: Interpolation,
+) -> usize {
+    count_refinements(frames, how, &|_| false)
+}
+
+/// The pair frames `(from, to, δ)` of a keyframe animation of `frames` frames over
+/// `keys` (frame k at δ = k / (frames − 1), as [`Interpolator::keyframe_refined`]).
+pub fn keyframe_pairs(
+    keys: &[usize],
+    frames: usize,
+) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+    let last = frames.saturating_sub(1).max(1) as f64;
+    (0..frames).filter_map(move |k| segment(keys, k as f64 / last).ok())
+}
+
+/// Refinements of pair frames: grid nodes not `kept` (one each, however many frames
+/// share it) and the frames refined on their own.
+fn count_refinements(
+    frames: impl Iterator<Item = (usize, usize, f64)>,
+    how: Interpolation,
+    kept: &dyn Fn(&NodeKey) -> bool,
+) -> usize {
+    let mut nodes: Vec<NodeKey> = Vec::new();
+    let mut own = 0;
+    for (from, to, d) in frames.filter(|&(a, b, d)| refines(how, a, b, d)) {
+        let Some(stencil) = correction::stencil(d) else {
+            own += 1;
+            continue;
+        };
+        for key in NodeKey::of(from, to, how, &stencil) {
+            if !nodes.contains(&key) && !kept(&key) {
+                nodes.push(key);
+            }
+        }
+    }
+    nodes.len() + own
+}
+
 fn refines(how: Interpolation, from: usize, to: usize, delta: f64) -> bool {
     how.refine > 0 && delta != 0.0 && delta != 1.0 && from != to
 }
@@ -947,7 +1038,9 @@ mod tests {
                 .frame(1, 2, d, how.method, &mut scratch, &mut own)
                 .unwrap();
             let solved = own.clone();
-            interp.refine(&[(1, 1.0 - d), (2, d)], 8, &mut scratch, &mut own);
+            interp
+                .refine(&[(1, 1.0 - d), (2, d)], 8, &mut scratch, &mut own)
+                .unwrap();
             let moved = own
                 .iter()
                 .zip(&solved)

@@ -98,4 +98,6 @@ pub enum InterpError {
     BadWeights(String),
     #[error("keyframes: {0}")]
     BadKeys(String),
+    #[error(transparent)]
+    Cancelled(#[from] super::Cancelled),
 }

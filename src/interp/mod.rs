@@ -1,6 +1,7 @@
 //! Shape interpolation (paper §5): pose transformation, local detail, nonlinear
 //! interpolation and the Poisson solve of the reference pose.
 
+mod cancel;
 mod correction;
 mod detail;
 mod edge_system;
@@ -12,12 +13,13 @@ mod pose_transform;
 mod refine;
 mod rig;
 
-pub use interpolator::{FrameScratch, Interpolator};
+pub use cancel::{Cancel, CancelOnDrop, Cancelled};
+pub use interpolator::{keyframe_pairs, refinements_at_most, FrameScratch, Interpolator};
 pub use method::{InterpError, InterpMethod, Interpolation};
 pub use poisson::{
     pose_gradients, BatchScratch, PoissonError, PoissonScratch, PoissonSystem, BATCH_FRAMES,
 };
-pub use rig::{RigAnimation, Skin, IN_BETWEEN_STEPS};
+pub use rig::{RigAnimation, Skin, FIT_POSES as RIG_FIT_POSES, IN_BETWEEN_STEPS};
 
 /// N frames evenly spaced from δ = 0 to δ = 1, both included (one frame: δ = 0); the
 /// meaning of a frame count in the CLI, the service and jobs.

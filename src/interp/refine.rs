@@ -13,6 +13,7 @@
 
 use std::sync::OnceLock;
 
+use super::cancel::{Cancel, Cancelled};
 use super::edge_system::{EdgeFactor, EdgeSystem};
 use super::poisson::{PoissonScratch, PoissonSystem};
 use crate::geom::triangle_normal;
@@ -205,23 +206,26 @@ pub(super) fn refine(
     weights: &[(usize, f64)],
     volume: Option<f64>,
     iterations: usize,
+    cancel: &Cancel,
     poisson: &mut PoissonScratch,
     scratch: &mut RefineScratch,
     out: &mut [Point],
-) {
+) -> Result<(), Cancelled> {
     let data = shell.data(triangles, poses, system);
     let Some(stiffness) = &data.stiffness else {
-        return;
+        return Ok(());
     };
     targets(data, weights, volume, scratch);
     unit_normals(triangles, out, &mut scratch.solved_normals);
     edge_weights(data, &scratch.length, out, &mut scratch.weights);
     if !stiffness.factor(&scratch.weights, &mut scratch.factor) {
         tracing::warn!("the refinement's preconditioner did not factor: frame left as solved");
-        return;
+        return Ok(());
     }
-    minimise(data, stiffness, triangles, iterations, scratch, out);
+    cancel.check()?;
+    minimise(data, stiffness, triangles, iterations, cancel, scratch, out)?;
     hold(system, triangles, volume, poisson, scratch, out);
+    Ok(())
 }
 
 /// One Newton step of the frame `out`'s volume towards `volume` (closed meshes) along
@@ -288,15 +292,17 @@ fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &
 
 /// `iterations` L-BFGS steps on `x` with H₀ = c K_w (K_w the factored edge
 /// Laplacian, c = 1 and then from the newest secant pair, sᵀy / sᵀK_w s), each
-/// step's length by Armijo backtracking from 1.
+/// step's length by Armijo backtracking from 1; `cancel` is checked before each step
+/// (a step is the slice work stops within: ~60 ms on a 115K-vertex mesh).
 fn minimise(
     data: &ShellData,
     stiffness: &EdgeSystem,
     triangles: &[[u32; 3]],
     iterations: usize,
+    cancel: &Cancel,
     sc: &mut RefineScratch,
     x: &mut [Point],
-) {
+) -> Result<(), Cancelled> {
     let n = x.len();
     let RefineScratch {
         length,
@@ -334,6 +340,7 @@ fn minimise(
     let mut f = energy(data, &targets, triangles, x, g);
     let mut inv_c = 1.0;
     for _ in 0..iterations {
+        cancel.check()?;
         dir.copy_from_slice(g);
         history.direction(dir, |q| {
             stiffness.solve(factor, q);
@@ -343,7 +350,7 @@ fn minimise(
         if slope.is_nan() || slope >= 0.0 {
             // Not a descent direction: start the history afresh (H₀ alone is one).
             if history.filled == 0 {
-                return;
+                return Ok(());
             }
             history.filled = 0;
             continue;
@@ -351,7 +358,7 @@ fn minimise(
         let Some(f_new) = backtrack(f, slope, x, dir, trial, |t| {
             energy(data, &targets, triangles, t, trial_g)
         }) else {
-            return;
+            return Ok(());
         };
         if let Some(sy) = history.push(trial, x, trial_g, g) {
             inv_c = laplacian_form(data, weights, &history.s[history.newest]) / sy;
@@ -360,6 +367,7 @@ fn minimise(
         std::mem::swap(g, trial_g);
         f = f_new;
     }
+    Ok(())
 }
 
 /// Armijo backtracking from step 1 along −`dir`: the energy at the accepted `trial`

@@ -18,7 +18,7 @@ use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
 
 use super::pose_transform::Hierarchy;
-use super::{InterpError, InterpMethod, Interpolator};
+use super::{Cancel, Cancelled, InterpError, InterpMethod, Interpolator};
 
 /// Rings of vertices on each side of a component boundary whose weights are fitted;
 /// each draws its candidate joints from as many rings around it, so neighbours share
@@ -29,7 +29,7 @@ const MAX_INFLUENCES: usize = 4;
 /// In-betweens (reference → each pose) the band weights are fitted to, besides the poses.
 const FIT_DELTAS: [f64; 3] = [0.25, 0.5, 0.75];
 /// Poses whose in-betweens join the fit (the first ones after the reference).
-const FIT_POSES: usize = 32;
+pub const FIT_POSES: usize = 32;
 /// Rounds of SSDR's alternation: joint motions of each pose refit to the weights, then
 /// the weights to the motions.
 const ROUNDS: usize = 8;
@@ -58,11 +58,13 @@ pub struct Skin {
 }
 
 impl Skin {
-    /// The skin of `interp`'s pose configuration on `set`.
+    /// The skin of `interp`'s pose configuration on `set`; stops (`Cancelled`) within
+    /// one fitting step of `cancel` being raised.
     pub fn fit(
         interp: &Interpolator,
         set: &PoseSet,
         config: &PoseConfiguration,
+        cancel: &Cancel,
     ) -> Result<Skin, InterpError> {
         let joints = (0..config.components)
             .map(|c| RigJoint {
@@ -71,12 +73,13 @@ impl Skin {
                 rest_center: config.joint_centre(c),
             })
             .collect();
-        let mut samples = fit_samples(interp, set)?;
-        let (mut influences, band_vertices) = weights(set, &config.labels, &samples);
+        let mut samples = fit_samples(interp, set, cancel)?;
+        let (mut influences, band_vertices) = weights(set, &config.labels, &samples, cancel)?;
         // SSDR alternates: each pose's joint motions refit to the weights (the poses are
         // the first samples), then the weights to the motions.
         for round in 0..ROUNDS {
             for (p, sample) in samples.iter_mut().take(set.pose_count()).enumerate() {
+                cancel.check()?;
                 refit_motions(
                     set.pose(set.reference()),
                     set.pose(p),
@@ -85,7 +88,7 @@ impl Skin {
                 );
             }
             if round + 1 < ROUNDS {
-                influences = weights(set, &config.labels, &samples).0;
+                influences = weights(set, &config.labels, &samples, cancel)?.0;
             }
         }
         let global: Vec<Vec<RigidTransform>> = samples
@@ -294,7 +297,11 @@ struct Sample {
 }
 
 /// The input poses and the mms in-betweens reference → pose at [`FIT_DELTAS`].
-fn fit_samples(interp: &Interpolator, set: &PoseSet) -> Result<Vec<Sample>, InterpError> {
+fn fit_samples(
+    interp: &Interpolator,
+    set: &PoseSet,
+    cancel: &Cancel,
+) -> Result<Vec<Sample>, InterpError> {
     let r = set.reference();
     let mut samples: Vec<Sample> = (0..set.pose_count())
         .map(|p| Sample {
@@ -305,6 +312,7 @@ fn fit_samples(interp: &Interpolator, set: &PoseSet) -> Result<Vec<Sample>, Inte
     let mut scratch = interp.scratch();
     for p in (0..set.pose_count()).filter(|&p| p != r).take(FIT_POSES) {
         for d in FIT_DELTAS {
+            cancel.check()?;
             let mut out = Vec::new();
             interp.frame(r, p, d, InterpMethod::Mms, &mut scratch, &mut out)?;
             samples.push(Sample {
@@ -317,7 +325,12 @@ fn fit_samples(interp: &Interpolator, set: &PoseSet) -> Result<Vec<Sample>, Inte
 }
 
 /// Per welded vertex its influences, and how many were fitted.
-fn weights(set: &PoseSet, labels: &[u32], samples: &[Sample]) -> (Vec<Vec<(u32, f64)>>, usize) {
+fn weights(
+    set: &PoseSet,
+    labels: &[u32],
+    samples: &[Sample],
+    cancel: &Cancel,
+) -> Result<(Influences, usize), Cancelled> {
     let topo = set.topology();
     let n = topo.vertex_count();
     let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
@@ -357,6 +370,9 @@ fn weights(set: &PoseSet, labels: &[u32], samples: &[Sample]) -> (Vec<Vec<(u32, 
     let mut band = 0;
     let mut stamp = vec![0usize; n];
     for v in 0..n {
+        if v % CANCEL_STRIDE == 0 {
+            cancel.check()?;
+        }
         let Some(_) = ring[v] else {
             let l = around[v].first().map_or(0, |x| x.0);
             influences.push(vec![(l, 1.0)]);
@@ -366,8 +382,14 @@ fn weights(set: &PoseSet, labels: &[u32], samples: &[Sample]) -> (Vec<Vec<(u32, 
         let candidates = candidate_joints(v, rings, &around, &neighbours, &mut stamp);
         influences.push(fit_vertex(reference[v], v, &candidates, samples));
     }
-    (influences, band)
+    Ok((influences, band))
 }
+
+/// Each welded vertex's joints and weights.
+type Influences = Vec<Vec<(u32, f64)>>;
+
+/// Vertices fitted between checks of the cancel token (a few milliseconds' work).
+const CANCEL_STRIDE: usize = 4096;
 
 /// The components of the triangles within `rings` rings of `v`, most frequent first, ≤ 4.
 fn candidate_joints(

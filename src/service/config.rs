@@ -36,6 +36,8 @@ pub struct ServeConfig {
     pub store_url: Option<String>,
     /// Request, upload and job budgets.
     pub limits: limits::Limits,
+    /// Header and idle timeouts, the connection cap, the shutdown deadline.
+    pub connections: crate::service::http::ConnLimits,
 }
 
 /// The defaults of the settings: `ServeConfig::default()` and the `serve` flags both
@@ -54,6 +56,11 @@ pub struct Defaults {
     pub job_queue: usize,
     pub job_lease: &'static str,
     pub extract_timeout: &'static str,
+    pub header_timeout: &'static str,
+    pub keep_alive_timeout: &'static str,
+    pub idle_timeout: &'static str,
+    pub max_connections: usize,
+    pub shutdown_timeout: &'static str,
 }
 
 pub const DEFAULTS: Defaults = Defaults {
@@ -69,6 +76,15 @@ pub const DEFAULTS: Defaults = Defaults {
     job_queue: 64,
     job_lease: "30s",
     extract_timeout: "10m",
+    header_timeout: "10s",
+    // nginx's keepalive_timeout; clients' pools keep connections longer (reqwest 90 s)
+    // and race a close, so not much shorter.
+    keep_alive_timeout: "75s",
+    // Longer than the request timeout: a response being computed moves no byte.
+    idle_timeout: "120s",
+    max_connections: 1024,
+    // Below Kubernetes' default grace period of 30 s (deploy/ agrees).
+    shutdown_timeout: "20s",
 };
 
 /// A duration as the flags write it: a number and a unit (ms, s, m, h, d; seconds
@@ -124,6 +140,13 @@ impl Default for ServeConfig {
             limits: limits::Limits {
                 extract_timeout: default_duration(d.extract_timeout),
                 ..limits::Limits::DEFAULT
+            },
+            connections: crate::service::http::ConnLimits {
+                header_timeout: default_duration(d.header_timeout),
+                keep_alive_timeout: default_duration(d.keep_alive_timeout),
+                idle_timeout: default_duration(d.idle_timeout),
+                max_connections: d.max_connections,
+                shutdown_timeout: default_duration(d.shutdown_timeout),
             },
         }
     }

@@ -44,6 +44,10 @@ pub enum ServiceError {
     /// A failure of ours: the detail goes to the log, never to a client.
     #[error("{0}")]
     Internal(String),
+    /// The work was stopped: its client went away, its deadline passed, or its
+    /// session or job was deleted (nobody reads this answer).
+    #[error("{0}")]
+    Cancelled(String),
 }
 
 impl ServiceError {
@@ -88,6 +92,7 @@ impl ServiceError {
                 retry_after,
             },
             Internal(m) => Internal(at(m)),
+            Cancelled(m) => Cancelled(at(m)),
         }
     }
 }

@@ -94,6 +94,37 @@ pub struct ServeArgs {
     /// Wall time of one extraction, after which it fails with the reason (e.g. 10m).
     #[arg(long, env = "SHAPESHIFT_EXTRACT_TIMEOUT", default_value = CONFIG.extract_timeout, value_parser = parse_duration)]
     pub extract_timeout: Duration,
+    /// Most work of one frames, blend, animation or rig request, in millions of
+    /// vertex-solves (a frame of V vertices is V; a refinement of n steps about
+    /// V × (26 + 4n); ~0.2 s a million on one core): over it, 413.
+    #[arg(long, env = "SHAPESHIFT_MAX_REQUEST_WORK", default_value_t = DEFAULTS.max_request_work / 1_000_000)]
+    pub max_request_work: u64,
+    /// Most work one client (peer address) may have running at once, millions of
+    /// vertex-solves: over it, 429 until one ends.
+    #[arg(long, env = "SHAPESHIFT_MAX_CLIENT_WORK", default_value_t = DEFAULTS.max_client_work / 1_000_000)]
+    pub max_client_work: u64,
+    /// Time a connection has to complete a request head (from its opening, or from the
+    /// first byte of a later request): slow and silent clients are closed after it.
+    #[arg(long, env = "SHAPESHIFT_HEADER_TIMEOUT", default_value = CONFIG.header_timeout, value_parser = parse_duration)]
+    pub header_timeout: Duration,
+    /// Time a keep-alive connection may wait for its next request.
+    #[arg(long, env = "SHAPESHIFT_KEEP_ALIVE_TIMEOUT", default_value = CONFIG.keep_alive_timeout, value_parser = parse_duration)]
+    pub keep_alive_timeout: Duration,
+    /// Time a connection may move no byte either way during a request (a stalled
+    /// upload, a client that stopped reading).
+    #[arg(long, env = "SHAPESHIFT_IDLE_TIMEOUT", default_value = CONFIG.idle_timeout, value_parser = parse_duration)]
+    pub idle_timeout: Duration,
+    /// Open connections served (kept below the file-descriptor limit); a few more
+    /// are answered on /healthz and /readyz only, the rest closed at once.
+    #[arg(long, env = "SHAPESHIFT_MAX_CONNECTIONS", default_value_t = CONFIG.max_connections)]
+    pub max_connections: usize,
+    /// After SIGTERM, how long open requests may take before streams are cut (running
+    /// jobs release their leases at once).
+    #[arg(long, env = "SHAPESHIFT_SHUTDOWN_TIMEOUT", default_value = CONFIG.shutdown_timeout, value_parser = parse_duration)]
+    pub shutdown_timeout: Duration,
+    /// Most work of one job (all its requests), millions of vertex-solves.
+    #[arg(long, env = "SHAPESHIFT_MAX_JOB_WORK", default_value_t = DEFAULTS.max_job_work / 1_000_000)]
+    pub max_job_work: u64,
 }
 
 const DEFAULTS: Limits = Limits::DEFAULT;
@@ -112,6 +143,9 @@ impl ServeArgs {
             max_animation_bytes: self.max_animation_mb.saturating_mul(1 << 20),
             max_job_bytes: self.max_job_mb.saturating_mul(1 << 20),
             extract_timeout: self.extract_timeout,
+            max_request_work: self.max_request_work.max(1).saturating_mul(1_000_000),
+            max_client_work: self.max_client_work.max(1).saturating_mul(1_000_000),
+            max_job_work: self.max_job_work.max(1).saturating_mul(1_000_000),
         }
     }
 
@@ -140,6 +174,13 @@ impl ServeArgs {
             callback_secret: self.callback_secret.clone().filter(|s| !s.is_empty()),
             store_url: self.store_url.clone().filter(|s| !s.is_empty()),
             limits: self.limits(),
+            connections: crate::service::http::ConnLimits {
+                header_timeout: self.header_timeout,
+                keep_alive_timeout: self.keep_alive_timeout,
+                idle_timeout: self.idle_timeout,
+                max_connections: self.max_connections.max(1),
+                shutdown_timeout: self.shutdown_timeout,
+            },
         })
     }
 }

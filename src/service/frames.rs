@@ -2,7 +2,6 @@
 //! byte), then each frame solved as a job on the solver pool and streamed when done.
 
 use std::fmt::Write as _;
-use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -10,7 +9,8 @@ use super::error::ServiceError;
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
-use crate::interp::{InterpMethod, Interpolation};
+use super::work::Lane;
+use crate::interp::{Cancel, FrameScratch, InterpError, InterpMethod, Interpolation};
 use crate::math::Point;
 
 /// The wire format of streamed frames.
@@ -260,31 +260,41 @@ impl AnimationPlan {
         limits.check_animation(self.frames, vertices, indices)
     }
 
-    /// The animation glb (blocking work); `None` once `cancelled` is set.
+    /// The animation glb (blocking work); `Cancelled` once `cancel` is raised.
     pub fn render(
         &self,
         p: &Prepared,
         how: Interpolation,
         metrics: &Metrics,
-        cancelled: &std::sync::atomic::AtomicBool,
-    ) -> Result<Option<Vec<u8>>, ServiceError> {
-        p.with_scratch(|(scratch, welded)| {
+        cancel: &Cancel,
+    ) -> Result<Vec<u8>, ServiceError> {
+        with_scratch(p, cancel, |(scratch, welded)| {
             let mut frames = Vec::with_capacity(self.frames);
             for k in 0..self.frames {
-                if cancelled.load(Relaxed) {
-                    return Ok(None);
-                }
+                cancel.check().map_err(cancelled)?;
                 let d = k as f64 / (self.frames - 1) as f64;
                 p.interp
                     .keyframe_refined(&self.keys, d, how, scratch, welded)
-                    .map_err(|e| ServiceError::bad_request(e.to_string()))?;
+                    .map_err(interp_error)?;
+                check_finite(welded)?;
                 frames.push(p.set.uploaded_positions(welded));
             }
             metrics.frames_served.inc_by(self.frames as u64);
-            Ok(Some(
-                p.output().glb_animation(&frames, self.fps.unwrap_or(24.0)),
-            ))
+            Ok(p.output().glb_animation(&frames, self.fps.unwrap_or(24.0)))
         })
+    }
+}
+
+/// Work stopped by its cancel token (nobody reads the answer).
+pub fn cancelled(e: crate::interp::Cancelled) -> ServiceError {
+    ServiceError::Cancelled(e.to_string())
+}
+
+/// An interpolation error after the checks: a cancellation, or the request's fault.
+fn interp_error(e: InterpError) -> ServiceError {
+    match e {
+        InterpError::Cancelled(c) => cancelled(c),
+        e => ServiceError::bad_request(e.to_string()),
     }
 }
 
@@ -374,11 +384,17 @@ impl RigPlan {
             .saturating_add(targets.saturating_mul(weight_keys).saturating_mul(4))
     }
 
-    /// The rig glb (blocking work: the skin is fitted to in-betweens).
-    pub fn render(&self, p: &Prepared) -> Result<Vec<u8>, ServiceError> {
+    /// The rig glb (blocking work: the skin is fitted to in-betweens); `Cancelled`
+    /// within one fitting step of `cancel` being raised.
+    pub fn render(&self, p: &Prepared, cancel: &Cancel) -> Result<Vec<u8>, ServiceError> {
         let seconds = (self.frames.max(2) - 1) as f64 / self.fps.unwrap_or(24.0);
-        let skin = crate::interp::Skin::fit(&p.interp, &p.set, &p.config)
-            .map_err(|e| ServiceError::internal(format!("fitting the skin: {e}")))?;
+        let skin =
+            crate::interp::Skin::fit(&p.interp, &p.set, &p.config, cancel).map_err(
+                |e| match e {
+                    InterpError::Cancelled(c) => cancelled(c),
+                    e => ServiceError::internal(format!("fitting the skin: {e}")),
+                },
+            )?;
         let anim = skin
             .animation(&p.interp, &p.set, &self.keys, seconds)
             .map_err(|e| ServiceError::bad_request(e.to_string()))?;
@@ -429,7 +445,39 @@ pub fn encode(
     }
 }
 
-/// Solves and encodes frame `k` of `plan` on the solver pool.
+/// How a request's solver jobs run: the pool they queue on and the token that stops
+/// them (its client went away, its deadline passed, its session or job was deleted).
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub lane: Lane,
+    pub cancel: Cancel,
+}
+
+impl Run {
+    /// A run of `work` vertex-solves (its lane by size) stopped by `cancel`.
+    pub fn new(work: u64, cancel: Cancel) -> Run {
+        Run {
+            lane: Lane::of(work),
+            cancel,
+        }
+    }
+}
+
+/// `f` with a frame workspace whose refinements stop at `cancel`.
+fn with_scratch<R>(
+    prep: &Prepared,
+    cancel: &Cancel,
+    f: impl FnOnce(&mut (FrameScratch, Vec<Point>)) -> R,
+) -> R {
+    prep.with_scratch(|s| {
+        s.0.set_cancel(cancel.clone());
+        let r = f(s);
+        s.0.set_cancel(Cancel::never());
+        r
+    })
+}
+
+/// Solves and encodes frame `k` of `plan` on the run's solver pool.
 pub(crate) async fn solve_frame(
     prep: Arc<Prepared>,
     plan: Arc<FramePlan>,
@@ -437,9 +485,12 @@ pub(crate) async fn solve_frame(
     how: Interpolation,
     format: FrameFormat,
     metrics: Arc<Metrics>,
-) -> Result<Vec<u8>, String> {
-    on_solvers(move || {
-        prep.with_scratch(|scratch| {
+    run: &Run,
+) -> Result<Vec<u8>, ServiceError> {
+    let cancel = run.cancel.clone();
+    on_lane(run.lane, move || {
+        cancel.check().map_err(cancelled)?;
+        with_scratch(&prep, &cancel, |scratch| {
             let t = Instant::now();
             let mut welded = std::mem::take(&mut scratch.1);
             let (delta, solved) = match &*plan {
@@ -460,11 +511,12 @@ pub(crate) async fn solve_frame(
                         .blend_refined(&weights[k], how, &mut scratch.0, &mut welded),
                 ),
             };
-            let r = solved.map_err(|e| e.to_string()).map(|()| {
+            let r = solved.map_err(solve_error).and_then(|()| {
                 metrics.solve_seconds(t.elapsed().as_secs_f64());
+                check_finite(&welded)?;
                 let mut buf = Vec::new();
                 encode(format, &prep, k, delta, &welded, &mut buf);
-                buf
+                Ok(buf)
             });
             scratch.1 = welded;
             r
@@ -473,16 +525,26 @@ pub(crate) async fn solve_frame(
     .await
 }
 
-/// Runs `f` on the solver pool and awaits its result.
-async fn on_solvers<T: Send + 'static>(
-    f: impl FnOnce() -> Result<T, String> + Send + 'static,
-) -> Result<T, String> {
-    let (tx, rx) = tokio::sync::oneshot::channel();
-    solvers().spawn(move || {
-        let _ = tx.send(f());
-    });
-    rx.await
-        .map_err(|_| "the solver dropped the frame".to_string())?
+/// A frame with a coordinate that is not a finite f32 is never sent (an input within
+/// f32 can still be extrapolated past it).
+fn check_finite(welded: &[Point]) -> Result<(), ServiceError> {
+    let bad = welded
+        .iter()
+        .position(|p| p.iter().any(|c| !(*c as f32).is_finite()));
+    match bad {
+        Some(v) => Err(ServiceError::bad_input(format!(
+            "vertex {v} of the frame is not a finite 32-bit number (the motion carries it past ±3.4e38)"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A solve's error after the request's checks: a cancellation, else a bug.
+fn solve_error(e: InterpError) -> ServiceError {
+    match e {
+        InterpError::Cancelled(c) => cancelled(c),
+        e => ServiceError::internal(e.to_string()),
+    }
 }
 
 /// Frames of `plan` solved in one solver job where a batch serves them
@@ -504,17 +566,18 @@ pub(crate) async fn solve_run(
     how: Interpolation,
     format: FrameFormat,
     metrics: Arc<Metrics>,
-) -> Result<Vec<Vec<u8>>, String> {
+    run: &Run,
+) -> Result<Vec<Vec<u8>>, ServiceError> {
     if ks.len() > 1 {
-        solve_frames(prep, plan, ks, how, format, metrics).await
+        solve_frames(prep, plan, ks, how, format, metrics, run).await
     } else {
-        solve_frame(prep, plan, ks.start, how, format, metrics)
+        solve_frame(prep, plan, ks.start, how, format, metrics, run)
             .await
             .map(|b| vec![b])
     }
 }
 
-/// Solves and encodes frames `ks` of a pair plan on the solver pool in one batch
+/// Solves and encodes frames `ks` of a pair plan on the run's pool in one batch
 /// ([`Interpolator::frames_batch`]; at most [`Prepared::batch_frames`] of them).
 async fn solve_frames(
     prep: Arc<Prepared>,
@@ -523,45 +586,101 @@ async fn solve_frames(
     how: Interpolation,
     format: FrameFormat,
     metrics: Arc<Metrics>,
-) -> Result<Vec<Vec<u8>>, String> {
-    on_solvers(move || {
+    run: &Run,
+) -> Result<Vec<Vec<u8>>, ServiceError> {
+    let cancel = run.cancel.clone();
+    on_lane(run.lane, move || {
+        cancel.check().map_err(cancelled)?;
         let FramePlan::Pair { from, to, deltas } = &*plan else {
-            return Err("a blend plan is solved a frame at a time".into());
+            return Err(ServiceError::internal(
+                "a blend plan is solved a frame at a time",
+            ));
         };
         let ds = &deltas[ks.clone()];
-        prep.with_scratch(|scratch| {
+        with_scratch(&prep, &cancel, |scratch| {
             prep.with_batch(|(batch, outs)| {
                 let t = Instant::now();
                 prep.interp
                     .frames_batch(*from, *to, ds, how, batch, &mut scratch.0, outs)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(solve_error)?;
                 let each = t.elapsed().as_secs_f64() / ds.len().max(1) as f64;
-                Ok(ks
-                    .clone()
-                    .zip(ds)
-                    .zip(outs.iter())
-                    .map(|((k, &d), welded)| {
-                        metrics.solve_seconds(each);
-                        let mut buf = Vec::new();
-                        encode(format, &prep, k, d, welded, &mut buf);
-                        buf
-                    })
-                    .collect())
+                let mut bufs = Vec::with_capacity(ds.len());
+                for ((k, &d), welded) in ks.clone().zip(ds).zip(outs.iter()) {
+                    metrics.solve_seconds(each);
+                    check_finite(welded)?;
+                    let mut buf = Vec::new();
+                    encode(format, &prep, k, d, welded, &mut buf);
+                    bufs.push(buf);
+                }
+                Ok(bufs)
             })
         })
     })
     .await
 }
 
-/// The pool that solves frames: one thread per core.
+/// Runs the blocking `f` (an animation, a rig) on `lane`'s pool and awaits it.
+pub(crate) async fn on_lane<T: Send + 'static>(
+    lane: Lane,
+    f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
+) -> Result<T, ServiceError> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    pool(lane).spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.await
+        .map_err(|_| ServiceError::internal("the solver dropped the work"))?
+}
+
+/// The pool of `lane`.
+pub fn pool(lane: Lane) -> &'static rayon::ThreadPool {
+    match lane {
+        Lane::Interactive => solvers(),
+        Lane::Bulk => bulk_solvers(),
+    }
+}
+
+/// Threads of each solver pool: one per core.
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// The pool that solves short queries: one thread per core, normal priority.
 pub fn solvers() -> &'static rayon::ThreadPool {
     static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
     POOL.get_or_init(|| {
-        let n = std::thread::available_parallelism().map_or(2, |n| n.get());
         rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
+            .num_threads(threads())
             .thread_name(|i| format!("solver-{i}"))
             .build()
             .expect("the solver thread pool")
     })
+}
+
+/// The pool of long work (streams, animations, rigs and jobs over
+/// [`super::work::INTERACTIVE_WORK`]): one thread per core at the lowest priority, so
+/// the kernel runs a short query's solver first whenever both want a core, and the
+/// bulk work takes every core the queries leave.
+pub fn bulk_solvers() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads())
+            .thread_name(|i| format!("bulk-{i}"))
+            .start_handler(|_| lowest_priority())
+            .build()
+            .expect("the bulk solver thread pool")
+    })
+}
+
+/// Nice 19 for the calling thread (Linux: a thread's nice value is its own).
+fn lowest_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority only read and set the calling thread's priority.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        if libc::setpriority(libc::PRIO_PROCESS, tid, 19) != 0 {
+            tracing::warn!("bulk solver thread: cannot lower its priority");
+        }
+    }
 }

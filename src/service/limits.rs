@@ -23,6 +23,13 @@ pub struct Limits {
     pub max_job_bytes: u64,
     /// Wall time of one extraction; it fails with a reason when it runs out.
     pub extract_timeout: Duration,
+    /// Work of one frames, blend, animation or rig request, vertex-solves
+    /// ([`super::work`]).
+    pub max_request_work: u64,
+    /// Work one client may have in flight at once, vertex-solves.
+    pub max_client_work: u64,
+    /// Work of one job (all its requests), vertex-solves.
+    pub max_job_work: u64,
 }
 
 impl Limits {
@@ -35,6 +42,13 @@ impl Limits {
         max_job_bytes: 4 << 30,
         // `serve --extract-timeout` writes it as config::DEFAULTS.extract_timeout (10m).
         extract_timeout: Duration::from_secs(600),
+        // ~30 s on one core (0.2 µs a vertex-solve): 1,300 frames of the cat ×16, or
+        // 14 refined at 16 steps outside the δ grid, or 4 at 64.
+        max_request_work: 150_000_000,
+        // Two such requests at once per client.
+        max_client_work: 300_000_000,
+        // A render-farm job may run for an hour on one core.
+        max_job_work: 25_000_000_000,
     };
 }
 

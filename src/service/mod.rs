@@ -18,6 +18,7 @@ mod metrics;
 mod server;
 mod sessions;
 mod storage;
+pub mod work;
 
 pub use config::ServeConfig;
 pub use error::ServiceError;

@@ -116,6 +116,7 @@ impl Service {
             replica: HeaderValue::from_str(jobs.owner()).expect("a replica name is hex"),
             jobs,
             limits: config.limits,
+            ledger: super::work::Ledger::new(config.limits.max_client_work),
         };
         let claims = periodically(
             (config.job_lease / 3).max(MIN_TICK),
@@ -214,18 +215,24 @@ impl Service {
         } = self;
         let addr = listener.local_addr()?;
         tracing::info!(%addr, data_dir = %config.data_dir.display(), "serving");
-        let draining = state.draining.clone();
+        let (draining, jobs) = (state.draining.clone(), state.jobs.clone());
         let listener = http::Listener {
             inner: listener,
             replica: state.jobs.owner().to_string(),
         };
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                shutdown.await;
-                draining.store(true, Relaxed);
-                tracing::info!("shutting down: finishing open requests");
-            })
-            .await?;
+        let limits = config.connections;
+        let signalled = async move {
+            shutdown.await;
+            draining.store(true, Relaxed);
+            // A running job stops at once and releases its lease: another replica
+            // takes it over instead of waiting for the lease to expire.
+            tokio::spawn(async move { jobs.release(limits.shutdown_timeout).await });
+        };
+        let cut = http::serve_connections(listener, app, limits, signalled).await?;
+        if cut {
+            tracing::warn!("stopped at the shutdown deadline");
+        }
+        state.jobs.release(RELEASE_WAIT).await;
         for t in tasks {
             t.abort();
         }
@@ -253,6 +260,10 @@ async fn shutdown_signal() {
         _ = term => {},
     }
 }
+
+/// How long a stopped service waits for its running job to release its lease (the
+/// job stops within one slice of its work).
+const RELEASE_WAIT: Duration = Duration::from_secs(2);
 
 /// The shortest period of the store tasks (claims are renewed every third of the lease;
 /// a test's lease of a few hundred milliseconds must not spin them).

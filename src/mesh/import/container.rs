@@ -132,6 +132,7 @@ pub(crate) fn load_gltf(
     let root: gltf::json::Root = gltf::json::deserialize::from_slice(json)
         .map_err(|e| json_err(gltf::Error::Deserialize(e)))?;
     check_unvalidated_fields(file, &root)?;
+    check_node_forest(file, &root)?;
     let doc = gltf::Document::from_json(root).map_err(json_err)?;
     let mut buffers = Vec::new();
     for buffer in doc.buffers() {
@@ -170,6 +171,57 @@ pub(crate) fn load_gltf(
         buffers.push(data);
     }
     Ok(GltfData { doc, buffers })
+}
+
+/// Refuses a node graph that is not a forest (glTF 2.0 §3.5.3: a node has at most
+/// one parent and is not its own ancestor); outputs copy the graph, so a cycle would
+/// be written into every glb.
+fn check_node_forest(file: &str, root: &gltf::json::Root) -> Result<(), ImportError> {
+    let n = root.nodes.len();
+    let mut parent: Vec<Option<usize>> = vec![None; n];
+    for (p, node) in root.nodes.iter().enumerate() {
+        for c in node.children.iter().flatten() {
+            let c = c.value();
+            if c >= n {
+                return Err(ImportError::content(
+                    file,
+                    format!("nodes[{p}].children lists node {c} but there are {n}"),
+                ));
+            }
+            if let Some(q) = parent[c] {
+                return Err(ImportError::content(
+                    file,
+                    format!("node {c} is a child of both node {q} and node {p}: the node hierarchy must be a forest"),
+                ));
+            }
+            parent[c] = Some(p);
+        }
+    }
+    // With one parent each, a node that never reaches a root sits on a cycle. Each
+    // walk stops at a node already known to reach one, so this is linear.
+    let mut rooted = vec![false; n];
+    let mut walk = Vec::new();
+    for start in 0..n {
+        let mut at = start;
+        walk.clear();
+        while !rooted[at] {
+            walk.push(at);
+            match parent[at] {
+                Some(p) if p == start || walk.len() > n => {
+                    return Err(ImportError::content(
+                        file,
+                        format!("node {start} has a cycle among its ancestors (node {at} is its own ancestor): the node hierarchy must be a forest"),
+                    ));
+                }
+                Some(p) => at = p,
+                None => break,
+            }
+        }
+        for &w in &walk {
+            rooted[w] = true;
+        }
+    }
+    Ok(())
 }
 
 /// Checks what gltf-json 1.4's validation gets wrong: it indexes

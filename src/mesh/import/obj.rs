@@ -86,6 +86,16 @@ impl ObjReader<'_> {
                     value: *c,
                 });
             }
+            // Frames are written as f32: a coordinate past its range would come back
+            // as infinity (bare `inf` in ndjson, `null` bounds in a glb).
+            if c.abs() > f32::MAX as f64 {
+                return Err(self.err(
+                    line_no,
+                    format!(
+                        "vertex {vertex}: coordinate {tok} is outside the range of a 32-bit float (±3.4e38)"
+                    ),
+                ));
+            }
         }
         if vertex >= u32::MAX as usize {
             return Err(self.err(line_no, "more than 2^32-1 vertices".into()));

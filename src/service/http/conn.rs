@@ -13,38 +13,28 @@ use std::task::{ready, Context, Poll};
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::{TcpListener, TcpStream};
 
-/// Accepts connections from `inner`, each wrapped in [`JsonParseErrors`].
+/// The listening socket; accepted connections are wrapped in [`JsonParseErrors`].
 pub struct Listener {
     pub inner: TcpListener,
     /// Sent as `X-Shapeshift-Replica`, as on every other response.
     pub replica: String,
 }
 
-impl axum::serve::Listener for Listener {
-    type Io = JsonParseErrors<TcpStream>;
-    type Addr = std::net::SocketAddr;
-
-    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
-        let (io, addr) = axum::serve::Listener::accept(&mut self.inner).await;
+impl Listener {
+    /// An accepted socket as the service runs it.
+    pub fn wrap(&self, io: TcpStream) -> JsonParseErrors<TcpStream> {
         // Without it Nagle holds a frame's last partial segment until the client's
         // delayed ACK (up to 40 ms on Linux): most of a slider move's latency.
         if let Err(e) = io.set_nodelay(true) {
             tracing::debug!(error = %e, "TCP_NODELAY not set");
         }
-        (
-            JsonParseErrors {
-                inner: io,
-                replica: self.replica.clone(),
-                pending: Vec::new(),
-                written: 0,
-                replaced: 0,
-            },
-            addr,
-        )
-    }
-
-    fn local_addr(&self) -> io::Result<Self::Addr> {
-        self.inner.local_addr()
+        JsonParseErrors {
+            inner: io,
+            replica: self.replica.clone(),
+            pending: Vec::new(),
+            written: 0,
+            replaced: 0,
+        }
     }
 }
 
@@ -203,12 +193,13 @@ mod tests {
     async fn accepted_connections_send_without_waiting_for_acks() {
         let inner = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = inner.local_addr().unwrap();
-        let mut l = super::Listener {
+        let l = super::Listener {
             inner,
             replica: "r".into(),
         };
         let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
-        let (io, _) = axum::serve::Listener::accept(&mut l).await;
+        let (tcp, _) = l.inner.accept().await.unwrap();
+        let io = l.wrap(tcp);
         assert!(io.inner.nodelay().unwrap(), "TCP_NODELAY is set");
     }
 

@@ -97,6 +97,8 @@ impl From<ServiceError> for ApiError {
             NotDone(_) => (StatusCode::CONFLICT, "not_done"),
             Busy { .. } => (StatusCode::TOO_MANY_REQUESTS, "queue_full"),
             Internal(detail) => return ApiError::internal(detail.clone()),
+            // Only a DELETE stops work whose client still waits: the session is gone.
+            Cancelled(_) => (StatusCode::NOT_FOUND, "cancelled"),
         };
         let mut out = ApiError::new(status, code, e.to_string());
         if let Busy { retry_after, .. } = e {

@@ -1,14 +1,19 @@
 //! Frame routes: in-betweens of two poses, blends, keyframe animations.
 
 use axum::body::{Body, Bytes};
-use axum::extract::{Path, Query, State};
+use std::net::{IpAddr, Ipv4Addr};
+
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::{header, Response};
 use axum::response::IntoResponse;
 use serde::Deserialize;
 
 use super::request::{json_body, list, number, parse_id};
-use super::{ApiError, AppState};
-use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan, RigPlan};
+use super::{ApiError, AppState, Peer};
+use crate::interp::{Cancel, CancelOnDrop};
+use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan, RigPlan, Run};
+use crate::service::sessions::Prepared;
+use crate::service::work::{self, Hold};
 
 #[derive(Deserialize)]
 pub struct FramesQuery {
@@ -24,6 +29,7 @@ pub struct FramesQuery {
 /// `GET /v1/sessions/{id}/frames?from=&to=&deltas=|count=&method=&refine=&format=`.
 pub async fn frames(
     State(st): State<AppState>,
+    peer: Option<Extension<Peer>>,
     Path(id): Path<String>,
     Query(q): Query<FramesQuery>,
 ) -> Result<Response<Body>, ApiError> {
@@ -67,7 +73,31 @@ pub async fn frames(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Pair { from, to, deltas };
     plan.check(p.interp.pose_count(), st.limits.max_frames)?;
-    super::stream::stream(p, st.metrics.clone(), plan, method, format).await
+    let (run, hold) = admit(
+        &st,
+        peer,
+        &p,
+        work::frames_work(&p, &plan, method),
+        "the request",
+    )?;
+    super::stream::stream(p, st.metrics.clone(), plan, method, format, run, hold).await
+}
+
+/// A request's work priced against `--max-request-work`, booked for its client against
+/// `--max-client-work`, and the run it goes on (its lane by size; stopped when the
+/// session is deleted or the returned token raised).
+fn admit(
+    st: &AppState,
+    peer: Option<Extension<Peer>>,
+    p: &Prepared,
+    work: u64,
+    what: &str,
+) -> Result<(Run, Hold), ApiError> {
+    work::check_request(work, st.limits.max_request_work, what)?;
+    let client = peer.map_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED), |Extension(Peer(ip))| ip);
+    let hold = st.ledger.hold(client, work)?;
+    let cancel = Cancel::new().with(p.deleted.clone());
+    Ok((Run::new(work, cancel), hold))
 }
 
 /// One weight vector or a list of them.
@@ -90,6 +120,7 @@ pub struct BlendBody {
 
 pub async fn blend(
     State(st): State<AppState>,
+    peer: Option<Extension<Peer>>,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Response<Body>, ApiError> {
@@ -105,12 +136,20 @@ pub async fn blend(
     let p = st.sessions.prepared(&s).await?;
     let plan = FramePlan::Blend { weights };
     plan.check(p.interp.pose_count(), st.limits.max_frames)?;
-    super::stream::stream(p, st.metrics.clone(), plan, method, format).await
+    let (run, hold) = admit(
+        &st,
+        peer,
+        &p,
+        work::frames_work(&p, &plan, method),
+        "the blend",
+    )?;
+    super::stream::stream(p, st.metrics.clone(), plan, method, format, run, hold).await
 }
 
 /// `POST /v1/sessions/{id}/animation`: keyframes → one glb with a morph animation.
 pub async fn animation(
     State(st): State<AppState>,
+    peer: Option<Extension<Peer>>,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Response<Body>, ApiError> {
@@ -126,12 +165,14 @@ pub async fn animation(
         layout.triangles.len() * 3,
         &st.limits,
     )?;
+    let work = work::animation_work(&p, &plan, method);
+    let (run, _hold) = admit(&st, peer, &p, work, "the animation")?;
     let metrics = st.metrics.clone();
-    let never = std::sync::atomic::AtomicBool::new(false);
-    let glb = tokio::task::spawn_blocking(move || plan.render(&p, method, &metrics, &never))
-        .await
-        .map_err(|e| ApiError::internal(format!("animation task: {e}")))??
-        .unwrap_or_default();
+    // Dropped with this future (the client went away, the deadline passed): the
+    // render stops at its next frame or refinement step.
+    let _stop = CancelOnDrop(run.cancel.clone());
+    let cancel = run.cancel;
+    let glb = frames::on_lane(run.lane, move || plan.render(&p, method, &metrics, &cancel)).await?;
     Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
 }
 
@@ -145,6 +186,7 @@ pub struct RigQuery {
 /// `GET /v1/sessions/{id}/rig?keys=&frames=&fps=`: the rig glb.
 pub async fn rig(
     State(st): State<AppState>,
+    peer: Option<Extension<Peer>>,
     Path(id): Path<String>,
     Query(q): Query<RigQuery>,
 ) -> Result<Response<Body>, ApiError> {
@@ -171,8 +213,10 @@ pub async fn rig(
     let s = st.sessions.get(id)?;
     let p = st.sessions.prepared(&s).await?;
     plan.check_session(p.interp.pose_count())?;
-    let glb = tokio::task::spawn_blocking(move || plan.render(&p))
-        .await
-        .map_err(|e| ApiError::internal(format!("rig task: {e}")))??;
+    let work = work::rig_work(p.interp.vertex_count(), p.interp.pose_count());
+    let (run, _hold) = admit(&st, peer, &p, work, "the rig")?;
+    let _stop = CancelOnDrop(run.cancel.clone());
+    let cancel = run.cancel;
+    let glb = frames::on_lane(run.lane, move || plan.render(&p, &cancel)).await?;
     Ok(([(header::CONTENT_TYPE, "model/gltf-binary")], glb).into_response())
 }

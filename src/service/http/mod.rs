@@ -6,6 +6,7 @@ mod conn;
 mod error;
 mod frames;
 mod jobs;
+mod listen;
 mod middleware;
 mod probes;
 mod request;
@@ -29,6 +30,7 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 
 pub use conn::Listener;
 pub use error::ApiError;
+pub use listen::{serve as serve_connections, ConnLimits};
 
 use super::config::ServeConfig;
 use super::{fetch, limits, Metrics, Sessions};
@@ -45,7 +47,14 @@ pub struct AppState {
     /// This replica's name (as in `/healthz`), sent with every response.
     pub replica: HeaderValue,
     pub limits: limits::Limits,
+    /// Each client's work in flight (`--max-client-work`).
+    pub ledger: Arc<crate::service::work::Ledger>,
 }
+
+/// The address a request's connection came from (the listener sets it; requests
+/// handled in process have none and share one account).
+#[derive(Clone, Copy, Debug)]
+pub struct Peer(pub std::net::IpAddr);
 
 /// The response header that names the replica that answered: behind a load balancer it
 /// shows where a session's queries land.

@@ -10,19 +10,25 @@ use bytes::Bytes;
 use tokio_stream::wrappers::ReceiverStream;
 
 use super::ApiError;
-use crate::interp::Interpolation;
-use crate::service::frames::{run_length, solve_frame, solve_run, FrameFormat, FramePlan};
+use crate::interp::{CancelOnDrop, Interpolation};
+use crate::service::error::ServiceError;
+use crate::service::frames::{run_length, solve_frame, solve_run, FrameFormat, FramePlan, Run};
 use crate::service::metrics::Metrics;
 use crate::service::sessions::Prepared;
+use crate::service::work::Hold;
 
-/// Streams the frames of `plan` (checked) as they are solved; a single frame is
-/// answered whole (with its length, no streaming task).
+/// Streams the frames of `plan` (checked, its work booked as `hold`) as they are
+/// solved; a single frame is answered whole (with its length, no streaming task). The
+/// work stops within one solver job when the client goes away, the request's future is
+/// dropped (its deadline), or the session is deleted (`run.cancel`).
 pub async fn stream(
     prep: Arc<Prepared>,
     metrics: Arc<Metrics>,
     plan: FramePlan,
     method: Interpolation,
     format: FrameFormat,
+    run: Run,
+    hold: Hold,
 ) -> Result<Response<Body>, ApiError> {
     let count = plan.len();
     let vertices = prep.set.layout().vertex_count;
@@ -36,15 +42,18 @@ pub async fn stream(
         h.insert("x-frame-count", HeaderValue::from(count));
         h.insert("x-vertex-count", HeaderValue::from(vertices));
     };
+    let stop = CancelOnDrop(run.cancel.clone());
     if count == 1 {
-        let buf = solve_frame(prep, plan, 0, method, format, metrics.clone())
+        let buf = solve_frame(prep, plan, 0, method, format, metrics.clone(), &run)
             .await
-            .map_err(|e| {
-                // Checked up front; a failure here is a bug.
-                tracing::error!(error = %e, "frame failed after the checks");
-                ApiError::internal(e)
+            .inspect_err(|e| {
+                if !matches!(e, ServiceError::Cancelled(_) | ServiceError::BadInput(_)) {
+                    // Checked up front; a failure here is a bug.
+                    tracing::error!(error = %e, "frame failed after the checks");
+                }
             })?;
         metrics.frames_served.inc_by(1);
+        drop((stop, hold));
         let mut r = Response::new(Body::from(buf));
         headers(&mut r);
         return Ok(r);
@@ -52,8 +61,11 @@ pub async fn stream(
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
     let solving = prep.clone();
     tokio::spawn(async move {
-        // One solver job in flight per request, FIFO with all requests' jobs for the
-        // cores (a long stream does not starve single frames), no thread blocks, and a
+        // Held until the stream ends: the client's booked work, and the token the
+        // stream's solver jobs stop at when it is dropped.
+        let _held = (stop, hold);
+        // One solver job in flight per request, FIFO with all requests' jobs of its
+        // lane (a long stream does not starve single frames), no thread blocks, and a
         // slow client only slows its own stream. A job is a batch where batches serve
         // (eight frames for about the cost of three), after the first frame alone (the
         // first bytes come at one frame's latency).
@@ -62,20 +74,28 @@ pub async fn stream(
         while k < count {
             let ks = k..(k + if k == 0 { 1 } else { step }).min(count);
             k = ks.end;
-            let run = solve_run(
+            let job = solve_run(
                 solving.clone(),
                 plan.clone(),
                 ks,
                 method,
                 format,
                 metrics.clone(),
+                &run,
             );
-            let bufs = match run.await {
+            let bufs = tokio::select! {
+                r = job => r,
+                // The client went away: the token is raised as `_held` drops.
+                () = tx.closed() => return,
+            };
+            let bufs = match bufs {
                 Ok(b) => b,
+                Err(ServiceError::Cancelled(_)) => return,
                 Err(e) => {
-                    // Checked up front; a failure here is a bug: end the stream broken.
+                    // Checked up front; a failure here is a bug (or a frame the motion
+                    // carried past f32): end the stream broken.
                     tracing::error!(error = %e, "frame failed after the checks");
-                    let _ = tx.send(Err(std::io::Error::other(e))).await;
+                    let _ = tx.send(Err(std::io::Error::other(e.to_string()))).await;
                     return;
                 }
             };

@@ -103,7 +103,8 @@ struct Job {
     id: Id,
     spec: JobSpec,
     state: Mutex<JobState>,
-    cancelled: AtomicBool,
+    /// Raised by a DELETE: the job's solver work stops at it.
+    cancelled: Arc<AtomicBool>,
     /// This process holds its lease and runs it.
     running_here: AtomicBool,
     /// This process has helped with it (another replica runs it): done once.
@@ -118,7 +119,7 @@ impl Job {
             id,
             spec,
             state: Mutex::new(state),
-            cancelled: AtomicBool::new(false),
+            cancelled: Arc::new(AtomicBool::new(false)),
             running_here: AtomicBool::new(false),
             helped: AtomicBool::new(false),
             lease_lost: AtomicBool::new(false),
@@ -150,6 +151,9 @@ pub struct Jobs {
     callback_secret: Option<String>,
     /// Jobs deleted here whose directory a runner has yet to remove.
     deleted: DashMap<Id, ()>,
+    /// Raised at shutdown: the runner takes no more jobs, and the one it runs stops
+    /// within a slice of its work and releases its lease for another replica.
+    stopping: Arc<AtomicBool>,
 }
 
 impl Jobs {
@@ -176,6 +180,7 @@ impl Jobs {
             fetch,
             callback_secret,
             deleted: DashMap::new(),
+            stopping: Arc::new(AtomicBool::new(false)),
         };
         for id in ids {
             let Some((spec, mut state)) = jobs.read(id) else {
@@ -368,6 +373,38 @@ impl Jobs {
                 .count();
             (st.name(), n)
         })
+    }
+
+    /// How `job`'s solver work runs: on the bulk pool (a job is batch work), stopped
+    /// when the job or its session is deleted or this replica shuts down.
+    fn solver_run(
+        &self,
+        job: &Job,
+        prep: &crate::service::sessions::Prepared,
+    ) -> crate::service::frames::Run {
+        crate::service::frames::Run {
+            lane: crate::service::work::Lane::Bulk,
+            cancel: crate::interp::Cancel::never()
+                .with(job.cancelled.clone())
+                .with(prep.deleted.clone())
+                .with(self.stopping.clone()),
+        }
+    }
+
+    /// Stops the runner for shutdown: no new job is taken, the running one stops within
+    /// a slice and releases its lease (another replica takes it over at once, its
+    /// finished chunks kept). Returns once no job runs here, or after `wait`.
+    pub async fn release(&self, wait: Duration) {
+        self.stopping.store(true, Relaxed);
+        let until = std::time::Instant::now() + wait;
+        while self
+            .map
+            .iter()
+            .any(|e| e.value().running_here.load(Relaxed))
+            && std::time::Instant::now() < until
+        {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
     }
 
     /// This replica's lease owner name (also in `/healthz`).

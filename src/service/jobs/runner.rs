@@ -37,6 +37,9 @@ impl Jobs {
         let this = self.clone();
         tokio::spawn(async move {
             loop {
+                if this.stopping.load(Relaxed) {
+                    return;
+                }
                 match this.next_job() {
                     Some(job) => {
                         if this.take_lease(&job) {
@@ -312,7 +315,12 @@ impl Jobs {
                 self.release_lease(job);
                 tracing::info!(frames, "job done");
             }
-            Err(Stopped::Cancelled) => self.finish_cancel(job),
+            Err(Stopped::Cancelled) if job.cancelled.load(Relaxed) => self.finish_cancel(job),
+            // Shutting down: another replica (or this one restarted) takes it over.
+            Err(Stopped::Cancelled) => {
+                self.release_lease(job);
+                tracing::info!("job released at shutdown");
+            }
             Err(Stopped::Failed(why)) => self.fail(job, why),
             Err(Stopped::LeaseLost | Stopped::ChunkLost) => {
                 tracing::warn!("lease lost; another runner has the job")
@@ -470,7 +478,6 @@ impl Jobs {
         progress: &mut Progress,
     ) -> Result<(), Stopped> {
         let k = c.request;
-        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
         let mut file = self
             .store
             .create_file(job.id, &c.file)
@@ -491,11 +498,10 @@ impl Jobs {
                     .await?;
             }
             Planned::Rig(rig) => {
-                let (p, rig) = (prep.clone(), rig.clone());
-                let glb = tokio::task::spawn_blocking(move || rig.render(&p))
+                let (p, rig, run) = (prep.clone(), rig.clone(), self.solver_run(job, prep));
+                let glb = frames::on_lane(run.lane, move || rig.render(&p, &run.cancel))
                     .await
-                    .map_err(|e| failed(&e))?
-                    .map_err(|e| failed(&e))?;
+                    .map_err(|e| stopped(e, k))?;
                 tokio::task::block_in_place(|| write_all(&mut file, &glb))?;
             }
         }
@@ -529,19 +535,20 @@ impl Jobs {
     ) -> Result<(), Stopped> {
         // Several frames of a pair at once where one batch serves them all.
         let step = frames::run_length(solve.prep, &solve.plan);
-        let failed = |e: String| Stopped::Failed(format!("request {}: {e}", c.request));
         let mut f = c.frames.start;
         while f < c.frames.end {
-            if job.cancelled.load(Relaxed) {
+            if job.cancelled.load(Relaxed) || self.stopping.load(Relaxed) {
                 return Err(Stopped::Cancelled);
             }
             let ks = f..(f + step).min(c.frames.end);
             f = ks.end;
             let (prep, plan, metrics) =
                 (solve.prep.clone(), solve.plan.clone(), self.metrics.clone());
-            let frames = frames::solve_run(prep, plan, ks, solve.method, solve.format, metrics)
-                .await
-                .map_err(failed)?;
+            let run = self.solver_run(job, solve.prep);
+            let frames =
+                frames::solve_run(prep, plan, ks, solve.method, solve.format, metrics, &run)
+                    .await
+                    .map_err(|e| stopped(e, c.request))?;
             for frame in &frames {
                 tokio::task::block_in_place(|| write_all(file, frame))?;
             }
@@ -590,13 +597,16 @@ impl Jobs {
         method: Interpolation,
         file: &mut AtomicFile,
     ) -> Result<(), Stopped> {
-        let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
-        let (p, metrics, j) = (prep.clone(), self.metrics.clone(), job.clone());
-        let glb = tokio::task::spawn_blocking(move || a.render(&p, method, &metrics, &j.cancelled))
-            .await
-            .map_err(|e| failed(&e))?
-            .map_err(|e| failed(&e))?
-            .ok_or(Stopped::Cancelled)?;
+        let (p, metrics, run) = (
+            prep.clone(),
+            self.metrics.clone(),
+            self.solver_run(job, prep),
+        );
+        let glb = frames::on_lane(run.lane, move || {
+            a.render(&p, method, &metrics, &run.cancel)
+        })
+        .await
+        .map_err(|e| stopped(e, k))?;
         tokio::task::block_in_place(|| write_all(file, &glb))
     }
 
@@ -676,6 +686,14 @@ enum Stopped {
     LeaseLost,
     /// Another replica took the chunk's lease (this one stalled past it).
     ChunkLost,
+}
+
+/// A request's solver work that ended in `e`: stopped by a DELETE, or failed.
+fn stopped(e: crate::service::ServiceError, request: usize) -> Stopped {
+    match e {
+        crate::service::ServiceError::Cancelled(_) => Stopped::Cancelled,
+        e => Stopped::Failed(format!("request {request}: {e}")),
+    }
 }
 
 /// What became of a chunk a task looked at.

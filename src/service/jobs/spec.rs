@@ -139,6 +139,17 @@ impl Planned {
         }
     }
 
+    /// Work of the request over `vertices` welded vertices and `poses` poses, before the
+    /// session is in memory ([`crate::service::work`]).
+    pub(super) fn work(&self, vertices: usize, poses: usize) -> u64 {
+        use crate::service::work;
+        match self {
+            Planned::Frames(p, how, _) => work::planned_work(vertices, p, *how),
+            Planned::Animation(a, how) => work::planned_animation_work(vertices, a, *how),
+            Planned::Rig(r) => work::planned_rig_work(vertices, poses, r),
+        }
+    }
+
     pub(super) fn file_name(&self, k: usize) -> String {
         match self {
             Planned::Frames(FramePlan::Pair { .. }, _, f) => format!("{k:03}-frames.{}", f.ext()),
@@ -220,6 +231,20 @@ impl Jobs {
                     .map_err(|e| e.context(format!("request {k}")))?;
             }
             bytes = bytes.saturating_add(p.bytes(vertices, indices));
+        }
+        let work = planned.iter().fold(0u64, |w, p| {
+            w.saturating_add(p.work(stats.vertices, stats.poses))
+        });
+        if work > budget.max_job_work {
+            return Err(crate::service::limits::too_large(
+                format!(
+                    "the job is {} M vertex-solves of work (about {:.0} s on one core); at most {} M",
+                    work / 1_000_000,
+                    crate::service::work::seconds(work),
+                    budget.max_job_work / 1_000_000
+                ),
+                "--max-job-work",
+            ));
         }
         if bytes > budget.max_job_bytes {
             return Err(crate::service::limits::too_large(

@@ -2,7 +2,7 @@
 //! per-triangle detail): LRU by the bytes each holds, rebuilt from the store on a miss
 //! without extracting again.
 
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -26,6 +26,8 @@ pub struct Prepared {
     scratch: Mutex<Vec<(FrameScratch, Vec<crate::math::Point>)>>,
     /// Batch workspaces (jobs' frames on large meshes), reused likewise.
     batches: Mutex<Vec<(BatchScratch, Vec<Vec<crate::math::Point>>)>>,
+    /// Raised when the session is deleted: every request's work on it stops.
+    pub deleted: Arc<AtomicBool>,
 }
 
 impl Prepared {
@@ -48,6 +50,7 @@ impl Prepared {
             bytes,
             scratch: Mutex::new(Vec::new()),
             batches: Mutex::new(Vec::new()),
+            deleted: Arc::new(AtomicBool::new(false)),
         })
     }
 
@@ -143,7 +146,8 @@ impl Sessions {
                 .map_err(|e| e.to_string())?;
             let config: PoseConfiguration = serde_json::from_slice(&bytes)
                 .map_err(|e| format!("stored pose configuration: {e}"))?;
-            let p = Prepared::build(set, asset, config)?;
+            let mut p = Prepared::build(set, asset, config)?;
+            p.deleted = session.deleted.clone();
             tracing::info!(session = %session.id, ms = t.elapsed().as_secs_f64() * 1e3, "rebuilt from the store");
             Ok::<_, String>(p)
         })

@@ -235,7 +235,7 @@ impl Sessions {
         };
         // A delete stops the extraction at its next check (and frees its memory); the
         // wall-time budget fails it with the reason.
-        let stop = Stop::new(Some(&s.deleted), Some(self.limits.extract_timeout));
+        let stop = Stop::new(Some(&*s.deleted), Some(self.limits.extract_timeout));
         let config = match extract_until(&set, &meta.extract, &progress, &stop) {
             Ok(c) => c,
             Err(ExtractError::Cancelled) => {
@@ -261,7 +261,10 @@ impl Sessions {
         let components = config.components;
         let t = Instant::now();
         let prepared = match Prepared::build(set, asset, config) {
-            Ok(p) => p,
+            Ok(mut p) => {
+                p.deleted = s.deleted.clone();
+                p
+            }
             Err(e) => return fail(format!("preparing the interpolation: {e}")),
         };
         let prepare_ms = t.elapsed().as_secs_f64() * 1e3;

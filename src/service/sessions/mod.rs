@@ -38,7 +38,8 @@ pub struct Session {
     persisted_used_ms: AtomicU64,
     prepared: Mutex<Option<Arc<Prepared>>>,
     rebuild: tokio::sync::Mutex<()>,
-    deleted: AtomicBool,
+    /// Raised once deleted; a prepared session's requests stop at it too.
+    deleted: Arc<AtomicBool>,
     /// This process runs (or queued) its extraction.
     extracting_here: AtomicBool,
 }
@@ -54,7 +55,7 @@ impl Session {
             persisted_used_ms: AtomicU64::new(used),
             prepared: Mutex::new(None),
             rebuild: tokio::sync::Mutex::new(()),
-            deleted: AtomicBool::new(false),
+            deleted: Arc::new(AtomicBool::new(false)),
             extracting_here: AtomicBool::new(false),
         }
     }
@@ -255,6 +256,8 @@ impl Sessions {
     pub fn delete(&self, id: Id) -> Result<(), ServiceError> {
         // Through `get`: a session another replica created is deleted here too.
         let s = self.get(id)?;
+        // Requests on it stop within a slice of their work (their prepared session
+        // shares the flag).
         s.deleted.store(true, Relaxed);
         // The store first, the map after: while the entry is in the map (flagged) a query
         // answers 404, and once it is gone `get` finds nothing to load back.
