@@ -47,6 +47,32 @@ info:
       animation glb (it is built whole: frames × vertices × 24 bytes), 2 to 2,000 frames.
     - `--max-job-mb` [4,096]: the outputs of one job in the store.
     - `--extract-timeout` [600 s]: an extraction that runs longer fails with the reason.
+    - `--max-request-work` [150, millions of vertex-solves]: the work of one frames,
+      blend, animation or rig request, priced before it starts: a frame of V welded
+      vertices is V, a refinement of n steps V × (26 + 4n) (a pair's frames between
+      its end poses share the δ grid's nodes: each node not yet kept is one refinement;
+      a frame outside [0, 1] is one of its own), a rig 4 V a sample (the poses and
+      three in-betweens of each). About 0.2 µs a vertex-solve on one core: the default
+      is ~30 s of work. `--max-job-work` [25,000]: all the requests of one job.
+    - `--max-client-work` [300]: long work (over 250,000 vertex-solves) one client
+      (peer address) may have running at once; over it, 429 `queue_full` with
+      `Retry-After` until one ends. Short queries are never booked.
+    - `--max-parts` [600]: parts of one multipart upload.
+    - `--max-fetches` [4]: input URLs fetched at once (the others wait); bodies are
+      written to disk as they arrive.
+
+    Work that nobody waits for stops within one step of it (a refinement step, a
+    frame, a stage of a rig's fit): a client that disconnects, a request past
+    `--request-timeout`, a DELETE of its session or job. Short requests are solved on
+    their own pool, ahead of long ones (those run at the lowest CPU priority).
+
+    Connections: `--header-timeout` [10 s] to send a complete request head (from the
+    connection's opening, or the first byte of a later request); `--keep-alive-timeout`
+    [75 s] between requests; `--idle-timeout` [120 s] without a byte either way during
+    a request; `--max-connections` [1,024, kept below the descriptor limit]: beyond it
+    a few more connections are answered on `/healthz` and `/readyz` only, anything
+    else 503 `too_many_connections`. After SIGTERM open requests have
+    `--shutdown-timeout` [20 s], then are cut; a running job releases its lease at once.
     - δ from −1 to 2 (0 and 1 are the end poses; outside [0, 1] the motion is
       extrapolated); blend weights, normalized to sum 1, each from −1 to 2 (negative
       weights extrapolate away from a pose). Beyond: 400.
@@ -391,6 +417,8 @@ paths:
         '404': {$ref: '#/components/responses/Error'}
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
+        '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/blend:
     parameters: [{$ref: '#/components/parameters/id'}]
     post:
@@ -430,6 +458,7 @@ paths:
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/animation:
     parameters: [{$ref: '#/components/parameters/id'}]
     post:
@@ -455,6 +484,7 @@ paths:
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
   /v1/sessions/{id}/rig:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
@@ -486,6 +516,7 @@ paths:
         '409': {$ref: '#/components/responses/Error'}
         '413': {$ref: '#/components/responses/Error'}
         '422': {$ref: '#/components/responses/Error'}
+        '429': {$ref: '#/components/responses/Error'}
   /v1/jobs:
     get:
       summary: The jobs this server knows, oldest first.

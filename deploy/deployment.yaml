@@ -14,7 +14,9 @@ spec:
     metadata:
       labels: {app.kubernetes.io/name: shapeshift}
     spec:
-      terminationGracePeriodSeconds: 60
+      # More than SHAPESHIFT_SHUTDOWN_TIMEOUT (configmap.yaml): the server has cut its
+      # open streams and released its job before the kubelet's SIGKILL.
+      terminationGracePeriodSeconds: 30
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001

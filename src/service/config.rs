@@ -36,6 +36,8 @@ pub struct ServeConfig {
     pub store_url: Option<String>,
     /// Request, upload and job budgets.
     pub limits: limits::Limits,
+    /// Input URLs fetched at once.
+    pub max_fetches: usize,
     /// Header and idle timeouts, the connection cap, the shutdown deadline.
     pub connections: crate::service::http::ConnLimits,
 }
@@ -61,6 +63,7 @@ pub struct Defaults {
     pub idle_timeout: &'static str,
     pub max_connections: usize,
     pub shutdown_timeout: &'static str,
+    pub max_fetches: usize,
 }
 
 pub const DEFAULTS: Defaults = Defaults {
@@ -85,6 +88,8 @@ pub const DEFAULTS: Defaults = Defaults {
     max_connections: 1024,
     // Below Kubernetes' default grace period of 30 s (deploy/ agrees).
     shutdown_timeout: "20s",
+    // Each holds up to --max-upload-mb once its body is whole.
+    max_fetches: 4,
 };
 
 /// A duration as the flags write it: a number and a unit (ms, s, m, h, d; seconds
@@ -141,6 +146,7 @@ impl Default for ServeConfig {
                 extract_timeout: default_duration(d.extract_timeout),
                 ..limits::Limits::DEFAULT
             },
+            max_fetches: d.max_fetches,
             connections: crate::service::http::ConnLimits {
                 header_timeout: default_duration(d.header_timeout),
                 keep_alive_timeout: default_duration(d.keep_alive_timeout),

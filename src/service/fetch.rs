@@ -8,7 +8,10 @@
 //! bounded.
 
 use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
 use std::time::Duration;
+
+use tokio::io::{AsyncReadExt, AsyncSeekExt, AsyncWriteExt};
 
 use super::error::ServiceError;
 
@@ -19,6 +22,11 @@ pub struct FetchPolicy {
     pub allow: Vec<String>,
     pub max_bytes: usize,
     pub timeout: Duration,
+    /// Fetches running at once (`--max-fetches`); others wait for a slot.
+    pub slots: Option<Arc<tokio::sync::Semaphore>>,
+    /// Where bodies are written while they arrive (a body is held in memory only once
+    /// whole and within `max_bytes`); none: the system's temporary directory.
+    pub spool: Option<std::path::PathBuf>,
 }
 
 const MAX_REDIRECTS: usize = 5;
@@ -146,11 +154,20 @@ impl FetchPolicy {
 
     /// GET `url` (following checked redirects), at most `max_bytes`.
     pub async fn get(&self, url: &str) -> Result<Vec<u8>, ServiceError> {
+        let _slot = match &self.slots {
+            Some(s) => Some(
+                s.clone()
+                    .acquire_owned()
+                    .await
+                    .map_err(|_| ServiceError::internal("the fetch slots are closed"))?,
+            ),
+            None => None,
+        };
         let mut url = reqwest::Url::parse(url).map_err(|e| refused(format!("{url}: {e}")))?;
         for _ in 0..=MAX_REDIRECTS {
             let addr = self.check(&url).await?;
             let host = url.host_str().unwrap_or_default().to_string();
-            let mut r = self
+            let r = self
                 .client(&host, addr)?
                 .get(url.clone())
                 .send()
@@ -177,25 +194,50 @@ impl FetchPolicy {
                     self.max_bytes
                 )));
             }
-            let mut body = Vec::new();
-            while let Some(chunk) = r
-                .chunk()
-                .await
-                .map_err(|e| refused(format!("{url}: {e}")))?
-            {
-                body.extend_from_slice(&chunk);
-                if body.len() > self.max_bytes {
-                    return Err(ServiceError::FetchTooLarge(format!(
-                        "{url}: larger than {} bytes",
-                        self.max_bytes
-                    )));
-                }
-            }
-            return Ok(body);
+            return self.spool_body(&url, r).await;
         }
         Err(refused(format!(
             "{url}: more than {MAX_REDIRECTS} redirects"
         )))
+    }
+
+    /// The body of `r`, written to a spool file as it arrives and read back once whole
+    /// (an endless or oversized body never sits in memory).
+    async fn spool_body(
+        &self,
+        url: &reqwest::Url,
+        mut r: reqwest::Response,
+    ) -> Result<Vec<u8>, ServiceError> {
+        let io = |e: std::io::Error| ServiceError::internal(format!("spooling {url}: {e}"));
+        let dir = self.spool.clone().unwrap_or_else(std::env::temp_dir);
+        let file = tokio::task::spawn_blocking(move || {
+            std::fs::create_dir_all(&dir)?;
+            tempfile::tempfile_in(&dir)
+        })
+        .await
+        .map_err(|e| ServiceError::internal(format!("spool task: {e}")))?
+        .map_err(io)?;
+        let mut file = tokio::fs::File::from_std(file);
+        let mut len = 0usize;
+        while let Some(chunk) = r
+            .chunk()
+            .await
+            .map_err(|e| refused(format!("{url}: {e}")))?
+        {
+            len += chunk.len();
+            if len > self.max_bytes {
+                return Err(ServiceError::FetchTooLarge(format!(
+                    "{url}: larger than {} bytes",
+                    self.max_bytes
+                )));
+            }
+            file.write_all(&chunk).await.map_err(io)?;
+        }
+        file.flush().await.map_err(io)?;
+        file.rewind().await.map_err(io)?;
+        let mut body = Vec::with_capacity(len);
+        file.read_to_end(&mut body).await.map_err(io)?;
+        Ok(body)
     }
 
     /// POST `body` to `url` with extra headers (no redirects followed); the status.

@@ -122,6 +122,13 @@ pub struct ServeArgs {
     /// jobs release their leases at once).
     #[arg(long, env = "SHAPESHIFT_SHUTDOWN_TIMEOUT", default_value = CONFIG.shutdown_timeout, value_parser = parse_duration)]
     pub shutdown_timeout: Duration,
+    /// Input URLs fetched at once (others wait for a slot); each body is written to
+    /// disk as it arrives.
+    #[arg(long, env = "SHAPESHIFT_MAX_FETCHES", default_value_t = CONFIG.max_fetches)]
+    pub max_fetches: usize,
+    /// Most parts of one multipart upload (poses, glTF buffers, fields): over it, 413.
+    #[arg(long, env = "SHAPESHIFT_MAX_PARTS", default_value_t = DEFAULTS.max_parts)]
+    pub max_parts: usize,
     /// Most work of one job (all its requests), millions of vertex-solves.
     #[arg(long, env = "SHAPESHIFT_MAX_JOB_WORK", default_value_t = DEFAULTS.max_job_work / 1_000_000)]
     pub max_job_work: u64,
@@ -146,6 +153,7 @@ impl ServeArgs {
             max_request_work: self.max_request_work.max(1).saturating_mul(1_000_000),
             max_client_work: self.max_client_work.max(1).saturating_mul(1_000_000),
             max_job_work: self.max_job_work.max(1).saturating_mul(1_000_000),
+            max_parts: self.max_parts.max(3),
         }
     }
 
@@ -174,6 +182,7 @@ impl ServeArgs {
             callback_secret: self.callback_secret.clone().filter(|s| !s.is_empty()),
             store_url: self.store_url.clone().filter(|s| !s.is_empty()),
             limits: self.limits(),
+            max_fetches: self.max_fetches.max(1),
             connections: crate::service::http::ConnLimits {
                 header_timeout: self.header_timeout,
                 keep_alive_timeout: self.keep_alive_timeout,

@@ -30,6 +30,8 @@ pub struct Limits {
     pub max_client_work: u64,
     /// Work of one job (all its requests), vertex-solves.
     pub max_job_work: u64,
+    /// Parts of one multipart upload (poses, buffers, fields).
+    pub max_parts: usize,
 }
 
 impl Limits {
@@ -49,6 +51,8 @@ impl Limits {
         max_client_work: 300_000_000,
         // A render-farm job may run for an hour on one core.
         max_job_work: 25_000_000_000,
+        // The most poses, a buffer per pose and room for the option fields.
+        max_parts: 600,
     };
 }
 

@@ -88,6 +88,10 @@ impl Service {
             allow: config.allow_fetch.clone(),
             max_bytes: config.max_upload_mb.saturating_mul(1 << 20),
             timeout: fetch::FETCH_TIMEOUT,
+            slots: Some(Arc::new(tokio::sync::Semaphore::new(
+                config.max_fetches.max(1),
+            ))),
+            spool: Some(config.data_dir.join("cache").join("fetch")),
         });
         let jobs = {
             let (root, sessions, metrics) =

@@ -179,8 +179,16 @@ impl Ledger {
 
     /// Books `work` for `client`, or refuses when its open work would pass the limit (a
     /// client with nothing open may always start one request within the per-request
-    /// budget).
+    /// budget). Short queries ([`Lane::Interactive`]) are not booked: they never
+    /// wait behind the client's own long work.
     pub fn hold(self: &Arc<Ledger>, client: IpAddr, work: u64) -> Result<Hold, ServiceError> {
+        if Lane::of(work) == Lane::Interactive {
+            return Ok(Hold {
+                ledger: self.clone(),
+                client,
+                work: 0,
+            });
+        }
         let mut open = self.open.entry(client).or_insert(0);
         if *open > 0 && open.saturating_add(work) > self.max {
             return Err(ServiceError::Busy {
@@ -209,6 +217,9 @@ impl Ledger {
 
 impl Drop for Hold {
     fn drop(&mut self) {
+        if self.work == 0 {
+            return;
+        }
         let gone = match self.ledger.open.get_mut(&self.client) {
             Some(mut w) => {
                 *w = w.saturating_sub(self.work);
@@ -228,17 +239,20 @@ mod tests {
 
     #[test]
     fn a_client_over_its_open_work_waits_and_gets_it_back() {
-        let l = Ledger::new(100);
         let c: IpAddr = "127.0.0.1".parse().unwrap();
-        let a = l.hold(c, 80).unwrap();
-        assert!(matches!(l.hold(c, 30), Err(ServiceError::Busy { .. })));
+        let w = INTERACTIVE_WORK + 1;
+        let l = Ledger::new(3 * w);
+        let a = l.hold(c, 2 * w).unwrap();
+        assert!(matches!(l.hold(c, 2 * w), Err(ServiceError::Busy { .. })));
+        // Short queries are not booked; another client has its own account.
+        let _q = l.hold(c, INTERACTIVE_WORK).unwrap();
         let other: IpAddr = "10.0.0.1".parse().unwrap();
-        let _b = l.hold(other, 30).unwrap();
+        let _b = l.hold(other, 2 * w).unwrap();
         drop(a);
         assert_eq!(l.open(c), 0);
         // Alone, one request of any size within the per-request budget may start.
-        let _c = l.hold(c, 500).unwrap();
-        assert_eq!(l.open(c), 500);
+        let _c = l.hold(c, 5 * w).unwrap();
+        assert_eq!(l.open(c), 5 * w);
     }
 
     #[test]

@@ -44,8 +44,9 @@ pub struct ConnLimits {
 /// Connections past the cap that still get an answer: the probes', one request each.
 pub const PROBE_CONNECTIONS: usize = 32;
 
-/// The header timeout of a connection past the cap.
-const PROBE_HEADER_TIMEOUT: Duration = Duration::from_secs(2);
+/// The header timeout of a connection past the cap: a probe sends its request at
+/// once, and a silent connection must not keep a probe's place for long.
+const PROBE_HEADER_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// Pause after a failed accept (out of descriptors: let connections close first).
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(50);
@@ -268,8 +269,12 @@ impl Drop for Counted {
 #[derive(Default)]
 struct Phase {
     active: AtomicUsize,
-    /// Milliseconds since the connection's start when the last request ended.
-    idle_since_ms: std::sync::atomic::AtomicU64,
+    /// Microseconds since the connection's start when the last request ended (0:
+    /// none has yet).
+    idle_since_us: std::sync::atomic::AtomicU64,
+    /// The connection's task, woken when a request ends so that its timer is set to
+    /// the phase it is in now.
+    waker: futures_util::task::AtomicWaker,
 }
 
 /// Counts a request open until its answer's body is dropped (written or abandoned).
@@ -287,9 +292,10 @@ impl Active {
 
 impl Drop for Active {
     fn drop(&mut self) {
-        let ms = self.start.elapsed().as_millis() as u64;
-        self.phase.idle_since_ms.store(ms, Relaxed);
+        let us = self.start.elapsed().as_micros() as u64;
+        self.phase.idle_since_us.store(us.max(1), Relaxed);
         self.phase.active.fetch_sub(1, Relaxed);
+        self.phase.waker.wake();
     }
 }
 
@@ -358,18 +364,15 @@ impl<T> Timed<T> {
             self.head_started = None;
             return self.last_byte + self.limits.idle_timeout;
         }
-        let idle_since = self.start + Duration::from_millis(self.phase.idle_since_ms.load(Relaxed));
+        let since_us = self.phase.idle_since_us.load(Relaxed);
+        let idle_since = self.start + Duration::from_micros(since_us);
         match self.head_started {
             Some(t) if t >= idle_since => t + self.limits.header_timeout,
+            // A fresh connection has the header timeout to send its first head.
+            _ if since_us == 0 => self.start + self.limits.header_timeout,
             _ => {
                 self.head_started = None;
-                // A fresh connection has the header timeout to send its first head.
-                let wait = if idle_since == self.start {
-                    self.limits.header_timeout
-                } else {
-                    self.limits.keep_alive_timeout
-                };
-                idle_since.max(self.last_byte) + wait
+                idle_since.max(self.last_byte) + self.limits.keep_alive_timeout
             }
         }
     }
@@ -384,6 +387,7 @@ impl<T> Timed<T> {
 
     /// `Pending` from the inner stream: an error once the phase's deadline passed.
     fn pending<R>(&mut self, cx: &mut Context<'_>) -> Poll<std::io::Result<R>> {
+        self.phase.waker.register(cx.waker());
         let deadline = self.deadline();
         if self.sleep.deadline() != deadline {
             self.sleep.as_mut().reset(deadline);

@@ -9,6 +9,7 @@ use axum::http::{header, HeaderMap, StatusCode};
 
 use super::request::{list, number};
 use super::{ApiError, AppState};
+use crate::interp::{Cancel, CancelOnDrop};
 use crate::mesh::import::ImportOptions;
 use crate::mms::ExtractParams;
 use crate::service::limits::MAX_LEVELS;
@@ -130,7 +131,17 @@ async fn read_multipart(
     let mut mp = Multipart::from_request(req, st)
         .await
         .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
+    let max_parts = st.limits.max_parts;
+    let mut count = 0;
     while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
+        count += 1;
+        if count > max_parts {
+            return Err(crate::service::limits::too_large(
+                format!("the upload has more than {max_parts} parts"),
+                "--max-parts",
+            )
+            .into());
+        }
         let name = field.name().unwrap_or("").to_string();
         let file = field.file_name().map(str::to_string);
         match name.as_str() {
@@ -213,11 +224,24 @@ pub(super) async fn accept_upload(
         fields,
     } = parts;
     let (import, extract) = session_options(&fields, &st.limits)?;
+    // Raised if the request is dropped (its deadline, its client gone) while the
+    // blocking work runs: the session is then not created.
+    let cancel = Cancel::new();
+    let _stop = CancelOnDrop(cancel.clone());
     // Import on the blocking pool: parsing and welding are CPU work.
     let new = tokio::task::spawn_blocking(move || accept(poses, buffers, import, extract))
         .await
         .map_err(|e| ApiError::internal(format!("import task: {e}")))??;
-    Ok(st.sessions.create(new)?)
+    // Storing writes every input file: blocking work too, off the async workers that
+    // answer everyone else.
+    let sessions = st.sessions.clone();
+    let created = tokio::task::spawn_blocking(move || {
+        cancel.check().map_err(crate::service::frames::cancelled)?;
+        sessions.create(new)
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("store task: {e}")))??;
+    Ok(created)
 }
 
 /// The file name of a URL (for messages and format detection).
