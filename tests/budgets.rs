@@ -277,7 +277,7 @@ fn closed_within(s: &Server, bytes: &[u8], d: Duration) -> bool {
     tcp.write_all(bytes).unwrap();
     tcp.set_read_timeout(Some(d)).unwrap();
     let mut buf = Vec::new();
-    matches!(tcp.read_to_end(&mut buf), Ok(_))
+    tcp.read_to_end(&mut buf).is_ok()
 }
 
 /// F4: slow-header, silent and idle keep-alive connections are closed after their
