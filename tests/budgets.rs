@@ -76,7 +76,7 @@ const HOG_DELTAS: &str = "1.1,1.2,1.3,1.4,1.5,1.6,1.7,1.8,1.9";
 
 /// Vertex-solves of the hog over `v` vertices at 64 steps (service::work's prices).
 fn hog_work(v: u64) -> u64 {
-    9 * v * (1 + 26 + 4 * 64)
+    9 * v * (1 + 25 + 3 * 64)
 }
 
 /// F1: work is priced before it is done: a request over `--max-request-work` is

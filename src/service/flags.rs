@@ -96,7 +96,7 @@ pub struct ServeArgs {
     pub extract_timeout: Duration,
     /// Most work of one frames, blend, animation or rig request, in millions of
     /// vertex-solves (a frame of V vertices is V; a refinement of n steps about
-    /// V × (26 + 4n); ~0.2 s a million on one core): over it, 413.
+    /// V × (25 + 3n); ~0.4 s a million on one core): over it, 413.
     #[arg(long, env = "SHAPESHIFT_MAX_REQUEST_WORK", default_value_t = DEFAULTS.max_request_work / 1_000_000)]
     pub max_request_work: u64,
     /// Most work one client (peer address) may have running at once, millions of

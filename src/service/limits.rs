@@ -44,8 +44,9 @@ impl Limits {
         max_job_bytes: 4 << 30,
         // `serve --extract-timeout` writes it as config::DEFAULTS.extract_timeout (10m).
         extract_timeout: Duration::from_secs(600),
-        // ~30 s on one core (0.2 µs a vertex-solve): 1,300 frames of the cat ×16, or
-        // 14 refined at 16 steps outside the δ grid, or 4 at 64.
+        // ~57 s of one core, ~30 s of this 2-core machine (0.38 µs a vertex-solve on
+        // one): 1,300 frames of the cat ×16, or 17 refined at 16 steps outside the δ
+        // grid, or 5 at 64.
         max_request_work: 150_000_000,
         // Two such requests at once per client.
         max_client_work: 300_000_000,

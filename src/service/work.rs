@@ -5,8 +5,8 @@
 //! refinement of `n` L-BFGS steps is V × ([`REFINE_SETUP`] + n × [`REFINE_STEP`]);
 //! fitting a rig is V × [`RIG_PER_SAMPLE`] per sample it fits to. The constants were
 //! measured on the cat ×16 (`examples/work_price.rs`, docs/decisions.md "Work
-//! budgets"), so a budget in vertex-solves is a budget in time: about 0.2 µs each on
-//! one core of this machine.
+//! budgets"), so a budget in vertex-solves is a budget in time: about 0.38 µs each on
+//! one core of this machine, half that on both.
 //!
 //! Requests up to [`INTERACTIVE_WORK`] run on the interactive solver pool, the rest on
 //! the bulk pool, whose threads run at the lowest CPU priority: the kernel gives a short
@@ -24,13 +24,14 @@ use crate::interp::Interpolation;
 
 /// Vertex-solves of setting up one refinement (targets, normals, the preconditioner's
 /// factorization), in solves of the frame.
-pub const REFINE_SETUP: u64 = 26;
+pub const REFINE_SETUP: u64 = 25;
 /// Vertex-solves of one refinement step (L-BFGS direction, line search, energy).
-pub const REFINE_STEP: u64 = 4;
+pub const REFINE_STEP: u64 = 3;
 /// Vertex-solves per sample of a rig's skin fit (the poses and the in-betweens fitted
 /// to: solving them, then eight rounds of weights and motions).
-pub const RIG_PER_SAMPLE: u64 = 4;
-/// Most work a request may be to run on the interactive pool (~40 ms on one core).
+pub const RIG_PER_SAMPLE: u64 = 3;
+/// Most work a request may be to run on the interactive pool (~0.1 s on one core,
+/// half on both: any frame of the cat, an unrefined frame of the cat ×16).
 pub const INTERACTIVE_WORK: u64 = 250_000;
 
 /// Which solver pool a request's work queues on.
@@ -150,9 +151,9 @@ pub fn seconds(work: u64) -> f64 {
     work as f64 * SECONDS_PER_UNIT
 }
 
-/// Seconds of a vertex-solve on one core (the cat ×16's frame alone, 20–23 ms over
-/// 115,282 vertices, 2026-12-21).
-pub const SECONDS_PER_UNIT: f64 = 0.2e-6;
+/// Seconds of a vertex-solve on one core (the cat ×16's frame alone on one thread,
+/// 44 ms over 115,282 vertices, 2026-12-21).
+pub const SECONDS_PER_UNIT: f64 = 0.38e-6;
 
 /// The work each client has in flight, bounded by `--max-client-work`: a client that
 /// opens many expensive requests at once is told to wait (429) rather than hold every
