@@ -47,14 +47,14 @@ info:
       animation glb (it is built whole: frames × vertices × 24 bytes), 2 to 2,000 frames.
     - `--max-job-mb` [4,096]: the outputs of one job in the store.
     - `--extract-timeout` [600 s]: an extraction that runs longer fails with the reason.
-    - `--max-request-work` [150, millions of vertex-solves]: the work of one frames,
+    - `--max-request-work` [80, millions of vertex-solves]: the work of one frames,
       blend, animation or rig request, priced before it starts: a frame of V welded
       vertices is V, a refinement of n steps V × (25 + 3n) (a pair's frames between
       its end poses share the δ grid's nodes: each node not yet kept is one refinement;
       a frame outside [0, 1] is one of its own), a rig 3 V a sample (the poses and
       three in-betweens of each). About 0.4 µs a vertex-solve on one core: the default
-      is ~30 s of work on two. `--max-job-work` [25,000]: all the requests of one job.
-    - `--max-client-work` [300]: long work (over 250,000 vertex-solves) one client
+      is ~30 s of one core's work. `--max-job-work` [25,000]: all the requests of one job.
+    - `--max-client-work` [160]: long work (over 250,000 vertex-solves) one client
       (peer address) may have running at once; over it, 429 `queue_full` with
       `Retry-After` until one ends. Short queries are never booked.
     - `--max-parts` [600]: parts of one multipart upload.

@@ -44,12 +44,11 @@ impl Limits {
         max_job_bytes: 4 << 30,
         // `serve --extract-timeout` writes it as config::DEFAULTS.extract_timeout (10m).
         extract_timeout: Duration::from_secs(600),
-        // ~57 s of one core, ~30 s of this 2-core machine (0.38 µs a vertex-solve on
-        // one): 1,300 frames of the cat ×16, or 17 refined at 16 steps outside the δ
-        // grid, or 5 at 64.
-        max_request_work: 150_000_000,
+        // ~30 s of one core (0.38 µs a vertex-solve): 690 frames of the cat ×16, or 9
+        // refined at 16 steps outside the δ grid, or 3 at 64.
+        max_request_work: 80_000_000,
         // Two such requests at once per client.
-        max_client_work: 300_000_000,
+        max_client_work: 160_000_000,
         // A render-farm job may run for an hour on one core.
         max_job_work: 25_000_000_000,
         // The most poses, a buffer per pose and room for the option fields.
