@@ -20,12 +20,6 @@ use serde_json::{json, Value};
 
 const READY: Duration = Duration::from_secs(180);
 
-fn alive(c: &reqwest::blocking::Client, s: &mut Server) {
-    assert!(s.running(), "the server died; log: {}", s.log_text());
-    let r = c.get(s.url("/healthz")).send().unwrap();
-    assert_eq!(r.status(), 200);
-}
-
 /// CPU seconds the process has used (user + system), from /proc.
 fn cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
@@ -44,20 +38,7 @@ fn cpu_over(pid: u32, d: Duration) -> f64 {
 }
 
 fn rss_mb(pid: u32, field: &str) -> f64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let kb: f64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix(field))
-        .and_then(|v| {
-            v.trim_start_matches(':')
-                .trim()
-                .trim_end_matches("kB")
-                .trim()
-                .parse()
-                .ok()
-        })
-        .unwrap();
-    kb / 1024.0
+    proc_memory(pid, field) as f64 / (1 << 20) as f64
 }
 
 fn ready_biped(

@@ -19,31 +19,6 @@ use serde_json::{json, Value};
 
 const READY: Duration = Duration::from_secs(120);
 
-/// The server still runs and `/healthz` answers 200.
-fn alive(c: &reqwest::blocking::Client, s: &mut Server) {
-    assert!(s.running(), "the server died; log: {}", s.log_text());
-    let r = c.get(s.url("/healthz")).send().unwrap();
-    assert_eq!(r.status(), 200);
-}
-
-/// A memory figure of the process from /proc (`VmHWM`: peak so far, `VmRSS`: now), bytes.
-fn proc_memory(pid: u32, field: &str) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix(field))
-        .and_then(|v| {
-            v.trim_start_matches(':')
-                .trim()
-                .trim_end_matches("kB")
-                .trim()
-                .parse::<u64>()
-                .ok()
-        })
-        .unwrap()
-        * 1024
-}
-
 /// Peak resident memory of the process so far, bytes.
 fn peak_rss(pid: u32) -> u64 {
     proc_memory(pid, "VmHWM")

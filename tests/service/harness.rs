@@ -591,3 +591,28 @@ pub fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
     }
     out
 }
+
+/// The server still runs and `/healthz` answers 200.
+pub fn alive(c: &Client, s: &mut Server) {
+    assert!(s.running(), "the server died; log: {}", s.log_text());
+    let r = c.get(s.url("/healthz")).send().unwrap();
+    assert_eq!(r.status(), 200);
+}
+
+/// A memory figure of the process from /proc (`VmHWM`: peak so far, `VmRSS`: now), bytes.
+pub fn proc_memory(pid: u32, field: &str) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix(field))
+        .and_then(|v| {
+            v.trim_start_matches(':')
+                .trim()
+                .trim_end_matches("kB")
+                .trim()
+                .parse::<u64>()
+                .ok()
+        })
+        .unwrap()
+        * 1024
+}
