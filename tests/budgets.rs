@@ -206,17 +206,26 @@ fn abandoned_work_stops_on_every_path() {
         "the stream went on: {after:.2} CPU-seconds in 2 s"
     );
 
-    // F3: a rig whose client gives up at once.
-    let quick = reqwest::blocking::Client::builder()
-        .timeout(Duration::from_millis(50))
-        .build()
-        .unwrap();
-    for _ in 0..8 {
-        let _ = quick
-            .get(s.url(&format!("/v1/sessions/{id}/rig?keys=0,1,2,0&frames=48")))
-            .send();
+    // F3: eight rigs at once whose clients give up after 200 ms.
+    let gave_up: Vec<_> = (0..8)
+        .map(|_| {
+            let url = s.url(&format!("/v1/sessions/{id}/rig?keys=0,1,2,0&frames=48"));
+            std::thread::spawn(move || {
+                let quick = reqwest::blocking::Client::builder()
+                    .timeout(Duration::from_millis(200))
+                    .build()
+                    .unwrap();
+                quick.get(url).send().is_err()
+            })
+        })
+        .collect();
+    for g in gave_up {
+        assert!(
+            g.join().unwrap(),
+            "a rig answered within 200 ms: too small to test"
+        );
     }
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(300));
     let after = cpu_over(pid, Duration::from_secs(2));
     println!("CPU over 2 s after 8 rig clients gave up: {after:.2} s");
     assert!(
