@@ -284,7 +284,7 @@ fn connections_are_bounded_in_time_and_number() {
             "--keep-alive-timeout",
             "2s",
             "--max-connections",
-            "200",
+            "100",
         ],
     );
     let c = client();
@@ -309,7 +309,7 @@ fn connections_are_bounded_in_time_and_number() {
     // A flood of silent connections past the cap.
     let pid = s.pid();
     let before = rss_mb(pid, "VmRSS");
-    let flood: Vec<TcpStream> = (0..1000)
+    let flood: Vec<TcpStream> = (0..600)
         .filter_map(|_| TcpStream::connect(s.base.trim_start_matches("http://")).ok())
         .collect();
     // The probes' places are free again once the flood's silent ones time out.
@@ -330,7 +330,7 @@ fn connections_are_bounded_in_time_and_number() {
     std::thread::sleep(Duration::from_secs(4));
     // The flood's connections time out; what they held is given back.
     let after = rss_mb(pid, "VmRSS");
-    println!("RSS before a 1,000-connection flood {before:.0} MB, during {during:.0} MB, after {after:.0} MB");
+    println!("RSS before a 600-connection flood {before:.0} MB, during {during:.0} MB, after {after:.0} MB");
     assert!(after < before + 30.0, "{before:.0} → {after:.0} MB");
     assert_eq!(c.get(s.url("/v1/sessions")).send().unwrap().status(), 200);
     alive(&c, &mut s);
