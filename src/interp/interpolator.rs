@@ -547,15 +547,8 @@ impl Interpolator {
             Point::from(a[v as usize].coords.lerp(&b[v as usize].coords, deltas[k]))
         };
         self.system.batch_positions(lerp, batch, out);
-        let mut nodes: Vec<NodeKey> = Vec::new();
-        for &d in deltas.iter().filter(|&&d| refines(how, from, to, d)) {
-            let stencil = correction::stencil(d).unwrap_or_default();
-            for key in NodeKey::of(from, to, how, &stencil) {
-                if !nodes.contains(&key) {
-                    nodes.push(key);
-                }
-            }
-        }
+        let frames = deltas.iter().map(|&d| (from, to, d));
+        let (nodes, _) = grid_nodes(frames, how, &|_| false);
         self.build_nodes(&nodes, &scratch.cancel)?;
         for (&d, o) in deltas.iter().zip(out.iter_mut()) {
             if refines(how, from, to, d) {
@@ -760,6 +753,18 @@ fn count_refinements(
     how: Interpolation,
     kept: &dyn Fn(&NodeKey) -> bool,
 ) -> usize {
+    let (nodes, own) = grid_nodes(frames, how, kept);
+    nodes.len() + own
+}
+
+/// The grid nodes the refined pair frames `(from, to, δ)` need, each once and none
+/// that is `kept`, and how many of the frames lie outside the grid (refined on their
+/// own).
+fn grid_nodes(
+    frames: impl Iterator<Item = (usize, usize, f64)>,
+    how: Interpolation,
+    kept: &dyn Fn(&NodeKey) -> bool,
+) -> (Vec<NodeKey>, usize) {
     let mut nodes: Vec<NodeKey> = Vec::new();
     let mut own = 0;
     for (from, to, d) in frames.filter(|&(a, b, d)| refines(how, a, b, d)) {
@@ -773,7 +778,7 @@ fn count_refinements(
             }
         }
     }
-    nodes.len() + own
+    (nodes, own)
 }
 
 fn refines(how: Interpolation, from: usize, to: usize, delta: f64) -> bool {

@@ -293,7 +293,7 @@ fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &
 /// `iterations` L-BFGS steps on `x` with H₀ = c K_w (K_w the factored edge
 /// Laplacian, c = 1 and then from the newest secant pair, sᵀy / sᵀK_w s), each
 /// step's length by Armijo backtracking from 1; `cancel` is checked before each step
-/// (a step is the slice work stops within: ~60 ms on a 115K-vertex mesh).
+/// (a step is the slice work stops within: ~130 ms on one thread of a 115K-vertex mesh).
 fn minimise(
     data: &ShellData,
     stiffness: &EdgeSystem,

@@ -275,7 +275,7 @@ impl AnimationPlan {
                 let d = k as f64 / (self.frames - 1) as f64;
                 p.interp
                     .keyframe_refined(&self.keys, d, how, scratch, welded)
-                    .map_err(interp_error)?;
+                    .map_err(|e| interp_error(e, ServiceError::BadRequest))?;
                 check_finite(welded)?;
                 frames.push(p.set.uploaded_positions(welded));
             }
@@ -290,11 +290,12 @@ pub fn cancelled(e: crate::interp::Cancelled) -> ServiceError {
     ServiceError::Cancelled(e.to_string())
 }
 
-/// An interpolation error after the checks: a cancellation, or the request's fault.
-fn interp_error(e: InterpError) -> ServiceError {
+/// An interpolation error after the checks: a cancellation, else `other` of its
+/// message (the request's fault, or a bug).
+fn interp_error(e: InterpError, other: impl FnOnce(String) -> ServiceError) -> ServiceError {
     match e {
         InterpError::Cancelled(c) => cancelled(c),
-        e => ServiceError::bad_request(e.to_string()),
+        e => other(e.to_string()),
     }
 }
 
@@ -388,13 +389,11 @@ impl RigPlan {
     /// within one fitting step of `cancel` being raised.
     pub fn render(&self, p: &Prepared, cancel: &Cancel) -> Result<Vec<u8>, ServiceError> {
         let seconds = (self.frames.max(2) - 1) as f64 / self.fps.unwrap_or(24.0);
-        let skin =
-            crate::interp::Skin::fit(&p.interp, &p.set, &p.config, cancel).map_err(
-                |e| match e {
-                    InterpError::Cancelled(c) => cancelled(c),
-                    e => ServiceError::internal(format!("fitting the skin: {e}")),
-                },
-            )?;
+        let skin = crate::interp::Skin::fit(&p.interp, &p.set, &p.config, cancel).map_err(|e| {
+            interp_error(e, |m| {
+                ServiceError::internal(format!("fitting the skin: {m}"))
+            })
+        })?;
         let anim = skin
             .animation(&p.interp, &p.set, &self.keys, seconds)
             .map_err(|e| ServiceError::bad_request(e.to_string()))?;
@@ -541,10 +540,7 @@ fn check_finite(welded: &[Point]) -> Result<(), ServiceError> {
 
 /// A solve's error after the request's checks: a cancellation, else a bug.
 fn solve_error(e: InterpError) -> ServiceError {
-    match e {
-        InterpError::Cancelled(c) => cancelled(c),
-        e => ServiceError::internal(e.to_string()),
-    }
+    interp_error(e, ServiceError::Internal)
 }
 
 /// Frames of `plan` solved in one solver job where a batch serves them

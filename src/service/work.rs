@@ -18,7 +18,7 @@ use std::sync::Arc;
 use dashmap::DashMap;
 
 use super::error::ServiceError;
-use super::frames::{AnimationPlan, FramePlan, RigPlan};
+use super::frames::{AnimationPlan, FramePlan};
 use super::sessions::Prepared;
 use crate::interp::Interpolation;
 
@@ -67,15 +67,37 @@ pub fn units(vertices: usize, solves: usize, refinements: usize, how: Interpolat
 /// The work of a frames or blend request on a prepared session (grid nodes it kept
 /// cost nothing).
 pub fn frames_work(p: &Prepared, plan: &FramePlan, how: Interpolation) -> u64 {
-    let v = p.interp.vertex_count();
+    plan_work(p.interp.vertex_count(), plan, how, |from, to, deltas| {
+        p.interp.pair_refinements(from, to, deltas, how)
+    })
+}
+
+/// [`frames_work`] of a job's request before its session is in memory (no grid node
+/// counted as kept).
+pub fn planned_work(vertices: usize, plan: &FramePlan, how: Interpolation) -> u64 {
+    plan_work(vertices, plan, how, |from, to, deltas| {
+        crate::interp::refinements_at_most(deltas.iter().map(|&d| (from, to, d)), how)
+    })
+}
+
+/// The work of `plan` over `vertices` vertices, a pair's refinements counted by
+/// `pair_refinements(from, to, deltas)`; each refined blend is one of its own.
+fn plan_work(
+    vertices: usize,
+    plan: &FramePlan,
+    how: Interpolation,
+    pair_refinements: impl FnOnce(usize, usize, &[f64]) -> usize,
+) -> u64 {
     match plan {
-        FramePlan::Pair { from, to, deltas } => {
-            let r = p.interp.pair_refinements(*from, *to, deltas, how);
-            units(v, deltas.len(), r, how)
-        }
+        FramePlan::Pair { from, to, deltas } => units(
+            vertices,
+            deltas.len(),
+            pair_refinements(*from, *to, deltas),
+            how,
+        ),
         FramePlan::Blend { weights } => {
             let r = if how.refine > 0 { weights.len() } else { 0 };
-            units(v, weights.len(), r, how)
+            units(vertices, weights.len(), r, how)
         }
     }
 }
@@ -94,26 +116,6 @@ pub fn rig_work(vertices: usize, poses: usize) -> u64 {
         .saturating_mul(RIG_PER_SAMPLE)
 }
 
-/// The work of a job's frames, blend or animation request before its session is in
-/// memory (no grid node counted as kept).
-pub fn planned_work(vertices: usize, plan: &FramePlan, how: Interpolation) -> u64 {
-    match plan {
-        FramePlan::Pair { from, to, deltas } => {
-            let frames = deltas.iter().map(|&d| (*from, *to, d));
-            units(
-                vertices,
-                deltas.len(),
-                crate::interp::refinements_at_most(frames, how),
-                how,
-            )
-        }
-        FramePlan::Blend { weights } => {
-            let r = if how.refine > 0 { weights.len() } else { 0 };
-            units(vertices, weights.len(), r, how)
-        }
-    }
-}
-
 /// [`planned_work`] of an animation.
 pub fn planned_animation_work(vertices: usize, plan: &AnimationPlan, how: Interpolation) -> u64 {
     let frames = crate::interp::keyframe_pairs(&plan.keys, plan.frames);
@@ -123,11 +125,6 @@ pub fn planned_animation_work(vertices: usize, plan: &AnimationPlan, how: Interp
         crate::interp::refinements_at_most(frames, how),
         how,
     )
-}
-
-/// [`rig_work`] of a rig plan (for symmetry with the others at a job's pricing).
-pub fn planned_rig_work(vertices: usize, poses: usize, _plan: &RigPlan) -> u64 {
-    rig_work(vertices, poses)
 }
 
 /// Refuses `work` over the per-request budget `max` (vertex-solves), naming the flag.

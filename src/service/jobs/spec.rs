@@ -146,7 +146,7 @@ impl Planned {
         match self {
             Planned::Frames(p, how, _) => work::planned_work(vertices, p, *how),
             Planned::Animation(a, how) => work::planned_animation_work(vertices, a, *how),
-            Planned::Rig(r) => work::planned_rig_work(vertices, poses, r),
+            Planned::Rig(_) => work::rig_work(vertices, poses),
         }
     }
 
