@@ -12,8 +12,6 @@ mod cat;
 use rayon::prelude::*;
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Aabb;
-use shapeshift::mesh::import::{import_files, ImportOptions};
-use shapeshift::mms::{extract, ExtractParams};
 use std::time::Instant;
 
 fn main() {
@@ -24,16 +22,7 @@ fn main() {
         s.split(',').map(|b| b.parse().expect("BATCH")).collect()
     });
     let data = cat::data_dir(std::env::var("SHAPESHIFT_DATA").ok());
-    let coarse =
-        import_files(&cat::cat_files(&data), &ImportOptions::default()).expect("the cat poses");
-    let set = shapeshift::mesh::subdivide(&coarse, k).expect("subdivision");
-    let mut cfg = extract(&coarse, &ExtractParams::default(), &|_, _| {}).expect("extraction");
-    let split = 1usize << (2 * k);
-    cfg.labels = (0..cfg.labels.len() * split)
-        .map(|f| cfg.labels[f / split])
-        .collect();
-    cfg.triangles = set.topology().triangles().len();
-    cfg.vertices = set.topology().vertex_count();
+    let (set, cfg) = cat::subdivided_with_coarse_parts(&data, k);
     let interp = Interpolator::new(&set, &cfg).expect("interpolator");
     let diag = Aabb::of(set.pose(0)).expect("a pose").diagonal();
     let how = Interpolation::from(InterpMethod::Mms);

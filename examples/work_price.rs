@@ -9,8 +9,6 @@ mod cat;
 use std::time::Instant;
 
 use shapeshift::interp::{Cancel, InterpMethod, Interpolation, Interpolator, Skin};
-use shapeshift::mesh::import::{import_files, ImportOptions};
-use shapeshift::mms::{extract, ExtractParams};
 use shapeshift::service::work;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -21,17 +19,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let k: usize = std::env::args().nth(1).map_or(2, |s| s.parse().expect("K"));
     let data = cat::data_dir(std::env::var("SHAPESHIFT_DATA").ok());
-    let coarse =
-        import_files(&cat::cat_files(&data), &ImportOptions::default()).expect("the cat poses");
-    let set = shapeshift::mesh::subdivide(&coarse, k).expect("subdivision");
-    // The coarse cat's parts, each fine triangle labelled as the one it was split from.
-    let mut cfg = extract(&coarse, &ExtractParams::default(), &|_, _| {}).expect("extraction");
-    let split = 1usize << (2 * k);
-    cfg.labels = (0..cfg.labels.len() * split)
-        .map(|f| cfg.labels[f / split])
-        .collect();
-    cfg.triangles = set.topology().triangles().len();
-    cfg.vertices = set.topology().vertex_count();
+    let (set, cfg) = cat::subdivided_with_coarse_parts(&data, k);
     let interp = Interpolator::new(&set, &cfg).expect("interpolator");
     let v = interp.vertex_count();
     let mut scratch = interp.scratch();
