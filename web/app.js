@@ -693,6 +693,9 @@ window.__shapeshift = Object.freeze({
   get renders() {
     return view.renders;
   },
+  get settles() {
+    return view.settles;
+  },
   error: () => ($('error').hidden ? null : $('error-text').textContent),
 });
 

@@ -94,6 +94,7 @@ export class View {
     this.coloured = true;
     this.pending = false;
     this.renders = 0;
+    this.settles = 0; // of the renders, those at full resolution after movement stops
     this.onDrawn = [];
     this.raycaster = new THREE.Raycaster();
     new ResizeObserver(() => this.resize()).observe(canvas.parentElement);
@@ -275,7 +276,10 @@ export class View {
     this.setScale(moving ? this.interactiveScale() : 1);
     if (moving) {
       clearTimeout(this.settle);
-      this.settle = setTimeout(() => this.redraw(), SETTLE_MS);
+      this.settle = setTimeout(() => {
+        this.settles++;
+        this.redraw();
+      }, SETTLE_MS);
     }
     const size = this.renderer.getSize(new THREE.Vector2());
     const halves = this.split ? 2 : 1;

@@ -220,7 +220,7 @@ async function timedMoves(page) {
     const h = window.__shapeshift;
     const s = document.getElementById('delta');
     const times = [];
-    const renders0 = h.renders;
+    const renders0 = h.renders - h.settles;
     for (let i = 0; i < 100; i++) {
       const d = ((i * 37) % 100) / 100 + 0.005;
       const text = d.toFixed(3);
@@ -239,10 +239,11 @@ async function timedMoves(page) {
       const dr = h.drawn(0);
       times.push({ total: dr.at - t0, fetch: dr.fetchMs, draw: dr.drawMs });
     }
-    return { times, renders: h.renders - renders0 };
+    return { times, renders: h.renders - h.settles - renders0 };
   });
   // One render per move: a render of the old frame while the new one is on its way
-  // holds the software renderer busy when it arrives.
+  // holds the software renderer busy when it arrives. (A move whose frame takes over
+  // 200 ms also gets the full-resolution render of a still view; those are not counted.)
   expect(timed.renders <= 102, `100 slider moves rendered ${timed.renders} times`);
   const moves = timed.times;
   const medianOf = (k) => moves.map((m) => m[k]).sort((a, b) => a - b)[49];
