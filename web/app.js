@@ -1,9 +1,10 @@
 // The viewer page: sessions, upload, the view, scrub/compare, blend, keyframes,
-// downloads. Every request goes through api.js (token, time limit, readable errors);
+// downloads. Every request goes through the client package (api.js: token, readable errors);
 // frames come as f32 and are written into the vertex buffer in place.
 
-import { Api, describe, jsonBody } from './api.js';
-import { Channel, edgeChange, edgeLengths, edgesOf, parseFrames, readFrameStream } from './frames.js';
+import { describe, pageClient } from './api.js';
+import { parseFrames } from 'shapeshift-client';
+import { Channel, edgeChange, edgeLengths, edgesOf } from './frames.js';
 import { View, partColour } from './scene.js';
 
 const $ = (id) => document.getElementById(id);
@@ -24,7 +25,7 @@ function methodName(d) {
 const POLL_MS = 300;
 const KEY_FPS = 24;
 
-const api = new Api(askToken);
+const api = pageClient(askToken);
 const view = new View($('canvas'));
 
 const state = {
@@ -84,7 +85,7 @@ function sessionName(s) {
 }
 
 async function refreshSessions() {
-  const { sessions } = await api.json('v1/sessions');
+  const sessions = await api.sessions();
   const list = $('sessions');
   list.replaceChildren();
   for (const s of sessions) {
@@ -130,7 +131,7 @@ function confirmThen(button, action) {
 }
 
 async function deleteSession(id) {
-  await api.request(`v1/sessions/${id}`, { method: 'DELETE' });
+  await api.deleteSession(id);
   if (state.session?.id === id) closeSession();
   await refreshSessions();
   status('Session deleted.');
@@ -154,12 +155,12 @@ async function openSession(id) {
   for (const c of channels) c.reset();
   history.replaceState(null, '', `#session=${id}`);
   for (const li of $('sessions').children) li.classList.toggle('open', li.dataset.id === id);
-  let s = await api.json(`v1/sessions/${id}`);
+  let s = await api.session(id);
   while (s.status === 'queued' || s.status === 'extracting') {
     showProgress(s);
     await new Promise((r) => setTimeout(r, POLL_MS));
     if (ticket !== state.opening) return;
-    s = await api.json(`v1/sessions/${id}`);
+    s = await api.session(id);
   }
   showProgress(s);
   if (s.status === 'failed') {
@@ -185,8 +186,8 @@ function showProgress(s) {
 
 async function load(s, ticket) {
   const [mesh, components] = await Promise.all([
-    api.json(`v1/sessions/${s.id}/mesh`, { timeoutMs: 120000 }),
-    api.json(`v1/sessions/${s.id}/components`),
+    api.mesh(s.id),
+    api.components(s.id),
   ]);
   if (ticket !== state.opening) return;
   state.session = s;
@@ -215,9 +216,7 @@ async function load(s, ticket) {
 /// Pose `p`'s positions (a frame at δ = 0 from p to p), fetched once per session.
 function pose(p) {
   if (!state.poses.has(p)) {
-    const got = api
-      .bytes(`v1/sessions/${state.session.id}/frames?from=${p}&to=${p}&deltas=0&format=f32`)
-      .then((b) => parseFrames(b)[0].positions);
+    const got = api.framesBytes(state.session.id, { from: p, to: p, deltas: '0', format: 'f32' }).then((b) => parseFrames(b)[0].positions);
     got.catch(() => state.poses.delete(p));
     state.poses.set(p, got);
   }
@@ -300,19 +299,14 @@ function lightPart(part) {
 
 // ---- frames: scrub, compare, blend ----
 
-function framesUrl(from, to, delta, method, format = 'f32', refine = 0) {
-  return `v1/sessions/${state.session.id}/frames?from=${from}&to=${to}&deltas=${delta}&method=${method}&refine=${refine}&format=${format}`;
-}
-
 async function fetchScrub(wish, signal) {
-  const b = await api.bytes(framesUrl(wish.from, wish.to, wish.deltaText, wish.method, 'f32', wish.refine), { signal });
-  return parseFrames(b)[0].positions;
+  const query = { from: wish.from, to: wish.to, deltas: wish.deltaText, method: wish.method, refine: wish.refine, format: 'f32', signal };
+  return parseFrames(await api.framesBytes(state.session.id, query))[0].positions;
 }
 
 async function fetchBlend(wish, signal) {
-  const body = { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'f32' };
-  const b = await api.bytes(`v1/sessions/${state.session.id}/blend`, jsonBody(body, { signal }));
-  return parseFrames(b)[0].positions;
+  const body = { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'f32', signal };
+  return parseFrames(await api.blendBytes(state.session.id, body))[0].positions;
 }
 
 function drawInto(which) {
@@ -471,12 +465,8 @@ async function playKeys() {
   abort.signal.addEventListener('abort', () => clearInterval(timer));
   try {
     for (let i = 0; i + 1 < keys.length && !abort.signal.aborted; i++) {
-      const url = `v1/sessions/${state.session.id}/frames?from=${keys[i]}&to=${keys[i + 1]}&count=${per + 1}&method=${method}&refine=${refine}&format=f32`;
-      await api.request(url, {
-        signal: abort.signal,
-        timeoutMs: 120000,
-        read: (r) => readFrameStream(r, (f) => (i > 0 && f.index === 0 ? null : queue.push(f))),
-      });
+      const query = { from: keys[i], to: keys[i + 1], count: per + 1, method, refine, signal: abort.signal, timeoutMs: 120000 };
+      for await (const f of api.frames(state.session.id, query)) if (i === 0 || f.index > 0) queue.push(f);
     }
   } finally {
     streaming = false;
@@ -561,17 +551,17 @@ async function gltfJson(file) {
 
 async function upload() {
   clearError();
-  const form = new FormData();
-  for (const f of state.chosen) form.append(/\.bin$/i.test(f.name) ? 'buffer' : 'pose', f, f.name);
-  form.append('method', $('opt-method').value);
-  form.append('levels', $('opt-levels').value);
-  form.append('epsilon', $('opt-epsilon').value);
-  form.append('reference', $('opt-reference').value);
-  if (!$('anim-times-row').hidden) form.append('anim_times', $('anim-times').value);
+  const options = {
+    method: $('opt-method').value,
+    levels: $('opt-levels').value,
+    epsilon: $('opt-epsilon').value,
+    reference: $('opt-reference').value,
+    anim_times: $('anim-times-row').hidden ? undefined : $('anim-times').value,
+  };
   $('upload').disabled = true;
   status('Uploading…');
   try {
-    const s = await api.json('v1/sessions', { method: 'POST', body: form, timeoutMs: 300000 });
+    const s = await api.upload(state.chosen, options);
     state.chosen = [];
     showChosen();
     await refreshSessions();
@@ -583,8 +573,9 @@ async function upload() {
 
 // ---- downloads ----
 
-async function download(name, path, options) {
-  const blob = await api.blob(path, { timeoutMs: 300000, ...options });
+/// Saves the glb `fetchGlb()` resolves to as `name`.
+async function download(name, fetchGlb) {
+  const blob = new Blob([await fetchGlb()], { type: 'model/gltf-binary' });
   const a = document.createElement('a');
   a.href = URL.createObjectURL(blob);
   a.download = name;
@@ -599,10 +590,11 @@ function downloadFrame() {
   const method = $('method').value;
   const refine = refineWanted();
   if (state.mode === 'blend') {
-    return download(`blend-${method}.glb`, `v1/sessions/${id}/blend`, jsonBody({ weights: weights(), method, refine, format: 'glb' }));
+    return download(`blend-${method}.glb`, () => api.blendBytes(id, { weights: weights(), method, refine, format: 'glb', timeoutMs: 300000 }));
   }
   const w = scrubWish(method);
-  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, framesUrl(w.from, w.to, w.deltaText, method, 'glb', refine));
+  const query = { from: w.from, to: w.to, deltas: w.deltaText, method, refine, format: 'glb', timeoutMs: 300000 };
+  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, () => api.framesBytes(id, query));
 }
 
 /// The key list and its frame count, as the keyframe player plays them.
@@ -616,13 +608,13 @@ function downloadAnimation() {
   const { keys, frames } = keyTiming();
   const method = $('method').value;
   const refine = refineWanted();
-  return download(`animation-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/animation`, jsonBody({ keys, frames, method, refine, fps: KEY_FPS }));
+  return download(`animation-${keys.join('-')}.glb`, () => api.animation(state.session.id, { keys, frames, method, refine, fps: KEY_FPS }));
 }
 
 /// The parts as a skinned rig over the keys (one joint per part).
 function downloadRig() {
   const { keys, frames } = keyTiming();
-  return download(`rig-${keys.join('-')}.glb`, `v1/sessions/${state.session.id}/rig?keys=${keys.join(',')}&frames=${frames}&fps=${KEY_FPS}`);
+  return download(`rig-${keys.join('-')}.glb`, () => api.rig(state.session.id, { keys, frames, fps: KEY_FPS }));
 }
 
 // ---- wiring ----
@@ -655,7 +647,7 @@ function wire() {
   $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
   $('dl-animation').addEventListener('click', () => guarded(downloadAnimation));
   $('dl-rig').addEventListener('click', () => guarded(downloadRig));
-  $('dl-components').addEventListener('click', () => guarded(() => download('parts.glb', `v1/sessions/${state.session.id}/components?format=glb`)));
+  $('dl-components').addEventListener('click', () => guarded(() => download('parts.glb', () => api.componentsGlb(state.session.id))));
   let hover = null;
   $('canvas').addEventListener('pointermove', (e) => {
     if (hover !== null || !state.mesh) return;

@@ -1,50 +1,5 @@
-// Frames as the service sends them (format=f32: per frame, little-endian
-// [u32 index][f32 δ][u32 vertex count][count×3 f32]), a request channel where the newest
-// wish wins, and the edge-length measure shown beside the view.
-
-const HEADER = 12;
-
-/// The frames of one f32 body.
-export function parseFrames(buffer) {
-  const out = [];
-  const view = new DataView(buffer);
-  let at = 0;
-  while (at + HEADER <= buffer.byteLength) {
-    const index = view.getUint32(at, true);
-    const delta = view.getFloat32(at + 4, true);
-    const count = view.getUint32(at + 8, true);
-    const end = at + HEADER + count * 12;
-    if (end > buffer.byteLength) throw new Error(`frame ${index} is cut short`);
-    out.push({ index, delta, positions: new Float32Array(buffer.slice(at + HEADER, end)) });
-    at = end;
-  }
-  return out;
-}
-
-/// Reads an f32 stream frame by frame as it arrives: `onFrame(frame)` for each.
-export async function readFrameStream(response, onFrame) {
-  const reader = response.body.getReader();
-  let pending = new Uint8Array(0);
-  for (;;) {
-    const { done, value } = await reader.read();
-    if (done) break;
-    const joined = new Uint8Array(pending.length + value.length);
-    joined.set(pending);
-    joined.set(value, pending.length);
-    let at = 0;
-    while (joined.length - at >= HEADER) {
-      const view = new DataView(joined.buffer, at, HEADER);
-      const count = view.getUint32(8, true);
-      const end = at + HEADER + count * 12;
-      if (end > joined.length) break;
-      const bytes = joined.slice(at, end).buffer;
-      onFrame(parseFrames(bytes)[0]);
-      at = end;
-    }
-    pending = joined.slice(at);
-  }
-  if (pending.length) throw new Error('the frame stream ended inside a frame');
-}
+// A request channel where the newest wish wins, and the edge-length measure shown
+// beside the view. (Frames are read by the client package, clients/js.)
 
 /// At most one request in flight; a wish made meanwhile replaces any older waiting one,
 /// so a slider drag never piles up requests and the last position is always drawn.

@@ -28,11 +28,19 @@ macro_rules! asset {
             body: include_bytes!(concat!("../../../web/", $path)),
         }
     };
+    ($path:literal, $ctype:expr, $file:literal) => {
+        Asset {
+            path: $path,
+            content_type: $ctype,
+            body: include_bytes!($file),
+        }
+    };
 }
 
 const JS: &str = "text/javascript; charset=utf-8";
 
-/// The page's files; three.js is the npm package `three` 0.187.0 (MIT, web/vendor/three).
+/// The page's files; three.js is the npm package `three` 0.187.0 (MIT, web/vendor/three),
+/// and the service's client is the JS package's module (clients/js), the one client.
 const ASSETS: &[Asset] = &[
     asset!("index.html", "text/html; charset=utf-8"),
     asset!("style.css", "text/css; charset=utf-8"),
@@ -41,6 +49,7 @@ const ASSETS: &[Asset] = &[
     asset!("api.js", JS),
     asset!("scene.js", JS),
     asset!("frames.js", JS),
+    asset!("client/index.js", JS, "../../../clients/js/src/index.js"),
     asset!("vendor/three/three.module.js", JS),
     asset!("vendor/three/three.core.js", JS),
     asset!("vendor/three/OrbitControls.js", JS),
