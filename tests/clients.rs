@@ -7,6 +7,7 @@
 //! - clients/python: pytest (the same cases, the contract's fields, and
 //!   deploy/openjd/frames.yaml under `openjd check` and `openjd run`), and `mypy --strict`.
 //!
+//! Each runs under a time bound (`timeout`: 3–4 minutes, against ~10–25 s measured).
 //! Each skips with a notice when its tools are missing (node; `cd clients/js && npm ci`;
 //! a Python with `pip install -e 'clients/python[test]' openjd-cli`, or
 //! `$SHAPESHIFT_PYTHON`), unless `SHAPESHIFT_REQUIRE_CLIENTS` is set (CI).
@@ -46,6 +47,14 @@ fn run(what: &str, dir: &Path, cmd: &mut Command) -> String {
     stdout
 }
 
+/// `program` under coreutils' `timeout`: a suite that hangs is killed and fails.
+fn bounded(seconds: u32, program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut c = Command::new("timeout");
+    c.args(["--kill-after=10", &seconds.to_string()])
+        .arg(program);
+    c
+}
+
 fn command_works(program: &str, args: &[&str]) -> bool {
     Command::new(program)
         .args(args)
@@ -66,7 +75,7 @@ fn the_js_client_suite_passes_against_the_server() {
     let out = run(
         "node --test (clients/js)",
         &js_dir(),
-        Command::new("node").args(["--test", "--test-reporter=spec", "test/client.test.js"]),
+        bounded(180, "node").args(["--test", "--test-reporter=spec", "test/client.test.js"]),
     );
     notice!("{out}");
     assert!(out.contains("fail 0"), "{out}");
@@ -85,7 +94,7 @@ fn the_js_types_are_the_contracts_and_check() {
     run(
         "openapi-typescript",
         &js_dir(),
-        Command::new(bin.join("openapi-typescript"))
+        bounded(60, bin.join("openapi-typescript"))
             .arg("../../api/openapi.yaml")
             .arg("--output")
             .arg(&fresh),
@@ -99,7 +108,7 @@ fn the_js_types_are_the_contracts_and_check() {
     run(
         "tsc (clients/js)",
         &js_dir(),
-        Command::new(bin.join("tsc")).args(["--project", "tsconfig.json"]),
+        bounded(120, bin.join("tsc")).args(["--project", "tsconfig.json"]),
     );
 }
 
@@ -122,7 +131,7 @@ fn the_python_client_suite_passes_and_is_typed() {
     let out = run(
         "pytest (clients/python)",
         &dir,
-        Command::new(&py).args(["-m", "pytest", "-v", "-p", "no:cacheprovider"]),
+        bounded(240, &py).args(["-m", "pytest", "-v", "-p", "no:cacheprovider"]),
     );
     notice!("{out}");
     assert!(
@@ -132,6 +141,6 @@ fn the_python_client_suite_passes_and_is_typed() {
     run(
         "mypy --strict (clients/python)",
         &dir,
-        Command::new(&py).args(["-m", "mypy", "--strict", "--no-incremental"]),
+        bounded(180, &py).args(["-m", "mypy", "--strict", "--no-incremental"]),
     );
 }

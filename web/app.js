@@ -464,10 +464,8 @@ async function playKeys() {
   }, 1000 / KEY_FPS);
   abort.signal.addEventListener('abort', () => clearInterval(timer));
   try {
-    for (let i = 0; i + 1 < keys.length && !abort.signal.aborted; i++) {
-      const query = { from: keys[i], to: keys[i + 1], count: per + 1, method, refine, signal: abort.signal, timeoutMs: 120000 };
-      for await (const f of api.frames(state.session.id, query)) if (i === 0 || f.index > 0) queue.push(f);
-    }
+    const query = { keys, count: per + 1, method, refine, signal: abort.signal, timeoutMs: 120000 };
+    for await (const f of api.keyframes(state.session.id, query)) queue.push(f);
   } finally {
     streaming = false;
   }

@@ -32,6 +32,10 @@ async function main(url: string, files: string[]): Promise<void> {
     console.log(`blend: ${bounds(f)}`);
   }
 
+  for await (const f of client.keyframes(session.id, { keys: [0, 1, 2, 0], count: 13 })) {
+    console.log(`key frame ${f.index} (segment ${f.segment}): ${bounds(f)}`);
+  }
+
   const job = await client.submitJob({ session: session.id, requests: [{ type: 'frames', from: 0, to: 1, count: 8 }] });
   await client.waitJob(job.id, { onProgress: (j) => console.error(`job ${j.status} ${j.progress.frames_done}/${j.progress.frames_total}`) });
   for await (const entry of client.jobResult(job.id)) console.log(`${entry.name}: ${entry.size} bytes`);

@@ -57,6 +57,12 @@ export type FramesOptions = Omit<FramesQuery, 'deltas' | 'format'> & Call & {
   deltas?: number[] | string;
   format?: Exclude<FrameFormat, 'glb'>;
 };
+/// A keyframe animation's frames: through the poses `keys`, `count` a segment.
+export type KeyframesOptions = Omit<FramesOptions, 'from' | 'to' | 'deltas' | 'count'> & { keys: number[]; count: number };
+export interface KeyFrame extends Frame {
+  /// The segment (keys[segment] → keys[segment + 1]) the frame is in.
+  segment: number;
+}
 export type FramesBytesOptions = Omit<FramesQuery, 'deltas'> & Call & { deltas?: number[] | string };
 export type BlendOptions = Omit<BlendBody, 'format'> & Call & { format?: Exclude<FrameFormat, 'glb'> };
 export type BlendBytesOptions = BlendBody & Call;
@@ -112,6 +118,7 @@ export class Client {
 
   frames(id: string, query: FramesOptions): AsyncGenerator<Frame, void, undefined>;
   framesBytes(id: string, query: FramesBytesOptions): Promise<Uint8Array>;
+  keyframes(id: string, query: KeyframesOptions): AsyncGenerator<KeyFrame, void, undefined>;
   blend(id: string, body: BlendOptions): AsyncGenerator<Frame, void, undefined>;
   blendBytes(id: string, body: BlendBytesOptions): Promise<Uint8Array>;
   animation(id: string, body: AnimationOptions): Promise<Uint8Array>;

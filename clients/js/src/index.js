@@ -96,6 +96,20 @@ export class Client {
     return this.stream(`v1/sessions/${id}/frames?${framesQuery({ ...q, format })}`, format, { signal, timeoutMs });
   }
 
+  /// A keyframe animation through the poses `keys`, `count` frames a segment (both
+  /// ends included), as it streams: each segment's frames as they arrive, a key shared
+  /// by two segments once; `index` runs over the whole animation, `segment` says which.
+  async *keyframes(id, query) {
+    const { keys, count, ...q } = query;
+    let index = 0;
+    for (let i = 0; i + 1 < keys.length; i++) {
+      for await (const f of this.frames(id, { ...q, from: keys[i], to: keys[i + 1], count })) {
+        if (i > 0 && f.index === 0) continue;
+        yield { ...f, index: index++, segment: i };
+      }
+    }
+  }
+
   /// The frames as one body (any format; `glb`: one glb per frame, back to back).
   framesBytes(id, query) {
     const { signal, timeoutMs, ...q } = query;

@@ -178,6 +178,19 @@ describe('frames', () => {
     assert.equal(client.inflight, 0);
   });
 
+  test('keyframes stream through the keys, each key once', async () => {
+    const frames = await collect(client.keyframes(session.id, { keys: [0, 1, 2, 0], count: 5, refine: 1 }));
+    assert.deepEqual(frames.map((f) => f.index), [...Array(13).keys()]);
+    assert.deepEqual(frames.map((f) => f.segment), [0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2]);
+    const pieces = [];
+    for (const [i, [from, to]] of [[0, 1], [1, 2], [2, 0]].entries()) {
+      const part = await collect(client.frames(session.id, { from, to, count: 5, refine: 1 }));
+      pieces.push(...(i ? part.slice(1) : part));
+    }
+    assert.deepEqual(frames.map((f) => f.positions), pieces.map((f) => f.positions));
+    assert.deepEqual(frames.map((f) => f.delta), pieces.map((f) => f.delta));
+  });
+
   test('a blend of one weight vector and of a list', async () => {
     const one = await collect(client.blend(session.id, { weights: [0.2, 0.3, 0.5] }));
     assert.equal(one.length, 1);
@@ -282,6 +295,18 @@ describe('errors', () => {
     // A job is checked against its session when it runs: it fails, naming the pose.
     const job = await client.submitJob({ session: session.id, requests: [{ type: 'frames', from: 0, to: 7, count: 2 }] });
     await rejectsWith(client.waitJob(job.id), 0, 'job_failed', /to = 7/);
+  });
+
+  test('a failed extraction is session_failed, and its frames are 409', async () => {
+    const failing = await startServer(['--extract-timeout', '1ms']);
+    try {
+      const c = new Client(failing.base);
+      const s = await c.upload(poses);
+      await rejectsWith(c.waitReady(s.id), 0, 'session_failed', /extract-timeout/);
+      await rejectsWith(c.frames(s.id, { from: 0, to: 1, count: 2 }).next(), 409, 'not_ready');
+    } finally {
+      await failing.stop();
+    }
   });
 
   test('a timeout and an unreachable server', async () => {

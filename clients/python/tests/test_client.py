@@ -135,6 +135,16 @@ def test_a_stream_left_or_closed_frees_the_servers_solver(client: Client, server
     taken().close()
 
 
+def test_keyframes_stream_through_the_keys_each_key_once(client: Client, session: Session) -> None:
+    frames = list(client.keyframes(session["id"], [0, 1, 2, 0], 5, refine=1))
+    assert [f.index for f in frames] == list(range(13))
+    pieces: list[Frame] = []
+    for i, (a, b) in enumerate([(0, 1), (1, 2), (2, 0)]):
+        part = list(client.frames(session["id"], a, b, count=5, refine=1))
+        pieces += part[1:] if i else part
+    assert all(np.array_equal(f.positions, p.positions) and f.delta == p.delta for f, p in zip(frames, pieces))
+
+
 def test_a_blend_of_one_vector_and_of_a_list(client: Client, server: Server, session: Session) -> None:
     sid = session["id"]
     one = list(client.blend(sid, [0.2, 0.3, 0.5]))
@@ -255,6 +265,19 @@ def test_over_budget_is_413_and_a_job_past_the_poses_fails(client: Client, sessi
     job = client.submit_job([{"type": "frames", "from": 0, "to": 7, "count": 2}], session=session["id"])
     with fails(0, "job_failed", r"to = 7"):
         client.wait_job(job["id"])
+
+
+def test_a_failed_extraction_is_session_failed_and_its_frames_409(poses: list[Path]) -> None:
+    failing = start_server("--extract-timeout", "1ms")
+    try:
+        c = Client(failing.base)
+        s = c.upload(poses, wait=False)
+        with fails(0, "session_failed", r"extract-timeout"):
+            c.wait_ready(s["id"])
+        with fails(409, "not_ready"):
+            next(c.frames(s["id"], 0, 1, count=2))
+    finally:
+        failing.stop()
 
 
 def test_a_timeout_and_an_unreachable_server(server: Server, session: Session) -> None:

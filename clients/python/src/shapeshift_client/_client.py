@@ -14,6 +14,7 @@ import time
 import urllib.error
 import urllib.parse
 import urllib.request
+from contextlib import closing
 from collections.abc import Callable, Generator, Mapping, Sequence
 from http.client import HTTPResponse
 from pathlib import Path
@@ -130,6 +131,28 @@ class Client:
         each as it arrives (format f32 or ndjson)."""
         path = f"v1/sessions/{id}/frames?" + _frames_query(from_, to, count, deltas, method, refine, format)
         return self._stream("GET", path, None, format)
+
+    def keyframes(
+        self,
+        id: str,
+        keys: Sequence[int],
+        count: int,
+        *,
+        method: str | None = None,
+        refine: int | None = None,
+        format: str = "f32",
+    ) -> Generator[Frame, None, None]:
+        """A keyframe animation through the poses ``keys``, ``count`` frames a segment
+        (both ends included), as it streams; a key shared by two segments comes once, and
+        ``index`` runs over the whole animation (δ is the frame's within its segment)."""
+        index = 0
+        for i in range(len(keys) - 1):
+            with closing(self.frames(id, keys[i], keys[i + 1], count=count, method=method, refine=refine, format=format)) as segment:
+                for f in segment:
+                    if i > 0 and f.index == 0:
+                        continue
+                    yield Frame(index, f.delta, f.positions)
+                    index += 1
 
     def frames_bytes(
         self,
