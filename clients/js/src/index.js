@@ -55,13 +55,7 @@ export class Client {
   /// session options (reference, method, levels, anim_times, …). With `call.wait` the
   /// answer is the session once ready (`call.onProgress(session)` at each poll).
   async upload(inputs, options = {}, call = {}) {
-    const form = new FormData();
-    let i = 0;
-    for (const input of Array.isArray(inputs) ? inputs : [inputs]) {
-      const { name, blob } = await fileOf(input, i++);
-      form.append(/\.bin$/i.test(name) ? 'buffer' : 'pose', blob, name);
-    }
-    for (const [k, v] of Object.entries(options)) if (v !== undefined) form.append(k, String(v));
+    const form = await formOf(inputs, options);
     const created = await this.json('v1/sessions', { timeoutMs: 300000, ...call, method: 'POST', body: form });
     return call.wait ? this.waitReady(created.id, call) : created;
   }
@@ -148,13 +142,7 @@ export class Client {
   async submitJob(job, call = {}) {
     const { poses, options, ...rest } = job;
     if (poses === undefined) return this.json('v1/jobs', { ...call, ...jsonPost(rest) });
-    const form = new FormData();
-    let i = 0;
-    for (const input of Array.isArray(poses) ? poses : [poses]) {
-      const { name, blob } = await fileOf(input, i++);
-      form.append(/\.bin$/i.test(name) ? 'buffer' : 'pose', blob, name);
-    }
-    for (const [k, v] of Object.entries(options ?? {})) form.append(k, String(v));
+    const form = await formOf(poses, options ?? {});
     form.append('job', JSON.stringify(rest));
     return this.json('v1/jobs', { timeoutMs: 300000, ...call, method: 'POST', body: form });
   }
@@ -449,6 +437,18 @@ class ByteQueue {
 }
 
 // ---- helpers ----
+
+/// The multipart form of pose files (a `.bin` is a glTF's buffer) and session options.
+async function formOf(inputs, options) {
+  const form = new FormData();
+  let i = 0;
+  for (const input of Array.isArray(inputs) ? inputs : [inputs]) {
+    const { name, blob } = await fileOf(input, i++);
+    form.append(/\.bin$/i.test(name) ? 'buffer' : 'pose', blob, name);
+  }
+  for (const [k, v] of Object.entries(options)) if (v !== undefined) form.append(k, String(v));
+  return form;
+}
 
 async function fileOf(input, i) {
   if (typeof input === 'string') {
