@@ -448,3 +448,50 @@ fn interpolate_on_a_large_mesh_batches_frames_without_changing_them() {
         read(format!("{alone}/frame-0000.obj"))
     );
 }
+
+/// `serve` on an empty store prints where it listens, then the viewer's link to the
+/// demo session: the page, with the session in its hash, and the session exists.
+#[test]
+fn serve_prints_the_viewers_link_to_the_demo_session() {
+    use std::io::{BufRead, BufReader};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shapeshift"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
+        .arg(tmp.path().join("data"))
+        .env_remove("SHAPESHIFT_TOKEN")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let second = lines.next().unwrap().unwrap();
+    let base = first
+        .strip_prefix("listening on ")
+        .expect(&first)
+        .to_string();
+    let link = second
+        .strip_prefix("viewer: ")
+        .and_then(|l| l.split(' ').next())
+        .unwrap_or_else(|| panic!("second line {second:?}"));
+    let id = link
+        .strip_prefix(&format!("{base}/#session="))
+        .unwrap_or_else(|| panic!("{link} is not the page's link to a session"));
+    assert!(
+        id.len() == 32 && id.bytes().all(|b| b.is_ascii_hexdigit()),
+        "{id}"
+    );
+    let client = reqwest::blocking::Client::new();
+    let page = client.get(link).send().unwrap();
+    assert_eq!(page.status(), 200);
+    assert!(page.text().unwrap().contains("<title>"));
+    let session: Value = client
+        .get(format!("{base}/v1/sessions/{id}"))
+        .send()
+        .unwrap()
+        .json()
+        .unwrap();
+    assert_eq!(session["id"], id);
+    child.kill().unwrap();
+    child.wait().unwrap();
+}

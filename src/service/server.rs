@@ -164,7 +164,7 @@ pub enum ServeError {
 
 /// Runs the service on `config.addr` until SIGTERM/SIGINT, and prints
 /// `listening on http://ADDR` on stdout once it serves (tests and scripts wait for that
-/// line), then the demo session's address if one was made.
+/// line), then the viewer's link: to the demo session if one was made.
 pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
@@ -178,12 +178,15 @@ pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
         use std::io::Write;
         let mut out = std::io::stdout();
         let _ = writeln!(out, "listening on http://{addr}");
-        if let Some(id) = service.demo {
-            let _ = writeln!(
+        match service.demo {
+            Some(id) => writeln!(
                 out,
-                "demo session (synthetic biped): http://{addr}/v1/sessions/{id}"
-            );
+                "viewer: http://{addr}/#session={id} (the demo session, a synthetic biped; \
+                 its JSON: http://{addr}/v1/sessions/{id})"
+            ),
+            None => writeln!(out, "viewer: http://{addr}/"),
         }
+        .ok();
         let _ = out.flush();
     }
     service.run(listener, &config, shutdown_signal()).await
