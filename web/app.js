@@ -39,6 +39,7 @@ const state = {
   drawn: [null, null], // what each copy of the view shows
   input: { at: 0, delta: null }, // the last slider input (test hook, benchmark)
   chosen: [], // files for the next upload
+  referenceFile: null, // the one of them that is the reference pose
   sticky: null, // clicked part
   playing: null,
   keysAbort: null,
@@ -490,20 +491,31 @@ function setMode(mode) {
 
 // ---- upload ----
 
+/// Files are poses in the order given (dropped, or as the chooser lists them); the list
+/// reorders them. The reference pose is a file, kept through reorders (the first by
+/// default).
 function addFiles(files) {
-  const all = [...state.chosen, ...files];
-  all.sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
-  state.chosen = all;
+  state.chosen = [...state.chosen, ...files];
   showChosen();
+}
+
+/// The reference pose's index among the chosen files (several files), or null.
+function referenceIndex() {
+  if (state.chosen.length < 2) return null;
+  const i = state.chosen.indexOf(state.referenceFile);
+  return i >= 0 ? i : 0;
 }
 
 function showChosen() {
   const ol = $('chosen');
   ol.replaceChildren();
+  const reference = referenceIndex();
+  if (reference !== null) $('opt-reference').value = String(reference);
   state.chosen.forEach((f, i) => {
     const li = document.createElement('li');
+    li.classList.toggle('reference', i === reference);
     const name = document.createElement('span');
-    name.textContent = f.name;
+    name.textContent = `pose ${i}: ${f.name}${i === reference ? ' (reference)' : ''}`;
     const button = (text, title, action) => {
       const b = document.createElement('button');
       b.type = 'button';
@@ -517,6 +529,7 @@ function showChosen() {
     };
     const swap = (j) => ([state.chosen[i], state.chosen[j]] = [state.chosen[j], state.chosen[i]]);
     li.append(name);
+    if (reference !== null && i !== reference) li.append(button('★', 'Make this the reference pose', () => (state.referenceFile = f)));
     if (i > 0) li.append(button('↑', 'Earlier pose', () => swap(i - 1)));
     if (i + 1 < state.chosen.length) li.append(button('↓', 'Later pose', () => swap(i + 1)));
     li.append(button('×', 'Leave out', () => state.chosen.splice(i, 1)));
@@ -561,6 +574,7 @@ async function upload() {
   try {
     const s = await api.upload(state.chosen, options);
     state.chosen = [];
+    state.referenceFile = null;
     showChosen();
     await refreshSessions();
     await openSession(s.id);
@@ -619,6 +633,13 @@ function downloadRig() {
 
 function wire() {
   $('error-close').addEventListener('click', clearError);
+  $('opt-reference').addEventListener('change', () => {
+    const f = state.chosen[Number($('opt-reference').value)];
+    if (f && state.chosen.length > 1) {
+      state.referenceFile = f;
+      showChosen();
+    }
+  });
   $('refresh').addEventListener('click', () => guarded(refreshSessions));
   $('files').addEventListener('change', (e) => {
     addFiles([...e.target.files]);

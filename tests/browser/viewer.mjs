@@ -78,6 +78,16 @@ try {
   // Upload three cat poses through the file picker; wait for ready.
   const cat = ['cat-reference.obj', 'cat-01.obj', 'cat-02.obj'].map((f) => join(args.cat, f));
   await page.setInputFiles('#files', cat);
+  // The poses keep the order given (not sorted by name: cat-reference.obj stays pose 0),
+  // the reference is marked, and ★ moves it (then back).
+  const chosen = () => page.$$eval('#chosen li span', (spans) => spans.map((s) => s.textContent));
+  const given = ['pose 0: cat-reference.obj (reference)', 'pose 1: cat-01.obj', 'pose 2: cat-02.obj'];
+  expect(JSON.stringify(await chosen()) === JSON.stringify(given), `the chosen poses read ${JSON.stringify(await chosen())}`);
+  await page.click('#chosen li:nth-child(2) button[title="Make this the reference pose"]');
+  expect((await chosen())[1].endsWith('(reference)') && (await page.inputValue('#opt-reference')) === '1', 'the reference did not move to pose 1');
+  await page.click('#chosen li:nth-child(1) button[title="Make this the reference pose"]');
+  expect(JSON.stringify(await chosen()) === JSON.stringify(given), 'the reference did not move back');
+  report('the poses keep the order given, the reference marked and movable', { chosen: given });
   await page.click('#upload');
   await page.waitForFunction((demo) => {
     const h = window.__shapeshift;
@@ -86,7 +96,9 @@ try {
   const error = await hook(() => window.__shapeshift.error());
   expect(!error, `the upload failed: ${error}`);
   const id = await hook(() => window.__shapeshift.session);
-  report('three cat poses uploaded and extracted', { session: id });
+  const uploaded = await (await fetch(`${base}/v1/sessions/${id}/mesh`)).json();
+  expect(uploaded.reference === 0 && /cat-reference/.test(uploaded.poses[0]), `the session's poses are ${uploaded.poses}, reference ${uploaded.reference}`);
+  report('three cat poses uploaded and extracted', { session: id, poses: uploaded.poses, reference: uploaded.reference });
 
   // The canvas shows the mesh.
   const coverage = await hook(() => window.__shapeshift.coverage());
