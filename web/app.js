@@ -40,6 +40,7 @@ const state = {
   input: { at: 0, delta: null }, // the last slider input (test hook, benchmark)
   chosen: [], // files for the next upload
   referenceFile: null, // the one of them that is the reference pose
+  refused: null, // {file, why} of the last refused upload
   sticky: null, // clicked part
   playing: null,
   keysAbort: null,
@@ -514,8 +515,11 @@ function showChosen() {
   state.chosen.forEach((f, i) => {
     const li = document.createElement('li');
     li.classList.toggle('reference', i === reference);
+    const refused = state.refused?.file === f;
+    li.classList.toggle('refused', refused);
+    if (refused) li.title = state.refused.why;
     const name = document.createElement('span');
-    name.textContent = `pose ${i}: ${f.name}${i === reference ? ' (reference)' : ''}`;
+    name.textContent = `pose ${i}: ${f.name}${i === reference ? ' (reference)' : ''}${refused ? ' (refused)' : ''}`;
     const button = (text, title, action) => {
       const b = document.createElement('button');
       b.type = 'button';
@@ -572,12 +576,19 @@ async function upload() {
   $('upload').disabled = true;
   status('Uploading…');
   try {
+    state.refused = null;
     const s = await api.upload(state.chosen, options);
     state.chosen = [];
     state.referenceFile = null;
     showChosen();
     await refreshSessions();
     await openSession(s.id);
+  } catch (e) {
+    // The status says so, and the file the error names is marked in the list.
+    status('The upload was refused.');
+    state.refused = { file: state.chosen.find((f) => e.message?.includes(f.name)) ?? null, why: e.message };
+    showChosen();
+    throw e;
   } finally {
     $('upload').disabled = state.chosen.length === 0;
   }

@@ -210,7 +210,11 @@ try {
   await page.waitForFunction(() => window.__shapeshift.error(), null, { timeout: 30000 });
   const shown = await hook(() => window.__shapeshift.error());
   expect(/broken\.obj/.test(shown), `the error shown does not name the file: ${shown}`);
-  report('a broken upload shows its error', { message: shown });
+  const told = await page.textContent('#status');
+  expect(!/Uploading/.test(told), `the status still says "${told}" after the refusal`);
+  const marked = await page.$$eval('#chosen li.refused span', (s) => s.map((x) => x.textContent));
+  expect(marked.length === 1 && /broken\.obj/.test(marked[0]), `the refused file is not marked: ${marked}`);
+  report('a broken upload shows its error, the status and the file say so', { message: shown, status: told, marked: marked[0] });
   await page.screenshot({ path: join(out, 'viewer-error.png') });
   await page.click('#error-close');
 
