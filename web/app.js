@@ -83,7 +83,7 @@ async function guarded(f) {
 
 function sessionName(s) {
   const inputs = s.inputs.length > 3 ? `${s.inputs.slice(0, 2).join(', ')} … (${s.inputs.length} files)` : s.inputs.join(', ');
-  return inputs || s.id.slice(0, 8);
+  return `${inputs || 'upload'} · ${s.id.slice(0, 6)}`; // two uploads of one file differ by id
 }
 
 async function refreshSessions() {
@@ -110,7 +110,19 @@ async function refreshSessions() {
       confirmThen(del, () => guarded(() => deleteSession(s.id)));
     });
     li.append(name, st, del);
+    li.tabIndex = 0;
+    li.setAttribute('role', 'button');
     li.addEventListener('click', () => guarded(() => openSession(s.id)));
+    li.addEventListener('keydown', (e) => {
+      if (e.target !== li) return; // the Delete button's own keys
+      if (e.key === 'Enter' || e.key === ' ') {
+        e.preventDefault();
+        guarded(() => openSession(s.id));
+      } else if (e.key === 'ArrowDown' || e.key === 'ArrowUp') {
+        e.preventDefault();
+        (e.key === 'ArrowDown' ? li.nextElementSibling : li.previousElementSibling)?.focus();
+      }
+    });
     list.append(li);
   }
   return sessions;
@@ -269,6 +281,7 @@ function fillPartsTree(mesh, components) {
   const children = components.parents.map(() => []);
   const roots = [];
   components.parents.forEach((parent, part) => (parent === null ? roots : children[parent]).push(part));
+  for (const list of [roots, ...children]) list.sort((a, b) => a - b); // roots, then child order
   const item = (part) => {
     const li = document.createElement('li');
     const span = document.createElement('span');
@@ -276,12 +289,24 @@ function fillPartsTree(mesh, components) {
     const swatch = document.createElement('i');
     swatch.className = 'swatch';
     swatch.style.background = `#${partColour(part).getHexString()}`;
-    span.append(swatch, `part ${part} · ${counts[part]} triangles`);
+    const parent = components.parents[part];
+    const where = parent === null ? 'root' : `child of ${parent}`;
+    span.append(swatch, `part ${part} · ${where} · ${counts[part]} triangles`);
+    span.tabIndex = 0;
+    span.setAttribute('role', 'button');
+    span.title = 'Highlight this part (click or Enter again to let go)';
     span.addEventListener('pointerenter', () => lightPart(part));
     span.addEventListener('pointerleave', () => lightPart(state.sticky));
-    span.addEventListener('click', () => {
+    const stick = () => {
       state.sticky = state.sticky === part ? null : part;
       lightPart(state.sticky);
+    };
+    span.addEventListener('click', stick);
+    span.addEventListener('keydown', (e) => {
+      if (e.key === 'Enter' || e.key === ' ') {
+        e.preventDefault();
+        stick();
+      }
     });
     li.append(span);
     if (children[part].length) {
@@ -476,7 +501,10 @@ async function playKeys() {
 function setMode(mode) {
   stopMotion();
   state.mode = mode;
-  for (const b of document.querySelectorAll('.tabs button')) b.setAttribute('aria-selected', String(b.dataset.mode === mode));
+  for (const b of document.querySelectorAll('.tabs button')) {
+    b.setAttribute('aria-selected', String(b.dataset.mode === mode));
+    b.tabIndex = b.dataset.mode === mode ? 0 : -1; // one stop in the tab order; arrows move
+  }
   $('scrub-panel').hidden = mode !== 'scrub';
   $('blend-panel').hidden = mode !== 'blend';
   $('keys-panel').hidden = mode !== 'keys';
@@ -662,6 +690,12 @@ function wire() {
     drop.classList.add('over');
   });
   drop.addEventListener('dragleave', () => drop.classList.remove('over'));
+  drop.addEventListener('keydown', (e) => {
+    if (e.target === drop && (e.key === 'Enter' || e.key === ' ')) {
+      e.preventDefault();
+      $('files').click(); // the chooser, from the keyboard
+    }
+  });
   drop.addEventListener('drop', (e) => {
     e.preventDefault();
     drop.classList.remove('over');
@@ -672,7 +706,30 @@ function wire() {
   for (const id of ['method', 'refine']) $(id).addEventListener('input', () => (state.mode === 'blend' ? blendChanged() : scrubChanged()));
   $('play').addEventListener('click', togglePlay);
   $('keys-play').addEventListener('click', () => guarded(playKeys));
-  for (const b of document.querySelectorAll('.tabs button')) b.addEventListener('click', () => setMode(b.dataset.mode));
+  const tabs = [...document.querySelectorAll('.tabs button')];
+  for (const b of tabs) {
+    b.addEventListener('click', () => setMode(b.dataset.mode));
+    // Arrow keys move between the tabs (and select), as a tablist does.
+    b.addEventListener('keydown', (e) => {
+      const i = tabs.indexOf(b);
+      const to = { ArrowRight: i + 1, ArrowLeft: i - 1, Home: 0, End: tabs.length - 1 }[e.key];
+      if (to === undefined) return;
+      e.preventDefault();
+      const next = tabs[(to + tabs.length) % tabs.length];
+      next.focus();
+      setMode(next.dataset.mode);
+    });
+  }
+  // δ by keyboard: arrows step 0.01, PageUp/PageDown 0.1 (the mouse drags in 0.001s).
+  $('delta').addEventListener('keydown', (e) => {
+    const step = { ArrowRight: 0.01, ArrowUp: 0.01, ArrowLeft: -0.01, ArrowDown: -0.01, PageUp: 0.1, PageDown: -0.1 }[e.key];
+    if (step === undefined) return;
+    e.preventDefault();
+    const s = $('delta');
+    const v = Math.min(Number(s.max), Math.max(Number(s.min), Math.round((Number(s.value) + step) * 100) / 100));
+    s.value = v.toFixed(2);
+    scrubChanged();
+  });
   $('colours').addEventListener('input', () => view.setColoured($('colours').checked));
   $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
   $('dl-animation').addEventListener('click', () => guarded(downloadAnimation));

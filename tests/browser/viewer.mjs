@@ -105,6 +105,21 @@ try {
   expect(coverage > 0.5, `the centre of the canvas is ${(100 * coverage).toFixed(0)} % mesh`);
   report('the canvas shows the mesh', { centre_coverage: coverage });
 
+  // Parts are named by where they sit in the hierarchy and sorted (roots, then each
+  // part's children in order); sessions by their inputs and a short id.
+  const labels = await page.$$eval('#parts-tree span[data-part]', (spans) => spans.map((x) => x.textContent));
+  const badLabel = labels.find((l) => !/^part \d+ · (root|child of \d+) · \d+ triangles$/.test(l));
+  expect(labels.length > 1 && !badLabel, `a part is labelled "${badLabel}"`);
+  const sorted = await page.$$eval('#parts-tree, #parts-tree ul', (lists) =>
+    lists.every((ul) => {
+      const parts = [...ul.children].map((li) => Number(li.querySelector(':scope > span').dataset.part));
+      return parts.every((p, i) => i === 0 || parts[i - 1] < p);
+    }));
+  expect(sorted, 'the parts tree is not in order');
+  const names = await page.$$eval('#sessions li .name', (spans) => spans.map((x) => x.textContent));
+  expect(names.every((n, i) => / · [0-9a-f]{6}$/.test(n)) && new Set(names).size === names.length, `sessions are named ${names}`);
+  report('parts named by the hierarchy and sorted; sessions by inputs and short id', { first_parts: labels.slice(0, 3), sessions: names });
+
   // δ = 0.5 by the slider: the vertex buffer holds the API's frame.
   const setDelta = (d) =>
     page.evaluate((d) => {
@@ -202,6 +217,47 @@ try {
   expect(rigBytes.subarray(0, 4).toString() === 'glTF' && rigJson.skins?.[0]?.joints?.length > 0, 'the rig download is not a skinned glb');
   report('the rig of the keys downloads', { file: rig.suggestedFilename(), bytes: rigBytes.length, joints: rigJson.skins[0].joints.length });
   await page.click('.tabs button[data-mode=scrub]');
+
+  // Keyboard only, upload → scrub → download: the file input is in the tab order, Enter
+  // on the drop zone opens the chooser, Tab reaches Upload, Enter on a session in the list
+  // opens it, arrows move between the tabs, δ steps 0.01 (arrows) and 0.1 (PageUp), and
+  // Enter on a download button downloads.
+  const focused = (sel) => page.evaluate((s) => !!document.activeElement?.matches(s), sel);
+  const focusOn = async (sel) => {
+    for (let i = 0; i < 120 && !(await focused(sel)); i++) await page.keyboard.press('Tab');
+    expect(await focused(sel), `Tab never reached ${sel}`);
+  };
+  await page.evaluate(() => document.activeElement?.blur());
+  await focusOn('#files');
+  await page.evaluate(() => document.activeElement?.blur());
+  await focusOn('#drop');
+  const [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 10000 }), page.keyboard.press('Enter')]);
+  await chooser.setFiles(cat);
+  await focusOn('#upload');
+  await page.keyboard.press('Enter');
+  await page.waitForFunction((old) => {
+    const h = window.__shapeshift;
+    return (h.session && h.session !== old && h.drawn(0)) || h.error();
+  }, id, { timeout: 120000 });
+  const typed = await hook(() => window.__shapeshift.session);
+  expect(!(await hook(() => window.__shapeshift.error())), 'the keyboard upload failed');
+  await focusOn(`#sessions li[data-id="${id}"]`);
+  await page.keyboard.press('Enter');
+  await page.waitForFunction((want) => window.__shapeshift.session === want && window.__shapeshift.drawn(0), id, { timeout: 60000 });
+  await focusOn('.tabs button[aria-selected=true]');
+  await page.keyboard.press('ArrowRight');
+  const arrowed = await hook(() => window.__shapeshift.mode);
+  await page.keyboard.press('ArrowLeft');
+  expect(arrowed === 'blend' && (await hook(() => window.__shapeshift.mode)) === 'scrub', `arrows moved the tabs to ${arrowed}`);
+  await setDelta('0.5');
+  await focusOn('#delta');
+  await page.keyboard.press('ArrowRight');
+  await page.keyboard.press('PageUp');
+  await page.waitForFunction(() => window.__shapeshift.drawn(0)?.delta === 0.61, null, { timeout: 30000 });
+  await focusOn('#dl-frame');
+  const [byKey] = await Promise.all([page.waitForEvent('download', { timeout: 60000 }), page.keyboard.press('Enter')]);
+  expect(readFileSync(await byKey.path()).subarray(0, 4).toString() === 'glTF', 'the keyboard download is not a glb');
+  report('keyboard only: upload, open a session, tabs, δ steps, download', { session: typed, delta: 0.61, file: byKey.suggestedFilename() });
 
   // A broken file: the page says what is wrong.
   expected422 = true;
