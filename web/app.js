@@ -167,7 +167,7 @@ async function openSession(id) {
   const ticket = ++state.opening;
   stopMotion();
   for (const c of channels) c.reset();
-  history.replaceState(null, '', `#session=${id}`);
+  if (currentId() !== id) history.replaceState(null, '', `#session=${id}`); // a link's view is kept for load()
   for (const li of $('sessions').children) li.classList.toggle('open', li.dataset.id === id);
   let s = await api.session(id);
   while (s.status === 'queued' || s.status === 'extracting') {
@@ -212,18 +212,19 @@ async function load(s, ticket) {
   state.edges = edgesOf(triangles, mesh.vertices);
   state.drawn = [null, null];
   fillPoseControls(mesh);
+  const restore = restoreHash(s.id, mesh);
   fillPartsTree(mesh, components);
   const from = Number($('from').value);
   const reference = await pose(from);
   if (ticket !== state.opening) return;
   view.setMesh(mesh, triangles, reference);
-  $('delta').value = '0';
-  $('delta-out').textContent = '0.000';
+  $('delta').value = restore.delta;
+  $('delta-out').textContent = Number(restore.delta).toFixed(3);
   $('session-title').textContent = sessionName(s);
   $('session-panel').hidden = false;
   $('empty').hidden = true;
-  setMode('scrub');
-  scrubChanged();
+  setMode(restore.mode);
+  if (restore.mode !== 'scrub') scrubChanged();
   status(`${sessionName(s)}: ${mesh.poses.length} poses, ${components.components} parts, ${mesh.vertices} vertices`);
 }
 
@@ -235,6 +236,37 @@ function pose(p) {
     state.poses.set(p, got);
   }
   return state.poses.get(p);
+}
+
+/// The view a link names (`#session=…&mode=…&from=…&to=…&delta=…&method=…&refine=…`), set
+/// into the controls when it is this session's: the mode and δ to start with.
+function restoreHash(id, mesh) {
+  const h = new URLSearchParams(location.hash.slice(1));
+  const out = { mode: 'scrub', delta: '0' };
+  if (h.get('session') !== id) return out;
+  const pose = (k) => h.has(k) && Number(h.get(k)) >= 0 && Number(h.get(k)) < mesh.poses.length;
+  for (const k of ['from', 'to']) if (pose(k)) $(k).value = String(Number(h.get(k)));
+  if ([...$('method').options].some((o) => o.value === h.get('method'))) $('method').value = h.get('method');
+  if (h.has('refine')) $('refine').checked = Number(h.get('refine')) > 0;
+  const d = Number(h.get('delta'));
+  if (h.has('delta') && d >= Number($('delta').min) && d <= Number($('delta').max)) out.delta = h.get('delta');
+  if (['scrub', 'blend', 'keys'].includes(h.get('mode'))) out.mode = h.get('mode');
+  return out;
+}
+
+/// The hash names the session and the view: a copied link opens the same frame.
+function writeHash() {
+  if (!state.session) return;
+  const h = new URLSearchParams({
+    session: state.session.id,
+    mode: state.mode,
+    from: $('from').value,
+    to: $('to').value,
+    delta: $('delta').value,
+    method: $('method').value,
+    refine: String(refineWanted()),
+  });
+  history.replaceState(null, '', `#${h}`);
 }
 
 function currentId() {
@@ -370,6 +402,7 @@ function scrubChanged() {
   // The end poses' edge lengths, for the measure beside the view.
   pose(Number($('from').value)).catch(() => {});
   pose(Number($('to').value)).catch(() => {});
+  writeHash();
 }
 
 function weights() {
@@ -516,6 +549,7 @@ function setMode(mode) {
   }
   if (mode === 'scrub') scrubChanged();
   if (mode === 'blend') blendChanged();
+  writeHash();
 }
 
 // ---- upload ----
@@ -624,9 +658,9 @@ async function upload() {
 
 // ---- downloads ----
 
-/// Saves the glb `fetchGlb()` resolves to as `name`.
-async function download(name, fetchGlb) {
-  const blob = new Blob([await fetchGlb()], { type: 'model/gltf-binary' });
+/// Saves the bytes `fetch()` resolves to (a glb unless `type` says else) as `name`.
+async function download(name, fetch, type = 'model/gltf-binary') {
+  const blob = new Blob([await fetch()], { type });
   const a = document.createElement('a');
   a.href = URL.createObjectURL(blob);
   a.download = name;
@@ -646,6 +680,26 @@ function downloadFrame() {
   const w = scrubWish(method);
   const query = { from: w.from, to: w.to, deltas: w.deltaText, method, refine, format: 'glb', timeoutMs: 300000 };
   return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, () => api.framesBytes(id, query));
+}
+
+/// The frame in the main view as an OBJ (uploaded vertices and triangles, 1-based).
+function downloadObj() {
+  const p = view.positions(0);
+  const lines = [`# shapeshift: ${sessionName(state.session)}, ${describeShown()}`];
+  for (let i = 0; i < p.length; i += 3) lines.push(`v ${p[i]} ${p[i + 1]} ${p[i + 2]}`);
+  for (const [a, b, c] of state.mesh.triangles) lines.push(`f ${a + 1} ${b + 1} ${c + 1}`);
+  return download(`frame-${shownName()}.obj`, async () => new TextEncoder().encode(`${lines.join('\n')}\n`), 'text/plain');
+}
+
+/// What the main view shows, in words and as a file name.
+function describeShown() {
+  const d = state.drawn[0];
+  if (state.mode === 'scrub') return `poses ${$('from').value} → ${$('to').value}, δ = ${$('delta').value}, ${methodName(d ?? { method: $('method').value })}`;
+  return `${state.mode}, ${$('method').value}`;
+}
+
+function shownName() {
+  return state.mode === 'scrub' ? `${$('from').value}-${$('to').value}-${$('delta').value}-${$('method').value}` : `${state.mode}-${$('method').value}`;
 }
 
 /// The key list and its frame count, as the keyframe player plays them.
@@ -732,6 +786,11 @@ function wire() {
   });
   $('colours').addEventListener('input', () => view.setColoured($('colours').checked));
   $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
+  $('dl-obj').addEventListener('click', () => guarded(downloadObj));
+  $('view-reset').addEventListener('click', () => view.reset());
+  $('canvas').addEventListener('keydown', (e) => {
+    if (e.key === 'r' || e.key === 'R' || e.key === 'Home') view.reset();
+  });
   $('dl-animation').addEventListener('click', () => guarded(downloadAnimation));
   $('dl-rig').addEventListener('click', () => guarded(downloadRig));
   $('dl-components').addEventListener('click', () => guarded(() => download('parts.glb', () => api.componentsGlb(state.session.id))));
@@ -763,6 +822,7 @@ window.__shapeshift = Object.freeze({
   input: () => ({ ...state.input }),
   positions: (which = 0) => Array.from(view.positions(which)),
   coverage: () => view.centreCoverage(),
+  camera: () => view.camera.position.toArray(),
   get inflight() {
     return api.inflight;
   },

@@ -127,6 +127,15 @@ export class View {
     this.frame(reference);
   }
 
+  /// Back to the view `frame` chose.
+  reset() {
+    if (!this.home) return;
+    this.camera.position.copy(this.home.position);
+    this.controls.target.copy(this.home.target);
+    this.controls.update();
+    this.redraw();
+  }
+
   /// Camera on the bounding box of `positions`.
   frame(positions) {
     const box = new THREE.Box3();
@@ -141,6 +150,7 @@ export class View {
     this.camera.updateProjectionMatrix();
     this.controls.target.copy(centre);
     this.controls.update();
+    this.home = { position: this.camera.position.clone(), target: centre.clone() };
     this.redraw();
   }
 

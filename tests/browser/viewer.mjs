@@ -259,6 +259,46 @@ try {
   expect(readFileSync(await byKey.path()).subarray(0, 4).toString() === 'glTF', 'the keyboard download is not a glb');
   report('keyboard only: upload, open a session, tabs, δ steps, download', { session: typed, delta: 0.61, file: byKey.suggestedFilename() });
 
+  // The hash keeps the view: session, mode, pair, δ, method, refine; a reload restores it.
+  await page.selectOption('#method', 'linear');
+  await page.waitForFunction(() => window.__shapeshift.drawn(0)?.method === 'linear' && window.__shapeshift.drawn(0)?.delta === 0.61, null, { timeout: 30000 });
+  const hash = new URLSearchParams((await page.evaluate(() => location.hash)).slice(1));
+  const kept = { session: id, mode: 'scrub', from: '0', to: '1', delta: '0.61', method: 'linear', refine: '0' };
+  for (const [k, v] of Object.entries(kept)) expect(hash.get(k) === v, `the hash has ${k}=${hash.get(k)}, not ${v}`);
+  await page.reload();
+  await page.waitForFunction((want) => {
+    const h = window.__shapeshift;
+    return h?.session === want && h.drawn(0)?.delta === 0.61 && h.drawn(0)?.method === 'linear';
+  }, id, { timeout: 60000 });
+  report('the URL hash keeps and restores the view', Object.fromEntries(hash));
+
+  // The shown frame as OBJ: the uploaded vertices (as the view has them) and triangles.
+  const [objFile] = await Promise.all([page.waitForEvent('download', { timeout: 60000 }), page.click('#dl-obj')]);
+  const objText = readFileSync(await objFile.path(), 'utf8');
+  const objV = Float32Array.from(objText.split('\n').filter((l) => l.startsWith('v ')).flatMap((l) => l.slice(2).split(' ').map(Number)));
+  const objF = objText.split('\n').filter((l) => l.startsWith('f ')).length;
+  const shownNow = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const objMesh = await (await fetch(`${base}/v1/sessions/${id}/mesh`)).json();
+  expect(objF === objMesh.triangles.length && maxDiff(objV, shownNow) === 0, `the OBJ has ${objV.length / 3} vertices and ${objF} faces`);
+  report('the shown frame downloads as OBJ', { file: objFile.suggestedFilename(), vertices: objV.length / 3, faces: objF });
+
+  // The view turns by dragging and comes back with R (and the Reset button); the hint says how.
+  const home = await hook(() => window.__shapeshift.camera());
+  const box = await page.locator('#canvas').boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width / 2 + 120, box.y + box.height / 2 + 40, { steps: 8 });
+  await page.mouse.up();
+  const turned = await hook(() => window.__shapeshift.camera());
+  await page.focus('#canvas');
+  await page.keyboard.press('r');
+  const back = await hook(() => window.__shapeshift.camera());
+  const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+  expect(dist(home, turned) > 1e-3 && dist(home, back) < 1e-9, `the camera moved ${dist(home, turned)} and came back to ${dist(home, back)}`);
+  expect(/Drag to turn/.test(await page.textContent('#view-hint')), 'no hint on how to move the view');
+  report('the view turns by dragging and R resets it', { moved: dist(home, turned) });
+  await page.selectOption('#method', 'mms');
+
   // A broken file: the page says what is wrong.
   expected422 = true;
   await page.setInputFiles('#files', { name: 'broken.obj', mimeType: 'text/plain', buffer: Buffer.from('v 0 0 0\nv 1 0 0\nf 1 2 7\n') });
