@@ -43,7 +43,6 @@ const state = {
   refused: null, // {file, why} of the last refused upload
   sticky: null, // clicked part
   playing: null,
-  keysAbort: null,
 };
 
 // ---- errors and status ----
@@ -254,8 +253,14 @@ function restoreHash(id, mesh) {
   return out;
 }
 
-/// The hash names the session and the view: a copied link opens the same frame.
+/// The hash names the session and the view: a copied link opens the same frame. Written
+/// once the controls rest (a drag would otherwise hit the browser's history rate limit).
 function writeHash() {
+  clearTimeout(state.hashTimer);
+  state.hashTimer = setTimeout(writeHashNow, 200);
+}
+
+function writeHashNow() {
   if (!state.session) return;
   const h = new URLSearchParams({
     session: state.session.id,
@@ -466,9 +471,10 @@ function stopMotion() {
   if (state.playing) cancelAnimationFrame(state.playing);
   state.playing = null;
   $('play').textContent = 'Play';
-  state.keysAbort?.abort();
-  state.keysAbort = null;
-  $('keys-play').textContent = 'Play keys';
+  pauseKeys();
+  player.abort?.abort();
+  Object.assign(player, { frames: [], total: 0, made: '', position: 0, shown: -1, abort: null });
+  $('frame-no').textContent = '';
 }
 
 function togglePlay() {
@@ -477,9 +483,12 @@ function togglePlay() {
     return;
   }
   $('play').textContent = 'Pause';
-  const start = performance.now() - Number($('delta').value) * 2000;
+  // δ goes 0 → 1 → 0 every 4 s at speed 1; the phase runs 0..2.
+  let phase = Number($('delta').value);
+  let last = performance.now();
   const tick = (now) => {
-    const phase = ((now - start) / 2000) % 2; // 0→1→0 every 4 s
+    phase = (phase + ((now - last) / 2000) * speed()) % 2;
+    last = now;
     $('delta').value = (phase < 1 ? phase : 2 - phase).toFixed(3);
     scrubChanged();
     state.playing = requestAnimationFrame(tick);
@@ -496,39 +505,90 @@ function parseKeys() {
   return keys;
 }
 
-async function playKeys() {
-  if (state.keysAbort) {
-    stopMotion();
-    return;
-  }
+/// The keyframe player: the animation's frames as they stream in (kept, so the timeline
+/// scrubs them), a play position in frames, and the configuration they were made for.
+const player = { frames: [], total: 0, made: '', position: 0, shown: -1, raf: null, abort: null };
+
+function speed() {
+  return Number($('speed').value) || 1;
+}
+
+function keysConfig() {
   const keys = parseKeys();
   const per = Math.max(1, Math.min(500, Math.round(Number($('keys-frames').value)) || 24));
-  const abort = new AbortController();
-  state.keysAbort = abort;
-  $('keys-play').textContent = 'Stop';
-  const queue = [];
-  let streaming = true;
   const method = $('method').value;
   const refine = refineWanted();
-  // Frames are shown at a steady rate while later segments still stream in.
-  const timer = setInterval(() => {
-    const f = queue.shift();
-    if (f) {
-      view.onDrawn.push((at) => (state.drawn[0] = { kind: 'keys', method, seq: (state.drawn[0]?.seq ?? 0) + 1, at }));
-      view.setFrame(0, f.positions);
-      showEdgeStats();
-    } else if (!streaming) {
-      clearInterval(timer);
-      if (state.keysAbort === abort) stopMotion();
-    }
-  }, 1000 / KEY_FPS);
-  abort.signal.addEventListener('abort', () => clearInterval(timer));
+  return { keys, per, method, refine, made: JSON.stringify([state.session.id, keys, per, method, refine]) };
+}
+
+/// Streams the animation's frames into the player (it plays what has arrived).
+async function loadKeys(cfg) {
+  player.abort?.abort();
+  const abort = new AbortController();
+  Object.assign(player, { frames: [], total: (cfg.keys.length - 1) * cfg.per + 1, made: cfg.made, position: 0, shown: -1, abort, method: cfg.method });
+  $('timeline').max = String(player.total - 1);
+  $('timeline').value = '0';
+  const query = { keys: cfg.keys, count: cfg.per + 1, method: cfg.method, refine: cfg.refine, signal: abort.signal, timeoutMs: 120000 };
   try {
-    const query = { keys, count: per + 1, method, refine, signal: abort.signal, timeoutMs: 120000 };
-    for await (const f of api.keyframes(state.session.id, query)) queue.push(f);
-  } finally {
-    streaming = false;
+    for await (const f of api.keyframes(state.session.id, query)) player.frames.push(f);
+  } catch (e) {
+    if (player.abort === abort) player.made = ''; // made again on the next Play
+    throw e;
   }
+}
+
+function showKeyFrame(i) {
+  const f = player.frames[i];
+  if (!f || i === player.shown) return;
+  player.shown = i;
+  const method = player.method;
+  view.onDrawn.push((at) => (state.drawn[0] = { kind: 'keys', method, frame: i, seq: (state.drawn[0]?.seq ?? 0) + 1, at }));
+  view.setFrame(0, f.positions);
+  showEdgeStats();
+  $('timeline').value = String(i);
+  $('frame-no').textContent = `frame ${i} / ${player.total - 1}`;
+}
+
+function pauseKeys() {
+  if (player.raf) cancelAnimationFrame(player.raf);
+  player.raf = null;
+  $('keys-play').textContent = 'Play keys';
+}
+
+/// Play / Pause: at KEY_FPS × speed, looping if asked; frames still streaming are waited for.
+function playKeys() {
+  if (player.raf) return pauseKeys();
+  const cfg = keysConfig();
+  if (cfg.made !== player.made) guarded(() => loadKeys(cfg));
+  else if (player.position >= player.total - 1) player.position = 0;
+  $('keys-play').textContent = 'Pause';
+  let last = performance.now();
+  const tick = (now) => {
+    const next = player.position + ((now - last) / 1000) * KEY_FPS * speed();
+    last = now;
+    const end = player.total - 1;
+    // The position runs over [0, total); a frame still streaming is waited for.
+    if (next >= player.total && player.frames.length === player.total) {
+      if (!$('loop').checked) {
+        player.position = end;
+        showKeyFrame(end);
+        return pauseKeys();
+      }
+      player.position = next % player.total;
+    } else {
+      player.position = Math.min(next, Math.max(0, player.frames.length - 1e-6));
+    }
+    showKeyFrame(Math.min(Math.floor(player.position), end));
+    player.raf = requestAnimationFrame(tick);
+  };
+  player.raf = requestAnimationFrame(tick);
+}
+
+/// The timeline: a drag pauses and shows that frame (once it has arrived).
+function scrubKeys() {
+  pauseKeys();
+  player.position = Number($('timeline').value);
+  showKeyFrame(player.position);
 }
 
 function setMode(mode) {
@@ -760,6 +820,8 @@ function wire() {
   for (const id of ['method', 'refine']) $(id).addEventListener('input', () => (state.mode === 'blend' ? blendChanged() : scrubChanged()));
   $('play').addEventListener('click', togglePlay);
   $('keys-play').addEventListener('click', () => guarded(playKeys));
+  $('timeline').addEventListener('input', scrubKeys);
+  $('wireframe').addEventListener('input', () => view.setWireframe($('wireframe').checked));
   const tabs = [...document.querySelectorAll('.tabs button')];
   for (const b of tabs) {
     b.addEventListener('click', () => setMode(b.dataset.mode));
@@ -823,6 +885,7 @@ window.__shapeshift = Object.freeze({
   positions: (which = 0) => Array.from(view.positions(which)),
   coverage: () => view.centreCoverage(),
   camera: () => view.camera.position.toArray(),
+  wireframe: () => view.copies[0]?.mesh.material.wireframe ?? null,
   get inflight() {
     return api.inflight;
   },

@@ -120,6 +120,7 @@ export class View {
     this.layout = drawnLayout(this.vertexCount, this.triangles, this.parts);
     this.normals = new Float32Array(this.vertexCount * 3);
     this.copies = [new Copy(this.layout), new Copy(this.layout)];
+    for (const c of this.copies) c.mesh.material.wireframe = !!this.wireframe;
     this.copies.forEach((c, i) => this.scenes[i].add(c.mesh));
     this.highlighted = null;
     this.paint();
@@ -193,6 +194,12 @@ export class View {
   /// vertices): what the test hook reads.
   positions(which) {
     return this.copies[which].position.array.slice(0, this.vertexCount * 3);
+  }
+
+  setWireframe(on) {
+    this.wireframe = on;
+    for (const c of this.copies) c.mesh.material.wireframe = on;
+    this.redraw();
   }
 
   setColoured(on) {

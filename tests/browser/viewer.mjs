@@ -210,6 +210,45 @@ try {
   await page.waitForFunction((s) => window.__shapeshift.drawn(0)?.kind === 'keys' && window.__shapeshift.drawn(0).seq >= s + 30, seq0, { timeout: 30000 });
   report('keyframes 0,1,2,0 stream and play', { frames_drawn: (await hook(() => window.__shapeshift.drawn(0).seq)) - seq0 });
 
+  // The timeline: it loops (37 frames, more than 45 shown), a drag pauses on the frame
+  // (the API's in-between: frame 18 is pose 1 → 2 at 6/12), the counter says which, and
+  // without loop it plays once at the chosen speed.
+  await page.waitForFunction((s) => window.__shapeshift.drawn(0).seq >= s + 45, seq0, { timeout: 30000 });
+  const setRange = (sel, v) => page.evaluate(([sel, v]) => {
+    const el = document.querySelector(sel);
+    el.value = v;
+    el.dispatchEvent(new Event('input', { bubbles: true }));
+  }, [sel, v]);
+  await setRange('#timeline', '18');
+  await page.waitForFunction(() => window.__shapeshift.drawn(0)?.frame === 18, null, { timeout: 10000 });
+  const at18 = Float32Array.from(await hook(() => window.__shapeshift.positions(0)));
+  const api18 = await apiFrame(`v1/sessions/${id}/frames?from=1&to=2&deltas=0.5&format=f32`);
+  const counter = await page.textContent('#frame-no');
+  expect(maxDiff(at18, api18) <= 1e-6 && counter === 'frame 18 / 36' && (await page.textContent('#keys-play')) === 'Play keys', `timeline at 18: ${counter}, off by ${maxDiff(at18, api18)}`);
+  await page.uncheck('#loop');
+  const playOnce = async (speed) => {
+    await page.selectOption('#speed', speed);
+    await setRange('#timeline', '0');
+    const t0 = Date.now();
+    await page.click('#keys-play');
+    await page.waitForFunction(() => window.__shapeshift.drawn(0)?.frame === 36 && document.getElementById('keys-play').textContent === 'Play keys', null, { timeout: 20000 });
+    return (Date.now() - t0) / 1000;
+  };
+  const once1 = await playOnce('1');
+  const once4 = await playOnce('4');
+  expect(once1 > 1.3 && once4 < 0.9 && once4 < once1 / 2, `36 frames played in ${once1} s at 1× and ${once4} s at 4×`);
+  await page.check('#loop');
+  await page.selectOption('#speed', '1');
+  report('the timeline loops, scrubs, counts and plays at speed', { frame_18_diff: maxDiff(at18, api18), counter, once_1x_s: once1, once_4x_s: once4 });
+
+  // Wireframe on and off.
+  await page.check('#wireframe');
+  const wire = await hook(() => window.__shapeshift.wireframe());
+  await page.screenshot({ path: join(out, 'viewer-wireframe.png') });
+  await page.uncheck('#wireframe');
+  expect(wire === true && (await hook(() => window.__shapeshift.wireframe())) === false, 'the wireframe toggle does nothing');
+  report('wireframe toggles', {});
+
   // The rig of the same keys downloads as a skinned glb.
   const [rig] = await Promise.all([page.waitForEvent('download', { timeout: 60000 }), page.click('#dl-rig')]);
   const rigBytes = readFileSync(await rig.path());
@@ -262,6 +301,7 @@ try {
   // The hash keeps the view: session, mode, pair, δ, method, refine; a reload restores it.
   await page.selectOption('#method', 'linear');
   await page.waitForFunction(() => window.__shapeshift.drawn(0)?.method === 'linear' && window.__shapeshift.drawn(0)?.delta === 0.61, null, { timeout: 30000 });
+  await page.waitForFunction(() => /method=linear/.test(location.hash), null, { timeout: 5000 });
   const hash = new URLSearchParams((await page.evaluate(() => location.hash)).slice(1));
   const kept = { session: id, mode: 'scrub', from: '0', to: '1', delta: '0.61', method: 'linear', refine: '0' };
   for (const [k, v] of Object.entries(kept)) expect(hash.get(k) === v, `the hash has ${k}=${hash.get(k)}, not ${v}`);
@@ -297,6 +337,25 @@ try {
   expect(dist(home, turned) > 1e-3 && dist(home, back) < 1e-9, `the camera moved ${dist(home, turned)} and came back to ${dist(home, back)}`);
   expect(/Drag to turn/.test(await page.textContent('#view-hint')), 'no hint on how to move the view');
   report('the view turns by dragging and R resets it', { moved: dist(home, turned) });
+
+  // Play in scrub mode honours the speed: δ after ~0.3 s of play at 1× and at 4×.
+  const playFor = (speed) =>
+    page.evaluate(async (speed) => {
+      document.getElementById('speed').value = speed;
+      const d = document.getElementById('delta');
+      d.value = '0';
+      d.dispatchEvent(new Event('input', { bubbles: true }));
+      const play = document.getElementById('play');
+      play.click();
+      await new Promise((r) => setTimeout(r, 250));
+      play.click();
+      return Number(d.value);
+    }, speed);
+  const d1 = await playFor('1'); // 0.125 in 250 ms
+  const d4 = await playFor('4'); // 0.5
+  await page.selectOption('#speed', '1');
+  expect(d1 > 0.05 && d1 < 0.3 && d4 > 2.5 * d1, `Play moved δ to ${d1} at 1× and ${d4} at 4× in 250 ms`);
+  report('Play in scrub mode honours the speed', { delta_1x: d1, delta_4x: d4 });
   await page.selectOption('#method', 'mms');
 
   // A broken file: the page says what is wrong.
