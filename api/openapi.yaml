@@ -299,8 +299,8 @@ paths:
         - {name: reference, in: query, schema: {type: integer, default: 0}}
         - {name: mesh, in: query, description: glTF mesh by name or index., schema: {type: string}}
         - {name: targets, in: query, description: Morph targets to use (comma separated)., schema: {type: string}}
-        - {name: anim_times, in: query, description: Skinned glTF, sample times in seconds (comma separated)., schema: {type: string}}
-        - {name: animation, in: query, schema: {type: string}}
+        - {name: anim_times, in: query, description: 'Skinned glTF, sample times in seconds (comma separated). Absent, for one skinned glTF without morph targets: spread over the clip, one a second from its first key to its last (both ends, at least 2), or the clip''s own key times when there are fewer; at most --max-poses, evenly spaced.', schema: {type: string}}
+        - {name: animation, in: query, description: 'Skinned glTF, the animation to sample, by name or index; default the first.', schema: {type: string}}
         - {name: method, in: query, schema: {type: string, enum: [mms, ms], default: mms}}
         - {name: levels, in: query, schema: {type: integer, default: 5}}
         - {name: coarsest, in: query, schema: {type: integer, default: 3000}}

@@ -349,3 +349,38 @@ fn skinned_mesh_under_matrix_parent_with_step_and_cubic_channels() {
         );
     }
 }
+
+/// A skinned glTF uploaded alone with no sample times: one a second over its clip (both
+/// ends), or the clip's own key times when there are fewer; the limit caps the count.
+#[test]
+fn a_skinned_glb_without_times_is_sampled_over_its_clip() {
+    use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+    let c = Character::new(
+        CharacterKind::Chain { parts: 3 },
+        &CharacterParams {
+            resolution: 16,
+            ..CharacterParams::default()
+        },
+    );
+    let range = PoseRange::default();
+    let names = |key_times: &[f64], max_poses: usize| {
+        let keys: Vec<JointPose> = (0..key_times.len())
+            .map(|k| c.random_pose(k as u64 + 1, &range))
+            .collect();
+        let mut opts = ImportOptions::default();
+        opts.limits.max_poses = max_poses;
+        let set = import_one("walk.glb", c.skinned_glb(&keys, key_times), &opts)
+            .unwrap_or_else(|e| panic!("{key_times:?}: {e}"));
+        set.names().to_vec()
+    };
+    let at = |ts: &[&str]| ts.iter().map(|t| format!("walk.glb@t={t}")).collect::<Vec<_>>();
+    // 13 keys over 6 s: one a second, 7 samples.
+    let thirteen: Vec<f64> = (0..13).map(|k| k as f64 * 0.5).collect();
+    assert_eq!(names(&thirteen, 256), at(&["0", "1", "2", "3", "4", "5", "6"]));
+    // 3 keys over 10 s: the keys themselves (fewer than 11 a second).
+    assert_eq!(names(&[0.0, 4.0, 10.0], 256), at(&["0", "4", "10"]));
+    // Half a second: both ends.
+    assert_eq!(names(&[0.25, 0.5, 0.75], 256), at(&["0.25", "0.75"]));
+    // 13 keys over 6 s with at most 4 poses: 4 evenly spaced.
+    assert_eq!(names(&thirteen, 4), at(&["0", "2", "4", "6"]));
+}

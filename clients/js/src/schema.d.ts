@@ -302,8 +302,9 @@ export interface paths {
                     mesh?: string;
                     /** @description Morph targets to use (comma separated). */
                     targets?: string;
-                    /** @description Skinned glTF */
+                    /** @description Skinned glTF, sample times in seconds (comma separated). Absent, for one skinned glTF without morph targets: spread over the clip, one a second from its first key to its last (both ends, at least 2), or the clip's own key times when there are fewer; at most --max-poses, evenly spaced. */
                     anim_times?: string;
+                    /** @description Skinned glTF, the animation to sample, by name or index; default the first. */
                     animation?: string;
                     method?: "mms" | "ms";
                     levels?: number;

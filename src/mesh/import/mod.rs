@@ -31,9 +31,10 @@ pub struct ImportOptions {
     /// base; default all.
     pub targets: Option<Vec<usize>>,
     /// One skinned glTF: sample poses at these animation times (seconds; clamped to
-    /// the animation's range).
+    /// the animation's range). None for a skinned mesh without morph targets: one a
+    /// second over the clip, or its own key times when fewer (`skin::default_times`).
     pub anim_times: Option<Vec<f64>>,
-    /// With `anim_times`: the animation, by name or index; default the first.
+    /// A skinned glTF's animation to sample, by name or index; default the first.
     pub animation: Option<String>,
     /// Index of the reference pose R; default 0 (the first pose).
     pub reference: usize,
@@ -273,11 +274,34 @@ fn read_input(
     }
     let data = container::load_gltf(file, &input.bytes, format == Format::Glb, resolver)?;
     let mesh = gltf_mesh::choose_mesh(file, &data.doc, opts.mesh.as_deref())?;
+    // A skinned mesh alone, with no times given: samples spread over its clip.
+    let defaulted;
+    let opts = if single && opts.anim_times.is_none() && samples_by_default(&data.doc, &mesh, opts) {
+        let times = skin::default_times(file, &data, opts.animation.as_deref(), opts.limits.max_poses)?;
+        defaulted = ImportOptions {
+            anim_times: Some(times),
+            ..opts.clone()
+        };
+        &defaulted
+    } else {
+        opts
+    };
     check_gltf_size(file, &mesh, opts, single)?;
     match opts.anim_times.as_ref().filter(|_| single) {
         Some(times) => read_animation_samples(file, &data, &mesh, times, opts),
         None => read_morph_poses(file, &data, &mesh, opts, single),
     }
+}
+
+/// Whether a lone glTF's poses are samples of its animation though no times were given:
+/// its mesh is skinned, has no morph targets to be poses instead, none were asked for,
+/// and the file has an animation.
+fn samples_by_default(doc: &gltf::Document, mesh: &gltf::Mesh, opts: &ImportOptions) -> bool {
+    let skinned = doc
+        .nodes()
+        .any(|n| n.skin().is_some() && n.mesh().is_some_and(|m| m.index() == mesh.index()));
+    let morphs = mesh.primitives().any(|p| p.morph_targets().len() > 0);
+    skinned && !morphs && opts.targets.is_none() && doc.animations().next().is_some()
 }
 
 /// Refuses a glTF mesh whose poses × vertices are over the limits, sized from the JSON

@@ -172,6 +172,42 @@ fn read_tracks(
     Ok(tracks)
 }
 
+/// The sample times of a skinned upload that names none: spread over the clip
+/// (`animation`, else the first), one a second from its first key to its last, both
+/// ends included (at least 2), or the clip's own key times when there are fewer; at
+/// most `max_poses` (then evenly spaced).
+pub(crate) fn default_times(
+    file: &str,
+    data: &GltfData,
+    animation: Option<&str>,
+    max_poses: usize,
+) -> Result<Vec<f64>, ImportError> {
+    let anim = choose_animation(file, &data.doc, animation)?;
+    let mut keys = Vec::new();
+    for ch in anim.channels() {
+        let input = ch.sampler().input();
+        keys.extend(read_f64(file, data, &input, &[Dimensions::Scalar], "animation input")?);
+    }
+    keys.retain(|t| t.is_finite());
+    keys.sort_by(f64::total_cmp);
+    keys.dedup_by(|a, b| (*a - *b).abs() <= 1e-6);
+    let (Some(&start), Some(&end)) = (keys.first(), keys.last()) else {
+        return Err(ImportError::content(
+            file,
+            format!("animation '{}' has no key times", anim.name().unwrap_or("#0")),
+        ));
+    };
+    let cap = max_poses.max(2);
+    let per_second = (((end - start).floor() as usize).saturating_add(1)).clamp(2, cap);
+    if keys.len() >= 2 && keys.len() < per_second {
+        return Ok(keys);
+    }
+    let n = per_second;
+    Ok((0..n)
+        .map(|k| start + (end - start) * k as f64 / (n - 1) as f64)
+        .collect())
+}
+
 /// Picks an animation by name or index, else the first.
 fn choose_animation<'a>(
     file: &str,
