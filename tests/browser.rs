@@ -39,6 +39,15 @@ fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
     let tmp = tempfile::tempdir().unwrap();
     let server = Server::start_with_demo(&tmp.path().join("data"), &[]);
     let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/browser");
+    // A skinned glb (the synthetic biped's rig: one clip, 0–2 s, 3 keys) for the upload
+    // of a skinned asset.
+    let demo = tmp.path().join("demo");
+    let made = Command::new(env!("CARGO_BIN_EXE_shapeshift"))
+        .args(["demo", "--out-dir"])
+        .arg(&demo)
+        .output()
+        .expect("run shapeshift demo");
+    assert!(made.status.success(), "shapeshift demo failed");
     let out = Command::new("node")
         .arg(dir.join("viewer.mjs"))
         .args(["--url", &server.base])
@@ -46,6 +55,8 @@ fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
         .arg(data.join("cat-poses"))
         .arg("--out")
         .arg(&shots)
+        .arg("--rig")
+        .arg(demo.join("rig.glb"))
         .arg("--bench")
         .env("CHROMIUM", common::chromium())
         .output()

@@ -670,20 +670,92 @@ async function detectSkin() {
   const models = state.chosen.filter((f) => /\.(glb|gltf)$/i.test(f.name));
   let skinned = false;
   if (models.length === 1) {
-    const json = await gltfJson(models[0]).catch(() => null);
+    const gltf = await gltfOf(models[0]).catch(() => null);
+    const json = gltf?.json;
     const morphs = json?.meshes?.some((m) => m.primitives?.some((p) => p.targets?.length));
     skinned = Boolean(json?.skins?.length && json?.animations?.length && !morphs);
+    if (skinned) showClips(gltf);
   }
   $('anim-times-row').hidden = !skinned;
 }
 
-async function gltfJson(file) {
+/// The clips of a skinned glTF, each with its name and span, and the sample times the
+/// service would take (its rule, docs/decisions.md "Import"), shown before upload.
+function showClips(gltf) {
+  const clips = gltf.json.animations.map((a, i) => clipOf(gltf, a, i));
+  const select = $('anim-clip');
+  select.replaceChildren(
+    ...clips.map((c) => {
+      const o = document.createElement('option');
+      o.value = String(c.index);
+      o.textContent = `${c.name}: ${c.start.toFixed(2)}–${c.end.toFixed(2)} s (${(c.end - c.start).toFixed(2)} s)`;
+      return o;
+    }),
+  );
+  const pick = () => {
+    const c = clips[Number(select.value)];
+    const times = sampleTimes(c);
+    $('anim-times').value = times.map((t) => Number(t.toFixed(4))).join(',');
+    previewTimes();
+  };
+  select.onchange = pick;
+  $('anim-times').oninput = previewTimes;
+  pick();
+}
+
+function previewTimes() {
+  const times = $('anim-times').value.split(',').map((t) => t.trim()).filter(Boolean);
+  $('anim-preview').textContent = `${times.length} poses will be sampled, at ${times.join(', ')} s.`;
+}
+
+/// A clip's name, span and key times (read from the glb's binary chunk when it can be).
+function clipOf(gltf, anim, index) {
+  const { json, bin } = gltf;
+  const keys = [];
+  let start = Infinity;
+  let end = -Infinity;
+  for (const s of anim.samplers ?? []) {
+    const a = json.accessors?.[s.input];
+    if (!a) continue;
+    start = Math.min(start, a.min?.[0] ?? Infinity);
+    end = Math.max(end, a.max?.[0] ?? -Infinity);
+    const view = json.bufferViews?.[a.bufferView];
+    if (bin && view && view.buffer === 0 && a.componentType === 5126 && !a.sparse) {
+      const dv = new DataView(bin.buffer, bin.byteOffset, bin.byteLength);
+      const base = (view.byteOffset ?? 0) + (a.byteOffset ?? 0);
+      const stride = view.byteStride ?? 4;
+      for (let k = 0; k < a.count && base + k * stride + 4 <= bin.byteLength; k++) keys.push(dv.getFloat32(base + k * stride, true));
+    }
+  }
+  keys.sort((x, y) => x - y);
+  const unique = keys.filter((t, i) => i === 0 || t - keys[i - 1] > 1e-6);
+  if (unique.length) {
+    start = Math.min(start, unique[0]);
+    end = Math.max(end, unique.at(-1));
+  }
+  if (!Number.isFinite(start) || !Number.isFinite(end)) start = end = 0;
+  return { index, name: anim.name || `animation ${index}`, start, end, keys: unique };
+}
+
+/// One a second over the clip, both ends (at least 2), or its key times when fewer.
+function sampleTimes(c, maxPoses = 256) {
+  const perSecond = Math.min(maxPoses, Math.max(2, Math.floor(c.end - c.start) + 1));
+  if (c.keys.length >= 2 && c.keys.length < perSecond) return c.keys;
+  return Array.from({ length: perSecond }, (_, k) => c.start + ((c.end - c.start) * k) / (perSecond - 1));
+}
+
+/// A glTF's JSON, and a glb's binary chunk.
+async function gltfOf(file) {
   const bytes = new Uint8Array(await file.arrayBuffer());
   if (bytes.length >= 20 && new TextDecoder().decode(bytes.subarray(0, 4)) === 'glTF') {
-    const length = new DataView(bytes.buffer).getUint32(12, true);
-    return JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + length)));
+    const dv = new DataView(bytes.buffer);
+    const length = dv.getUint32(12, true);
+    const json = JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + length)));
+    const at = 20 + length;
+    const bin = at + 8 <= bytes.length && dv.getUint32(at + 4, true) === 0x004e4942 ? bytes.subarray(at + 8, at + 8 + dv.getUint32(at, true)) : null;
+    return { json, bin };
   }
-  return JSON.parse(new TextDecoder().decode(bytes));
+  return { json: JSON.parse(new TextDecoder().decode(bytes)), bin: null };
 }
 
 async function upload() {
@@ -693,7 +765,8 @@ async function upload() {
     levels: $('opt-levels').value,
     epsilon: $('opt-epsilon').value,
     reference: $('opt-reference').value,
-    anim_times: $('anim-times-row').hidden ? undefined : $('anim-times').value,
+    anim_times: $('anim-times-row').hidden ? undefined : $('anim-times').value || undefined,
+    animation: $('anim-times-row').hidden ? undefined : $('anim-clip').value,
   };
   $('upload').disabled = true;
   status('Uploading…');

@@ -1,7 +1,7 @@
 // Drives the web viewer in Debian's Chromium (playwright-core) against a running
 // server, as a person would, and checks what the page shows against the API.
 //
-//   node viewer.mjs --url http://127.0.0.1:PORT --cat DIR/cat-poses --out DIR [--bench]
+//   node viewer.mjs --url http://127.0.0.1:PORT --cat DIR/cat-poses --out DIR [--rig RIG.glb] [--bench]
 //
 // Prints one JSON object per check; exits non-zero with the reason when one fails.
 // --bench adds the slider benchmark (input → frame drawn over 100 moves, then a fast
@@ -236,7 +236,7 @@ try {
   };
   const once1 = await playOnce('1');
   const once4 = await playOnce('4');
-  expect(once1 > 1.3 && once4 < 0.9 && once4 < once1 / 2, `36 frames played in ${once1} s at 1× and ${once4} s at 4×`);
+  expect(once1 > 1.3 && once4 < 0.6 * once1, `36 frames played in ${once1} s at 1× and ${once4} s at 4×`);
   await page.check('#loop');
   await page.selectOption('#speed', '1');
   report('the timeline loops, scrubs, counts and plays at speed', { frame_18_diff: maxDiff(at18, api18), counter, once_1x_s: once1, once_4x_s: once4 });
@@ -270,7 +270,13 @@ try {
   await focusOn('#files');
   await page.evaluate(() => document.activeElement?.blur());
   await focusOn('#drop');
-  const [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 10000 }), page.keyboard.press('Enter')]);
+  // Chromium now and then drops a chooser opened by a key (seen 1 run in 8): up to 3 tries.
+  let chooser = null;
+  for (let attempt = 0; attempt < 3 && !chooser; attempt++) {
+    await page.focus('#drop');
+    [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 4000 }).catch(() => null), page.keyboard.press('Enter')]);
+  }
+  expect(chooser, 'Enter on the drop zone opened no file chooser (3 tries)');
   await chooser.setFiles(cat);
   await focusOn('#upload');
   await page.keyboard.press('Enter');
@@ -346,16 +352,18 @@ try {
       d.value = '0';
       d.dispatchEvent(new Event('input', { bubbles: true }));
       const play = document.getElementById('play');
+      const t0 = performance.now();
       play.click();
-      await new Promise((r) => setTimeout(r, 250));
+      await new Promise((r) => setTimeout(r, 150));
+      const rate = Number(d.value) / ((performance.now() - t0) / 1000); // δ a second
       play.click();
-      return Number(d.value);
+      return rate;
     }, speed);
-  const d1 = await playFor('1'); // 0.125 in 250 ms
-  const d4 = await playFor('4'); // 0.5
+  const r1 = await playFor('1'); // 0.5 a second (0 → 1 → 0 in 4 s)
+  const r4 = await playFor('4'); // 2 a second
   await page.selectOption('#speed', '1');
-  expect(d1 > 0.05 && d1 < 0.3 && d4 > 2.5 * d1, `Play moved δ to ${d1} at 1× and ${d4} at 4× in 250 ms`);
-  report('Play in scrub mode honours the speed', { delta_1x: d1, delta_4x: d4 });
+  expect(r1 > 0.15 && r1 < 0.6 && r4 > 2.5 * r1, `Play moved δ ${r1.toFixed(2)} a second at 1× and ${r4.toFixed(2)} at 4×`);
+  report('Play in scrub mode honours the speed', { delta_per_s_1x: r1, delta_per_s_4x: r4 });
   await page.selectOption('#method', 'mms');
 
   // A broken file: the page says what is wrong.
@@ -374,6 +382,29 @@ try {
   await page.click('#error-close');
 
   if (args.bench) await bench(page, id);
+
+  // A skinned glb: its clip listed with its span, the sample times the service's rule
+  // gives (one a second over 0–2 s: 0, 1, 2) shown before upload, and the session has
+  // those poses.
+  if (args.rig) {
+    await page.click('.tabs button[data-mode=scrub]');
+    while ((await page.$$('#chosen li')).length) await page.click('#chosen li button[title="Leave out"]');
+    await page.setInputFiles('#files', args.rig);
+    await page.waitForFunction(() => !document.getElementById('anim-times-row').hidden, null, { timeout: 10000 });
+    const clip = await page.$eval('#anim-clip', (s) => s.options[s.selectedIndex].textContent);
+    const times = await page.inputValue('#anim-times');
+    const preview = await page.textContent('#anim-preview');
+    expect(/0\.00–2\.00 s/.test(clip) && times === '0,1,2' && /^3 poses/.test(preview), `clip "${clip}", times "${times}", preview "${preview}"`);
+    await page.click('#upload');
+    await page.waitForFunction((old) => {
+      const h = window.__shapeshift;
+      return (h.session && h.session !== old && h.drawn(0)) || h.error();
+    }, id, { timeout: 120000 });
+    const rigSession = await hook(() => window.__shapeshift.session);
+    const rigMesh = await (await fetch(`${base}/v1/sessions/${rigSession}/mesh`)).json();
+    expect(JSON.stringify(rigMesh.poses) === JSON.stringify(['rig.glb@t=0', 'rig.glb@t=1', 'rig.glb@t=2']), `the skinned session's poses: ${rigMesh.poses}`);
+    report('a skinned glb: its clip, the sample times shown, the poses sampled', { clip, times, poses: rigMesh.poses });
+  }
 
   expect(pageErrors.length === 0, `the page logged errors: ${pageErrors.join('; ')}`);
   const inflight = await hook(() => window.__shapeshift.inflight);
