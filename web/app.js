@@ -157,6 +157,7 @@ function closeSession() {
   state.mesh = null;
   for (const c of channels) c.reset();
   $('session-panel').hidden = true;
+  $('side').hidden = true;
   $('empty').hidden = false;
   history.replaceState(null, '', location.pathname + location.search);
 }
@@ -221,6 +222,7 @@ async function load(s, ticket) {
   $('delta-out').textContent = Number(restore.delta).toFixed(3);
   $('session-title').textContent = sessionName(s);
   $('session-panel').hidden = false;
+  $('side').hidden = false;
   $('empty').hidden = true;
   setMode(restore.mode);
   if (restore.mode !== 'scrub') scrubChanged();
@@ -282,7 +284,7 @@ function fillPoseControls(mesh) {
   const options = mesh.poses.map((name, i) => {
     const o = document.createElement('option');
     o.value = String(i);
-    o.textContent = `${i}: ${name}`;
+    o.textContent = `${i}: ${name.split('/').pop()}`; // a stored input's path: its file name
     return o;
   });
   $('from').replaceChildren(...options.map((o) => o.cloneNode(true)));
@@ -958,6 +960,7 @@ window.__shapeshift = Object.freeze({
   positions: (which = 0) => Array.from(view.positions(which)),
   coverage: () => view.centreCoverage(),
   camera: () => view.camera.position.toArray(),
+  fits: () => view.fitsViews(),
   wireframe: () => view.copies[0]?.mesh.material.wireframe ?? null,
   get inflight() {
     return api.inflight;
@@ -974,8 +977,19 @@ window.__shapeshift = Object.freeze({
   error: () => ($('error').hidden ? null : $('error-text').textContent),
 });
 
+/// Below 1200 px wide the side column (measures, parts, downloads) joins the panel's end,
+/// so the view keeps its width; above, it is a column of its own, in sight without scrolling.
+function placeSide() {
+  const narrow = matchMedia('(max-width: 1199px)').matches;
+  const side = $('side');
+  if (narrow && side.parentElement !== $('panel')) $('panel').append(side);
+  if (!narrow && side.previousElementSibling !== $('viewport')) $('viewport').after(side);
+}
+
 async function start() {
   wire();
+  placeSide();
+  matchMedia('(max-width: 1199px)').addEventListener('change', placeSide);
   const sessions = await guarded(refreshSessions);
   if (!sessions) return;
   // A link names its session; a first visit opens the oldest (in a fresh store, the

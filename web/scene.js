@@ -102,8 +102,10 @@ export class View {
   }
 
   resize() {
+    const home = this.atHome();
     const box = this.canvas.parentElement.getBoundingClientRect();
     this.renderer.setSize(Math.max(1, box.width), Math.max(1, box.height), false);
+    if (home) this.placeHome();
     this.redraw();
   }
 
@@ -128,13 +130,9 @@ export class View {
     this.frame(reference);
   }
 
-  /// Back to the view `frame` chose.
+  /// Back to the first view (for the present layout).
   reset() {
-    if (!this.home) return;
-    this.camera.position.copy(this.home.position);
-    this.controls.target.copy(this.home.target);
-    this.controls.update();
-    this.redraw();
+    if (this.fit) this.placeHome();
   }
 
   /// Camera on the bounding box of `positions`.
@@ -142,9 +140,27 @@ export class View {
     const box = new THREE.Box3();
     const v = new THREE.Vector3();
     for (let i = 0; i < positions.length; i += 3) box.expandByPoint(v.set(positions[i], positions[i + 1], positions[i + 2]));
-    const centre = box.getCenter(new THREE.Vector3());
-    const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 1e-6);
-    const distance = radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2)) * 1.1;
+    this.fit = {
+      box,
+      centre: box.getCenter(new THREE.Vector3()),
+      radius: Math.max(box.getSize(new THREE.Vector3()).length() / 2, 1e-6),
+    };
+    this.placeHome();
+  }
+
+  /// The width-to-height ratio of one view (half the canvas when split).
+  viewAspect() {
+    const size = this.renderer.getSize(new THREE.Vector2());
+    return size.x / (this.split ? 2 : 1) / Math.max(size.y, 1);
+  }
+
+  /// The first view: the model's bounding sphere inside the narrower of the two fields
+  /// of view, so a tall window or a split view does not cut it.
+  placeHome() {
+    const { centre, radius } = this.fit;
+    const half = THREE.MathUtils.degToRad(this.camera.fov / 2);
+    const across = Math.atan(Math.tan(half) * this.viewAspect());
+    const distance = (radius / Math.sin(Math.min(half, across))) * 1.05;
     this.camera.near = distance / 100;
     this.camera.far = distance * 100;
     this.camera.position.copy(centre).add(new THREE.Vector3(0.35, 0.25, 1).normalize().multiplyScalar(distance));
@@ -153,6 +169,30 @@ export class View {
     this.controls.update();
     this.home = { position: this.camera.position.clone(), target: centre.clone() };
     this.redraw();
+  }
+
+  /// Whether the camera is where `placeHome` put it (not moved by the person).
+  atHome() {
+    return !!this.home && this.camera.position.distanceTo(this.home.position) < 1e-9 && this.controls.target.distanceTo(this.home.target) < 1e-9;
+  }
+
+  /// Whether each view's model (its drawn frame's bounding box) is inside its view (the
+  /// test hook: nothing cut at a window size or by the split).
+  fitsViews() {
+    const cam = this.camera.clone();
+    cam.aspect = this.viewAspect();
+    cam.updateProjectionMatrix();
+    const p = new THREE.Vector3();
+    return this.copies.slice(0, this.split ? 2 : 1).map((_, i) => {
+      const box = new THREE.Box3();
+      const a = this.positions(i);
+      for (let k = 0; k < a.length; k += 3) box.expandByPoint(p.set(a[k], a[k + 1], a[k + 2]));
+      for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y]) for (const z of [box.min.z, box.max.z]) {
+        p.set(x, y, z).project(cam);
+        if (Math.abs(p.x) > 1 || Math.abs(p.y) > 1) return false;
+      }
+      return true;
+    });
   }
 
   /// Writes `positions` (uploaded vertex order, x y z) into copy `which` with smooth
@@ -257,7 +297,9 @@ export class View {
     // Every slider input lands here: redrawing the old frame would hold the renderer
     // busy when the new frame arrives.
     if (this.split === on) return;
+    const home = this.atHome();
     this.split = on;
+    if (home) this.placeHome();
     this.redraw();
   }
 

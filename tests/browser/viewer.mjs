@@ -383,6 +383,54 @@ try {
 
   if (args.bench) await bench(page, id);
 
+  // The layout at 800×600, 1280×800 and 1920×1080, comparing: the header is one line,
+  // panel, view and side column lie inside the window without overlapping, each half's
+  // model is inside its half, and from 1280 wide the measures, parts and downloads are in
+  // sight without scrolling.
+  await page.click('.tabs button[data-mode=scrub]');
+  await page.check('#compare');
+  const layouts = [];
+  for (const [w, h] of [[800, 600], [1280, 800], [1920, 1080]]) {
+    await page.setViewportSize({ width: w, height: h });
+    await page.waitForTimeout(400);
+    const seqNow = await hook(() => window.__shapeshift.drawn(1)?.seq ?? 0);
+    await setDelta(w === 800 ? '0.3' : w === 1280 ? '0.6' : '0.9');
+    await page.waitForFunction((s) => (window.__shapeshift.drawn(1)?.seq ?? 0) > s, seqNow, { timeout: 30000 });
+    const layout = await page.evaluate(() => {
+      const box = (sel) => {
+        const el = document.querySelector(sel);
+        if (!el || el.closest('[hidden]') || !el.offsetParent) return null;
+        const r = el.getBoundingClientRect();
+        return { left: r.left, top: r.top, right: r.right, bottom: r.bottom, height: r.height };
+      };
+      return {
+        header: box('header'),
+        panel: box('#panel'),
+        viewport: box('#viewport'),
+        side: document.getElementById('side').parentElement.id === 'panel' ? null : box('#side'),
+        stats: box('#edge-stats'),
+        downloads: box('.downloads'),
+        fits: window.__shapeshift.fits(),
+        width: innerWidth,
+        height: innerHeight,
+      };
+    });
+    const inside = (b) => b.left >= -0.5 && b.top >= -0.5 && b.right <= layout.width + 0.5 && b.bottom <= layout.height + 0.5;
+    const apart = (a, b) => a.right <= b.left + 0.5 || b.right <= a.left + 0.5 || a.bottom <= b.top + 0.5 || b.bottom <= a.top + 0.5;
+    const boxes = [layout.panel, layout.viewport, layout.side].filter(Boolean);
+    expect(layout.header.height < 48, `${w}×${h}: the header is ${layout.header.height} px high (wrapped)`);
+    expect(boxes.every(inside), `${w}×${h}: a column is cut: ${JSON.stringify(boxes)}`);
+    expect(boxes.every((a, i) => boxes.every((b, j) => i === j || apart(a, b))), `${w}×${h}: columns overlap`);
+    expect(layout.fits.length === 2 && layout.fits.every(Boolean), `${w}×${h}: a model is cut at its view's edge: ${layout.fits}`);
+    if (w >= 1280) {
+      expect(layout.side && inside(layout.stats) && inside(layout.downloads), `${w}×${h}: the measures or downloads are out of sight`);
+    }
+    await page.screenshot({ path: join(out, `viewer-${w}x${h}.png`) });
+    layouts.push(`${w}x${h}`);
+  }
+  await page.uncheck('#compare');
+  report('the layout holds at three window sizes (screenshots)', { sizes: layouts });
+
   // A skinned glb: its clip listed with its span, the sample times the service's rule
   // gives (one a second over 0–2 s: 0, 1, 2) shown before upload, and the session has
   // those poses.
