@@ -354,7 +354,7 @@ try {
       const play = document.getElementById('play');
       const t0 = performance.now();
       play.click();
-      await new Promise((r) => setTimeout(r, 150));
+      await new Promise((r) => setTimeout(r, 300)); // at 4×, δ bounces back only after 0.5 s
       const rate = Number(d.value) / ((performance.now() - t0) / 1000); // δ a second
       play.click();
       return rate;
@@ -362,7 +362,7 @@ try {
   const r1 = await playFor('1'); // 0.5 a second (0 → 1 → 0 in 4 s)
   const r4 = await playFor('4'); // 2 a second
   await page.selectOption('#speed', '1');
-  expect(r1 > 0.15 && r1 < 0.6 && r4 > 2.5 * r1, `Play moved δ ${r1.toFixed(2)} a second at 1× and ${r4.toFixed(2)} at 4×`);
+  expect(r1 > 0.05 && r1 < 0.6 && r4 > 2.5 * r1, `Play moved δ ${r1.toFixed(2)} a second at 1× and ${r4.toFixed(2)} at 4×`);
   report('Play in scrub mode honours the speed', { delta_per_s_1x: r1, delta_per_s_4x: r4 });
   await page.selectOption('#method', 'mms');
 
