@@ -57,6 +57,8 @@ fn the_viewer_shows_scrubs_compares_and_blends_the_cat_in_chromium() {
         .arg(&shots)
         .arg("--rig")
         .arg(demo.join("rig.glb"))
+        .arg("--textured")
+        .arg(demo.join("textured.glb"))
         .arg("--bench")
         .env("CHROMIUM", common::chromium())
         .output()

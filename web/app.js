@@ -155,7 +155,7 @@ function closeSession() {
   stopMotion();
   state.session = null;
   state.mesh = null;
-  for (const c of channels) c.reset();
+  for (const c of [...channels, assetChannel]) c.reset();
   $('session-panel').hidden = true;
   $('side').hidden = true;
   $('empty').hidden = false;
@@ -166,7 +166,7 @@ async function openSession(id) {
   clearError();
   const ticket = ++state.opening;
   stopMotion();
-  for (const c of channels) c.reset();
+  for (const c of [...channels, assetChannel]) c.reset();
   if (currentId() !== id) history.replaceState(null, '', `#session=${id}`); // a link's view is kept for load()
   for (const li of $('sessions').children) li.classList.toggle('open', li.dataset.id === id);
   let s = await api.session(id);
@@ -383,7 +383,22 @@ function drawInto(which) {
       showEdgeStats();
     });
     view.setFrame(which, positions);
+    if (which === 0) assetWanted(wish);
   };
+}
+
+/// With part colours off the main view shows the asset as it looks: the shown frame as a
+/// glb (the upload written back, materials and textures included), newest wish wins.
+async function fetchAsset(wish, signal) {
+  const id = state.session.id;
+  if (wish.kind === 'blend') return api.blendBytes(id, { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'glb', signal });
+  return api.framesBytes(id, { from: wish.from, to: wish.to, deltas: wish.deltaText, method: wish.method, refine: wish.refine, format: 'glb', signal });
+}
+
+const assetChannel = new Channel(fetchAsset, (glb) => guarded(() => view.showAsset(glb)), showError);
+
+function assetWanted(wish) {
+  if (!$('colours').checked && wish && wish.kind !== 'keys') assetChannel.want(wish);
 }
 
 const channels = [
@@ -596,6 +611,7 @@ function scrubKeys() {
 function setMode(mode) {
   stopMotion();
   state.mode = mode;
+  if (mode === 'keys') view.showAsset(null); // the key player draws the coloured copy
   for (const b of document.querySelectorAll('.tabs button')) {
     b.setAttribute('aria-selected', String(b.dataset.mode === mode));
     b.tabIndex = b.dataset.mode === mode ? 0 : -1; // one stop in the tab order; arrows move
@@ -603,7 +619,7 @@ function setMode(mode) {
   $('scrub-panel').hidden = mode !== 'scrub';
   $('blend-panel').hidden = mode !== 'blend';
   $('keys-panel').hidden = mode !== 'keys';
-  for (const c of channels) c.reset();
+  for (const c of [...channels, assetChannel]) c.reset();
   if (mode !== 'scrub') {
     view.setSplit(false);
     $('label-left').textContent = '';
@@ -921,7 +937,13 @@ function wire() {
     s.value = v.toFixed(2);
     scrubChanged();
   });
-  $('colours').addEventListener('input', () => view.setColoured($('colours').checked));
+  $('colours').addEventListener('input', () => {
+    view.setColoured($('colours').checked);
+    if ($('colours').checked) {
+      assetChannel.reset();
+      view.showAsset(null);
+    } else assetWanted(state.drawn[0]);
+  });
   $('dl-frame').addEventListener('click', () => guarded(downloadFrame));
   $('dl-obj').addEventListener('click', () => guarded(downloadObj));
   $('view-reset').addEventListener('click', () => view.reset());
@@ -961,6 +983,7 @@ window.__shapeshift = Object.freeze({
   coverage: () => view.centreCoverage(),
   camera: () => view.camera.position.toArray(),
   fits: () => view.fitsViews(),
+  assetTextures: () => view.assetTextures(),
   wireframe: () => view.copies[0]?.mesh.material.wireframe ?? null,
   get inflight() {
     return api.inflight;

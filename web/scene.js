@@ -4,6 +4,7 @@
 
 import * as THREE from 'three';
 import { OrbitControls } from './vendor/three/OrbitControls.js';
+import { GLTFLoader } from './vendor/three/loaders/GLTFLoader.js';
 
 const BACKGROUND = 0x1d2127;
 // While frames follow each other closely (a drag, playback, orbiting) they are drawn at
@@ -111,6 +112,7 @@ export class View {
 
   /// A new mesh: `mesh` as from /mesh, its `triangles` flattened, `reference` positions.
   setMesh(mesh, triangles, reference) {
+    this.showAsset(null);
     for (const c of this.copies) {
       c.mesh.removeFromParent();
       c.geometry.dispose();
@@ -236,9 +238,49 @@ export class View {
     return this.copies[which].position.array.slice(0, this.vertexCount * 3);
   }
 
+  /// The asset as it looks (a glb of the shown frame: its materials and textures) in
+  /// place of the coloured copy in the main view; `null` goes back to the copy.
+  async showAsset(glb) {
+    const old = this.asset;
+    this.asset = null;
+    if (old) {
+      old.removeFromParent();
+      old.traverse((o) => {
+        o.geometry?.dispose();
+        for (const m of [o.material].flat().filter(Boolean)) {
+          m.map?.dispose();
+          m.dispose();
+        }
+      });
+    }
+    if (glb) {
+      const gltf = await new GLTFLoader().parseAsync(glb.buffer.slice(glb.byteOffset, glb.byteOffset + glb.byteLength), '');
+      this.asset = gltf.scene;
+      this.asset.traverse((o) => {
+        if (o.isMesh) for (const m of [o.material].flat()) m.wireframe = !!this.wireframe;
+      });
+      this.scenes[0].add(this.asset);
+    }
+    if (this.copies[0]) this.copies[0].mesh.visible = !this.asset;
+    this.redraw();
+  }
+
+  /// The shown asset's textured materials (the test hook), or null without one.
+  assetTextures() {
+    if (!this.asset) return null;
+    let n = 0;
+    this.asset.traverse((o) => {
+      if (o.isMesh) for (const m of [o.material].flat()) n += m.map ? 1 : 0;
+    });
+    return n;
+  }
+
   setWireframe(on) {
     this.wireframe = on;
     for (const c of this.copies) c.mesh.material.wireframe = on;
+    this.asset?.traverse((o) => {
+      if (o.isMesh) for (const m of [o.material].flat()) m.wireframe = on;
+    });
     this.redraw();
   }
 

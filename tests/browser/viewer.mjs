@@ -454,6 +454,30 @@ try {
     report('a skinned glb: its clip, the sample times shown, the poses sampled', { clip, times, poses: rigMesh.poses });
   }
 
+  // A textured asset (the demo's: UVs, a PNG texture, the poses as morph targets): with
+  // part colours off the view shows it as it looks, its textures on, and back.
+  if (args.textured) {
+    while ((await page.$$('#chosen li')).length) await page.click('#chosen li button[title="Leave out"]');
+    const before = await hook(() => window.__shapeshift.session);
+    await page.setInputFiles('#files', args.textured);
+    await page.click('#upload');
+    await page.waitForFunction((old) => {
+      const h = window.__shapeshift;
+      return (h.session && h.session !== old && h.drawn(0)) || h.error();
+    }, before, { timeout: 120000 });
+    expect(!(await hook(() => window.__shapeshift.error())), 'the textured upload failed');
+    await setDelta('0.5');
+    await page.uncheck('#colours');
+    await page.waitForFunction(() => window.__shapeshift.assetTextures() > 0, null, { timeout: 30000 });
+    await page.waitForTimeout(300);
+    const textures = await hook(() => window.__shapeshift.assetTextures());
+    const shown = await hook(() => window.__shapeshift.coverage());
+    await page.screenshot({ path: join(out, 'viewer-asset.png') });
+    await page.check('#colours');
+    expect(shown > 0.2 && (await hook(() => window.__shapeshift.assetTextures())) === null, `the asset covered ${shown} of the centre; after colours on: ${await hook(() => window.__shapeshift.assetTextures())}`);
+    report('with part colours off, the asset as it looks (textures)', { textured_materials: textures, centre_coverage: shown });
+  }
+
   expect(pageErrors.length === 0, `the page logged errors: ${pageErrors.join('; ')}`);
   const inflight = await hook(() => window.__shapeshift.inflight);
   expect(inflight === 0, `${inflight} requests still running at the end`);

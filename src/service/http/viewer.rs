@@ -39,7 +39,8 @@ macro_rules! asset {
 
 const JS: &str = "text/javascript; charset=utf-8";
 
-/// The page's files; three.js is the npm package `three` 0.187.0 (MIT, web/vendor/three),
+/// The page's files; three.js is the npm package `three` 0.187.0 (MIT, web/vendor/three:
+/// the core, OrbitControls, and GLTFLoader with the two utilities it imports),
 /// and the service's client is the JS package's module (clients/js), the one client.
 const ASSETS: &[Asset] = &[
     asset!("index.html", "text/html; charset=utf-8"),
@@ -53,6 +54,9 @@ const ASSETS: &[Asset] = &[
     asset!("vendor/three/three.module.js", JS),
     asset!("vendor/three/three.core.js", JS),
     asset!("vendor/three/OrbitControls.js", JS),
+    asset!("vendor/three/loaders/GLTFLoader.js", JS),
+    asset!("vendor/three/utils/BufferGeometryUtils.js", JS),
+    asset!("vendor/three/utils/SkeletonUtils.js", JS),
     asset!("vendor/three/LICENSE", "text/plain; charset=utf-8"),
 ];
 
@@ -88,7 +92,7 @@ fn content_security_policy() -> &'static HeaderValue {
             .unwrap_or_default();
         let policy = format!(
             "default-src 'self'; script-src 'self'{hash}; img-src 'self' blob: data:; \
-             connect-src 'self'; style-src 'self'; object-src 'none'; base-uri 'none'"
+             connect-src 'self' blob:; style-src 'self'; object-src 'none'; base-uri 'none'"
         );
         HeaderValue::from_str(&policy).expect("policy is ASCII")
     })
