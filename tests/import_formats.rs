@@ -373,10 +373,17 @@ fn a_skinned_glb_without_times_is_sampled_over_its_clip() {
             .unwrap_or_else(|e| panic!("{key_times:?}: {e}"));
         set.names().to_vec()
     };
-    let at = |ts: &[&str]| ts.iter().map(|t| format!("walk.glb@t={t}")).collect::<Vec<_>>();
+    let at = |ts: &[&str]| {
+        ts.iter()
+            .map(|t| format!("walk.glb@t={t}"))
+            .collect::<Vec<_>>()
+    };
     // 13 keys over 6 s: one a second, 7 samples.
     let thirteen: Vec<f64> = (0..13).map(|k| k as f64 * 0.5).collect();
-    assert_eq!(names(&thirteen, 256), at(&["0", "1", "2", "3", "4", "5", "6"]));
+    assert_eq!(
+        names(&thirteen, 256),
+        at(&["0", "1", "2", "3", "4", "5", "6"])
+    );
     // 3 keys over 10 s: the keys themselves (fewer than 11 a second).
     assert_eq!(names(&[0.0, 4.0, 10.0], 256), at(&["0", "4", "10"]));
     // Half a second: both ends.

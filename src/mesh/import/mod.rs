@@ -276,8 +276,14 @@ fn read_input(
     let mesh = gltf_mesh::choose_mesh(file, &data.doc, opts.mesh.as_deref())?;
     // A skinned mesh alone, with no times given: samples spread over its clip.
     let defaulted;
-    let opts = if single && opts.anim_times.is_none() && samples_by_default(&data.doc, &mesh, opts) {
-        let times = skin::default_times(file, &data, opts.animation.as_deref(), opts.limits.max_poses)?;
+    let opts = if single && opts.anim_times.is_none() && samples_by_default(&data.doc, &mesh, opts)
+    {
+        let times = skin::default_times(
+            file,
+            &data,
+            opts.animation.as_deref(),
+            opts.limits.max_poses,
+        )?;
         defaulted = ImportOptions {
             anim_times: Some(times),
             ..opts.clone()

@@ -186,7 +186,13 @@ pub(crate) fn default_times(
     let mut keys = Vec::new();
     for ch in anim.channels() {
         let input = ch.sampler().input();
-        keys.extend(read_f64(file, data, &input, &[Dimensions::Scalar], "animation input")?);
+        keys.extend(read_f64(
+            file,
+            data,
+            &input,
+            &[Dimensions::Scalar],
+            "animation input",
+        )?);
     }
     keys.retain(|t| t.is_finite());
     keys.sort_by(f64::total_cmp);
@@ -194,7 +200,10 @@ pub(crate) fn default_times(
     let (Some(&start), Some(&end)) = (keys.first(), keys.last()) else {
         return Err(ImportError::content(
             file,
-            format!("animation '{}' has no key times", anim.name().unwrap_or("#0")),
+            format!(
+                "animation '{}' has no key times",
+                anim.name().unwrap_or("#0")
+            ),
         ));
     };
     let cap = max_poses.max(2);
