@@ -1304,3 +1304,44 @@ fn the_mesh_draws_frames_and_the_viewer_is_served_without_the_token() {
     let named: BTreeSet<u64> = parts.iter().filter_map(Value::as_u64).collect();
     assert_eq!(named, (0..k).collect::<BTreeSet<u64>>());
 }
+
+/// A glb sent as the whole body is named by its `Content-Disposition` file name (its
+/// last path segment, the extension added when missing), else `upload.glb`.
+#[test]
+fn a_raw_body_upload_takes_its_name_from_content_disposition() {
+    use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
+    let ch = Character::new(
+        CharacterKind::Chain { parts: 3 },
+        &CharacterParams {
+            resolution: 16,
+            ..CharacterParams::default()
+        },
+    );
+    let keys = [
+        JointPose::rest(ch.part_count()),
+        ch.random_pose(1, &PoseRange::default()),
+    ];
+    let glb = shapeshift::synth::textured_glb(&ch, &keys);
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start(&tmp.path().join("data"), &[]);
+    let c = client();
+    for (disposition, name) in [
+        (
+            Some(r#"attachment; filename="../walk cycle.glb""#),
+            "walk cycle.glb",
+        ),
+        (Some("attachment; filename=fox"), "fox.glb"),
+        (None, "upload.glb"),
+    ] {
+        let mut req = c
+            .post(s.url("/v1/sessions"))
+            .header("content-type", "model/gltf-binary")
+            .body(glb.clone());
+        if let Some(d) = disposition {
+            req = req.header("content-disposition", d);
+        }
+        let r = req.send().unwrap();
+        assert_eq!(r.status(), 202, "{disposition:?}");
+        assert_eq!(json(r)["inputs"], json!([name]), "{disposition:?}");
+    }
+}

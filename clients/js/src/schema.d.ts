@@ -291,7 +291,8 @@ export interface paths {
          * @description Either multipart/form-data with `pose` parts (one file each, in order: .obj,
          *     .gltf, .glb), `buffer` parts for the external buffers of a .gltf (file name =
          *     the URI the glTF uses) and option fields; or one glTF/glb body
-         *     (`model/gltf-binary`, `model/gltf+json`) with the options as query parameters.
+         *     (`model/gltf-binary`, `model/gltf+json`) with the options as query parameters,
+         *     named by a `Content-Disposition` header's `filename` if sent (else `upload.glb`).
          *     The inputs are imported before the answer, so bad input is a 4xx at once.
          */
         post: {

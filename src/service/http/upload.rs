@@ -176,19 +176,46 @@ async fn read_multipart(
 }
 
 /// A glTF or glb sent as the whole body.
+/// Its name is the `Content-Disposition` header's `filename` when given (as `curl -H
+/// 'content-disposition: attachment; filename="fox.glb"'` sends it), else `upload.glb`.
 async fn read_gltf_body(st: &AppState, req: Request, ctype: &str) -> Result<Upload, ApiError> {
+    let given = req
+        .headers()
+        .get(header::CONTENT_DISPOSITION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(disposition_file_name);
     let body = Bytes::from_request(req, st)
         .await
         .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
-    let name = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
-        "upload.glb"
+    let ext = if ctype.starts_with("model/gltf-binary") || body.starts_with(b"glTF") {
+        "glb"
     } else {
-        "upload.gltf"
+        "gltf"
+    };
+    let name = match given {
+        Some(n) if n.to_ascii_lowercase().ends_with(&format!(".{ext}")) => n,
+        Some(n) => format!("{n}.{ext}"),
+        None => format!("upload.{ext}"),
     };
     Ok(Upload {
-        name: name.into(),
+        name,
         bytes: body.to_vec(),
     })
+}
+
+/// The file name of a `Content-Disposition` value (`filename="…"` or `filename=…`): its
+/// last path segment, printable characters only, at most 128; None when empty.
+fn disposition_file_name(value: &str) -> Option<String> {
+    let at = value.to_ascii_lowercase().find("filename=")?;
+    let rest = value[at + "filename=".len()..].trim_start();
+    let raw = match rest.strip_prefix('"') {
+        Some(quoted) => quoted.split('"').next().unwrap_or(""),
+        None => rest.split(';').next().unwrap_or("").trim(),
+    };
+    let base = raw.rsplit(['/', '\\']).next().unwrap_or("");
+    let name: String = base.chars().filter(|c| !c.is_control()).take(128).collect();
+    let name = name.trim().to_string();
+    (!name.is_empty() && name != "." && name != "..").then_some(name)
 }
 
 /// Pose files by URL, fetched under the server's rules (--allow-fetch), in order.
