@@ -155,7 +155,7 @@ function closeSession() {
   stopMotion();
   state.session = null;
   state.mesh = null;
-  for (const c of [...channels, assetChannel]) c.reset();
+  resetChannels();
   $('session-panel').hidden = true;
   $('side').hidden = true;
   $('empty').hidden = false;
@@ -166,7 +166,7 @@ async function openSession(id) {
   clearError();
   const ticket = ++state.opening;
   stopMotion();
-  for (const c of [...channels, assetChannel]) c.reset();
+  resetChannels();
   if (currentId() !== id) history.replaceState(null, '', `#session=${id}`); // a link's view is kept for load()
   for (const li of $('sessions').children) li.classList.toggle('open', li.dataset.id === id);
   let s = await api.session(id);
@@ -365,14 +365,16 @@ function lightPart(part) {
 
 // ---- frames: scrub, compare, blend ----
 
-async function fetchScrub(wish, signal) {
-  const query = { from: wish.from, to: wish.to, deltas: wish.deltaText, method: wish.method, refine: wish.refine, format: 'f32', signal };
-  return parseFrames(await api.framesBytes(state.session.id, query))[0].positions;
+/// The frame a wish names (a δ between two poses, or a blend) as one body in `format`.
+function frameBytes(wish, format, call = {}) {
+  const id = state.session.id;
+  const common = { method: wish.method, refine: wish.refine, format, ...call };
+  if (wish.kind === 'blend') return api.blendBytes(id, { weights: wish.weights, ...common });
+  return api.framesBytes(id, { from: wish.from, to: wish.to, deltas: wish.deltaText, ...common });
 }
 
-async function fetchBlend(wish, signal) {
-  const body = { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'f32', signal };
-  return parseFrames(await api.blendBytes(state.session.id, body))[0].positions;
+async function fetchPositions(wish, signal) {
+  return parseFrames(await frameBytes(wish, 'f32', { signal }))[0].positions;
 }
 
 function drawInto(which) {
@@ -389,21 +391,19 @@ function drawInto(which) {
 
 /// With part colours off the main view shows the asset as it looks: the shown frame as a
 /// glb (the upload written back, materials and textures included), newest wish wins.
-async function fetchAsset(wish, signal) {
-  const id = state.session.id;
-  if (wish.kind === 'blend') return api.blendBytes(id, { weights: wish.weights, method: wish.method, refine: wish.refine, format: 'glb', signal });
-  return api.framesBytes(id, { from: wish.from, to: wish.to, deltas: wish.deltaText, method: wish.method, refine: wish.refine, format: 'glb', signal });
-}
-
-const assetChannel = new Channel(fetchAsset, (glb) => guarded(() => view.showAsset(glb)), showError);
+const assetChannel = new Channel((w, signal) => frameBytes(w, 'glb', { signal }), (glb) => guarded(() => view.showAsset(glb)), showError);
 
 function assetWanted(wish) {
   if (!$('colours').checked && wish && wish.kind !== 'keys') assetChannel.want(wish);
 }
 
+function resetChannels() {
+  for (const c of [...channels, assetChannel]) c.reset();
+}
+
 const channels = [
-  new Channel((w, s) => (w.kind === 'blend' ? fetchBlend(w, s) : fetchScrub(w, s)), drawInto(0), showError),
-  new Channel(fetchScrub, drawInto(1), showError),
+  new Channel(fetchPositions, drawInto(0), showError),
+  new Channel(fetchPositions, drawInto(1), showError),
 ];
 
 function scrubWish(method, refine = 0) {
@@ -439,6 +439,10 @@ function showWeights() {
   return sum;
 }
 
+function blendWish() {
+  return { kind: 'blend', weights: weights(), method: $('method').value, refine: refineWanted() };
+}
+
 function blendChanged() {
   if (!state.session) return;
   const sum = showWeights();
@@ -447,7 +451,7 @@ function blendChanged() {
     return;
   }
   state.input = { at: performance.now(), delta: null };
-  channels[0].want({ kind: 'blend', weights: weights(), method: $('method').value, refine: refineWanted() });
+  channels[0].want(blendWish());
   // Every pose's edge lengths: the blend's target is their weighted mean.
   state.mesh.poses.forEach((_, p) => pose(p).catch(() => {}));
 }
@@ -490,7 +494,7 @@ function stopMotion() {
   $('play').textContent = 'Play';
   pauseKeys();
   player.abort?.abort();
-  Object.assign(player, { frames: [], total: 0, made: '', position: 0, shown: -1, abort: null });
+  Object.assign(player, emptyPlayer());
   $('frame-no').textContent = '';
 }
 
@@ -524,7 +528,8 @@ function parseKeys() {
 
 /// The keyframe player: the animation's frames as they stream in (kept, so the timeline
 /// scrubs them), a play position in frames, and the configuration they were made for.
-const player = { frames: [], total: 0, made: '', position: 0, shown: -1, raf: null, abort: null };
+const emptyPlayer = () => ({ frames: [], total: 0, made: '', position: 0, shown: -1, abort: null });
+const player = { ...emptyPlayer(), raf: null };
 
 function speed() {
   return Number($('speed').value) || 1;
@@ -542,7 +547,7 @@ function keysConfig() {
 async function loadKeys(cfg) {
   player.abort?.abort();
   const abort = new AbortController();
-  Object.assign(player, { frames: [], total: (cfg.keys.length - 1) * cfg.per + 1, made: cfg.made, position: 0, shown: -1, abort, method: cfg.method });
+  Object.assign(player, emptyPlayer(), { total: (cfg.keys.length - 1) * cfg.per + 1, made: cfg.made, abort, method: cfg.method });
   $('timeline').max = String(player.total - 1);
   $('timeline').value = '0';
   const query = { keys: cfg.keys, count: cfg.per + 1, method: cfg.method, refine: cfg.refine, signal: abort.signal, timeoutMs: 120000 };
@@ -619,7 +624,7 @@ function setMode(mode) {
   $('scrub-panel').hidden = mode !== 'scrub';
   $('blend-panel').hidden = mode !== 'blend';
   $('keys-panel').hidden = mode !== 'keys';
-  for (const c of [...channels, assetChannel]) c.reset();
+  resetChannels();
   if (mode !== 'scrub') {
     view.setSplit(false);
     $('label-left').textContent = '';
@@ -822,15 +827,12 @@ async function download(name, fetch, type = 'model/gltf-binary') {
 }
 
 function downloadFrame() {
-  const id = state.session.id;
   const method = $('method').value;
   const refine = refineWanted();
-  if (state.mode === 'blend') {
-    return download(`blend-${method}.glb`, () => api.blendBytes(id, { weights: weights(), method, refine, format: 'glb', timeoutMs: 300000 }));
-  }
-  const w = scrubWish(method);
-  const query = { from: w.from, to: w.to, deltas: w.deltaText, method, refine, format: 'glb', timeoutMs: 300000 };
-  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, () => api.framesBytes(id, query));
+  const glb = (wish) => () => frameBytes(wish, 'glb', { timeoutMs: 300000 });
+  if (state.mode === 'blend') return download(`blend-${method}.glb`, glb(blendWish()));
+  const w = scrubWish(method, refine);
+  return download(`frame-${w.from}-${w.to}-${w.deltaText}-${method}.glb`, glb(w));
 }
 
 /// The frame in the main view as an OBJ (uploaded vertices and triangles, 1-based).

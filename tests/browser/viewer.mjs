@@ -270,7 +270,7 @@ try {
   await focusOn('#files');
   await page.evaluate(() => document.activeElement?.blur());
   await focusOn('#drop');
-  // Chromium now and then drops a chooser opened by a key (seen 1 run in 8): up to 3 tries.
+  // Chromium now and then drops a chooser opened by a key (seen once here): up to 3 tries.
   let chooser = null;
   for (let attempt = 0; attempt < 3 && !chooser; attempt++) {
     await page.focus('#drop');

@@ -173,9 +173,7 @@ export class Client {
     try {
       yield* tarEntries(r.body, r.touch);
     } catch (e) {
-      if (e instanceof ShapeshiftError) throw e;
-      if (call.signal?.aborted) throw call.signal.reason ?? e;
-      throw new ShapeshiftError(0, e.name === 'AbortError' ? 'timeout' : 'network', `job ${id}: the result broke off (${e.message})`);
+      throw brokenOff(e, call.signal, `job ${id}: the result`);
     } finally {
       r.abort();
       r.done();
@@ -253,9 +251,7 @@ export class Client {
         yield f;
       }
     } catch (e) {
-      if (e instanceof ShapeshiftError) throw e;
-      if (call.signal?.aborted) throw call.signal.reason ?? e;
-      throw new ShapeshiftError(0, e.name === 'AbortError' ? 'timeout' : 'network', `${path}: the stream broke off (${e.message})`);
+      throw brokenOff(e, call.signal, `${path}: the stream`);
     } finally {
       r.abort(); // a loop left early closes the request; after the end, a no-op
       r.done();
@@ -437,6 +433,14 @@ class ByteQueue {
 }
 
 // ---- helpers ----
+
+/// What a body that stopped while read becomes: the caller's own abort as it is, our
+/// time limit `timeout`, anything else `network`.
+function brokenOff(e, signal, what) {
+  if (e instanceof ShapeshiftError) return e;
+  if (signal?.aborted) return signal.reason ?? e;
+  return new ShapeshiftError(0, e.name === 'AbortError' ? 'timeout' : 'network', `${what} broke off (${e.message})`);
+}
 
 /// The multipart form of pose files (a `.bin` is a glTF's buffer) and session options.
 async function formOf(inputs, options) {

@@ -184,8 +184,10 @@ pub(crate) fn default_times(
 ) -> Result<Vec<f64>, ImportError> {
     let anim = choose_animation(file, &data.doc, animation)?;
     let mut keys = Vec::new();
-    for ch in anim.channels() {
-        let input = ch.sampler().input();
+    let mut inputs: Vec<gltf::Accessor> = anim.channels().map(|c| c.sampler().input()).collect();
+    inputs.sort_by_key(|a| a.index());
+    inputs.dedup_by_key(|a| a.index()); // channels usually share one time accessor
+    for input in inputs {
         keys.extend(read_f64(
             file,
             data,
