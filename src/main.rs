@@ -123,6 +123,8 @@ enum Command {
         /// memory) for every round. K = 2 adds ~3 min, K = 3 several more.
         #[arg(long, default_value_t = 1)]
         subdivide: usize,
+        #[command(flatten)]
+        synthetic: cli::bench::SyntheticArgs,
     },
     /// Run the HTTP service (api/openapi.yaml): sessions, cache, streamed frames.
     Serve {
@@ -153,6 +155,14 @@ enum Command {
         /// Grid cells along the longest side (more → more triangles).
         #[arg(long, default_value_t = 56)]
         resolution: usize,
+        /// Poses to write: the rest pose, then seeded random poses (at least 3).
+        #[arg(long, default_value_t = 3)]
+        poses: usize,
+        /// rigid (part interiors move rigidly, blended at the joints) or smooth (every
+        /// vertex's weights vary, so no two triangles rotate alike: a scanned or
+        /// sculpted character's skin; `bench --synthetic` uses it).
+        #[arg(long, default_value = "rigid")]
+        skin: String,
     },
 }
 
@@ -202,7 +212,14 @@ fn main() -> ExitCode {
             repeat,
             json,
             subdivide,
-        } => cli::bench::run(data.as_deref(), repeat, json.as_deref(), subdivide),
+            synthetic,
+        } => cli::bench::run(
+            data.as_deref(),
+            repeat,
+            json.as_deref(),
+            subdivide,
+            &synthetic,
+        ),
         Command::Serve { args } => cli::serve::run(&args),
         Command::Healthcheck { addr } => cli::serve::healthcheck(&addr),
         Command::Client { args } => cli::client::run(&args),
@@ -210,7 +227,9 @@ fn main() -> ExitCode {
             out_dir,
             character,
             resolution,
-        } => cli::demo::run(&out_dir, &character, resolution),
+            poses,
+            skin,
+        } => cli::demo::run(&out_dir, &character, resolution, poses, &skin),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -76,12 +76,47 @@ fn median_run(set: &PoseSet, method: Method, repeat: usize) -> Result<PoseConfig
     Ok(runs.swap_remove(mid))
 }
 
+/// `bench`'s scale test on the smooth-skinned synthetic biped (`scale_synth`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct SyntheticArgs {
+    /// Also the smooth-skinned biped at about these triangle counts (e.g. 50k,200k,1m):
+    /// MS against MMS, stages, peak RSS, frames (docs/decisions.md, "Scale").
+    #[arg(long, value_delimiter = ',', value_parser = super::scale_synth::parse_size)]
+    pub synthetic: Vec<usize>,
+    /// Pose counts of each synthetic size.
+    #[arg(long, value_delimiter = ',', default_value = "3,10")]
+    pub synthetic_poses: Vec<usize>,
+    /// MS (the baseline) runs on synthetic sizes up to this many triangles.
+    #[arg(long, default_value = "300k", value_parser = super::scale_synth::parse_size)]
+    pub ms_up_to: usize,
+    /// Only the synthetic scale test (no Table 1, Table 3 or cat scale table).
+    #[arg(long)]
+    pub synthetic_only: bool,
+}
+
 pub fn run(
     data: Option<&Path>,
     repeat: usize,
     json_out: Option<&Path>,
     subdivide: usize,
+    synthetic: &SyntheticArgs,
 ) -> Result<()> {
+    if synthetic.synthetic_only {
+        let rows = super::scale_synth::rows(
+            &synthetic.synthetic,
+            &synthetic.synthetic_poses,
+            repeat,
+            synthetic.ms_up_to,
+        )?;
+        super::scale_synth::print(&rows);
+        if let Some(path) = json_out {
+            shapeshift::mesh::export::write_atomic(
+                path,
+                &serde_json::to_vec_pretty(&json!({ "synthetic": rows }))?,
+            )?;
+        }
+        return Ok(());
+    }
     let default_dir = PathBuf::from("../shared/data");
     let dir = data
         .map(Path::to_path_buf)
@@ -131,15 +166,26 @@ pub fn run(
     let cat = cat_files(&dir);
     let scale = if subdivide > 0 && cat.iter().all(|f| f.is_file()) {
         let rows = super::scale::rows(&import_files(&cat, &ImportOptions::default())?, subdivide)?;
-        super::scale::print(&rows);
+        super::scale::print("the cat subdivided", &rows);
         rows
     } else {
         Vec::new()
     };
+    let synthetic_rows = super::scale_synth::rows(
+        &synthetic.synthetic,
+        &synthetic.synthetic_poses,
+        repeat,
+        synthetic.ms_up_to,
+    )?;
+    if !synthetic_rows.is_empty() {
+        super::scale_synth::print(&synthetic_rows);
+    }
     if let Some(path) = json_out {
         shapeshift::mesh::export::write_atomic(
             path,
-            &serde_json::to_vec_pretty(&json!({"table3": rows, "table1": table1, "scale": scale}))?,
+            &serde_json::to_vec_pretty(
+                &json!({"table3": rows, "table1": table1, "scale": scale, "synthetic": synthetic_rows}),
+            )?,
         )?;
     }
     Ok(())

@@ -9,7 +9,13 @@ use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mesh::PoseSetStats;
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, JointPose, PoseRange};
 
-pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
+pub fn run(
+    out_dir: &Path,
+    character: &str,
+    resolution: usize,
+    poses: usize,
+    skin: &str,
+) -> Result<()> {
     let kind = match character {
         "chain" => CharacterKind::Chain { parts: 5 },
         "star" => CharacterKind::Star { arms: 5 },
@@ -17,21 +23,25 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
         "slender" => CharacterKind::Slender { parts: 5 },
         other => bail!("unknown character '{other}': expected chain, star, biped or slender"),
     };
+    let soft = match skin {
+        "rigid" => 0.0,
+        "smooth" => super::scale_synth::SOFT_SKIN,
+        other => bail!("unknown skin '{other}': expected rigid or smooth"),
+    };
+    if poses < 3 {
+        bail!("--poses {poses}: the demo writes at least 3 (an in-between of poses 1 and 2)");
+    }
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("{}: cannot create", out_dir.display()))?;
     let c = Character::new(
         kind,
         &CharacterParams {
             resolution,
+            soft,
             ..CharacterParams::default()
         },
     );
-    let range = PoseRange::default();
-    let keys = [
-        JointPose::rest(c.part_count()),
-        c.random_pose(1, &range),
-        c.random_pose(2, &range),
-    ];
+    let keys = c.demo_keys(poses, &PoseRange::default());
     let set = c.pose_set(&keys)?;
     let layout = set.layout();
 
@@ -58,7 +68,10 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
     )?;
     write_atomic(
         &out_dir.join("rig.glb"),
-        &c.skinned_glb(&keys, &[0.0, 1.0, 2.0]),
+        &c.skinned_glb(
+            &keys,
+            &(0..keys.len()).map(|k| k as f64).collect::<Vec<_>>(),
+        ),
     )?;
 
     write_atomic(
@@ -68,11 +81,14 @@ pub fn run(out_dir: &Path, character: &str, resolution: usize) -> Result<()> {
 
     // Read the written poses back through the importer, as a user's files would be.
     let back = import_files(&pose_files, &ImportOptions::default())?;
+    let mut files: Vec<String> = (0..keys.len()).map(|i| format!("pose-{i}.glb")).collect();
+    files.extend(["parts.glb", "ground-truth.glb", "rig.glb", "textured.glb"].map(String::from));
     let out = json!({
         "character": character,
         "parts": c.part_count(),
+        "skin": skin,
         "out_dir": out_dir.display().to_string(),
-        "files": ["pose-0.glb", "pose-1.glb", "pose-2.glb", "parts.glb", "ground-truth.glb", "rig.glb", "textured.glb"],
+        "files": files,
         "pose_set": PoseSetStats::of(&back),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);

@@ -10,6 +10,7 @@ pub mod inspect;
 pub mod interpolate;
 pub mod rig;
 pub mod scale;
+pub mod scale_synth;
 pub mod serve;
 
 use shapeshift::interp::{InterpMethod, Interpolation};

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use shapeshift::interp::{InterpMethod, Interpolation, Interpolator, PoissonSystem, BATCH_FRAMES};
 use shapeshift::mesh::PoseSet;
-use shapeshift::mms::{extract, ExtractParams};
+use shapeshift::mms::{extract, ExtractParams, PoseConfiguration};
 
 /// Frames timed per setting (the median is reported).
 const FRAMES: usize = 21;
@@ -22,29 +22,42 @@ const BATCHED: usize = 4 * BATCH_FRAMES;
 
 /// One row per subdivision round of `cat`, 0..=`rounds`.
 pub fn rows(cat: &PoseSet, rounds: usize) -> Result<Vec<Value>> {
-    (0..=rounds).map(|k| row(cat, k)).collect()
+    (0..=rounds)
+        .map(|k| {
+            let set = shapeshift::mesh::subdivide(cat, k)?;
+            reset_peak_rss();
+            let t = Instant::now();
+            let config = extract(&set, &ExtractParams::default(), &|_, _| {})?;
+            let extract_s = t.elapsed().as_secs_f64();
+            let peak = peak_rss_bytes();
+            let name = format!("cat ×{}", 1usize << (2 * k));
+            row(&name, &set, &config, extract_s, peak)
+        })
+        .collect()
 }
 
-fn row(cat: &PoseSet, k: usize) -> Result<Value> {
-    let set = shapeshift::mesh::subdivide(cat, k)?;
-    reset_peak_rss();
-    let t = Instant::now();
-    let config = extract(&set, &ExtractParams::default(), &|_, _| {})?;
-    let extract_s = t.elapsed().as_secs_f64();
-    let extract_peak = peak_rss_bytes();
+/// The scale row of `set` extracted as `config` (in `extract_s`, with `extract_peak`
+/// bytes resident at most): the factorization, the prepared session, its frames.
+pub fn row(
+    name: &str,
+    set: &PoseSet,
+    config: &PoseConfiguration,
+    extract_s: f64,
+    extract_peak: Option<u64>,
+) -> Result<Value> {
     let t = Instant::now();
     let _factored = PoissonSystem::new(set.topology(), set.pose(set.reference()), &[])?;
     let factor_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let interp = Interpolator::new(&set, &config)?;
+    let interp = Interpolator::new(set, config)?;
     let prepare_s = t.elapsed().as_secs_f64();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let frame_1 = one.install(|| median_frame_ms(&set, &interp))?;
-    let frame_all = median_frame_ms(&set, &interp)?;
-    let batched_1 = one.install(|| batched_frame_ms(&set, &interp))?;
-    let batched_all = batched_frame_ms(&set, &interp)?;
+    let frame_1 = one.install(|| median_frame_ms(set, &interp))?;
+    let frame_all = median_frame_ms(set, &interp)?;
+    let batched_1 = one.install(|| batched_frame_ms(set, &interp))?;
+    let batched_all = batched_frame_ms(set, &interp)?;
     Ok(json!({
-        "dataset": format!("cat ×{}", 1usize << (2 * k)),
+        "dataset": name,
         "triangles": set.topology().triangles().len(),
         "vertices": set.topology().vertex_count(),
         "components": config.components,
@@ -96,8 +109,8 @@ fn batched_frame_ms(set: &PoseSet, interp: &Interpolator) -> Result<f64> {
     Ok(t.elapsed().as_secs_f64() * 1e3 / BATCHED as f64)
 }
 
-pub fn print(rows: &[Value]) {
-    println!("\n## Scale: the cat subdivided (MMS; frame alone = median of {FRAMES}, in batches = mean of {BATCHED})\n");
+pub fn print(title: &str, rows: &[Value]) {
+    println!("\n## Scale: {title} (MMS; frame alone = median of {FRAMES}, in batches = mean of {BATCHED})\n");
     println!("| dataset | #Tri | Extract s | Extract peak RSS MB | Factor s | Prepare s | Frame ms (1 thread) | Frame ms (all) | Batched ms (1 thread) | Batched ms (all) | Session MB |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
@@ -120,13 +133,13 @@ pub fn print(rows: &[Value]) {
 }
 
 /// Resets the kernel's peak-RSS mark of this process (Linux: `5` to clear_refs).
-fn reset_peak_rss() {
+pub fn reset_peak_rss() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
 /// The process's peak resident set since the last reset (`VmHWM`), where the kernel
 /// tells it.
-fn peak_rss_bytes() -> Option<u64> {
+pub fn peak_rss_bytes() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let kb = s
         .lines()

@@ -3,6 +3,7 @@
 
 use std::collections::VecDeque;
 
+use super::rotation_sequence::{l1_within, RotationSequences};
 use crate::mesh::Topology;
 
 /// Edge-connected components of the triangles in `members` (local indices), each
@@ -43,6 +44,52 @@ pub fn connected_subsets(
     out
 }
 
+/// Grows each cluster over the edge-connected free triangles (`owner[t] == FREE`)
+/// whose rotation sequence (`sequence_of(t)`) lies within L1 `h` of the cluster's
+/// (`cluster_seqs`): breadth first from every cluster at once, cluster order breaking
+/// ties. Returns how many triangles joined; `owner` is left with the new owners.
+///
+/// This is the outcome mean shift would reach for them, without its range queries: a
+/// free point within h of a virtual flexible triangle has it in its window, and a
+/// virtual triangle weighs as the cluster's whole area, so the window's mean lands on
+/// it and the point climbs to the cluster's mode (condition #2 then grows the cluster
+/// over it). At a fine level most restored triangles of a rigid interior are such
+/// points, and each would otherwise climb alone through the part's densest windows.
+pub fn absorb_near<'a>(
+    topo: &Topology,
+    clusters: &mut [Vec<u32>],
+    cluster_seqs: &RotationSequences,
+    sequence_of: impl Fn(usize) -> &'a [f32],
+    h: f32,
+    owner: &mut [u32],
+) -> usize {
+    let mut queue: VecDeque<u32> = VecDeque::new();
+    for c in clusters.iter() {
+        queue.extend(c.iter().copied());
+    }
+    let mut joined = 0;
+    while let Some(t) = queue.pop_front() {
+        let k = owner[t as usize] as usize;
+        for nb in topo.triangle_neighbors(t as usize) {
+            if owner[nb as usize] == FREE
+                && l1_within(sequence_of(nb as usize), cluster_seqs.get(k), h).is_some()
+            {
+                owner[nb as usize] = k as u32;
+                clusters[k].push(nb);
+                queue.push_back(nb);
+                joined += 1;
+            }
+        }
+    }
+    for c in clusters.iter_mut() {
+        c.sort_unstable();
+    }
+    joined
+}
+
+/// `owner` of a triangle no cluster holds, in [`absorb_near`].
+pub const FREE: u32 = u32::MAX - 1;
+
 /// Paper §4.2 condition #2: grows each seed cluster over the edge-connected
 /// triangles of `free` (breadth first, all seeds at once, seed order breaking ties),
 /// then merges grown clusters that touch. Returns the merged clusters (members sorted)
@@ -53,7 +100,6 @@ pub fn grow_and_merge(
     free: &[u32],
     owner: &mut [u32],
 ) -> (Vec<Vec<u32>>, Vec<u32>) {
-    const FREE: u32 = u32::MAX - 1;
     const NONE: u32 = u32::MAX;
     for &t in free {
         owner[t as usize] = FREE;

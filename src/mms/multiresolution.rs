@@ -6,12 +6,13 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::clusters::{connected_subsets, grow_and_merge};
+use super::clusters::{absorb_near, connected_subsets, grow_and_merge, FREE};
 use super::extract::ExtractError;
 use super::meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
-    similarity_distance, triangle_deformation_reusing, RotationSequences, TriangleDeformation,
+    l1_within, similarity_distance, triangle_deformation_reusing, RotationSequences,
+    TriangleDeformation,
 };
 use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
@@ -19,6 +20,11 @@ use super::stop::Stop;
 use crate::geom::rigid_fit;
 use crate::math::Point;
 use crate::mesh::Topology;
+
+/// A patch of flexible triangles ([`patches`]) spans at most this × h (L1) from its
+/// first triangle: well inside the kernel, so a window holds a patch or leaves it
+/// nearly whole.
+const PATCH: f32 = 0.1;
 
 /// One level prepared for clustering: its topology (local triangle indices) and the
 /// maps between local indices and original triangle ids.
@@ -121,7 +127,10 @@ pub(crate) fn cluster_level(
 ) -> Result<Vec<Vec<u32>>, ExtractError> {
     let nt = mesh.level.triangles.len();
     let n_poses = mesh.level.positions.len();
-    let input = MeanShiftInput::of(mesh, deform, clusters, reference);
+    let clusters = absorbed(mesh, deform, clusters, reference, params.bandwidth(n_poses));
+    let clusters = &clusters[..];
+    let h = params.bandwidth(n_poses) as f32;
+    let input = MeanShiftInput::of(mesh, deform, clusters, reference, PATCH * h);
     let ms = mean_shift(
         &input.points,
         &input.weights,
@@ -137,17 +146,61 @@ pub(crate) fn cluster_level(
     stats.ms_points = input.points.len();
     stats.modes = ms.all_modes;
     stats.significant_modes = ms.modes.len();
+    let ms = MeanShiftResult {
+        assignment: input.per_triangle(&ms.assignment),
+        ..ms
+    };
     let out = apply_conditions(mesh, deform, clusters, &input.flexible, &ms);
     stats.rigid_clusters = out.len();
     stats.flexible_triangles = nt - out.iter().map(Vec::len).sum::<usize>();
     Ok(out)
 }
 
+/// `clusters` grown over the adjacent flexible triangles within `h` of their rotation
+/// sequence ([`absorb_near`]), before the level's mean shift.
+fn absorbed(
+    mesh: &LevelMesh,
+    deform: &TriangleDeformation,
+    clusters: &[Vec<u32>],
+    reference: usize,
+    h: f64,
+) -> Vec<Vec<u32>> {
+    let mut grown = clusters.to_vec();
+    if grown.is_empty() {
+        return grown;
+    }
+    let seqs = cluster_sequences(
+        &mesh.level.corners,
+        &mesh.level.positions,
+        clusters,
+        reference,
+    );
+    let mut owner = vec![FREE; mesh.level.triangles.len()];
+    for (k, c) in clusters.iter().enumerate() {
+        for &t in c {
+            owner[t as usize] = k as u32;
+        }
+    }
+    absorb_near(
+        &mesh.topo,
+        &mut grown,
+        &seqs,
+        |t| deform.sequences.get(t),
+        h as f32,
+        &mut owner,
+    );
+    grown
+}
+
 /// The points of a level's mean shift: its flexible triangles' rotation sequences,
-/// then one virtual flexible triangle per rigid cluster (the cluster's sequence, its
-/// area, its triangle count).
+/// one point per [`patches`] patch (the first triangle's sequence, the patch's area
+/// and triangle count), then one virtual flexible triangle per rigid cluster (the
+/// cluster's sequence, its area, its triangle count).
 struct MeanShiftInput {
     flexible: Vec<u32>,
+    /// Per flexible triangle (in `flexible`'s order): its patch, the point it is.
+    patch_of: Vec<u32>,
+    patches: usize,
     points: RotationSequences,
     weights: Vec<f64>,
     counts: Vec<f64>,
@@ -159,6 +212,7 @@ impl MeanShiftInput {
         deform: &TriangleDeformation,
         clusters: &[Vec<u32>],
         reference: usize,
+        patch_radius: f32,
     ) -> MeanShiftInput {
         let nt = mesh.level.triangles.len();
         let mut in_cluster = vec![false; nt];
@@ -170,22 +224,29 @@ impl MeanShiftInput {
         let flexible: Vec<u32> = (0..nt as u32)
             .filter(|&t| !in_cluster[t as usize])
             .collect();
+        let (patch_of, firsts) = patches(&mesh.topo, deform, &flexible, patch_radius);
         let dim = 9 * mesh.level.positions.len();
-        let n = flexible.len() + clusters.len();
+        let n = firsts.len() + clusters.len();
         let mut input = MeanShiftInput {
             points: RotationSequences {
                 dim,
                 data: Vec::with_capacity(n * dim),
             },
-            weights: Vec::with_capacity(n),
-            counts: Vec::with_capacity(n),
+            weights: vec![0.0; firsts.len()],
+            counts: vec![0.0; firsts.len()],
+            patches: firsts.len(),
+            patch_of,
             flexible,
         };
-        for &t in &input.flexible {
-            let seq = deform.sequences.get(t as usize);
-            input.points.data.extend_from_slice(seq);
-            input.weights.push(deform.areas[t as usize]);
-            input.counts.push(1.0);
+        for &t in &firsts {
+            input
+                .points
+                .data
+                .extend_from_slice(deform.sequences.get(t as usize));
+        }
+        for (&t, &p) in input.flexible.iter().zip(&input.patch_of) {
+            input.weights[p as usize] += deform.areas[t as usize];
+            input.counts[p as usize] += 1.0;
         }
         let virtual_seqs = cluster_sequences(
             &mesh.level.corners,
@@ -200,6 +261,68 @@ impl MeanShiftInput {
         }
         input
     }
+
+    /// The mean-shift assignment per flexible triangle, then per virtual triangle.
+    fn per_triangle(&self, assignment: &[Option<u32>]) -> Vec<Option<u32>> {
+        let mut out: Vec<Option<u32>> = self
+            .patch_of
+            .iter()
+            .map(|&p| assignment[p as usize])
+            .collect();
+        out.extend_from_slice(&assignment[self.patches..]);
+        out
+    }
+}
+
+/// Flexible triangles as patches: edge-connected runs whose rotation sequences lie
+/// within L1 `radius` of their patch's first triangle (breadth first from the lowest
+/// unpatched triangle). A mesh finer than its motion has many neighbours that rotate
+/// nearly alike, and every window of the mean shift would hold each of them: its
+/// points grow with the triangle count, its windows too, the work with their product.
+/// A patch is one point of its summed area (the flat kernel's sums move by at most
+/// `radius` per triangle), so the work follows how the motion varies, not how finely
+/// the surface is cut. Returns each flexible triangle's patch and each patch's first
+/// triangle.
+fn patches(
+    topo: &Topology,
+    deform: &TriangleDeformation,
+    flexible: &[u32],
+    radius: f32,
+) -> (Vec<u32>, Vec<u32>) {
+    const UNSET: u32 = u32::MAX;
+    const OTHER: u32 = u32::MAX - 1;
+    // Per local triangle: its index in `flexible`'s patch_of, or OTHER (not flexible).
+    let nt = deform.areas.len();
+    let mut slot = vec![OTHER; nt];
+    for (i, &t) in flexible.iter().enumerate() {
+        slot[t as usize] = i as u32;
+    }
+    let mut patch_of = vec![UNSET; flexible.len()];
+    let mut firsts = Vec::new();
+    let mut queue = std::collections::VecDeque::new();
+    for (i, &seed) in flexible.iter().enumerate() {
+        if patch_of[i] != UNSET {
+            continue;
+        }
+        let p = firsts.len() as u32;
+        firsts.push(seed);
+        patch_of[i] = p;
+        let centre = deform.sequences.get(seed as usize);
+        queue.push_back(seed);
+        while let Some(t) = queue.pop_front() {
+            for nb in topo.triangle_neighbors(t as usize) {
+                let k = slot[nb as usize];
+                if k != OTHER
+                    && patch_of[k as usize] == UNSET
+                    && l1_within(deform.sequences.get(nb as usize), centre, radius).is_some()
+                {
+                    patch_of[k as usize] = p;
+                    queue.push_back(nb);
+                }
+            }
+        }
+    }
+    (patch_of, firsts)
 }
 
 /// The level's rigid clusters from the modes (§4.2, conditions #1–#3): a mode of real

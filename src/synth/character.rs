@@ -2,7 +2,7 @@
 //! weights near the joints, and posing by joint rotations (linear-blend skinning).
 
 use super::rng::SplitMix64;
-use super::skeleton::{CharacterKind, Skeleton};
+use super::skeleton::{CharacterKind, Part, Skeleton};
 use super::surface::polygonize;
 use crate::math::{Matrix4, Point, Rotation, Vector};
 use crate::mesh::export::{glb_skinned, Correctives, Rig, RigJoint, RigKey};
@@ -21,6 +21,12 @@ pub struct CharacterParams {
     pub blend: f64,
     /// Rounds of tangential relaxation after polygonization.
     pub relax: usize,
+    /// Smooth skinning everywhere: beyond the joint blend, a vertex still follows the
+    /// part across its nearest joint with a weight up to this, fading with distance
+    /// from that joint and rippling over the surface (0: rigid interiors). A scanned or
+    /// sculpted character's skin moves like this; with it no two triangles share a
+    /// rotation sequence, so a scale test cannot collapse a part into one point.
+    pub soft: f64,
 }
 
 impl Default for CharacterParams {
@@ -29,6 +35,7 @@ impl Default for CharacterParams {
             resolution: 56,
             blend: 0.3,
             relax: 4,
+            soft: 0.0,
         }
     }
 }
@@ -122,7 +129,7 @@ impl Character {
         let (rest, triangles) = polygonize(&skeleton, cell, params.relax);
         let influences: Vec<Vec<(u32, f64)>> = rest
             .iter()
-            .map(|p| skin_weights(&skeleton, p, params.blend))
+            .map(|p| skin_weights(&skeleton, p, params.blend, params.soft))
             .collect();
         // The known part of a triangle is the one that dominates its motion: the largest
         // summed skin weight of its corners (ties to the lower part index).
@@ -219,6 +226,14 @@ impl Character {
             .collect();
         let root_offset = random_unit(&mut rng) * rng.unit() * range.max_root_shift * diag;
         JointPose { local, root_offset }
+    }
+
+    /// `shapeshift demo`'s poses: the rest pose, then `random_pose(1)`, `random_pose(2)`,
+    /// … up to `count` poses in all.
+    pub fn demo_keys(&self, count: usize, range: &PoseRange) -> Vec<JointPose> {
+        let mut keys = vec![JointPose::rest(self.part_count())];
+        keys.extend((1..count as u64).map(|s| self.random_pose(s, range)));
+        keys
     }
 
     /// The character in `poses` as a [`PoseSet`] (names "pose 0", …; reference 0).
@@ -324,7 +339,12 @@ fn nearest_part(sk: &Skeleton, p: &Point) -> u32 {
 /// The blend variable is linear through the joint on purpose: a capsule-distance blend
 /// grows quadratically there (√(s² + r²) − r), so its weights have zero slope at the
 /// joint, and the half-way rotation becomes a plateau — a fake part in every joint.
-fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
+///
+/// With `soft` > 0 the other part of that joint keeps at least
+/// `soft` × e^(−|p − J| / ℓ) × (1 + ¼ sin(…)) everywhere (ℓ the part's length plus
+/// radius, the ripple a fixed smooth field over the rest surface), so weights vary
+/// smoothly over every part instead of going flat.
+fn skin_weights(sk: &Skeleton, p: &Point, blend: f64, soft: f64) -> Vec<(u32, f64)> {
     let m = nearest_part(sk, p) as usize;
     let parts = &sk.parts;
     // Joints touching m: (child, parent).
@@ -340,14 +360,29 @@ fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
     let Some((c, q, dist)) = nearest else {
         return vec![(m as u32, 1.0)];
     };
+    let w = joint_blend(parts, m, c, p, dist, blend);
+    let w = soft_floor(parts, m, c, p, dist, soft, w);
+    let mut out: Vec<(u32, f64)> = [(c as u32, w), (q as u32, 1.0 - w)]
+        .into_iter()
+        .filter(|x| x.1 > 0.0)
+        .collect();
+    out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    out
+}
+
+/// The child's weight at joint c (`dist` from `p`): rigid on m, the part nearest to
+/// `p` (1 when m is the child, 0 when the parent), moving to the logistic profile
+/// within reach of the joint.
+fn joint_blend(parts: &[Part], m: usize, c: usize, p: &Point, dist: f64, blend: f64) -> f64 {
+    let rigid = if m == c { 1.0 } else { 0.0 };
     let width = blend * parts[c].radius;
     if width <= 0.0 {
-        return vec![(m as u32, 1.0)];
+        return rigid;
     }
     let near = 1.5 * parts[c].radius + width;
     let reach = ((near + width - dist) / width).clamp(0.0, 1.0);
     if reach <= 0.0 {
-        return vec![(m as u32, 1.0)];
+        return rigid;
     }
     // From the joint into the child (a chain segment left of the root has its joint at
     // its far end).
@@ -362,12 +397,22 @@ fn skin_weights(sk: &Skeleton, p: &Point, blend: f64) -> Vec<(u32, f64)> {
     let logistic = |x: f64| 1.0 / (1.0 + (-x / tau).exp());
     let (lo, hi) = (logistic(-width), logistic(width));
     let t = ((logistic(s.clamp(-width, width)) - lo) / (hi - lo)).clamp(0.0, 1.0);
-    let rigid = if m == c { 1.0 } else { 0.0 };
-    let w = rigid + (t - rigid) * reach;
-    let mut out: Vec<(u32, f64)> = [(c as u32, w), (q as u32, 1.0 - w)]
-        .into_iter()
-        .filter(|x| x.1 > 0.0)
-        .collect();
-    out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    out
+    rigid + (t - rigid) * reach
+}
+
+/// The child's weight `w` at joint c with the soft floor of [`skin_weights`]: the part
+/// `p` is not on (m's other side of the joint) keeps at least the floor.
+fn soft_floor(parts: &[Part], m: usize, c: usize, p: &Point, dist: f64, soft: f64, w: f64) -> f64 {
+    if soft <= 0.0 {
+        return w;
+    }
+    let part = &parts[m];
+    let reach = (part.b - part.a).norm() + part.radius;
+    let ripple = 1.0 + 0.25 * (3.1 * p.x / reach + 1.7 * p.y / reach - 2.3 * p.z / reach).sin();
+    let floor = soft * (-dist / reach).exp() * ripple;
+    if m == c {
+        w.min(1.0 - floor)
+    } else {
+        w.max(floor)
+    }
 }
