@@ -414,15 +414,19 @@ pub fn encode(
     let order = &prep.set.weld_map().welded_of_uploaded;
     match format {
         FrameFormat::F32 => {
-            buf.reserve(12 + order.len() * 12);
-            buf.extend_from_slice(&(index as u32).to_le_bytes());
-            buf.extend_from_slice(&(delta as f32).to_le_bytes());
-            buf.extend_from_slice(&(order.len() as u32).to_le_bytes());
-            for &w in order {
+            // Sized once, then each vertex written in place (no growth checks per
+            // coordinate: at 320K vertices this loop is the frame's whole encoding).
+            let start = buf.len();
+            buf.resize(start + 12 + order.len() * 12, 0);
+            let (head, body) = buf[start..].split_at_mut(12);
+            head[0..4].copy_from_slice(&(index as u32).to_le_bytes());
+            head[4..8].copy_from_slice(&(delta as f32).to_le_bytes());
+            head[8..12].copy_from_slice(&(order.len() as u32).to_le_bytes());
+            for (out, &w) in body.chunks_exact_mut(12).zip(order) {
                 let p = &welded[w as usize];
-                for c in [p.x, p.y, p.z] {
-                    buf.extend_from_slice(&(c as f32).to_le_bytes());
-                }
+                out[0..4].copy_from_slice(&(p.x as f32).to_le_bytes());
+                out[4..8].copy_from_slice(&(p.y as f32).to_le_bytes());
+                out[8..12].copy_from_slice(&(p.z as f32).to_le_bytes());
             }
         }
         FrameFormat::Ndjson => {
@@ -613,6 +617,87 @@ async fn solve_frames(
         })
     })
     .await
+}
+
+/// Frames `range` of a plan solved ahead of their reader: runs of [`run_length`]
+/// frames (the first alone when `first_alone`, so the first bytes come at one frame's
+/// latency), as many in flight as the run's pool has threads, answered in order. While
+/// the reader encodes, sends or writes one run, the next ones are being solved, and a
+/// request alone on the service uses every solver thread. Each run is one solver job,
+/// FIFO with every other request's on the pool, so a query arriving behind a stream
+/// waits for one run at most. Dropping it leaves the runs in flight to the run's cancel
+/// token (raised by the caller), which stops them before they start.
+pub(crate) struct SolveAhead {
+    prep: Arc<Prepared>,
+    plan: Arc<FramePlan>,
+    how: Interpolation,
+    format: FrameFormat,
+    metrics: Arc<Metrics>,
+    run: Run,
+    step: usize,
+    next: usize,
+    end: usize,
+    first_alone: bool,
+    in_flight: std::collections::VecDeque<tokio::task::JoinHandle<Result<Vec<Vec<u8>>, ServiceError>>>,
+}
+
+impl SolveAhead {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        prep: Arc<Prepared>,
+        plan: Arc<FramePlan>,
+        range: std::ops::Range<usize>,
+        how: Interpolation,
+        format: FrameFormat,
+        metrics: Arc<Metrics>,
+        run: Run,
+        first_alone: bool,
+    ) -> SolveAhead {
+        SolveAhead {
+            step: run_length(&prep, &plan),
+            prep,
+            plan,
+            how,
+            format,
+            metrics,
+            run,
+            next: range.start,
+            end: range.end,
+            first_alone,
+            in_flight: Default::default(),
+        }
+    }
+
+    /// The next run's encoded frames, in order; `None` once all are answered.
+    pub async fn next(&mut self) -> Option<Result<Vec<Vec<u8>>, ServiceError>> {
+        self.fill();
+        let job = self.in_flight.pop_front()?;
+        let done = job
+            .await
+            .unwrap_or_else(|_| Err(ServiceError::internal("a frame solver task failed")));
+        self.fill();
+        Some(done)
+    }
+
+    fn fill(&mut self) {
+        let depth = pool(self.run.lane).current_num_threads().max(1);
+        while self.in_flight.len() < depth && self.next < self.end {
+            let len = if self.first_alone { 1 } else { self.step };
+            self.first_alone = false;
+            let ks = self.next..(self.next + len).min(self.end);
+            self.next = ks.end;
+            let (prep, plan, metrics, run) = (
+                self.prep.clone(),
+                self.plan.clone(),
+                self.metrics.clone(),
+                self.run.clone(),
+            );
+            let (how, format) = (self.how, self.format);
+            self.in_flight.push_back(tokio::spawn(async move {
+                solve_run(prep, plan, ks, how, format, metrics, &run).await
+            }));
+        }
+    }
 }
 
 /// Runs the blocking `f` (an animation, a rig) on `lane`'s pool and awaits it.

@@ -12,7 +12,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use super::ApiError;
 use crate::interp::{CancelOnDrop, Interpolation};
 use crate::service::error::ServiceError;
-use crate::service::frames::{run_length, solve_frame, solve_run, FrameFormat, FramePlan, Run};
+use crate::service::frames::{solve_frame, FrameFormat, FramePlan, Run, SolveAhead};
 use crate::service::metrics::Metrics;
 use crate::service::sessions::Prepared;
 use crate::service::work::Hold;
@@ -64,27 +64,25 @@ pub async fn stream(
         // Held until the stream ends: the client's booked work, and the token the
         // stream's solver jobs stop at when it is dropped.
         let _held = (stop, hold);
-        // One solver job in flight per request, FIFO with all requests' jobs of its
-        // lane (a long stream does not starve single frames), no thread blocks, and a
-        // slow client only slows its own stream. A job is a batch where batches serve
-        // (eight frames for about the cost of three), after the first frame alone (the
-        // first bytes come at one frame's latency).
-        let step = run_length(&solving, &plan);
-        let mut k = 0;
-        while k < count {
-            let ks = k..(k + if k == 0 { 1 } else { step }).min(count);
-            k = ks.end;
-            let job = solve_run(
-                solving.clone(),
-                plan.clone(),
-                ks,
-                method,
-                format,
-                metrics.clone(),
-                &run,
-            );
+        // Runs solved ahead on the lane's pool while the previous ones are sent; a
+        // slow client only slows its own stream (the channel and the runs in flight
+        // bound what waits for it).
+        let mut ahead = SolveAhead::new(
+            solving,
+            plan,
+            0..count,
+            method,
+            format,
+            metrics.clone(),
+            run,
+            true,
+        );
+        loop {
             let bufs = tokio::select! {
-                r = job => r,
+                r = ahead.next() => match r {
+                    Some(r) => r,
+                    None => return,
+                },
                 // The client went away: the token is raised as `_held` drops.
                 () = tx.closed() => return,
             };

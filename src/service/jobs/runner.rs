@@ -533,22 +533,26 @@ impl Jobs {
         file: &mut AtomicFile,
         progress: &mut Progress,
     ) -> Result<(), Stopped> {
-        // Several frames of a pair at once where one batch serves them all.
-        let step = frames::run_length(solve.prep, &solve.plan);
-        let mut f = c.frames.start;
-        while f < c.frames.end {
+        // Several frames of a pair at once where one batch serves them all, solved
+        // ahead while the previous run is written.
+        let mut ahead = frames::SolveAhead::new(
+            solve.prep.clone(),
+            solve.plan.clone(),
+            c.frames.clone(),
+            solve.method,
+            solve.format,
+            self.metrics.clone(),
+            self.solver_run(job, solve.prep),
+            false,
+        );
+        loop {
             if job.cancelled.load(Relaxed) || self.stopping.load(Relaxed) {
                 return Err(Stopped::Cancelled);
             }
-            let ks = f..(f + step).min(c.frames.end);
-            f = ks.end;
-            let (prep, plan, metrics) =
-                (solve.prep.clone(), solve.plan.clone(), self.metrics.clone());
-            let run = self.solver_run(job, solve.prep);
-            let frames =
-                frames::solve_run(prep, plan, ks, solve.method, solve.format, metrics, &run)
-                    .await
-                    .map_err(|e| stopped(e, c.request))?;
+            let Some(frames) = ahead.next().await else {
+                break;
+            };
+            let frames = frames.map_err(|e| stopped(e, c.request))?;
             for frame in &frames {
                 tokio::task::block_in_place(|| write_all(file, frame))?;
             }
