@@ -194,3 +194,50 @@ fn character_generation_is_deterministic() {
     assert_eq!(a.triangles, b.triangles);
     assert_eq!(a.labels, b.labels);
 }
+
+/// Rotation sequences of `c` in `keys` rounded to 1e-5 (the mean shift's bins): how many
+/// distinct ones there are.
+fn distinct_sequences(c: &Character, keys: &[JointPose]) -> usize {
+    let set = c.pose_set(keys).unwrap();
+    let d = shapeshift::mms::triangle_deformation(set.topology().triangles(), set.poses(), 0);
+    let mut seen = std::collections::HashSet::new();
+    for t in 0..d.sequences.len() {
+        let cells: Vec<i32> = d
+            .sequences
+            .get(t)
+            .iter()
+            .map(|x| (x / 1e-5).round() as i32)
+            .collect();
+        seen.insert(cells);
+    }
+    seen.len()
+}
+
+#[test]
+fn smooth_skin_gives_every_triangle_its_own_rotations_and_keeps_the_parts() {
+    let params = |soft| CharacterParams {
+        resolution: 48,
+        soft,
+        ..Default::default()
+    };
+    let rigid = Character::new(CharacterKind::Biped, &params(0.0));
+    let smooth = Character::new(
+        CharacterKind::Biped,
+        &params(shapeshift::synth::SMOOTH_SKIN),
+    );
+    let keys = smooth.demo_keys(3, &PoseRange::default());
+    let n = smooth.triangles.len();
+    // Rigid interiors rotate as one; a smooth skin leaves nearly no two alike (99.4 %
+    // distinct here: the rest are cells of the rounding that two close sequences share).
+    assert!(distinct_sequences(&rigid, &keys) < n / 2);
+    let distinct = distinct_sequences(&smooth, &keys);
+    assert!(distinct * 100 >= n * 99, "{distinct} distinct of {n}");
+    // The same 13 parts come out of it.
+    let set = smooth.pose_set(&keys).unwrap();
+    let config =
+        shapeshift::mms::extract(&set, &shapeshift::mms::ExtractParams::default(), &|_, _| {})
+            .unwrap();
+    assert_eq!(config.components, 13);
+    let ari = shapeshift::eval::adjusted_rand_index(&smooth.labels, &config.labels);
+    assert!(ari > 0.9, "ARI {ari}");
+}

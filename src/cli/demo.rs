@@ -25,7 +25,7 @@ pub fn run(
     };
     let soft = match skin {
         "rigid" => 0.0,
-        "smooth" => super::scale_synth::SOFT_SKIN,
+        "smooth" => shapeshift::synth::SMOOTH_SKIN,
         other => bail!("unknown skin '{other}': expected rigid or smooth"),
     };
     if poses < 3 {

@@ -11,15 +11,9 @@ use serde_json::{json, Value};
 use shapeshift::eval::adjusted_rand_index;
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
-use shapeshift::synth::{Character, CharacterKind, CharacterParams, PoseRange};
+use shapeshift::synth::{Character, CharacterKind, CharacterParams, PoseRange, SMOOTH_SKIN};
 
 use super::scale::{peak_rss_bytes, reset_peak_rss};
-
-/// The smooth skinning's floor (`CharacterParams::soft`): each part still follows its
-/// neighbour across the nearest joint by up to 3 %, fading along the part — a few
-/// degrees over a limb at the poses' bends, inside the mean-shift radius, far above
-/// the bins' tolerance between neighbouring triangles even at 1M triangles.
-pub const SOFT_SKIN: f64 = 0.03;
 
 /// Triangles of the biped per squared grid resolution (measured: 48,800 at 94, 200,852
 /// at 189, 282,000 at 224).
@@ -37,7 +31,7 @@ pub fn character(triangles: usize, poses: usize) -> Result<(Character, PoseSet)>
         CharacterKind::Biped,
         &CharacterParams {
             resolution,
-            soft: SOFT_SKIN,
+            soft: SMOOTH_SKIN,
             ..CharacterParams::default()
         },
     );

@@ -638,7 +638,8 @@ pub(crate) struct SolveAhead {
     next: usize,
     end: usize,
     first_alone: bool,
-    in_flight: std::collections::VecDeque<tokio::task::JoinHandle<Result<Vec<Vec<u8>>, ServiceError>>>,
+    in_flight:
+        std::collections::VecDeque<tokio::task::JoinHandle<Result<Vec<Vec<u8>>, ServiceError>>>,
 }
 
 impl SolveAhead {

@@ -8,6 +8,13 @@ use crate::math::{Matrix4, Point, Rotation, Vector};
 use crate::mesh::export::{glb_skinned, Correctives, Rig, RigJoint, RigKey};
 use crate::mesh::{NamedMesh, PoseSet, PoseSetError, TriMesh};
 
+/// [`CharacterParams::soft`] of a smooth-skinned character (`demo --skin smooth`, the
+/// scale benchmark): each part still follows its neighbour across the nearest joint by
+/// up to 3 %, fading along the part — a few degrees over a limb at the poses' bends,
+/// inside the mean-shift radius, yet far above the bins' tolerance between
+/// neighbouring triangles even at a million triangles.
+pub const SMOOTH_SKIN: f64 = 0.03;
+
 /// Knobs of [`Character::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CharacterParams {

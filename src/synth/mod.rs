@@ -13,7 +13,7 @@ mod skeleton;
 mod surface;
 mod textured;
 
-pub use character::{Character, CharacterParams, JointPose, PoseRange};
+pub use character::{Character, CharacterParams, JointPose, PoseRange, SMOOTH_SKIN};
 pub use rng::SplitMix64;
 pub use skeleton::{CharacterKind, Part, Skeleton};
 pub use textured::{textured_glb, CHECKER, NODE_TRANSLATION, NODE_TURN_DEGREES};
