@@ -139,10 +139,39 @@ pub fn mean_shift(
     params: &MeanShiftParams,
     stop: &Stop,
 ) -> Result<MeanShiftResult, ExtractError> {
+    mean_shift_seeded(points, weights, counts, None, params, stop)
+}
+
+/// [`mean_shift`] where only the points `seeds` marks start climbs of their own (all
+/// when `None`); the others still weigh in every window and join the mode of a seed
+/// that claims them, else they stay unassigned (flexible).
+pub fn mean_shift_seeded(
+    points: &RotationSequences,
+    weights: &[f64],
+    counts: &[f64],
+    seeds: Option<&[bool]>,
+    params: &MeanShiftParams,
+    stop: &Stop,
+) -> Result<MeanShiftResult, ExtractError> {
     let Some(b) = super::bins::bin(points, weights, counts) else {
-        return mean_shift_points(points, weights, counts, params, stop);
+        return mean_shift_points(points, weights, counts, seeds, params, stop);
     };
-    let r = mean_shift_points(&b.points, &b.weights, &b.counts, params, stop)?;
+    // A bin seeds when any of its points would.
+    let bin_seeds = seeds.map(|s| {
+        let mut out = vec![false; b.weights.len()];
+        for (i, &k) in b.bin_of.iter().enumerate() {
+            out[k as usize] |= s[i];
+        }
+        out
+    });
+    let r = mean_shift_points(
+        &b.points,
+        &b.weights,
+        &b.counts,
+        bin_seeds.as_deref(),
+        params,
+        stop,
+    )?;
     Ok(MeanShiftResult {
         assignment: b.bin_of.iter().map(|&k| r.assignment[k as usize]).collect(),
         ..r
@@ -153,6 +182,7 @@ fn mean_shift_points(
     points: &RotationSequences,
     weights: &[f64],
     counts: &[f64],
+    seeds: Option<&[bool]>,
     params: &MeanShiftParams,
     stop: &Stop,
 ) -> Result<MeanShiftResult, ExtractError> {
@@ -165,7 +195,7 @@ fn mean_shift_points(
     }
     let h = params.bandwidth as f32;
     let index = SequenceIndex::new(points);
-    let (shifted, converged) = shift_all(&index, weights, params, stop)?;
+    let (shifted, converged) = shift_all(&index, weights, seeds, params, stop)?;
     let basin = {
         let mut basin = vec![0f64; converged.len()];
         for (i, s) in shifted.iter().enumerate() {
@@ -218,13 +248,16 @@ type Shifted = (Vec<Option<u32>>, Vec<Vec<f32>>);
 fn shift_all(
     index: &SequenceIndex,
     weights: &[f64],
+    seeds: Option<&[bool]>,
     params: &MeanShiftParams,
     stop: &Stop,
 ) -> Result<Shifted, ExtractError> {
     let n = weights.len();
     let h = params.bandwidth as f32;
     // Heaviest first: large clusters converge first and claim their neighbourhoods.
-    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut order: Vec<u32> = (0..n as u32)
+        .filter(|&i| seeds.is_none_or(|s| s[i as usize]))
+        .collect();
     order.sort_by(|&a, &b| {
         weights[b as usize]
             .total_cmp(&weights[a as usize])
@@ -234,10 +267,10 @@ fn shift_all(
     let mut converged: Vec<Vec<f32>> = Vec::new();
     let mut cursor = 0;
     let mut batch_len = MIN_BATCH;
-    while cursor < n {
+    while cursor < order.len() {
         stop.check()?;
         let mut batch = Vec::with_capacity(batch_len);
-        while cursor < n && batch.len() < batch_len {
+        while cursor < order.len() && batch.len() < batch_len {
             let s = order[cursor];
             if shifted[s as usize].is_none() {
                 batch.push(s);
@@ -384,5 +417,29 @@ mod tests {
         assert!(r.assignment[..50].iter().all(|a| *a == Some(0)));
         assert!(r.assignment[50..80].iter().all(|a| *a == Some(1)));
         assert!(r.assignment[80..].iter().all(|a| a.is_none()));
+    }
+
+    #[test]
+    fn points_that_do_not_seed_still_join_a_seed_that_claims_them() {
+        let p = points(&[(0.0, 50), (1.0, 30)], 18);
+        let w = vec![1.0; p.len()];
+        // Group 0 seeds from its first point only; group 1 never seeds.
+        let mut seeds = vec![false; p.len()];
+        seeds[0] = true;
+        let params = MeanShiftParams {
+            bandwidth: 0.5,
+            min_mode_count: 5.0,
+            core_radius: 0.5,
+            max_iterations: 50,
+        };
+        let r = mean_shift_seeded(&p, &w, &w, Some(&seeds), &params, &Stop::never()).unwrap();
+        assert_eq!(r.modes.len(), 1);
+        assert!(r.assignment[..50].iter().all(|a| *a == Some(0)));
+        assert!(r.assignment[50..].iter().all(|a| a.is_none()));
+        // Seeding everywhere is plain mean shift.
+        let all = vec![true; p.len()];
+        let a = mean_shift_seeded(&p, &w, &w, Some(&all), &params, &Stop::never()).unwrap();
+        let b = mean_shift(&p, &w, &w, &params, &Stop::never()).unwrap();
+        assert_eq!(a.assignment, b.assignment);
     }
 }

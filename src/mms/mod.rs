@@ -32,7 +32,7 @@ pub use config::{PoseConfiguration, TransformRecord};
 pub use erode::{edge_rigidity, erode, erode_by, Erosion};
 pub use extract::{check as check_params, extract, extract_until, ExtractError};
 pub use hierarchy::{build_hierarchy, Hierarchy};
-pub use meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
+pub use meanshift::{mean_shift, mean_shift_seeded, MeanShiftParams, MeanShiftResult};
 pub use params::{ErosionPriority, ExtractParams, Method};
 pub use rotation_sequence::{
     similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::clusters::{absorb_near, connected_subsets, grow_and_merge, FREE};
 use super::extract::ExtractError;
-use super::meanshift::{mean_shift, MeanShiftParams, MeanShiftResult};
+use super::meanshift::{mean_shift_seeded, MeanShiftParams, MeanShiftResult};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
     l1_within, similarity_distance, triangle_deformation_reusing, RotationSequences,
@@ -120,6 +120,7 @@ pub(crate) fn cluster_level(
     mesh: &LevelMesh,
     deform: &TriangleDeformation,
     clusters: &[Vec<u32>],
+    settled: &[bool],
     reference: usize,
     params: &ExtractParams,
     stats: &mut LevelStats,
@@ -131,10 +132,12 @@ pub(crate) fn cluster_level(
     let clusters = &clusters[..];
     let h = params.bandwidth(n_poses) as f32;
     let input = MeanShiftInput::of(mesh, deform, clusters, reference, PATCH * h);
-    let ms = mean_shift(
+    let seeds = input.seeds(settled);
+    let ms = mean_shift_seeded(
         &input.points,
         &input.weights,
         &input.counts,
+        seeds.as_deref(),
         &MeanShiftParams {
             bandwidth: params.bandwidth(n_poses),
             min_mode_count: params.min_mode_count(nt),
@@ -260,6 +263,21 @@ impl MeanShiftInput {
             input.counts.push(c.len() as f64);
         }
         input
+    }
+
+    /// Which points start climbs of their own: a patch with a triangle not `settled`
+    /// (new or changed at this level, or not flexible at the last), every virtual
+    /// triangle; `None` when all do.
+    fn seeds(&self, settled: &[bool]) -> Option<Vec<bool>> {
+        if settled.is_empty() {
+            return None;
+        }
+        let mut seeds = vec![false; self.points.len()];
+        for (&t, &p) in self.flexible.iter().zip(&self.patch_of) {
+            seeds[p as usize] |= !settled[t as usize];
+        }
+        seeds[self.patches..].fill(true);
+        Some(seeds)
     }
 
     /// The mean-shift assignment per flexible triangle, then per virtual triangle.
@@ -432,6 +450,7 @@ pub(crate) fn multiresolution(
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
     let mut deform = deformations.of(mesh.level);
     let mut clusters_local: Vec<Vec<u32>> = Vec::new();
+    let mut settled: Vec<bool> = Vec::new();
     for i in 0..n_levels {
         progress("mean shift", i as f64 / n_levels as f64);
         stop.check()?;
@@ -445,6 +464,7 @@ pub(crate) fn multiresolution(
             &mesh,
             &deform,
             &clusters_local,
+            &settled,
             reference,
             params,
             &mut st,
@@ -477,6 +497,7 @@ pub(crate) fn multiresolution(
             &next.local_of,
         );
         clusters_local = regrouped(&next, &labels, clusters.len());
+        settled = settled_flexible(&mesh, &clusters, &next);
         st.split_ms = t1.elapsed().as_secs_f64() * 1e3;
         stats.push(st);
         mesh = next;
@@ -538,6 +559,41 @@ impl<'a> LevelDeformations<'a> {
             },
         )
     }
+}
+
+/// Per triangle of `next`: whether it was flexible at `mesh`'s level (outside every
+/// one of `clusters`) with the same corners at the same positions in every pose. Such
+/// a triangle has the same rotation sequence as before, and its climb there ended
+/// outside every significant mode; at the next level it still weighs in every window
+/// and joins a mode that claims it, but starts no climb of its own. A fine level's
+/// splits undo the first, cheapest collapses — flat and rigid regions — so a joint
+/// band, flexible at every level, is mostly unchanged between fine levels, and its
+/// points, whose windows grow denser as the mesh refines, would otherwise all climb
+/// again at every level.
+fn settled_flexible(mesh: &LevelMesh, clusters: &[Vec<u32>], next: &LevelMesh) -> Vec<bool> {
+    let level = mesh.level;
+    let mut flexible = vec![true; level.triangles.len()];
+    for c in clusters {
+        for &t in c {
+            flexible[t as usize] = false;
+        }
+    }
+    next.level
+        .triangles
+        .iter()
+        .zip(&next.level.corners)
+        .map(|(&orig, corners)| {
+            let k = mesh.local_of[orig as usize];
+            k != u32::MAX
+                && flexible[k as usize]
+                && level.corners[k as usize] == *corners
+                && level
+                    .positions
+                    .iter()
+                    .zip(&next.level.positions)
+                    .all(|(a, b)| corners.iter().all(|&v| a[v as usize] == b[v as usize]))
+        })
+        .collect()
 }
 
 /// Each cluster kept edge-connected at the end: its largest piece (by area) stays.
