@@ -113,14 +113,22 @@ fn area_of(members: &[u32], deform: &TriangleDeformation) -> f64 {
     members.iter().map(|&t| deform.areas[t as usize]).sum()
 }
 
+/// What a level hands the next, in the next level's local indices: its clusters as
+/// the splits carried them down, and which triangles are settled
+/// ([`settled_flexible`]; empty at the coarsest level: none).
+#[derive(Default)]
+pub(crate) struct Carried {
+    pub clusters: Vec<Vec<u32>>,
+    pub settled: Vec<bool>,
+}
+
 /// Step 1 at one level: mean shift on the flexible triangles plus one virtual
-/// flexible triangle per rigid cluster, then conditions #1–#3. `clusters` are in
-/// local indices; returns the new clusters (local) and fills `stats`.
+/// flexible triangle per rigid cluster, then conditions #1–#3, over what the last level `carried` (local
+/// indices); returns the new clusters (local) and fills `stats`.
 pub(crate) fn cluster_level(
     mesh: &LevelMesh,
     deform: &TriangleDeformation,
-    clusters: &[Vec<u32>],
-    settled: &[bool],
+    carried: &Carried,
     reference: usize,
     params: &ExtractParams,
     stats: &mut LevelStats,
@@ -128,11 +136,11 @@ pub(crate) fn cluster_level(
 ) -> Result<Vec<Vec<u32>>, ExtractError> {
     let nt = mesh.level.triangles.len();
     let n_poses = mesh.level.positions.len();
-    let clusters = absorbed(mesh, deform, clusters, reference, params.bandwidth(n_poses));
+    let h = params.bandwidth(n_poses);
+    let clusters = absorbed(mesh, deform, &carried.clusters, reference, h);
     let clusters = &clusters[..];
-    let h = params.bandwidth(n_poses) as f32;
-    let input = MeanShiftInput::of(mesh, deform, clusters, reference, PATCH * h);
-    let seeds = input.seeds(settled);
+    let input = MeanShiftInput::of(mesh, deform, clusters, reference, PATCH * h as f32);
+    let seeds = input.seeds(&carried.settled);
     let ms = mean_shift_seeded(
         &input.points,
         &input.weights,
@@ -449,8 +457,7 @@ pub(crate) fn multiresolution(
     let mut deformations = LevelDeformations::new(full, full_deform, reference);
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
     let mut deform = deformations.of(mesh.level);
-    let mut clusters_local: Vec<Vec<u32>> = Vec::new();
-    let mut settled: Vec<bool> = Vec::new();
+    let mut carried = Carried::default();
     for i in 0..n_levels {
         progress("mean shift", i as f64 / n_levels as f64);
         stop.check()?;
@@ -460,16 +467,8 @@ pub(crate) fn multiresolution(
             triangles: mesh.level.triangles.len(),
             ..Default::default()
         };
-        let mut clusters = cluster_level(
-            &mesh,
-            &deform,
-            &clusters_local,
-            &settled,
-            reference,
-            params,
-            &mut st,
-            stop,
-        )?;
+        let mut clusters =
+            cluster_level(&mesh, &deform, &carried, reference, params, &mut st, stop)?;
         st.mean_shift_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
         if i + 1 == n_levels {
@@ -496,8 +495,10 @@ pub(crate) fn multiresolution(
             &next_deform,
             &next.local_of,
         );
-        clusters_local = regrouped(&next, &labels, clusters.len());
-        settled = settled_flexible(&mesh, &clusters, &next);
+        carried = Carried {
+            clusters: regrouped(&next, &labels, clusters.len()),
+            settled: settled_flexible(&mesh, &clusters, &next),
+        };
         st.split_ms = t1.elapsed().as_secs_f64() * 1e3;
         stats.push(st);
         mesh = next;
