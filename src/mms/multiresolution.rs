@@ -123,8 +123,8 @@ pub(crate) struct Carried {
 }
 
 /// Step 1 at one level: mean shift on the flexible triangles plus one virtual
-/// flexible triangle per rigid cluster, then conditions #1–#3, over what the last level `carried` (local
-/// indices); returns the new clusters (local) and fills `stats`.
+/// flexible triangle per rigid cluster, then conditions #1–#3, over what the last
+/// level `carried` (local indices); returns the new clusters (local) and fills `stats`.
 pub(crate) fn cluster_level(
     mesh: &LevelMesh,
     deform: &TriangleDeformation,
