@@ -22,6 +22,7 @@ mod hierarchy;
 mod meanshift;
 mod multiresolution;
 mod params;
+mod queue;
 mod rotation_sequence;
 mod sequence_index;
 mod simplify;

@@ -10,11 +10,11 @@
 //! triangles still alive, with their corners remapped to surviving vertices.
 
 use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
 use super::extract::ExtractError;
+use super::queue::MinQueue;
 use super::stop::Stop;
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
@@ -182,13 +182,12 @@ impl PartialOrd for Candidate {
     }
 }
 impl Ord for Candidate {
-    // Reversed: BinaryHeap is a max-heap and we want the cheapest; ties broken by ids
-    // so the sequence is deterministic.
+    // The cheapest first; ties broken by ids so the sequence is deterministic.
     fn cmp(&self, o: &Self) -> Ordering {
-        o.cost
-            .total_cmp(&self.cost)
-            .then(o.u.cmp(&self.u))
-            .then(o.v.cmp(&self.v))
+        self.cost
+            .total_cmp(&o.cost)
+            .then(self.u.cmp(&o.u))
+            .then(self.v.cmp(&o.v))
     }
 }
 
@@ -245,7 +244,7 @@ pub fn simplify(
             stamp_v: 0,
         })
         .collect();
-    let mut heap = BinaryHeap::from(initial);
+    let mut heap = MinQueue::from_vec(initial);
 
     let mut levels_rev: Vec<Level> = Vec::with_capacity(targets.len());
     let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
@@ -366,24 +365,34 @@ impl State {
     fn collapse_to(
         &mut self,
         target: usize,
-        heap: &mut BinaryHeap<Candidate>,
+        heap: &mut MinQueue<Candidate>,
         popped: &mut u32,
         stop: &Stop,
     ) -> Result<Vec<VertexSplit>, ExtractError> {
         let mut splits = Vec::new();
+        // A re-costed edge still cheaper than the queue's top: next without a round trip
+        // through the queue (the same order as pushing and popping it).
+        let mut next: Option<Candidate> = None;
         while self.alive_count > target {
             *popped = popped.wrapping_add(1);
             if *popped % 4096 == 0 {
                 stop.check()?;
             }
-            let Some(c) = heap.pop() else { break };
+            let Some(c) = next.take().or_else(|| heap.pop()) else {
+                break;
+            };
             if !self.vert_alive[c.u as usize] || !self.vert_alive[c.v as usize] {
                 continue;
             }
             if self.stamp[c.u as usize] != c.stamp_u || self.stamp[c.v as usize] != c.stamp_v {
                 // Summed quadrics only grow, so a stale cost is a lower bound of the
                 // current one: re-cost the edge only now that it reached the top.
-                heap.push(self.candidate(c.u, c.v));
+                let fresh = self.candidate(c.u, c.v);
+                if heap.peek().is_none_or(|top| fresh <= *top) {
+                    next = Some(fresh);
+                } else {
+                    heap.push(fresh);
+                }
                 continue;
             }
             if let Some((split, inherited)) = self.try_collapse(c.u, c.v) {
