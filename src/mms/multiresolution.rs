@@ -467,17 +467,33 @@ pub(crate) fn multiresolution(
             triangles: mesh.level.triangles.len(),
             ..Default::default()
         };
-        let mut clusters =
-            cluster_level(&mesh, &deform, &carried, reference, params, &mut st, stop)?;
-        st.mean_shift_ms = t0.elapsed().as_secs_f64() * 1e3;
+        // The next level's mesh and deformation need nothing of this level's
+        // clustering: they are built beside its mean shift, on whatever the mean
+        // shift's batches leave of the cores.
+        let (clustered, prepared) = rayon::join(
+            || {
+                let c = cluster_level(&mesh, &deform, &carried, reference, params, &mut st, stop);
+                (c, t0.elapsed().as_secs_f64() * 1e3)
+            },
+            || {
+                (i + 1 < n_levels).then(|| {
+                    let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
+                    let next_deform = deformations.of(next.level);
+                    (next, next_deform)
+                })
+            },
+        );
+        let (clusters, mean_shift_ms) = clustered;
+        let mut clusters = clusters?;
+        st.mean_shift_ms = mean_shift_ms;
         let t1 = Instant::now();
-        if i + 1 == n_levels {
+        let Some((next, next_deform)) = prepared else {
             clusters = largest_pieces(&mesh, &clusters, &deform);
             write_labels(&mut labels, mesh.level, &clusters);
             st.rigid_clusters = clusters.len();
             stats.push(st);
             break;
-        }
+        };
         // Labels by original id, cluster sequences at this level, then the splits.
         write_labels(&mut labels, mesh.level, &clusters);
         let cluster_seqs = cluster_sequences(
@@ -486,8 +502,6 @@ pub(crate) fn multiresolution(
             &clusters,
             reference,
         );
-        let next = LevelMesh::new(&hier.levels[i + 1], vertex_count, nt_full);
-        let next_deform = deformations.of(next.level);
         split_to_next_level(
             &hier.splits[i],
             &mut labels,
