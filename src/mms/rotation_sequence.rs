@@ -138,7 +138,19 @@ pub fn l1_within(a: &[f32], b: &[f32], limit: f32) -> Option<f32> {
             return None;
         }
     }
-    for (x, y) in ba.remainder().iter().zip(bb.remainder()) {
+    // The rest (all of a 3-pose sequence's 27 numbers): whole lanes, then single ones.
+    let (mut ca, mut cb) = (
+        ba.remainder().chunks_exact(LANES),
+        bb.remainder().chunks_exact(LANES),
+    );
+    let mut acc = [0f32; LANES];
+    for (xs, ys) in (&mut ca).zip(&mut cb) {
+        for k in 0..LANES {
+            acc[k] += (xs[k] - ys[k]).abs();
+        }
+    }
+    d += acc.iter().sum::<f32>();
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
         d += (x - y).abs();
     }
     (d <= limit).then_some(d)
@@ -150,4 +162,25 @@ pub fn similarity_distance(a: &[f32], b: &[f32]) -> f32 {
         .zip(b.chunks(9))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q) * (p - q)).sum::<f32>())
         .fold(0.0, f32::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn l1_within_is_the_l1_distance_up_to_its_limit() {
+        for dim in [9, 18, 27, 40, 90] {
+            let a: Vec<f32> = (0..dim).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
+            let b: Vec<f32> = (0..dim).map(|i| ((i * 53) % 7) as f32 * -0.1).collect();
+            let exact: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum();
+            let d = l1_within(&a, &b, exact * 1.01).expect("within a limit above it");
+            assert!(
+                (d - exact).abs() <= 1e-4 * exact,
+                "dim {dim}: {d} against {exact}"
+            );
+            assert_eq!(l1_within(&a, &b, exact * 0.99), None, "dim {dim}");
+            assert_eq!(l1_within(&a, &a, 0.0), Some(0.0));
+        }
+    }
 }
