@@ -94,6 +94,31 @@ pub struct SyntheticArgs {
     pub synthetic_only: bool,
 }
 
+impl SyntheticArgs {
+    /// The synthetic scale rows these flags ask for (none without `--synthetic`).
+    fn rows(&self, repeat: usize) -> Result<Vec<Value>> {
+        super::scale_synth::rows(
+            &self.synthetic,
+            &self.synthetic_poses,
+            repeat,
+            self.ms_up_to,
+        )
+    }
+}
+
+/// `--synthetic-only`: the synthetic scale test alone.
+fn run_synthetic(synthetic: &SyntheticArgs, repeat: usize, json_out: Option<&Path>) -> Result<()> {
+    let rows = synthetic.rows(repeat)?;
+    super::scale_synth::print(&rows);
+    if let Some(path) = json_out {
+        shapeshift::mesh::export::write_atomic(
+            path,
+            &serde_json::to_vec_pretty(&json!({ "synthetic": rows }))?,
+        )?;
+    }
+    Ok(())
+}
+
 pub fn run(
     data: Option<&Path>,
     repeat: usize,
@@ -102,20 +127,7 @@ pub fn run(
     synthetic: &SyntheticArgs,
 ) -> Result<()> {
     if synthetic.synthetic_only {
-        let rows = super::scale_synth::rows(
-            &synthetic.synthetic,
-            &synthetic.synthetic_poses,
-            repeat,
-            synthetic.ms_up_to,
-        )?;
-        super::scale_synth::print(&rows);
-        if let Some(path) = json_out {
-            shapeshift::mesh::export::write_atomic(
-                path,
-                &serde_json::to_vec_pretty(&json!({ "synthetic": rows }))?,
-            )?;
-        }
-        return Ok(());
+        return run_synthetic(synthetic, repeat, json_out);
     }
     let default_dir = PathBuf::from("../shared/data");
     let dir = data
@@ -171,12 +183,7 @@ pub fn run(
     } else {
         Vec::new()
     };
-    let synthetic_rows = super::scale_synth::rows(
-        &synthetic.synthetic,
-        &synthetic.synthetic_poses,
-        repeat,
-        synthetic.ms_up_to,
-    )?;
+    let synthetic_rows = synthetic.rows(repeat)?;
     if !synthetic_rows.is_empty() {
         super::scale_synth::print(&synthetic_rows);
     }

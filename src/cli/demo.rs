@@ -23,11 +23,7 @@ pub fn run(
         "slender" => CharacterKind::Slender { parts: 5 },
         other => bail!("unknown character '{other}': expected chain, star, biped or slender"),
     };
-    let soft = match skin {
-        "rigid" => 0.0,
-        "smooth" => shapeshift::synth::SMOOTH_SKIN,
-        other => bail!("unknown skin '{other}': expected rigid or smooth"),
-    };
+    let soft = skin_softness(skin)?;
     if poses < 3 {
         bail!("--poses {poses}: the demo writes at least 3 (an in-between of poses 1 and 2)");
     }
@@ -81,16 +77,30 @@ pub fn run(
 
     // Read the written poses back through the importer, as a user's files would be.
     let back = import_files(&pose_files, &ImportOptions::default())?;
-    let mut files: Vec<String> = (0..keys.len()).map(|i| format!("pose-{i}.glb")).collect();
-    files.extend(["parts.glb", "ground-truth.glb", "rig.glb", "textured.glb"].map(String::from));
     let out = json!({
         "character": character,
         "parts": c.part_count(),
         "skin": skin,
         "out_dir": out_dir.display().to_string(),
-        "files": files,
+        "files": file_names(keys.len()),
         "pose_set": PoseSetStats::of(&back),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
+}
+
+/// `CharacterParams::soft` of a `--skin` name.
+fn skin_softness(skin: &str) -> Result<f64> {
+    match skin {
+        "rigid" => Ok(0.0),
+        "smooth" => Ok(shapeshift::synth::SMOOTH_SKIN),
+        other => bail!("unknown skin '{other}': expected rigid or smooth"),
+    }
+}
+
+/// The files the demo writes for `poses` poses.
+fn file_names(poses: usize) -> Vec<String> {
+    let mut files: Vec<String> = (0..poses).map(|i| format!("pose-{i}.glb")).collect();
+    files.extend(["parts.glb", "ground-truth.glb", "rig.glb", "textured.glb"].map(String::from));
+    files
 }

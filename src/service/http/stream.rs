@@ -59,53 +59,59 @@ pub async fn stream(
         return Ok(r);
     }
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
-    let solving = prep.clone();
-    tokio::spawn(async move {
-        // Held until the stream ends: the client's booked work, and the token the
-        // stream's solver jobs stop at when it is dropped.
-        let _held = (stop, hold);
-        // Runs solved ahead on the lane's pool while the previous ones are sent; a
-        // slow client only slows its own stream (the channel and the runs in flight
-        // bound what waits for it).
-        let mut ahead = SolveAhead::new(
-            solving,
-            plan,
-            0..count,
-            method,
-            format,
-            metrics.clone(),
-            run,
-            true,
-        );
-        loop {
-            let bufs = tokio::select! {
-                r = ahead.next() => match r {
-                    Some(r) => r,
-                    None => return,
-                },
-                // The client went away: the token is raised as `_held` drops.
-                () = tx.closed() => return,
-            };
-            let bufs = match bufs {
-                Ok(b) => b,
-                Err(ServiceError::Cancelled(_)) => return,
-                Err(e) => {
-                    // Checked up front; a failure here is a bug (or a frame the motion
-                    // carried past f32): end the stream broken.
-                    tracing::error!(error = %e, "frame failed after the checks");
-                    let _ = tx.send(Err(std::io::Error::other(e.to_string()))).await;
-                    return;
-                }
-            };
-            for buf in bufs {
-                if tx.send(Ok(Bytes::from(buf))).await.is_err() {
-                    return; // the client went away
-                }
-                metrics.frames_served.inc_by(1);
-            }
-        }
-    });
+    // Runs solved ahead on the lane's pool while the previous ones are sent; a slow
+    // client only slows its own stream (the channel and the runs in flight bound what
+    // waits for it).
+    let ahead = SolveAhead::new(
+        prep.clone(),
+        plan,
+        0..count,
+        method,
+        format,
+        metrics.clone(),
+        run,
+        true,
+    );
+    // Held until the stream ends: the client's booked work, and the token the stream's
+    // solver jobs stop at when it is dropped.
+    tokio::spawn(send_ahead(ahead, tx, metrics, (stop, hold)));
     let mut r = Response::new(Body::from_stream(ReceiverStream::new(rx)));
     headers(&mut r);
     Ok(r)
+}
+
+/// Sends the frames `ahead` solves, in order, until the last or until the client goes
+/// away (the token in `_held` is raised as it drops, stopping the runs in flight).
+async fn send_ahead(
+    mut ahead: SolveAhead,
+    tx: tokio::sync::mpsc::Sender<Result<Bytes, std::io::Error>>,
+    metrics: Arc<Metrics>,
+    _held: (CancelOnDrop, Hold),
+) {
+    loop {
+        let bufs = tokio::select! {
+            r = ahead.next() => match r {
+                Some(r) => r,
+                None => return,
+            },
+            () = tx.closed() => return,
+        };
+        let bufs = match bufs {
+            Ok(b) => b,
+            Err(ServiceError::Cancelled(_)) => return,
+            Err(e) => {
+                // Checked up front; a failure here is a bug (or a frame the motion
+                // carried past f32): end the stream broken.
+                tracing::error!(error = %e, "frame failed after the checks");
+                let _ = tx.send(Err(std::io::Error::other(e.to_string()))).await;
+                return;
+            }
+        };
+        for buf in bufs {
+            if tx.send(Ok(Bytes::from(buf))).await.is_err() {
+                return; // the client went away
+            }
+            metrics.frames_served.inc_by(1);
+        }
+    }
 }
