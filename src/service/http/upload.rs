@@ -127,10 +127,36 @@ async fn read_multipart(
     req: Request,
     parts: &mut UploadParts,
 ) -> Result<Vec<String>, ApiError> {
-    let mut urls = Vec::new();
     let mut mp = Multipart::from_request(req, st)
         .await
         .map_err(|e| ApiError::new(e.status(), "bad_multipart", e.body_text()))?;
+    let read = read_fields(st, &mut mp, parts).await;
+    if read.is_err() {
+        drain(&mut mp).await;
+    }
+    read
+}
+
+/// Longest a refused multipart body is read on after its refusal.
+const DRAIN: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Reads what is left of a refused multipart body (at most [`DRAIN`]; the body is
+/// bounded by --max-upload-mb as well), discarding it: a client still writing it then
+/// reads the refusal instead of a broken pipe.
+async fn drain(mp: &mut Multipart) {
+    let _ = tokio::time::timeout(DRAIN, async {
+        while let Ok(Some(_)) = mp.next_field().await {}
+    })
+    .await;
+}
+
+/// The fields of a multipart upload into `parts`; returns its `url` fields.
+async fn read_fields(
+    st: &AppState,
+    mp: &mut Multipart,
+    parts: &mut UploadParts,
+) -> Result<Vec<String>, ApiError> {
+    let mut urls = Vec::new();
     let max_parts = st.limits.max_parts;
     let mut count = 0;
     while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
