@@ -31,7 +31,9 @@ info:
       (vertex, vt) corner with TEXCOORD_0.
     Several frames are streamed (chunked) as they are solved, in order: the first alone,
     then frames between two poses up to eight at a time (solved together, each the same
-    bytes as the frame asked alone), blends one at a time. A single frame is answered
+    bytes as the frame asked alone), blends one at a time. While frames are sent, the
+    next runs are already solving (as many as the server has solver threads), so a slow
+    reader holds at most those runs and a four-chunk buffer. A single frame is answered
     whole, with its Content-Length. Both carry `X-Frame-Count` and `X-Vertex-Count`.
 
     Limits (each a `serve` flag; defaults in brackets). Every request and upload is sized
@@ -57,7 +59,9 @@ info:
     - `--max-client-work` [160]: long work (over 250,000 vertex-solves) one client
       (peer address) may have running at once; over it, 429 `queue_full` with
       `Retry-After` until one ends. Short queries are never booked.
-    - `--max-parts` [600]: parts of one multipart upload.
+    - `--max-parts` [600]: parts of one multipart upload. A multipart body refused for
+      this or for a bad part is read on (up to 2 s) before the answer, so a client
+      still sending it reads the error rather than a broken connection.
     - `--max-fetches` [4]: input URLs fetched at once (the others wait); bodies are
       written to disk as they arrive.
 

@@ -60,20 +60,26 @@ fn cat_files(data: &Path) -> Vec<PathBuf> {
 
 /// The run with the median total time of `repeat`.
 fn median_run(set: &PoseSet, method: Method, repeat: usize) -> Result<PoseConfiguration> {
-    let mut runs = Vec::with_capacity(repeat);
-    for _ in 0..repeat.max(1) {
-        runs.push(extract(
-            set,
-            &ExtractParams {
-                method,
-                ..ExtractParams::default()
-            },
-            &|_, _| {},
-        )?);
-    }
+    let runs = (0..repeat.max(1))
+        .map(|_| extract_by(set, method))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(median_config(runs))
+}
+
+/// `set` extracted by `method` with the default parameters.
+pub(super) fn extract_by(set: &PoseSet, method: Method) -> Result<PoseConfiguration> {
+    let params = ExtractParams {
+        method,
+        ..ExtractParams::default()
+    };
+    Ok(extract(set, &params, &|_, _| {})?)
+}
+
+/// The run of median total time among `runs` (at least one).
+pub(super) fn median_config(mut runs: Vec<PoseConfiguration>) -> PoseConfiguration {
     runs.sort_by(|a, b| a.timings_ms["total"].total_cmp(&b.timings_ms["total"]));
     let mid = runs.len() / 2;
-    Ok(runs.swap_remove(mid))
+    runs.swap_remove(mid)
 }
 
 /// `bench`'s scale test on the smooth-skinned synthetic biped (`scale_synth`).

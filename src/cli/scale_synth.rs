@@ -10,9 +10,10 @@ use anyhow::{bail, Result};
 use serde_json::{json, Value};
 use shapeshift::eval::adjusted_rand_index;
 use shapeshift::mesh::PoseSet;
-use shapeshift::mms::{extract, ExtractParams, Method, PoseConfiguration};
+use shapeshift::mms::{Method, PoseConfiguration};
 use shapeshift::synth::{Character, CharacterKind, CharacterParams, PoseRange, SMOOTH_SKIN};
 
+use super::bench::extract_by;
 use super::scale::{peak_rss_bytes, reset_peak_rss};
 
 /// Triangles of the biped per squared grid resolution (measured: 48,800 at 94, 200,852
@@ -79,10 +80,10 @@ fn row(c: &Character, set: &PoseSet, repeat: usize, with_ms: bool) -> Result<Val
     // Alternating, so the machine's drift falls on both methods alike.
     for _ in 0..repeat {
         if with_ms {
-            ms_runs.push(timed(set, Method::Ms)?);
+            ms_runs.push(extract_by(set, Method::Ms)?);
         }
         reset_peak_rss();
-        mms_runs.push(timed(set, Method::Mms)?);
+        mms_runs.push(extract_by(set, Method::Mms)?);
         mms_peak = mms_peak.max(peak_rss_bytes());
     }
     let mms = median(mms_runs, mms_peak);
@@ -98,18 +99,8 @@ fn row(c: &Character, set: &PoseSet, repeat: usize, with_ms: bool) -> Result<Val
     Ok(r)
 }
 
-fn timed(set: &PoseSet, method: Method) -> Result<PoseConfiguration> {
-    let params = ExtractParams {
-        method,
-        ..ExtractParams::default()
-    };
-    Ok(extract(set, &params, &|_, _| {})?)
-}
-
-fn median(mut runs: Vec<PoseConfiguration>, peak: Option<u64>) -> Runs {
-    runs.sort_by(|a, b| a.timings_ms["total"].total_cmp(&b.timings_ms["total"]));
-    let mid = runs.len() / 2;
-    let median = runs.swap_remove(mid);
+fn median(runs: Vec<PoseConfiguration>, peak: Option<u64>) -> Runs {
+    let median = super::bench::median_config(runs);
     Runs {
         seconds: median.timings_ms["total"] / 1e3,
         median,
