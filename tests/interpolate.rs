@@ -292,25 +292,19 @@ fn refinement_brings_edge_lengths_closer_bends_little_more_and_leaves_the_end_po
     let (mut plain, mut refined, mut again) = (Vec::new(), Vec::new(), Vec::new());
     for (i, j) in [(0, 1), (2, 3), (4, 1)] {
         let (a, b) = (set.pose(i), set.pose(j));
-        interp
-            .frame(i, j, 0.5, InterpMethod::Mms, &mut scratch, &mut plain)
-            .unwrap();
-        interp
-            .frame_refined(i, j, 0.5, REFINED, &mut scratch, &mut refined)
-            .unwrap();
+        // The star is closed: the refinement holds the δ-blend of the end volumes.
+        midway_holding_volume(
+            &set,
+            &interp,
+            (i, j),
+            &mut scratch,
+            &mut plain,
+            &mut refined,
+        );
         interp
             .frame_refined(i, j, 0.5, REFINED, &mut scratch, &mut again)
             .unwrap();
         assert_eq!(refined, again, "{i}→{j}: refinement is deterministic");
-        // The star is closed: the refinement holds the δ-blend of the end volumes.
-        let v = |x: &[Point]| shapeshift::eval::volume(topo, x);
-        let target = 0.5 * (v(a) + v(b));
-        assert!(
-            (v(&refined) - target).abs() <= 1e-3 * target.abs(),
-            "{i}→{j}: volume {} against {target} (mms {})",
-            v(&refined),
-            v(&plain)
-        );
         let before = edge_length_distortion(topo, a, b, &plain, 0.5);
         let after = edge_length_distortion(topo, a, b, &refined, 0.5);
         assert!(
@@ -428,7 +422,7 @@ fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
         between * 100.0,
         plain * 100.0
     );
-    let v = |x: &[Point]| shapeshift::eval::volume(topo, x);
+    let v = |x: &[Point]| shapeshift::eval::volume(topo, x).unwrap();
     let target = (1.0 - mid) * v(a) + mid * v(b);
     assert!((v(&cold) - target).abs() <= 1e-3 * target.abs());
     // More pairs' nodes than a session keeps, then the first frame again: the same bits.
@@ -452,4 +446,93 @@ fn frames_between_the_grid_nodes_are_refined_too_whatever_was_refined_before() {
         .frame_refined(i, j, mid, REFINED, &mut fresh.scratch(), &mut first)
         .unwrap();
     assert_eq!(first, cold, "nor on the session");
+}
+
+#[test]
+fn an_open_surface_is_refined_to_its_capped_volume_and_counted_by_eval() {
+    use shapeshift::mesh::{NamedMesh, PoseSet, TriMesh};
+    // The star with the tip of one arm cut off: a surface with a boundary loop, whose
+    // plain signed volume would depend on where the origin is.
+    let (closed, _) = star_session(2);
+    let r = closed.pose(0);
+    let far = r.iter().map(|p| p.x).fold(f64::MIN, f64::max);
+    let kept: Vec<[u32; 3]> = closed
+        .topology()
+        .triangles()
+        .iter()
+        .copied()
+        .filter(|t| t.iter().any(|&v| r[v as usize].x < 0.9 * far))
+        .collect();
+    assert!(kept.len() < closed.topology().triangles().len());
+    let meshes = (0..closed.pose_count())
+        .map(|p| NamedMesh {
+            name: format!("pose {p}"),
+            mesh: TriMesh {
+                positions: closed.pose(p).to_vec(),
+                triangles: kept.clone(),
+            },
+        })
+        .collect();
+    let set = PoseSet::new(meshes, 0).unwrap();
+    let topo = set.topology();
+    assert!(topo.boundary_edge_count() > 0, "the cut leaves a boundary");
+    let cfg = extract(&set, &ExtractParams::default(), &|_, _| {}).unwrap();
+    let interp = Interpolator::new(&set, &cfg).unwrap();
+    let mut scratch = interp.scratch();
+    let (mut plain, mut refined) = (Vec::new(), Vec::new());
+    let v = |x: &[Point]| shapeshift::eval::volume(topo, x).unwrap();
+    for (i, j) in [(0, 1), (2, 3)] {
+        midway_holding_volume(
+            &set,
+            &interp,
+            (i, j),
+            &mut scratch,
+            &mut plain,
+            &mut refined,
+        );
+        let target = v(&refined);
+        // The capped volume is the shape's: moving the frame does not change it.
+        let moved: Vec<Point> = refined
+            .iter()
+            .map(|p| p + shapeshift::math::Vector::new(5.0, -3.0, 2.0))
+            .collect();
+        assert!((v(&moved) - target).abs() <= 1e-9 * target.abs());
+        let (a, b) = (set.pose(i), set.pose(j));
+        assert!(
+            shapeshift::eval::worst_edge_distortion(topo, a, b, &refined, 0.5)
+                >= edge_length_distortion(topo, a, b, &refined, 0.5),
+            "the worst edge is at least the mean"
+        );
+    }
+    assert_eq!(
+        shapeshift::eval::intersecting_pairs(topo, set.pose(0)),
+        0,
+        "the star's rest pose does not pass through itself"
+    );
+}
+
+/// The pair's mms and refined frames at δ = ½ into `plain` and `refined`, checking that
+/// the refined one holds the δ-blend of the end poses' (capped) volumes within 0.1 %.
+fn midway_holding_volume(
+    set: &shapeshift::mesh::PoseSet,
+    interp: &Interpolator,
+    (i, j): (usize, usize),
+    scratch: &mut shapeshift::interp::FrameScratch,
+    plain: &mut Vec<Point>,
+    refined: &mut Vec<Point>,
+) {
+    interp
+        .frame(i, j, 0.5, InterpMethod::Mms, scratch, plain)
+        .unwrap();
+    interp
+        .frame_refined(i, j, 0.5, REFINED, scratch, refined)
+        .unwrap();
+    let v = |x: &[Point]| shapeshift::eval::volume(set.topology(), x).unwrap();
+    let target = 0.5 * (v(set.pose(i)) + v(set.pose(j)));
+    assert!(
+        (v(refined) - target).abs() <= 1e-3 * target.abs(),
+        "{i}→{j}: volume {} against {target} (mms {})",
+        v(refined),
+        v(plain)
+    );
 }

@@ -9,7 +9,8 @@ use anyhow::{bail, Result};
 use serde_json::{json, Map, Value};
 use shapeshift::eval::{
     area_distortion, bending_deviation, boundary_error, edge_length_distortion, flipped_triangles,
-    folded_triangles, inbetween_error, inverted_triangles, volume_change,
+    folded_triangles, inbetween_error, intersecting_pairs, inverted_triangles, volume_change,
+    worst_edge_distortion,
 };
 use shapeshift::interp::{FrameScratch, InterpMethod, Interpolation, Interpolator};
 use shapeshift::math::Point;
@@ -178,6 +179,8 @@ impl Evaluator<'_> {
                     "folded_triangles": folded_triangles(topo, a, b, x),
                     "inverted_triangles": inverted_triangles(topo, a, b, x),
                     "flipped_triangles": flipped_triangles(topo, a, b, x),
+                    "worst_edge": worst_edge_distortion(topo, a, b, x, delta),
+                    "intersecting_pairs": intersecting_pairs(topo, x),
                 }),
             );
         }
@@ -220,6 +223,8 @@ fn summarize(reports: &[Value], name: &str) -> Value {
         "folded_triangles",
         "inverted_triangles",
         "flipped_triangles",
+        "worst_edge",
+        "intersecting_pairs",
     ] {
         let v: Vec<f64> = reports.iter().filter_map(|r| at(r, k)).collect();
         let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
@@ -234,5 +239,32 @@ fn summarize(reports: &[Value], name: &str) -> Value {
         "frame_ms".into(),
         json!(ms.iter().sum::<f64>() / ms.len().max(1) as f64),
     );
+    if name != "mms" && reports.iter().all(|r| r["methods"].get("mms").is_some()) {
+        out.insert("worse_than_mms".into(), worse_than_mms(reports, name));
+    }
+    Value::Object(out)
+}
+
+/// Of every pair's frames at [`DELTAS`], how many are worse under method `name` than
+/// under mms on the measures a refinement must not worsen (volume beyond rounding).
+fn worse_than_mms(reports: &[Value], name: &str) -> Value {
+    let mut out = Map::new();
+    let frames = reports.len() * DELTAS.len();
+    for (k, slack) in [
+        ("worst_edge", 0.0),
+        ("intersecting_pairs", 0.0),
+        ("volume", 1e-9),
+    ] {
+        let worse = reports
+            .iter()
+            .flat_map(|r| DELTAS.map(|d| (r, format!("{d}"))))
+            .filter(|(r, d)| {
+                let at = |m: &str| r["methods"][m]["distortion"][d.as_str()][k].as_f64();
+                matches!((at(name), at("mms")), (Some(a), Some(b)) if a > b + slack)
+            })
+            .count();
+        out.insert(k.into(), json!(worse));
+    }
+    out.insert("frames".into(), json!(frames));
     Value::Object(out)
 }

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::geom::{rigid_fit, triangle_normal};
+use crate::geom::{crossing_pairs, enclosed_volume, rigid_fit, triangle_normal, Caps};
 use crate::math::{Aabb, Point, Vector};
 use crate::mesh::Topology;
 
@@ -19,18 +19,36 @@ pub fn inbetween_error(frame: &[Point], truth: &[Point], diagonal: f64) -> f64 {
     sum / frame.len().max(1) as f64 / diagonal
 }
 
-/// Mean of |x(δ) − lerp(x(0), x(1), δ)| / lerp(x(0), x(1), δ) over `(x(0), x(1), x(δ))`,
+/// |x(δ) − lerp(x(0), x(1), δ)| / lerp(x(0), x(1), δ) of each `(x(0), x(1), x(δ))`,
 /// skipping elements whose expected value is zero.
-fn mean_relative_deviation(values: impl Iterator<Item = (f64, f64, f64)>, delta: f64) -> f64 {
-    let (sum, n) = values.fold((0.0, 0usize), |(sum, n), (a, b, x)| {
+fn relative_deviations(
+    values: impl Iterator<Item = (f64, f64, f64)>,
+    delta: f64,
+) -> impl Iterator<Item = f64> {
+    values.filter_map(move |(a, b, x)| {
         let expect = a * (1.0 - delta) + b * delta;
-        if expect > 0.0 {
-            (sum + (x - expect).abs() / expect, n + 1)
-        } else {
-            (sum, n)
-        }
-    });
+        (expect > 0.0).then(|| (x - expect).abs() / expect)
+    })
+}
+
+/// The mean of [`relative_deviations`].
+fn mean_relative_deviation(values: impl Iterator<Item = (f64, f64, f64)>, delta: f64) -> f64 {
+    let (sum, n) =
+        relative_deviations(values, delta).fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
     sum / n.max(1) as f64
+}
+
+/// Each edge's length in the start, the end and the frame.
+fn edge_lengths<'a>(
+    topo: &'a Topology,
+    start: &'a [Point],
+    end: &'a [Point],
+    frame: &'a [Point],
+) -> impl Iterator<Item = (f64, f64, f64)> + 'a {
+    let len = |x: &[Point], e: &[u32; 2]| (x[e[0] as usize] - x[e[1] as usize]).norm();
+    topo.edges()
+        .iter()
+        .map(move |e| (len(start, e), len(end, e), len(frame, e)))
 }
 
 /// Mean over edges of |l(δ) − lerp(l(0), l(1), δ)| / lerp(l(0), l(1), δ).
@@ -41,13 +59,7 @@ pub fn edge_length_distortion(
     frame: &[Point],
     delta: f64,
 ) -> f64 {
-    let len = |x: &[Point], e: &[u32; 2]| (x[e[0] as usize] - x[e[1] as usize]).norm();
-    mean_relative_deviation(
-        topo.edges()
-            .iter()
-            .map(|e| (len(start, e), len(end, e), len(frame, e))),
-        delta,
-    )
+    mean_relative_deviation(edge_lengths(topo, start, end, frame), delta)
 }
 
 /// The same for triangle areas.
@@ -118,12 +130,16 @@ pub fn bending_deviation(
     sum / n.max(1) as f64
 }
 
-/// Signed volume enclosed by the triangles (for a closed, outward-oriented surface).
-pub fn volume(topo: &Topology, x: &[Point]) -> f64 {
-    crate::geom::signed_volume(topo.triangles(), x)
+/// Signed volume enclosed by the triangles (outward-oriented), an open surface's with
+/// each boundary loop capped by a fan to its centroid ([`crate::geom::Caps`]); `None`
+/// where an edge has more than two triangles or the orientation is not consistent.
+pub fn volume(topo: &Topology, x: &[Point]) -> Option<f64> {
+    let caps = Caps::new(topo.triangles(), topo.vertex_count())?;
+    Some(enclosed_volume(topo.triangles(), &caps, x))
 }
 
-/// |V(δ) − lerp(V(0), V(1), δ)| / |lerp(V(0), V(1), δ)|.
+/// |V(δ) − lerp(V(0), V(1), δ)| / |lerp(V(0), V(1), δ)|, V the capped volume of
+/// [`volume`]; 0 where it has none.
 pub fn volume_change(
     topo: &Topology,
     start: &[Point],
@@ -131,8 +147,36 @@ pub fn volume_change(
     frame: &[Point],
     delta: f64,
 ) -> f64 {
-    let expect = volume(topo, start) * (1.0 - delta) + volume(topo, end) * delta;
-    (volume(topo, frame) - expect).abs() / expect.abs().max(1e-300)
+    let Some(caps) = Caps::new(topo.triangles(), topo.vertex_count()) else {
+        return 0.0;
+    };
+    let v = |x: &[Point]| enclosed_volume(topo.triangles(), &caps, x);
+    let expect = v(start) * (1.0 - delta) + v(end) * delta;
+    (v(frame) - expect).abs() / expect.abs().max(1e-300)
+}
+
+/// The largest |l(δ) − lerp(l(0), l(1), δ)| / lerp(l(0), l(1), δ) over the edges: the
+/// worst single edge (the mean is [`edge_length_distortion`]).
+pub fn worst_edge_distortion(
+    topo: &Topology,
+    start: &[Point],
+    end: &[Point],
+    frame: &[Point],
+    delta: f64,
+) -> f64 {
+    relative_deviations(edge_lengths(topo, start, end, frame), delta).fold(0.0, f64::max)
+}
+
+/// Pairs of triangles that share no vertex and cross each other at `x` (an edge of
+/// one passes through the other): the surface passing through itself.
+pub fn intersecting_pairs(topo: &Topology, x: &[Point]) -> usize {
+    let edges = topo.edges();
+    let mean = edges
+        .iter()
+        .map(|e| (x[e[0] as usize] - x[e[1] as usize]).norm())
+        .sum::<f64>()
+        / edges.len().max(1) as f64;
+    crossing_pairs(topo.triangles(), x, 2.0 * mean).len()
 }
 
 /// Triangles folded over in the frame: facing away from a neighbour (normals' dot < 0)
@@ -274,6 +318,18 @@ mod tests {
         assert!((edge_length_distortion(&topo, &x, &x, &half, 0.5) - 0.5).abs() < 1e-12);
         assert!((area_distortion(&topo, &x, &x, &half, 0.5) - 0.75).abs() < 1e-12);
         assert_eq!(boundary_error(&x, &x), 0.0);
+        // Scaled by half: every edge is off by half, the worst too.
+        assert!((worst_edge_distortion(&topo, &x, &x, &half, 0.5) - 0.5).abs() < 1e-12);
+        assert_eq!(intersecting_pairs(&topo, &x), 0);
+        // A third triangle stabbed through the square's first one.
+        let mut pierced = x.clone();
+        pierced.extend([
+            Point::new(0.7, 0.2, -0.5),
+            Point::new(0.7, 0.2, 0.5),
+            Point::new(1.5, -0.5, 0.5),
+        ]);
+        let stabbed = Topology::new(7, vec![[0, 1, 2], [0, 2, 3], [4, 5, 6]]);
+        assert_eq!(intersecting_pairs(&stabbed, &pierced), 1);
         assert!((boundary_error(&half, &x) - (0.5 * 2f64.sqrt()) / 2f64.sqrt()).abs() < 1e-12);
     }
 
@@ -356,7 +412,7 @@ mod tests {
             Point::new(0.0, 1.0, 0.0),
             Point::new(0.0, 0.0, 1.0),
         ];
-        assert!((volume(&tet, &p) - 1.0 / 6.0).abs() < 1e-12);
+        assert!((volume(&tet, &p).unwrap() - 1.0 / 6.0).abs() < 1e-12);
         let big: Vec<Point> = p.iter().map(|q| Point::from(q.coords * 2.0)).collect();
         assert!((volume_change(&tet, &p, &p, &big, 0.5) - 7.0).abs() < 1e-9);
     }

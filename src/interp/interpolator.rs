@@ -13,7 +13,7 @@ use super::poisson::{pose_gradients, BatchScratch, PoissonScratch, PoissonSystem
 use super::pose_transform::Hierarchy;
 use super::refine::{self, RefineScratch, Shell};
 use super::{Cancel, InterpError, InterpMethod, Interpolation};
-use crate::geom::{signed_volume, slerp, RigidTransform};
+use crate::geom::{enclosed_volume, slerp, Caps, RigidTransform};
 use crate::math::{Matrix3, Point, Rotation, Vector};
 use crate::mesh::PoseSet;
 use crate::mms::PoseConfiguration;
@@ -59,9 +59,10 @@ pub struct Interpolator {
     reference: Vec<Point>,
     /// The welded triangles (the refinement's local step reads their corners).
     triangles: Vec<[u32; 3]>,
-    /// Each pose's volume where the surface is closed (no boundary edge): the
-    /// refinement holds a frame's volume to their blend.
+    /// Each pose's volume (an open surface's with its boundary loops capped) where the
+    /// surface has an inside: the refinement holds a frame's volume to their blend.
     volumes: Option<Vec<f64>>,
+    caps: Caps,
     /// The refinement's edges, hinges, the poses' lengths and angles and its
     /// preconditioner's pattern, built on the first refined frame.
     shell: Shell,
@@ -116,6 +117,7 @@ impl Interpolator {
         let pin_root = pins::roots(system.pins(), topo, &labels, &config.parents);
         let pin_residual =
             pins::residuals(system.pins(), &pin_root, &global, set.poses(), &reference);
+        let caps = Caps::new(topo.triangles(), topo.vertex_count());
         Ok(Interpolator {
             poses: set.poses().to_vec(),
             labels,
@@ -127,14 +129,13 @@ impl Interpolator {
             system,
             reference,
             triangles: topo.triangles().to_vec(),
-            volumes: (topo.boundary_edge_count() == 0 && topo.non_manifold_edge_count() == 0).then(
-                || {
-                    set.poses()
-                        .iter()
-                        .map(|p| signed_volume(topo.triangles(), p))
-                        .collect()
-                },
-            ),
+            volumes: caps.as_ref().map(|caps| {
+                set.poses()
+                    .iter()
+                    .map(|p| enclosed_volume(topo.triangles(), caps, p))
+                    .collect()
+            }),
+            caps: caps.unwrap_or_default(),
             shell: Shell::default(),
             corrections: Corrections::default(),
         })
@@ -267,7 +268,8 @@ impl Interpolator {
             correction::apply(&c, w, out);
         }
         let volume = self.blended_volume(&weights);
-        refine::hold_along_normals(&self.triangles, volume, &mut scratch.refine, out);
+        let mesh = (self.triangles.as_slice(), &self.caps);
+        refine::hold_along_normals(mesh, volume, &mut scratch.refine, out);
         Ok(())
     }
 
@@ -299,13 +301,14 @@ impl Interpolator {
         let d = key.delta();
         let mut solved = std::mem::take(&mut scratch.node_solved);
         let mut refined = std::mem::take(&mut scratch.node_refined);
-        let mut built = self.frame(key.from, key.to, d, key.method, scratch, &mut solved);
-        if built.is_ok() {
-            refined.clone_from(&solved);
-            let weights = [(key.from, 1.0 - d), (key.to, d)];
-            // A node stopped half way is not kept.
-            built = self.refine(&weights, key.refine, scratch, &mut refined);
-        }
+        let built = self
+            .frame(key.from, key.to, d, key.method, scratch, &mut solved)
+            .and_then(|()| {
+                refined.clone_from(&solved);
+                let weights = [(key.from, 1.0 - d), (key.to, d)];
+                // A node stopped half way is not kept.
+                self.refine(&weights, key.refine, scratch, &mut refined)
+            });
         let c = built.map(|()| correction::correction(&refined, &solved));
         scratch.node_solved = solved;
         scratch.node_refined = refined;
@@ -341,6 +344,7 @@ impl Interpolator {
             &self.shell,
             &self.system,
             &self.triangles,
+            &self.caps,
             &self.poses,
             weights,
             volume,
@@ -349,8 +353,8 @@ impl Interpolator {
             poisson,
             r,
             out,
-        )?;
-        Ok(())
+        )
+        .map_err(InterpError::from)
     }
 
     /// The frame of keyframe sequence `keys` at `delta` ∈ [0, 1]: the keys are equally

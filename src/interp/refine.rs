@@ -7,16 +7,17 @@
 //! stiffness as a graph Laplacian: each edge weighted by its robust weight at the
 //! solved frame over its target length squared, factored once per frame
 //! (`edge_system`). An iteration costs one 3-column solve and one or two passes over
-//! the edges. On a closed mesh a volume term, then one Newton step, holds the volume
-//! to the poses' blend; a facing term keeps each triangle from turning over against
-//! the solved frame.
+//! the edges. A volume term, then one Newton step, holds the volume (an open mesh's
+//! with its boundary loops capped) to the poses' blend; a facing term keeps each
+//! triangle from turning over against the solved frame; and a wall keeps each edge's
+//! strain near or below the solved frame's worst.
 
 use std::sync::OnceLock;
 
 use super::cancel::{Cancel, Cancelled};
 use super::edge_system::{EdgeFactor, EdgeSystem};
 use super::poisson::{PoissonScratch, PoissonSystem};
-use crate::geom::triangle_normal;
+use crate::geom::{triangle_normal, Caps};
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
 
@@ -34,6 +35,13 @@ const VOLUME: f64 = 100.0;
 /// frame, and the cosine (73°) past which it acts (measured in docs/decisions.md).
 const KEEP_FACING: f64 = 0.01;
 const FACING: f64 = 0.3;
+/// The strain wall: an edge whose relative strain passes this share of the solved
+/// frame's worst pays W ((|r| − r_cap) / r_cap)², so the robust energy's gathering of
+/// the residue on few edges seldom makes one worse than the solve left its worst.
+/// (0.9 and W = 0.3 never did on the cat and the horse, but cost the cat a flipped
+/// triangle; docs/decisions.md, "The strain wall".)
+const CAP_SHARE: f64 = 0.95;
+const CAP_WEIGHT: f64 = 0.1;
 /// Armijo's sufficient-decrease constant and the smallest step tried.
 const ARMIJO: f64 = 1e-4;
 const MIN_STEP: f64 = 1.0 / 1024.0;
@@ -182,8 +190,10 @@ pub struct RefineScratch {
     /// The preconditioner's edge weights and factor.
     weights: Vec<f64>,
     factor: EdgeFactor,
-    /// The volume the frame is held to (closed meshes): Σ_p w_p V_p.
+    /// The volume the frame is held to: Σ_p w_p V_p.
     volume: Option<f64>,
+    /// The strain wall's r_cap.
+    edge_cap: f64,
     /// Each triangle's unit normal in the solved frame.
     solved_normals: Vec<Vector>,
     g: Vec<Vector>,
@@ -195,13 +205,15 @@ pub struct RefineScratch {
 }
 
 /// `iterations` L-BFGS steps on the solved frame `out` towards the shell of the poses
-/// weighted by `weights`, then one Newton step of the volume (closed meshes: `volume`
-/// is the one held). The pinned and floating vertices stay where they are.
+/// weighted by `weights`, then one Newton step of the volume (`volume` is the one
+/// held, `caps` close an open mesh). The pinned and floating vertices stay where they
+/// are.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn refine(
     shell: &Shell,
     system: &PoissonSystem,
     triangles: &[[u32; 3]],
+    caps: &Caps,
     poses: &[Vec<Point>],
     weights: &[(usize, f64)],
     volume: Option<f64>,
@@ -218,21 +230,34 @@ pub(super) fn refine(
     targets(data, weights, volume, scratch);
     unit_normals(triangles, out, &mut scratch.solved_normals);
     edge_weights(data, &scratch.length, out, &mut scratch.weights);
+    let worst = worst_strain(data, &scratch.length, out);
+    scratch.edge_cap = (CAP_SHARE * worst).max(EPS_EDGE);
     if !stiffness.factor(&scratch.weights, &mut scratch.factor) {
         tracing::warn!("the refinement's preconditioner did not factor: frame left as solved");
         return Ok(());
     }
     cancel.check()?;
-    minimise(data, stiffness, triangles, iterations, cancel, scratch, out)?;
-    hold(system, triangles, volume, poisson, scratch, out);
+    let mesh = (triangles, caps);
+    minimise(data, stiffness, mesh, iterations, cancel, scratch, out)?;
+    hold(system, mesh, volume, poisson, scratch, out);
     Ok(())
+}
+
+/// The largest relative strain |l − L| / L of an edge of `x` against the targets.
+fn worst_strain(data: &ShellData, length: &[f64], x: &[Point]) -> f64 {
+    data.edges
+        .iter()
+        .zip(length)
+        .filter(|(_, &l)| l > 0.0)
+        .map(|(&[i, j], &l)| ((x[j as usize] - x[i as usize]).norm() - l).abs() / l)
+        .fold(0.0, f64::max)
 }
 
 /// One Newton step of the frame `out`'s volume towards `volume` (closed meshes) along
 /// K⁻¹∇V.
 fn hold(
     system: &PoissonSystem,
-    triangles: &[[u32; 3]],
+    mesh: Mesh,
     volume: Option<f64>,
     poisson: &mut PoissonScratch,
     scratch: &mut RefineScratch,
@@ -240,10 +265,13 @@ fn hold(
 ) {
     if let Some(v) = volume {
         let RefineScratch { trial_g, dir, .. } = scratch;
-        volume_direction(system, triangles, poisson, trial_g, dir, out);
-        hold_volume(triangles, v, dir, out);
+        volume_direction(system, mesh, poisson, trial_g, dir, out);
+        hold_volume(mesh, v, dir, out);
     }
 }
+
+/// The triangles and the caps of their boundary loops.
+type Mesh<'a> = (&'a [[u32; 3]], &'a Caps);
 
 /// The preconditioner's weight of each edge at the solved frame `x`: the edge term's
 /// curvature along the edge, ρ'(r)/r / L² (its Gauss–Newton weight, with the robust
@@ -297,7 +325,7 @@ fn targets(data: &ShellData, weights: &[(usize, f64)], volume: Option<f64>, s: &
 fn minimise(
     data: &ShellData,
     stiffness: &EdgeSystem,
-    triangles: &[[u32; 3]],
+    mesh: Mesh,
     iterations: usize,
     cancel: &Cancel,
     sc: &mut RefineScratch,
@@ -317,6 +345,7 @@ fn minimise(
         y,
         weights,
         factor,
+        edge_cap,
         ..
     } = sc;
     let targets = Targets {
@@ -324,6 +353,7 @@ fn minimise(
         turn,
         volume: *volume,
         normals: solved_normals,
+        edge_cap: *edge_cap,
     };
     g.resize(n, Vector::zeros());
     trial_g.resize(n, Vector::zeros());
@@ -337,7 +367,7 @@ fn minimise(
         newest: 0,
         filled: 0,
     };
-    let mut f = energy(data, &targets, triangles, x, g);
+    let mut f = energy(data, &targets, mesh, x, g);
     let mut inv_c = 1.0;
     for _ in 0..iterations {
         cancel.check()?;
@@ -356,7 +386,7 @@ fn minimise(
             continue;
         }
         let Some(f_new) = backtrack(f, slope, x, dir, trial, |t| {
-            energy(data, &targets, triangles, t, trial_g)
+            energy(data, &targets, mesh, t, trial_g)
         }) else {
             return Ok(());
         };
@@ -457,17 +487,14 @@ struct Targets<'a> {
     volume: Option<f64>,
     /// The solved frame's unit normals, which the refinement must not turn over.
     normals: &'a [Vector],
+    /// The strain wall's r_cap.
+    edge_cap: f64,
 }
 
-/// The shell energy at `x` and its gradient in `g`: Σ_e ρ_ε((l − L)/L) +
-/// β Σ_h ρ_ε(θ − Θ) + w ((V − V*)/V*)² + the facing term ([`keep_facing`]).
-fn energy(
-    data: &ShellData,
-    t: &Targets,
-    triangles: &[[u32; 3]],
-    x: &[Point],
-    g: &mut [Vector],
-) -> f64 {
+/// The shell energy at `x` and its gradient in `g`: Σ_e ρ_ε((l − L)/L) + the strain
+/// wall + β Σ_h ρ_ε(θ − Θ) + w ((V − V*)/V*)² + the facing term ([`keep_facing`]).
+fn energy(data: &ShellData, t: &Targets, mesh: Mesh, x: &[Point], g: &mut [Vector]) -> f64 {
+    let triangles = mesh.0;
     g.iter_mut().for_each(|v| *v = Vector::zeros());
     let mut f = 0.0;
     for (&[i, j], &l) in data.edges.iter().zip(t.length) {
@@ -480,8 +507,14 @@ fn energy(
         let r = (len - l) / l;
         let (fv, root) = charbonnier(r, EPS_EDGE);
         f += fv;
-        // ρ'(r) / (L |e|), one division.
-        let de = e * (2.0 * EPS_EDGE * r / (root * l * len));
+        // ρ'(r), then over L |e|.
+        let mut dr = 2.0 * EPS_EDGE * r / root;
+        let over = r.abs() - t.edge_cap;
+        if over > 0.0 {
+            f += CAP_WEIGHT * over * over / (t.edge_cap * t.edge_cap);
+            dr += 2.0 * CAP_WEIGHT * over * r.signum() / (t.edge_cap * t.edge_cap);
+        }
+        let de = e * (dr / (l * len));
         g[j] += de;
         g[i] -= de;
     }
@@ -489,7 +522,7 @@ fn energy(
         f += hinge(x, h, target, g);
     }
     if let Some(v0) = t.volume {
-        f += volume_term(triangles, v0, x, g);
+        f += volume_term(mesh, v0, x, g);
     }
     f + keep_facing(triangles, t.normals, x, g)
 }
@@ -598,14 +631,15 @@ fn angle(s: f64, c: f64) -> f64 {
 }
 
 /// w ((V − V*)/V*)² and its gradient (∂V/∂x_a = (x_b × x_c)/6 per triangle).
-fn volume_term(triangles: &[[u32; 3]], target: f64, x: &[Point], g: &mut [Vector]) -> f64 {
-    let v: f64 = triangles
+fn volume_term((triangles, caps): Mesh, target: f64, x: &[Point], g: &mut [Vector]) -> f64 {
+    let v: f64 = (triangles
         .iter()
         .map(|t| {
             let [a, b, c] = t.map(|k| x[k as usize].coords);
             a.dot(&b.cross(&c))
         })
         .sum::<f64>()
+        + caps.volume6(x))
         / 6.0;
     let r = (v - target) / target;
     let c = VOLUME * 2.0 * r / (6.0 * target);
@@ -615,6 +649,7 @@ fn volume_term(triangles: &[[u32; 3]], target: f64, x: &[Point], g: &mut [Vector
         g[t[1] as usize] += cc.cross(&a) * c;
         g[t[2] as usize] += a.cross(&b) * c;
     }
+    caps.add_gradient6(x, c, g);
     VOLUME * r * r
 }
 
@@ -631,20 +666,20 @@ fn laplacian_form(data: &ShellData, weights: &[f64], s: &[Vector]) -> f64 {
 /// ∇V itself (each vertex along its area-weighted normal): no solve, for the small
 /// changes a blend of refined frames leaves.
 pub(super) fn hold_along_normals(
-    triangles: &[[u32; 3]],
+    mesh: Mesh,
     volume: Option<f64>,
     scratch: &mut RefineScratch,
     out: &mut [Point],
 ) {
     if let Some(v) = volume {
-        volume_gradient(triangles, out, &mut scratch.dir);
-        hold_volume(triangles, v, &scratch.dir, out);
+        volume_gradient(mesh, out, &mut scratch.dir);
+        hold_volume(mesh, v, &scratch.dir, out);
     }
 }
 
 /// ∇V at `x` (times 6): Σ over each vertex's triangles of the opposite edge's cross
-/// product.
-fn volume_gradient(triangles: &[[u32; 3]], x: &[Point], grad: &mut Vec<Vector>) {
+/// product, and the caps'.
+fn volume_gradient((triangles, caps): Mesh, x: &[Point], grad: &mut Vec<Vector>) {
     grad.clear();
     grad.resize(x.len(), Vector::zeros());
     for t in triangles {
@@ -653,25 +688,26 @@ fn volume_gradient(triangles: &[[u32; 3]], x: &[Point], grad: &mut Vec<Vector>) 
         grad[t[1] as usize] += c.cross(&a);
         grad[t[2] as usize] += a.cross(&b);
     }
+    caps.add_gradient6(x, 1.0, grad);
 }
 
 /// K⁻¹∇V at `x`: the smoothest change of the frame that moves its volume, in the
 /// Poisson energy's own metric.
 fn volume_direction(
     system: &PoissonSystem,
-    triangles: &[[u32; 3]],
+    mesh: Mesh,
     poisson: &mut PoissonScratch,
     grad: &mut Vec<Vector>,
     step: &mut Vec<Vector>,
     x: &[Point],
 ) {
-    volume_gradient(triangles, x, grad);
+    volume_gradient(mesh, x, grad);
     system.solve_vertex_rhs(|v| grad[v as usize], poisson, step);
 }
 
 /// One Newton step of the volume towards `target` along `step`: x += λ step with
 /// λ = (target − V) / (∇V · step).
-fn hold_volume(triangles: &[[u32; 3]], target: f64, step: &[Vector], x: &mut [Point]) {
+fn hold_volume((triangles, caps): Mesh, target: f64, step: &[Vector], x: &mut [Point]) {
     let (mut v, mut along) = (0.0, 0.0);
     for t in triangles {
         let [a, b, c] = t.map(|v| x[v as usize].coords);
@@ -679,6 +715,13 @@ fn hold_volume(triangles: &[[u32; 3]], target: f64, step: &[Vector], x: &mut [Po
         let (bc, ca, ab) = (b.cross(&c), c.cross(&a), a.cross(&b));
         v += a.dot(&bc);
         along += bc.dot(&da) + ca.dot(&db) + ab.dot(&dc);
+    }
+    if caps.loops() > 0 {
+        // The caps' share: their volume, and their gradient along the step.
+        v += caps.volume6(x);
+        let mut g = vec![Vector::zeros(); x.len()];
+        caps.add_gradient6(x, 1.0, &mut g);
+        along += dot(&g, step);
     }
     if along.is_nan() || along == 0.0 {
         return;
@@ -745,11 +788,15 @@ mod tests {
             turn: &turn,
             volume,
             normals: &normals,
+            // Below the targets' strain of 1 %, so the wall acts too.
+            edge_cap: 0.005,
         };
+        let caps = Caps::new(&tris, x.len()).unwrap();
+        let mesh = (tris.as_slice(), &caps);
         let mut g = vec![Vector::zeros(); x.len()];
         assert!(keep_facing(&tris, &normals, &x, &mut g) > 0.0);
         let mut g = vec![Vector::zeros(); x.len()];
-        energy(&data, &t, &tris, &x, &mut g);
+        energy(&data, &t, mesh, &x, &mut g);
         let mut scratch = g.clone();
         for v in 0..x.len() {
             for c in 0..3 {
@@ -757,8 +804,8 @@ mod tests {
                 let (mut up, mut down) = (x.clone(), x.clone());
                 up[v][c] += h;
                 down[v][c] -= h;
-                let fd = (energy(&data, &t, &tris, &up, &mut scratch)
-                    - energy(&data, &t, &tris, &down, &mut scratch))
+                let fd = (energy(&data, &t, mesh, &up, &mut scratch)
+                    - energy(&data, &t, mesh, &down, &mut scratch))
                     / (2.0 * h);
                 assert!(
                     (fd - g[v][c]).abs() <= 1e-6 * (1.0 + fd.abs()),
@@ -781,9 +828,11 @@ mod tests {
             turn: &turn,
             volume: None,
             normals: &normals,
+            edge_cap: EPS_EDGE,
         };
+        let caps = Caps::default();
         let mut g = vec![Vector::new(1.0, 1.0, 1.0); x.len()];
-        assert_eq!(energy(&data, &t, &tris, &x, &mut g), 0.0);
+        assert_eq!(energy(&data, &t, (&tris, &caps), &x, &mut g), 0.0);
         assert!(g.iter().all(|v| v.norm() < 1e-12));
     }
 
