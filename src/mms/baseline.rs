@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use super::clusters::connected_subsets;
-use super::extract::ExtractError;
+use super::error::ExtractError;
 use super::meanshift::{mean_shift, MeanShiftParams};
 use super::params::ExtractParams;
 use super::rotation_sequence::{RotationSequences, TriangleDeformation};

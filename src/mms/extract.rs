@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use super::baseline::plain_mean_shift;
 use super::config::{PoseConfiguration, TransformRecord};
 use super::erode::{erode, erode_by};
+use super::error::ExtractError;
 use super::hierarchy::build_hierarchy;
 use super::multiresolution::cluster_sequences;
 use super::multiresolution::multiresolution;
@@ -25,23 +26,6 @@ use crate::mesh::PoseSet;
 /// past ~20 there is nothing left to simplify; the service caps it lower, at
 /// `service::limits::MAX_LEVELS`, for time).
 pub const MAX_LEVELS: usize = 64;
-
-/// Why extraction refused to run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ExtractError {
-    #[error("extraction needs at least 2 poses, got {0}")]
-    TooFewPoses(usize),
-    #[error("invalid parameter {name} = {value}: {why}")]
-    Params {
-        name: &'static str,
-        value: f64,
-        why: String,
-    },
-    #[error("cancelled")]
-    Cancelled,
-    #[error("ran out of time: the extraction budget is {seconds} s (--extract-timeout)")]
-    OutOfTime { seconds: f64 },
-}
 
 /// Refuses parameters extraction cannot run with (also used by the service to answer
 /// an upload at once).

@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use super::extract::ExtractError;
+use super::error::ExtractError;
 use super::rotation_sequence::{l1_within, RotationSequences};
 use super::sequence_index::SequenceIndex;
 use super::stop::Stop;

@@ -17,6 +17,7 @@ mod bins;
 mod clusters;
 mod config;
 mod erode;
+mod error;
 mod extract;
 mod hierarchy;
 mod meanshift;
@@ -31,7 +32,8 @@ mod stop;
 
 pub use config::{PoseConfiguration, TransformRecord};
 pub use erode::{edge_rigidity, erode, erode_by, Erosion};
-pub use extract::{check as check_params, extract, extract_until, ExtractError};
+pub use error::ExtractError;
+pub use extract::{check as check_params, extract, extract_until};
 pub use hierarchy::{build_hierarchy, Hierarchy};
 pub use meanshift::{mean_shift, mean_shift_seeded, MeanShiftParams, MeanShiftResult};
 pub use params::{ErosionPriority, ExtractParams, Method};

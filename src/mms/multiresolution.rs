@@ -7,7 +7,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::clusters::{absorb_near, connected_subsets, grow_and_merge, FREE};
-use super::extract::ExtractError;
+use super::error::ExtractError;
 use super::meanshift::{mean_shift_seeded, MeanShiftParams, MeanShiftResult};
 use super::params::ExtractParams;
 use super::rotation_sequence::{

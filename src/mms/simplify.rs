@@ -13,7 +13,7 @@ use std::cmp::Ordering;
 
 use rayon::prelude::*;
 
-use super::extract::ExtractError;
+use super::error::ExtractError;
 use super::queue::MinQueue;
 use super::stop::Stop;
 use crate::math::{Point, Vector};

@@ -5,7 +5,7 @@
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::time::{Duration, Instant};
 
-use super::extract::ExtractError;
+use super::error::ExtractError;
 
 /// When an extraction must give up.
 #[derive(Clone, Copy, Debug, Default)]

@@ -6,10 +6,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::error::ServiceError;
+use super::lane::Lane;
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
-use super::work::Lane;
 use crate::interp::{Cancel, FrameScratch, InterpError, InterpMethod, Interpolation};
 use crate::math::Point;
 

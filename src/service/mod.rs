@@ -12,6 +12,7 @@ mod http;
 mod id;
 mod integral;
 mod jobs;
+mod lane;
 pub mod limits;
 mod memory;
 mod metrics;

@@ -19,6 +19,7 @@ use dashmap::DashMap;
 
 use super::error::ServiceError;
 use super::frames::{AnimationPlan, FramePlan};
+pub use super::lane::{Lane, INTERACTIVE_WORK};
 use super::sessions::Prepared;
 use crate::interp::Interpolation;
 
@@ -30,30 +31,6 @@ pub const REFINE_STEP: u64 = 3;
 /// Vertex-solves per sample of a rig's skin fit (the poses and the in-betweens fitted
 /// to: solving them, then eight rounds of weights and motions).
 pub const RIG_PER_SAMPLE: u64 = 3;
-/// Most work a request may be to run on the interactive pool (~0.1 s on one core,
-/// half on both: any frame of the cat, an unrefined frame of the cat ×16).
-pub const INTERACTIVE_WORK: u64 = 250_000;
-
-/// Which solver pool a request's work queues on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Lane {
-    /// Short queries: normal priority.
-    Interactive,
-    /// Long streams, animations, rigs, jobs: the lowest priority.
-    Bulk,
-}
-
-impl Lane {
-    /// The lane of a request of `work` vertex-solves.
-    pub fn of(work: u64) -> Lane {
-        if work <= INTERACTIVE_WORK {
-            Lane::Interactive
-        } else {
-            Lane::Bulk
-        }
-    }
-}
-
 /// Vertex-solves of `solves` frames and `refinements` refinements of `how.refine` steps
 /// over `vertices` vertices.
 pub fn units(vertices: usize, solves: usize, refinements: usize, how: Interpolation) -> u64 {

@@ -7,7 +7,7 @@ use std::fmt::Write;
 use serde_json::{json, Map};
 
 use super::glb_writer::{GlbBuilder, ARRAY_BUFFER};
-use super::round_trip::group_normals;
+use super::normals::group_normals;
 use crate::math::{Point, Vector};
 use crate::mesh::asset::{ObjAsset, ObjLine};
 use crate::mesh::Asset;

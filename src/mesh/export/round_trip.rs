@@ -5,6 +5,7 @@
 use serde_json::{json, Map, Value};
 
 use super::glb_writer::{GlbBuilder, ARRAY_BUFFER};
+use super::normals::group_normals;
 use super::tangents::tangents;
 use super::{frames, obj_round_trip};
 use crate::math::{Point, Vector};
@@ -84,34 +85,6 @@ impl<'a> Output<'a> {
             _ => frames::obj_frame(self.set.layout(), positions),
         }
     }
-}
-
-/// Area-weighted normals shared within each normal group of `asset`.
-pub(crate) fn group_normals(
-    asset: &Asset,
-    positions: &[Point],
-    triangles: &[[u32; 3]],
-    group_of: impl Fn(usize) -> usize,
-) -> Vec<Vector> {
-    let mut acc = vec![Vector::zeros(); asset.group_count];
-    for t in triangles {
-        let [a, b, c] = t.map(|v| positions[v as usize]);
-        let face = (b - a).cross(&(c - a));
-        for &v in t {
-            acc[group_of(v as usize)] += face;
-        }
-    }
-    (0..positions.len())
-        .map(|v| {
-            let n = acc[group_of(v)];
-            let len = n.norm();
-            if len > 0.0 && len.is_finite() {
-                n / len
-            } else {
-                Vector::z()
-            }
-        })
-        .collect()
 }
 
 fn f32s3<'v>(v: impl Iterator<Item = &'v Vector>) -> Vec<f32> {
