@@ -61,7 +61,7 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
     let rk = skin
         .animation(&interp, set, &keys, (keys.len() - 1) as f64)
         .expect("keys");
-    let glb = Output::new(set, asset).glb_rig(&skin, &rk);
+    let glb = Output::new(set, asset).glb_rig(&skin.welded(&rk));
     let rig_s = t.elapsed().as_secs_f64();
     let rmse = replay_rmse(set, &out.join(format!("{name}-rig.glb")), &glb, keys.len());
     // The skin alone (no correctives): linear blend skinning as Dem Bones makes it.
@@ -69,7 +69,7 @@ fn bench(name: &str, set: &PoseSet, asset: Option<&Asset>, out: &Path) {
         keys: rk.keys.clone(),
         correctives: Default::default(),
     };
-    let skin_glb = Output::new(set, asset).glb_rig(&skin, &bare);
+    let skin_glb = Output::new(set, asset).glb_rig(&skin.welded(&bare));
     let skin_rmse = replay_rmse(
         set,
         &out.join(format!("{name}-skin.glb")),

@@ -5,15 +5,25 @@
 //! poses of one character with one connectivity go in; near-rigid components and
 //! their hierarchy are extracted; in-between shapes swing limbs on arcs.
 //!
-//! The pipeline, one module per stage (lower modules never import higher ones):
+//! The pipeline, one module per stage, and the service over it. An arrow is an
+//! import: a module uses only those below it, and no file of `src/` imports one that
+//! imports it back (`tests/module_circles.rs`).
 //!
 //! ```text
-//! mesh   PoseSet: poses in, welded topology, glb/OBJ out        (DESIGN "Welding")
-//! geom   polar decomposition, deformation gradients, rigid fits
-//! mms    PoseConfiguration by multiresolution mean shift        (paper §4)
-//! eval   quality measures
-//! synth  synthetic articulated characters with known parts (test fixtures, demo)
+//! service  HTTP, sessions, jobs, storage        ──▶ interp, mms, mesh, synth, process
+//! interp   in-betweens, blends, refinement, rig ──▶ mms, mesh, geom        (paper §5–6)
+//! eval     quality measures                      ──▶ mesh, geom
+//! synth    synthetic characters with known parts ──▶ mesh      (test fixtures, demo)
+//! mms      PoseConfiguration by multiresolution  ──▶ mesh, geom            (paper §4)
+//!          mean shift
+//! mesh     PoseSet: poses in, welded topology,   ──▶ process       (DESIGN "Welding")
+//!          glb/OBJ out
+//! geom     polar decomposition, deformation gradients, rigid fits, volume, crossings
+//! math, union_find, process   vectors and rotations; disjoint sets; this process as
+//!                             shared storage sees it (host, pid)
 //! ```
+//!
+//! (Every module may also use `math` and `union_find`.)
 //!
 //! ## Glossary (term → type → paper)
 //!

@@ -49,15 +49,22 @@ fn module_of(rel: &Path) -> (ModPath, bool) {
     (m, facade)
 }
 
-/// The `use` statements of `text` (from `use` to `;`), comments dropped.
-fn use_statements(text: &str) -> Vec<(String, bool)> {
-    let code: String = text
+/// The code of `text` a build of the library reads: comments dropped, and the test
+/// module (from `#[cfg(test)]` on, at a file's end by habit) left out, since tests may
+/// use any fixture.
+fn library_code(text: &str) -> String {
+    let end = text.find("#[cfg(test)]").unwrap_or(text.len());
+    text[..end]
         .lines()
         .map(|l| l.split("//").next().unwrap_or(""))
         .collect::<Vec<_>>()
-        .join("\n");
+        .join("\n")
+}
+
+/// The `use` statements of `code` (from `use` to `;`), and whether each is `pub`.
+fn use_statements(code: &str) -> Vec<(String, bool)> {
     let mut out = Vec::new();
-    let mut rest = code.as_str();
+    let mut rest = code;
     while let Some(i) = rest.find("use ") {
         let before = &rest[..i];
         let line_start = before.rfind('\n').map_or(0, |k| k + 1);
@@ -73,6 +80,32 @@ fn use_statements(text: &str) -> Vec<(String, bool)> {
             ));
         }
         rest = &rest[i + end + 1..];
+    }
+    out
+}
+
+/// The paths written out in `code` outside `use` lines (`&crate::interp::Skin`).
+fn inline_paths(code: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    for line in code
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("use ") && !l.trim_start().starts_with("pub use "))
+    {
+        let mut rest = line;
+        while let Some(i) = rest.find("crate::") {
+            let tail = &rest[i..];
+            let end = tail
+                .find(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+                .unwrap_or(tail.len());
+            out.push(
+                tail[..end]
+                    .split("::")
+                    .filter(|s| !s.is_empty())
+                    .map(String::from)
+                    .collect(),
+            );
+            rest = &tail[end..];
+        }
     }
     out
 }
@@ -142,7 +175,9 @@ fn absolute(path: &[String], module: &ModPath, facade: bool) -> Option<ModPath> 
                 segs.next();
             }
         }
-        _ => return None,
+        // A bare path starts at the module itself (a façade's `pub use child::X`, or
+        // an outside crate, which then resolves to no file of ours).
+        _ => {}
     }
     here.extend(segs.cloned());
     Some(here)
@@ -181,10 +216,11 @@ fn graph() -> BTreeMap<ModPath, BTreeSet<ModPath>> {
     let mut files = BTreeMap::new();
     for path in paths {
         let (module, facade) = module_of(path.strip_prefix(&src).unwrap());
-        let text = std::fs::read_to_string(&path).unwrap();
-        let uses = use_statements(&text)
+        let code = library_code(&std::fs::read_to_string(&path).unwrap());
+        let uses = use_statements(&code)
             .into_iter()
             .flat_map(|(tree, public)| expand(&tree).into_iter().map(move |p| (p, public)))
+            .chain(inline_paths(&code).into_iter().map(|p| (p, false)))
             .filter_map(|(p, public)| Some((absolute(&p, &module, facade)?, public)))
             .collect();
         files.insert(
@@ -284,6 +320,28 @@ fn no_file_of_src_imports_a_file_that_imports_it_back() {
         })
         .collect();
     assert!(found.is_empty(), "import circles:\n{}", found.join("\n"));
+}
+
+#[test]
+fn the_librarys_modules_import_one_way() {
+    // The files' graph with each file taken as its top module (crate::mms::extract as
+    // crate::mms): lib.rs's map, which has no arrow back.
+    let mut modules: BTreeMap<ModPath, BTreeSet<ModPath>> = BTreeMap::new();
+    for (file, targets) in graph() {
+        let top = |m: &ModPath| m[..m.len().min(2)].to_vec();
+        let out = modules.entry(top(&file)).or_default();
+        out.extend(targets.iter().map(top).filter(|t| *t != top(&file)));
+    }
+    let found: Vec<String> = circles(&modules)
+        .iter()
+        .map(|c| {
+            c.iter()
+                .map(|m| m.join("::"))
+                .collect::<Vec<_>>()
+                .join(" ↔ ")
+        })
+        .collect();
+    assert!(found.is_empty(), "module circles:\n{}", found.join("\n"));
 }
 
 #[test]

@@ -49,7 +49,7 @@ fn check_rig(
     let seconds = (keys.len() - 1) as f64;
     let skin = Skin::fit(&interp, set, cfg, &Cancel::never()).unwrap();
     let anim = skin.animation(&interp, set, keys, seconds).unwrap();
-    let glb = Output::new(set, asset).glb_rig(&skin, &anim);
+    let glb = Output::new(set, asset).glb_rig(&skin.welded(&anim));
     let file = dir.join("rig.glb");
     write_atomic(&file, &glb).unwrap();
     let mut times: Vec<f64> = (0..keys.len()).map(|k| k as f64).collect();
@@ -197,7 +197,7 @@ fn the_rig_of_the_cat_and_the_horse_replays_their_poses() {
     let skin = Skin::fit(&interp, &set, &cfg, &Cancel::never()).unwrap();
     let output = Output::new(&set, Some(&asset));
     let anim = skin.animation(&interp, &set, &keys, 239.0 / 24.0).unwrap();
-    let rig = output.glb_rig(&skin, &anim);
+    let rig = output.glb_rig(&skin.welded(&anim));
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
     let frames: Vec<Vec<Point>> = (0..240)

@@ -36,7 +36,7 @@ pub fn run(
     )?;
     write_atomic(
         &args.out,
-        &Output::new(&set, Some(&asset)).glb_rig(&skin, &anim),
+        &Output::new(&set, Some(&asset)).glb_rig(&skin.welded(&anim)),
     )?;
     eprintln!(
         "{} joints, {} of {} vertices in the bands between components, {} keys and {} correctives over {:.3} s",

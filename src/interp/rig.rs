@@ -259,6 +259,18 @@ pub struct RigAnimation {
     pub correctives: Correctives,
 }
 
+impl Skin {
+    /// The skin with `anim`'s keys and correctives, as the glb writer takes a rig.
+    pub fn welded<'a>(&'a self, anim: &'a RigAnimation) -> crate::mesh::export::WeldedRig<'a> {
+        crate::mesh::export::WeldedRig {
+            joints: &self.joints,
+            influences: &self.influences,
+            keys: &anim.keys,
+            correctives: &anim.correctives,
+        }
+    }
+}
+
 /// Per vertex the displacement d of its rest position x with Σ_j w_j M_j (x + d) = y,
 /// the pose's position: skinning is affine in d, with linear part L = Σ_j w_j R_j. L is
 /// a blend of rotations, near-singular only where they almost cancel; there its

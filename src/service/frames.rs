@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::error::ServiceError;
-use super::lane::Lane;
+use super::lane::{pool, Lane};
 use super::limits::{too_large, Limits, DELTA_RANGE, WEIGHT_RANGE};
 use super::metrics::Metrics;
 use super::sessions::Prepared;
@@ -397,7 +397,7 @@ impl RigPlan {
         let anim = skin
             .animation(&p.interp, &p.set, &self.keys, seconds)
             .map_err(|e| ServiceError::bad_request(e.to_string()))?;
-        Ok(p.output().glb_rig(&skin, &anim))
+        Ok(p.output().glb_rig(&skin.welded(&anim)))
     }
 }
 
@@ -712,57 +712,4 @@ pub(crate) async fn on_lane<T: Send + 'static>(
     });
     rx.await
         .map_err(|_| ServiceError::internal("the solver dropped the work"))?
-}
-
-/// The pool of `lane`.
-pub fn pool(lane: Lane) -> &'static rayon::ThreadPool {
-    match lane {
-        Lane::Interactive => solvers(),
-        Lane::Bulk => bulk_solvers(),
-    }
-}
-
-/// Threads of each solver pool: one per core.
-fn threads() -> usize {
-    std::thread::available_parallelism().map_or(2, |n| n.get())
-}
-
-/// The pool that solves short queries: one thread per core, normal priority.
-pub fn solvers() -> &'static rayon::ThreadPool {
-    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads())
-            .thread_name(|i| format!("solver-{i}"))
-            .build()
-            .expect("the solver thread pool")
-    })
-}
-
-/// The pool of long work (streams, animations, rigs and jobs over
-/// [`super::work::INTERACTIVE_WORK`]): one thread per core at the lowest priority, so
-/// the kernel runs a short query's solver first whenever both want a core, and the
-/// bulk work takes every core the queries leave.
-pub fn bulk_solvers() -> &'static rayon::ThreadPool {
-    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads())
-            .thread_name(|i| format!("bulk-{i}"))
-            .start_handler(|_| lowest_priority())
-            .build()
-            .expect("the bulk solver thread pool")
-    })
-}
-
-/// Nice 19 for the calling thread (Linux: a thread's nice value is its own).
-fn lowest_priority() {
-    #[cfg(target_os = "linux")]
-    // SAFETY: gettid and setpriority only read and set the calling thread's priority.
-    unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        if libc::setpriority(libc::PRIO_PROCESS, tid, 19) != 0 {
-            tracing::warn!("bulk solver thread: cannot lower its priority");
-        }
-    }
 }

@@ -18,7 +18,7 @@ pub use frames::{
 };
 pub(crate) use glb_writer::{GlbBuilder, ARRAY_BUFFER};
 pub use normals::vertex_normals;
-pub use round_trip::Output;
+pub use round_trip::{Output, WeldedRig};
 pub use skinned::{glb_skinned, Correctives, Rig, RigJoint, RigKey};
 pub(crate) use tangents::tangents;
 

@@ -44,19 +44,15 @@ impl<'a> Output<'a> {
 
     /// The rig (skin and correctives over the welded vertices, keys) as a glb: the
     /// asset with the deformed mesh skinned, or the bare mesh in the uploaded layout.
-    pub fn glb_rig(
-        &self,
-        skin: &crate::interp::Skin,
-        anim: &crate::interp::RigAnimation,
-    ) -> Vec<u8> {
+    pub fn glb_rig(&self, welded: &WeldedRig) -> Vec<u8> {
         let set = self.set;
         let weld = &set.weld_map().welded_of_uploaded;
         let influences: Vec<Vec<(u32, f64)>> = weld
             .iter()
-            .map(|&w| skin.influences[w as usize].clone())
+            .map(|&w| welded.influences[w as usize].clone())
             .collect();
         let rest = set.uploaded_positions(set.pose(set.reference()));
-        let c = &anim.correctives;
+        let c = welded.correctives;
         let correctives = super::Correctives {
             names: c.names.clone(),
             shapes: c.shapes.iter().map(|s| set.uploaded_positions(s)).collect(),
@@ -68,8 +64,8 @@ impl<'a> Output<'a> {
             correctives: &correctives,
             triangles: &set.layout().triangles,
             influences: &influences,
-            joints: &skin.joints,
-            keys: &anim.keys,
+            joints: welded.joints,
+            keys: welded.keys,
         };
         match self.asset.map(|a| (a, &a.kind)) {
             Some((a, AssetKind::Gltf(g))) => super::rig_round_trip::gltf_rig(g, a, set, &rig),
@@ -353,4 +349,13 @@ fn kept_animations(root: &mut Map<String, Value>, frozen: &[bool]) -> Vec<Value>
         kept.push(a);
     }
     kept
+}
+
+/// A rig over the welded vertices, as `interp::rig` fits it: the joints, each vertex's
+/// influences, the keys and the corrective shapes.
+pub struct WeldedRig<'a> {
+    pub joints: &'a [super::RigJoint],
+    pub influences: &'a [Vec<(u32, f64)>],
+    pub keys: &'a [super::RigKey],
+    pub correctives: &'a super::Correctives,
 }

@@ -11,13 +11,11 @@ mod middleware;
 mod probes;
 mod request;
 mod sessions;
+mod state;
 mod stream;
 mod upload;
 mod viewer;
 mod views;
-
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderValue, Method};
@@ -31,34 +29,9 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 pub use conn::Listener;
 pub use error::ApiError;
 pub use listen::{serve as serve_connections, ConnLimits};
+pub use state::{AppState, Peer, REPLICA_HEADER};
 
 use super::config::ServeConfig;
-use super::{fetch, limits, Metrics, Sessions};
-
-/// Shared state of the handlers.
-#[derive(Clone)]
-pub struct AppState {
-    pub sessions: Arc<Sessions>,
-    pub fetch: Arc<fetch::FetchPolicy>,
-    pub jobs: Arc<crate::service::jobs::Jobs>,
-    pub metrics: Arc<Metrics>,
-    pub token: Option<Arc<str>>,
-    pub draining: Arc<AtomicBool>,
-    /// This replica's name (as in `/healthz`), sent with every response.
-    pub replica: HeaderValue,
-    pub limits: limits::Limits,
-    /// Each client's work in flight (`--max-client-work`).
-    pub ledger: Arc<crate::service::work::Ledger>,
-}
-
-/// The address a request's connection came from (the listener sets it; requests
-/// handled in process have none and share one account).
-#[derive(Clone, Copy, Debug)]
-pub struct Peer(pub std::net::IpAddr);
-
-/// The response header that names the replica that answered: behind a load balancer it
-/// shows where a session's queries land.
-pub const REPLICA_HEADER: &str = "x-shapeshift-replica";
 
 /// Every route: (method, path, handler). The router is built from this table and the
 /// OpenAPI test reads it, so the two cannot drift apart silently.

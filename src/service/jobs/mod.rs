@@ -157,6 +157,30 @@ pub struct Jobs {
 }
 
 impl Jobs {
+    /// Checks a job's requests and that the queue has room for it; returns its frame
+    /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
+    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ServiceError> {
+        self.plan_requests(requests).map(|(total, _)| total)
+    }
+
+    /// [`Jobs::check_requests`], keeping the planned requests.
+    fn plan_requests(
+        &self,
+        requests: &[JobRequest],
+    ) -> Result<(usize, Vec<Planned>), ServiceError> {
+        let active = self
+            .map
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e.value().state.lock().map(|s| s.status),
+                    Ok(JobStatus::Queued | JobStatus::Running)
+                )
+            })
+            .count();
+        spec::plan_requests(requests, &self.limits.budget, active, self.limits.queue)
+    }
+
     /// Loads the stored jobs: unfinished ones are queued again (they run to the end,
     /// skipping outputs already written).
     pub fn load(
@@ -272,7 +296,7 @@ impl Jobs {
             )));
         }
         let (total, planned) = self.plan_requests(&spec.requests)?;
-        self.check_output_size(&planned, &s.meta().stats)?;
+        spec::check_output_size(&planned, &s.meta().stats, &self.limits.budget)?;
         let id = Id::random();
         let state = JobState {
             status: JobStatus::Queued,

@@ -173,7 +173,7 @@ impl Jobs {
         let work = Work::of(&planned);
         // One pass per solver thread.
         let stop = AtomicBool::new(false);
-        let passes = frames::solvers()
+        let passes = crate::service::lane::solvers()
             .current_num_threads()
             .min(work.chunks.len());
         let passes = (0..passes.max(1)).map(|_| self.help_with(job, &prep, &planned, &work, &stop));
@@ -337,7 +337,9 @@ impl Jobs {
         let work = Work::of(&planned);
         // This replica's other solver threads help too (from the last chunk back), so a
         // job keeps every core busy, as a replica elsewhere would.
-        let extra = frames::solvers().current_num_threads().saturating_sub(1);
+        let extra = crate::service::lane::solvers()
+            .current_num_threads()
+            .saturating_sub(1);
         let extra = extra.min(work.chunks.len().saturating_sub(1));
         let stop = AtomicBool::new(false);
         let runner = async {

@@ -3,8 +3,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{JobStatus, Jobs};
-
 use crate::service::error::ServiceError;
 use crate::service::frames::{self, AnimationPlan, FrameFormat, FramePlan, RigPlan};
 use crate::service::integral;
@@ -160,103 +158,83 @@ impl Planned {
     }
 }
 
-impl Jobs {
-    /// Checks a job's requests and that the queue has room for it; returns its frame
-    /// count. (Made before a job's upload becomes a session, so a refused job leaves none.)
-    pub fn check_requests(&self, requests: &[JobRequest]) -> Result<usize, ServiceError> {
-        self.plan_requests(requests).map(|(total, _)| total)
+/// A job's requests checked against `budget`, and the queue (`active` jobs queued or
+/// running, at most `queue`) checked for room: the frame count and the planned
+/// requests (sized once, reused by [`check_output_size`]).
+pub(super) fn plan_requests(
+    requests: &[JobRequest],
+    budget: &Limits,
+    active: usize,
+    queue: usize,
+) -> Result<(usize, Vec<Planned>), ServiceError> {
+    if requests.is_empty() {
+        return Err(ServiceError::bad_request(
+            "a job needs at least one request",
+        ));
     }
-
-    /// [`Jobs::check_requests`], keeping the planned requests (sized once, reused by the
-    /// output budget check).
-    pub(super) fn plan_requests(
-        &self,
-        requests: &[JobRequest],
-    ) -> Result<(usize, Vec<Planned>), ServiceError> {
-        if requests.is_empty() {
-            return Err(ServiceError::bad_request(
-                "a job needs at least one request",
-            ));
-        }
-        let mut total = 0;
-        let budget = &self.limits.budget;
-        let mut planned = Vec::with_capacity(requests.len());
-        for (k, r) in requests.iter().enumerate() {
-            let p = r
-                .plan(budget)
+    let mut total = 0;
+    let mut planned = Vec::with_capacity(requests.len());
+    for (k, r) in requests.iter().enumerate() {
+        let p = r
+            .plan(budget)
+            .map_err(|e| e.context(format!("request {k}")))?;
+        if let Planned::Frames(plan, ..) = &p {
+            plan.check_size(budget.max_frames)
                 .map_err(|e| e.context(format!("request {k}")))?;
-            if let Planned::Frames(plan, ..) = &p {
-                plan.check_size(budget.max_frames)
-                    .map_err(|e| e.context(format!("request {k}")))?;
-            }
-            total += p.frames();
-            planned.push(p);
         }
-        let active = self
-            .map
-            .iter()
-            .filter(|e| {
-                matches!(
-                    e.value().state.lock().map(|s| s.status),
-                    Ok(JobStatus::Queued | JobStatus::Running)
-                )
-            })
-            .count();
-        if active >= self.limits.queue {
-            return Err(ServiceError::Busy {
-                message: format!(
-                    "{active} jobs are queued or running (limit {}); retry later",
-                    self.limits.queue
-                ),
-                retry_after: crate::service::limits::JOB_RETRY_AFTER_S,
-            });
-        }
-        Ok((total, planned))
+        total += p.frames();
+        planned.push(p);
     }
-
-    /// Refuses a job whose outputs would not fit the disk budget, or with an animation
-    /// over the memory budget of one glb (sized from the session's vertex count).
-    pub(super) fn check_output_size(
-        &self,
-        planned: &[Planned],
-        stats: &SessionStats,
-    ) -> Result<(), ServiceError> {
-        let budget = &self.limits.budget;
-        let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
-        let mut bytes = 0u64;
-        for (k, p) in planned.iter().enumerate() {
-            if let Planned::Animation(a, _) = p {
-                budget
-                    .check_animation(a.frames, vertices, indices)
-                    .map_err(|e| e.context(format!("request {k}")))?;
-            }
-            bytes = bytes.saturating_add(p.bytes(vertices, indices));
-        }
-        let work = planned.iter().fold(0u64, |w, p| {
-            w.saturating_add(p.work(stats.vertices, stats.poses))
+    if active >= queue {
+        return Err(ServiceError::Busy {
+            message: format!("{active} jobs are queued or running (limit {queue}); retry later"),
+            retry_after: crate::service::limits::JOB_RETRY_AFTER_S,
         });
-        if work > budget.max_job_work {
-            return Err(crate::service::limits::too_large(
-                format!(
-                    "the job is {} M vertex-solves of work (about {:.0} s on one core); at most {} M",
-                    work / 1_000_000,
-                    crate::service::work::seconds(work),
-                    budget.max_job_work / 1_000_000
-                ),
-                "--max-job-work",
-            ));
-        }
-        if bytes > budget.max_job_bytes {
-            return Err(crate::service::limits::too_large(
-                format!(
-                    "the job's outputs would take {} MiB ({} vertices a frame); at most {} MiB",
-                    bytes >> 20,
-                    vertices,
-                    budget.max_job_bytes >> 20
-                ),
-                "--max-job-mb",
-            ));
-        }
-        Ok(())
     }
+    Ok((total, planned))
+}
+
+/// Refuses a job whose outputs would not fit the disk budget, or with an animation over
+/// the memory budget of one glb (sized from the session's vertex count).
+pub(super) fn check_output_size(
+    planned: &[Planned],
+    stats: &SessionStats,
+    budget: &Limits,
+) -> Result<(), ServiceError> {
+    let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
+    let mut bytes = 0u64;
+    for (k, p) in planned.iter().enumerate() {
+        if let Planned::Animation(a, _) = p {
+            budget
+                .check_animation(a.frames, vertices, indices)
+                .map_err(|e| e.context(format!("request {k}")))?;
+        }
+        bytes = bytes.saturating_add(p.bytes(vertices, indices));
+    }
+    let work = planned.iter().fold(0u64, |w, p| {
+        w.saturating_add(p.work(stats.vertices, stats.poses))
+    });
+    if work > budget.max_job_work {
+        return Err(crate::service::limits::too_large(
+            format!(
+                "the job is {} M vertex-solves of work (about {:.0} s on one core); at most {} M",
+                work / 1_000_000,
+                crate::service::work::seconds(work),
+                budget.max_job_work / 1_000_000
+            ),
+            "--max-job-work",
+        ));
+    }
+    if bytes > budget.max_job_bytes {
+        return Err(crate::service::limits::too_large(
+            format!(
+                "the job's outputs would take {} MiB ({} vertices a frame); at most {} MiB",
+                bytes >> 20,
+                vertices,
+                budget.max_job_bytes >> 20
+            ),
+            "--max-job-mb",
+        ));
+    }
+    Ok(())
 }

@@ -79,7 +79,7 @@ impl Prepared {
         &self,
         f: impl FnOnce(&mut (BatchScratch, Vec<Vec<crate::math::Point>>)) -> R,
     ) -> R {
-        let keep = crate::service::frames::solvers().current_num_threads();
+        let keep = crate::service::lane::solvers().current_num_threads();
         let make = || {
             (
                 self.interp.batch_scratch(BATCH_FRAMES),
