@@ -308,9 +308,9 @@ fn circles(edges: &BTreeMap<ModPath, BTreeSet<ModPath>>) -> Vec<Vec<ModPath>> {
     t.out
 }
 
-#[test]
-fn no_file_of_src_imports_a_file_that_imports_it_back() {
-    let found: Vec<String> = circles(&graph())
+/// Fails naming each circle of `edges`.
+fn assert_none(edges: &BTreeMap<ModPath, BTreeSet<ModPath>>, what: &str) {
+    let found: Vec<String> = circles(edges)
         .iter()
         .map(|c| {
             c.iter()
@@ -319,7 +319,12 @@ fn no_file_of_src_imports_a_file_that_imports_it_back() {
                 .join(" ↔ ")
         })
         .collect();
-    assert!(found.is_empty(), "import circles:\n{}", found.join("\n"));
+    assert!(found.is_empty(), "{what} circles:\n{}", found.join("\n"));
+}
+
+#[test]
+fn no_file_of_src_imports_a_file_that_imports_it_back() {
+    assert_none(&graph(), "import");
 }
 
 #[test]
@@ -332,16 +337,7 @@ fn the_librarys_modules_import_one_way() {
         let out = modules.entry(top(&file)).or_default();
         out.extend(targets.iter().map(top).filter(|t| *t != top(&file)));
     }
-    let found: Vec<String> = circles(&modules)
-        .iter()
-        .map(|c| {
-            c.iter()
-                .map(|m| m.join("::"))
-                .collect::<Vec<_>>()
-                .join(" ↔ ")
-        })
-        .collect();
-    assert!(found.is_empty(), "module circles:\n{}", found.join("\n"));
+    assert_none(&modules, "module");
 }
 
 #[test]
