@@ -39,7 +39,7 @@ const FACING: f64 = 0.3;
 /// frame's worst pays W ((|r| − r_cap) / r_cap)², so the robust energy's gathering of
 /// the residue on few edges seldom makes one worse than the solve left its worst.
 /// (0.9 and W = 0.3 never did on the cat and the horse, but cost the cat a flipped
-/// triangle; docs/decisions.md, "The strain wall".)
+/// triangle; docs/quality.md, "Keeping no worse than mms".)
 const CAP_SHARE: f64 = 0.95;
 const CAP_WEIGHT: f64 = 0.1;
 /// Armijo's sufficient-decrease constant and the smallest step tried.
