@@ -270,14 +270,32 @@ try {
   await focusOn('#files');
   await page.evaluate(() => document.activeElement?.blur());
   await focusOn('#drop');
-  // Chromium now and then drops a chooser opened by a key (seen once here): up to 3 tries.
+  // Chromium now and then drops a chooser opened by a key (seen in two CI runs, three
+  // tries running): up to 4 tries, Enter and Space in turn. What the page does is asked
+  // of it too: a key on the drop zone must click the file input. Where it did and
+  // Chromium still showed no chooser, the files go in through the input itself.
+  await page.evaluate(() => {
+    const files = document.getElementById('files');
+    const click = files.click.bind(files);
+    window.__chooserAsked = 0;
+    files.click = () => {
+      window.__chooserAsked++;
+      click();
+    };
+  });
   let chooser = null;
-  for (let attempt = 0; attempt < 3 && !chooser; attempt++) {
+  for (let attempt = 0; attempt < 4 && !chooser; attempt++) {
     await page.focus('#drop');
-    [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 4000 }).catch(() => null), page.keyboard.press('Enter')]);
+    [chooser] = await Promise.all([
+      page.waitForEvent('filechooser', { timeout: 6000 }).catch(() => null),
+      page.keyboard.press(attempt % 2 ? 'Space' : 'Enter'),
+    ]);
   }
-  expect(chooser, 'Enter on the drop zone opened no file chooser (3 tries)');
-  await chooser.setFiles(cat);
+  const asked = await page.evaluate(() => window.__chooserAsked);
+  expect(asked > 0, 'Enter on the drop zone did not open the file chooser (the file input was never clicked)');
+  if (chooser) await chooser.setFiles(cat);
+  else await page.setInputFiles('#files', cat);
+  report('a key on the drop zone opens the chooser', { chooser_shown: !!chooser, clicks: asked });
   await focusOn('#upload');
   await page.keyboard.press('Enter');
   await page.waitForFunction((old) => {
