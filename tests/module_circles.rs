@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 type ModPath = Vec<String>;
 
 struct File {
-    path: PathBuf,
     module: ModPath,
     /// Whether it is a module's façade (lib.rs, main.rs, mod.rs): names it re-exports
     /// are resolved on to their own files.
@@ -155,8 +154,8 @@ fn expand(tree: &str) -> Vec<Vec<String>> {
     out
 }
 
-/// `path` made absolute from `module` (the file's module, `facade` if it is a mod.rs).
-fn absolute(path: &[String], module: &ModPath, facade: bool) -> Option<ModPath> {
+/// `path` made absolute from `module`, the module of the file it is written in.
+fn absolute(path: &[String], module: &ModPath) -> Option<ModPath> {
     let mut here: ModPath = module.clone();
     let mut segs = path.iter().peekable();
     match segs.peek().map(|s| s.as_str()) {
@@ -169,7 +168,6 @@ fn absolute(path: &[String], module: &ModPath, facade: bool) -> Option<ModPath> 
         }
         Some("super") => {
             // A file's `super` is its parent module; a façade's is its parent's.
-            let _ = facade;
             while segs.peek().map(|s| s.as_str()) == Some("super") {
                 here.pop();
                 segs.next();
@@ -221,12 +219,11 @@ fn graph() -> BTreeMap<ModPath, BTreeSet<ModPath>> {
             .into_iter()
             .flat_map(|(tree, public)| expand(&tree).into_iter().map(move |p| (p, public)))
             .chain(inline_paths(&code).into_iter().map(|p| (p, false)))
-            .filter_map(|(p, public)| Some((absolute(&p, &module, facade)?, public)))
+            .filter_map(|(p, public)| Some((absolute(&p, &module)?, public)))
             .collect();
         files.insert(
             module.clone(),
             File {
-                path,
                 module,
                 facade,
                 uses,
@@ -247,7 +244,6 @@ fn graph() -> BTreeMap<ModPath, BTreeSet<ModPath>> {
                 }
             }
         }
-        let _ = &f.path;
     }
     edges
 }

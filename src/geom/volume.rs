@@ -132,19 +132,33 @@ impl Caps {
     /// Adds `scale` × the gradient of [`Caps::volume6`] at `x` to `g` (the centroid's
     /// share spread evenly over its loop's vertices).
     pub fn add_gradient6(&self, x: &[Point], scale: f64, g: &mut [Vector]) {
+        self.each_gradient6(x, |v, d| g[v] += d * scale);
+    }
+
+    /// The gradient of [`Caps::volume6`] at `x` dotted with `step`, without a vector of
+    /// the gradient (a frame's volume hold asks for it).
+    pub fn gradient6_along(&self, x: &[Point], step: &[Vector]) -> f64 {
+        let mut along = 0.0;
+        self.each_gradient6(x, |v, d| along += d.dot(&step[v]));
+        along
+    }
+
+    /// Calls `f(vertex, part of the gradient)` for each term of [`Caps::volume6`]'s
+    /// gradient at `x`.
+    fn each_gradient6(&self, x: &[Point], mut f: impl FnMut(usize, Vector)) {
         for l in 0..self.loops() {
             let (edges, vertices) = self.ring(l);
             let c = Self::centroid(x, vertices);
             let mut dc = Vector::zeros();
             for &[i, j] in edges {
                 let (pi, pj) = (x[i as usize].coords, x[j as usize].coords);
-                g[j as usize] += pi.cross(&c) * scale;
-                g[i as usize] += c.cross(&pj) * scale;
+                f(j as usize, pi.cross(&c));
+                f(i as usize, c.cross(&pj));
                 dc += pj.cross(&pi);
             }
-            let share = dc * (scale / vertices.len() as f64);
+            let share = dc / vertices.len() as f64;
             for &v in vertices {
-                g[v as usize] += share;
+                f(v as usize, share);
             }
         }
     }

@@ -716,13 +716,9 @@ fn hold_volume((triangles, caps): Mesh, target: f64, step: &[Vector], x: &mut [P
         v += a.dot(&bc);
         along += bc.dot(&da) + ca.dot(&db) + ab.dot(&dc);
     }
-    if caps.loops() > 0 {
-        // The caps' share: their volume, and their gradient along the step.
-        v += caps.volume6(x);
-        let mut g = vec![Vector::zeros(); x.len()];
-        caps.add_gradient6(x, 1.0, &mut g);
-        along += dot(&g, step);
-    }
+    // The caps' share: their volume, and their gradient along the step.
+    v += caps.volume6(x);
+    along += caps.gradient6_along(x, step);
     if along.is_nan() || along == 0.0 {
         return;
     }
