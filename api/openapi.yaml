@@ -75,7 +75,8 @@ info:
     [75 s] between requests; `--idle-timeout` [120 s] without a byte either way during
     a request; `--max-connections` [1,024, kept below the descriptor limit]: beyond it
     a few more connections are answered on `/healthz` and `/readyz` only, anything
-    else 503 `too_many_connections`. After SIGTERM open requests have
+    else 503 `too_many_connections` (past those, a new connection replaces the oldest
+    of them that has sent nothing yet). After SIGTERM open requests have
     `--shutdown-timeout` [20 s], then are cut; a running job releases its lease at once.
     - δ from −1 to 2 (0 and 1 are the end poses; outside [0, 1] the motion is
       extrapolated); blend weights, normalized to sum 1, each from −1 to 2 (negative

@@ -270,6 +270,21 @@ fn closed_within(s: &Server, bytes: &[u8], d: Duration) -> bool {
     tcp.read_to_end(&mut buf).is_ok()
 }
 
+/// The status line a connection that sends `bytes` is answered with (None: closed
+/// without an answer).
+fn status_line(s: &Server, bytes: &[u8]) -> Option<String> {
+    let mut tcp = TcpStream::connect(s.base.trim_start_matches("http://")).ok()?;
+    tcp.write_all(bytes).ok()?;
+    tcp.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut buf = Vec::new();
+    let _ = tcp.read_to_end(&mut buf);
+    let text = String::from_utf8_lossy(&buf);
+    text.lines()
+        .next()
+        .filter(|l| !l.is_empty())
+        .map(str::to_owned)
+}
+
 /// F4: slow-header, silent and idle keep-alive connections are closed after their
 /// timeouts; at the connection cap `/healthz` and `/readyz` still answer and other
 /// requests get a JSON 503; memory comes back after a flood.
@@ -309,9 +324,19 @@ fn connections_are_bounded_in_time_and_number() {
     // A flood of silent connections past the cap.
     let pid = s.pid();
     let before = rss_mb(pid, "VmRSS");
+    let opened = Instant::now();
     let flood: Vec<TcpStream> = (0..600)
         .filter_map(|_| TcpStream::connect(s.base.trim_start_matches("http://")).ok())
         .collect();
+    // A probe right behind the flood, while silent ones still hold the probes'
+    // places: its request line is seen on accept, and it is answered.
+    let line = status_line(&s, b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n");
+    println!(
+        "a probe {:?} after a flood of {} began: {line:?}",
+        opened.elapsed(),
+        flood.len()
+    );
+    assert_eq!(line.as_deref(), Some("HTTP/1.1 200 OK"));
     // The probes' places are free again once the flood's silent ones time out.
     std::thread::sleep(Duration::from_millis(800));
     let during = rss_mb(pid, "VmRSS");

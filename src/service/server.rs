@@ -162,16 +162,30 @@ pub enum ServeError {
     Task(#[from] tokio::task::JoinError),
 }
 
+/// Connections the kernel completes ahead of `accept`: a burst (a flood, many clients
+/// at once) waits there instead of having its SYNs dropped and resent a second later
+/// (the kernel caps it at `net.core.somaxconn`).
+const ACCEPT_BACKLOG: u32 = 1024;
+
+fn bind(addr: std::net::SocketAddr) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = if addr.is_ipv4() {
+        tokio::net::TcpSocket::new_v4()?
+    } else {
+        tokio::net::TcpSocket::new_v6()?
+    };
+    socket.set_reuseaddr(true)?;
+    socket.bind(addr)?;
+    socket.listen(ACCEPT_BACKLOG)
+}
+
 /// Runs the service on `config.addr` until SIGTERM/SIGINT, and prints
 /// `listening on http://ADDR` on stdout once it serves (tests and scripts wait for that
 /// line), then the viewer's link: to the demo session if one was made.
 pub async fn serve(config: ServeConfig) -> Result<(), ServeError> {
-    let listener = tokio::net::TcpListener::bind(config.addr)
-        .await
-        .map_err(|source| ServeError::Listen {
-            addr: config.addr,
-            source,
-        })?;
+    let listener = bind(config.addr).map_err(|source| ServeError::Listen {
+        addr: config.addr,
+        source,
+    })?;
     let service = Service::start(&config).await?;
     let addr = listener.local_addr()?;
     {

@@ -38,6 +38,13 @@ impl Listener {
     }
 }
 
+impl<T> JsonParseErrors<T> {
+    /// The socket underneath.
+    pub fn get_ref(&self) -> &T {
+        &self.inner
+    }
+}
+
 pub struct JsonParseErrors<T> {
     inner: T,
     replica: String,

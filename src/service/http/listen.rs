@@ -4,9 +4,10 @@
 //! below the file-descriptor limit (with a few more kept for the probes), and a
 //! deadline on shutdown after which open streams are cut.
 
+use std::collections::VecDeque;
 use std::future::Future;
 use std::pin::Pin;
-use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
 use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
@@ -18,7 +19,7 @@ use hyper::body::Incoming;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::TcpStream;
-use tokio::task::JoinSet;
+use tokio::task::{AbortHandle, JoinSet};
 use tower::ServiceExt as _;
 
 use super::conn::{JsonParseErrors, Listener};
@@ -87,6 +88,8 @@ pub async fn serve(
     let closed = Arc::new(AtomicUsize::new(0));
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let mut conns = JoinSet::new();
+    // Connections past the cap that have sent nothing yet, oldest first.
+    let mut silent = VecDeque::new();
     let cap = connection_cap(limits.max_connections);
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
@@ -103,22 +106,38 @@ pub async fn serve(
             () = &mut shutdown => break,
         };
         let n = open.load(Relaxed);
-        if n >= cap + PROBE_CONNECTIONS {
-            drop(tcp);
-            continue;
-        }
         let probes_only = n >= cap;
-        open.fetch_add(1, Relaxed);
+        if probes_only {
+            // Past the probe slots the newcomer takes the place of the oldest
+            // connection that has not said a word: a flood of silent ones cannot
+            // keep a probe behind it out.
+            silent.retain(|(h, heard): &(AbortHandle, Arc<AtomicBool>)| {
+                !h.is_finished() && !heard.load(Relaxed)
+            });
+            if n >= cap + PROBE_CONNECTIONS {
+                match silent.pop_front() {
+                    Some((oldest, _)) => oldest.abort(),
+                    None => {
+                        drop(tcp);
+                        continue;
+                    }
+                }
+            }
+        }
+        let heard = Arc::new(AtomicBool::new(false));
         let io = listener.wrap(tcp);
         let conn = Conn {
             app: app.clone(),
             peer: Peer(addr.ip()),
             probes_only,
+            heard: heard.clone(),
             limits,
-            open: open.clone(),
-            closed: closed.clone(),
+            count: Counted::new(&open, &closed),
         };
-        conns.spawn(conn.run(io, stop_rx.clone()));
+        let handle = conns.spawn(conn.run(io, stop_rx.clone()));
+        if probes_only {
+            silent.push_back((handle, heard));
+        }
     }
     drop(listener);
     tracing::info!(
@@ -142,14 +161,24 @@ pub async fn serve(
     Ok(finished.is_err())
 }
 
+/// Whether a connection past the cap sends a byte within its header timeout
+/// (peeked: it stays queued for hyper); until it does it may be closed for a newer one.
+async fn speaks(tcp: &TcpStream) -> bool {
+    let mut first = [0u8; 1];
+    let heard = tokio::time::timeout(PROBE_HEADER_TIMEOUT, tcp.peek(&mut first)).await;
+    matches!(heard, Ok(Ok(n)) if n > 0)
+}
+
 /// One accepted connection and what it needs to run.
 struct Conn {
     app: Router,
     peer: Peer,
     probes_only: bool,
+    /// Set when a connection past the cap has sent its first byte.
+    heard: Arc<AtomicBool>,
     limits: ConnLimits,
-    open: Arc<AtomicUsize>,
-    closed: Arc<AtomicUsize>,
+    /// Counted open from its accept (so that one aborted before it ran is counted out).
+    count: Counted,
 }
 
 impl Conn {
@@ -162,11 +191,16 @@ impl Conn {
             app,
             peer,
             probes_only,
+            heard,
             limits,
-            open,
-            closed,
+            count: _count,
         } = self;
-        let _count = Counted { open, closed };
+        if probes_only {
+            if !speaks(io.get_ref()).await {
+                return;
+            }
+            heard.store(true, Relaxed);
+        }
         let start = tokio::time::Instant::now();
         let phase = Arc::new(Phase::default());
         let counted = phase.clone();
@@ -252,6 +286,16 @@ fn over_capacity() -> Response<Body> {
 struct Counted {
     open: Arc<AtomicUsize>,
     closed: Arc<AtomicUsize>,
+}
+
+impl Counted {
+    fn new(open: &Arc<AtomicUsize>, closed: &Arc<AtomicUsize>) -> Counted {
+        open.fetch_add(1, Relaxed);
+        Counted {
+            open: open.clone(),
+            closed: closed.clone(),
+        }
+    }
 }
 
 impl Drop for Counted {
