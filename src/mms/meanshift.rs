@@ -130,7 +130,7 @@ fn shift(
 
 /// Mean shift over `points` with per-point kernel `weights` (areas) and `counts`
 /// (triangles represented, for the significance test); coinciding points are shifted
-/// once, as one ([`bins`](super::bins)).
+/// once, as one (`mms::bins`).
 /// Gives up when `stop` says so (checked between batches of seeds).
 pub fn mean_shift(
     points: &RotationSequences,

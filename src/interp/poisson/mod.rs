@@ -1,0 +1,413 @@
+//! The Poisson system of the reference pose (paper §5.4): least-squares vertex
+//! positions whose per-triangle gradients best match target gradients, with one
+//! pinned vertex per connected piece. Factored once (sparse Cholesky, faer); every
+//! frame is one back-substitution with three right-hand sides.
+//!
+//! Energy Σ_t A_t ‖Σ_k x_k ∇φ_kᵀ − T_t‖²_F over reference triangles t (area A_t, hat
+//! function gradients ∇φ_k). Normal equations: K x = b with
+//! K_ik = Σ_t A_t ∇φ_i·∇φ_k (the cotangent Laplacian) and b_i = Σ_t A_t T_t ∇φ_i.
+//! A target T only acts through the triangle's plane, so a deformation gradient with
+//! any normal column gives the same frame; exact gradients reproduce a pose exactly.
+//!
+//! The module's files, in the order a frame meets them: [`assembly`] builds K from the
+//! reference triangles (and the pins, one per piece); [`factor`] factors it and keeps
+//! the factor in the form our solves read; [`rhs`] builds a frame's right-hand side
+//! from its target gradients; [`substitute`] runs the two triangular solves (with
+//! their AVX dispatch); [`batch`] does the same for up to [`BATCH_FRAMES`] frames at
+//! once, their columns as SIMD lanes.
+
+mod assembly;
+mod batch;
+mod factor;
+mod rhs;
+mod substitute;
+#[cfg(test)]
+mod tests;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::cholesky::LltRef;
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::{Conj, Mat, Par};
+
+use crate::math::{Matrix3, Point, Vector};
+use crate::mesh::Topology;
+
+pub(super) use assembly::lower_csc;
+pub use assembly::pose_gradients;
+use assembly::{assemble, pins_of_pieces, triangle_geometry, Numbering};
+pub use batch::{BatchScratch, BATCH_FRAMES};
+use factor::{factorize, Factor, Own};
+use rhs::{rhs_terms, RhsTerm, SPLIT_TERMS};
+
+/// Why the system could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoissonError {
+    #[error("the mesh has no triangle with non-zero area in the reference pose")]
+    NoArea,
+    #[error("sparse Cholesky failed: {0}")]
+    Factorization(String),
+}
+
+/// The factored system of a reference pose; `Send + Sync`, shared by all frames.
+pub struct PoissonSystem {
+    vertex_count: usize,
+    /// The right-hand side's terms, one per non-degenerate triangle, and each term's
+    /// weighted gradients (apart: a caller with its own products never reads them).
+    terms: Vec<RhsTerm>,
+    term_grads: Vec<[Vector; 2]>,
+    /// Each term's A∇φᵢ·∇φⱼ for i, j ∈ {0, 1}: (00, 01, 11), for targets given as
+    /// corner positions ([`Self::solve_corners`]).
+    term_gram: Vec<[f64; 3]>,
+    /// Row of each free vertex in the reduced system, `None` if pinned or unused.
+    row: Vec<Option<u32>>,
+    /// One pinned vertex per connected piece (of the non-degenerate triangles).
+    pins: Vec<u32>,
+    /// Vertices no non-degenerate triangle uses: their position comes from the caller.
+    floating: Vec<u32>,
+    /// K restricted to (free row, index into `pins`): b −= K_ip · x_p.
+    coupling: Vec<(u32, u32, f64)>,
+    free_count: usize,
+    factor: Factor,
+}
+
+/// Per-thread workspace of [`PoissonSystem::solve`]: no allocation per frame.
+pub struct PoissonScratch {
+    /// Right-hand side, then solution, per reduced row (x, y, z).
+    x: Vec<[f64; 3]>,
+    /// The second half's right-hand side, on large systems ([`SPLIT_TERMS`]).
+    half: Vec<[f64; 3]>,
+    /// The columns split between two threads' substitutions, on large systems.
+    xy: Vec<[f64; 2]>,
+    z: Vec<[f64; 1]>,
+    /// faer's layout and workspace (supernodal factors only).
+    mat: Mat<f64>,
+    stack: MemBuffer,
+}
+
+impl PoissonSystem {
+    /// Builds and factors the system of `topo` in the `reference` positions. Each
+    /// connected piece gets one pinned vertex: the first of `preferred` in the piece,
+    /// else its lowest vertex.
+    pub fn new(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+    ) -> Result<PoissonSystem, PoissonError> {
+        Self::weighted(topo, reference, preferred, None)
+    }
+
+    /// As [`new`](Self::new), with a weight per triangle multiplying its area in the
+    /// energy (a stiffer triangle keeps its target gradient more closely).
+    pub fn weighted(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+        weights: Option<&[f64]>,
+    ) -> Result<PoissonSystem, PoissonError> {
+        Self::build(
+            topo,
+            reference,
+            preferred,
+            weights,
+            SupernodalThreshold::AUTO,
+            false,
+        )
+    }
+
+    /// [`weighted`](Self::weighted) with faer's choice of simplicial or supernodal
+    /// factorization overridden, and `faer_solve` keeping faer's own solve (tests of
+    /// every solve path). The steps: each
+    /// triangle's geometry, one pin per connected piece, the numbering of the free
+    /// vertices, assembly, factorization, and the right-hand side's terms.
+    fn build(
+        topo: &Topology,
+        reference: &[Point],
+        preferred: &[u32],
+        weights: Option<&[f64]>,
+        supernodal: SupernodalThreshold,
+        faer_solve: bool,
+    ) -> Result<PoissonSystem, PoissonError> {
+        let nv = topo.vertex_count();
+        let triangles = triangle_geometry(topo, reference, weights);
+        if triangles.iter().all(Option::is_none) {
+            return Err(PoissonError::NoArea);
+        }
+        let (pins, used) = pins_of_pieces(nv, &triangles, preferred);
+        let floating: Vec<u32> = (0..nv as u32).filter(|&v| !used[v as usize]).collect();
+        let mut rows = Numbering::new(&used, &pins);
+        let (triplets, mut coupling) = assemble(&triangles, &rows);
+        let n = rows.free as usize;
+        let (symbolic, values) = factorize(n, &triplets, supernodal)?;
+        let factor = if faer_solve {
+            Factor::faer(symbolic, values)
+        } else {
+            Factor::new(symbolic, values, n, &mut rows.row, &mut coupling)
+        };
+        let (terms, term_grads) = rhs_terms(&triangles, &rows.row);
+        let term_gram = terms
+            .iter()
+            .filter_map(|t| triangles[t.triangle as usize].as_ref())
+            .map(|g| {
+                let a = g.area;
+                [
+                    a * g.grad[0].dot(&g.grad[0]),
+                    a * g.grad[0].dot(&g.grad[1]),
+                    a * g.grad[1].dot(&g.grad[1]),
+                ]
+            })
+            .collect();
+        Ok(PoissonSystem {
+            vertex_count: nv,
+            terms,
+            term_grads,
+            term_gram,
+            row: rows.row,
+            pins,
+            floating,
+            coupling,
+            free_count: n,
+            factor,
+        })
+    }
+
+    /// The pinned vertex of each connected piece.
+    pub fn pins(&self) -> &[u32] {
+        &self.pins
+    }
+
+    /// Vertices no non-degenerate triangle uses (their position is the caller's).
+    pub fn floating(&self) -> &[u32] {
+        &self.floating
+    }
+
+    /// Bytes this system holds on the heap (geometry, numbering, the factor), for
+    /// cache accounting.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.terms.capacity() * size_of::<RhsTerm>()
+            + self.term_grads.capacity() * size_of::<[Vector; 2]>()
+            + self.term_gram.capacity() * size_of::<[f64; 3]>()
+            + self.row.capacity() * size_of::<Option<u32>>()
+            + (self.pins.capacity() + self.floating.capacity()) * 4
+            + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
+            + match &self.factor {
+                Factor::Own(own) => own.heap_bytes(),
+                // Values, their row indices, column pointers and permutations.
+                Factor::Faer { values, .. } => {
+                    values.capacity() * (8 + size_of::<usize>())
+                        + 4 * self.free_count * size_of::<usize>()
+                }
+            }
+    }
+
+    /// Each vertex's row in the reduced system (`None`: pinned or floating) and the
+    /// number of rows: the vertices a step of the positions may move.
+    pub(super) fn reduced_rows(&self) -> (&[Option<u32>], usize) {
+        (&self.row, self.free_count)
+    }
+
+    /// Entries of the Cholesky factor (its values, with a supernodal factor's dense
+    /// blocks whole): the size of another factor with this pattern.
+    pub fn factor_len(&self) -> usize {
+        match &self.factor {
+            Factor::Own(Own::Columns { values, .. } | Own::Supernodes { values, .. }) => {
+                values.len()
+            }
+            Factor::Faer { values, .. } => values.len(),
+        }
+    }
+
+    /// A workspace for [`solve`](Self::solve) (one per thread).
+    pub fn scratch(&self) -> PoissonScratch {
+        let (mat, stack) = match &self.factor {
+            Factor::Faer { solve_scratch, .. } => (
+                Mat::zeros(self.free_count, 3),
+                MemBuffer::new(*solve_scratch),
+            ),
+            Factor::Own(_) => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
+        };
+        let split = self.terms.len() >= SPLIT_TERMS;
+        PoissonScratch {
+            x: vec![[0.0; 3]; self.free_count],
+            half: vec![[0.0; 3]; if split { self.free_count } else { 0 }],
+            xy: Vec::with_capacity(if split { self.free_count } else { 0 }),
+            z: Vec::with_capacity(if split { self.free_count } else { 0 }),
+            mat,
+            stack,
+        }
+    }
+
+    /// Solves for the positions whose gradients best match `target(t)` for each welded
+    /// triangle t (degenerate triangles are not asked), with `pinned[k]` the position of
+    /// `pins()[k]` and `floating(v)` the position of each floating vertex.
+    pub fn solve(
+        &self,
+        target: impl Fn(usize) -> Matrix3 + Sync,
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
+        self.solve_products(
+            |term, t| {
+                let m = target(t);
+                self.term_grads[term].map(|g| m * g)
+            },
+            pinned,
+            floating,
+            scratch,
+            out,
+        )
+    }
+
+    /// K⁻¹ applied in place to the reduced right-hand side in `scratch.x`.
+    fn solve_in_place(&self, scratch: &mut PoissonScratch) {
+        match &self.factor {
+            Factor::Own(own)
+                if self.terms.len() >= SPLIT_TERMS && rayon::current_num_threads() > 1 =>
+            {
+                // x and y on one thread, z on the other (when there are two): each
+                // column's arithmetic is the same as in one pass, so are the results.
+                let PoissonScratch { x, xy, z, .. } = scratch;
+                xy.clear();
+                xy.extend(x.iter().map(|v| [v[0], v[1]]));
+                z.clear();
+                z.extend(x.iter().map(|v| [v[2]]));
+                rayon::join(|| own.substitute(xy), || own.substitute(z));
+                for ((v, a), b) in x.iter_mut().zip(xy.iter()).zip(z.iter()) {
+                    *v = [a[0], a[1], b[0]];
+                }
+            }
+            Factor::Own(own) => own.substitute(&mut scratch.x),
+            Factor::Faer {
+                symbolic, values, ..
+            } if !scratch.x.is_empty() => {
+                let (x, mat) = (&mut scratch.x, &mut scratch.mat);
+                for (r, v) in x.iter().enumerate() {
+                    for c in 0..3 {
+                        mat[(r, c)] = v[c];
+                    }
+                }
+                LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    mat.as_mut(),
+                    Par::Seq,
+                    MemStack::new(&mut scratch.stack),
+                );
+                for (r, v) in x.iter_mut().enumerate() {
+                    for c in 0..3 {
+                        v[c] = mat[(r, c)];
+                    }
+                }
+            }
+            Factor::Faer { .. } => {}
+        }
+    }
+
+    /// Solves K u = g with g given per vertex (the gradient of a function of the
+    /// positions): u is 0 at pinned and floating vertices, which no step moves.
+    pub fn solve_vertex_rhs(
+        &self,
+        g: impl Fn(u32) -> Vector,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Vector>,
+    ) {
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let b = g(v as u32);
+                scratch.x[*r as usize] = [b.x, b.y, b.z];
+            }
+        }
+        self.solve_in_place(scratch);
+        out.clear();
+        out.resize(self.vertex_count, Vector::zeros());
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let [a, b, c] = scratch.x[*r as usize];
+                out[v] = Vector::new(a, b, c);
+            }
+        }
+    }
+
+    /// [`Self::solve`] with each triangle's target given by corner positions X₀, X₁, X₂
+    /// as `corners(t)` = [X₀ − X₂, X₁ − X₂] (where the triangle sits does not matter):
+    /// the target gradient Σ_k X_k ∇φ_kᵀ times A∇φⱼ is Σ_k X_k (A∇φ_k·∇φⱼ).
+    pub fn solve_corners(
+        &self,
+        corners: impl Fn(usize) -> [Vector; 2] + Sync,
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
+        self.solve_products(
+            |term, t| {
+                let [d0, d1] = corners(t);
+                let g = &self.term_gram[term];
+                [d0 * g[0] + d1 * g[1], d0 * g[1] + d1 * g[2]]
+            },
+            pinned,
+            floating,
+            scratch,
+            out,
+        )
+    }
+
+    /// Per triangle (None where degenerate): the weighted gradients A∇φ₀ and A∇φ₁ of
+    /// its first two corners, the vectors [`Self::solve_products`] multiplies.
+    pub fn weighted_gradients(&self) -> Vec<Option<[Vector; 2]>> {
+        let n = self
+            .terms
+            .iter()
+            .map(|t| t.triangle as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut out = vec![None; n];
+        for (term, g) in self.terms.iter().zip(&self.term_grads) {
+            out[term.triangle as usize] = Some(*g);
+        }
+        out
+    }
+
+    /// [`Self::solve`] given `products(term, t)`: T·(A∇φ₀), T·(A∇φ₁) for triangle t's
+    /// target T and weighted gradients (`term` numbers the calls): a caller that keeps
+    /// the stretch part of T already multiplied by them saves a matrix product per
+    /// triangle, and the gradients are not read.
+    pub fn solve_products(
+        &self,
+        products: impl Fn(usize, usize) -> [Vector; 2] + Sync,
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        scratch: &mut PoissonScratch,
+        out: &mut Vec<Point>,
+    ) {
+        self.rhs_into(&products, pinned, &mut scratch.x, &mut scratch.half);
+        self.solve_in_place(scratch);
+        self.positions(|r| scratch.x[r], pinned, floating, out);
+    }
+
+    /// Every vertex's position from the solved reduced rows (`x(r)`), the pins and the
+    /// floating vertices.
+    fn positions(
+        &self,
+        x: impl Fn(usize) -> [f64; 3],
+        pinned: &[Point],
+        floating: impl Fn(u32) -> Point,
+        out: &mut Vec<Point>,
+    ) {
+        out.clear();
+        out.resize(self.vertex_count, Point::origin());
+        for (v, r) in self.row.iter().enumerate() {
+            if let Some(r) = r {
+                let [a, b, c] = x(*r as usize);
+                out[v] = Point::new(a, b, c);
+            }
+        }
+        for (k, &p) in self.pins.iter().enumerate() {
+            out[p as usize] = pinned[k];
+        }
+        for &v in &self.floating {
+            out[v as usize] = floating(v);
+        }
+    }
+}

@@ -1,0 +1,183 @@
+use super::*;
+use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
+
+/// Also on a system large enough that its right-hand side is built in two halves.
+#[test]
+fn exact_gradients_reproduce_every_pose_with_one_factorization() {
+    for (resolution, split) in [(30, false), (RESOLUTION_SPLIT, true)] {
+        reproduces_poses(resolution, split);
+    }
+}
+
+/// A star of this resolution has over [`SPLIT_TERMS`] triangles.
+const RESOLUTION_SPLIT: usize = 160;
+
+fn reproduces_poses(resolution: usize, split: bool) {
+    let c = Character::new(
+        CharacterKind::Star { arms: 3 },
+        &CharacterParams {
+            resolution,
+            ..Default::default()
+        },
+    );
+    let topo = Topology::new(c.rest.len(), c.triangles.clone());
+    let sys = PoissonSystem::new(&topo, &c.rest, &[]).unwrap();
+    assert_eq!(sys.pins().len(), 1);
+    assert_eq!(
+        sys.terms.len() >= SPLIT_TERMS,
+        split,
+        "{} terms",
+        sys.terms.len()
+    );
+    let mut scratch = sys.scratch();
+    let mut out = Vec::new();
+    for seed in 0..3 {
+        let pose = c.pose(&c.random_pose(seed, &PoseRange::default()));
+        let g = pose_gradients(&topo, &c.rest, &pose);
+        let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+        sys.solve(
+            |t| g[t],
+            &pinned,
+            |v| pose[v as usize],
+            &mut scratch,
+            &mut out,
+        );
+        let err = out
+            .iter()
+            .zip(&pose)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "pose {seed}: max error {err}");
+    }
+}
+
+/// The synthetic biped at `resolution` and its topology.
+fn biped(resolution: usize) -> (Character, Topology) {
+    let c = Character::new(
+        CharacterKind::Biped,
+        &CharacterParams {
+            resolution,
+            ..Default::default()
+        },
+    );
+    let topo = Topology::new(c.rest.len(), c.triangles.clone());
+    (c, topo)
+}
+
+#[test]
+fn a_batch_solves_each_frame_as_alone_on_every_factor() {
+    let (c, topo) = biped(20);
+    for (supernodal, faer_solve) in [
+        (SupernodalThreshold::FORCE_SIMPLICIAL, false),
+        (SupernodalThreshold::FORCE_SUPERNODAL, false),
+        (SupernodalThreshold::FORCE_SUPERNODAL, true),
+    ] {
+        let sys = PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap();
+        assert!(sys.batches());
+        let poses: Vec<Vec<Point>> = (0..3)
+            .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
+            .collect();
+        let grads: Vec<Vec<Matrix3>> = poses
+            .iter()
+            .map(|p| pose_gradients(&topo, &c.rest, p))
+            .collect();
+        let mut batch = sys.batch_scratch(3);
+        let pinned: Vec<Vec<Point>> = poses
+            .iter()
+            .map(|p| sys.pins().iter().map(|&v| p[v as usize]).collect())
+            .collect();
+        let products = |term: usize, t: usize, lanes: &mut [[[f64; BATCH_FRAMES]; 3]; 2]| {
+            for (k, g) in grads.iter().enumerate() {
+                for (lane, w) in lanes.iter_mut().zip(sys.term_grads[term]) {
+                    let p = g[t] * w;
+                    for c in 0..3 {
+                        lane[c][k] = p[c];
+                    }
+                }
+            }
+        };
+        sys.batch_rhs(products, &pinned, &mut batch);
+        sys.solve_columns(&mut batch);
+        let mut outs = vec![Vec::new(); 3];
+        sys.batch_positions(|k, v| poses[k][v as usize], &batch, &mut outs);
+        let mut alone = Vec::new();
+        for (k, ((p, g), batched)) in poses.iter().zip(&grads).zip(&outs).enumerate() {
+            let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
+            sys.solve(
+                |t| g[t],
+                &pinned,
+                |v| p[v as usize],
+                &mut sys.scratch(),
+                &mut alone,
+            );
+            let diff = alone
+                .iter()
+                .zip(batched)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let err = batched
+                .iter()
+                .zip(p)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            // Our substitution does each column's arithmetic alike whatever the width.
+            let same = if faer_solve { 1e-12 } else { 0.0 };
+            assert!(
+                diff <= same && err < 1e-9,
+                "pose {k}: {diff} from alone, {err} from the pose"
+            );
+        }
+    }
+}
+
+#[test]
+fn our_solve_of_either_factorization_matches_faers() {
+    let (c, topo) = biped(28);
+    let build = |supernodal, faer_solve| {
+        PoissonSystem::build(&topo, &c.rest, &[], None, supernodal, faer_solve).unwrap()
+    };
+    let systems = [
+        build(SupernodalThreshold::FORCE_SIMPLICIAL, false),
+        build(SupernodalThreshold::FORCE_SUPERNODAL, false),
+        build(SupernodalThreshold::FORCE_SUPERNODAL, true),
+    ];
+    assert!(matches!(
+        systems[0].factor,
+        Factor::Own(Own::Columns { .. })
+    ));
+    assert!(matches!(
+        systems[1].factor,
+        Factor::Own(Own::Supernodes { .. })
+    ));
+    assert!(matches!(systems[2].factor, Factor::Faer { .. }));
+    let pose = c.pose(&c.random_pose(7, &PoseRange::default()));
+    // Gradients of a pose, perturbed so the solution is a least-squares compromise.
+    let g: Vec<Matrix3> = pose_gradients(&topo, &c.rest, &pose)
+        .iter()
+        .enumerate()
+        .map(|(t, m)| m * (1.0 + 0.1 * ((t as f64) * 0.7).sin()))
+        .collect();
+    let solutions: Vec<Vec<Point>> = systems
+        .iter()
+        .map(|sys| {
+            let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+            let mut out = Vec::new();
+            sys.solve(
+                |t| g[t],
+                &pinned,
+                |v| pose[v as usize],
+                &mut sys.scratch(),
+                &mut out,
+            );
+            out
+        })
+        .collect();
+    for other in &solutions[1..] {
+        let diff = solutions[0]
+            .iter()
+            .zip(other)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max);
+        assert!(diff < 1e-10, "solutions differ by {diff}");
+    }
+}
