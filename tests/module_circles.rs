@@ -49,15 +49,26 @@ fn module_of(rel: &Path) -> (ModPath, bool) {
 }
 
 /// The code of `text` a build of the library reads: comments dropped, and the test
-/// module (from `#[cfg(test)]` on, at a file's end by habit) left out, since tests may
-/// use any fixture.
+/// module left out, since tests may use any fixture: a `#[cfg(test)] mod tests;` line
+/// (its file is read on its own) or an inline `#[cfg(test)] mod tests { … }` (from it
+/// on: at a file's end by habit).
 fn library_code(text: &str) -> String {
-    let end = text.find("#[cfg(test)]").unwrap_or(text.len());
-    text[..end]
-        .lines()
-        .map(|l| l.split("//").next().unwrap_or(""))
-        .collect::<Vec<_>>()
-        .join("\n")
+    let mut out = Vec::new();
+    let mut lines = text.lines().map(|l| l.split("//").next().unwrap_or(""));
+    while let Some(line) = lines.next() {
+        if line.trim() == "#[cfg(test)]" {
+            match lines.next() {
+                Some(next)
+                    if next.trim_start().starts_with("mod ") && next.trim_end().ends_with(';') =>
+                {
+                    continue
+                }
+                _ => break,
+            }
+        }
+        out.push(line);
+    }
+    out.join("\n")
 }
 
 /// The `use` statements of `code` (from `use` to `;`), and whether each is `pub`.
@@ -359,4 +370,12 @@ fn the_check_finds_a_circle_and_reads_grouped_imports() {
     );
     // The graph of src/ is read at all: extract.rs uses the simplifier.
     assert!(graph()[&m("crate::mms::extract")].contains(&m("crate::mms::simplify")));
+    // A test module in a file of its own hides nothing after it; an inline one is cut.
+    let code = library_code("mod a;\n#[cfg(test)]\nmod tests;\nuse super::x;\n");
+    assert!(code.contains("use super::x;"), "{code}");
+    let code = library_code("use super::x;\n#[cfg(test)]\nmod tests {\n    use super::y;\n}\n");
+    assert!(
+        code.contains("use super::x;") && !code.contains("super::y"),
+        "{code}"
+    );
 }

@@ -728,8 +728,6 @@ fn component_lanes<const F: usize>(mats: &[Vec<Matrix3>]) -> Vec<[[f64; F]; 9]> 
         .collect()
 }
 
-/// Whether a pair's frame at `delta` is refined: not when it is an input pose (δ = 0
-/// or 1, or a pose to itself).
 /// The refinements of pair frames `(from, to, δ)` none of whose nodes is kept yet
 /// (a job priced before its session is in memory): [`Interpolator::pair_refinements`]
 /// at most.
@@ -785,6 +783,8 @@ fn grid_nodes(
     (nodes, own)
 }
 
+/// Whether a pair's frame at `delta` is refined: not when it is an input pose (δ = 0
+/// or 1, or a pose to itself).
 fn refines(how: Interpolation, from: usize, to: usize, delta: f64) -> bool {
     how.refine > 0 && delta != 0.0 && delta != 1.0 && from != to
 }

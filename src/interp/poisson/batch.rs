@@ -112,7 +112,7 @@ impl PoissonSystem {
             ),
             Factor::Own(_) => (Mat::zeros(0, 0), StackReq::EMPTY),
         };
-        let split = self.terms.len() >= SPLIT_TERMS;
+        let split = self.rhs.terms.len() >= SPLIT_TERMS;
         BatchScratch {
             frames,
             count: 0,
@@ -143,10 +143,10 @@ impl PoissonSystem {
         );
         let (x, half) = (&mut scratch.wide, &mut scratch.half);
         x.fill([0.0; WIDE]);
-        if self.terms.len() >= SPLIT_TERMS {
+        if self.rhs.terms.len() >= SPLIT_TERMS {
             half.fill([0.0; WIDE]);
-            let mid = self.split_point();
-            let (first, second) = self.terms.split_at(mid);
+            let mid = self.rhs.split_point();
+            let (first, second) = self.rhs.terms.split_at(mid);
             rayon::join(
                 || accumulate_wide(first, 0, &products, x),
                 || accumulate_wide(second, mid, &products, half),
@@ -157,9 +157,9 @@ impl PoissonSystem {
                 }
             }
         } else {
-            accumulate_wide(&self.terms, 0, &products, x);
+            accumulate_wide(&self.rhs.terms, 0, &products, x);
         }
-        for &(r, k, w) in &self.coupling {
+        for &(r, k, w) in &self.rhs.coupling {
             let xr = &mut x[r as usize];
             for (f, pins) in pinned.iter().enumerate() {
                 let p = pins[k as usize];

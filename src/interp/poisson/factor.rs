@@ -11,7 +11,7 @@ use faer::sparse::SparseColMat;
 use faer::{Par, Side};
 
 use super::assembly::lower_csc;
-use super::PoissonError;
+use super::error::PoissonError;
 
 /// The Cholesky factor of the reduced system.
 pub(super) enum Factor {

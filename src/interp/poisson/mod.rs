@@ -18,6 +18,7 @@
 
 mod assembly;
 mod batch;
+mod error;
 mod factor;
 mod rhs;
 mod substitute;
@@ -36,36 +37,21 @@ pub(super) use assembly::lower_csc;
 pub use assembly::pose_gradients;
 use assembly::{assemble, pins_of_pieces, triangle_geometry, Numbering};
 pub use batch::{BatchScratch, BATCH_FRAMES};
+pub use error::PoissonError;
 use factor::{factorize, Factor, Own};
-use rhs::{rhs_terms, RhsTerm, SPLIT_TERMS};
-
-/// Why the system could not be built.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PoissonError {
-    #[error("the mesh has no triangle with non-zero area in the reference pose")]
-    NoArea,
-    #[error("sparse Cholesky failed: {0}")]
-    Factorization(String),
-}
+use rhs::{Rhs, SPLIT_TERMS};
 
 /// The factored system of a reference pose; `Send + Sync`, shared by all frames.
 pub struct PoissonSystem {
     vertex_count: usize,
-    /// The right-hand side's terms, one per non-degenerate triangle, and each term's
-    /// weighted gradients (apart: a caller with its own products never reads them).
-    terms: Vec<RhsTerm>,
-    term_grads: Vec<[Vector; 2]>,
-    /// Each term's A∇φᵢ·∇φⱼ for i, j ∈ {0, 1}: (00, 01, 11), for targets given as
-    /// corner positions ([`Self::solve_corners`]).
-    term_gram: Vec<[f64; 3]>,
+    /// The right-hand side's terms and the pins' coupling.
+    rhs: Rhs,
     /// Row of each free vertex in the reduced system, `None` if pinned or unused.
     row: Vec<Option<u32>>,
     /// One pinned vertex per connected piece (of the non-degenerate triangles).
     pins: Vec<u32>,
     /// Vertices no non-degenerate triangle uses: their position comes from the caller.
     floating: Vec<u32>,
-    /// K restricted to (free row, index into `pins`): b −= K_ip · x_p.
-    coupling: Vec<(u32, u32, f64)>,
     free_count: usize,
     factor: Factor,
 }
@@ -143,28 +129,13 @@ impl PoissonSystem {
         } else {
             Factor::new(symbolic, values, n, &mut rows.row, &mut coupling)
         };
-        let (terms, term_grads) = rhs_terms(&triangles, &rows.row);
-        let term_gram = terms
-            .iter()
-            .filter_map(|t| triangles[t.triangle as usize].as_ref())
-            .map(|g| {
-                let a = g.area;
-                [
-                    a * g.grad[0].dot(&g.grad[0]),
-                    a * g.grad[0].dot(&g.grad[1]),
-                    a * g.grad[1].dot(&g.grad[1]),
-                ]
-            })
-            .collect();
+        let rhs = Rhs::new(&triangles, &rows.row, coupling);
         Ok(PoissonSystem {
             vertex_count: nv,
-            terms,
-            term_grads,
-            term_gram,
+            rhs,
             row: rows.row,
             pins,
             floating,
-            coupling,
             free_count: n,
             factor,
         })
@@ -184,12 +155,9 @@ impl PoissonSystem {
     /// cache accounting.
     pub fn heap_bytes(&self) -> usize {
         use std::mem::size_of;
-        self.terms.capacity() * size_of::<RhsTerm>()
-            + self.term_grads.capacity() * size_of::<[Vector; 2]>()
-            + self.term_gram.capacity() * size_of::<[f64; 3]>()
+        self.rhs.heap_bytes()
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
-            + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
             + match &self.factor {
                 Factor::Own(own) => own.heap_bytes(),
                 // Values, their row indices, column pointers and permutations.
@@ -226,7 +194,7 @@ impl PoissonSystem {
             ),
             Factor::Own(_) => (Mat::zeros(0, 0), MemBuffer::new(StackReq::EMPTY)),
         };
-        let split = self.terms.len() >= SPLIT_TERMS;
+        let split = self.rhs.terms.len() >= SPLIT_TERMS;
         PoissonScratch {
             x: vec![[0.0; 3]; self.free_count],
             half: vec![[0.0; 3]; if split { self.free_count } else { 0 }],
@@ -251,7 +219,7 @@ impl PoissonSystem {
         self.solve_products(
             |term, t| {
                 let m = target(t);
-                self.term_grads[term].map(|g| m * g)
+                self.rhs.term_grads[term].map(|g| m * g)
             },
             pinned,
             floating,
@@ -264,7 +232,7 @@ impl PoissonSystem {
     fn solve_in_place(&self, scratch: &mut PoissonScratch) {
         match &self.factor {
             Factor::Own(own)
-                if self.terms.len() >= SPLIT_TERMS && rayon::current_num_threads() > 1 =>
+                if self.rhs.terms.len() >= SPLIT_TERMS && rayon::current_num_threads() > 1 =>
             {
                 // x and y on one thread, z on the other (when there are two): each
                 // column's arithmetic is the same as in one pass, so are the results.
@@ -343,7 +311,7 @@ impl PoissonSystem {
         self.solve_products(
             |term, t| {
                 let [d0, d1] = corners(t);
-                let g = &self.term_gram[term];
+                let g = &self.rhs.term_gram[term];
                 [d0 * g[0] + d1 * g[1], d0 * g[1] + d1 * g[2]]
             },
             pinned,
@@ -357,13 +325,14 @@ impl PoissonSystem {
     /// its first two corners, the vectors [`Self::solve_products`] multiplies.
     pub fn weighted_gradients(&self) -> Vec<Option<[Vector; 2]>> {
         let n = self
+            .rhs
             .terms
             .iter()
             .map(|t| t.triangle as usize + 1)
             .max()
             .unwrap_or(0);
         let mut out = vec![None; n];
-        for (term, g) in self.terms.iter().zip(&self.term_grads) {
+        for (term, g) in self.rhs.terms.iter().zip(&self.rhs.term_grads) {
             out[term.triangle as usize] = Some(*g);
         }
         out
@@ -381,7 +350,8 @@ impl PoissonSystem {
         scratch: &mut PoissonScratch,
         out: &mut Vec<Point>,
     ) {
-        self.rhs_into(&products, pinned, &mut scratch.x, &mut scratch.half);
+        self.rhs
+            .rhs_into(&products, pinned, &mut scratch.x, &mut scratch.half);
         self.solve_in_place(scratch);
         self.positions(|r| scratch.x[r], pinned, floating, out);
     }

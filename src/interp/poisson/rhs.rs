@@ -5,7 +5,6 @@
 use crate::math::{Point, Vector};
 
 use super::assembly::TriangleGeometry;
-use super::PoissonSystem;
 
 /// One triangle's part of the right-hand side: b_r += T · (A ∇φ_k) for each corner k
 /// with a reduced row r (16 bytes: a frame streams through these). A ∇φ₀ and A ∇φ₁
@@ -19,7 +18,7 @@ pub(super) struct RhsTerm {
 
 /// Per non-degenerate triangle: its rows and its area-weighted gradients (the third is
 /// minus the sum of the two).
-pub(super) fn rhs_terms(
+fn rhs_terms(
     triangles: &[Option<TriangleGeometry>],
     row: &[Option<u32>],
 ) -> (Vec<RhsTerm>, Vec<[Vector; 2]>) {
@@ -75,7 +74,56 @@ pub(super) fn accumulate(
     }
 }
 
-impl PoissonSystem {
+/// The right-hand side's terms, one per non-degenerate triangle, each term's weighted
+/// gradients (apart: a caller with its own products never reads them) and Gram
+/// entries, and the coupling of free rows to pins.
+pub(super) struct Rhs {
+    pub(super) terms: Vec<RhsTerm>,
+    pub(super) term_grads: Vec<[Vector; 2]>,
+    /// Each term's A∇φᵢ·∇φⱼ for i, j ∈ {0, 1}: (00, 01, 11), for targets given as
+    /// corner positions (`PoissonSystem::solve_corners`).
+    pub(super) term_gram: Vec<[f64; 3]>,
+    /// K restricted to (free row, index into the pins): b −= K_ip · x_p.
+    pub(super) coupling: Vec<(u32, u32, f64)>,
+}
+
+impl Rhs {
+    /// The terms of `triangles` with their corners' reduced rows `row`, and the
+    /// pins' `coupling` (rows renumbered as `row`).
+    pub(super) fn new(
+        triangles: &[Option<TriangleGeometry>],
+        row: &[Option<u32>],
+        coupling: Vec<(u32, u32, f64)>,
+    ) -> Rhs {
+        let (terms, term_grads) = rhs_terms(triangles, row);
+        let term_gram = terms
+            .iter()
+            .filter_map(|t| triangles[t.triangle as usize].as_ref())
+            .map(|g| {
+                let a = g.area;
+                [
+                    a * g.grad[0].dot(&g.grad[0]),
+                    a * g.grad[0].dot(&g.grad[1]),
+                    a * g.grad[1].dot(&g.grad[1]),
+                ]
+            })
+            .collect();
+        Rhs {
+            terms,
+            term_grads,
+            term_gram,
+            coupling,
+        }
+    }
+
+    pub(super) fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.terms.capacity() * size_of::<RhsTerm>()
+            + self.term_grads.capacity() * size_of::<[Vector; 2]>()
+            + self.term_gram.capacity() * size_of::<[f64; 3]>()
+            + self.coupling.capacity() * size_of::<(u32, u32, f64)>()
+    }
+
     /// Where a large system's right-hand side is cut in two (a whole number of
     /// blocks), the same for one frame and a batch.
     pub(super) fn split_point(&self) -> usize {

@@ -24,10 +24,10 @@ fn reproduces_poses(resolution: usize, split: bool) {
     let sys = PoissonSystem::new(&topo, &c.rest, &[]).unwrap();
     assert_eq!(sys.pins().len(), 1);
     assert_eq!(
-        sys.terms.len() >= SPLIT_TERMS,
+        sys.rhs.terms.len() >= SPLIT_TERMS,
         split,
         "{} terms",
-        sys.terms.len()
+        sys.rhs.terms.len()
     );
     let mut scratch = sys.scratch();
     let mut out = Vec::new();
@@ -88,7 +88,7 @@ fn a_batch_solves_each_frame_as_alone_on_every_factor() {
             .collect();
         let products = |term: usize, t: usize, lanes: &mut [[[f64; BATCH_FRAMES]; 3]; 2]| {
             for (k, g) in grads.iter().enumerate() {
-                for (lane, w) in lanes.iter_mut().zip(sys.term_grads[term]) {
+                for (lane, w) in lanes.iter_mut().zip(sys.rhs.term_grads[term]) {
                     let p = g[t] * w;
                     for c in 0..3 {
                         lane[c][k] = p[c];
