@@ -391,6 +391,20 @@ fn animate_and_blend_write_valid_glb() {
         "animate_and_blend",
         &[anim.clone().into(), blend.clone().into()],
     );
+    // The same blend as OBJ when its name says so: the glb's frame, as text.
+    let blend_obj = d("blend.obj");
+    let (ok, _, err) = run("blend", &["--weights", "0.2,0.3,0.5", "--out", &blend_obj]);
+    assert!(ok, "{err}");
+    let text = std::fs::read(&blend_obj).unwrap();
+    assert!(
+        !text.starts_with(b"glTF"),
+        "blend --out blend.obj wrote a glb"
+    );
+    let as_obj =
+        shapeshift::mesh::import::import_files(&[&blend_obj], &Default::default()).unwrap();
+    let as_glb = shapeshift::mesh::import::import_files(&[&blend], &Default::default()).unwrap();
+    let e = shapeshift::eval::boundary_error(as_obj.pose(0), as_glb.pose(0));
+    assert!(e < 1e-5, "the OBJ blend is off the glb's by {e:e}");
     let (ok, _, err) = run("blend", &["--weights", "1,2", "--out", &blend]);
     assert!(!ok && err.contains("2 weights for 3 poses"), "{err}");
     let (ok, _, err) = run(

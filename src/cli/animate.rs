@@ -40,6 +40,7 @@ pub struct BlendArgs {
         required = true
     )]
     pub weights: Vec<f64>,
+    /// The blended frame: a name ending in .obj writes an OBJ, any other a glb.
     #[arg(long)]
     pub out: PathBuf,
     #[arg(long)]
@@ -95,9 +96,16 @@ pub fn blend(
     let mut scratch = interp.scratch();
     let mut welded = Vec::new();
     interp.blend_refined(&args.weights, how, &mut scratch, &mut welded)?;
-    write_atomic(
-        &args.out,
-        &output.glb_frame(&set.uploaded_positions(&welded)),
-    )?;
+    let frame = set.uploaded_positions(&welded);
+    let obj = args
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    let bytes = if obj {
+        output.obj_frame(&frame)
+    } else {
+        output.glb_frame(&frame)
+    };
+    write_atomic(&args.out, &bytes)?;
     Ok(())
 }
