@@ -199,9 +199,10 @@ class SHAPESHIFT_OT_import_rig(_Operator):
         target = _target(s)
         keys = _keys(s.keys)
         c, sid, frames, place = client(s), s.session, s.frames, target.matrix_world.copy()
+        fps = context.scene.render.fps / context.scene.render.fps_base  # read here: no bpy off the main thread
 
         def fetch():
-            return c.rig(sid, keys, frames, fps=context.scene.render.fps)
+            return c.rig(sid, keys, frames, fps=fps)
 
         def apply(glb):
             fd, path = tempfile.mkstemp(suffix=".glb", prefix="shapeshift-rig-")
