@@ -242,6 +242,21 @@ class SHAPESHIFT_OT_show_parts(_Operator):
         work.start("parts", fetch, apply)
 
 
+class SHAPESHIFT_OT_report(bpy.types.Operator):
+    """Puts a finished request's outcome into Blender's report area (the timer that
+    finishes requests has no operator of its own to report through)"""
+    bl_idname = "shapeshift.report"
+    bl_label = "shapeshift report"
+    bl_options = {"INTERNAL"}
+
+    level: StringProperty(default="INFO")
+    message: StringProperty()
+
+    def execute(self, context):
+        self.report({self.level}, self.message)
+        return {"FINISHED"}
+
+
 class SHAPESHIFT_PT_panel(bpy.types.Panel):
     bl_label = "shapeshift"
     bl_space_type = "VIEW_3D"
@@ -279,7 +294,8 @@ class SHAPESHIFT_PT_panel(bpy.types.Panel):
 
 
 classes = (Settings, SHAPESHIFT_OT_upload, SHAPESHIFT_OT_inbetweens, SHAPESHIFT_OT_bake,
-           SHAPESHIFT_OT_import_rig, SHAPESHIFT_OT_show_parts, SHAPESHIFT_PT_panel)
+           SHAPESHIFT_OT_import_rig, SHAPESHIFT_OT_show_parts, SHAPESHIFT_OT_report,
+           SHAPESHIFT_PT_panel)
 
 
 def register():

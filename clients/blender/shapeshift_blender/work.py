@@ -48,9 +48,17 @@ def start(what, fetch, apply):
 
 
 def report(level, message):
+    """Into the report area (through the add-on's report operator), the panel and the
+    console."""
     reports.append((level, message))
     del reports[:-20]
     print(f"shapeshift {level}: {message}")
+    try:
+        bpy.ops.shapeshift.report(level=level, message=message)
+    except (RuntimeError, AttributeError):
+        # Headless Blender raises on an ERROR report (the message is printed above);
+        # an unregistered add-on has no operator.
+        pass
     _redraw()
 
 
