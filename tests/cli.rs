@@ -509,3 +509,25 @@ fn serve_prints_the_viewers_link_to_the_demo_session() {
     child.kill().unwrap();
     child.wait().unwrap();
 }
+
+/// A reader that goes away (`shapeshift demo | head`) ends the command quietly, as it
+/// ends any Unix tool: no panic on stderr, and the files are whole.
+#[test]
+fn a_closed_stdout_ends_the_command_without_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shapeshift"))
+        .args(["demo", "--resolution", "32", "--out-dir"])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader is gone before the summary is printed
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    use std::os::unix::process::ExitStatusExt as _;
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+    let (ok, json, err) = shapeshift(&["inspect", dir.path().join("pose-0.glb").to_str().unwrap()]);
+    assert!(ok && json["pose_set"]["poses"] == 1, "{err}");
+}
