@@ -166,21 +166,25 @@ enum Command {
     },
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
+/// A command that only reads and writes files ends quietly when its reader goes away
+/// (`shapeshift demo | head`), as Unix tools do, instead of panicking in println!. The
+/// network commands keep Rust's ignored SIGPIPE: a peer that hangs up must be an error
+/// of one connection, not the end of the process.
+fn end_quietly_on_a_closed_pipe(command: &Command) {
     if !matches!(
-        cli.command,
+        command,
         Command::Serve { .. } | Command::Client { .. } | Command::Healthcheck { .. }
     ) {
-        // A command that only reads and writes files ends quietly when its reader goes
-        // away (`shapeshift demo | head`), as Unix tools do, instead of panicking in
-        // println!. The network commands keep Rust's ignored SIGPIPE: a peer that hangs
-        // up must be an error of one connection, not the end of the process.
         // SAFETY: restoring a signal's default disposition, before any thread starts.
         unsafe {
             libc::signal(libc::SIGPIPE, libc::SIG_DFL);
         }
     }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    end_quietly_on_a_closed_pipe(&cli.command);
     let result = match cli.command {
         Command::Inspect { inputs, import } => cli::inspect::run(&inputs, &import),
         Command::Extract {

@@ -88,8 +88,7 @@ pub async fn serve(
     let closed = Arc::new(AtomicUsize::new(0));
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let mut conns = JoinSet::new();
-    // Connections past the cap that have sent nothing yet, oldest first.
-    let mut silent = VecDeque::new();
+    let mut silent = Silent::new();
     let cap = connection_cap(limits.max_connections);
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
@@ -107,22 +106,9 @@ pub async fn serve(
         };
         let n = open.load(Relaxed);
         let probes_only = n >= cap;
-        if probes_only {
-            // Past the probe slots the newcomer takes the place of the oldest
-            // connection that has not said a word: a flood of silent ones cannot
-            // keep a probe behind it out.
-            silent.retain(|(h, heard): &(AbortHandle, Arc<AtomicBool>)| {
-                !h.is_finished() && !heard.load(Relaxed)
-            });
-            if n >= cap + PROBE_CONNECTIONS {
-                match silent.pop_front() {
-                    Some((oldest, _)) => oldest.abort(),
-                    None => {
-                        drop(tcp);
-                        continue;
-                    }
-                }
-            }
+        if probes_only && !make_room(&mut silent, n >= cap + PROBE_CONNECTIONS) {
+            drop(tcp);
+            continue;
         }
         let heard = Arc::new(AtomicBool::new(false));
         let io = listener.wrap(tcp);
@@ -159,6 +145,27 @@ pub async fn serve(
         while conns.join_next().await.is_some() {}
     }
     Ok(finished.is_err())
+}
+
+/// Connections past the cap that have sent nothing yet, oldest first, with the flag
+/// their first byte sets.
+type Silent = VecDeque<(AbortHandle, Arc<AtomicBool>)>;
+
+/// Whether a connection past the cap may be served: while the probe slots are not
+/// all taken (`full` false), or by taking the place of the oldest that has not said a
+/// word, so that a flood of silent connections cannot keep a probe behind it out.
+fn make_room(silent: &mut Silent, full: bool) -> bool {
+    silent.retain(|(h, heard)| !h.is_finished() && !heard.load(Relaxed));
+    if !full {
+        return true;
+    }
+    match silent.pop_front() {
+        Some((oldest, _)) => {
+            oldest.abort();
+            true
+        }
+        None => false,
+    }
 }
 
 /// Whether a connection past the cap sends a byte within its header timeout
