@@ -15,20 +15,7 @@ sys.path[:0] = [str(HERE), str(HERE.parent / "python/src")]
 
 import shapeshift_blender  # noqa: E402
 from shapeshift_blender import meshes, work  # noqa: E402
-
-
-def cat(name, path):
-    vs, fs = [], []
-    for line in open(path):
-        if line.startswith("v "):
-            vs.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            fs.append([int(t.split("/")[0]) - 1 for t in line.split()[1:]])
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(meshes.from_service(vs).tolist(), [], fs)
-    obj = bpy.data.objects.new(name, mesh)
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
+from obj_mesh import mesh_object  # noqa: E402
 
 
 def main(url, poses_dir, out):
@@ -37,7 +24,7 @@ def main(url, poses_dir, out):
     s = bpy.context.scene.shapeshift
     s.url = url
     d = pathlib.Path(poses_dir)
-    objs = [cat(n, d / f"{n}.obj") for n in ("cat-reference", "cat-01", "cat-02")]
+    objs = [mesh_object(n, d / f"{n}.obj") for n in ("cat-reference", "cat-01", "cat-02")]
     for o in objs:
         o.select_set(True)
     bpy.context.view_layer.objects.active = objs[0]

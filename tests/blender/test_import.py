@@ -45,12 +45,12 @@ def assert_plays(obj, frames_dir, what):
     """The animated `obj` at Blender frame k is frame k of `frames_dir` (frame k is at
     time k / fps, and the importer keeps the scene at the animation's fps): the worst
     distance over the frames, as a fraction of the diagonal."""
-    first = read_obj(frames_dir / "frame-0000.obj")
-    idx = vertex_map(evaluated(obj, 0), first, f"{what} at frame 0")
-    worst = 0.0
+    idx, worst = None, 0.0
     for k in range(FRAMES):
-        expected = read_obj(frames_dir / f"frame-{k:04}.obj")
-        worst = max(worst, assert_equal(evaluated(obj, k), expected, idx, f"{what} frame {k}"))
+        points, expected = evaluated(obj, k), read_obj(frames_dir / f"frame-{k:04}.obj")
+        if idx is None:  # matched on the first frame, held on the others
+            idx = vertex_map(points, expected, f"{what} at frame 0")
+        worst = max(worst, assert_equal(points, expected, idx, f"{what} frame {k}"))
     return worst
 
 

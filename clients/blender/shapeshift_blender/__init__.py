@@ -77,6 +77,13 @@ def _target(s):
     return obj
 
 
+def _session(s):
+    """What a request over the uploaded poses needs, read on the main thread: the
+    mesh they came from (by name: the worker never touches it), a client and the
+    session."""
+    return _target(s).name, client(s), s.session
+
+
 class _Operator(bpy.types.Operator):
     """Checks shared by every operator; `begin(context, s)` starts the task."""
 
@@ -141,7 +148,7 @@ class SHAPESHIFT_OT_inbetweens(_Operator):
     bl_label = "Add in-betweens"
 
     def begin(self, context, s):
-        target = _target(s)
+        name, c, sid = _session(s)
         a, b = s.pose_from, s.pose_to
         if s.deltas.strip():
             try:
@@ -150,8 +157,7 @@ class SHAPESHIFT_OT_inbetweens(_Operator):
                 raise ValueError(f"δ must be numbers separated by commas, not {s.deltas!r}") from None
         else:
             deltas = [(k + 1) / (s.count + 1) for k in range(s.count)]
-        c, sid, method, refine = client(s), s.session, s.method, s.refine
-        name = target.name
+        method, refine = s.method, s.refine
 
         def fetch():
             return list(c.frames(sid, a, b, deltas=deltas, method=method, refine=refine or None))
@@ -171,12 +177,11 @@ class SHAPESHIFT_OT_bake(_Operator):
     bl_label = "Bake animation"
 
     def begin(self, context, s):
-        target = _target(s)
+        name, c, sid = _session(s)
         keys = _keys(s.keys)
         # Frames per segment, ends included, so that the whole has about s.frames.
         per = max(2, round((s.frames - 1) / (len(keys) - 1)) + 1)
-        c, sid, method, refine, name = client(s), s.session, s.method, s.refine, target.name
-        start = context.scene.frame_start
+        method, refine, start = s.method, s.refine, context.scene.frame_start
 
         def fetch():
             return [f.positions for f in c.keyframes(sid, keys, per, method=method, refine=refine or None)]
@@ -196,9 +201,9 @@ class SHAPESHIFT_OT_import_rig(_Operator):
     bl_label = "Import rig"
 
     def begin(self, context, s):
-        target = _target(s)
+        name, c, sid = _session(s)
         keys = _keys(s.keys)
-        c, sid, frames, place = client(s), s.session, s.frames, target.matrix_world.copy()
+        frames, place = s.frames, bpy.data.objects[name].matrix_world.copy()
         fps = context.scene.render.fps / context.scene.render.fps_base  # read here: no bpy off the main thread
 
         def fetch():
@@ -229,8 +234,7 @@ class SHAPESHIFT_OT_show_parts(_Operator):
     bl_label = "Show parts"
 
     def begin(self, context, s):
-        target = _target(s)
-        c, sid, name = client(s), s.session, target.name
+        name, c, sid = _session(s)
 
         def fetch():
             return c.components(sid)

@@ -94,14 +94,14 @@ def colour_parts(obj, labels, name="shapeshift parts"):
     tris, owner = _triangles(mesh)
     if len(labels) != len(tris):
         raise ValueError(f"{len(labels)} part labels for {len(tris)} triangles")
+    # Each polygon takes its first triangle's part (assigned last, so it wins).
     part = np.zeros(len(mesh.polygons), dtype=np.int64)
-    for t in reversed(range(len(tris))):
-        part[owner[t]] = labels[t]
+    part[np.asarray(owner)[::-1]] = np.asarray(labels)[::-1]
     palette = _palette(int(part.max()) + 1)
     attr = mesh.color_attributes.get(name) or mesh.color_attributes.new(name, "BYTE_COLOR", "CORNER")
-    colours = np.empty((len(mesh.loops), 4))
-    for p in mesh.polygons:
-        colours[p.loop_start:p.loop_start + p.loop_total] = palette[part[p.index]]
+    totals = np.empty(len(mesh.polygons), dtype=np.int64)
+    mesh.polygons.foreach_get("loop_total", totals)
+    colours = palette[np.repeat(part, totals)]  # loops are stored polygon by polygon
     attr.data.foreach_set("color", colours.ravel())
     mesh.color_attributes.active_color = attr
     return len(palette)

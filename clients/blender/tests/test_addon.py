@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT / "clients/python/src"))
 import shapeshift_blender  # noqa: E402
 from shapeshift_blender import meshes, work  # noqa: E402
 from shapeshift_client import Client  # noqa: E402
+from obj_mesh import mesh_object, read_obj  # noqa: E402
 
 BIN = os.environ.get("SHAPESHIFT_BIN") or str(ROOT / "target/release/shapeshift")
 DATA = Path(os.environ.get("SHAPESHIFT_DATA") or ROOT.parent / "shared/data") / "cat-poses"
@@ -44,26 +45,6 @@ def server():
     shutil.rmtree(d, ignore_errors=True)
 
 
-def read_obj(path):
-    vs, fs = [], []
-    for line in open(path):
-        if line.startswith("v "):
-            vs.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            fs.append([int(t.split("/")[0]) - 1 for t in line.split()[1:]])
-    return np.array(vs), fs
-
-
-def cat_object(name, path, faces_from=None):
-    """A Blender mesh of a cat pose (OBJ's Y-up axes turned into Blender's Z-up)."""
-    vs, fs = read_obj(path)
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(meshes.from_service(vs).tolist(), [], faces_from or fs)
-    obj = bpy.data.objects.new(name, mesh)
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
-
-
 @pytest.fixture
 def scene(server):
     if not DATA.is_dir():
@@ -80,7 +61,7 @@ def scene(server):
 
 
 def upload_objects(s):
-    objs = [cat_object(Path(p).stem, DATA / p) for p in POSES]
+    objs = [mesh_object(Path(p).stem, DATA / p) for p in POSES]
     for o in objs:
         o.select_set(True)
     bpy.context.view_layer.objects.active = objs[0]
@@ -112,7 +93,7 @@ def test_upload_then_in_betweens_as_shape_keys_equal_the_services_frames(scene, 
 
 
 def test_shape_keys_as_poses_bake_an_animation(scene, server):
-    base = cat_object("cat", DATA / POSES[0])
+    base = mesh_object("cat", DATA / POSES[0])
     for p in POSES[1:]:
         vs, _ = read_obj(DATA / p)
         meshes.add_shape_key(base, Path(p).stem, meshes.from_service(vs))
@@ -185,7 +166,7 @@ def test_parts_colour_the_mesh(scene, server):
 
 
 def test_an_unreachable_server_is_a_report_not_a_traceback(scene):
-    for o in [cat_object(Path(p).stem, DATA / p) for p in POSES[:2]]:
+    for o in [mesh_object(Path(p).stem, DATA / p) for p in POSES[:2]]:
         o.select_set(True)
     scene.url = "http://127.0.0.1:9"  # discard: nothing listens
     assert bpy.ops.shapeshift.upload() == {"FINISHED"}
@@ -210,7 +191,7 @@ def test_a_bad_upload_is_reported(scene, server):
     # Meshes of different sizes are refused before anything is sent.
     with pytest.raises(RuntimeError, match="differ in vertex count"):
         bpy.ops.object.select_all(action="DESELECT")
-        a = cat_object("a", DATA / POSES[0])
+        a = mesh_object("a", DATA / POSES[0])
         mesh = bpy.data.meshes.new("small")
         mesh.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
         b = bpy.data.objects.new("small", mesh)

@@ -110,18 +110,17 @@ pub async fn serve(
             drop(tcp);
             continue;
         }
-        let heard = Arc::new(AtomicBool::new(false));
+        let heard = probes_only.then(|| Arc::new(AtomicBool::new(false)));
         let io = listener.wrap(tcp);
         let conn = Conn {
             app: app.clone(),
             peer: Peer(addr.ip()),
-            probes_only,
             heard: heard.clone(),
             limits,
             count: Counted::new(&open, &closed),
         };
         let handle = conns.spawn(conn.run(io, stop_rx.clone()));
-        if probes_only {
+        if let Some(heard) = heard {
             silent.push_back((handle, heard));
         }
     }
@@ -180,9 +179,8 @@ async fn speaks(tcp: &TcpStream) -> bool {
 struct Conn {
     app: Router,
     peer: Peer,
-    probes_only: bool,
-    /// Set when a connection past the cap has sent its first byte.
-    heard: Arc<AtomicBool>,
+    /// Past the cap (served the probes only): set when it has sent its first byte.
+    heard: Option<Arc<AtomicBool>>,
     limits: ConnLimits,
     /// Counted open from its accept (so that one aborted before it ran is counted out).
     count: Counted,
@@ -197,18 +195,18 @@ impl Conn {
         let Conn {
             app,
             peer,
-            probes_only,
             heard,
             limits,
             count: _count,
         } = self;
-        if probes_only {
+        let start = tokio::time::Instant::now();
+        let probes_only = heard.is_some();
+        if let Some(heard) = heard {
             if !speaks(io.get_ref()).await {
                 return;
             }
             heard.store(true, Relaxed);
         }
-        let start = tokio::time::Instant::now();
         let phase = Arc::new(Phase::default());
         let counted = phase.clone();
         let service = hyper::service::service_fn(move |mut req: Request<Incoming>| {
