@@ -1,13 +1,21 @@
-//! Times the multi-pose QEM hierarchy of the cat (10 poses): `cargo run --release --example qem_bench`.
+//! Times the multi-pose QEM hierarchy: `cargo run --release --example qem_bench [RUNS
+//! [POSE FILES…]]`, by default the cat's 10 poses, 15 runs.
 use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{level_targets, simplify};
 fn main() {
-    let d = std::env::var("SHAPESHIFT_DATA").unwrap_or_else(|_| "../shared/data".into());
-    let mut files = vec![format!("{d}/cat-poses/cat-reference.obj")];
-    files.extend((1..=9).map(|i| format!("{d}/cat-poses/cat-{i:02}.obj")));
-    let set = import_files(&files, &ImportOptions::default()).expect("the cat poses");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let runs: usize = args.first().map_or(15, |r| r.parse().expect("RUNS: a count"));
+    let files: Vec<String> = if args.len() > 1 {
+        args[1..].to_vec()
+    } else {
+        let d = std::env::var("SHAPESHIFT_DATA").unwrap_or_else(|_| "../shared/data".into());
+        let mut cat = vec![format!("{d}/cat-poses/cat-reference.obj")];
+        cat.extend((1..=9).map(|i| format!("{d}/cat-poses/cat-{i:02}.obj")));
+        cat
+    };
+    let set = import_files(&files, &ImportOptions::default()).expect("the poses");
     let targets = level_targets(set.topology().triangles().len(), 5, 3000);
-    let mut times: Vec<f64> = (0..15)
+    let mut times: Vec<f64> = (0..runs.max(1))
         .map(|_| {
             let t0 = std::time::Instant::now();
             let h = simplify(
@@ -23,7 +31,9 @@ fn main() {
         .collect();
     times.sort_by(f64::total_cmp);
     println!(
-        "multi-pose QEM, cat 10 poses, levels {targets:?}: median {:.1} ms, min {:.1} ms",
-        times[7], times[0]
+        "multi-pose QEM, {} poses, levels {targets:?}: median {:.1} ms, min {:.1} ms",
+        files.len(),
+        times[times.len() / 2],
+        times[0]
     );
 }

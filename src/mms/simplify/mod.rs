@@ -16,6 +16,8 @@ use rayon::prelude::*;
 use super::error::ExtractError;
 use super::queue::MinQueue;
 use super::stop::Stop;
+
+mod split;
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
 
@@ -205,6 +207,8 @@ struct State {
     quadrics: Vec<Quadric>,
     stamp: Vec<u32>,
     vert_alive: Vec<bool>,
+    /// Vertices no collapse may move (a half's seam corners, `split`); empty for none.
+    frozen: Vec<bool>,
     /// Smallest allowed cos between a triangle's normal before and after a collapse.
     min_normal_cos: f64,
 }
@@ -231,46 +235,54 @@ pub fn simplify(
     targets: &[usize],
     stop: &Stop,
 ) -> Result<MeshHierarchy, ExtractError> {
-    stop.check()?;
-    let mut st = State::new(topo, poses);
-    let initial: Vec<Candidate> = topo
-        .edges()
-        .par_iter()
-        .map(|&[u, v]| Candidate {
-            cost: st.cost(u, v),
-            u,
-            v,
-            stamp_u: 0,
-            stamp_v: 0,
-        })
-        .collect();
-    let mut heap = MinQueue::from_vec(initial);
+    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM)
+}
 
-    let mut levels_rev: Vec<Level> = Vec::with_capacity(targets.len());
-    let mut splits_rev: Vec<Vec<VertexSplit>> = Vec::new();
-    levels_rev.push(st.snapshot());
-    let mut popped = 0u32;
-    for &target in targets.iter().rev().skip(1) {
-        let mut splits = st.collapse_to(target, &mut heap, &mut popped, stop)?;
-        // Undoing goes in reverse collapse order.
-        splits.reverse();
-        splits_rev.push(splits);
-        levels_rev.push(st.snapshot());
-        if heap.is_empty() {
-            // Nothing left to collapse: the remaining levels are all this one.
-            for _ in levels_rev.len()..targets.len() {
-                splits_rev.push(Vec::new());
-                levels_rev.push(st.snapshot());
-            }
-            break;
+/// [`simplify`], the finer levels in two halves at once from `split_from` triangles.
+pub(crate) fn simplify_with(
+    topo: &Topology,
+    poses: &[Vec<Point>],
+    targets: &[usize],
+    stop: &Stop,
+    split_from: usize,
+) -> Result<MeshHierarchy, ExtractError> {
+    stop.check()?;
+    if topo.triangles().len() >= split_from && targets.len() >= 3 {
+        return split::simplify_split(topo, poses, targets, stop);
+    }
+    let mut st = State::new(topo, poses);
+    let mut heap = st.queue(topo.edges());
+    let mut levels_rev = vec![st.snapshot()];
+    let mut splits_rev = Vec::new();
+    st.collapse_levels(
+        targets.iter().rev().skip(1),
+        &mut heap,
+        Vec::new(),
+        (&mut levels_rev, &mut splits_rev),
+        stop,
+    )?;
+    Ok(MeshHierarchy::from_reversed(levels_rev, splits_rev, targets.len()))
+}
+
+impl MeshHierarchy {
+    /// The hierarchy from its levels finest first (and the splits between them),
+    /// padded to `levels` with the coarsest when the simplification ran out of collapses.
+    fn from_reversed(
+        mut levels_rev: Vec<Level>,
+        mut splits_rev: Vec<Vec<VertexSplit>>,
+        levels: usize,
+    ) -> MeshHierarchy {
+        while levels_rev.len() < levels {
+            splits_rev.push(Vec::new());
+            levels_rev.push(levels_rev.last().expect("the input level").clone());
+        }
+        levels_rev.reverse();
+        splits_rev.reverse();
+        MeshHierarchy {
+            levels: levels_rev,
+            splits: splits_rev,
         }
     }
-    levels_rev.reverse();
-    splits_rev.reverse();
-    Ok(MeshHierarchy {
-        levels: levels_rev,
-        splits: splits_rev,
-    })
 }
 
 /// Every vertex's quadric in every pose (`pose_major[p · nv + v]`): area-weighted plane
@@ -334,29 +346,97 @@ impl State {
     fn new(topo: &Topology, poses: &[Vec<Point>]) -> State {
         let nv = topo.vertex_count();
         let np = poses.len();
-        let tris = topo.triangles();
         let pose_major = pose_quadrics(topo, poses);
+        State::from_parts(
+            np,
+            topo.triangles().to_vec(),
+            vec![true; topo.triangles().len()],
+            (0..nv * np).map(|i| poses[i % np][i / np]).collect(),
+            (0..nv * np)
+                .map(|i| pose_major[(i % np) * nv + i / np])
+                .collect(),
+            vec![true; nv],
+            Vec::new(),
+        )
+    }
+
+    /// A mesh part way through (or at the start of) its simplification: the alive
+    /// triangles' corners, the vertices' positions and quadrics (vertex-major), and
+    /// the vertices no collapse may touch (`frozen`, empty for none).
+    fn from_parts(
+        poses: usize,
+        corners: Vec<[u32; 3]>,
+        alive: Vec<bool>,
+        vpos: Vec<Point>,
+        quadrics: Vec<Quadric>,
+        vert_alive: Vec<bool>,
+        frozen: Vec<bool>,
+    ) -> State {
+        let nv = vert_alive.len();
         let mut vert_tris = vec![Vec::new(); nv];
-        for (t, c) in tris.iter().enumerate() {
-            for &v in c {
-                vert_tris[v as usize].push(t as u32);
+        for (t, c) in corners.iter().enumerate() {
+            if alive[t] {
+                for &v in c {
+                    vert_tris[v as usize].push(t as u32);
+                }
             }
         }
         State {
-            poses: np,
+            poses,
             verts: nv,
-            corners: tris.to_vec(),
-            alive: vec![true; tris.len()],
-            alive_count: tris.len(),
+            alive_count: alive.iter().filter(|&&a| a).count(),
+            corners,
+            alive,
             vert_tris,
-            vpos: (0..nv * np).map(|i| poses[i % np][i / np]).collect(),
-            quadrics: (0..nv * np)
-                .map(|i| pose_major[(i % np) * nv + i / np])
-                .collect(),
+            vpos,
+            quadrics,
             stamp: vec![0; nv],
-            vert_alive: vec![true; nv],
+            vert_alive,
+            frozen,
             min_normal_cos: MIN_NORMAL_COS,
         }
+    }
+
+    /// The queue of `edges` (costed in parallel), those touching a frozen vertex left out.
+    fn queue(&self, edges: &[[u32; 2]]) -> MinQueue<Candidate> {
+        MinQueue::from_vec(
+            edges
+                .par_iter()
+                .filter(|&&[u, v]| !self.is_frozen(u) && !self.is_frozen(v))
+                .map(|&[u, v]| self.candidate(u, v))
+                .collect(),
+        )
+    }
+
+    fn is_frozen(&self, v: u32) -> bool {
+        self.frozen.get(v as usize).copied().unwrap_or(false)
+    }
+
+    /// Collapses to each of `targets` (descending) in turn, pushing each level reached
+    /// and the splits leading from it to the level before (`out`: finest first).
+    /// `carried` are collapses already made towards the first target (in collapse order).
+    fn collapse_levels<'t>(
+        &mut self,
+        targets: impl Iterator<Item = &'t usize>,
+        heap: &mut MinQueue<Candidate>,
+        mut carried: Vec<VertexSplit>,
+        out: (&mut Vec<Level>, &mut Vec<Vec<VertexSplit>>),
+        stop: &Stop,
+    ) -> Result<(), ExtractError> {
+        let (levels_rev, splits_rev) = out;
+        let mut popped = 0u32;
+        for &target in targets {
+            let mut splits = std::mem::take(&mut carried);
+            splits.extend(self.collapse_to(target, heap, &mut popped, stop)?);
+            // Undoing goes in reverse collapse order.
+            splits.reverse();
+            splits_rev.push(splits);
+            levels_rev.push(self.snapshot());
+            if heap.is_empty() {
+                break; // nothing left to collapse: the coarser levels are all this one
+            }
+        }
+        Ok(())
     }
 
     /// Collapses the cheapest valid edges until `target` triangles are left (or none
@@ -399,7 +479,9 @@ impl State {
                 splits.push(split);
                 // Edges u–w that were v–w are new; u's old edges wait, stale, in the heap.
                 for w in inherited {
-                    heap.push(self.candidate(c.u, w));
+                    if !self.is_frozen(w) {
+                        heap.push(self.candidate(c.u, w));
+                    }
                 }
             }
         }

@@ -1,0 +1,302 @@
+//! A large mesh's finer levels simplified as two halves at once, one per core.
+//!
+//! The vertices are cut at the median of the reference pose's longest extent. A
+//! triangle with corners on both sides is a seam triangle, and its corners are frozen:
+//! each half collapses only edges between its own unfrozen vertices, so a collapse
+//! reads and writes only its own half's triangles, vertices and quadrics, and the two
+//! halves run side by side without sharing anything. Each level's removals are shared
+//! between the halves in proportion to their triangles. Near the coarsest level the
+//! halves hand over to one queue over the whole mesh, seam included, which collapses
+//! the rest as the sequential simplification does. The cut depends on the mesh alone,
+//! never on the thread count, so the hierarchy is the same on every machine.
+
+use rayon::prelude::*;
+
+use super::{pose_quadrics, Candidate, Level, MeshHierarchy, State, VertexSplit};
+use crate::math::Point;
+use crate::mesh::Topology;
+use crate::mms::error::ExtractError;
+use crate::mms::queue::MinQueue;
+use crate::mms::stop::Stop;
+
+/// Meshes of at least this many triangles are simplified in halves.
+pub(super) const SPLIT_FROM: usize = 100_000;
+
+/// The halves hand over to the whole mesh at this many times the coarsest level's
+/// triangles (or the seam's, if more), so the seam is simplified with the rest.
+const HANDOVER: usize = 4;
+
+/// One side of the cut: its triangles and vertices with local ids.
+struct Half {
+    state: State,
+    /// Global id of each local vertex, and of each local triangle.
+    verts: Vec<u32>,
+    tris: Vec<u32>,
+    heap: MinQueue<Candidate>,
+    popped: u32,
+}
+
+impl Half {
+    /// Collapses until `target` of its triangles are left; the splits in collapse
+    /// order, in global ids.
+    fn collapse_to(&mut self, target: usize, stop: &Stop) -> Result<Vec<VertexSplit>, ExtractError> {
+        let local = self
+            .state
+            .collapse_to(target, &mut self.heap, &mut self.popped, stop)?;
+        let (verts, tris) = (&self.verts, &self.tris);
+        Ok(local
+            .into_iter()
+            .map(|s| VertexSplit {
+                kept: verts[s.kept as usize],
+                removed: verts[s.removed as usize],
+                restored: s
+                    .restored
+                    .into_iter()
+                    .map(|(t, across)| (tris[t as usize], across.map(|a| a.map(|a| tris[a as usize]))))
+                    .collect(),
+            })
+            .collect())
+    }
+}
+
+/// The hierarchy of `simplify`, the finer levels in two halves at once (`targets`:
+/// at least three, coarsest first, the last the input's triangle count).
+pub(super) fn simplify_split(
+    topo: &Topology,
+    poses: &[Vec<Point>],
+    targets: &[usize],
+    stop: &Stop,
+) -> Result<MeshHierarchy, ExtractError> {
+    let n = topo.triangles().len();
+    let side = cut(&poses[0]);
+    let (mut halves, seam) = halves(topo, poses, &side);
+    let sizes = [halves[0].tris.len(), halves[1].tris.len()];
+    let shared = (sizes[0] + sizes[1]).max(1);
+
+    let mut levels_rev = vec![input_level(topo, poses)];
+    let mut splits_rev = Vec::new();
+    let handover = (HANDOVER * targets[0]).max(HANDOVER * seam.len());
+    // The levels the halves reach, then (not a level) where they hand over.
+    let mut stops: Vec<(usize, bool)> = targets[1..targets.len() - 1]
+        .iter()
+        .rev()
+        .map(|&t| (t, true))
+        .collect();
+    if handover < targets[1] {
+        stops.push((handover, false));
+    }
+    let mut carried = Vec::new();
+    for (total, is_level) in stops {
+        let removal = n.saturating_sub(total);
+        let [a, b] = halves.each_mut();
+        let share = |h: usize| sizes[h] - removal * sizes[h] / shared;
+        let (sa, sb) = rayon::join(
+            || a.collapse_to(share(0), stop),
+            || b.collapse_to(share(1), stop),
+        );
+        let mut splits = sa?;
+        splits.extend(sb?);
+        if is_level {
+            splits.reverse();
+            splits_rev.push(splits);
+            levels_rev.push(level(&halves, topo, poses.len()));
+        } else {
+            carried = splits;
+        }
+    }
+
+    let mut whole = whole(halves, topo, poses.len());
+    let mut heap = whole.queue(&alive_edges(&whole));
+    whole.collapse_levels(
+        targets[..1].iter(),
+        &mut heap,
+        carried,
+        (&mut levels_rev, &mut splits_rev),
+        stop,
+    )?;
+    Ok(MeshHierarchy::from_reversed(
+        levels_rev,
+        splits_rev,
+        targets.len(),
+    ))
+}
+
+/// Per vertex, whether it lies past the median of the pose's longest extent (ties by id).
+fn cut(pose: &[Point]) -> Vec<bool> {
+    let mut lo = Point::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut hi = -lo;
+    for p in pose {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let ext = hi - lo;
+    let axis = (0..3).max_by(|&i, &j| ext[i].total_cmp(&ext[j])).unwrap_or(0);
+    let mut keys: Vec<(f64, u32)> = pose
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p[axis], i as u32))
+        .collect();
+    let mut side = vec![false; pose.len()];
+    if keys.is_empty() {
+        return side;
+    }
+    let mid = keys.len() / 2;
+    let by_key = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    let (_, &mut median, _) = keys.select_nth_unstable_by(mid, by_key);
+    for (i, p) in pose.iter().enumerate() {
+        side[i] = by_key(&(p[axis], i as u32), &median).is_ge();
+    }
+    side
+}
+
+/// The two halves of the cut `side`, and the seam triangles (global ids).
+fn halves(topo: &Topology, poses: &[Vec<Point>], side: &[bool]) -> ([Half; 2], Vec<u32>) {
+    let nv = topo.vertex_count();
+    let np = poses.len();
+    let tris = topo.triangles();
+    let pose_major = pose_quadrics(topo, poses);
+    // Each vertex is on one side; `local[v]` is its id there.
+    let mut local = vec![0u32; nv];
+    let mut verts: [Vec<u32>; 2] = [Vec::new(), Vec::new()];
+    for v in 0..nv {
+        let s = side[v] as usize;
+        local[v] = verts[s].len() as u32;
+        verts[s].push(v as u32);
+    }
+    let mut own: [Vec<u32>; 2] = [Vec::new(), Vec::new()];
+    let mut seam = Vec::new();
+    let mut frozen = [vec![false; verts[0].len()], vec![false; verts[1].len()]];
+    for (t, c) in tris.iter().enumerate() {
+        let s = c.map(|v| side[v as usize] as usize);
+        if s[0] == s[1] && s[1] == s[2] {
+            own[s[0]].push(t as u32);
+        } else {
+            seam.push(t as u32);
+            for (&v, &sv) in c.iter().zip(&s) {
+                frozen[sv][local[v as usize] as usize] = true;
+            }
+        }
+    }
+    let [f0, f1] = frozen;
+    let [v0, v1] = verts;
+    let [o0, o1] = own;
+    let build = |verts: Vec<u32>, tris_h: Vec<u32>, frozen: Vec<bool>| {
+        let corners: Vec<[u32; 3]> = tris_h
+            .iter()
+            .map(|&t| tris[t as usize].map(|v| local[v as usize]))
+            .collect();
+        let m = verts.len();
+        let state = State::from_parts(
+            np,
+            corners,
+            vec![true; tris_h.len()],
+            (0..m * np)
+                .map(|i| poses[i % np][verts[i / np] as usize])
+                .collect(),
+            (0..m * np)
+                .map(|i| pose_major[(i % np) * nv + verts[i / np] as usize])
+                .collect(),
+            vec![true; m],
+            frozen,
+        );
+        let heap = state.queue(&alive_edges(&state));
+        Half {
+            state,
+            verts,
+            tris: tris_h,
+            heap,
+            popped: 0,
+        }
+    };
+    let (h0, h1) = rayon::join(|| build(v0, o0, f0), || build(v1, o1, f1));
+    ([h0, h1], seam)
+}
+
+/// The distinct edges of a state's alive triangles, each once (`[u, v]`, u < v).
+fn alive_edges(st: &State) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = st
+        .corners
+        .par_iter()
+        .zip(&st.alive)
+        .filter(|(_, &a)| a)
+        .flat_map_iter(|(c, _)| (0..3).map(move |k| {
+            let (a, b) = (c[k], c[(k + 1) % 3]);
+            [a.min(b), a.max(b)]
+        }))
+        .collect();
+    edges.par_sort_unstable();
+    edges.dedup();
+    edges
+}
+
+/// The input mesh as the finest level.
+fn input_level(topo: &Topology, poses: &[Vec<Point>]) -> Level {
+    Level {
+        triangles: (0..topo.triangles().len() as u32).collect(),
+        corners: topo.triangles().to_vec(),
+        positions: poses.to_vec(),
+    }
+}
+
+/// Every triangle's current corners, whether it is alive, and every vertex's
+/// positions (pose-major), from the halves and the untouched seam.
+struct Gathered {
+    corners: Vec<[u32; 3]>,
+    alive: Vec<bool>,
+    positions: Vec<Vec<Point>>,
+}
+
+fn gather(halves: &[Half; 2], topo: &Topology, np: usize) -> Gathered {
+    let nv = topo.vertex_count();
+    let mut corners = topo.triangles().to_vec();
+    let mut alive = vec![true; corners.len()];
+    let mut positions = vec![vec![Point::origin(); nv]; np];
+    for h in halves {
+        for (lt, &t) in h.tris.iter().enumerate() {
+            corners[t as usize] = h.state.corners[lt].map(|v| h.verts[v as usize]);
+            alive[t as usize] = h.state.alive[lt];
+        }
+        for (lv, &v) in h.verts.iter().enumerate() {
+            for (p, pos) in positions.iter_mut().enumerate() {
+                pos[v as usize] = h.state.vpos[lv * np + p];
+            }
+        }
+    }
+    Gathered {
+        corners,
+        alive,
+        positions,
+    }
+}
+
+/// The level the halves have reached, seam included.
+fn level(halves: &[Half; 2], topo: &Topology, np: usize) -> Level {
+    let g = gather(halves, topo, np);
+    let triangles: Vec<u32> = (0..g.corners.len() as u32)
+        .filter(|&t| g.alive[t as usize])
+        .collect();
+    Level {
+        corners: triangles.iter().map(|&t| g.corners[t as usize]).collect(),
+        triangles,
+        positions: g.positions,
+    }
+}
+
+/// The whole mesh where the halves left it, nothing frozen, for the coarse levels.
+fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> State {
+    let nv = topo.vertex_count();
+    let g = gather(&halves, topo, np);
+    let mut quadrics = vec![Default::default(); nv * np];
+    let mut vert_alive = vec![true; nv];
+    for h in &halves {
+        for (lv, &v) in h.verts.iter().enumerate() {
+            let v = v as usize;
+            quadrics[v * np..(v + 1) * np]
+                .copy_from_slice(&h.state.quadrics[lv * np..(lv + 1) * np]);
+            vert_alive[v] = h.state.vert_alive[lv];
+        }
+    }
+    drop(halves);
+    let vpos = (0..nv * np).map(|i| g.positions[i % np][i / np]).collect();
+    State::from_parts(np, g.corners, g.alive, vpos, quadrics, vert_alive, Vec::new())
+}
