@@ -4,7 +4,9 @@ use shapeshift::mesh::import::{import_files, ImportOptions};
 use shapeshift::mms::{level_targets, simplify};
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let runs: usize = args.first().map_or(15, |r| r.parse().expect("RUNS: a count"));
+    let runs: usize = args
+        .first()
+        .map_or(15, |r| r.parse().expect("RUNS: a count"));
     let files: Vec<String> = if args.len() > 1 {
         args[1..].to_vec()
     } else {

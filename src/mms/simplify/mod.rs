@@ -261,7 +261,11 @@ pub(crate) fn simplify_with(
         (&mut levels_rev, &mut splits_rev),
         stop,
     )?;
-    Ok(MeshHierarchy::from_reversed(levels_rev, splits_rev, targets.len()))
+    Ok(MeshHierarchy::from_reversed(
+        levels_rev,
+        splits_rev,
+        targets.len(),
+    ))
 }
 
 impl MeshHierarchy {
@@ -760,8 +764,7 @@ mod tests {
         assert_eq!(level_targets(2000, 5, 3000), vec![2000]);
     }
 
-    #[test]
-    fn hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() {
+    fn star() -> (Character, Vec<Vec<Point>>, Topology) {
         let c = Character::new(
             CharacterKind::Star { arms: 3 },
             &CharacterParams {
@@ -773,8 +776,55 @@ mod tests {
             .map(|s| c.pose(&c.random_pose(s, &PoseRange::default())))
             .collect();
         let topo = Topology::new(c.rest.len(), c.triangles.clone());
+        (c, poses, topo)
+    }
+
+    #[test]
+    fn hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() {
+        let (c, poses, topo) = star();
         let targets = level_targets(c.triangles.len(), 4, 800);
         let h = simplify(&topo, &poses, &targets, &Stop::never()).unwrap();
+        check_hierarchy(&c, &targets, &h);
+    }
+
+    /// The split simplification (forced here at any size) keeps every promise of the
+    /// sequential one.
+    #[test]
+    fn split_hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() {
+        let (c, poses, topo) = star();
+        let targets = level_targets(c.triangles.len(), 4, 800);
+        let h = simplify_with(&topo, &poses, &targets, &Stop::never(), 0).unwrap();
+        check_hierarchy(&c, &targets, &h);
+    }
+
+    /// The cut depends on the mesh alone: one thread or two build the same hierarchy.
+    #[test]
+    fn split_hierarchy_is_the_same_on_one_thread_and_two() {
+        let (c, poses, topo) = star();
+        let targets = level_targets(c.triangles.len(), 4, 800);
+        let build = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| simplify_with(&topo, &poses, &targets, &Stop::never(), 0).unwrap())
+        };
+        let (one, two) = (build(1), build(2));
+        for (a, b) in one.levels.iter().zip(&two.levels) {
+            assert_eq!(a.triangles, b.triangles);
+            assert_eq!(a.corners, b.corners);
+            assert_eq!(a.positions, b.positions);
+        }
+        for (a, b) in one.splits.iter().zip(&two.splits) {
+            let key = |s: &VertexSplit| (s.kept, s.removed, s.restored.clone());
+            assert_eq!(
+                a.iter().map(key).collect::<Vec<_>>(),
+                b.iter().map(key).collect::<Vec<_>>()
+            );
+        }
+    }
+
+    fn check_hierarchy(c: &Character, targets: &[usize], h: &MeshHierarchy) {
         assert_eq!(h.levels.len(), 4);
         assert_eq!(h.splits.len(), 3);
         assert_eq!(h.levels[3].triangles.len(), c.triangles.len());

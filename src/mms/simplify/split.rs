@@ -39,7 +39,11 @@ struct Half {
 impl Half {
     /// Collapses until `target` of its triangles are left; the splits in collapse
     /// order, in global ids.
-    fn collapse_to(&mut self, target: usize, stop: &Stop) -> Result<Vec<VertexSplit>, ExtractError> {
+    fn collapse_to(
+        &mut self,
+        target: usize,
+        stop: &Stop,
+    ) -> Result<Vec<VertexSplit>, ExtractError> {
         let local = self
             .state
             .collapse_to(target, &mut self.heap, &mut self.popped, stop)?;
@@ -52,7 +56,12 @@ impl Half {
                 restored: s
                     .restored
                     .into_iter()
-                    .map(|(t, across)| (tris[t as usize], across.map(|a| a.map(|a| tris[a as usize]))))
+                    .map(|(t, across)| {
+                        (
+                            tris[t as usize],
+                            across.map(|a| a.map(|a| tris[a as usize])),
+                        )
+                    })
                     .collect(),
             })
             .collect())
@@ -130,7 +139,9 @@ fn cut(pose: &[Point]) -> Vec<bool> {
         hi = hi.sup(p);
     }
     let ext = hi - lo;
-    let axis = (0..3).max_by(|&i, &j| ext[i].total_cmp(&ext[j])).unwrap_or(0);
+    let axis = (0..3)
+        .max_by(|&i, &j| ext[i].total_cmp(&ext[j]))
+        .unwrap_or(0);
     let mut keys: Vec<(f64, u32)> = pose
         .iter()
         .enumerate()
@@ -219,10 +230,12 @@ fn alive_edges(st: &State) -> Vec<[u32; 2]> {
         .par_iter()
         .zip(&st.alive)
         .filter(|(_, &a)| a)
-        .flat_map_iter(|(c, _)| (0..3).map(move |k| {
-            let (a, b) = (c[k], c[(k + 1) % 3]);
-            [a.min(b), a.max(b)]
-        }))
+        .flat_map_iter(|(c, _)| {
+            (0..3).map(move |k| {
+                let (a, b) = (c[k], c[(k + 1) % 3]);
+                [a.min(b), a.max(b)]
+            })
+        })
         .collect();
     edges.par_sort_unstable();
     edges.dedup();
@@ -298,5 +311,13 @@ fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> State {
     }
     drop(halves);
     let vpos = (0..nv * np).map(|i| g.positions[i % np][i / np]).collect();
-    State::from_parts(np, g.corners, g.alive, vpos, quadrics, vert_alive, Vec::new())
+    State::from_parts(
+        np,
+        g.corners,
+        g.alive,
+        vpos,
+        quadrics,
+        vert_alive,
+        Vec::new(),
+    )
 }
