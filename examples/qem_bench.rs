@@ -1,7 +1,17 @@
 //! Times the multi-pose QEM hierarchy: `cargo run --release --example qem_bench [RUNS
-//! [POSE FILES…]]`, by default the cat's 10 poses, 15 runs.
+//! [POSE FILES… | synthetic RESOLUTION POSES]]`, by default the cat's 10 poses, 15 runs;
+//! `synthetic` is the smooth-skinned biped of `bench --synthetic`, built in memory.
 use shapeshift::mesh::import::{import_files, ImportOptions};
+use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{level_targets, simplify};
+use shapeshift::synth::{Character, PoseRange};
+
+fn synthetic(resolution: usize, poses: usize) -> PoseSet {
+    let c = Character::smooth_biped(resolution);
+    c.pose_set(&c.demo_keys(poses, &PoseRange::default()))
+        .expect("the biped's poses")
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let runs: usize = args
@@ -15,7 +25,17 @@ fn main() {
         cat.extend((1..=9).map(|i| format!("{d}/cat-poses/cat-{i:02}.obj")));
         cat
     };
-    let set = import_files(&files, &ImportOptions::default()).expect("the poses");
+    let set = if files[0] == "synthetic" {
+        let arg = |i: usize| -> usize {
+            files
+                .get(i)
+                .and_then(|a| a.parse().ok())
+                .expect("synthetic RESOLUTION POSES")
+        };
+        synthetic(arg(1), arg(2))
+    } else {
+        import_files(&files, &ImportOptions::default()).expect("the poses")
+    };
     let targets = level_targets(set.topology().triangles().len(), 5, 3000);
     let mut times: Vec<f64> = (0..runs.max(1))
         .map(|_| {
@@ -34,7 +54,7 @@ fn main() {
     times.sort_by(f64::total_cmp);
     println!(
         "multi-pose QEM, {} poses, levels {targets:?}: median {:.1} ms, min {:.1} ms",
-        files.len(),
+        set.pose_count(),
         times[times.len() / 2],
         times[0]
     );

@@ -11,7 +11,7 @@ use serde_json::{json, Value};
 use shapeshift::eval::adjusted_rand_index;
 use shapeshift::mesh::PoseSet;
 use shapeshift::mms::{Method, PoseConfiguration};
-use shapeshift::synth::{Character, CharacterKind, CharacterParams, PoseRange, SMOOTH_SKIN};
+use shapeshift::synth::{Character, PoseRange};
 
 use super::bench::extract_by;
 use super::scale::{peak_rss_bytes, reset_peak_rss};
@@ -28,14 +28,7 @@ pub fn character(triangles: usize, poses: usize) -> Result<(Character, PoseSet)>
         bail!("--synthetic-poses: extraction needs at least 2 poses, got {poses}");
     }
     let resolution = resolution_for(triangles);
-    let c = Character::new(
-        CharacterKind::Biped,
-        &CharacterParams {
-            resolution,
-            soft: SMOOTH_SKIN,
-            ..CharacterParams::default()
-        },
-    );
+    let c = Character::smooth_biped(resolution);
     let keys = c.demo_keys(poses, &PoseRange::default());
     let set = c.pose_set(&keys)?;
     Ok((c, set))

@@ -117,6 +117,19 @@ pub struct Character {
 }
 
 impl Character {
+    /// `demo`'s biped at grid `resolution`, smooth-skinned: the character of
+    /// `bench --synthetic` and `demo --skin smooth`.
+    pub fn smooth_biped(resolution: usize) -> Character {
+        Character::new(
+            CharacterKind::Biped,
+            &CharacterParams {
+                resolution,
+                soft: SMOOTH_SKIN,
+                ..CharacterParams::default()
+            },
+        )
+    }
+
     pub fn new(kind: CharacterKind, params: &CharacterParams) -> Character {
         let skeleton = Skeleton::new(kind);
         let (lo, hi) = skeleton.parts.iter().fold(
