@@ -551,7 +551,9 @@ paths:
         request (`000-frames.f32`, `001-animation.glb`, …). Outputs are written to the
         store as they are solved; a job whose outputs would exceed --max-job-mb (sized
         from the session's vertex count) is refused with 413. A callback needs the server
-        to have a --callback-secret (else 400).
+        to have a --callback-secret (else 400). A request naming a pose the session does
+        not have (a weight vector not one weight a pose, an animation key past its poses)
+        is refused with 400; a session the job's upload or URLs made goes with it.
       requestBody:
         required: true
         content:

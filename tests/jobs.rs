@@ -23,6 +23,24 @@ fn a_job_produces_the_same_frames_as_direct_queries() {
     let s = Server::start(&tmp.path().join("data"), &[]);
     let c = client();
     let id = upload(&c, &s, &biped_objs(3, 40));
+    // A job naming a pose past the session's is refused when submitted, and the session
+    // stays (it is not the job's own).
+    let r = submit(
+        &c,
+        &s,
+        &json!({"session": id, "requests": [{"type": "animation", "keys": [0, 3], "frames": 4}]}),
+    );
+    let (_, msg) = error(r, 400);
+    assert!(msg.contains("request 0"), "{msg}");
+    let listed = json(c.get(s.url("/v1/jobs")).send().unwrap());
+    assert_eq!(listed["jobs"].as_array().unwrap().len(), 0, "{listed}");
+    assert_eq!(
+        c.get(s.url(&format!("/v1/sessions/{id}")))
+            .send()
+            .unwrap()
+            .status(),
+        200
+    );
     // Submitted before the session is ready: the job waits for it.
     let r = submit(
         &c,
@@ -135,6 +153,23 @@ fn a_multipart_job_brings_its_poses_and_a_refused_one_makes_no_session() {
     let good = r#"{"requests": [{"type": "frames", "from": 1, "to": 2, "count": 6}]}"#;
     let (_, msg) = error(post(&[("job", good), ("epsilon", "-1")]), 400);
     assert!(msg.contains("epsilon"), "{msg}");
+    // Poses the upload does not have: refused at submit, and the session made for the
+    // job goes with it.
+    let past = r#"{"requests": [{"type": "frames", "from": 0, "to": 1, "count": 2}, {"type": "frames", "from": 1, "to": 3, "count": 2}]}"#;
+    let (code, msg) = error(post(&[("job", past)]), 400);
+    assert!(
+        code == "bad_request"
+            && msg.contains("request 1")
+            && msg.contains("to = 3")
+            && msg.contains("0..2"),
+        "{msg}"
+    );
+    let blend = r#"{"requests": [{"type": "blend", "weights": [[0.5, 0.5]]}]}"#;
+    let (_, msg) = error(post(&[("job", blend)]), 400);
+    assert!(
+        msg.contains("2 weights") && msg.contains("3 poses"),
+        "{msg}"
+    );
     assert_eq!(
         sessions().as_array().unwrap().len(),
         0,

@@ -74,7 +74,8 @@ pub async fn create_job(
     }
     // Everything about a job is checked before a session is made for it (over an
     // existing session, `submit` checks it, after the session).
-    if upload.is_some() || sub.inputs.is_some() {
+    let brings_poses = upload.is_some() || sub.inputs.is_some();
+    if brings_poses {
         st.jobs.check_requests(&sub.requests)?;
     }
     let session = match (upload, sub.session, sub.inputs) {
@@ -104,7 +105,20 @@ pub async fn create_job(
         requests: sub.requests,
         callback: sub.callback,
     };
-    let v = with_jobs(&st, move |j| j.submit(spec)).await?;
+    let sessions = st.sessions.clone();
+    let v = with_jobs(&st, move |j| {
+        let id = spec.session.clone();
+        let submitted = j.submit(spec);
+        // What only the session can tell (its pose count) is checked at submit; a job
+        // refused there leaves no session of its own behind.
+        if submitted.is_err() && brings_poses {
+            if let Ok(id) = crate::service::id::Id::parse(&id) {
+                let _ = sessions.delete(id);
+            }
+        }
+        submitted
+    })
+    .await?;
     let location = format!("/v1/jobs/{}", v.id);
     Ok(accepted(v, Some(&location)))
 }

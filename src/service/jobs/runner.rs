@@ -416,12 +416,8 @@ impl Jobs {
         for (k, r) in job.spec.requests.iter().enumerate() {
             let failed = |e: &dyn std::fmt::Display| Stopped::Failed(format!("request {k}: {e}"));
             let p = r.plan(budget).map_err(|e| failed(&e))?;
-            match &p {
-                Planned::Frames(plan, ..) => plan.check(poses, usize::MAX),
-                Planned::Animation(a, _) => a.check_session(poses, v, i, budget),
-                Planned::Rig(rig) => rig.check_session(poses),
-            }
-            .map_err(|e| failed(&e))?;
+            p.check_session(poses, v, i, budget)
+                .map_err(|e| failed(&e))?;
             planned.push(p);
         }
         Ok(planned)

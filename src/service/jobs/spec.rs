@@ -148,6 +148,23 @@ impl Planned {
         }
     }
 
+    /// Checks the request against its session: pose indices (and weight vectors) within
+    /// `poses`, an animation's glb within the budget over `vertices` uploaded vertices
+    /// and `indices` indices.
+    pub(super) fn check_session(
+        &self,
+        poses: usize,
+        vertices: usize,
+        indices: usize,
+        budget: &Limits,
+    ) -> Result<(), ServiceError> {
+        match self {
+            Planned::Frames(plan, ..) => plan.check(poses, usize::MAX),
+            Planned::Animation(a, _) => a.check_session(poses, vertices, indices, budget),
+            Planned::Rig(rig) => rig.check_session(poses),
+        }
+    }
+
     pub(super) fn file_name(&self, k: usize) -> String {
         match self {
             Planned::Frames(FramePlan::Pair { .. }, _, f) => format!("{k:03}-frames.{}", f.ext()),
@@ -194,8 +211,9 @@ pub(super) fn plan_requests(
     Ok((total, planned))
 }
 
-/// Refuses a job whose outputs would not fit the disk budget, or with an animation over
-/// the memory budget of one glb (sized from the session's vertex count).
+/// Refuses a job that names poses the session does not have, whose outputs would not
+/// fit the disk budget, or with an animation over the memory budget of one glb (sized
+/// from the session's vertex count).
 pub(super) fn check_output_size(
     planned: &[Planned],
     stats: &SessionStats,
@@ -204,11 +222,8 @@ pub(super) fn check_output_size(
     let (vertices, indices) = (stats.uploaded_vertices, stats.triangles * 3);
     let mut bytes = 0u64;
     for (k, p) in planned.iter().enumerate() {
-        if let Planned::Animation(a, _) = p {
-            budget
-                .check_animation(a.frames, vertices, indices)
-                .map_err(|e| e.context(format!("request {k}")))?;
-        }
+        p.check_session(stats.poses, vertices, indices, budget)
+            .map_err(|e| e.context(format!("request {k}")))?;
         bytes = bytes.saturating_add(p.bytes(vertices, indices));
     }
     let work = planned.iter().fold(0u64, |w, p| {
