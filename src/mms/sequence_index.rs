@@ -150,9 +150,7 @@ impl SequenceIndex {
         while top > 0 {
             top -= 1;
             let id = stack[top] as usize;
-            let b = &self.boxes[id * 2 * k..(id + 1) * 2 * k];
-            let (lo, hi) = b.split_at(k);
-            if (0..k).any(|d| lo[d] > hi_q[d] || hi[d] < lo_q[d]) {
+            if box_outside(&self.boxes[id * 2 * k..(id + 1) * 2 * k], &lo_q, &hi_q) {
                 continue;
             }
             let node = &self.nodes[id];
@@ -165,8 +163,7 @@ impl SequenceIndex {
                 }
                 _ => {
                     for j in node.start as usize..node.end as usize {
-                        let pj = &self.proj[j * k..(j + 1) * k];
-                        if pj.iter().zip(&py[..k]).any(|(a, b)| (a - b).abs() > radius) {
+                        if projection_outside(&self.proj[j * k..(j + 1) * k], py, radius) {
                             continue;
                         }
                         let x = &self.data[j * dim..(j + 1) * dim];
@@ -178,6 +175,48 @@ impl SequenceIndex {
             }
         }
     }
+}
+
+/// Whether a node's box (`b`: its `k` lower corners, then its `k` upper ones) misses the
+/// query box `lo_q..hi_q`. With all `PRUNE_DIMS` axes, every comparison is made and
+/// or-ed (the same answer as stopping at the first, without a branch per axis, so the
+/// compiler can use vector compares).
+#[inline(always)]
+fn box_outside(b: &[f32], lo_q: &Projection, hi_q: &Projection) -> bool {
+    let k = b.len() / 2;
+    if let (Ok(lo), Ok(hi)) = (
+        <&[f32; PRUNE_DIMS]>::try_from(&b[..k]),
+        <&[f32; PRUNE_DIMS]>::try_from(&b[k..]),
+    ) {
+        // The first axis (the widest spread) rejects most nodes alone.
+        if lo[0] > hi_q[0] || hi[0] < lo_q[0] {
+            return true;
+        }
+        let mut out = false;
+        for d in 1..PRUNE_DIMS {
+            out |= (lo[d] > hi_q[d]) | (hi[d] < lo_q[d]);
+        }
+        return out;
+    }
+    let (lo, hi) = b.split_at(k);
+    (0..k).any(|d| lo[d] > hi_q[d] || hi[d] < lo_q[d])
+}
+
+/// Whether a point's projections `pj` lie farther than `radius` from the query's `py`
+/// on some axis (branch-free over all `PRUNE_DIMS` axes, as [`box_outside`]).
+#[inline(always)]
+fn projection_outside(pj: &[f32], py: &Projection, radius: f32) -> bool {
+    if let Ok(p) = <&[f32; PRUNE_DIMS]>::try_from(pj) {
+        if (p[0] - py[0]).abs() > radius {
+            return true;
+        }
+        let mut out = false;
+        for d in 1..PRUNE_DIMS {
+            out |= (p[d] - py[d]).abs() > radius;
+        }
+        return out;
+    }
+    pj.iter().zip(py).any(|(a, b)| (a - b).abs() > radius)
 }
 
 /// Splits `order[start..end]` at the median of its widest projection, recursively;
