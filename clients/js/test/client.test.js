@@ -290,11 +290,10 @@ describe('errors', () => {
     await rejectsWith(client.upload(['/nonexistent/pose.obj']), 0, 'bad_input', /\/nonexistent\/pose\.obj/);
   });
 
-  test('work over the request budget is 413, and a job past the session\'s poses fails', async () => {
+  test('work over the request budget is 413, and a job past the session\'s poses is refused', async () => {
     await rejectsWith(client.frames(session.id, { from: 0, to: 1, count: 100000, refine: 64, deltas: undefined }).next(), 413, 'too_large', /max-request-work|max-client-work/);
-    // A job is checked against its session when it runs: it fails, naming the pose.
-    const job = await client.submitJob({ session: session.id, requests: [{ type: 'frames', from: 0, to: 7, count: 2 }] });
-    await rejectsWith(client.waitJob(job.id), 0, 'job_failed', /to = 7/);
+    // A job is checked against its session's pose count when it is submitted: 400, naming the pose.
+    await rejectsWith(client.submitJob({ session: session.id, requests: [{ type: 'frames', from: 0, to: 7, count: 2 }] }), 400, 'bad_request', /to = 7/);
   });
 
   test('a failed extraction is session_failed, and its frames are 409', async () => {

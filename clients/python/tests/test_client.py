@@ -259,12 +259,12 @@ def test_a_broken_upload_names_its_file(client: Client) -> None:
         client.upload(["/nonexistent/pose.obj"])
 
 
-def test_over_budget_is_413_and_a_job_past_the_poses_fails(client: Client, session: Session) -> None:
+def test_over_budget_is_413_and_a_job_past_the_poses_is_400(client: Client, session: Session) -> None:
     with fails(413, "too_large", r"max-request-work"):
         next(client.frames(session["id"], 0, 1, count=100000, refine=64))
-    job = client.submit_job([{"type": "frames", "from": 0, "to": 7, "count": 2}], session=session["id"])
-    with fails(0, "job_failed", r"to = 7"):
-        client.wait_job(job["id"])
+    # Checked against the session's pose count at submission.
+    with fails(400, "bad_request", r"to = 7"):
+        client.submit_job([{"type": "frames", "from": 0, "to": 7, "count": 2}], session=session["id"])
 
 
 def test_a_failed_extraction_is_session_failed_and_its_frames_409(poses: list[Path]) -> None:
