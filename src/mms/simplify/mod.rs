@@ -252,20 +252,15 @@ pub(crate) fn simplify_with(
     }
     let mut st = State::new(topo, poses);
     let mut heap = st.queue(topo.edges());
-    let mut levels_rev = vec![st.snapshot()];
-    let mut splits_rev = Vec::new();
+    let (levels_rev, splits_rev) = (vec![st.snapshot()], Vec::new());
     st.collapse_levels(
         targets.iter().rev().skip(1),
         &mut heap,
         Vec::new(),
-        (&mut levels_rev, &mut splits_rev),
-        stop,
-    )?;
-    Ok(MeshHierarchy::from_reversed(
-        levels_rev,
-        splits_rev,
+        (levels_rev, splits_rev),
         targets.len(),
-    ))
+        stop,
+    )
 }
 
 impl MeshHierarchy {
@@ -417,17 +412,19 @@ impl State {
     }
 
     /// Collapses to each of `targets` (descending) in turn, pushing each level reached
-    /// and the splits leading from it to the level before (`out`: finest first).
-    /// `carried` are collapses already made towards the first target (in collapse order).
+    /// and the splits leading from it to the level before onto `done` (finest first),
+    /// and returns the hierarchy of `levels` levels. `carried` are collapses already
+    /// made towards the first target (in collapse order).
     fn collapse_levels<'t>(
         &mut self,
         targets: impl Iterator<Item = &'t usize>,
         heap: &mut MinQueue<Candidate>,
         mut carried: Vec<VertexSplit>,
-        out: (&mut Vec<Level>, &mut Vec<Vec<VertexSplit>>),
+        done: (Vec<Level>, Vec<Vec<VertexSplit>>),
+        levels: usize,
         stop: &Stop,
-    ) -> Result<(), ExtractError> {
-        let (levels_rev, splits_rev) = out;
+    ) -> Result<MeshHierarchy, ExtractError> {
+        let (mut levels_rev, mut splits_rev) = done;
         let mut popped = 0u32;
         for &target in targets {
             let mut splits = std::mem::take(&mut carried);
@@ -440,7 +437,7 @@ impl State {
                 break; // nothing left to collapse: the coarser levels are all this one
             }
         }
-        Ok(())
+        Ok(MeshHierarchy::from_reversed(levels_rev, splits_rev, levels))
     }
 
     /// Collapses the cheapest valid edges until `target` triangles are left (or none

@@ -120,14 +120,10 @@ pub(super) fn simplify_split(
         targets[..1].iter(),
         &mut heap,
         carried,
-        (&mut levels_rev, &mut splits_rev),
-        stop,
-    )?;
-    Ok(MeshHierarchy::from_reversed(
-        levels_rev,
-        splits_rev,
+        (levels_rev, splits_rev),
         targets.len(),
-    ))
+        stop,
+    )
 }
 
 /// Per vertex, whether it lies past the median of the pose's longest extent (ties by id).

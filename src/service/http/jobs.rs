@@ -74,13 +74,16 @@ pub async fn create_job(
     }
     // Everything about a job is checked before a session is made for it (over an
     // existing session, `submit` checks it, after the session).
-    let brings_poses = upload.is_some() || sub.inputs.is_some();
-    if brings_poses {
+    if upload.is_some() || sub.inputs.is_some() {
         st.jobs.check_requests(&sub.requests)?;
     }
-    let session = match (upload, sub.session, sub.inputs) {
-        (Some(parts), None, None) => accept_upload(&st, parts).await?.id.to_string(),
-        (None, Some(id), None) => id,
+    // `made`: the session this request made for its job, if it brought poses.
+    let (session, made) = match (upload, sub.session, sub.inputs) {
+        (Some(parts), None, None) => {
+            let id = accept_upload(&st, parts).await?.id;
+            (id.to_string(), Some(id))
+        }
+        (None, Some(id), None) => (id, None),
         (None, None, Some(inputs)) => {
             // Input URLs: a new session, fetched and imported as an upload would be.
             if inputs.urls.is_empty() {
@@ -92,7 +95,8 @@ pub async fn create_job(
                 buffers: HashMap::new(),
                 fields: inputs.options,
             };
-            accept_upload(&st, parts).await?.id.to_string()
+            let id = accept_upload(&st, parts).await?.id;
+            (id.to_string(), Some(id))
         }
         _ => {
             return Err(ApiError::bad_request(
@@ -107,14 +111,11 @@ pub async fn create_job(
     };
     let sessions = st.sessions.clone();
     let v = with_jobs(&st, move |j| {
-        let id = spec.session.clone();
         let submitted = j.submit(spec);
         // What only the session can tell (its pose count) is checked at submit; a job
         // refused there leaves no session of its own behind.
-        if submitted.is_err() && brings_poses {
-            if let Ok(id) = crate::service::id::Id::parse(&id) {
-                let _ = sessions.delete(id);
-            }
+        if let (Err(_), Some(id)) = (&submitted, made) {
+            let _ = sessions.delete(id);
         }
         submitted
     })
