@@ -38,19 +38,22 @@ pub(super) enum Own {
         values: Vec<f64>,
         diag_inv: Vec<f64>,
     },
-    /// A supernodal factor: per supernode (columns `start[s]..start[s + 1]`), its
-    /// diagonal block (dense, row-major, strictly lower part used) and the rows below
-    /// it (`pattern`, each row's entries for the supernode's columns contiguous), so
-    /// each such row of x is read and written once per supernode.
-    Supernodes {
-        start: Vec<u32>,
-        pattern_ptr: Vec<u32>,
-        pattern: Vec<u32>,
-        /// Offsets of each supernode's diagonal block, then its rows below.
-        val_ptr: Vec<usize>,
-        values: Vec<f64>,
-        diag_inv: Vec<f64>,
-    },
+    /// A supernodal factor ([`Supernodes`]).
+    Supernodes(Supernodes),
+}
+
+/// A supernodal factor: per supernode (columns `start[s]..start[s + 1]`), its
+/// diagonal block (dense, row-major, strictly lower part used) and the rows below it
+/// (`pattern`, each row's entries for the supernode's columns contiguous), so each
+/// such row of x is read and written once per supernode.
+pub(super) struct Supernodes {
+    pub(super) start: Vec<u32>,
+    pub(super) pattern_ptr: Vec<u32>,
+    pub(super) pattern: Vec<u32>,
+    /// Offsets of each supernode's diagonal block, then its rows below.
+    pub(super) val_ptr: Vec<usize>,
+    pub(super) values: Vec<f64>,
+    pub(super) diag_inv: Vec<f64>,
 }
 
 /// The symbolic and numeric Cholesky factorization of the `n × n` system (an empty
@@ -205,14 +208,14 @@ pub(super) fn supernode_blocks(
     }
     start.push(n as u32);
     val_ptr.push(out.len());
-    Own::Supernodes {
+    Own::Supernodes(Supernodes {
         start,
         pattern_ptr,
         pattern,
         val_ptr,
         values: out,
         diag_inv,
-    }
+    })
 }
 
 impl Own {
@@ -227,17 +230,10 @@ impl Own {
                 (col_ptr.capacity() + row_idx.capacity()) * 4
                     + (values.capacity() + diag_inv.capacity()) * 8
             }
-            Own::Supernodes {
-                start,
-                pattern_ptr,
-                pattern,
-                val_ptr,
-                values,
-                diag_inv,
-            } => {
-                (start.capacity() + pattern_ptr.capacity() + pattern.capacity()) * 4
-                    + val_ptr.capacity() * std::mem::size_of::<usize>()
-                    + (values.capacity() + diag_inv.capacity()) * 8
+            Own::Supernodes(sn) => {
+                (sn.start.capacity() + sn.pattern_ptr.capacity() + sn.pattern.capacity()) * 4
+                    + sn.val_ptr.capacity() * std::mem::size_of::<usize>()
+                    + (sn.values.capacity() + sn.diag_inv.capacity()) * 8
             }
         }
     }

@@ -13,8 +13,8 @@
 //! reference triangles (and the pins, one per piece); [`factor`] factors it and keeps
 //! the factor in the form our solves read; [`rhs`] builds a frame's right-hand side
 //! from its target gradients; [`substitute`] runs the two triangular solves (with
-//! their AVX dispatch); [`batch`] does the same for up to [`BATCH_FRAMES`] frames at
-//! once, their columns as SIMD lanes.
+//! their AVX dispatch), and [`tree`] a lone frame's on two threads; [`batch`] does
+//! the same for up to [`BATCH_FRAMES`] frames at once, their columns as SIMD lanes.
 
 mod assembly;
 mod batch;
@@ -24,6 +24,7 @@ mod rhs;
 mod substitute;
 #[cfg(test)]
 mod tests;
+mod tree;
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::cholesky::LltRef;
@@ -40,6 +41,11 @@ pub use batch::{BatchScratch, BATCH_FRAMES};
 pub use error::PoissonError;
 use factor::{factorize, Factor, Own};
 use rhs::{Rhs, SPLIT_TERMS};
+use tree::TreeSplit;
+
+/// Factor entries from which a lone frame's substitution runs on two threads by the
+/// tree ([`tree`]); below, the threads' joins cost more than they save.
+const TREE_ENTRIES: usize = 1 << 18;
 
 /// The factored system of a reference pose; `Send + Sync`, shared by all frames.
 pub struct PoissonSystem {
@@ -54,6 +60,9 @@ pub struct PoissonSystem {
     floating: Vec<u32>,
     free_count: usize,
     factor: Factor,
+    /// A supernodal factor's two-thread shares of a lone frame's substitution, where
+    /// its tree has them.
+    tree: Option<TreeSplit>,
 }
 
 /// Per-thread workspace of [`PoissonSystem::solve`]: no allocation per frame.
@@ -130,6 +139,10 @@ impl PoissonSystem {
             Factor::new(symbolic, values, n, &mut rows.row, &mut coupling)
         };
         let rhs = Rhs::new(&triangles, &rows.row, coupling);
+        let tree = match &factor {
+            Factor::Own(Own::Supernodes(sn)) => TreeSplit::plan(sn),
+            _ => None,
+        };
         Ok(PoissonSystem {
             vertex_count: nv,
             rhs,
@@ -138,6 +151,7 @@ impl PoissonSystem {
             floating,
             free_count: n,
             factor,
+            tree,
         })
     }
 
@@ -158,6 +172,7 @@ impl PoissonSystem {
         self.rhs.heap_bytes()
             + self.row.capacity() * size_of::<Option<u32>>()
             + (self.pins.capacity() + self.floating.capacity()) * 4
+            + self.tree.as_ref().map_or(0, TreeSplit::heap_bytes)
             + match &self.factor {
                 Factor::Own(own) => own.heap_bytes(),
                 // Values, their row indices, column pointers and permutations.
@@ -178,9 +193,8 @@ impl PoissonSystem {
     /// blocks whole): the size of another factor with this pattern.
     pub fn factor_len(&self) -> usize {
         match &self.factor {
-            Factor::Own(Own::Columns { values, .. } | Own::Supernodes { values, .. }) => {
-                values.len()
-            }
+            Factor::Own(Own::Columns { values, .. }) => values.len(),
+            Factor::Own(Own::Supernodes(sn)) => sn.values.len(),
             Factor::Faer { values, .. } => values.len(),
         }
     }
@@ -230,10 +244,15 @@ impl PoissonSystem {
 
     /// K⁻¹ applied in place to the reduced right-hand side in `scratch.x`.
     fn solve_in_place(&self, scratch: &mut PoissonScratch) {
-        match &self.factor {
-            Factor::Own(own)
-                if self.rhs.terms.len() >= SPLIT_TERMS && rayon::current_num_threads() > 1 =>
+        let threads = rayon::current_num_threads();
+        match (&self.factor, &self.tree) {
+            // Two threads on two halves of the tree, each reading about half the factor.
+            (Factor::Own(Own::Supernodes(sn)), Some(tree))
+                if threads > 1 && sn.values.len() >= TREE_ENTRIES =>
             {
+                tree.substitute(sn, &mut scratch.x)
+            }
+            (Factor::Own(own), _) if self.rhs.terms.len() >= SPLIT_TERMS && threads > 1 => {
                 // x and y on one thread, z on the other (when there are two): each
                 // column's arithmetic is the same as in one pass, so are the results.
                 let PoissonScratch { x, xy, z, .. } = scratch;
@@ -246,10 +265,13 @@ impl PoissonSystem {
                     *v = [a[0], a[1], b[0]];
                 }
             }
-            Factor::Own(own) => own.substitute(&mut scratch.x),
-            Factor::Faer {
-                symbolic, values, ..
-            } if !scratch.x.is_empty() => {
+            (Factor::Own(own), _) => own.substitute(&mut scratch.x),
+            (
+                Factor::Faer {
+                    symbolic, values, ..
+                },
+                _,
+            ) if !scratch.x.is_empty() => {
                 let (x, mat) = (&mut scratch.x, &mut scratch.mat);
                 for (r, v) in x.iter().enumerate() {
                     for c in 0..3 {
@@ -268,7 +290,7 @@ impl PoissonSystem {
                     }
                 }
             }
-            Factor::Faer { .. } => {}
+            (Factor::Faer { .. }, _) => {}
         }
     }
 

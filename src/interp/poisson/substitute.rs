@@ -2,13 +2,14 @@
 //! frame, three per frame of a batch), over a factor by columns or by supernodes; the
 //! AVX-512 and AVX2 builds of the same loops are picked at run time.
 
-use super::factor::Own;
-#[cfg(doc)]
-use super::BATCH_FRAMES;
+use std::cell::Cell;
+use std::ops::Range;
+
+use super::factor::{Own, Supernodes};
 
 impl Own {
     /// Solves L Lᵀ x = b in place for W interleaved columns: three for a frame,
-    /// 3·[`BATCH_FRAMES`] for a batch. Each column's arithmetic is the same whatever W.
+    /// three per frame for a batch. Each column's arithmetic is the same whatever W.
     pub(super) fn substitute<const W: usize>(&self, x: &mut [[f64; W]]) {
         #[cfg(target_arch = "x86_64")]
         if W > 3 {
@@ -49,32 +50,34 @@ impl Own {
                 values,
                 diag_inv,
             } => substitute_columns(col_ptr, row_idx, values, diag_inv, x),
-            Own::Supernodes {
-                start,
-                pattern_ptr,
-                pattern,
-                val_ptr,
-                values,
-                diag_inv,
-            } => {
-                let ns = start.len() - 1;
-                let block = |s: usize| {
-                    let (a, b) = (start[s] as usize, start[s + 1] as usize);
-                    Block {
-                        a,
-                        nc: b - a,
-                        rows: &pattern[pattern_ptr[s] as usize..pattern_ptr[s + 1] as usize],
-                        v: &values[val_ptr[s]..val_ptr[s + 1]],
-                        diag_inv: &diag_inv[a..b],
-                    }
-                };
-                for s in 0..ns {
-                    forward_block(&block(s), x);
+            Own::Supernodes(sn) => {
+                let x = Cell::from_mut(x).as_slice_of_cells();
+                for s in 0..sn.count() {
+                    forward_block(&sn.block(s), x);
                 }
-                for s in (0..ns).rev() {
-                    backward_block(&block(s), x);
+                for s in (0..sn.count()).rev() {
+                    backward_block(&sn.block(s), x);
                 }
             }
+        }
+    }
+}
+
+impl Supernodes {
+    pub(super) fn count(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    /// Supernode `s`'s block.
+    #[inline(always)]
+    pub(super) fn block(&self, s: usize) -> Block<'_> {
+        let (a, b) = (self.start[s] as usize, self.start[s + 1] as usize);
+        Block {
+            a,
+            nc: b - a,
+            rows: &self.pattern[self.pattern_ptr[s] as usize..self.pattern_ptr[s + 1] as usize],
+            v: &self.values[self.val_ptr[s]..self.val_ptr[s + 1]],
+            diag_inv: &self.diag_inv[a..b],
         }
     }
 }
@@ -90,10 +93,11 @@ pub(super) const GROUP: usize = 4;
 pub(super) fn sub_dots<const W: usize, const G: usize>(
     acc: &mut [[f64; W]; G],
     l: [&[f64]; G],
-    y: &[[f64; W]],
+    y: &[Cell<[f64; W]>],
 ) {
     let l = l.map(|row| &row[..y.len()]);
     for (k, yk) in y.iter().enumerate() {
+        let yk = yk.get();
         for j in 0..G {
             let ljk = l[j][k];
             for w in 0..W {
@@ -107,9 +111,9 @@ pub(super) fn sub_dots<const W: usize, const G: usize>(
 /// row-major), the rows below it (`rows`, `v`'s next rows) and the reciprocals of its
 /// diagonal.
 pub(super) struct Block<'a> {
-    a: usize,
-    nc: usize,
-    rows: &'a [u32],
+    pub(super) a: usize,
+    pub(super) nc: usize,
+    pub(super) rows: &'a [u32],
     v: &'a [f64],
     diag_inv: &'a [f64],
 }
@@ -124,16 +128,24 @@ impl Block<'_> {
 
 /// L y = b for one supernode: its diagonal block, then the rows below it.
 #[inline(always)]
-pub(super) fn forward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
+pub(super) fn forward_block<const W: usize>(block: &Block, x: &[Cell<[f64; W]>]) {
+    forward_diagonal(block, x);
+    forward_below(block, 0..block.rows.len(), x);
+}
+
+/// The supernode's own columns of L y = b: its diagonal block four rows at a time,
+/// the columns solved before them, then the small triangle among them.
+#[inline(always)]
+pub(super) fn forward_diagonal<const W: usize>(block: &Block, x: &[Cell<[f64; W]>]) {
     let (a, nc, diag_inv) = (block.a, block.nc, block.diag_inv);
     let row = |i: usize| block.row(i);
-    // The diagonal block, four rows at a time: the columns solved before them, then
-    // the small triangle among them.
     let mut c = 0;
     while c < nc {
         let g = GROUP.min(nc - c);
         let mut acc = [[0.0; W]; GROUP];
-        acc[..g].copy_from_slice(&x[a + c..a + c + g]);
+        for (acc, x) in acc[..g].iter_mut().zip(&x[a + c..a + c + g]) {
+            *acc = x.get();
+        }
         if g == GROUP {
             let l = std::array::from_fn(|j| &row(c + j)[..c]);
             sub_dots(&mut acc, l, &x[a..a + c]);
@@ -146,32 +158,45 @@ pub(super) fn forward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
             let mut y = acc[j];
             for k in 0..j {
                 let l = row(c + j)[c + k];
-                let xk = &x[a + c + k];
+                let xk = x[a + c + k].get();
                 for w in 0..W {
                     y[w] -= l * xk[w];
                 }
             }
             let d = diag_inv[c + j];
-            x[a + c + j] = y.map(|t| t * d);
+            x[a + c + j].set(y.map(|t| t * d));
         }
         c += g;
     }
-    // The rows below, four at a time (distinct rows beyond the supernode's columns).
-    let mut groups = block.rows.chunks_exact(GROUP);
-    let mut i = nc;
+}
+
+/// The rows `below` (indices into the supernode's rows below its columns) of L y = b,
+/// once its columns are solved, four at a time; each row's arithmetic is the same
+/// whatever rows go with it.
+#[inline(always)]
+pub(super) fn forward_below<const W: usize>(
+    block: &Block,
+    below: Range<usize>,
+    x: &[Cell<[f64; W]>],
+) {
+    let (a, nc) = (block.a, block.nc);
+    let row = |i: usize| block.row(i);
+    let y = &x[a..a + nc];
+    let mut i = nc + below.start;
+    let mut groups = block.rows[below].chunks_exact(GROUP);
     for r in groups.by_ref() {
-        let mut acc: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize]);
+        let mut acc: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize].get());
         let l = std::array::from_fn(|j| row(i + j));
-        sub_dots(&mut acc, l, &x[a..a + nc]);
+        sub_dots(&mut acc, l, y);
         for j in 0..GROUP {
-            x[r[j] as usize] = acc[j];
+            x[r[j] as usize].set(acc[j]);
         }
         i += GROUP;
     }
     for &r in groups.remainder() {
-        let mut acc = [x[r as usize]];
-        sub_dots(&mut acc, [row(i)], &x[a..a + nc]);
-        x[r as usize] = acc[0];
+        let mut acc = [x[r as usize].get()];
+        sub_dots(&mut acc, [row(i)], y);
+        x[r as usize].set(acc[0]);
         i += 1;
     }
 }
@@ -179,63 +204,67 @@ pub(super) fn forward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
 /// Lᵀ x = y for one supernode: the rows below first, then the diagonal block bottom
 /// up.
 #[inline(always)]
-pub(super) fn backward_block<const W: usize>(block: &Block, x: &mut [[f64; W]]) {
+pub(super) fn backward_block<const W: usize>(block: &Block, x: &[Cell<[f64; W]>]) {
     let (a, nc, diag_inv) = (block.a, block.nc, block.diag_inv);
     let row = |i: usize| block.row(i);
-    // x_k −= Σᵢ L_ik x_i over the rows below: four rows' products summed apart from
-    // x_k, so its chain of subtractions is a quarter as long.
+    let cols = &x[a..a + nc];
+    // x_k −= Σᵢ L_ik x_i over the rows below, four rows at a time.
     let mut groups = block.rows.chunks_exact(GROUP);
     let mut i = nc;
     for r in groups.by_ref() {
-        let xr: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize]);
-        let l: [&[f64]; GROUP] = std::array::from_fn(|j| row(i + j));
-        for (k, xk) in x[a..a + nc].iter_mut().enumerate() {
-            let m = [l[0][k], l[1][k], l[2][k], l[3][k]];
-            for w in 0..W {
-                xk[w] -= (m[0] * xr[0][w] + m[1] * xr[1][w]) + (m[2] * xr[2][w] + m[3] * xr[3][w]);
-            }
-        }
+        let xr: [[f64; W]; GROUP] = std::array::from_fn(|j| x[r[j] as usize].get());
+        sub_products(cols, std::array::from_fn(|j| row(i + j)), xr);
         i += GROUP;
     }
     for &r in groups.remainder() {
-        let xr = x[r as usize];
-        for (xk, &l) in x[a..a + nc].iter_mut().zip(row(i)) {
-            for w in 0..W {
-                xk[w] -= l * xr[w];
-            }
-        }
+        sub_products(cols, [row(i)], [x[r as usize].get()]);
         i += 1;
     }
-    // The diagonal block bottom up, four rows at a time: the columns solved after
-    // them (entries L_kc, k > c, four adjacent in a row), then the triangle among them.
+    // The diagonal block bottom up, four rows at a time: the triangle among them,
+    // then their products with the columns before them (rows read in step, as below).
     let mut hi = nc;
     while hi > 0 {
-        let g = GROUP.min(hi);
-        let lo = hi - g;
-        let mut acc = [[0.0; W]; GROUP];
-        acc[..g].copy_from_slice(&x[a + lo..a + hi]);
-        for k in hi..nc {
-            let l = &row(k)[lo..hi];
-            let xk = x[a + k];
-            for (acc, &l) in acc[..g].iter_mut().zip(l) {
-                for w in 0..W {
-                    acc[w] -= l * xk[w];
-                }
-            }
-        }
-        for j in (0..g).rev() {
-            let mut t = acc[j];
-            for k in j + 1..g {
-                let l = row(lo + k)[lo + j];
-                let xk = &x[a + lo + k];
+        let lo = hi.saturating_sub(GROUP);
+        for j in (lo..hi).rev() {
+            let mut t = cols[j].get();
+            for (k, xk) in cols.iter().enumerate().take(hi).skip(j + 1) {
+                let (l, xk) = (row(k)[j], xk.get());
                 for w in 0..W {
                     t[w] -= l * xk[w];
                 }
             }
-            let d = diag_inv[lo + j];
-            x[a + lo + j] = t.map(|u| u * d);
+            cols[j].set(t.map(|u| u * diag_inv[j]));
+        }
+        if lo > 0 {
+            // hi − lo = GROUP: only the top group is shorter, and it has no columns
+            // before it.
+            let xr: [[f64; W]; GROUP] = std::array::from_fn(|j| cols[lo + j].get());
+            sub_products(&cols[..lo], std::array::from_fn(|j| row(lo + j)), xr);
         }
         hi = lo;
+    }
+}
+
+/// `cols[k] −= Σⱼ l[j][k] · xr[j]` for every k: G rows' products summed apart from
+/// `cols[k]` (in pairs), so its chain of subtractions is 1/G as long.
+#[inline(always)]
+fn sub_products<const W: usize, const G: usize>(
+    cols: &[Cell<[f64; W]>],
+    l: [&[f64]; G],
+    xr: [[f64; W]; G],
+) {
+    let l = l.map(|row| &row[..cols.len()]);
+    for (k, xk) in cols.iter().enumerate() {
+        let mut v = xk.get();
+        for w in 0..W {
+            v[w] -= if G == GROUP {
+                (l[0][k] * xr[0][w] + l[1][k] * xr[1][w])
+                    + (l[2][k] * xr[2][w] + l[3][k] * xr[3][w])
+            } else {
+                (0..G).map(|j| l[j][k] * xr[j][w]).sum::<f64>()
+            };
+        }
+        xk.set(v);
     }
 }
 

@@ -145,10 +145,7 @@ fn our_solve_of_either_factorization_matches_faers() {
         systems[0].factor,
         Factor::Own(Own::Columns { .. })
     ));
-    assert!(matches!(
-        systems[1].factor,
-        Factor::Own(Own::Supernodes { .. })
-    ));
+    assert!(matches!(systems[1].factor, Factor::Own(Own::Supernodes(_))));
     assert!(matches!(systems[2].factor, Factor::Faer { .. }));
     let pose = c.pose(&c.random_pose(7, &PoseRange::default()));
     // Gradients of a pose, perturbed so the solution is a least-squares compromise.
@@ -180,4 +177,81 @@ fn our_solve_of_either_factorization_matches_faers() {
             .fold(0.0, f64::max);
         assert!(diff < 1e-10, "solutions differ by {diff}");
     }
+}
+
+/// The two threads' substitution by the tree does each row's operations in the order
+/// of one pass: the same bits, on one thread and on two, and a frame solved on two
+/// threads equals the frame on one.
+#[test]
+fn the_tree_split_substitution_equals_one_pass() {
+    let (c, topo) = biped(80);
+    let sys = PoissonSystem::build(
+        &topo,
+        &c.rest,
+        &[],
+        None,
+        SupernodalThreshold::FORCE_SUPERNODAL,
+        false,
+    )
+    .unwrap();
+    let Factor::Own(own @ Own::Supernodes(sn)) = &sys.factor else {
+        panic!("a supernodal factor")
+    };
+    // Large enough that a frame on two threads takes the split.
+    assert!(
+        sn.values.len() >= TREE_ENTRIES,
+        "{} entries",
+        sn.values.len()
+    );
+    let split = sys.tree.as_ref().expect("the biped's tree splits");
+    assert!(split.shares.iter().all(|s| !s.is_empty()));
+    let b: Vec<[f64; 3]> = (0..sys.free_count)
+        .map(|r| std::array::from_fn(|c| ((r * 3 + c) as f64 * 0.37).sin()))
+        .collect();
+    let mut one = b.clone();
+    own.substitute(&mut one);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut x = b.clone();
+        pool.install(|| split.substitute(sn, &mut x));
+        assert!(
+            x.iter()
+                .flatten()
+                .zip(one.iter().flatten())
+                .all(|(p, q)| p.to_bits() == q.to_bits()),
+            "{threads} threads"
+        );
+    }
+    // It solves the system: K x = b to the factor's rounding.
+    let pose = c.pose(&c.random_pose(3, &PoseRange::default()));
+    let g = pose_gradients(&topo, &c.rest, &pose);
+    let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+    let frame = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut out = Vec::new();
+        pool.install(|| {
+            sys.solve(
+                |t| g[t],
+                &pinned,
+                |v| pose[v as usize],
+                &mut sys.scratch(),
+                &mut out,
+            )
+        });
+        out
+    };
+    let (two, single) = (frame(2), frame(1));
+    assert_eq!(two, single);
+    let err = two
+        .iter()
+        .zip(&pose)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(err < 1e-9, "{err} from the pose");
 }
