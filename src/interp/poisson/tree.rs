@@ -67,10 +67,16 @@ impl TreeSplit {
                 children[p].push(s);
             }
         }
+        let mut size = vec![1usize; ns];
         for s in 0..ns {
             if parent[s] != usize::MAX {
                 first[parent[s]] = first[parent[s]].min(first[s]);
+                size[parent[s]] += size[s];
             }
+        }
+        // The shares are supernode ranges: every subtree must be one.
+        if (0..ns).any(|s| s + 1 - first[s] != size[s]) {
+            return None;
         }
         let total: f64 = weight.iter().sum();
         let subtree = |root: usize| {
