@@ -156,18 +156,7 @@ fn our_solve_of_either_factorization_matches_faers() {
         .collect();
     let solutions: Vec<Vec<Point>> = systems
         .iter()
-        .map(|sys| {
-            let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
-            let mut out = Vec::new();
-            sys.solve(
-                |t| g[t],
-                &pinned,
-                |v| pose[v as usize],
-                &mut sys.scratch(),
-                &mut out,
-            );
-            out
-        })
+        .map(|sys| solve_pose(sys, &g, &pose))
         .collect();
     for other in &solutions[1..] {
         let diff = solutions[0]
@@ -228,23 +217,12 @@ fn the_tree_split_substitution_equals_one_pass() {
     // It solves the system: K x = b to the factor's rounding.
     let pose = c.pose(&c.random_pose(3, &PoseRange::default()));
     let g = pose_gradients(&topo, &c.rest, &pose);
-    let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
     let frame = |threads| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
-        let mut out = Vec::new();
-        pool.install(|| {
-            sys.solve(
-                |t| g[t],
-                &pinned,
-                |v| pose[v as usize],
-                &mut sys.scratch(),
-                &mut out,
-            )
-        });
-        out
+        pool.install(|| solve_pose(&sys, &g, &pose))
     };
     let (two, single) = (frame(2), frame(1));
     assert_eq!(two, single);
@@ -254,4 +232,19 @@ fn the_tree_split_substitution_equals_one_pass() {
         .map(|(a, b)| (a - b).norm())
         .fold(0.0, f64::max);
     assert!(err < 1e-9, "{err} from the pose");
+}
+
+/// The frame of target gradients `g`, pinned and floating vertices where `pose` has
+/// them.
+fn solve_pose(sys: &PoissonSystem, g: &[Matrix3], pose: &[Point]) -> Vec<Point> {
+    let pinned: Vec<Point> = sys.pins().iter().map(|&p| pose[p as usize]).collect();
+    let mut out = Vec::new();
+    sys.solve(
+        |t| g[t],
+        &pinned,
+        |v| pose[v as usize],
+        &mut sys.scratch(),
+        &mut out,
+    );
+    out
 }
