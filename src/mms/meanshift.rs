@@ -55,36 +55,63 @@ const MAX_BATCH: usize = 512;
 /// A converged seed claims the unclaimed points within this × h of its mode, and
 /// converged points this close are one mode.
 const CLAIM: f32 = 0.5;
+/// A climb's steps are short: one range query of radius h + MARGIN × h around an
+/// anchor holds every window whose centre lies within MARGIN × h of the anchor, and
+/// those windows are read from its list without the tree (docs/scale.md: a third of
+/// the range-query work at 3 poses, 2 % at 10, where most climbs end in one window).
+const MARGIN: f32 = 0.25;
+
 /// Runs seed `s` to convergence; returns the converged point and the points within
-/// `CLAIM × h` of it or of the seed's start.
+/// `CLAIM × h` of it or of the seed's start. After its first window a climb reads its
+/// windows from an anchor's list of the points within h + `margin` (none when 0).
+///
+/// Every window is the exact set of points within h of the centre, met in slot order
+/// (a tree query and a scan of the anchor's list both give that order), so the means
+/// are those of a query per step, and two windows are equal when their lists are.
 fn shift(
     index: &SequenceIndex,
     weights: &[f64],
     s: u32,
     h: f32,
     max_iter: usize,
+    margin: f32,
 ) -> (Vec<f32>, Vec<u32>) {
     let dim = index.dim;
     let start = index.sequence(s);
     let mut y = start.to_vec();
-    let mut py = index.projection_of(s);
     let mut centre = y.clone();
     let mut acc = vec![0f64; dim];
     let mut members: Vec<u32> = Vec::new();
     let mut prev: Vec<u32> = Vec::new();
+    // The anchor's list: slots within `reach` of it (the margin of rounding keeps it
+    // a superset of every window it serves).
+    let reach = (h + margin) * (1.0 + 1e-4);
+    let mut anchor = y.clone();
+    let mut listed: Vec<u32> = Vec::new();
+    let mut anchored = false;
     // Whether `members` holds the window around `centre` (not so after the last
     // iteration's swap when the cap ends the loop).
     let mut window_kept = false;
     let mut near_start: Vec<u32> = Vec::new();
     for it in 0..max_iter {
-        if it > 0 {
-            py = index.project(&y);
+        let py = if it == 0 {
+            index.projection_of(s)
+        } else {
+            index.project(&y)
+        };
+        // Most climbs end in their first window: it is a plain query. A climb that
+        // goes on lists the points around an anchor once it moves from the last.
+        if margin > 0.0 && it > 0 && (!anchored || l1_within(&y, &anchor, margin).is_none()) {
+            anchor.copy_from_slice(&y);
+            listed.clear();
+            index.slots_within(&y, &py, reach, &mut listed);
+            anchored = true;
         }
         centre.copy_from_slice(&y);
         acc.iter_mut().for_each(|a| *a = 0.0);
         members.clear();
         let mut wsum = 0.0;
-        index.for_each_within(&y, &py, h, |i, d, x| {
+        let mut take = |i: u32, d: f32, x: &[f32]| {
             if it == 0 && d <= h * CLAIM {
                 near_start.push(i);
             }
@@ -94,7 +121,12 @@ fn shift(
             for (a, x) in acc.iter_mut().zip(x) {
                 *a += w * *x as f64;
             }
-        });
+        };
+        if anchored {
+            index.for_each_listed_within(&listed, &y, &py, h, &mut take);
+        } else {
+            index.for_each_within(&y, &py, h, &mut take);
+        }
         window_kept = true;
         if wsum <= 0.0 {
             break;
@@ -104,7 +136,6 @@ fn shift(
         }
         // A flat kernel has converged once its window stops changing (a window of one
         // point is its own mean at once).
-        members.sort_unstable();
         if members == prev || (members.len() == 1 && prev.is_empty() && y == start) {
             break;
         }
@@ -114,7 +145,8 @@ fn shift(
     let claim = h * CLAIM;
     let mut near = near_start;
     // The last window holds every point within h − ‖y − centre‖ of y, so when y
-    // moved little in the last step the claim needs no query of its own.
+    // moved little in the last step the claim needs no query of its own; nor when y
+    // is still near the anchor, whose list holds every point within h of it.
     let moved = l1_within(&y, &centre, 0.4 * h);
     if window_kept && moved.is_some() {
         for &i in &members {
@@ -122,6 +154,10 @@ fn shift(
                 near.push(i);
             }
         }
+    } else if anchored && l1_within(&y, &anchor, margin).is_some() {
+        index.for_each_listed_within(&listed, &y, &index.project(&y), claim, |i, _, _| {
+            near.push(i)
+        });
     } else {
         index.for_each_within(&y, &index.project(&y), claim, |i, _, _| near.push(i));
     }
@@ -282,7 +318,7 @@ fn shift_all(
         // that of running the seeds one by one, whatever the batch or thread count.
         let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
-            .map(|&s| shift(index, weights, s, h, params.max_iterations))
+            .map(|&s| shift(index, weights, s, h, params.max_iterations, MARGIN * h))
             .collect();
         let mut dropped = 0;
         for (&s, (y, near)) in batch.iter().zip(results) {
@@ -417,6 +453,45 @@ mod tests {
         assert!(r.assignment[..50].iter().all(|a| *a == Some(0)));
         assert!(r.assignment[50..80].iter().all(|a| *a == Some(1)));
         assert!(r.assignment[80..].iter().all(|a| a.is_none()));
+    }
+
+    /// A climb that reads its windows from an anchor's list ends where one that
+    /// queries the tree at every step does, bit for bit, and claims the same points.
+    #[test]
+    fn climbs_from_an_anchor_list_equal_climbs_by_queries() {
+        // A smear: points along a curve with noise, so windows hold tens of points
+        // and climbs take several steps.
+        let dim = 18;
+        let mut state = 99u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let n = 1500;
+        let mut data = Vec::with_capacity(n * dim);
+        for i in 0..n {
+            let t = i as f32 / n as f32 * 6.0;
+            for j in 0..dim {
+                data.push((t * (1.0 + j as f32 * 0.1)).sin() * 0.8 + next() * 0.3);
+            }
+        }
+        let points = RotationSequences { dim, data };
+        let weights: Vec<f64> = (0..n).map(|i| 1.0 + (i % 3) as f64).collect();
+        let index = SequenceIndex::new(&points);
+        let h = 1.5;
+        let mut steps = 0;
+        for s in (0..n as u32).step_by(7) {
+            let plain = shift(&index, &weights, s, h, 100, 0.0);
+            let listed = shift(&index, &weights, s, h, 100, MARGIN * h);
+            assert_eq!(plain, listed, "seed {s}");
+            steps += (l1_within(&plain.0, points.get(s as usize), 0.0).is_none()) as usize;
+        }
+        assert!(
+            steps > 100,
+            "only {steps} climbs moved: the test climbs nowhere"
+        );
     }
 
     #[test]

@@ -135,6 +135,57 @@ impl SequenceIndex {
         radius: f32,
         mut f: impl FnMut(u32, f32, &[f32]),
     ) {
+        self.for_each_slot_within(y, py, radius, |j, d| {
+            let (i, x) = self.at_slot(j);
+            f(i, d, x)
+        });
+    }
+
+    /// Appends to `out` the slots of the points within L1 `radius` of `y` (whose
+    /// projections are `py`), in tree order.
+    pub fn slots_within(&self, y: &[f32], py: &Projection, radius: f32, out: &mut Vec<u32>) {
+        self.for_each_slot_within(y, py, radius, |j, _| out.push(j));
+    }
+
+    /// [`for_each_within`](Self::for_each_within) over the points of `slots` only (a
+    /// list from [`slots_within`](Self::slots_within)), in its order.
+    pub fn for_each_listed_within(
+        &self,
+        slots: &[u32],
+        y: &[f32],
+        py: &Projection,
+        radius: f32,
+        mut f: impl FnMut(u32, f32, &[f32]),
+    ) {
+        let k = self.axes.len().max(1);
+        for &j in slots {
+            let j = j as usize;
+            if projection_outside(&self.proj[j * k..(j + 1) * k], py, radius) {
+                continue;
+            }
+            let x = &self.data[j * self.dim..(j + 1) * self.dim];
+            if let Some(d) = l1_within(x, y, radius) {
+                f(self.order[j], d, x);
+            }
+        }
+    }
+
+    /// The point at slot `j` (tree order): its index and sequence.
+    #[inline]
+    fn at_slot(&self, j: u32) -> (u32, &[f32]) {
+        let j = j as usize;
+        (self.order[j], &self.data[j * self.dim..(j + 1) * self.dim])
+    }
+
+    /// Calls `f(slot, distance)` for every point within L1 `radius` of `y`, in
+    /// increasing slot order (the left subtree holds the lower slots).
+    fn for_each_slot_within(
+        &self,
+        y: &[f32],
+        py: &Projection,
+        radius: f32,
+        mut f: impl FnMut(u32, f32),
+    ) {
         debug_assert_eq!(y.len(), self.dim);
         if self.nodes.is_empty() {
             return;
@@ -168,7 +219,7 @@ impl SequenceIndex {
                         }
                         let x = &self.data[j * dim..(j + 1) * dim];
                         if let Some(d) = l1_within(x, y, radius) {
-                            f(self.order[j], d, x);
+                            f(j as u32, d);
                         }
                     }
                 }
