@@ -57,9 +57,13 @@ const MAX_BATCH: usize = 512;
 const CLAIM: f32 = 0.5;
 /// A climb's steps are short: one range query of radius h + MARGIN × h around an
 /// anchor holds every window whose centre lies within MARGIN × h of the anchor, and
-/// those windows are read from its list without the tree (docs/scale.md: a third of
-/// the range-query work at 3 poses, 2 % at 10, where most climbs end in one window).
+/// those windows are read from its list without the tree.
 const MARGIN: f32 = 0.25;
+
+/// Sequences of at most this many numbers (3 poses) climb from anchor lists. Longer
+/// ones query at every step: at 10 poses most climbs end in one window, and the lists
+/// cost more than they saved (docs/scale.md).
+const LISTED_DIM: usize = 27;
 
 /// Runs seed `s` to convergence; returns the converged point and the points within
 /// `CLAIM × h` of it or of the seed's start. After its first window a climb reads its
@@ -303,6 +307,11 @@ fn shift_all(
     let mut converged: Vec<Vec<f32>> = Vec::new();
     let mut cursor = 0;
     let mut batch_len = MIN_BATCH;
+    let margin = if index.dim <= LISTED_DIM {
+        MARGIN * h
+    } else {
+        0.0
+    };
     while cursor < order.len() {
         stop.check()?;
         let mut batch = Vec::with_capacity(batch_len);
@@ -318,7 +327,7 @@ fn shift_all(
         // that of running the seeds one by one, whatever the batch or thread count.
         let results: Vec<(Vec<f32>, Vec<u32>)> = batch
             .par_iter()
-            .map(|&s| shift(index, weights, s, h, params.max_iterations, MARGIN * h))
+            .map(|&s| shift(index, weights, s, h, params.max_iterations, margin))
             .collect();
         let mut dropped = 0;
         for (&s, (y, near)) in batch.iter().zip(results) {

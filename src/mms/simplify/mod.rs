@@ -164,13 +164,16 @@ const BOUNDARY_WEIGHT: f64 = 100.0;
 /// fold the surface and is refused.
 const MIN_NORMAL_COS: f64 = 0.05;
 
+/// A queued edge u–v (u < v) and its cost when it was queued, after `made` collapses.
+/// Packed to 20 bytes: the queue of a large mesh holds millions of them, and a pop's
+/// cost is its cache misses.
 #[derive(Clone, Copy, Debug)]
+#[repr(C, packed(4))]
 struct Candidate {
     cost: f64,
     u: u32,
     v: u32,
-    stamp_u: u32,
-    stamp_v: u32,
+    made: u32,
 }
 impl PartialEq for Candidate {
     fn eq(&self, o: &Self) -> bool {
@@ -186,10 +189,11 @@ impl PartialOrd for Candidate {
 impl Ord for Candidate {
     // The cheapest first; ties broken by ids so the sequence is deterministic.
     fn cmp(&self, o: &Self) -> Ordering {
-        self.cost
-            .total_cmp(&o.cost)
-            .then(self.u.cmp(&o.u))
-            .then(self.v.cmp(&o.v))
+        // Fields by value: a packed field has no aligned reference.
+        let (a, b) = (self.cost, o.cost);
+        a.total_cmp(&b)
+            .then({ self.u }.cmp(&{ o.u }))
+            .then({ self.v }.cmp(&{ o.v }))
     }
 }
 
@@ -205,7 +209,10 @@ struct State {
     vpos: Vec<Point>,
     /// Vertex-major quadrics, quadrics[v * poses + p].
     quadrics: Vec<Quadric>,
-    stamp: Vec<u32>,
+    /// Collapses made so far, and per vertex how many had been made when it last
+    /// changed: a candidate queued before a change of its ends is stale.
+    collapses: u32,
+    changed: Vec<u32>,
     vert_alive: Vec<bool>,
     /// Vertices no collapse may move (a half's seam corners, `split`); empty for none.
     frozen: Vec<bool>,
@@ -389,7 +396,8 @@ impl State {
             vert_tris,
             vpos,
             quadrics,
-            stamp: vec![0; nv],
+            collapses: 0,
+            changed: vec![0; nv],
             vert_alive,
             frozen,
             min_normal_cos: MIN_NORMAL_COS,
@@ -465,7 +473,7 @@ impl State {
             if !self.vert_alive[c.u as usize] || !self.vert_alive[c.v as usize] {
                 continue;
             }
-            if self.stamp[c.u as usize] != c.stamp_u || self.stamp[c.v as usize] != c.stamp_v {
+            if self.changed[c.u as usize] > c.made || self.changed[c.v as usize] > c.made {
                 // Summed quadrics only grow, so a stale cost is a lower bound of the
                 // current one: re-cost the edge only now that it reached the top.
                 let fresh = self.candidate(c.u, c.v);
@@ -518,8 +526,7 @@ impl State {
             cost: self.cost(u, v),
             u,
             v,
-            stamp_u: self.stamp[u as usize],
-            stamp_v: self.stamp[v as usize],
+            made: self.collapses,
         }
     }
 
@@ -734,7 +741,8 @@ impl State {
             let qv = self.quadrics[vi * self.poses + p];
             self.quadrics[ui * self.poses + p].add(&qv);
         }
-        self.stamp[ui] += 1;
+        self.collapses += 1;
+        self.changed[ui] = self.collapses;
     }
 }
 
