@@ -157,17 +157,23 @@ impl SequenceIndex {
         radius: f32,
         mut f: impl FnMut(u32, f32, &[f32]),
     ) {
-        let k = self.axes.len().max(1);
         for &j in slots {
-            let j = j as usize;
-            if projection_outside(&self.proj[j * k..(j + 1) * k], py, radius) {
-                continue;
-            }
-            let x = &self.data[j * self.dim..(j + 1) * self.dim];
-            if let Some(d) = l1_within(x, y, radius) {
-                f(self.order[j], d, x);
+            if let Some(d) = self.distance_at(j as usize, y, py, radius) {
+                let (i, x) = self.at_slot(j);
+                f(i, d, x);
             }
         }
+    }
+
+    /// The L1 distance of the point at slot `j` from `y` when within `radius`: its
+    /// projections first (cheap, most candidates fail there), then the sequence.
+    #[inline(always)]
+    fn distance_at(&self, j: usize, y: &[f32], py: &Projection, radius: f32) -> Option<f32> {
+        let k = self.axes.len().max(1);
+        if projection_outside(&self.proj[j * k..(j + 1) * k], py, radius) {
+            return None;
+        }
+        l1_within(&self.data[j * self.dim..(j + 1) * self.dim], y, radius)
     }
 
     /// The point at slot `j` (tree order): its index and sequence.
@@ -191,7 +197,6 @@ impl SequenceIndex {
             return;
         }
         let k = self.axes.len().max(1);
-        let dim = self.dim;
         let (lo_q, hi_q): (Projection, Projection) = (
             std::array::from_fn(|d| py[d] - radius),
             std::array::from_fn(|d| py[d] + radius),
@@ -214,11 +219,7 @@ impl SequenceIndex {
                 }
                 _ => {
                     for j in node.start as usize..node.end as usize {
-                        if projection_outside(&self.proj[j * k..(j + 1) * k], py, radius) {
-                            continue;
-                        }
-                        let x = &self.data[j * dim..(j + 1) * dim];
-                        if let Some(d) = l1_within(x, y, radius) {
+                        if let Some(d) = self.distance_at(j, y, py, radius) {
                             f(j as u32, d);
                         }
                     }

@@ -100,16 +100,8 @@ fn a_batch_solves_each_frame_as_alone_on_every_factor() {
         sys.solve_columns(&mut batch);
         let mut outs = vec![Vec::new(); 3];
         sys.batch_positions(|k, v| poses[k][v as usize], &batch, &mut outs);
-        let mut alone = Vec::new();
         for (k, ((p, g), batched)) in poses.iter().zip(&grads).zip(&outs).enumerate() {
-            let pinned: Vec<Point> = sys.pins().iter().map(|&v| p[v as usize]).collect();
-            sys.solve(
-                |t| g[t],
-                &pinned,
-                |v| p[v as usize],
-                &mut sys.scratch(),
-                &mut alone,
-            );
+            let alone = solve_pose(&sys, g, p);
             let diff = alone
                 .iter()
                 .zip(batched)
