@@ -59,6 +59,9 @@ fn accumulate_wide(
     let mut buf = [[[[0.0; BATCH_FRAMES]; 3]; 2]; WIDE_BLOCK];
     for (b, block) in terms.chunks(WIDE_BLOCK).enumerate() {
         for (j, term) in block.iter().enumerate() {
+            for &r in &term.rows {
+                super::rhs::prefetch_row(x, r);
+            }
             products(
                 first + b * WIDE_BLOCK + j,
                 term.triangle as usize,

@@ -13,13 +13,15 @@
 //! reference triangles (and the pins, one per piece); [`factor`] factors it and keeps
 //! the factor in the form our solves read; [`rhs`] builds a frame's right-hand side
 //! from its target gradients; [`substitute`] runs the two triangular solves (with
-//! their AVX dispatch), and [`tree`] a lone frame's on two threads; [`batch`] does
+//! their AVX dispatch; [`lanes3`] a lone frame's kernels as AVX2 lanes), and [`tree`]
+//! a lone frame's on two threads; [`batch`] does
 //! the same for up to [`BATCH_FRAMES`] frames at once, their columns as SIMD lanes.
 
 mod assembly;
 mod batch;
 mod error;
 mod factor;
+mod lanes3;
 mod rhs;
 mod substitute;
 #[cfg(test)]

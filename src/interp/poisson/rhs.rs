@@ -57,6 +57,9 @@ pub(super) fn accumulate(
     let mut buf = [[Vector::zeros(); 2]; RHS_BLOCK];
     for (b, block) in terms.chunks(RHS_BLOCK).enumerate() {
         for (j, term) in block.iter().enumerate() {
+            for &r in &term.rows {
+                prefetch_row(x, r);
+            }
             buf[j] = products(first + b * RHS_BLOCK + j, term.triangle as usize);
         }
         for (j, term) in block.iter().enumerate() {
@@ -166,4 +169,27 @@ impl Rhs {
             xr[2] -= w * p.z;
         }
     }
+}
+
+/// Asks for row `r` of x, every cache line of it (a hint: `u32::MAX`, a pinned
+/// corner, points nowhere it reads). Rows are scattered over x in the factor's
+/// order, so a frame's sums into them wait on memory unless asked for while the
+/// block's products are computed.
+#[inline(always)]
+pub(super) fn prefetch_row<T>(x: &[T], r: u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let at = x.as_ptr().wrapping_add(r as usize).cast::<i8>();
+        let size = std::mem::size_of::<T>();
+        // SAFETY: SSE is part of x86_64; a prefetch is a hint and reads nothing.
+        unsafe {
+            for offset in (0..size).step_by(64) {
+                _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(offset));
+            }
+            _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(size - 1));
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (x, r);
 }

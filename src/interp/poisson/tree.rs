@@ -187,6 +187,9 @@ impl TreeSplit {
         }
         for &(s, whole) in self.after.iter().rev() {
             if whole {
+                if s > 0 {
+                    sn.prefetch_block(s as usize - 1);
+                }
                 backward_block(&sn.block(s as usize), x.cells());
             }
         }
@@ -196,6 +199,9 @@ impl TreeSplit {
                 .rev()
                 .flat_map(|r| (r.start as usize..r.end as usize).rev())
             {
+                if s > 0 {
+                    sn.prefetch_block(s - 1);
+                }
                 backward_block(&sn.block(s), x.cells());
             }
         };
