@@ -39,20 +39,31 @@ struct Subtree {
     outer: f64,
 }
 
-impl TreeSplit {
-    /// The split of `sn`'s tree with the shortest longer path, when it saves enough
-    /// (at least two subtrees, longer path ≤ [`KEEP_BELOW`] of a pass).
-    pub(super) fn plan(sn: &Supernodes) -> Option<TreeSplit> {
+/// The supernodal elimination tree, postordered: each supernode's parent (the
+/// supernode of its first row below), children, weight (its share of a pass) and the
+/// first supernode of its subtree.
+struct Tree {
+    parent: Vec<usize>,
+    children: Vec<Vec<usize>>,
+    weight: Vec<f64>,
+    first: Vec<usize>,
+}
+
+/// The best split found: its longer path, the frontier's roots and their two shares
+/// (indices into the roots).
+type Frontier = (f64, Vec<usize>, [Vec<usize>; 2]);
+
+impl Tree {
+    /// `sn`'s tree, or `None` when it is not postordered (a parent before its child, or
+    /// a subtree that is not a range of supernodes: the shares must be ranges).
+    fn of(sn: &Supernodes) -> Option<Tree> {
         let ns = sn.count();
         let n = *sn.start.last()? as usize;
         let mut owner = vec![0u32; n];
         for s in 0..ns {
             owner[sn.start[s] as usize..sn.start[s + 1] as usize].fill(s as u32);
         }
-        // Parent: the supernode of the first row below (rows ascend); postorder puts
-        // every subtree's supernodes just before its root.
         let mut parent = vec![usize::MAX; ns];
-        let mut first = (0..ns).collect::<Vec<_>>();
         let mut weight = vec![0.0; ns];
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); ns];
         for s in 0..ns {
@@ -67,6 +78,7 @@ impl TreeSplit {
                 children[p].push(s);
             }
         }
+        let mut first = (0..ns).collect::<Vec<_>>();
         let mut size = vec![1usize; ns];
         for s in 0..ns {
             if parent[s] != usize::MAX {
@@ -74,30 +86,48 @@ impl TreeSplit {
                 size[parent[s]] += size[s];
             }
         }
-        // The shares are supernode ranges: every subtree must be one.
         if (0..ns).any(|s| s + 1 - first[s] != size[s]) {
             return None;
         }
-        let total: f64 = weight.iter().sum();
-        let subtree = |root: usize| {
-            let end = sn.start[root + 1];
-            let (mut inner, mut outer) = (0.0, 0.0);
-            for (s, w) in weight.iter().enumerate().take(root + 1).skip(first[root]) {
-                let b = sn.block(s);
-                let k = b.rows.partition_point(|&r| r < end);
-                let out = ((b.rows.len() - k) * (b.nc + 1)) as f64;
-                inner += w - out;
-                outer += out;
-            }
-            Subtree { root, inner, outer }
-        };
-        let mut frontier: Vec<Subtree> = (0..ns)
-            .filter(|&s| parent[s] == usize::MAX)
-            .map(subtree)
+        Some(Tree {
+            parent,
+            children,
+            weight,
+            first,
+        })
+    }
+
+    /// The subtree under `root`: its weight within itself and that of its updates of
+    /// rows beyond it (the cap's).
+    fn subtree(&self, sn: &Supernodes, root: usize) -> Subtree {
+        let end = sn.start[root + 1];
+        let (mut inner, mut outer) = (0.0, 0.0);
+        for (s, w) in self
+            .weight
+            .iter()
+            .enumerate()
+            .take(root + 1)
+            .skip(self.first[root])
+        {
+            let b = sn.block(s);
+            let k = b.rows.partition_point(|&r| r < end);
+            let out = ((b.rows.len() - k) * (b.nc + 1)) as f64;
+            inner += w - out;
+            outer += out;
+        }
+        Subtree { root, inner, outer }
+    }
+
+    /// From the roots down, the heaviest subtree's root moved into the cap up to
+    /// [`MAX_EXPANSIONS`] times: the frontier whose shares leave the shortest longer
+    /// path (cap, the subtrees' updates of it, the heavier share).
+    fn best_frontier(&self, sn: &Supernodes) -> Option<Frontier> {
+        let mut frontier: Vec<Subtree> = (0..self.parent.len())
+            .filter(|&s| self.parent[s] == usize::MAX)
+            .map(|s| self.subtree(sn, s))
             .collect();
-        let mut cap: Vec<usize> = Vec::new();
         let mut cap_weight = 0.0;
-        let mut best: Option<(f64, Vec<usize>, [Vec<usize>; 2])> = None;
+        let mut best: Option<Frontier> = None;
         for _ in 0..MAX_EXPANSIONS {
             if frontier.len() >= 2 {
                 let shares = shares(&frontier);
@@ -111,9 +141,8 @@ impl TreeSplit {
                     best = Some((path, roots, shares));
                 }
             }
-            // Expand the heaviest subtree: its root joins the cap.
             let Some(h) = (0..frontier.len())
-                .filter(|&i| !children[frontier[i].root].is_empty())
+                .filter(|&i| !self.children[frontier[i].root].is_empty())
                 .max_by(|&i, &j| {
                     let w = |t: &Subtree| t.inner + t.outer;
                     w(&frontier[i]).total_cmp(&w(&frontier[j]))
@@ -122,20 +151,29 @@ impl TreeSplit {
                 break;
             };
             let t = frontier.swap_remove(h);
-            cap.push(t.root);
-            cap_weight += weight[t.root];
-            frontier.extend(children[t.root].iter().map(|&c| subtree(c)));
+            cap_weight += self.weight[t.root];
+            frontier.extend(self.children[t.root].iter().map(|&c| self.subtree(sn, c)));
         }
-        let (path, roots, shares) = best?;
-        if path > KEEP_BELOW * total {
+        best
+    }
+}
+
+impl TreeSplit {
+    /// The split of `sn`'s tree with the shortest longer path, when it saves enough
+    /// (at least two subtrees, longer path ≤ [`KEEP_BELOW`] of a pass).
+    pub(super) fn plan(sn: &Supernodes) -> Option<TreeSplit> {
+        let tree = Tree::of(sn)?;
+        let (path, roots, shares) = tree.best_frontier(sn)?;
+        if path > KEEP_BELOW * tree.weight.iter().sum::<f64>() {
             return None;
         }
         // The cap of the best split: every supernode in no chosen subtree.
+        let ns = sn.count();
         let mut in_subtree = vec![false; ns];
         let mut inner: Vec<u32> = (0..ns).map(|s| sn.block(s).rows.len() as u32).collect();
         for &root in &roots {
             let end = sn.start[root + 1];
-            for s in first[root]..=root {
+            for s in tree.first[root]..=root {
                 in_subtree[s] = true;
                 inner[s] = sn.block(s).rows.partition_point(|&r| r < end) as u32;
             }
@@ -147,7 +185,7 @@ impl TreeSplit {
         let shares = shares.map(|share| {
             let mut ranges: Vec<Range<u32>> = share
                 .iter()
-                .map(|&i| first[roots[i]] as u32..roots[i] as u32 + 1)
+                .map(|&i| tree.first[roots[i]] as u32..roots[i] as u32 + 1)
                 .collect();
             ranges.sort_by_key(|r| r.start);
             ranges
