@@ -246,7 +246,8 @@ fn summarize(reports: &[Value], name: &str) -> Value {
 }
 
 /// Of every pair's frames at [`DELTAS`], how many are worse under method `name` than
-/// under mms on the measures a refinement must not worsen (volume beyond rounding).
+/// under mms on the measures a refinement must not worsen (volume beyond rounding;
+/// flipped triangles: no more than the unrefined frame's).
 fn worse_than_mms(reports: &[Value], name: &str) -> Value {
     let mut out = Map::new();
     let frames = reports.len() * DELTAS.len();
@@ -254,6 +255,7 @@ fn worse_than_mms(reports: &[Value], name: &str) -> Value {
         ("worst_edge", 0.0),
         ("intersecting_pairs", 0.0),
         ("volume", 1e-9),
+        ("flipped_triangles", 0.0),
     ] {
         let worse = reports
             .iter()
