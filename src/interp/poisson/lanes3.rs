@@ -19,8 +19,8 @@ pub(super) fn available() -> bool {
     false
 }
 
-/// Below this many columns a supernode's rows take the scalar loops: the lanes' loads
-/// and shuffles cost more than they save.
+/// Below this many columns there is no chunk of four for the lanes: the scalar loops
+/// do it all (at 640 K triangles 54 K of the 99 K supernodes have one column).
 pub(super) const MIN_COLUMNS: usize = 4;
 
 /// `acc[j][w] −= Σₖ l[j][k] · y[k][w]` for four rows, k ascending: the four rows are
