@@ -350,8 +350,16 @@ fn eval_reports_every_measure_for_every_method() {
     let worse = &all["summary"]["refined"]["worse_than_mms"];
     let frames = worse["frames"].as_u64().unwrap();
     assert_eq!(frames, 2 * 3, "{worse}");
-    for k in ["worst_edge", "intersecting_pairs", "volume", "flipped_triangles"] {
-        assert!(worse[k].as_u64().is_some_and(|n| n <= frames), "{k}: {worse}");
+    for k in [
+        "worst_edge",
+        "intersecting_pairs",
+        "volume",
+        "flipped_triangles",
+    ] {
+        assert!(
+            worse[k].as_u64().is_some_and(|n| n <= frames),
+            "{k}: {worse}"
+        );
     }
     let mms = json["methods"]["mms"]["inbetween_error"]["mean"]
         .as_f64()
