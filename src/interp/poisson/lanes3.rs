@@ -8,7 +8,8 @@
 
 use std::cell::Cell;
 
-use super::substitute::GROUP;
+/// The rows of a supernode the kernels take at once (the substitution's group).
+pub(super) const ROWS: usize = 4;
 
 /// Whether this CPU runs the kernels (checked once; a cached load after that).
 #[inline(always)]
@@ -31,11 +32,7 @@ pub(super) const MIN_COLUMNS: usize = 4;
 /// entries, and no other thread writes `y` meanwhile.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn sub_dots(
-    acc: &mut [[f64; 3]; GROUP],
-    l: [&[f64]; GROUP],
-    y: &[Cell<[f64; 3]>],
-) {
+pub(super) unsafe fn sub_dots(acc: &mut [[f64; 3]; ROWS], l: [&[f64]; ROWS], y: &[Cell<[f64; 3]>]) {
     use std::arch::x86_64::*;
     let n = y.len();
     debug_assert!(l.iter().all(|r| r.len() >= n));
@@ -74,7 +71,7 @@ pub(super) unsafe fn sub_dots(
     }
     for (k, yk) in y.iter().enumerate().skip(k) {
         let yk = yk.get();
-        for j in 0..GROUP {
+        for j in 0..ROWS {
             let ljk = l[j][k];
             for w in 0..3 {
                 acc[j][w] -= ljk * yk[w];
@@ -94,8 +91,8 @@ pub(super) unsafe fn sub_dots(
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn sub_products(
     cols: &[Cell<[f64; 3]>],
-    l: [&[f64]; GROUP],
-    xr: [[f64; 3]; GROUP],
+    l: [&[f64]; ROWS],
+    xr: [[f64; 3]; ROWS],
 ) {
     use std::arch::x86_64::*;
     let n = cols.len();
@@ -140,74 +137,5 @@ pub(super) unsafe fn sub_products(
                 + (l[2][k] * xr[2][w] + l[3][k] * xr[3][w]);
         }
         xk.set(v);
-    }
-}
-
-#[cfg(all(test, target_arch = "x86_64"))]
-mod tests {
-    use super::*;
-    use crate::interp::poisson::substitute::{sub_dots_scalar, sub_products_scalar};
-
-    /// Numbers of every sign and size, from a fixed seed.
-    fn numbers(n: usize, seed: u64) -> Vec<f64> {
-        let mut s = seed;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((s % 7) as i32 - 3)
-            })
-            .collect()
-    }
-
-    fn cells(v: &[f64]) -> Vec<Cell<[f64; 3]>> {
-        v.chunks_exact(3)
-            .map(|c| Cell::new([c[0], c[1], c[2]]))
-            .collect()
-    }
-
-    fn bits(c: &[Cell<[f64; 3]>]) -> Vec<[u64; 3]> {
-        c.iter().map(|c| c.get().map(f64::to_bits)).collect()
-    }
-
-    #[test]
-    fn the_lanes_give_the_scalar_loops_bits() {
-        if !available() {
-            eprintln!("no AVX2 on this CPU: the lanes are not used, nothing to compare");
-            return;
-        }
-        // Every remainder of four columns, rows longer than the columns (as a block's
-        // rows are), lengths from the smallest the lanes take.
-        for n in MIN_COLUMNS..=19 {
-            let rows = numbers(GROUP * (n + 3), n as u64);
-            let l: [&[f64]; GROUP] = std::array::from_fn(|j| &rows[j * (n + 3)..(j + 1) * (n + 3)]);
-            let y = cells(&numbers(3 * n, 100 + n as u64));
-            let start = numbers(3 * GROUP, 200 + n as u64);
-            let acc0: [[f64; 3]; GROUP] =
-                std::array::from_fn(|j| [start[3 * j], start[3 * j + 1], start[3 * j + 2]]);
-            let (mut lanes, mut scalar) = (acc0, acc0);
-            // SAFETY: AVX2 checked above; every row holds n + 3 ≥ n entries.
-            unsafe { sub_dots(&mut lanes, l, &y) };
-            sub_dots_scalar(&mut scalar, l, &y);
-            assert_eq!(
-                lanes.map(|a| a.map(f64::to_bits)),
-                scalar.map(|a| a.map(f64::to_bits)),
-                "forward, {n} columns"
-            );
-            let (a, b) = (
-                cells(&numbers(3 * n, 300 + n as u64)),
-                cells(&numbers(3 * n, 300 + n as u64)),
-            );
-            // SAFETY: as above.
-            unsafe { sub_products(&a, l, acc0) };
-            sub_products_scalar(&b, l, acc0);
-            assert_eq!(bits(&a), bits(&b), "backward, {n} columns");
-            assert_ne!(
-                bits(&a),
-                bits(&cells(&numbers(3 * n, 300 + n as u64))),
-                "backward changed nothing"
-            );
-        }
     }
 }

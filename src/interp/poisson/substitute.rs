@@ -129,12 +129,12 @@ pub(super) fn sub_dots<const W: usize, const G: usize>(
     y: &[Cell<[f64; W]>],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if W == 3 && G == GROUP && y.len() >= lanes3::MIN_COLUMNS && lanes3::available() {
-        let l: [&[f64]; GROUP] = std::array::from_fn(|j| &l[j][..y.len()]);
-        // SAFETY: W = 3 and G = GROUP (checked above), so the casts are to the same
+    if W == 3 && G == lanes3::ROWS && y.len() >= lanes3::MIN_COLUMNS && lanes3::available() {
+        let l: [&[f64]; lanes3::ROWS] = std::array::from_fn(|j| &l[j][..y.len()]);
+        // SAFETY: W = 3 and G = lanes3::ROWS (checked above), so the casts are to the same
         // types; the CPU has AVX2 and each row holds y.len() entries (sliced above).
         unsafe {
-            let acc = &mut *(acc as *mut [[f64; W]; G]).cast::<[[f64; 3]; GROUP]>();
+            let acc = &mut *(acc as *mut [[f64; W]; G]).cast::<[[f64; 3]; lanes3::ROWS]>();
             let y = std::slice::from_raw_parts(y.as_ptr().cast::<Cell<[f64; 3]>>(), y.len());
             return lanes3::sub_dots(acc, l, y);
         }
@@ -308,9 +308,9 @@ fn sub_products<const W: usize, const G: usize>(
     xr: [[f64; W]; G],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if W == 3 && G == GROUP && cols.len() >= lanes3::MIN_COLUMNS && lanes3::available() {
-        let l: [&[f64]; GROUP] = std::array::from_fn(|j| &l[j][..cols.len()]);
-        // SAFETY: W = 3 and G = GROUP (checked above), so the casts are to the same
+    if W == 3 && G == lanes3::ROWS && cols.len() >= lanes3::MIN_COLUMNS && lanes3::available() {
+        let l: [&[f64]; lanes3::ROWS] = std::array::from_fn(|j| &l[j][..cols.len()]);
+        // SAFETY: W = 3 and G = lanes3::ROWS (checked above), so the casts are to the same
         // types; the CPU has AVX2 and each row holds cols.len() entries (sliced above).
         unsafe {
             let cols =

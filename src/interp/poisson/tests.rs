@@ -1,4 +1,7 @@
 use super::*;
+use std::cell::Cell;
+
+use super::substitute::{sub_dots_scalar, sub_products_scalar};
 use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
 
 /// Also on a system large enough that its right-hand side is built in two halves.
@@ -239,4 +242,69 @@ fn solve_pose(sys: &PoissonSystem, g: &[Matrix3], pose: &[Point]) -> Vec<Point> 
         &mut out,
     );
     out
+}
+
+/// Numbers of every sign and size, from a fixed seed.
+fn numbers(n: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..n)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((s % 7) as i32 - 3)
+        })
+        .collect()
+}
+
+fn cells(v: &[f64]) -> Vec<Cell<[f64; 3]>> {
+    v.chunks_exact(3)
+        .map(|c| Cell::new([c[0], c[1], c[2]]))
+        .collect()
+}
+
+fn bits(c: &[Cell<[f64; 3]>]) -> Vec<[u64; 3]> {
+    c.iter().map(|c| c.get().map(f64::to_bits)).collect()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_lanes_give_the_scalar_loops_bits() {
+    if !lanes3::available() {
+        eprintln!("no AVX2 on this CPU: the lanes are not used, nothing to compare");
+        return;
+    }
+    // Every remainder of four columns, rows longer than the columns (as a block's
+    // rows are), lengths from the smallest the lanes take.
+    for n in lanes3::MIN_COLUMNS..=19 {
+        let rows = numbers(lanes3::ROWS * (n + 3), n as u64);
+        let l: [&[f64]; lanes3::ROWS] =
+            std::array::from_fn(|j| &rows[j * (n + 3)..(j + 1) * (n + 3)]);
+        let y = cells(&numbers(3 * n, 100 + n as u64));
+        let start = numbers(3 * lanes3::ROWS, 200 + n as u64);
+        let acc0: [[f64; 3]; lanes3::ROWS] =
+            std::array::from_fn(|j| [start[3 * j], start[3 * j + 1], start[3 * j + 2]]);
+        let (mut lanes, mut scalar) = (acc0, acc0);
+        // SAFETY: AVX2 checked above; every row holds n + 3 ≥ n entries.
+        unsafe { lanes3::sub_dots(&mut lanes, l, &y) };
+        sub_dots_scalar(&mut scalar, l, &y);
+        assert_eq!(
+            lanes.map(|a| a.map(f64::to_bits)),
+            scalar.map(|a| a.map(f64::to_bits)),
+            "forward, {n} columns"
+        );
+        let (a, b) = (
+            cells(&numbers(3 * n, 300 + n as u64)),
+            cells(&numbers(3 * n, 300 + n as u64)),
+        );
+        // SAFETY: as above.
+        unsafe { lanes3::sub_products(&a, l, acc0) };
+        sub_products_scalar(&b, l, acc0);
+        assert_eq!(bits(&a), bits(&b), "backward, {n} columns");
+        assert_ne!(
+            bits(&a),
+            bits(&cells(&numbers(3 * n, 300 + n as u64))),
+            "backward changed nothing"
+        );
+    }
 }
