@@ -17,6 +17,7 @@ use super::error::ExtractError;
 use super::queue::MinQueue;
 use super::stop::Stop;
 
+mod lanes;
 mod split;
 use crate::math::{Point, Vector};
 use crate::mesh::Topology;
@@ -92,11 +93,14 @@ impl Quadric {
             self.0[k] += o.0[k];
         }
     }
+    #[cfg(test)]
     fn sum(a: &Quadric, b: &Quadric) -> Quadric {
         let mut q = *a;
         q.add(b);
         q
     }
+    /// The scalar reference of [`lanes::error`] (tested against it).
+    #[cfg(test)]
     fn error(&self, p: &Point) -> f64 {
         let q = &self.0;
         let (x, y, z) = (p.x, p.y, p.z);
@@ -111,13 +115,15 @@ impl Quadric {
             + 2.0 * q[8] * z
             + q[9]
     }
-    /// The minimizer of Q(x) + μ‖x − m‖², m the edge midpoint, μ = 10⁻³·tr(A)/3.
+    /// The minimizer of Q(x) + μ‖x − m‖², m the edge midpoint, μ = 10⁻³·tr(A)/3: the
+    /// scalar reference of [`lanes::optimum`] (tested against it).
     ///
     /// The small pull toward the midpoint keeps the solve well conditioned where the
     /// quadric is nearly singular (along a tube, on a flat patch). Without it the
     /// optimum there is fixed by rounding noise, differently in every pose, and a rigid
     /// part stops moving rigidly at coarse levels. Both terms are invariant under a
     /// rigid motion of the pose, so a rigid part's new vertices move with it exactly.
+    #[cfg(test)]
     fn optimum(&self, a: &Point, b: &Point) -> Point {
         let q = &self.0;
         let mid = Point::from((a.coords + b.coords) * 0.5);
@@ -125,7 +131,7 @@ impl Quadric {
         if mu.is_nan() || mu <= 0.0 {
             return mid;
         }
-        // Symmetric 3×3 solve by cofactors (the hot path of the simplification).
+        // Symmetric 3×3 solve by cofactors.
         let (sa, sb, sc, sd, se, sf) = (q[0] + mu, q[1], q[2], q[4] + mu, q[5], q[7] + mu);
         let r = [mu * mid.x - q[3], mu * mid.y - q[6], mu * mid.z - q[8]];
         let c00 = sd * sf - se * se;
@@ -218,6 +224,8 @@ struct State {
     frozen: Vec<bool>,
     /// Smallest allowed cos between a triangle's normal before and after a collapse.
     min_normal_cos: f64,
+    /// Whether the per-pose solves run as AVX2 lanes ([`lanes`]).
+    avx2: bool,
 }
 
 /// Triangle counts of the levels (coarsest first), paper §6: level i has
@@ -401,6 +409,7 @@ impl State {
             vert_alive,
             frozen,
             min_normal_cos: MIN_NORMAL_COS,
+            avx2: lanes::has_avx2(),
         }
     }
 
@@ -530,20 +539,17 @@ impl State {
         }
     }
 
+    /// The collapse's error: the sum over poses of each pose's summed quadric at its
+    /// optimum ([`lanes::cost`], four poses at a time).
     fn cost(&self, u: u32, v: u32) -> f64 {
-        let mut total = 0.0;
-        for p in 0..self.poses {
-            let q = Quadric::sum(
-                &self.quadrics[u as usize * self.poses + p],
-                &self.quadrics[v as usize * self.poses + p],
-            );
-            let x = q.optimum(
-                &self.vpos[u as usize * self.poses + p],
-                &self.vpos[v as usize * self.poses + p],
-            );
-            total += q.error(&x).max(0.0);
-        }
-        total
+        let (ui, vi, np) = (u as usize * self.poses, v as usize * self.poses, self.poses);
+        lanes::cost(
+            self.avx2,
+            &self.quadrics[ui..ui + np],
+            &self.quadrics[vi..vi + np],
+            &self.vpos[ui..ui + np],
+            &self.vpos[vi..vi + np],
+        )
     }
 
     fn neighbors(&self, u: u32) -> Vec<u32> {
@@ -632,19 +638,17 @@ impl State {
 
     /// The merged vertex's position in every pose: the optimum of the summed quadrics.
     fn optimal_positions(&self, u: u32, v: u32) -> Vec<Point> {
-        let (ui, vi) = (u as usize, v as usize);
-        (0..self.poses)
-            .map(|p| {
-                let q = Quadric::sum(
-                    &self.quadrics[ui * self.poses + p],
-                    &self.quadrics[vi * self.poses + p],
-                );
-                q.optimum(
-                    &self.vpos[ui * self.poses + p],
-                    &self.vpos[vi * self.poses + p],
-                )
-            })
-            .collect()
+        let (ui, vi, np) = (u as usize * self.poses, v as usize * self.poses, self.poses);
+        let mut out = Vec::with_capacity(np);
+        lanes::optima(
+            self.avx2,
+            &self.quadrics[ui..ui + np],
+            &self.quadrics[vi..vi + np],
+            &self.vpos[ui..ui + np],
+            &self.vpos[vi..vi + np],
+            &mut out,
+        );
+        out
     }
 
     /// Whether a triangle that moves (around u or v, not on the edge) would flip or
@@ -738,6 +742,8 @@ impl State {
         self.vert_alive[vi] = false;
         for (p, np) in new_pos.into_iter().enumerate() {
             self.vpos[ui * self.poses + p] = np;
+        }
+        for p in 0..self.poses {
             let qv = self.quadrics[vi * self.poses + p];
             self.quadrics[ui * self.poses + p].add(&qv);
         }
@@ -759,6 +765,84 @@ struct CollapsedEdge {
 mod tests {
     use super::*;
     use crate::synth::{Character, CharacterKind, CharacterParams, PoseRange};
+
+    /// The scalar cost: each pose's summed quadric at its optimum, in pose order.
+    fn scalar_cost(
+        qu: &[Quadric],
+        qv: &[Quadric],
+        pu: &[Point],
+        pv: &[Point],
+    ) -> (f64, Vec<Point>) {
+        let mut total = 0.0;
+        let mut at = Vec::new();
+        for p in 0..qu.len() {
+            let q = Quadric::sum(&qu[p], &qv[p]);
+            let x = q.optimum(&pu[p], &pv[p]);
+            total += q.error(&x).max(0.0);
+            at.push(x);
+        }
+        (total, at)
+    }
+
+    #[test]
+    fn the_lanes_give_the_scalar_costs_bits() {
+        // Planes of a triangle fan in 1 to 11 poses, a degenerate quadric (zero: no μ,
+        // the midpoint) and a huge one (its solve overflows to the midpoint).
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for poses in 1..=11 {
+            for case in 0..40 {
+                let mut qu = Vec::new();
+                let mut qv = Vec::new();
+                let (mut pu, mut pv) = (Vec::new(), Vec::new());
+                for p in 0..poses {
+                    let mut quad = |q: &mut Quadric| {
+                        for _ in 0..3 {
+                            let n = Vector::new(next(), next(), next()).normalize();
+                            q.add(&Quadric::plane(&n, next(), next().abs() + 0.1));
+                        }
+                    };
+                    let (mut a, mut b) = (Quadric::default(), Quadric::default());
+                    match (case % 5, p % 3) {
+                        (0, 0) => {}
+                        (1, 1) => {
+                            a.0 = [1e300; 10];
+                            b.0 = [1e300; 10];
+                        }
+                        _ => {
+                            quad(&mut a);
+                            quad(&mut b);
+                        }
+                    }
+                    qu.push(a);
+                    qv.push(b);
+                    pu.push(Point::new(next(), next(), next()));
+                    pv.push(Point::new(next(), next(), next()));
+                }
+                let (want, at) = scalar_cost(&qu, &qv, &pu, &pv);
+                for avx2 in [false, lanes::has_avx2()] {
+                    let got = lanes::cost(avx2, &qu, &qv, &pu, &pv);
+                    assert_eq!(got.to_bits(), want.to_bits(), "{poses} poses, case {case}");
+                    let mut out = Vec::new();
+                    lanes::optima(avx2, &qu, &qv, &pu, &pv, &mut out);
+                    for (x, y) in out.iter().zip(&at) {
+                        for c in 0..3 {
+                            assert_eq!(
+                                x[c].to_bits(),
+                                y[c].to_bits(),
+                                "{poses} poses, case {case}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn level_schedule_follows_the_paper() {
