@@ -707,8 +707,10 @@ pub(crate) async fn on_lane<T: Send + 'static>(
     f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
 ) -> Result<T, ServiceError> {
     let (tx, rx) = tokio::sync::oneshot::channel();
+    let queued = crate::service::lane::enter(lane);
     pool(lane).spawn(move || {
         let _ = tx.send(f());
+        drop(queued);
     });
     rx.await
         .map_err(|_| ServiceError::internal("the solver dropped the work"))?

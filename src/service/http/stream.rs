@@ -15,7 +15,7 @@ use crate::service::error::ServiceError;
 use crate::service::frames::{solve_frame, FrameFormat, FramePlan, Run, SolveAhead};
 use crate::service::metrics::Metrics;
 use crate::service::sessions::Prepared;
-use crate::service::work::Hold;
+use crate::service::work::{self, Hold, Lane};
 
 /// Streams the frames of `plan` (checked, its work booked as `hold`) as they are
 /// solved; a single frame is answered whole (with its length, no streaming task). The
@@ -44,6 +44,11 @@ pub async fn stream(
     };
     let stop = CancelOnDrop(run.cancel.clone());
     if count == 1 {
+        // Beside a stream's batches, not behind them (`Lane::for_lone_frame`).
+        let run = Run {
+            lane: Lane::for_lone_frame(work::frames_work(&prep, &plan, method)),
+            ..run
+        };
         let buf = solve_frame(prep, plan, 0, method, format, metrics.clone(), &run)
             .await
             .inspect_err(|e| {
