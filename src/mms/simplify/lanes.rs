@@ -45,19 +45,35 @@ type L = [f64; LANES];
 // Lane-wise arithmetic: whole-lane operations, so the compiler keeps them in vectors.
 #[inline(always)]
 fn add(a: L, b: L) -> L {
-    std::array::from_fn(|l| a[l] + b[l])
+    let mut r = a;
+    for (r, b) in r.iter_mut().zip(b) {
+        *r += b;
+    }
+    r
 }
 #[inline(always)]
 fn sub(a: L, b: L) -> L {
-    std::array::from_fn(|l| a[l] - b[l])
+    let mut r = a;
+    for (r, b) in r.iter_mut().zip(b) {
+        *r -= b;
+    }
+    r
 }
 #[inline(always)]
 fn mul(a: L, b: L) -> L {
-    std::array::from_fn(|l| a[l] * b[l])
+    let mut r = a;
+    for (r, b) in r.iter_mut().zip(b) {
+        *r *= b;
+    }
+    r
 }
 #[inline(always)]
 fn div(a: L, b: L) -> L {
-    std::array::from_fn(|l| a[l] / b[l])
+    let mut r = a;
+    for (r, b) in r.iter_mut().zip(b) {
+        *r /= b;
+    }
+    r
 }
 #[inline(always)]
 fn splat(x: f64) -> L {
@@ -67,7 +83,7 @@ fn splat(x: f64) -> L {
 /// [`Quadric::optimum`] of each lane.
 #[inline(always)]
 fn optimum(q: &QuadricLanes, a: &PointLanes, b: &PointLanes) -> PointLanes {
-    let mid: PointLanes = std::array::from_fn(|c| mul(add(a[c], b[c]), splat(0.5)));
+    let mid: PointLanes = [0, 1, 2].map(|c| mul(add(a[c], b[c]), splat(0.5)));
     let mu = div(mul(splat(1e-3), add(add(q[0], q[4]), q[7])), splat(3.0));
     let (sa, sb, sc) = (add(q[0], mu), q[1], q[2]);
     let (sd, se, sf) = (add(q[4], mu), q[5], q[7]);
@@ -88,19 +104,19 @@ fn optimum(q: &QuadricLanes, a: &PointLanes, b: &PointLanes) -> PointLanes {
     let row = |a: L, b: L, c: L| mul(add(add(mul(a, r[0]), mul(b, r[1])), mul(c, r[2])), inv);
     let p = [row(c00, c01, c02), row(c01, c11, c12), row(c02, c12, c22)];
     // The scalar code's fallbacks to the midpoint, as selects.
-    std::array::from_fn(|c| {
-        std::array::from_fn(|l| {
-            let solved = !(mu[l].is_nan() || mu[l] <= 0.0 || det[l].is_nan() || det[l] == 0.0)
-                && p[0][l].is_finite()
-                && p[1][l].is_finite()
-                && p[2][l].is_finite();
-            if solved {
-                p[c][l]
-            } else {
-                mid[c][l]
+    let mut x = mid;
+    for l in 0..LANES {
+        let solved = !(mu[l].is_nan() || mu[l] <= 0.0 || det[l].is_nan() || det[l] == 0.0)
+            && p[0][l].is_finite()
+            && p[1][l].is_finite()
+            && p[2][l].is_finite();
+        if solved {
+            for c in 0..3 {
+                x[c][l] = p[c][l];
             }
-        })
-    })
+        }
+    }
+    x
 }
 
 /// [`Quadric::error`] of each lane at its point.

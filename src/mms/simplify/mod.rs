@@ -226,6 +226,7 @@ struct State {
     min_normal_cos: f64,
     /// Whether the per-pose solves run as AVX2 lanes ([`lanes`]).
     avx2: bool,
+    scratch: Scratch,
 }
 
 /// Triangle counts of the levels (coarsest first), paper §6: level i has
@@ -410,6 +411,7 @@ impl State {
             frozen,
             min_normal_cos: MIN_NORMAL_COS,
             avx2: lanes::has_avx2(),
+            scratch: Scratch::default(),
         }
     }
 
@@ -493,10 +495,11 @@ impl State {
                 }
                 continue;
             }
-            if let Some((split, inherited)) = self.try_collapse(c.u, c.v) {
+            if let Some(split) = self.try_collapse(c.u, c.v) {
                 splits.push(split);
                 // Edges u–w that were v–w are new; u's old edges wait, stale, in the heap.
-                for w in inherited {
+                for i in 0..self.scratch.inherited.len() {
+                    let w = self.scratch.inherited[i];
                     if !self.is_frozen(w) {
                         heap.push(self.candidate(c.u, w));
                     }
@@ -552,103 +555,110 @@ impl State {
         )
     }
 
-    fn neighbors(&self, u: u32) -> Vec<u32> {
-        let mut n: Vec<u32> = self.vert_tris[u as usize]
-            .iter()
-            .flat_map(|&t| self.corners[t as usize])
-            .filter(|&w| w != u)
-            .collect();
-        n.sort_unstable();
-        n.dedup();
-        n
+    /// The sorted distinct neighbours of `u` into `out`.
+    fn neighbors(&self, u: u32, out: &mut Vec<u32>) {
+        out.clear();
+        for &t in &self.vert_tris[u as usize] {
+            out.extend(self.corners[t as usize].into_iter().filter(|&w| w != u));
+        }
+        out.sort_unstable();
+        out.dedup();
     }
 
-    /// Collapses v into u when valid; returns the split that undoes it and the
-    /// neighbours u inherits from v (its new edges). Valid: a manifold edge meeting
-    /// the link condition, no triangle flipped or degenerate in any pose at the new
-    /// positions, no duplicate triangle.
-    fn try_collapse(&mut self, u: u32, v: u32) -> Option<(VertexSplit, Vec<u32>)> {
-        let edge = self.collapsible_edge(u, v)?;
-        let new_pos = self.optimal_positions(u, v);
-        if self.collapse_folds(u, v, &edge.shared, &new_pos)
-            || self.collapse_duplicates(u, v, &edge.shared)
+    /// Collapses v into u when valid; returns the split that undoes it, and leaves the
+    /// neighbours u inherits from v (its new edges) in `scratch.inherited`. Valid: a
+    /// manifold edge meeting the link condition, no triangle flipped or degenerate in
+    /// any pose at the new positions, no duplicate triangle.
+    fn try_collapse(&mut self, u: u32, v: u32) -> Option<VertexSplit> {
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let split = self.try_collapse_with(u, v, &mut scratch);
+        self.scratch = scratch;
+        split
+    }
+
+    fn try_collapse_with(&mut self, u: u32, v: u32, sc: &mut Scratch) -> Option<VertexSplit> {
+        sc.inherited.clear();
+        let edge = self.collapsible_edge(u, v, sc)?;
+        self.optimal_positions(u, v, &mut sc.positions);
+        if self.collapse_folds(u, v, edge.shared(), &sc.positions)
+            || self.collapse_duplicates(u, v, edge.shared())
         {
             return None;
         }
         let restored = edge
-            .shared
+            .shared()
             .iter()
-            .zip(&edge.opposite)
+            .zip(edge.opposite())
             .map(|(&t, &a)| (t, [u, v].map(|x| self.across(t, a, x))))
             .collect();
-        self.collapse(u, v, &edge, new_pos);
-        let inherited = edge
-            .nv
-            .into_iter()
-            .filter(|&w| w != u && edge.nu.binary_search(&w).is_err())
-            .collect();
-        Some((
-            VertexSplit {
-                kept: u,
-                removed: v,
-                restored,
-            },
-            inherited,
-        ))
+        self.collapse(u, v, &edge, sc);
+        sc.inherited.extend(
+            sc.nv
+                .iter()
+                .copied()
+                .filter(|&w| w != u && sc.nu.binary_search(&w).is_err()),
+        );
+        Some(VertexSplit {
+            kept: u,
+            removed: v,
+            restored,
+        })
     }
 
     /// The edge (u, v) if its collapse keeps the surface a manifold: at most two
     /// triangles on it, the link condition, and not the last tetrahedron of a piece.
-    fn collapsible_edge(&self, u: u32, v: u32) -> Option<CollapsedEdge> {
-        let shared: Vec<u32> = self.vert_tris[u as usize]
-            .iter()
-            .copied()
-            .filter(|&t| self.corners[t as usize].contains(&v))
-            .collect();
-        if shared.is_empty() || shared.len() > 2 {
-            return None; // not an edge any more, or a non-manifold edge
+    /// Leaves the sorted neighbours of u and v in `sc.nu`, `sc.nv`.
+    fn collapsible_edge(&self, u: u32, v: u32, sc: &mut Scratch) -> Option<CollapsedEdge> {
+        let mut edge = CollapsedEdge {
+            shared: [0; 2],
+            opposite: [0; 2],
+            len: 0,
+        };
+        for &t in &self.vert_tris[u as usize] {
+            let c = self.corners[t as usize];
+            if !c.contains(&v) {
+                continue;
+            }
+            if edge.len == 2 {
+                return None; // a non-manifold edge
+            }
+            edge.shared[edge.len] = t;
+            edge.opposite[edge.len] = c.into_iter().find(|&w| w != u && w != v).unwrap_or(u);
+            edge.len += 1;
         }
-        let opposite: Vec<u32> = shared
-            .iter()
-            .map(|&t| {
-                self.corners[t as usize]
-                    .into_iter()
-                    .find(|&w| w != u && w != v)
-                    .unwrap_or(u)
-            })
-            .collect();
+        if edge.len == 0 {
+            return None; // not an edge any more
+        }
         // Link condition: the common neighbours of u and v are exactly the opposite corners.
-        let nu = self.neighbors(u);
-        let nv = self.neighbors(v);
-        let common = nu.iter().filter(|w| nv.binary_search(w).is_ok()).count();
-        if common != opposite.len() {
+        self.neighbors(u, &mut sc.nu);
+        self.neighbors(v, &mut sc.nv);
+        let common = sc
+            .nu
+            .iter()
+            .filter(|w| sc.nv.binary_search(w).is_ok())
+            .count();
+        if common != edge.len {
             return None;
         }
         // A closed piece of four vertices (tetrahedron) must not collapse further.
-        if nu.len() + nv.len() <= 6 {
+        if sc.nu.len() + sc.nv.len() <= 6 {
             return None;
         }
-        Some(CollapsedEdge {
-            shared,
-            opposite,
-            nu,
-            nv,
-        })
+        Some(edge)
     }
 
-    /// The merged vertex's position in every pose: the optimum of the summed quadrics.
-    fn optimal_positions(&self, u: u32, v: u32) -> Vec<Point> {
+    /// The merged vertex's position in every pose, the optimum of the summed quadrics,
+    /// into `out`.
+    fn optimal_positions(&self, u: u32, v: u32, out: &mut Vec<Point>) {
         let (ui, vi, np) = (u as usize * self.poses, v as usize * self.poses, self.poses);
-        let mut out = Vec::with_capacity(np);
         lanes::optima(
             self.avx2,
             &self.quadrics[ui..ui + np],
             &self.quadrics[vi..vi + np],
             &self.vpos[ui..ui + np],
             &self.vpos[vi..vi + np],
-            &mut out,
+            out,
         );
-        out
     }
 
     /// Whether a triangle that moves (around u or v, not on the edge) would flip or
@@ -713,37 +723,37 @@ impl State {
     }
 
     /// Removes the edge's triangles, moves v's others to u, and gives u the new
-    /// positions and v's quadrics.
-    fn collapse(&mut self, u: u32, v: u32, edge: &CollapsedEdge, new_pos: Vec<Point>) {
+    /// positions (`sc.positions`) and v's quadrics.
+    fn collapse(&mut self, u: u32, v: u32, edge: &CollapsedEdge, sc: &mut Scratch) {
         let (ui, vi) = (u as usize, v as usize);
-        let shared = &edge.shared;
+        let shared = edge.shared();
         for &t in shared {
             self.alive[t as usize] = false;
             self.alive_count -= 1;
         }
-        let moved: Vec<u32> = self.vert_tris[vi]
-            .iter()
-            .copied()
-            .filter(|t| !shared.contains(t))
-            .collect();
-        for &t in &moved {
+        sc.moved.clear();
+        sc.moved.extend(
+            self.vert_tris[vi]
+                .iter()
+                .copied()
+                .filter(|t| !shared.contains(t)),
+        );
+        for &t in &sc.moved {
             for k in self.corners[t as usize].iter_mut() {
                 if *k == v {
                     *k = u;
                 }
             }
         }
-        for &a in &edge.opposite {
+        for &a in edge.opposite() {
             self.vert_tris[a as usize].retain(|t| !shared.contains(t));
         }
         self.vert_tris[ui].retain(|t| !shared.contains(t));
-        self.vert_tris[ui].extend(moved);
+        self.vert_tris[ui].extend_from_slice(&sc.moved);
         self.vert_tris[vi].clear();
         self.vert_alive[vi] = false;
-        for (p, np) in new_pos.into_iter().enumerate() {
+        for (p, &np) in sc.positions.iter().enumerate() {
             self.vpos[ui * self.poses + p] = np;
-        }
-        for p in 0..self.poses {
             let qv = self.quadrics[vi * self.poses + p];
             self.quadrics[ui * self.poses + p].add(&qv);
         }
@@ -752,13 +762,35 @@ impl State {
     }
 }
 
-/// An edge that may collapse: its triangles, their corners opposite it, and the
-/// sorted neighbours of its two ends.
+/// An edge that may collapse: its one or two triangles and their corners opposite it.
 struct CollapsedEdge {
-    shared: Vec<u32>,
-    opposite: Vec<u32>,
+    shared: [u32; 2],
+    opposite: [u32; 2],
+    len: usize,
+}
+
+impl CollapsedEdge {
+    fn shared(&self) -> &[u32] {
+        &self.shared[..self.len]
+    }
+    fn opposite(&self) -> &[u32] {
+        &self.opposite[..self.len]
+    }
+}
+
+/// Buffers a collapse reuses (the simplification's loop allocates nothing per pop but
+/// the splits it records).
+#[derive(Default)]
+struct Scratch {
+    /// The sorted neighbours of the edge's ends.
     nu: Vec<u32>,
     nv: Vec<u32>,
+    /// The merged vertex's position in each pose.
+    positions: Vec<Point>,
+    /// v's triangles that move to u.
+    moved: Vec<u32>,
+    /// The neighbours u took from v: its new edges.
+    inherited: Vec<u32>,
 }
 
 #[cfg(test)]
