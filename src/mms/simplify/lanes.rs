@@ -147,18 +147,39 @@ pub(super) fn has_avx2() -> bool {
     false
 }
 
-/// The cost of collapsing an edge whose ends have `qu`, `qv` (one quadric per pose)
-/// at `pu`, `pv`: the sum over poses, in pose order, of each pose's error at its
-/// optimum ([`Quadric::error`] floored at 0).
+/// An edge's two ends in every pose: their quadrics (`qu`, `qv`) and positions.
+pub(super) struct Ends<'a> {
+    pub qu: &'a [Quadric],
+    pub qv: &'a [Quadric],
+    pub pu: &'a [Point],
+    pub pv: &'a [Point],
+}
+
+impl Ends<'_> {
+    /// Poses `g .. g + LANES` (fewer at the end) as lanes.
+    #[inline(always)]
+    fn group(&self, g: usize) -> (usize, (QuadricLanes, PointLanes, PointLanes)) {
+        let end = (g + LANES).min(self.pu.len());
+        let r = g..end;
+        let lanes = gather(
+            &self.qu[r.clone()],
+            &self.qv[r.clone()],
+            &self.pu[r.clone()],
+            &self.pv[r],
+        );
+        (end - g, lanes)
+    }
+}
+
+/// The cost of collapsing an edge: the sum over poses, in pose order, of each pose's
+/// summed quadric at its optimum ([`Quadric::error`] floored at 0).
 #[inline(always)]
-fn cost_portable(qu: &[Quadric], qv: &[Quadric], pu: &[Point], pv: &[Point]) -> f64 {
+fn cost_portable(e: &Ends) -> f64 {
     let mut total = 0.0;
-    for g in (0..pu.len()).step_by(LANES) {
-        let end = (g + LANES).min(pu.len());
-        let (q, a, b) = gather(&qu[g..end], &qv[g..end], &pu[g..end], &pv[g..end]);
+    for g in (0..e.pu.len()).step_by(LANES) {
+        let (n, (q, a, b)) = e.group(g);
         let x = optimum(&q, &a, &b);
-        let e = error(&q, &x);
-        for &ep in &e[..end - g] {
+        for &ep in &error(&q, &x)[..n] {
             total += ep.max(0.0);
         }
     }
@@ -166,62 +187,42 @@ fn cost_portable(qu: &[Quadric], qv: &[Quadric], pu: &[Point], pv: &[Point]) -> 
 }
 
 /// [`cost_portable`], compiled for AVX2 when `avx2` (from [`has_avx2`]).
-pub(super) fn cost(avx2: bool, qu: &[Quadric], qv: &[Quadric], pu: &[Point], pv: &[Point]) -> f64 {
+pub(super) fn cost(avx2: bool, e: &Ends) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         #[target_feature(enable = "avx2")]
-        unsafe fn wide(qu: &[Quadric], qv: &[Quadric], pu: &[Point], pv: &[Point]) -> f64 {
-            cost_portable(qu, qv, pu, pv)
+        unsafe fn wide(e: &Ends) -> f64 {
+            cost_portable(e)
         }
         // SAFETY: `avx2` says the CPU has AVX2.
-        return unsafe { wide(qu, qv, pu, pv) };
+        return unsafe { wide(e) };
     }
     let _ = avx2;
-    cost_portable(qu, qv, pu, pv)
+    cost_portable(e)
 }
 
 /// Each pose's optimum ([`Quadric::optimum`] of the summed quadrics) into `out`.
 #[inline(always)]
-fn optima_portable(
-    qu: &[Quadric],
-    qv: &[Quadric],
-    pu: &[Point],
-    pv: &[Point],
-    out: &mut Vec<Point>,
-) {
+fn optima_portable(e: &Ends, out: &mut Vec<Point>) {
     out.clear();
-    for g in (0..pu.len()).step_by(LANES) {
-        let end = (g + LANES).min(pu.len());
-        let (q, a, b) = gather(&qu[g..end], &qv[g..end], &pu[g..end], &pv[g..end]);
+    for g in (0..e.pu.len()).step_by(LANES) {
+        let (n, (q, a, b)) = e.group(g);
         let x = optimum(&q, &a, &b);
-        out.extend((0..end - g).map(|l| Point::new(x[0][l], x[1][l], x[2][l])));
+        out.extend((0..n).map(|l| Point::new(x[0][l], x[1][l], x[2][l])));
     }
 }
 
 /// [`optima_portable`], compiled for AVX2 when `avx2`.
-pub(super) fn optima(
-    avx2: bool,
-    qu: &[Quadric],
-    qv: &[Quadric],
-    pu: &[Point],
-    pv: &[Point],
-    out: &mut Vec<Point>,
-) {
+pub(super) fn optima(avx2: bool, e: &Ends, out: &mut Vec<Point>) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         #[target_feature(enable = "avx2")]
-        unsafe fn wide(
-            qu: &[Quadric],
-            qv: &[Quadric],
-            pu: &[Point],
-            pv: &[Point],
-            out: &mut Vec<Point>,
-        ) {
-            optima_portable(qu, qv, pu, pv, out)
+        unsafe fn wide(e: &Ends, out: &mut Vec<Point>) {
+            optima_portable(e, out)
         }
         // SAFETY: `avx2` says the CPU has AVX2.
-        return unsafe { wide(qu, qv, pu, pv, out) };
+        return unsafe { wide(e, out) };
     }
     let _ = avx2;
-    optima_portable(qu, qv, pu, pv, out)
+    optima_portable(e, out)
 }

@@ -545,14 +545,18 @@ impl State {
     /// The collapse's error: the sum over poses of each pose's summed quadric at its
     /// optimum ([`lanes::cost`], four poses at a time).
     fn cost(&self, u: u32, v: u32) -> f64 {
+        lanes::cost(self.avx2, &self.ends(u, v))
+    }
+
+    /// The quadrics and positions of edge u–v's ends in every pose.
+    fn ends(&self, u: u32, v: u32) -> lanes::Ends<'_> {
         let (ui, vi, np) = (u as usize * self.poses, v as usize * self.poses, self.poses);
-        lanes::cost(
-            self.avx2,
-            &self.quadrics[ui..ui + np],
-            &self.quadrics[vi..vi + np],
-            &self.vpos[ui..ui + np],
-            &self.vpos[vi..vi + np],
-        )
+        lanes::Ends {
+            qu: &self.quadrics[ui..ui + np],
+            qv: &self.quadrics[vi..vi + np],
+            pu: &self.vpos[ui..ui + np],
+            pv: &self.vpos[vi..vi + np],
+        }
     }
 
     /// The sorted distinct neighbours of `u` into `out`.
@@ -650,15 +654,7 @@ impl State {
     /// The merged vertex's position in every pose, the optimum of the summed quadrics,
     /// into `out`.
     fn optimal_positions(&self, u: u32, v: u32, out: &mut Vec<Point>) {
-        let (ui, vi, np) = (u as usize * self.poses, v as usize * self.poses, self.poses);
-        lanes::optima(
-            self.avx2,
-            &self.quadrics[ui..ui + np],
-            &self.quadrics[vi..vi + np],
-            &self.vpos[ui..ui + np],
-            &self.vpos[vi..vi + np],
-            out,
-        );
+        lanes::optima(self.avx2, &self.ends(u, v), out);
     }
 
     /// Whether a triangle that moves (around u or v, not on the edge) would flip or
@@ -857,11 +853,17 @@ mod tests {
                     pv.push(Point::new(next(), next(), next()));
                 }
                 let (want, at) = scalar_cost(&qu, &qv, &pu, &pv);
+                let ends = lanes::Ends {
+                    qu: &qu,
+                    qv: &qv,
+                    pu: &pu,
+                    pv: &pv,
+                };
                 for avx2 in [false, lanes::has_avx2()] {
-                    let got = lanes::cost(avx2, &qu, &qv, &pu, &pv);
+                    let got = lanes::cost(avx2, &ends);
                     assert_eq!(got.to_bits(), want.to_bits(), "{poses} poses, case {case}");
                     let mut out = Vec::new();
-                    lanes::optima(avx2, &qu, &qv, &pu, &pv, &mut out);
+                    lanes::optima(avx2, &ends, &mut out);
                     for (x, y) in out.iter().zip(&at) {
                         for c in 0..3 {
                             assert_eq!(
