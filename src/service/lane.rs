@@ -33,7 +33,7 @@ impl Lane {
     /// [`Lane::Lone`]. On the bulk pool behind a stream the frame would wait for a
     /// batch to end, and a worker waiting inside the frame's own split would take
     /// the stream's next batch before finishing it (rayon steals while it waits).
-    /// At most [`LONE_WORK`]: a dearer frame (refined, building grid nodes) is long
+    /// At most `LONE_WORK`: a dearer frame (refined, building grid nodes) is long
     /// work and queues with it.
     pub fn for_lone_frame(work: u64) -> Lane {
         match Lane::of(work) {
