@@ -1,6 +1,8 @@
 //! [`extract`]: poses in, pose configuration out (paper §4 end to end).
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -11,12 +13,13 @@ use super::erode::{erode, erode_by};
 use super::error::ExtractError;
 use super::hierarchy::build_hierarchy;
 use super::multiresolution::cluster_sequences;
-use super::multiresolution::multiresolution;
+use super::multiresolution::{early_deformations, multiresolution};
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{
-    similarity_distance, triangle_deformation, RotationSequences, TriangleDeformation,
+    similarity_distance, triangle_deformation_with, Gradients, RotationSequences,
+    TriangleDeformation,
 };
-use super::simplify::{level_targets, simplify};
+use super::simplify::{level_targets, simplify, simplify_observed, splits, Level};
 use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
@@ -187,30 +190,61 @@ fn rigid_clusters(
     let topo = set.topology();
     let reference = set.reference();
     let start = Instant::now();
+    let grads = match params.erosion {
+        ErosionPriority::EdgeRigidity => Gradients::Keep,
+        ErosionPriority::ClusterSimilarity => Gradients::Drop,
+    };
     match params.method {
         Method::Mms => {
             progress("simplify", 0.0);
             let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            // The QEM collapses are sequential: the input mesh's rotation sequences are
-            // computed beside them, on the other core.
-            let ((hier, t_simplify), (deform, t_sequences)) = rayon::join(
-                || (simplify(topo, set.poses(), &targets, stop), Instant::now()),
-                || {
-                    let d = triangle_deformation(topo.triangles(), set.poses(), reference);
-                    (d, Instant::now())
+            // The one-core QEM's collapses are sequential: the input mesh's rotation
+            // sequences are computed beside them, on the other core, then each level's
+            // as the QEM hands it over. A QEM in halves keeps both cores busy itself.
+            let observed = !splits(topo.triangles().len(), &targets);
+            let (levels, made) = mpsc::channel::<Arc<Level>>();
+            // The worker the QEM runs on: if it runs the sequences too (its join may
+            // take them back while it waits), waiting there for levels would wait on
+            // itself, so it takes only what is already made.
+            let qem_thread = &AtomicUsize::new(usize::MAX);
+            let ((hier, t_simplify), (deform, early, t_sequences)) = rayon::join(
+                move || {
+                    qem_thread.store(worker(), Ordering::Relaxed);
+                    let handed = |l: &Arc<Level>| {
+                        let _ = levels.send(Arc::clone(l));
+                    };
+                    let hier = if observed {
+                        simplify_observed(topo, set.poses(), &targets, stop, &handed)
+                    } else {
+                        simplify(topo, set.poses(), &targets, stop)
+                    };
+                    (hier, Instant::now())
+                },
+                move || {
+                    let d =
+                        triangle_deformation_with(topo.triangles(), set.poses(), reference, grads);
+                    let t = Instant::now();
+                    let early = match observed {
+                        false => Vec::new(),
+                        true if qem_thread.load(Ordering::Relaxed) == worker() => {
+                            early_deformations(made.try_iter(), &d, reference)
+                        }
+                        true => early_deformations(made.iter(), &d, reference),
+                    };
+                    (d, early, t)
                 },
             );
             let hier = hier?;
             timings.insert("simplify".into(), ms_between(start, t_simplify));
             timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
             let t = Instant::now();
-            let out = multiresolution(&hier, deform, reference, params, progress, stop)?;
+            let out = multiresolution(&hier, (deform, early), reference, params, progress, stop)?;
             lap(timings, "clustering", t);
             Ok(out)
         }
         Method::Ms => {
             progress("rotation sequences", 0.0);
-            let deform = triangle_deformation(topo.triangles(), set.poses(), reference);
+            let deform = triangle_deformation_with(topo.triangles(), set.poses(), reference, grads);
             lap(timings, "rotation_sequences", start);
             let t = Instant::now();
             progress("mean shift", 0.1);
@@ -268,6 +302,11 @@ fn component_motions(
                 .collect()
         })
         .collect()
+}
+
+/// This rayon worker's index (`usize::MAX - 1` outside a pool).
+fn worker() -> usize {
+    rayon::current_thread_index().unwrap_or(usize::MAX - 1)
 }
 
 fn ms_between(from: Instant, to: Instant) -> f64 {

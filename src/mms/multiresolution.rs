@@ -2,6 +2,7 @@
 //! flexible triangles, clustering conditions #1–#3, then vertex splits to the next
 //! level with the assignment rules of Fig. 8 and eq. (2).
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -11,7 +12,7 @@ use super::error::ExtractError;
 use super::meanshift::{mean_shift_seeded, MeanShiftParams, MeanShiftResult};
 use super::params::ExtractParams;
 use super::rotation_sequence::{
-    l1_within, similarity_distance, triangle_deformation_reusing, RotationSequences,
+    l1_within, similarity_distance, triangle_deformation_reusing, Gradients, RotationSequences,
     TriangleDeformation,
 };
 use super::simplify::{Level, MeshHierarchy};
@@ -437,12 +438,13 @@ pub(crate) fn split_to_next_level(
 pub(crate) type Clustered = (Vec<Option<u32>>, Vec<LevelStats>, TriangleDeformation);
 
 /// Runs the whole MMS loop over the hierarchy, given the input mesh's triangle
-/// deformation (`full_deform`, in the input's triangle order); returns the label of
+/// deformation (`full_deform`, in the input's triangle order) and the levels'
+/// deformations made while the QEM ran (`early`, any subset); returns the label of
 /// every triangle of the input mesh (`None` = flexible), per-level statistics with
 /// timings, and that deformation back (for erosion).
 pub(crate) fn multiresolution(
     hier: &MeshHierarchy,
-    full_deform: TriangleDeformation,
+    (full_deform, early): (TriangleDeformation, Vec<(Arc<Level>, TriangleDeformation)>),
     reference: usize,
     params: &ExtractParams,
     progress: &(dyn Fn(&str, f64) + Sync),
@@ -454,7 +456,7 @@ pub(crate) fn multiresolution(
     let vertex_count = full.positions[0].len();
     let mut labels: Vec<Option<u32>> = vec![None; nt_full];
     let mut stats = Vec::with_capacity(n_levels);
-    let mut deformations = LevelDeformations::new(full, full_deform, reference);
+    let mut deformations = LevelDeformations::new(full, full_deform, early, reference);
     let mut mesh = LevelMesh::new(&hier.levels[0], vertex_count, nt_full);
     let mut deform = deformations.of(mesh.level);
     let mut carried = Carried::default();
@@ -522,58 +524,111 @@ pub(crate) fn multiresolution(
 }
 
 /// The triangle deformation of each level, computed once per level: the input level's
-/// is given, and a coarser level's triangle whose corners kept their input positions
-/// in every pose has the input's deformation.
+/// is given, those computed while the QEM ran ([`early_deformations`]) are taken, and
+/// the rest are computed here.
 struct LevelDeformations<'a> {
     full: &'a Level,
     full_deform: Option<TriangleDeformation>,
+    early: Vec<(Arc<Level>, TriangleDeformation)>,
     /// Each input triangle's index in the input level (by original id).
     full_local: Vec<u32>,
     reference: usize,
 }
 
 impl<'a> LevelDeformations<'a> {
-    fn new(full: &'a Level, full_deform: TriangleDeformation, reference: usize) -> Self {
-        let mut full_local = vec![u32::MAX; full.triangles.len()];
-        for (k, &t) in full.triangles.iter().enumerate() {
-            full_local[t as usize] = k as u32;
-        }
+    fn new(
+        full: &'a Level,
+        full_deform: TriangleDeformation,
+        early: Vec<(Arc<Level>, TriangleDeformation)>,
+        reference: usize,
+    ) -> Self {
         LevelDeformations {
             full,
             full_deform: Some(full_deform),
-            full_local,
+            early,
+            full_local: local_ids(full),
             reference,
         }
     }
 
     /// `level`'s deformation (the input level's is handed over, once).
     fn of(&mut self, level: &Level) -> TriangleDeformation {
-        let full = self.full;
-        if std::ptr::eq(level, full) {
+        if std::ptr::eq(level, self.full) {
             if let Some(d) = self.full_deform.take() {
                 return d;
             }
         }
+        if let Some(k) = self
+            .early
+            .iter()
+            .position(|(l, _)| std::ptr::eq(&**l, level))
+        {
+            return self.early.swap_remove(k).1;
+        }
         let known = self.full_deform.as_ref();
-        let full_local = &self.full_local;
-        triangle_deformation_reusing(
-            &level.corners,
-            &level.positions,
-            self.reference,
-            known,
-            |t| {
-                let k = full_local[level.triangles[t] as usize];
-                let c = level.corners[t];
-                let unchanged = c == full.corners[k as usize]
-                    && level
-                        .positions
-                        .iter()
-                        .zip(&full.positions)
-                        .all(|(lp, fp)| c.iter().all(|&v| lp[v as usize] == fp[v as usize]));
-                unchanged.then_some(k as usize)
-            },
-        )
+        level_deformation(self.full, &self.full_local, known, level, self.reference)
     }
+}
+
+/// Each input triangle's index in the input level `full` (by original id).
+fn local_ids(full: &Level) -> Vec<u32> {
+    let mut full_local = vec![u32::MAX; full.triangles.len()];
+    for (k, &t) in full.triangles.iter().enumerate() {
+        full_local[t as usize] = k as u32;
+    }
+    full_local
+}
+
+/// `level`'s triangle deformation: a triangle whose corners kept their input positions
+/// in every pose has the input's (`known`, by `full_local`).
+fn level_deformation(
+    full: &Level,
+    full_local: &[u32],
+    known: Option<&TriangleDeformation>,
+    level: &Level,
+    reference: usize,
+) -> TriangleDeformation {
+    triangle_deformation_reusing(
+        &level.corners,
+        &level.positions,
+        reference,
+        known,
+        |t| {
+            let k = full_local[level.triangles[t] as usize];
+            let c = level.corners[t];
+            let unchanged = c == full.corners[k as usize]
+                && level
+                    .positions
+                    .iter()
+                    .zip(&full.positions)
+                    .all(|(lp, fp)| c.iter().all(|&v| lp[v as usize] == fp[v as usize]));
+            unchanged.then_some(k as usize)
+        },
+        // A coarse level's gradients are never read (erosion runs on the input's).
+        Gradients::Drop,
+    )
+}
+
+/// The deformations of the coarser levels, each computed as soon as the QEM hands its
+/// level over (`levels`: the input level first, then finer to coarser; the iterator
+/// ends when the QEM does), reusing the input's (`full_deform`). This runs beside the
+/// one-core QEM, on the core the input's own sequences leave idle, so the clustering
+/// finds them made.
+pub(crate) fn early_deformations(
+    mut levels: impl Iterator<Item = Arc<Level>>,
+    full_deform: &TriangleDeformation,
+    reference: usize,
+) -> Vec<(Arc<Level>, TriangleDeformation)> {
+    let Some(full) = levels.next() else {
+        return Vec::new();
+    };
+    let full_local = local_ids(&full);
+    levels
+        .map(|level| {
+            let d = level_deformation(&full, &full_local, Some(full_deform), &level, reference);
+            (level, d)
+        })
+        .collect()
 }
 
 /// Per triangle of `next`: whether it was flexible at `mesh`'s level (outside every

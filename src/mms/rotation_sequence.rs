@@ -37,25 +37,45 @@ impl RotationSequences {
 }
 
 /// Per-triangle quantities of one level: rotation sequences, the full deformation
-/// gradients (for edge rigidity, eq. 3) and reference areas.
+/// gradients (for edge rigidity, eq. 3; empty unless asked for) and reference areas.
 #[derive(Clone, Debug)]
 pub struct TriangleDeformation {
     pub sequences: RotationSequences,
-    /// gradients[t * n + a]: G of triangle t, reference → pose a.
+    /// gradients[t * n + a]: G of triangle t, reference → pose a; empty when the
+    /// deformation was computed without them ([`Gradients::Drop`]).
     pub gradients: Vec<Matrix3>,
     /// Area in the reference pose.
     pub areas: Vec<f64>,
 }
 
-/// Deformation of every triangle in `corners` from the `reference` pose to each pose.
-/// A triangle degenerate in the reference pose gets identity gradients (it carries
-/// no rotation information; erosion gives it to a neighbour).
+/// Whether a [`TriangleDeformation`] keeps its gradients. Only the edge-rigidity
+/// erosion reads them, and at 10 poses they are 72 bytes a triangle and pose: twice
+/// the sequences' memory, written and paged in for nothing otherwise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Gradients {
+    Keep,
+    Drop,
+}
+
+/// Deformation of every triangle in `corners` from the `reference` pose to each pose,
+/// gradients kept. A triangle degenerate in the reference pose gets identity gradients
+/// (it carries no rotation information; erosion gives it to a neighbour).
 pub fn triangle_deformation(
     corners: &[[u32; 3]],
     positions: &[Vec<Point>],
     reference: usize,
 ) -> TriangleDeformation {
-    triangle_deformation_reusing(corners, positions, reference, None, |_| None)
+    triangle_deformation_with(corners, positions, reference, Gradients::Keep)
+}
+
+/// [`triangle_deformation`], keeping the gradients or not.
+pub(crate) fn triangle_deformation_with(
+    corners: &[[u32; 3]],
+    positions: &[Vec<Point>],
+    reference: usize,
+    gradients: Gradients,
+) -> TriangleDeformation {
+    triangle_deformation_reusing(corners, positions, reference, None, |_| None, gradients)
 }
 
 /// [`triangle_deformation`], copying triangle t's deformation from `known`'s triangle
@@ -66,52 +86,71 @@ pub(crate) fn triangle_deformation_reusing(
     reference: usize,
     known: Option<&TriangleDeformation>,
     same: impl Fn(usize) -> Option<usize> + Sync,
+    gradients: Gradients,
 ) -> TriangleDeformation {
     let n = positions.len();
-    let x_ref = &positions[reference];
+    let keep = gradients == Gradients::Keep;
     let mut out = TriangleDeformation {
         sequences: RotationSequences {
             dim: 9 * n,
             data: vec![0.0; corners.len() * 9 * n],
         },
-        gradients: vec![Matrix3::zeros(); corners.len() * n],
+        gradients: if keep {
+            vec![Matrix3::zeros(); corners.len() * n]
+        } else {
+            Vec::new()
+        },
         areas: vec![0.0; corners.len()],
     };
-    out.sequences
+    let x_ref = &positions[reference];
+    // Without gradients each triangle writes into a scratch row of n (never read).
+    let fill = |t: usize, seq: &mut [f32], grads: &mut [Matrix3], area: &mut f64| {
+        let from = known.filter(|k| !keep || !k.gradients.is_empty());
+        if let (Some(k), Some(from)) = (same(t), from) {
+            seq.copy_from_slice(from.sequences.get(k));
+            if keep {
+                grads.copy_from_slice(&from.gradients[k * n..(k + 1) * n]);
+            }
+            *area = from.areas[k];
+            return;
+        }
+        let c = corners[t];
+        let [a, b, d] = c.map(|v| x_ref[v as usize]);
+        let frame = triangle_frame(&a, &b, &d);
+        *area = crate::geom::triangle_area(&a, &b, &d);
+        let inv = frame.try_inverse().filter(|_| *area > 0.0);
+        for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
+            let g = match &inv {
+                Some(inv) => {
+                    let [pa, pb, pd] = c.map(|v| pose[v as usize]);
+                    deformation_gradient(inv, &pa, &pb, &pd)
+                }
+                None => Matrix3::identity(),
+            };
+            let r = polar(&g).rotation;
+            for row in 0..3 {
+                for col in 0..3 {
+                    r_out[3 * row + col] = r[(row, col)] as f32;
+                }
+            }
+            *g_out = g;
+        }
+    };
+    let rows = out
+        .sequences
         .data
         .par_chunks_mut(9 * n)
-        .zip(out.gradients.par_chunks_mut(n))
         .zip(out.areas.par_iter_mut())
-        .enumerate()
-        .for_each(|(t, ((seq, grads), area))| {
-            if let (Some(k), Some(from)) = (same(t), known) {
-                seq.copy_from_slice(from.sequences.get(k));
-                grads.copy_from_slice(&from.gradients[k * n..(k + 1) * n]);
-                *area = from.areas[k];
-                return;
-            }
-            let c = corners[t];
-            let [a, b, d] = c.map(|v| x_ref[v as usize]);
-            let frame = triangle_frame(&a, &b, &d);
-            *area = crate::geom::triangle_area(&a, &b, &d);
-            let inv = frame.try_inverse().filter(|_| *area > 0.0);
-            for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
-                let g = match &inv {
-                    Some(inv) => {
-                        let [pa, pb, pd] = c.map(|v| pose[v as usize]);
-                        deformation_gradient(inv, &pa, &pb, &pd)
-                    }
-                    None => Matrix3::identity(),
-                };
-                let r = polar(&g).rotation;
-                for row in 0..3 {
-                    for col in 0..3 {
-                        r_out[3 * row + col] = r[(row, col)] as f32;
-                    }
-                }
-                *g_out = g;
-            }
-        });
+        .enumerate();
+    if keep {
+        rows.zip(out.gradients.par_chunks_mut(n))
+            .for_each(|((t, (seq, area)), grads)| fill(t, seq, grads, area));
+    } else {
+        rows.for_each_init(
+            || vec![Matrix3::zeros(); n],
+            |scratch, (t, (seq, area))| fill(t, seq, scratch, area),
+        );
+    }
     out
 }
 

@@ -10,6 +10,7 @@
 //! triangles still alive, with their corners remapped to surviving vertices.
 
 use std::cmp::Ordering;
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
@@ -48,7 +49,7 @@ pub struct VertexSplit {
 /// reverse).
 #[derive(Clone, Debug)]
 pub struct MeshHierarchy {
-    pub levels: Vec<Level>,
+    pub levels: Vec<Arc<Level>>,
     pub splits: Vec<Vec<VertexSplit>>,
 }
 
@@ -297,6 +298,16 @@ pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<us
         .collect()
 }
 
+/// Called with each level as the simplification makes it, the input's first, then
+/// finer to coarser, so a caller can start on a level while the coarser ones are made.
+pub(crate) type Observer<'a> = Option<&'a (dyn Fn(&Arc<Level>) + Sync)>;
+
+/// Whether a mesh of `triangles` is simplified as two halves at once (then the QEM
+/// keeps both cores busy, and an [`Observer`] is not called).
+pub(crate) fn splits(triangles: usize, targets: &[usize]) -> bool {
+    triangles >= split::SPLIT_FROM && targets.len() >= 3
+}
+
 /// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
 /// input count). Stops early, with a coarser level holding more triangles than asked,
 /// if no valid collapse is left.
@@ -307,7 +318,19 @@ pub fn simplify(
     targets: &[usize],
     stop: &Stop,
 ) -> Result<MeshHierarchy, ExtractError> {
-    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM)
+    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, None)
+}
+
+/// [`simplify`], handing each level to `observe` as it is made (the one-core QEM
+/// only: a mesh that [`splits`] is not observed).
+pub(crate) fn simplify_observed(
+    topo: &Topology,
+    poses: &[Vec<Point>],
+    targets: &[usize],
+    stop: &Stop,
+    observe: &(dyn Fn(&Arc<Level>) + Sync),
+) -> Result<MeshHierarchy, ExtractError> {
+    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, Some(observe))
 }
 
 /// [`simplify`], the finer levels in two halves at once from `split_from` triangles.
@@ -317,6 +340,7 @@ pub(crate) fn simplify_with(
     targets: &[usize],
     stop: &Stop,
     split_from: usize,
+    observe: Observer,
 ) -> Result<MeshHierarchy, ExtractError> {
     stop.check()?;
     if topo.triangles().len() >= split_from && targets.len() >= 3 {
@@ -324,13 +348,16 @@ pub(crate) fn simplify_with(
     }
     let mut st = State::new(topo, poses);
     let mut heap = st.queue(topo.edges());
-    let (levels_rev, splits_rev) = (vec![st.snapshot()], Vec::new());
+    let input = Arc::new(st.snapshot());
+    if let Some(observe) = observe {
+        observe(&input);
+    }
     st.collapse_levels(
         targets.iter().rev().skip(1),
         &mut heap,
         Vec::new(),
-        (levels_rev, splits_rev),
-        targets.len(),
+        (vec![input], Vec::new()),
+        (targets.len(), observe),
         stop,
     )
 }
@@ -339,7 +366,7 @@ impl MeshHierarchy {
     /// The hierarchy from its levels finest first (and the splits between them),
     /// padded to `levels` with the coarsest when the simplification ran out of collapses.
     fn from_reversed(
-        mut levels_rev: Vec<Level>,
+        mut levels_rev: Vec<Arc<Level>>,
         mut splits_rev: Vec<Vec<VertexSplit>>,
         levels: usize,
     ) -> MeshHierarchy {
@@ -439,8 +466,8 @@ impl State {
         targets: impl Iterator<Item = &'t usize>,
         heap: &mut MinQueue<Candidate>,
         mut carried: Vec<VertexSplit>,
-        done: (Vec<Level>, Vec<Vec<VertexSplit>>),
-        levels: usize,
+        done: (Vec<Arc<Level>>, Vec<Vec<VertexSplit>>),
+        (levels, observe): (usize, Observer),
         stop: &Stop,
     ) -> Result<MeshHierarchy, ExtractError> {
         let (mut levels_rev, mut splits_rev) = done;
@@ -451,7 +478,11 @@ impl State {
             // Undoing goes in reverse collapse order.
             splits.reverse();
             splits_rev.push(splits);
-            levels_rev.push(self.snapshot());
+            let level = Arc::new(self.snapshot());
+            if let Some(observe) = observe {
+                observe(&level);
+            }
+            levels_rev.push(level);
             if heap.is_empty() {
                 break; // nothing left to collapse: the coarser levels are all this one
             }

@@ -10,6 +10,8 @@
 //! the rest as the sequential simplification does. The cut depends on the mesh alone,
 //! never on the thread count, so the hierarchy is the same on every machine.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
 use super::{pose_quadrics, Candidate, Level, MeshHierarchy, State, VertexSplit};
@@ -82,7 +84,7 @@ pub(super) fn simplify_split(
     let sizes = [halves[0].tris.len(), halves[1].tris.len()];
     let shared = (sizes[0] + sizes[1]).max(1);
 
-    let mut levels_rev = vec![input_level(topo, poses)];
+    let mut levels_rev = vec![Arc::new(input_level(topo, poses))];
     let mut splits_rev = Vec::new();
     let handover = (HANDOVER * targets[0]).max(HANDOVER * seam.len());
     // The levels the halves reach, then (not a level) where they hand over.
@@ -108,7 +110,7 @@ pub(super) fn simplify_split(
         if is_level {
             splits.reverse();
             splits_rev.push(splits);
-            levels_rev.push(level(&halves, topo, poses.len()));
+            levels_rev.push(Arc::new(level(&halves, topo, poses.len())));
         } else {
             carried = splits;
         }
@@ -121,7 +123,7 @@ pub(super) fn simplify_split(
         &mut heap,
         carried,
         (levels_rev, splits_rev),
-        targets.len(),
+        (targets.len(), None),
         stop,
     )
 }

@@ -115,7 +115,7 @@ fn hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() 
 fn split_hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_triangle() {
     let (c, poses, topo) = star();
     let targets = level_targets(c.triangles.len(), 4, 800);
-    let h = simplify_with(&topo, &poses, &targets, &Stop::never(), 0).unwrap();
+    let h = simplify_with(&topo, &poses, &targets, &Stop::never(), 0, None).unwrap();
     check_hierarchy(&c, &targets, &h);
 }
 
@@ -129,7 +129,7 @@ fn split_hierarchy_is_the_same_on_one_thread_and_two() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| simplify_with(&topo, &poses, &targets, &Stop::never(), 0).unwrap())
+            .install(|| simplify_with(&topo, &poses, &targets, &Stop::never(), 0, None).unwrap())
     };
     let (one, two) = (build(1), build(2));
     for (a, b) in one.levels.iter().zip(&two.levels) {
