@@ -1,8 +1,7 @@
 //! [`extract`]: poses in, pose configuration out (paper §4 end to end).
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -13,13 +12,13 @@ use super::erode::{erode, erode_by};
 use super::error::ExtractError;
 use super::hierarchy::build_hierarchy;
 use super::multiresolution::cluster_sequences;
-use super::multiresolution::{early_deformations, multiresolution};
+use super::multiresolution::{multiresolution, EarlyDeformations};
 use super::params::{ErosionPriority, ExtractParams, Method};
 use super::rotation_sequence::{
     similarity_distance, triangle_deformation_with, Gradients, RotationSequences,
     TriangleDeformation,
 };
-use super::simplify::{level_targets, simplify, simplify_observed, splits, Level};
+use super::simplify::{level_targets, simplify_observed, Level};
 use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
@@ -198,46 +197,40 @@ fn rigid_clusters(
         Method::Mms => {
             progress("simplify", 0.0);
             let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            // The one-core QEM's collapses are sequential: the input mesh's rotation
-            // sequences are computed beside them, on the other core, then each level's
-            // as the QEM hands it over. A QEM in halves keeps both cores busy itself.
-            let observed = !splits(topo.triangles().len(), &targets);
-            let (levels, made) = mpsc::channel::<Arc<Level>>();
-            // The worker the QEM runs on: if it runs the sequences too (its join may
-            // take them back while it waits), waiting there for levels would wait on
-            // itself, so it takes only what is already made.
-            let qem_thread = &AtomicUsize::new(usize::MAX);
-            let ((hier, t_simplify), (deform, early, t_sequences)) = rayon::join(
-                move || {
-                    qem_thread.store(worker(), Ordering::Relaxed);
-                    let handed = |l: &Arc<Level>| {
-                        let _ = levels.send(Arc::clone(l));
-                    };
-                    let hier = if observed {
-                        simplify_observed(topo, set.poses(), &targets, stop, &handed)
-                    } else {
-                        simplify(topo, set.poses(), &targets, stop)
-                    };
-                    (hier, Instant::now())
-                },
-                move || {
+            // The QEM's collapses are sequential (in halves from SPLIT_FROM): the input
+            // mesh's rotation sequences are computed beside them, then each level's as
+            // the QEM hands it over, on whatever the collapses leave of the cores (FIFO:
+            // the input's first, whose sequences the levels reuse).
+            let early = EarlyDeformations::default();
+            let input = OnceLock::new();
+            let (hier, t_simplify) = rayon::scope_fifo(|s| {
+                s.spawn_fifo(|_| {
                     let d =
                         triangle_deformation_with(topo.triangles(), set.poses(), reference, grads);
-                    let t = Instant::now();
-                    let early = match observed {
-                        false => Vec::new(),
-                        true if qem_thread.load(Ordering::Relaxed) == worker() => {
-                            early_deformations(made.try_iter(), &d, reference)
-                        }
-                        true => early_deformations(made.iter(), &d, reference),
-                    };
-                    (d, early, t)
-                },
-            );
+                    let _ = input.set((d, Instant::now()));
+                });
+                let handed = |level: &Arc<Level>| {
+                    if early.hand(level) {
+                        let level = Arc::clone(level);
+                        let (early, input) = (&early, &input);
+                        s.spawn_fifo(move |_| {
+                            early.make(level, input.get().map(|(d, _)| d), reference)
+                        });
+                    }
+                };
+                let hier = simplify_observed(topo, set.poses(), &targets, stop, &handed);
+                (hier, Instant::now())
+            });
+            let t_levels = Instant::now();
+            let (deform, t_sequences) = input
+                .into_inner()
+                .expect("the scope ran the input's sequences");
             let hier = hier?;
             timings.insert("simplify".into(), ms_between(start, t_simplify));
             timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
+            timings.insert("level_sequences".into(), ms_between(start, t_levels));
             let t = Instant::now();
+            let early = early.into_made();
             let out = multiresolution(&hier, (deform, early), reference, params, progress, stop)?;
             lap(timings, "clustering", t);
             Ok(out)
@@ -302,11 +295,6 @@ fn component_motions(
                 .collect()
         })
         .collect()
-}
-
-/// This rayon worker's index (`usize::MAX - 1` outside a pool).
-fn worker() -> usize {
-    rayon::current_thread_index().unwrap_or(usize::MAX - 1)
 }
 
 fn ms_between(from: Instant, to: Instant) -> f64 {

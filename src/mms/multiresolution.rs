@@ -2,7 +2,7 @@
 //! flexible triangles, clustering conditions #1–#3, then vertex splits to the next
 //! level with the assignment rules of Fig. 8 and eq. (2).
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -609,26 +609,42 @@ fn level_deformation(
     )
 }
 
-/// The deformations of the coarser levels, each computed as soon as the QEM hands its
-/// level over (`levels`: the input level first, then finer to coarser; the iterator
-/// ends when the QEM does), reusing the input's (`full_deform`). This runs beside the
-/// one-core QEM, on the core the input's own sequences leave idle, so the clustering
-/// finds them made.
-pub(crate) fn early_deformations(
-    mut levels: impl Iterator<Item = Arc<Level>>,
-    full_deform: &TriangleDeformation,
-    reference: usize,
-) -> Vec<(Arc<Level>, TriangleDeformation)> {
-    let Some(full) = levels.next() else {
-        return Vec::new();
-    };
-    let full_local = local_ids(&full);
-    levels
-        .map(|level| {
-            let d = level_deformation(&full, &full_local, Some(full_deform), &level, reference);
-            (level, d)
-        })
-        .collect()
+/// The levels' deformations made while the QEM runs: each level is handed over as it
+/// is made (the input's first) and its rotation sequences computed beside the
+/// collapses, on a core the QEM leaves idle, so the clustering finds them made.
+#[derive(Default)]
+pub(crate) struct EarlyDeformations {
+    /// The input level and its triangles' local ids (by original id).
+    full: OnceLock<(Arc<Level>, Vec<u32>)>,
+    made: Mutex<Vec<(Arc<Level>, TriangleDeformation)>>,
+}
+
+impl EarlyDeformations {
+    /// Takes `level` as handed over; true when its deformation is still to be made
+    /// (the first level handed over is the input's, which has its own).
+    pub fn hand(&self, level: &Arc<Level>) -> bool {
+        if self.full.get().is_some() {
+            return true;
+        }
+        let _ = self.full.set((Arc::clone(level), local_ids(level)));
+        false
+    }
+
+    /// Makes `level`'s deformation, reusing the input's (`known`) where it has one.
+    pub fn make(&self, level: Arc<Level>, known: Option<&TriangleDeformation>, reference: usize) {
+        let Some((full, full_local)) = self.full.get() else {
+            return;
+        };
+        let d = level_deformation(full, full_local, known, &level, reference);
+        self.made
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push((level, d));
+    }
+
+    pub fn into_made(self) -> Vec<(Arc<Level>, TriangleDeformation)> {
+        self.made.into_inner().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 /// Per triangle of `next`: whether it was flexible at `mesh`'s level (outside every

@@ -302,12 +302,6 @@ pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<us
 /// finer to coarser, so a caller can start on a level while the coarser ones are made.
 pub(crate) type Observer<'a> = Option<&'a (dyn Fn(&Arc<Level>) + Sync)>;
 
-/// Whether a mesh of `triangles` is simplified as two halves at once (then the QEM
-/// keeps both cores busy, and an [`Observer`] is not called).
-pub(crate) fn splits(triangles: usize, targets: &[usize]) -> bool {
-    triangles >= split::SPLIT_FROM && targets.len() >= 3
-}
-
 /// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
 /// input count). Stops early, with a coarser level holding more triangles than asked,
 /// if no valid collapse is left.
@@ -321,8 +315,7 @@ pub fn simplify(
     simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, None)
 }
 
-/// [`simplify`], handing each level to `observe` as it is made (the one-core QEM
-/// only: a mesh that [`splits`] is not observed).
+/// [`simplify`], handing each level to `observe` as it is made.
 pub(crate) fn simplify_observed(
     topo: &Topology,
     poses: &[Vec<Point>],
@@ -344,7 +337,7 @@ pub(crate) fn simplify_with(
 ) -> Result<MeshHierarchy, ExtractError> {
     stop.check()?;
     if topo.triangles().len() >= split_from && targets.len() >= 3 {
-        return split::simplify_split(topo, poses, targets, stop);
+        return split::simplify_split(topo, poses, targets, stop, observe);
     }
     let mut st = State::new(topo, poses);
     let mut heap = st.queue(topo.edges());

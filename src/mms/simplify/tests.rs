@@ -119,6 +119,33 @@ fn split_hierarchy_reaches_targets_keeps_manifold_and_splits_restore_every_trian
     check_hierarchy(&c, &targets, &h);
 }
 
+/// An observer is handed every level as it is made, the input's first and then finer
+/// to coarser, whole or in halves: the very levels the hierarchy holds.
+#[test]
+fn the_observer_is_handed_every_level_finest_first() {
+    let (c, poses, topo) = star();
+    let targets = level_targets(c.triangles.len(), 4, 800);
+    for split_from in [usize::MAX, 0] {
+        let handed = std::sync::Mutex::new(Vec::new());
+        let observe = |l: &Arc<Level>| handed.lock().unwrap().push(Arc::clone(l));
+        let h = simplify_with(
+            &topo,
+            &poses,
+            &targets,
+            &Stop::never(),
+            split_from,
+            Some(&observe),
+        )
+        .unwrap();
+        let handed = handed.into_inner().unwrap();
+        assert_eq!(handed.len(), h.levels.len(), "split from {split_from}");
+        for (a, b) in handed.iter().zip(h.levels.iter().rev()) {
+            assert!(Arc::ptr_eq(a, b), "split from {split_from}");
+        }
+        assert_eq!(handed[0].triangles.len(), c.triangles.len());
+    }
+}
+
 /// The cut depends on the mesh alone: one thread or two build the same hierarchy.
 #[test]
 fn split_hierarchy_is_the_same_on_one_thread_and_two() {
