@@ -18,7 +18,7 @@ use super::rotation_sequence::{
     similarity_distance, triangle_deformation_with, Gradients, RotationSequences,
     TriangleDeformation,
 };
-use super::simplify::{level_targets, simplify_observed, Level};
+use super::simplify::{level_targets, simplify_observed, splits, Level};
 use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
@@ -197,10 +197,12 @@ fn rigid_clusters(
         Method::Mms => {
             progress("simplify", 0.0);
             let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            // The QEM's collapses are sequential (in halves from SPLIT_FROM): the input
-            // mesh's rotation sequences are computed beside them, then each level's as
-            // the QEM hands it over, on whatever the collapses leave of the cores (FIFO:
-            // the input's first, whose sequences the levels reuse).
+            // The one-core QEM's collapses are sequential: the input mesh's rotation
+            // sequences are computed beside them, then each level's as the QEM hands it
+            // over (FIFO: the input's first, whose sequences the levels reuse). A QEM in
+            // halves keeps both cores busy, and tasks beside it would only delay its
+            // halves (1M x 3: 3.8 -> 5.0 s), so its levels wait for the clustering.
+            let observed = !splits(topo.triangles().len(), &targets);
             let early = EarlyDeformations::default();
             let input = OnceLock::new();
             let (hier, t_simplify) = rayon::scope_fifo(|s| {
@@ -218,7 +220,8 @@ fn rigid_clusters(
                         });
                     }
                 };
-                let hier = simplify_observed(topo, set.poses(), &targets, stop, &handed);
+                let observe = observed.then_some(&handed as &(dyn Fn(&Arc<Level>) + Sync));
+                let hier = simplify_observed(topo, set.poses(), &targets, stop, observe);
                 (hier, Instant::now())
             });
             let t_levels = Instant::now();
@@ -228,7 +231,9 @@ fn rigid_clusters(
             let hier = hier?;
             timings.insert("simplify".into(), ms_between(start, t_simplify));
             timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
-            timings.insert("level_sequences".into(), ms_between(start, t_levels));
+            if observed {
+                timings.insert("level_sequences".into(), ms_between(start, t_levels));
+            }
             let t = Instant::now();
             let early = early.into_made();
             let out = multiresolution(&hier, (deform, early), reference, params, progress, stop)?;

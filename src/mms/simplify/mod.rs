@@ -302,6 +302,12 @@ pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<us
 /// finer to coarser, so a caller can start on a level while the coarser ones are made.
 pub(crate) type Observer<'a> = Option<&'a (dyn Fn(&Arc<Level>) + Sync)>;
 
+/// Whether a mesh of `triangles` is simplified as two halves at once, which keeps
+/// both cores busy.
+pub(crate) fn splits(triangles: usize, targets: &[usize]) -> bool {
+    triangles >= split::SPLIT_FROM && targets.len() >= 3
+}
+
 /// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
 /// input count). Stops early, with a coarser level holding more triangles than asked,
 /// if no valid collapse is left.
@@ -315,15 +321,15 @@ pub fn simplify(
     simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, None)
 }
 
-/// [`simplify`], handing each level to `observe` as it is made.
+/// [`simplify`], handing each level to `observe` (if any) as it is made.
 pub(crate) fn simplify_observed(
     topo: &Topology,
     poses: &[Vec<Point>],
     targets: &[usize],
     stop: &Stop,
-    observe: &(dyn Fn(&Arc<Level>) + Sync),
+    observe: Observer,
 ) -> Result<MeshHierarchy, ExtractError> {
-    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, Some(observe))
+    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, observe)
 }
 
 /// [`simplify`], the finer levels in two halves at once from `split_from` triangles.
