@@ -18,7 +18,7 @@ use super::rotation_sequence::{
     similarity_distance, triangle_deformation_with, Gradients, RotationSequences,
     TriangleDeformation,
 };
-use super::simplify::{level_targets, simplify_observed, splits, Level};
+use super::simplify::{level_targets, simplify_observed, splits, Level, MeshHierarchy};
 use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
@@ -197,46 +197,17 @@ fn rigid_clusters(
         Method::Mms => {
             progress("simplify", 0.0);
             let targets = level_targets(topo.triangles().len(), params.levels, params.coarsest);
-            // The one-core QEM's collapses are sequential: the input mesh's rotation
-            // sequences are computed beside them, then each level's as the QEM hands it
-            // over (FIFO: the input's first, whose sequences the levels reuse). A QEM in
-            // halves keeps both cores busy, and tasks beside it would only delay its
-            // halves (1M x 3: 3.8 -> 5.0 s), so its levels wait for the clustering.
-            let observed = !splits(topo.triangles().len(), &targets);
-            let early = EarlyDeformations::default();
-            let input = OnceLock::new();
-            let (hier, t_simplify) = rayon::scope_fifo(|s| {
-                s.spawn_fifo(|_| {
-                    let d =
-                        triangle_deformation_with(topo.triangles(), set.poses(), reference, grads);
-                    let _ = input.set((d, Instant::now()));
-                });
-                let handed = |level: &Arc<Level>| {
-                    if early.hand(level) {
-                        let level = Arc::clone(level);
-                        let (early, input) = (&early, &input);
-                        s.spawn_fifo(move |_| {
-                            early.make(level, input.get().map(|(d, _)| d), reference)
-                        });
-                    }
-                };
-                let observe = observed.then_some(&handed as &(dyn Fn(&Arc<Level>) + Sync));
-                let hier = simplify_observed(topo, set.poses(), &targets, stop, observe);
-                (hier, Instant::now())
-            });
-            let t_levels = Instant::now();
-            let (deform, t_sequences) = input
-                .into_inner()
-                .expect("the scope ran the input's sequences");
-            let hier = hier?;
-            timings.insert("simplify".into(), ms_between(start, t_simplify));
-            timings.insert("rotation_sequences".into(), ms_between(start, t_sequences));
-            if observed {
-                timings.insert("level_sequences".into(), ms_between(start, t_levels));
+            let made = simplify_beside_sequences(set, &targets, grads, stop);
+            let hier = made.hier?;
+            let stages = ["simplify", "rotation_sequences", "level_sequences"];
+            for (stage, end) in stages.into_iter().zip(made.ends) {
+                if let Some(end) = end {
+                    timings.insert(stage.into(), ms_between(start, end));
+                }
             }
             let t = Instant::now();
-            let early = early.into_made();
-            let out = multiresolution(&hier, (deform, early), reference, params, progress, stop)?;
+            let deform = (made.deform, made.early);
+            let out = multiresolution(&hier, deform, reference, params, progress, stop)?;
             lap(timings, "clustering", t);
             Ok(out)
         }
@@ -251,6 +222,59 @@ fn rigid_clusters(
             lap(timings, "clustering", t);
             Ok((labels, stats, deform))
         }
+    }
+}
+
+/// The QEM hierarchy, the input's triangle deformation made beside it, and the levels'
+/// made while it ran.
+struct Simplified {
+    hier: Result<MeshHierarchy, ExtractError>,
+    deform: TriangleDeformation,
+    early: Vec<(Arc<Level>, TriangleDeformation)>,
+    /// When the QEM, the input's sequences and (on one core) the levels' were done.
+    ends: [Option<Instant>; 3],
+}
+
+/// The one-core QEM's collapses are sequential: the input mesh's rotation sequences
+/// are computed beside them, then each level's as the QEM hands it over (FIFO: the
+/// input's first, whose sequences the levels reuse). A QEM in halves keeps both cores
+/// busy, and tasks beside it would only delay its halves (1M × 3: simplify 3.8 → 5.0
+/// s), so there the levels' wait for the clustering.
+fn simplify_beside_sequences(
+    set: &PoseSet,
+    targets: &[usize],
+    grads: Gradients,
+    stop: &Stop,
+) -> Simplified {
+    let (topo, reference) = (set.topology(), set.reference());
+    let observed = !splits(topo.triangles().len(), targets);
+    let early = EarlyDeformations::default();
+    let input = OnceLock::new();
+    let (hier, t_simplify) = rayon::scope_fifo(|s| {
+        s.spawn_fifo(|_| {
+            let d = triangle_deformation_with(topo.triangles(), set.poses(), reference, grads);
+            let _ = input.set((d, Instant::now()));
+        });
+        let handed = |level: &Arc<Level>| {
+            if early.hand(level) {
+                let level = Arc::clone(level);
+                let (early, input) = (&early, &input);
+                s.spawn_fifo(move |_| early.make(level, input.get().map(|(d, _)| d), reference));
+            }
+        };
+        let observe = observed.then_some(&handed as &(dyn Fn(&Arc<Level>) + Sync));
+        let hier = simplify_observed(topo, set.poses(), targets, stop, observe);
+        (hier, Instant::now())
+    });
+    let t_levels = observed.then(Instant::now);
+    let (deform, t_sequences) = input
+        .into_inner()
+        .expect("the scope ran the input's sequences");
+    Simplified {
+        hier,
+        deform,
+        early: early.into_made(),
+        ends: [Some(t_simplify), Some(t_sequences), t_levels],
     }
 }
 

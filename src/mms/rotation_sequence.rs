@@ -102,7 +102,6 @@ pub(crate) fn triangle_deformation_reusing(
         },
         areas: vec![0.0; corners.len()],
     };
-    let x_ref = &positions[reference];
     // Without gradients each triangle writes into a scratch row of n (never read).
     let fill = |t: usize, seq: &mut [f32], grads: &mut [Matrix3], area: &mut f64| {
         let from = known.filter(|k| !keep || !k.gradients.is_empty());
@@ -114,27 +113,7 @@ pub(crate) fn triangle_deformation_reusing(
             *area = from.areas[k];
             return;
         }
-        let c = corners[t];
-        let [a, b, d] = c.map(|v| x_ref[v as usize]);
-        let frame = triangle_frame(&a, &b, &d);
-        *area = crate::geom::triangle_area(&a, &b, &d);
-        let inv = frame.try_inverse().filter(|_| *area > 0.0);
-        for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
-            let g = match &inv {
-                Some(inv) => {
-                    let [pa, pb, pd] = c.map(|v| pose[v as usize]);
-                    deformation_gradient(inv, &pa, &pb, &pd)
-                }
-                None => Matrix3::identity(),
-            };
-            let r = polar(&g).rotation;
-            for row in 0..3 {
-                for col in 0..3 {
-                    r_out[3 * row + col] = r[(row, col)] as f32;
-                }
-            }
-            *g_out = g;
-        }
+        *area = deform_triangle(corners[t], positions, reference, seq, grads);
     };
     let rows = out
         .sequences
@@ -152,6 +131,38 @@ pub(crate) fn triangle_deformation_reusing(
         );
     }
     out
+}
+
+/// Triangle `c`'s gradient and rotation from the `reference` pose to every pose (into
+/// `grads` and `seq`); returns its reference area (identity gradients when that is 0).
+fn deform_triangle(
+    c: [u32; 3],
+    positions: &[Vec<Point>],
+    reference: usize,
+    seq: &mut [f32],
+    grads: &mut [Matrix3],
+) -> f64 {
+    let [a, b, d] = c.map(|v| positions[reference][v as usize]);
+    let frame = triangle_frame(&a, &b, &d);
+    let area = crate::geom::triangle_area(&a, &b, &d);
+    let inv = frame.try_inverse().filter(|_| area > 0.0);
+    for ((pose, g_out), r_out) in positions.iter().zip(grads).zip(seq.chunks_exact_mut(9)) {
+        let g = match &inv {
+            Some(inv) => {
+                let [pa, pb, pd] = c.map(|v| pose[v as usize]);
+                deformation_gradient(inv, &pa, &pb, &pd)
+            }
+            None => Matrix3::identity(),
+        };
+        let r = polar(&g).rotation;
+        for row in 0..3 {
+            for col in 0..3 {
+                r_out[3 * row + col] = r[(row, col)] as f32;
+            }
+        }
+        *g_out = g;
+    }
+    area
 }
 
 /// L1 distance between two sequences, stopping early once it exceeds `limit`.
