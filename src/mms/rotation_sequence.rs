@@ -102,9 +102,10 @@ pub(crate) fn triangle_deformation_reusing(
         },
         areas: vec![0.0; corners.len()],
     };
+    // A known deformation without gradients cannot give them.
+    let from = known.filter(|k| !keep || !k.gradients.is_empty());
     // Without gradients each triangle writes into a scratch row of n (never read).
     let fill = |t: usize, seq: &mut [f32], grads: &mut [Matrix3], area: &mut f64| {
-        let from = known.filter(|k| !keep || !k.gradients.is_empty());
         if let (Some(k), Some(from)) = (same(t), from) {
             seq.copy_from_slice(from.sequences.get(k));
             if keep {

@@ -302,10 +302,24 @@ pub fn level_targets(triangles: usize, levels: usize, coarsest: usize) -> Vec<us
 /// finer to coarser, so a caller can start on a level while the coarser ones are made.
 pub(crate) type Observer<'a> = Option<&'a (dyn Fn(&Arc<Level>) + Sync)>;
 
+/// `level` shared, handed to `observe` first if there is one.
+fn handed(level: Level, observe: Observer) -> Arc<Level> {
+    let level = Arc::new(level);
+    if let Some(observe) = observe {
+        observe(&level);
+    }
+    level
+}
+
 /// Whether a mesh of `triangles` is simplified as two halves at once, which keeps
 /// both cores busy.
 pub(crate) fn splits(triangles: usize, targets: &[usize]) -> bool {
-    triangles >= split::SPLIT_FROM && targets.len() >= 3
+    in_halves(triangles, targets, split::SPLIT_FROM)
+}
+
+/// Whether a mesh of `triangles` is simplified in halves when that starts at `split_from`.
+fn in_halves(triangles: usize, targets: &[usize], split_from: usize) -> bool {
+    triangles >= split_from && targets.len() >= 3
 }
 
 /// Builds the hierarchy for `targets` (triangle counts, coarsest first, the last the
@@ -318,7 +332,7 @@ pub fn simplify(
     targets: &[usize],
     stop: &Stop,
 ) -> Result<MeshHierarchy, ExtractError> {
-    simplify_with(topo, poses, targets, stop, split::SPLIT_FROM, None)
+    simplify_observed(topo, poses, targets, stop, None)
 }
 
 /// [`simplify`], handing each level to `observe` (if any) as it is made.
@@ -342,15 +356,12 @@ pub(crate) fn simplify_with(
     observe: Observer,
 ) -> Result<MeshHierarchy, ExtractError> {
     stop.check()?;
-    if topo.triangles().len() >= split_from && targets.len() >= 3 {
+    if in_halves(topo.triangles().len(), targets, split_from) {
         return split::simplify_split(topo, poses, targets, stop, observe);
     }
     let mut st = State::new(topo, poses);
     let mut heap = st.queue(topo.edges());
-    let input = Arc::new(st.snapshot());
-    if let Some(observe) = observe {
-        observe(&input);
-    }
+    let input = handed(st.snapshot(), observe);
     st.collapse_levels(
         targets.iter().rev().skip(1),
         &mut heap,
@@ -477,11 +488,7 @@ impl State {
             // Undoing goes in reverse collapse order.
             splits.reverse();
             splits_rev.push(splits);
-            let level = Arc::new(self.snapshot());
-            if let Some(observe) = observe {
-                observe(&level);
-            }
-            levels_rev.push(level);
+            levels_rev.push(handed(self.snapshot(), observe));
             if heap.is_empty() {
                 break; // nothing left to collapse: the coarser levels are all this one
             }

@@ -10,11 +10,9 @@
 //! the rest as the sequential simplification does. The cut depends on the mesh alone,
 //! never on the thread count, so the hierarchy is the same on every machine.
 
-use std::sync::Arc;
-
 use rayon::prelude::*;
 
-use super::{pose_quadrics, Candidate, Level, MeshHierarchy, Observer, State, VertexSplit};
+use super::{handed, pose_quadrics, Candidate, Level, MeshHierarchy, Observer, State, VertexSplit};
 use crate::math::Point;
 use crate::mesh::Topology;
 use crate::mms::error::ExtractError;
@@ -80,19 +78,12 @@ pub(super) fn simplify_split(
     observe: Observer,
 ) -> Result<MeshHierarchy, ExtractError> {
     let n = topo.triangles().len();
-    let handed = |level: Level| {
-        let level = Arc::new(level);
-        if let Some(observe) = observe {
-            observe(&level);
-        }
-        level
-    };
     let side = cut(&poses[0]);
     let (mut halves, seam) = halves(topo, poses, &side);
     let sizes = [halves[0].tris.len(), halves[1].tris.len()];
     let shared = (sizes[0] + sizes[1]).max(1);
 
-    let mut levels_rev = vec![handed(input_level(topo, poses))];
+    let mut levels_rev = vec![handed(input_level(topo, poses), observe)];
     let mut splits_rev = Vec::new();
     let handover = (HANDOVER * targets[0]).max(HANDOVER * seam.len());
     // The levels the halves reach, then (not a level) where they hand over.
@@ -118,7 +109,7 @@ pub(super) fn simplify_split(
         if is_level {
             splits.reverse();
             splits_rev.push(splits);
-            levels_rev.push(handed(level(&halves, topo, poses.len())));
+            levels_rev.push(handed(level(&halves, topo, poses.len()), observe));
         } else {
             carried = splits;
         }
