@@ -5,6 +5,7 @@
 //! weight and count (a flat kernel's sums are unchanged up to that tolerance), and each
 //! copy takes its bin's assignment.
 
+use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
 
 use super::rotation_sequence::RotationSequences;
@@ -23,6 +24,9 @@ pub struct Bins {
     /// Per input point: its bin.
     pub bin_of: Vec<u32>,
 }
+
+/// No further bin of a key.
+const NO_BIN: u32 = u32::MAX;
 
 fn cell(x: f32) -> i32 {
     (x / BIN).round() as i32
@@ -45,23 +49,35 @@ fn same_cells(a: &[f32], b: &[f32]) -> bool {
 /// two points share a bin.
 pub fn bin(points: &RotationSequences, weights: &[f64], counts: &[f64]) -> Option<Bins> {
     let n = points.len();
-    // Each key's bins (a collision of keys is told apart by the cells themselves).
-    let mut by_key: HashMap<u64, Vec<u32>> = HashMap::default();
+    // Each key's first bin; a collision of keys (told apart by the cells themselves)
+    // chains to the key's next bin.
+    let mut by_key: HashMap<u64, u32> = HashMap::default();
+    let mut next_of_key: Vec<u32> = Vec::new();
     let mut first: Vec<u32> = Vec::new();
     let mut bin_of = Vec::with_capacity(n);
-    for i in 0..n {
+    let keys: Vec<u64> = (0..n).into_par_iter().map(|i| key(points.get(i))).collect();
+    for (i, &k) in keys.iter().enumerate() {
         let seq = points.get(i);
-        let bins = by_key.entry(key(seq)).or_default();
-        let found = bins
-            .iter()
-            .copied()
-            .find(|&b| same_cells(points.get(first[b as usize] as usize), seq));
-        let b = found.unwrap_or_else(|| {
-            let b = first.len() as u32;
+        let new = first.len() as u32;
+        let mut b = *by_key.entry(k).or_insert(new);
+        if b != new {
+            // Walk the key's bins; append a new one if none has these cells.
+            loop {
+                if same_cells(points.get(first[b as usize] as usize), seq) {
+                    break;
+                }
+                if next_of_key[b as usize] == NO_BIN {
+                    next_of_key[b as usize] = new;
+                    b = new;
+                    break;
+                }
+                b = next_of_key[b as usize];
+            }
+        }
+        if b == new {
             first.push(i as u32);
-            bins.push(b);
-            b
-        });
+            next_of_key.push(NO_BIN);
+        }
         bin_of.push(b);
     }
     if first.len() == n {

@@ -63,10 +63,18 @@ pub fn absorb_near<'a>(
     h: f32,
     owner: &mut [u32],
 ) -> usize {
-    let mut queue: VecDeque<u32> = VecDeque::new();
-    for c in clusters.iter() {
-        queue.extend(c.iter().copied());
-    }
+    // A member with no free neighbour would be taken off the queue having done
+    // nothing: only the clusters' edges start it (in the same order).
+    let free_next = |t: u32| {
+        topo.triangle_neighbors(t as usize)
+            .any(|nb| owner[nb as usize] == FREE)
+    };
+    let mut queue: VecDeque<u32> = clusters
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|&t| free_next(t))
+        .collect();
     let mut joined = 0;
     while let Some(t) = queue.pop_front() {
         let k = owner[t as usize] as usize;

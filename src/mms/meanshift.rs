@@ -254,12 +254,19 @@ fn mean_shift_points(
     }
     // Core of each basin: members whose own point is near the mode.
     let core_h = (params.core_radius as f32) * h;
+    // The distances in parallel, the sums in point order.
+    let in_core: Vec<Option<usize>> = shifted
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let m = s.and_then(|s| mode_of[s as usize])?;
+            l1_within(points.get(i), &converged[mode_points[m]], core_h).map(|_| m)
+        })
+        .collect();
     let mut core = vec![0f64; mode_points.len()];
-    for (i, s) in shifted.iter().enumerate() {
-        if let Some(m) = s.and_then(|s| mode_of[s as usize]) {
-            if l1_within(points.get(i), &converged[mode_points[m]], core_h).is_some() {
-                core[m] += counts[i];
-            }
+    for (i, m) in in_core.iter().enumerate() {
+        if let Some(m) = m {
+            core[*m] += counts[i];
         }
     }
     let mut significant: Vec<usize> = (0..mode_points.len())

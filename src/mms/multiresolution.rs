@@ -19,7 +19,7 @@ use super::simplify::{Level, MeshHierarchy};
 use super::stats::LevelStats;
 use super::stop::Stop;
 use crate::geom::rigid_fit;
-use crate::math::Point;
+use crate::math::{Matrix3, Point};
 use crate::mesh::Topology;
 
 /// A patch of flexible triangles ([`patches`]) spans at most this × h (L1) from its
@@ -50,31 +50,28 @@ impl<'a> LevelMesh<'a> {
     }
 }
 
-/// The rotation sequence of a rigid cluster (`members` index `corners`): the rotations
-/// of its least-squares rigid fit (eq. 1) from the reference pose to every pose.
-pub(crate) fn cluster_sequence(
-    corners: &[[u32; 3]],
-    positions: &[Vec<Point>],
-    members: &[u32],
-    reference: usize,
-    out: &mut RotationSequences,
-) {
+/// The distinct corners of `members`, sorted.
+fn cluster_vertices(corners: &[[u32; 3]], members: &[u32]) -> Vec<u32> {
     let mut verts: Vec<u32> = members.iter().flat_map(|&t| corners[t as usize]).collect();
     verts.sort_unstable();
     verts.dedup();
-    let x_ref = &positions[reference];
-    let rotations = positions.iter().map(|pose| {
-        let fit = rigid_fit(
-            verts
-                .iter()
-                .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
-        );
-        fit.rotation.to_rotation_matrix().into_inner()
-    });
-    out.push_rotations(rotations);
+    verts
 }
 
-/// Rotation sequences of `clusters` (members index `corners`), computed in parallel.
+/// The rotation of the rigid fit of `verts` from `x_ref` to `pose`.
+fn fitted_rotation(verts: &[u32], x_ref: &[Point], pose: &[Point]) -> Matrix3 {
+    let fit = rigid_fit(
+        verts
+            .iter()
+            .map(|&v| (x_ref[v as usize], pose[v as usize], 1.0)),
+    );
+    fit.rotation.to_rotation_matrix().into_inner()
+}
+
+/// The rotation sequences of rigid clusters (members index `corners`): the rotations
+/// of each one's least-squares rigid fit (eq. 1) from the reference pose to every
+/// pose, the (cluster, pose) fits in parallel (one cluster, the torso, often holds
+/// most of the vertices).
 pub(crate) fn cluster_sequences(
     corners: &[[u32; 3]],
     positions: &[Vec<Point>],
@@ -82,21 +79,21 @@ pub(crate) fn cluster_sequences(
     reference: usize,
 ) -> RotationSequences {
     let dim = 9 * positions.len();
-    let seqs: Vec<Vec<f32>> = clusters
+    let verts: Vec<Vec<u32>> = clusters
         .par_iter()
-        .map(|c| {
-            let mut s = RotationSequences {
-                dim,
-                data: Vec::with_capacity(dim),
-            };
-            cluster_sequence(corners, positions, c, reference, &mut s);
-            s.data
-        })
+        .map(|c| cluster_vertices(corners, c))
         .collect();
-    RotationSequences {
+    let np = positions.len();
+    let rotations: Vec<Matrix3> = (0..clusters.len() * np)
+        .into_par_iter()
+        .map(|i| fitted_rotation(&verts[i / np], &positions[reference], &positions[i % np]))
+        .collect();
+    let mut out = RotationSequences {
         dim,
-        data: seqs.concat(),
-    }
+        data: Vec::with_capacity(clusters.len() * dim),
+    };
+    out.push_rotations(rotations.into_iter());
+    out
 }
 
 /// Labels by original triangle id from `clusters` (local to `level`); every other

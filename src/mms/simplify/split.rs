@@ -66,6 +66,27 @@ impl Half {
             })
             .collect())
     }
+
+    /// The level this part has reached, in global ids: its positions written over
+    /// `positions` (every vertex's, pose-major), which the level takes.
+    fn level(&self, positions: &mut Vec<Vec<Point>>) -> Level {
+        let st = &self.state;
+        let np = st.poses;
+        for (lv, &v) in self.verts.iter().enumerate() {
+            for (p, pos) in positions.iter_mut().enumerate() {
+                pos[v as usize] = st.vpos[lv * np + p];
+            }
+        }
+        let alive: Vec<usize> = (0..st.corners.len()).filter(|&t| st.alive[t]).collect();
+        Level {
+            triangles: alive.iter().map(|&t| self.tris[t]).collect(),
+            corners: alive
+                .iter()
+                .map(|&t| st.corners[t].map(|v| self.verts[v as usize]))
+                .collect(),
+            positions: std::mem::take(positions),
+        }
+    }
 }
 
 /// The hierarchy of `simplify`, the finer levels in two halves at once (`targets`:
@@ -115,16 +136,17 @@ pub(super) fn simplify_split(
         }
     }
 
-    let mut whole = whole(halves, topo, poses.len());
-    let mut heap = whole.queue(&alive_edges(&whole));
-    whole.collapse_levels(
-        targets[..1].iter(),
-        &mut heap,
-        carried,
-        (levels_rev, splits_rev),
-        (targets.len(), observe),
-        stop,
-    )
+    let (mut whole, mut positions) = whole(halves, topo, poses.len());
+    let mut splits = carried;
+    splits.extend(whole.collapse_to(targets[0], stop)?);
+    splits.reverse();
+    splits_rev.push(splits);
+    levels_rev.push(handed(whole.level(&mut positions), observe));
+    Ok(MeshHierarchy::from_reversed(
+        levels_rev,
+        splits_rev,
+        targets.len(),
+    ))
 }
 
 /// Per vertex, whether it lies past the median of the pose's longest extent (ties by id).
@@ -260,18 +282,25 @@ fn gather(halves: &[Half; 2], topo: &Topology, np: usize) -> Gathered {
     let nv = topo.vertex_count();
     let mut corners = topo.triangles().to_vec();
     let mut alive = vec![true; corners.len()];
-    let mut positions = vec![vec![Point::origin(); nv]; np];
     for h in halves {
         for (lt, &t) in h.tris.iter().enumerate() {
             corners[t as usize] = h.state.corners[lt].map(|v| h.verts[v as usize]);
             alive[t as usize] = h.state.alive[lt];
         }
-        for (lv, &v) in h.verts.iter().enumerate() {
-            for (p, pos) in positions.iter_mut().enumerate() {
-                pos[v as usize] = h.state.vpos[lv * np + p];
-            }
-        }
     }
+    // Pose by pose in parallel: the halves' positions are vertex-major.
+    let positions = (0..np)
+        .into_par_iter()
+        .map(|p| {
+            let mut pos = vec![Point::origin(); nv];
+            for h in halves {
+                for (lv, &v) in h.verts.iter().enumerate() {
+                    pos[v as usize] = h.state.vpos[lv * np + p];
+                }
+            }
+            pos
+        })
+        .collect();
     Gathered {
         corners,
         alive,
@@ -292,29 +321,58 @@ fn level(halves: &[Half; 2], topo: &Topology, np: usize) -> Level {
     }
 }
 
-/// The whole mesh where the halves left it, nothing frozen, for the coarse levels.
-fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> State {
+/// The whole mesh where the halves left it, nothing frozen, for the coarse levels:
+/// its alive vertices and triangles with local ids (in the order of their global
+/// ones, so the queue's ties break as over global ids), and every vertex's positions.
+fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> (Half, Vec<Vec<Point>>) {
     let nv = topo.vertex_count();
     let g = gather(&halves, topo, np);
-    let mut quadrics = vec![Default::default(); nv * np];
-    let mut vert_alive = vec![true; nv];
-    for h in &halves {
+    // Where each global vertex lives: its half and its id there.
+    let mut home = vec![(0u8, 0u32, false); nv];
+    for (hi, h) in halves.iter().enumerate() {
         for (lv, &v) in h.verts.iter().enumerate() {
-            let v = v as usize;
-            quadrics[v * np..(v + 1) * np]
-                .copy_from_slice(&h.state.quadrics[lv * np..(lv + 1) * np]);
-            vert_alive[v] = h.state.vert_alive[lv];
+            home[v as usize] = (hi as u8, lv as u32, h.state.vert_alive[lv]);
         }
     }
-    drop(halves);
-    let vpos = (0..nv * np).map(|i| g.positions[i % np][i / np]).collect();
-    State::from_parts(
+    let verts: Vec<u32> = (0..nv as u32).filter(|&v| home[v as usize].2).collect();
+    let mut local = vec![u32::MAX; nv];
+    for (lv, &v) in verts.iter().enumerate() {
+        local[v as usize] = lv as u32;
+    }
+    let tris: Vec<u32> = (0..g.corners.len() as u32)
+        .filter(|&t| g.alive[t as usize])
+        .collect();
+    let corners = tris
+        .iter()
+        .map(|&t| g.corners[t as usize].map(|v| local[v as usize]))
+        .collect();
+    let mut quadrics = Vec::with_capacity(verts.len() * np);
+    let mut vpos = Vec::with_capacity(verts.len() * np);
+    for &v in &verts {
+        let (hi, lv, _) = home[v as usize];
+        let lv = lv as usize;
+        quadrics.extend_from_slice(&halves[hi as usize].state.quadrics[lv * np..(lv + 1) * np]);
+        vpos.extend(g.positions.iter().map(|pose| pose[v as usize]));
+    }
+    // Freeing the halves' ~100 K small lists takes a while; the other core is idle.
+    rayon::spawn(move || drop(halves));
+    let m = verts.len();
+    let state = State::from_parts(
         np,
-        g.corners,
-        g.alive,
+        corners,
+        vec![true; tris.len()],
         vpos,
         quadrics,
-        vert_alive,
+        vec![true; m],
         Vec::new(),
-    )
+    );
+    let heap = state.queue(&alive_edges(&state));
+    let whole = Half {
+        state,
+        verts,
+        tris,
+        heap,
+        popped: 0,
+    };
+    (whole, g.positions)
 }
