@@ -10,7 +10,7 @@ mod slerp;
 mod volume;
 
 pub use gradient::{deformation_gradient, triangle_area, triangle_frame, triangle_normal};
-pub use polar::{polar, Polar};
+pub use polar::{polar, polar_rotation, Polar};
 pub use proximity::{crossing_pairs, triangles_cross};
 pub use rigid_fit::{rigid_fit, RigidTransform};
 pub use slerp::{slerp, slerp_lanes};

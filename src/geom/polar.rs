@@ -18,35 +18,49 @@ pub struct Polar {
 /// scaling ζ = (‖R⁻¹‖/‖R‖)^½ comes from squared norms (this runs once per triangle and
 /// pose, and again for every interpolated frame's details).
 pub fn polar(g: &Matrix3) -> Polar {
+    match newton_rotation(g) {
+        Some(rotation) => Polar {
+            rotation,
+            stretch: rotation.transpose() * g,
+        },
+        None => polar_svd(g),
+    }
+}
+
+/// The rotation factor of [`polar`] alone (a rotation sequence needs no stretch).
+pub fn polar_rotation(g: &Matrix3) -> Matrix3 {
+    newton_rotation(g).unwrap_or_else(|| polar_svd(g).rotation)
+}
+
+/// The scaled Newton iteration's rotation; `None` where the SVD must decide (det G
+/// not clearly positive, or no convergence).
+fn newton_rotation(g: &Matrix3) -> Option<Matrix3> {
     let det = g.determinant();
     let n2 = g.norm_squared();
-    if det > 1e-12 * n2 * n2.sqrt() {
-        let mut r = *g;
-        for _ in 0..30 {
-            let cof = cofactors(&r);
-            // det R = row 0 of R against row 0 of its cofactors.
-            let d = r[(0, 0)] * cof[(0, 0)] + r[(0, 1)] * cof[(0, 1)] + r[(0, 2)] * cof[(0, 2)];
-            if d.abs() <= f64::MIN_POSITIVE {
-                break;
-            }
-            // ζ² = ‖R⁻¹‖/‖R‖ = ‖cof‖/(|det|·‖R‖).
-            let zeta = (cof.norm_squared() / (d * d * r.norm_squared()))
-                .sqrt()
-                .sqrt();
-            let next = (r * zeta + cof * (1.0 / (zeta * d))) * 0.5;
-            let delta2 = (next - r).norm_squared();
-            r = next;
-            // Quadratic convergence: one step past 1e-9 leaves rounding error only.
-            if delta2 < 1e-18 {
-                let stretch = r.transpose() * g;
-                return Polar {
-                    rotation: r,
-                    stretch,
-                };
-            }
+    if det <= 1e-12 * n2 * n2.sqrt() {
+        return None;
+    }
+    let mut r = *g;
+    for _ in 0..30 {
+        let cof = cofactors(&r);
+        // det R = row 0 of R against row 0 of its cofactors.
+        let d = r[(0, 0)] * cof[(0, 0)] + r[(0, 1)] * cof[(0, 1)] + r[(0, 2)] * cof[(0, 2)];
+        if d.abs() <= f64::MIN_POSITIVE {
+            return None;
+        }
+        // ζ² = ‖R⁻¹‖/‖R‖ = ‖cof‖/(|det|·‖R‖).
+        let zeta = (cof.norm_squared() / (d * d * r.norm_squared()))
+            .sqrt()
+            .sqrt();
+        let next = (r * zeta + cof * (1.0 / (zeta * d))) * 0.5;
+        let delta2 = (next - r).norm_squared();
+        r = next;
+        // Quadratic convergence: one step past 1e-9 leaves rounding error only.
+        if delta2 < 1e-18 {
+            return Some(r);
         }
     }
-    polar_svd(g)
+    None
 }
 
 /// The cofactor matrix of `m` (det m · m⁻ᵀ).
@@ -129,6 +143,7 @@ mod tests {
             );
             let g = r * s * (0.5 + next().abs());
             let (a, b) = (polar(&g), polar_svd(&g));
+            assert_eq!(polar_rotation(&g), a.rotation);
             assert!((a.rotation - b.rotation).norm() < 1e-9, "{g}");
             assert!((a.rotation.transpose() * a.rotation - Matrix3::identity()).norm() < 1e-12);
             assert!((a.rotation * a.stretch - g).norm() < 1e-12 * g.norm().max(1.0));
@@ -140,6 +155,7 @@ mod tests {
         let reflect = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0);
         let p = polar(&reflect);
         assert!((p.rotation.determinant() - 1.0).abs() < 1e-12);
+        assert_eq!(polar_rotation(&reflect), p.rotation);
         assert!((p.rotation * p.stretch - reflect).norm() < 1e-12);
         let flat = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0);
         let p = polar(&flat);

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use crate::geom::{deformation_gradient, polar, triangle_frame};
+use crate::geom::{deformation_gradient, polar_rotation, triangle_frame};
 use crate::math::{Matrix3, Point};
 
 /// Rotation sequences of a set of elements, `dim = 9n` numbers each, stored flat.
@@ -155,7 +155,7 @@ fn deform_triangle(
             }
             None => Matrix3::identity(),
         };
-        let r = polar(&g).rotation;
+        let r = polar_rotation(&g);
         for row in 0..3 {
             for col in 0..3 {
                 r_out[3 * row + col] = r[(row, col)] as f32;
