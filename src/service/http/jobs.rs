@@ -44,31 +44,7 @@ pub async fn create_job(
     headers: HeaderMap,
     req: Request,
 ) -> Result<Response<Body>, ApiError> {
-    // JSON over a session or input URLs; or multipart: an upload as POST /v1/sessions
-    // takes it, with the job (requests, callback) as its `job` field.
-    let (sub, upload) = if content_type(&headers).starts_with("multipart/form-data") {
-        let mut parts = upload_parts(&st, query, &headers, req).await?;
-        let job = parts.fields.remove("job").ok_or_else(|| {
-            ApiError::bad_request(
-                "a multipart job needs a 'job' field: {\"requests\": [...], \"callback\": ...}",
-            )
-        })?;
-        let sub: JobSubmission = json_body(job.as_bytes()).map_err(|mut e| {
-            e.message = format!("field 'job': {}", e.message);
-            e
-        })?;
-        if sub.session.is_some() || sub.inputs.is_some() {
-            return Err(ApiError::bad_request(
-                "a multipart job brings its poses: its 'job' field gives no 'session' or 'inputs'",
-            ));
-        }
-        (sub, Some(parts))
-    } else {
-        let body = Bytes::from_request(req, &st)
-            .await
-            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
-        (json_body::<JobSubmission>(&body)?, None)
-    };
+    let (sub, upload) = read_submission(&st, query, &headers, req).await?;
     if let Some(cb) = &sub.callback {
         st.jobs.check_callback(cb).await?;
     }
@@ -77,33 +53,7 @@ pub async fn create_job(
     if upload.is_some() || sub.inputs.is_some() {
         st.jobs.check_requests(&sub.requests)?;
     }
-    // `made`: the session this request made for its job, if it brought poses.
-    let (session, made) = match (upload, sub.session, sub.inputs) {
-        (Some(parts), None, None) => {
-            let id = accept_upload(&st, parts).await?.id;
-            (id.to_string(), Some(id))
-        }
-        (None, Some(id), None) => (id, None),
-        (None, None, Some(inputs)) => {
-            // Input URLs: a new session, fetched and imported as an upload would be.
-            if inputs.urls.is_empty() {
-                return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
-            }
-            session_options(&inputs.options, &st.limits)?; // refused before anything is fetched
-            let parts = UploadParts {
-                poses: fetch_poses(&st, &inputs.urls).await?,
-                buffers: HashMap::new(),
-                fields: inputs.options,
-            };
-            let id = accept_upload(&st, parts).await?.id;
-            (id.to_string(), Some(id))
-        }
-        _ => {
-            return Err(ApiError::bad_request(
-                "give exactly one of 'session' (an id) or 'inputs' ({\"urls\": [...], \"options\": {...}}), or send the poses as multipart with the job as its 'job' field",
-            ))
-        }
-    };
+    let (session, made) = job_session(&st, upload, sub.session, sub.inputs).await?;
     let spec = crate::service::jobs::JobSpec {
         session,
         requests: sub.requests,
@@ -122,6 +72,71 @@ pub async fn create_job(
     .await?;
     let location = format!("/v1/jobs/{}", v.id);
     Ok(accepted(v, Some(&location)))
+}
+
+/// The submission: JSON over a session or input URLs; or multipart, an upload as
+/// `POST /v1/sessions` takes it with the job (requests, callback) as its `job` field.
+async fn read_submission(
+    st: &AppState,
+    query: HashMap<String, String>,
+    headers: &HeaderMap,
+    req: Request,
+) -> Result<(JobSubmission, Option<UploadParts>), ApiError> {
+    if !content_type(headers).starts_with("multipart/form-data") {
+        let body = Bytes::from_request(req, st)
+            .await
+            .map_err(|e| ApiError::new(e.status(), "bad_body", e.body_text()))?;
+        return Ok((json_body::<JobSubmission>(&body)?, None));
+    }
+    let mut parts = upload_parts(st, query, headers, req).await?;
+    let job = parts.fields.remove("job").ok_or_else(|| {
+        ApiError::bad_request(
+            "a multipart job needs a 'job' field: {\"requests\": [...], \"callback\": ...}",
+        )
+    })?;
+    let sub: JobSubmission = json_body(job.as_bytes()).map_err(|mut e| {
+        e.message = format!("field 'job': {}", e.message);
+        e
+    })?;
+    if sub.session.is_some() || sub.inputs.is_some() {
+        return Err(ApiError::bad_request(
+            "a multipart job brings its poses: its 'job' field gives no 'session' or 'inputs'",
+        ));
+    }
+    Ok((sub, Some(parts)))
+}
+
+/// The job's session id, and the session this request made for it (`made`) if it
+/// brought poses: an upload's, or one fetched from input URLs and imported as an
+/// upload would be.
+async fn job_session(
+    st: &AppState,
+    upload: Option<UploadParts>,
+    session: Option<String>,
+    inputs: Option<JobInputs>,
+) -> Result<(String, Option<crate::service::id::Id>), ApiError> {
+    let parts = match (upload, session, inputs) {
+        (Some(parts), None, None) => parts,
+        (None, Some(id), None) => return Ok((id, None)),
+        (None, None, Some(inputs)) => {
+            if inputs.urls.is_empty() {
+                return Err(ApiError::bad_request("inputs.urls: give at least one URL"));
+            }
+            session_options(&inputs.options, &st.limits)?; // refused before anything is fetched
+            UploadParts {
+                poses: fetch_poses(st, &inputs.urls).await?,
+                buffers: HashMap::new(),
+                fields: inputs.options,
+            }
+        }
+        _ => {
+            return Err(ApiError::bad_request(
+                "give exactly one of 'session' (an id) or 'inputs' ({\"urls\": [...], \"options\": {...}}), or send the poses as multipart with the job as its 'job' field",
+            ))
+        }
+    };
+    let id = accept_upload(st, parts).await?.id;
+    Ok((id.to_string(), Some(id)))
 }
 
 /// Runs `f` on the jobs from the blocking pool: their store may be object storage, and a

@@ -9,7 +9,7 @@ use std::time::Instant;
 use super::{now_ms, Prepared, Session, Sessions};
 use crate::mesh::import::{import_files_with_asset, ImportOptions};
 use crate::mesh::{Asset, PoseSet};
-use crate::mms::{extract_until, ExtractError, Stop};
+use crate::mms::{extract_until, ExtractError, PoseConfiguration, Stop};
 use crate::process::host_name;
 use crate::service::id::Id;
 use crate::service::storage::{ExtractionClaim, SessionMeta, Status};
@@ -210,63 +210,49 @@ impl Sessions {
         }
         let span = tracing::info_span!("extract", session = %s.id);
         let _enter = span.enter();
-        let fail = |why: String| {
+        self.update_meta(s, |m| m.status = Status::Extracting);
+        if let Err(why) = self.extract_and_prepare(s, set) {
             tracing::warn!(error = %why, "session failed");
             self.update_meta(s, |m| {
                 m.status = Status::Failed;
                 m.error = Some(why);
             });
-        };
-        self.update_meta(s, |m| m.status = Status::Extracting);
+        }
+    }
+
+    /// [`Sessions::extract_now`]'s stages; `Ok` also when a delete stopped them (the
+    /// session is gone), `Err` with the reason the session failed.
+    fn extract_and_prepare(
+        &self,
+        s: &Arc<Session>,
+        set: Option<(PoseSet, Asset)>,
+    ) -> Result<(), String> {
         let meta = s.meta();
         let t = Instant::now();
         let ((set, asset), reimport_ms) = match set {
             Some(set) => (set, None),
-            None => match self.reimport(s.id, &meta) {
-                Ok(set) => (set, Some(t.elapsed().as_secs_f64() * 1e3)),
-                Err(e) => return fail(format!("re-reading the stored inputs: {e}")),
-            },
-        };
-        let t = Instant::now();
-        let progress = |stage: &str, f: f64| {
-            if let Ok(mut p) = s.progress.lock() {
-                *p = (stage.to_string(), f);
+            None => {
+                let set = self
+                    .reimport(s.id, &meta)
+                    .map_err(|e| format!("re-reading the stored inputs: {e}"))?;
+                (set, Some(t.elapsed().as_secs_f64() * 1e3))
             }
         };
-        // A delete stops the extraction at its next check (and frees its memory); the
-        // wall-time budget fails it with the reason.
-        let stop = Stop::new(Some(&*s.deleted), Some(self.limits.extract_timeout));
-        let config = match extract_until(&set, &meta.extract, &progress, &stop) {
-            Ok(c) => c,
-            Err(ExtractError::Cancelled) => {
-                tracing::info!("extraction stopped: the session was deleted");
-                return;
-            }
-            Err(e) => return fail(format!("extraction: {e}")),
+        let Some((config, extract_s)) = self.extract_config(s, &set, &meta)? else {
+            return Ok(());
         };
-        let extract_s = t.elapsed().as_secs_f64();
-        self.metrics.extraction_seconds(extract_s);
-        tracing::info!(
-            ms = extract_s * 1e3,
-            components = config.components,
-            "extracted"
-        );
         if s.deleted.load(Relaxed) {
-            return;
+            return Ok(());
         }
         let bytes = serde_json::to_vec(&config).expect("a configuration serializes");
-        if let Err(e) = self.store.write_config(s.id, &bytes) {
-            return fail(format!("cannot store the pose configuration: {e}"));
-        }
+        self.store
+            .write_config(s.id, &bytes)
+            .map_err(|e| format!("cannot store the pose configuration: {e}"))?;
         let components = config.components;
         let t = Instant::now();
-        let prepared = match Prepared::build(set, asset, config) {
-            Ok(mut p) => {
-                p.deleted = s.deleted.clone();
-                p
-            }
-            Err(e) => return fail(format!("preparing the interpolation: {e}")),
-        };
+        let mut prepared = Prepared::build(set, asset, config)
+            .map_err(|e| format!("preparing the interpolation: {e}"))?;
+        prepared.deleted = s.deleted.clone();
         let prepare_ms = t.elapsed().as_secs_f64() * 1e3;
         tracing::info!(ms = prepare_ms, bytes = prepared.bytes, "prepared");
         // Cached before it is marked ready: a client that sees `ready` finds it warm.
@@ -284,6 +270,41 @@ impl Sessions {
         if let Ok(mut p) = s.progress.lock() {
             *p = ("done".into(), 1.0);
         }
+        Ok(())
+    }
+
+    /// The pose configuration and the seconds it took, its progress on the session;
+    /// `None` when a delete stopped it (and freed its memory), an error when it failed
+    /// or ran past the wall-time budget.
+    fn extract_config(
+        &self,
+        s: &Session,
+        set: &PoseSet,
+        meta: &SessionMeta,
+    ) -> Result<Option<(PoseConfiguration, f64)>, String> {
+        let progress = |stage: &str, f: f64| {
+            if let Ok(mut p) = s.progress.lock() {
+                *p = (stage.to_string(), f);
+            }
+        };
+        let stop = Stop::new(Some(&*s.deleted), Some(self.limits.extract_timeout));
+        let t = Instant::now();
+        let config = match extract_until(set, &meta.extract, &progress, &stop) {
+            Ok(c) => c,
+            Err(ExtractError::Cancelled) => {
+                tracing::info!("extraction stopped: the session was deleted");
+                return Ok(None);
+            }
+            Err(e) => return Err(format!("extraction: {e}")),
+        };
+        let extract_s = t.elapsed().as_secs_f64();
+        self.metrics.extraction_seconds(extract_s);
+        tracing::info!(
+            ms = extract_s * 1e3,
+            components = config.components,
+            "extracted"
+        );
+        Ok(Some((config, extract_s)))
     }
 
     /// [`Sessions::extract_now`], then the extraction's transient memory back to the system.
