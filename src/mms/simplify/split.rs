@@ -210,7 +210,7 @@ fn halves(topo: &Topology, poses: &[Vec<Point>], side: &[bool]) -> ([Half; 2], V
     let [f0, f1] = frozen;
     let [v0, v1] = verts;
     let [o0, o1] = own;
-    let build = |verts: Vec<u32>, tris_h: Vec<u32>, frozen: Vec<bool>| {
+    let build = |h: usize, verts: Vec<u32>, tris_h: Vec<u32>, frozen: Vec<bool>| {
         let corners: Vec<[u32; 3]> = tris_h
             .iter()
             .map(|&t| tris[t as usize].map(|v| local[v as usize]))
@@ -229,7 +229,7 @@ fn halves(topo: &Topology, poses: &[Vec<Point>], side: &[bool]) -> ([Half; 2], V
             vec![true; m],
             frozen,
         );
-        let heap = state.queue(&alive_edges(&state));
+        let heap = state.queue(&side_edges(topo, side, &local, h == 1));
         Half {
             state,
             verts,
@@ -238,8 +238,27 @@ fn halves(topo: &Topology, poses: &[Vec<Point>], side: &[bool]) -> ([Half; 2], V
             popped: 0,
         }
     };
-    let (h0, h1) = rayon::join(|| build(v0, o0, f0), || build(v1, o1, f1));
+    let (h0, h1) = rayon::join(|| build(0, v0, o0, f0), || build(1, v1, o1, f1));
     ([h0, h1], seam)
+}
+
+/// The edges with both ends on side `on` of the cut, in local ids, sorted: the half's
+/// own triangles' edges, and edges of seam triangles only, whose ends are all frozen
+/// and which its queue leaves out (as it does every edge with a frozen end). So the
+/// queue is that of [`alive_edges`] on the half, without sorting every triangle's
+/// three edges.
+fn side_edges(topo: &Topology, side: &[bool], local: &[u32], on: bool) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = topo
+        .edges()
+        .par_iter()
+        .filter(|&&[a, b]| side[a as usize] == on && side[b as usize] == on)
+        .map(|&[a, b]| {
+            let (a, b) = (local[a as usize], local[b as usize]);
+            [a.min(b), a.max(b)]
+        })
+        .collect();
+    edges.par_sort_unstable();
+    edges
 }
 
 /// The distinct edges of a state's alive triangles, each once (`[u, v]`, u < v).
@@ -375,4 +394,33 @@ fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> (Half, Vec<Vec<Point>
         popped: 0,
     };
     (whole, g.positions)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A half's queue over the edges of its side is the queue over its own triangles'
+    /// edges: the same edges in the same order once frozen ends are left out.
+    #[test]
+    fn a_half_queues_the_edges_of_its_own_triangles() {
+        let (_, poses, topo) = super::super::tests::star();
+        let side = cut(&poses[0]);
+        let (halves, seam) = halves(&topo, &poses, &side);
+        assert!(!seam.is_empty());
+        let mut local = vec![0u32; topo.vertex_count()];
+        for h in &halves {
+            for (lv, &v) in h.verts.iter().enumerate() {
+                local[v as usize] = lv as u32;
+            }
+        }
+        for (i, h) in halves.iter().enumerate() {
+            let free = |e: &&[u32; 2]| !h.state.is_frozen(e[0]) && !h.state.is_frozen(e[1]);
+            let own: Vec<_> = alive_edges(&h.state).iter().filter(free).copied().collect();
+            let sided = side_edges(&topo, &side, &local, i == 1);
+            let queued: Vec<_> = sided.iter().filter(free).copied().collect();
+            assert!(own.len() > 100 && sided.len() > own.len(), "half {i}");
+            assert_eq!(queued, own, "half {i}");
+        }
+    }
 }

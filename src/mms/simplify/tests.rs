@@ -86,7 +86,7 @@ fn level_schedule_follows_the_paper() {
     assert_eq!(level_targets(2000, 5, 3000), vec![2000]);
 }
 
-fn star() -> (Character, Vec<Vec<Point>>, Topology) {
+pub(super) fn star() -> (Character, Vec<Vec<Point>>, Topology) {
     let c = Character::new(
         CharacterKind::Star { arms: 3 },
         &CharacterParams {
