@@ -37,6 +37,18 @@ struct Half {
 }
 
 impl Half {
+    /// A part of the mesh with its global ids, queued over `edges` (local ids; those
+    /// touching a frozen vertex are left out).
+    fn new(state: State, verts: Vec<u32>, tris: Vec<u32>, edges: &[[u32; 2]]) -> Half {
+        Half {
+            heap: state.queue(edges),
+            state,
+            verts,
+            tris,
+            popped: 0,
+        }
+    }
+
     /// Collapses until `target` of its triangles are left; the splits in collapse
     /// order, in global ids.
     fn collapse_to(
@@ -68,8 +80,8 @@ impl Half {
     }
 
     /// The level this part has reached, in global ids: its positions written over
-    /// `positions` (every vertex's, pose-major), which the level takes.
-    fn level(&self, positions: &mut Vec<Vec<Point>>) -> Level {
+    /// `positions` (every vertex's, pose-major).
+    fn level(&self, mut positions: Vec<Vec<Point>>) -> Level {
         let st = &self.state;
         let np = st.poses;
         for (lv, &v) in self.verts.iter().enumerate() {
@@ -84,7 +96,7 @@ impl Half {
                 .iter()
                 .map(|&t| st.corners[t].map(|v| self.verts[v as usize]))
                 .collect(),
-            positions: std::mem::take(positions),
+            positions,
         }
     }
 }
@@ -136,12 +148,12 @@ pub(super) fn simplify_split(
         }
     }
 
-    let (mut whole, mut positions) = whole(halves, topo, poses.len());
+    let (mut whole, positions) = whole(halves, topo, poses.len());
     let mut splits = carried;
     splits.extend(whole.collapse_to(targets[0], stop)?);
     splits.reverse();
     splits_rev.push(splits);
-    levels_rev.push(handed(whole.level(&mut positions), observe));
+    levels_rev.push(handed(whole.level(positions), observe));
     Ok(MeshHierarchy::from_reversed(
         levels_rev,
         splits_rev,
@@ -229,14 +241,8 @@ fn halves(topo: &Topology, poses: &[Vec<Point>], side: &[bool]) -> ([Half; 2], V
             vec![true; m],
             frozen,
         );
-        let heap = state.queue(&side_edges(topo, side, &local, h == 1));
-        Half {
-            state,
-            verts,
-            tris: tris_h,
-            heap,
-            popped: 0,
-        }
+        let edges = side_edges(topo, side, &local, h == 1);
+        Half::new(state, verts, tris_h, &edges)
     };
     let (h0, h1) = rayon::join(|| build(0, v0, o0, f0), || build(1, v1, o1, f1));
     ([h0, h1], seam)
@@ -369,9 +375,12 @@ fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> (Half, Vec<Vec<Point>
     let mut vpos = Vec::with_capacity(verts.len() * np);
     for &v in &verts {
         let (hi, lv, _) = home[v as usize];
-        let lv = lv as usize;
-        quadrics.extend_from_slice(&halves[hi as usize].state.quadrics[lv * np..(lv + 1) * np]);
-        vpos.extend(g.positions.iter().map(|pose| pose[v as usize]));
+        let (st, at) = (
+            &halves[hi as usize].state,
+            lv as usize * np..(lv as usize + 1) * np,
+        );
+        quadrics.extend_from_slice(&st.quadrics[at.clone()]);
+        vpos.extend_from_slice(&st.vpos[at]);
     }
     // Freeing the halves' ~100 K small lists takes a while; the other core is idle.
     rayon::spawn(move || drop(halves));
@@ -385,15 +394,8 @@ fn whole(halves: [Half; 2], topo: &Topology, np: usize) -> (Half, Vec<Vec<Point>
         vec![true; m],
         Vec::new(),
     );
-    let heap = state.queue(&alive_edges(&state));
-    let whole = Half {
-        state,
-        verts,
-        tris,
-        heap,
-        popped: 0,
-    };
-    (whole, g.positions)
+    let edges = alive_edges(&state);
+    (Half::new(state, verts, tris, &edges), g.positions)
 }
 
 #[cfg(test)]

@@ -16,6 +16,7 @@ use super::upload::{
 use super::views::JobList;
 use super::{ApiError, AppState};
 use crate::service::error::ServiceError;
+use crate::service::id::Id;
 use crate::service::jobs::JobView;
 
 /// A job as submitted: over an existing session, or over input URLs (a new session).
@@ -114,7 +115,7 @@ async fn job_session(
     upload: Option<UploadParts>,
     session: Option<String>,
     inputs: Option<JobInputs>,
-) -> Result<(String, Option<crate::service::id::Id>), ApiError> {
+) -> Result<(String, Option<Id>), ApiError> {
     let parts = match (upload, session, inputs) {
         (Some(parts), None, None) => parts,
         (None, Some(id), None) => return Ok((id, None)),
